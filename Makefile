@@ -1,0 +1,30 @@
+# Two entry points for a fresh clone: `make demo` and `make test`.
+# Both create .venv (editable install, pinned by constraints.txt) when it is missing.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test lint install clean
+
+$(STAMP): pyproject.toml constraints.txt
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -c constraints.txt -e ".[test]"
+	touch $(STAMP)
+
+install: $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/fusionnet-project
+
+test: $(STAMP)
+	$(BIN)/ruff check fusionnet tests scripts
+	$(BIN)/python -m pytest -q
+
+lint: $(STAMP)
+	$(BIN)/ruff check fusionnet tests scripts
+	$(BIN)/ruff format --check fusionnet tests scripts
+
+clean:
+	rm -rf $(VENV) outputs .pytest_cache
