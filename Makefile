@@ -19,12 +19,12 @@ demo: $(STAMP)
 	$(BIN)/fusionnet-project
 
 test: $(STAMP)
-	$(BIN)/ruff check fusionnet tests scripts
+	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q
 
 lint: $(STAMP)
-	$(BIN)/ruff check fusionnet tests scripts
-	$(BIN)/ruff format --check fusionnet tests scripts
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
 
 clean:
 	rm -rf $(VENV) outputs .pytest_cache
