@@ -152,16 +152,22 @@ def get_lidar_model(name: str) -> LidarModel:
     return LIDAR_MODELS[key]
 
 
-def estimate_rings(points: torch.Tensor, n_rings: int) -> torch.Tensor:
-    """Ring index per point from elevation, for clouds that store none.
+def estimate_rings(points: torch.Tensor, n_rings: int, method: str = "elevation") -> torch.Tensor:
+    """Ring index per point (0 = lowest beam), for clouds that store none.
 
-    The elevation angles of a real unit deviate from the datasheet, so the rings are found
-    from the data: points are sorted by elevation and the ``n_rings - 1`` largest gaps of the
-    elevation histogram (0.02-degree bins) split them. Ring 0 is the lowest beam.
+    Methods:
+        ``elevation``: the ``n_rings - 1`` largest gaps of the elevation histogram (0.02-degree
+            bins) split the points. Works for sensors whose beams have distinct, stable
+            elevations (VLP-16, HDL-32E).
+        ``scan``: the cloud is in firing order, one ring after another, each starting straight
+            ahead (KITTI's HDL-64E ``.bin``): a new ring starts where the azimuth crosses from
+            negative to non-negative; rings are then numbered from the lowest. Raises if the
+            number of rings found differs from ``n_rings``.
 
     Args:
         points: (N, 3) in the LiDAR frame.
         n_rings: number of beams of the sensor.
+        method: ``elevation`` or ``scan``.
 
     Returns:
         (N,) long ring index in ``[0, n_rings)``.
@@ -171,6 +177,24 @@ def estimate_rings(points: torch.Tensor, n_rings: int) -> torch.Tensor:
         raise ValueError(f"points must have shape (N, 3), got {tuple(points.shape)}")
     if points.shape[0] == 0:
         return torch.zeros(0, dtype=torch.long, device=points.device)
+    if method == "scan":
+        yaw = torch.atan2(points[:, 1].double(), points[:, 0].double())
+        start = (yaw[:-1] < 0) & (yaw[1:] >= 0) & ((yaw[1:] - yaw[:-1]) < 1.0)
+        seg = torch.cat((torch.zeros(1, dtype=torch.long, device=points.device), torch.cumsum(start.long(), 0)))
+        found = int(seg[-1]) + 1
+        if found != n_rings:
+            raise ValueError(
+                f"scan-order ring estimation found {found} rings, expected {n_rings} (is the cloud in firing order?)"
+            )
+        _, beta_all, _ = cartesian_to_polar(points.double())
+        # ring order by elevation: the segment with the lowest mean elevation is ring 0
+        elev = -beta_all
+        sums = torch.zeros(found, dtype=elev.dtype, device=elev.device).index_add_(0, seg, elev)
+        med = sums / torch.bincount(seg, minlength=found).clamp_min(1)  # mean elevation per segment
+        rank = torch.argsort(torch.argsort(med))
+        return rank[seg]
+    if method != "elevation":
+        raise ValueError(f"unknown ring estimation method {method!r}; use 'elevation' or 'scan'")
     _, beta, _ = cartesian_to_polar(points.double())
     elev = -torch.rad2deg(beta)
     bins = 0.02

@@ -1,0 +1,12 @@
+"""Metrics: depth errors and uncertainty calibration (SPEC §4)."""
+
+from fusionnet.metrics.depth import (
+    ause,
+    coverage,
+    depth_errors,
+    gaussian_nll,
+    sparsification_curve,
+    uncertainty_metrics,
+)
+
+__all__ = ["ause", "coverage", "depth_errors", "gaussian_nll", "sparsification_curve", "uncertainty_metrics"]
