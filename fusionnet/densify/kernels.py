@@ -36,7 +36,8 @@ def scaled_sqdist(x1: torch.Tensor, x2: torch.Tensor, lengthscale: torch.Tensor)
     """
     if x1.shape[-1] != x2.shape[-1] or lengthscale.shape[-1] != x1.shape[-1]:
         raise ValueError(
-            f"feature dimensions differ: x1 {tuple(x1.shape)}, x2 {tuple(x2.shape)}, lengthscale {tuple(lengthscale.shape)}"
+            f"feature dimensions differ: x1 {tuple(x1.shape)}, x2 {tuple(x2.shape)}, "
+            f"lengthscale {tuple(lengthscale.shape)}"
         )
     ls = lengthscale.to(x1)
     a = x1 / ls
@@ -115,20 +116,27 @@ class SpatialGreyKernel(Kernel):
         k_p: spatial width ``K_p`` (pixels^2); length scale ``sqrt(K_p)``.
         k_i: grey-level width ``K_I``; length scale ``sqrt(K_I)``.
         outputscale: ``sigma_f^2``.
+        k_p_rows: optional separate spatial width along the rows (an anisotropic extension).
     """
 
-    def __init__(self, k_p: float = 36.0, k_i: float = 0.01, outputscale: float = 1.0):
-        # the two spatial length scales are one parameter (isotropic in the image plane)
-        super().__init__([math.sqrt(k_p), math.sqrt(k_i)], outputscale, (0, 1, 2))
+    def __init__(self, k_p: float = 36.0, k_i: float = 0.01, outputscale: float = 1.0, k_p_rows: float | None = None):
+        # isotropic (the paper): one spatial length scale; k_p_rows given: rows get their own
+        # (LiDAR rings are far apart vertically and dense horizontally)
+        self.ard = k_p_rows is not None
+        init = [math.sqrt(k_p_rows), math.sqrt(k_p), math.sqrt(k_i)] if self.ard else [math.sqrt(k_p), math.sqrt(k_i)]
+        super().__init__(init, outputscale, (0, 1, 2))
 
     @property
     def lengthscale(self) -> torch.Tensor:
         ls = F.softplus(self.raw_lengthscale)
+        if self.ard:
+            return ls
         return torch.stack((ls[0], ls[0], ls[1]))
 
     @property
     def k_p(self) -> torch.Tensor:
-        return self.lengthscale[0] ** 2
+        """Spatial width ``K_p`` (along the columns when the rows have their own)."""
+        return self.lengthscale[1] ** 2
 
     @property
     def k_i(self) -> torch.Tensor:

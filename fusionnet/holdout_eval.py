@@ -1,0 +1,78 @@
+"""Beam hold-out evaluation of densifiers on real LiDAR frames (no dense ground truth needed).
+
+Each frame's rings are split (keep every ``keep_every``-th ring as input), every densifier fills
+the image from the kept rings, and MAE / RMSE / NLL / coverage / AUSE are measured at the pixels
+of the held-out rings. Methods without a variance report NaN for the uncertainty metrics.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Iterable
+
+import torch
+from torch import nn
+
+from fusionnet.data.frame import LidarCameraFrame
+from fusionnet.data.holdout import ring_holdout
+from fusionnet.densify.gp_densifier import GPDensifier
+from fusionnet.metrics.depth import depth_errors, uncertainty_metrics
+
+
+def evaluate_holdout(
+    frames: Iterable[LidarCameraFrame],
+    densifiers: dict[str, nn.Module],
+    keep_every: int = 4,
+    offset: int = 0,
+    dataset: str = "",
+    dtype: torch.dtype = torch.float32,
+    noisy_variance: bool = True,
+) -> list[dict]:
+    """One row per (frame, method): ``dataset, frame, method, mae, rmse, nll, cov1, cov2, ause, ms, n_points``.
+
+    Args:
+        frames: frames with a ``ring`` index.
+        densifiers: name -> module with ``forward(grey, sparse) -> (depth, variance | None)``.
+        keep_every, offset: ring split (see :func:`fusionnet.data.holdout.ring_holdout`).
+        noisy_variance: score the GP's predictive variance of a *measurement* (latent variance
+            plus ``sigma_n^2``), since the held-out returns are noisy measurements too.
+    """
+    rows = []
+    for frame in frames:
+        split = ring_holdout(frame, keep_every, offset)
+        grey = frame.grey()[None, None].to(dtype)
+        sparse = split.sparse[None, None].to(dtype)
+        target = split.target.to(dtype)
+        for name, module in densifiers.items():
+            with torch.inference_mode():
+                module(grey, sparse)  # warm-up (allocations, thread pools)
+                t0 = time.perf_counter()
+                depth, var = module(grey, sparse)
+                ms = (time.perf_counter() - t0) * 1e3
+            depth = depth[0, 0]
+            row = {"dataset": dataset, "frame": frame.name, "method": f"depth:{name}", "ms": round(ms, 1)}
+            err = depth_errors(depth, target)
+            row.update(mae=err["mae"], rmse=err["rmse"], n_points=err["n"])
+            if var is not None:
+                v = var[0, 0]
+                if noisy_variance and isinstance(module, GPDensifier):
+                    v = v + module.noise_var.detach().to(v)
+                row.update(uncertainty_metrics(depth, v, target))
+            else:
+                row.update(nll=math.nan, cov1=math.nan, cov2=math.nan, ause=math.nan)
+            rows.append(row)
+    return rows
+
+
+def format_table(rows: list[dict], keys=("frame", "method", "mae", "rmse", "nll", "cov1", "cov2", "ause", "ms",
+                                         "n_points")) -> str:
+    """A Markdown table of the rows (floats with 3 decimals)."""
+    def fmt(v):
+        if isinstance(v, float):
+            return "nan" if math.isnan(v) else f"{v:.3f}"
+        return str(v)
+
+    lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+    lines += ["| " + " | ".join(fmt(r.get(k, "")) for k in keys) + " |" for r in rows]
+    return "\n".join(lines)
