@@ -65,9 +65,11 @@ def evaluate_holdout(
     return rows
 
 
-def format_table(rows: list[dict], keys=("frame", "method", "mae", "rmse", "nll", "cov1", "cov2", "ause", "ms",
-                                         "n_points")) -> str:
+def format_table(
+    rows: list[dict], keys=("frame", "method", "mae", "rmse", "nll", "cov1", "cov2", "ause", "ms", "n_points")
+) -> str:
     """A Markdown table of the rows (floats with 3 decimals)."""
+
     def fmt(v):
         if isinstance(v, float):
             return "nan" if math.isnan(v) else f"{v:.3f}"

@@ -62,8 +62,15 @@ def cp_wopt(
             for d in tensor.shape
         ]
         t = torch.where(weights > 0, tensor, torch.zeros_like(tensor))
-        opt = torch.optim.LBFGS(factors, lr=1, max_iter=iters, tolerance_grad=1e-12, tolerance_change=tol,
-                                history_size=20, line_search_fn="strong_wolfe")
+        opt = torch.optim.LBFGS(
+            factors,
+            lr=1,
+            max_iter=iters,
+            tolerance_grad=1e-12,
+            tolerance_change=tol,
+            history_size=20,
+            line_search_fn="strong_wolfe",
+        )
 
         def closure():
             opt.zero_grad()

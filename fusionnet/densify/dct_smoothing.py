@@ -71,8 +71,11 @@ def smoothn(
     lam = _lambda(H, W, y.dtype, y.device)
     weighted = bool((w != 1).any())
     if z0 is None:
-        z0 = nearest_fill(torch.where(w > 0, y.clamp_min(1e-30), torch.zeros_like(y))[None, None])[0, 0] \
-            if weighted else torch.zeros_like(y)
+        z0 = (
+            nearest_fill(torch.where(w > 0, y.clamp_min(1e-30), torch.zeros_like(y))[None, None])[0, 0]
+            if weighted
+            else torch.zeros_like(y)
+        )
         z0 = torch.where(w > 0, y, z0)
     z = z0.clone()
     rf = 1.75 if weighted else 1.0  # relaxation factor (Garcia) speeds up convergence

@@ -198,8 +198,8 @@ def solve_posterior(
     # L^-1 once per system, then one batched matmul (much faster than a batched trsm over M columns)
     eye = torch.eye(N, dtype=dt, device=dev).expand(P, N, N)
     Linv = torch.linalg.solve_triangular(L, eye, upper=False)
-    V = Linv @ Kxq  # (P, N, M) = L^-1 K*
-    var = (prior_var - (V * V).sum(1)).clamp_min(0)
+    Vt = Kxq.transpose(1, 2) @ Linv.transpose(1, 2)  # (P, M, N) = (L^-1 K*)^T, rows contiguous
+    var = (prior_var - (Vt * Vt).sum(-1)).clamp_min(0)
     return dmu, var, stats
 
 

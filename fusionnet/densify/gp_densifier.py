@@ -11,7 +11,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from fusionnet.densify.exact_gp import SolveStats, gp_log_marginal_likelihood, solve_posterior
-from fusionnet.densify.kernels import KERNELS, Kernel, SpatialGreyKernel, inv_softplus
+from fusionnet.densify.kernels import KERNELS, Kernel, SpatialGreyKernel, inv_softplus, log_sqrt_tiny
 from fusionnet.densify.patches import (
     PatchBatch,
     check_inputs,
@@ -43,33 +43,48 @@ class DensifyOutput:
     stats: SolveStats = field(default_factory=SolveStats)
 
 
+def exp_no_subnormal_(arg: torch.Tensor) -> torch.Tensor:
+    """In-place ``exp`` that returns exact zeros below ``sqrt(tiny)`` (1e-19 in float32, 1e-154 in float64).
+
+    Kernel values of far-apart pixels are tiny; their products in the solve (``V * V``, ``L^-1 K``)
+    become subnormal numbers, whose arithmetic is several times slower on CPUs. Zeroing the kernel
+    below ``sqrt(tiny)`` keeps every product normal and changes results by < 1e-15 relative.
+    """
+    return F.threshold_(arg, log_sqrt_tiny(arg.dtype), -math.inf).exp_()
+
+
 def grid_cross_covariance(
     kernel: Kernel, x_train: torch.Tensor, query_grey: torch.Tensor, n: int, real: torch.Tensor | None = None
 ) -> torch.Tensor:
     """``K(X, X*)`` (P, N, n*n) for an RBF kernel when X* is the patch's n x n pixel grid.
 
-    The spatial factor is separable on the grid: ``exp(-dr^2/2l^2) exp(-dc^2/2l^2)`` is an outer
-    product of (P, N, n) row and column factors, so only the grey factor needs a full exp. The
-    signal variance and the padding mask ``real`` (P, N) are folded into the small row factor.
+    The spatial exponent is separable on the grid: ``-dr^2/2l_r^2 - dc^2/2l_c^2`` is an outer sum of
+    (P, N, n) row and column terms, so the full (P, N, n*n) tensor is built with one add, the grey
+    term and one exp. The signal variance and the padding mask ``real`` (P, N) are folded into the
+    small row term.
     """
     ls = kernel.lengthscale.to(x_train)
     q = torch.arange(n, dtype=x_train.dtype, device=x_train.device)
-    scale = kernel.outputscale.to(x_train)
-    er = torch.exp(-0.5 * ((x_train[..., 0:1] - q) / ls[0]) ** 2) * scale  # (P, N, n)
+    log_sv = torch.log(kernel.outputscale.to(x_train))
+    ar = -0.5 * ((x_train[..., 0:1] - q) / ls[0]) ** 2 + log_sv  # (P, N, n)
     if real is not None:
-        er = er * real[..., None].to(x_train.dtype)
-    ec = torch.exp(-0.5 * ((x_train[..., 1:2] - q) / ls[1]) ** 2)
+        ar = ar.masked_fill(~real[..., None], -math.inf)
+    ac = -0.5 * ((x_train[..., 1:2] - q) / ls[1]) ** 2
     P, N, _ = x_train.shape
-    k = (er[..., :, None] * ec[..., None, :]).reshape(P, N, n * n)
-    if 2 in kernel.features:
-        a = x_train[..., 2:3] * (0.7071067811865476 / ls[2])
-        b = query_grey[:, None, :] * (0.7071067811865476 / ls[2])
-        d = a - b
-        if torch.is_grad_enabled() and (d.requires_grad or k.requires_grad):
-            k = k * torch.exp(-(d * d))
-        else:  # in place: three passes over (P, N, M) fewer, same numbers
-            k.mul_(d.mul_(d).neg_().exp_())
-    return k
+    lo = log_sqrt_tiny(x_train.dtype)
+    grad = torch.is_grad_enabled() and (x_train.requires_grad or ls.requires_grad or log_sv.requires_grad)
+    if 2 not in kernel.features:
+        arg = (ar[..., :, None] + ac[..., None, :]).reshape(P, N, n * n)
+    elif grad:
+        d = (x_train[..., 2:3] - query_grey[:, None, :]) / ls[2]
+        arg = (ar[..., :, None] + ac[..., None, :]).reshape(P, N, n * n) - 0.5 * d * d
+    else:  # fused in-place passes: arg = ar (+) ac - d^2, built in the (P, N, n, n) layout
+        c = 0.7071067811865476 / ls[2]
+        d = (x_train[..., 2:3] * c - query_grey[:, None, :] * c).view(P, N, n, n)
+        arg = torch.addcmul(ar[..., :, None], d, d, value=-1.0).add_(ac[..., None, :]).view(P, N, n * n)
+    if grad:
+        return torch.exp(F.threshold(arg, lo, -math.inf))
+    return exp_no_subnormal_(arg)
 
 
 def _plane_fit(x: torch.Tensor, y: torch.Tensor, lengths: torch.Tensor, ridge: float = 1e-3) -> torch.Tensor:
@@ -180,6 +195,7 @@ class GPDensifier(nn.Module):
         """Dense depth, variance, prior flags and rescue counts for (B, 1, H, W) inputs.
 
         NaN/inf depths count as missing; negative depths and non-finite grey raise ``ValueError``.
+        Kernel values below the smallest normal float are set to zero (see :func:`exp_no_subnormal_`).
         """
         check_inputs(grey, sparse_depth)
         sparse_depth = clean_sparse(sparse_depth).to(grey.dtype)
@@ -196,19 +212,29 @@ class GPDensifier(nn.Module):
         has = pb.lengths > 0
         order = torch.argsort(pb.lengths, stable=True)
         order = order[has[order]]
-        for start in range(0, order.numel(), self.chunk_size):  # cache-sized chunks, bucketed by size
-            idx = order[start : start + self.chunk_size]
-            nmax = int(pb.lengths[idx[-1]])  # sorted ascending: the last is the largest
-            x = pb.x_train[idx, :nmax]
-            real = torch.arange(nmax, device=dev)[None] < pb.lengths[idx, None]
+        # one gather into size order; the chunks below are then contiguous slices (views)
+        lens_s = pb.lengths[order]
+        x_s, r_s = pb.x_train[order], pb.y_train[order] - mt[order]
+        qg_s, mq_s = pb.query_grey[order], mq[order]
+        mu_s = torch.empty_like(mq_s)
+        var_s = torch.empty_like(mq_s)
+
+        def solve_chunk(start: int) -> SolveStats:
+            stop = min(start + self.chunk_size, order.numel())
+            nmax = int(lens_s[stop - 1])  # sorted ascending: the last is the largest
+            x = x_s[start:stop, :nmax]
+            real = torch.arange(nmax, device=dev)[None] < lens_s[start:stop, None]
             Kxx = self.kernel(x, x)
-            Kxq = self._cross(x, pb.query_grey[idx], real)
-            dmu, v, st = solve_posterior(
-                Kxx, Kxq, pb.y_train[idx, :nmax] - mt[idx, :nmax], real, nv, sv, sv.detach(), cross_masked=True
-            )
-            mu[idx] = mq[idx] + dmu
-            var[idx] = v
-            stats += st
+            Kxq = self._cross(x, qg_s[start:stop], real)
+            dmu, v, st = solve_posterior(Kxx, Kxq, r_s[start:stop, :nmax], real, nv, sv, sv.detach(), cross_masked=True)
+            mu_s[start:stop] = mq_s[start:stop] + dmu
+            var_s[start:stop] = v
+            return st
+
+        for start in range(0, order.numel(), self.chunk_size):  # cache-sized chunks, bucketed by size
+            stats += solve_chunk(start)
+        mu[order] = mu_s
+        var[order] = var_s
         prior = ~has
         if prior.any():
             if not has.any():

@@ -25,6 +25,11 @@ def inv_softplus(x: float) -> float:
     return x + math.log(-math.expm1(-x)) if x < 20 else x
 
 
+def log_sqrt_tiny(dtype: torch.dtype) -> float:
+    """``log(sqrt(smallest normal number))`` of a float dtype: below it kernel values are zeroed."""
+    return 0.5 * math.log(torch.finfo(dtype).tiny)
+
+
 def scaled_sqdist(x1: torch.Tensor, x2: torch.Tensor, lengthscale: torch.Tensor) -> torch.Tensor:
     """Squared ARD distance ``sum_d ((x1_d - x2_d) / l_d)^2``.
 
@@ -42,6 +47,10 @@ def scaled_sqdist(x1: torch.Tensor, x2: torch.Tensor, lengthscale: torch.Tensor)
     ls = lengthscale.to(x1)
     a = x1 / ls
     b = x2 / ls
+    if not (torch.is_grad_enabled() and (a.requires_grad or b.requires_grad)):
+        # exact differences (no matmul expansion), one fused op; its gradient at zero distance is
+        # not usable, hence the loop below when autograd is on
+        return torch.cdist(a, b, compute_mode="donot_use_mm_for_euclid_dist").square_()
     d = torch.zeros(a.shape[:-1] + (b.shape[-2],), dtype=a.dtype, device=a.device)
     for k in range(a.shape[-1]):  # D is 2 or 3: a loop over features, not points
         diff = a[..., :, None, k] - b[..., None, :, k]
@@ -57,7 +66,9 @@ def rbf_ard(x1: torch.Tensor, x2: torch.Tensor, lengthscale: torch.Tensor, signa
         >>> rbf_ard(x, x, torch.ones(3), 2.0)[0].tolist()
         [[2.0, 2.0], [2.0, 2.0]]
     """
-    return signal_var * torch.exp(-0.5 * scaled_sqdist(x1, x2, lengthscale))
+    arg = -0.5 * scaled_sqdist(x1, x2, lengthscale)
+    # exact zeros instead of values whose products go subnormal (slow on CPUs, numerically irrelevant)
+    return signal_var * torch.exp(F.threshold(arg, log_sqrt_tiny(arg.dtype), -math.inf))
 
 
 def matern52_ard(x1: torch.Tensor, x2: torch.Tensor, lengthscale: torch.Tensor, signal_var) -> torch.Tensor:

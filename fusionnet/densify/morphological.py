@@ -13,9 +13,7 @@ from fusionnet.densify.patches import check_inputs, clean_sparse
 FULL_5 = np.ones((5, 5), np.uint8)
 FULL_7 = np.ones((7, 7), np.uint8)
 FULL_31 = np.ones((31, 31), np.uint8)
-DIAMOND_5 = np.array(
-    [[0, 0, 1, 0, 0], [0, 1, 1, 1, 0], [1, 1, 1, 1, 1], [0, 1, 1, 1, 0], [0, 0, 1, 0, 0]], np.uint8
-)
+DIAMOND_5 = np.array([[0, 0, 1, 0, 0], [0, 1, 1, 1, 0], [1, 1, 1, 1, 1], [0, 1, 1, 1, 0], [0, 0, 1, 0, 0]], np.uint8)
 
 
 def ip_basic_fill(depth: np.ndarray, max_depth: float = 100.0, extrapolate: bool = True) -> np.ndarray:

@@ -46,14 +46,23 @@ def check_inputs(grey: torch.Tensor, sparse: torch.Tensor) -> None:
             raise ValueError(f"{name} must be floating point, got {t.dtype}")
     if grey.shape != sparse.shape:
         raise ValueError(f"grey {tuple(grey.shape)} and sparse_depth {tuple(sparse.shape)} differ in shape")
-    if not torch.isfinite(grey).all():
+    if not _all_finite(grey):
         raise ValueError("grey contains NaN or inf")
     if (sparse < 0).any():
         raise ValueError("sparse_depth has negative values (0 marks missing, depths are positive)")
 
 
+def _all_finite(t: torch.Tensor) -> bool:
+    """Fast path: a finite sum means every element is finite; otherwise check element-wise."""
+    if bool(torch.isfinite(t.sum())):
+        return True
+    return bool(torch.isfinite(t).all())
+
+
 def clean_sparse(sparse: torch.Tensor) -> torch.Tensor:
     """NaN/inf depths are treated as missing (documented): replaced by 0."""
+    if _all_finite(sparse):
+        return sparse
     return torch.where(torch.isfinite(sparse), sparse, torch.zeros((), dtype=sparse.dtype, device=sparse.device))
 
 

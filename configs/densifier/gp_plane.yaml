@@ -1,0 +1,6 @@
+# GP with a plane prior mean fitted per context window (answers the paper's floor limitation;
+# it extrapolates badly across depth edges on KITTI, see README).
+defaults:
+  - gp
+  - _self_
+mean: plane

@@ -1,0 +1,123 @@
+import numpy as np
+import pytest
+import scipy.fft as sfft
+import torch
+
+from fusionnet.densify import (
+    CPDensifier,
+    DCTDensifier,
+    MorphologicalDensifier,
+    NearestDensifier,
+    cp_reconstruct,
+    cp_wopt,
+    dct,
+    dct2,
+    idct,
+    idct2,
+    nearest_fill,
+    smoothn,
+)
+
+
+@pytest.mark.parametrize("n", [1, 2, 7, 16])
+def test_dct_matches_scipy_and_inverts(n):
+    x = torch.randn(3, n, dtype=torch.float64)
+    np.testing.assert_allclose(dct(x).numpy(), sfft.dct(x.numpy(), norm="ortho"), atol=1e-12)
+    assert torch.allclose(idct(dct(x)), x, atol=1e-12)
+    y = torch.randn(5, 9, dtype=torch.float64)
+    np.testing.assert_allclose(dct2(y).numpy(), sfft.dctn(y.numpy(), norm="ortho"), atol=1e-12)
+    assert torch.allclose(idct2(dct2(y)), y, atol=1e-12)
+
+
+def _smooth_field(H=40, W=50, missing=0.8, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    r = torch.arange(H, dtype=torch.float64)[:, None]
+    c = torch.arange(W, dtype=torch.float64)[None]
+    y = torch.sin(r / 7) + torch.cos(c / 9) + 0.05 * torch.randn(H, W, generator=g, dtype=torch.float64)
+    mask = torch.rand(H, W, generator=g) >= missing
+    return y, mask
+
+
+def test_smoothn_matches_openpiv_with_fixed_s():
+    openpiv = pytest.importorskip("openpiv.smoothn")
+    y, mask = _smooth_field(missing=0.8)
+    s = 3.0
+    z, s_used = smoothn(y, mask.double(), s=s, max_iter=5000, tol=1e-11)
+    yn = y.numpy().copy()
+    yn[~mask.numpy()] = np.nan
+    ref = openpiv.smoothn(yn, s=np.sqrt(s), MaxIter=5000, TolZ=1e-11)[0]  # openpiv's s is sqrt of Garcia's
+    assert s_used == s
+    np.testing.assert_allclose(z.numpy(), ref, atol=1e-6)
+
+
+def test_smoothn_robust_ignores_outliers_and_gcv_runs():
+    y, mask = _smooth_field(missing=0.5, seed=1)
+    clean, _ = smoothn(y, mask.double(), s=5.0, max_iter=500, tol=1e-8)
+    bad = y.clone()
+    idx = torch.nonzero(mask)[::25]
+    bad[idx[:, 0], idx[:, 1]] += 20.0
+    plain, _ = smoothn(bad, mask.double(), s=5.0, max_iter=500, tol=1e-8)
+    robust, _ = smoothn(bad, mask.double(), s=5.0, robust=True, max_iter=500, tol=1e-8)
+    assert (robust - clean).abs().mean() < 0.2 * (plain - clean).abs().mean()
+    z, s = smoothn(y, mask.double(), s=None)
+    assert 1e-3 <= s <= 1e6 and torch.isfinite(z).all()
+    with pytest.raises(ValueError, match="at least one"):
+        smoothn(y, torch.zeros_like(y))
+
+
+def test_cp_wopt_recovers_low_rank_tensor_half_missing():
+    g = torch.Generator().manual_seed(0)
+    factors = [torch.randn(d, 3, generator=g, dtype=torch.float64) for d in (30, 25, 4)]
+    T = cp_reconstruct(factors)
+    W = (torch.rand(T.shape, generator=g) < 0.5).double()
+    est = cp_reconstruct(cp_wopt(T, W, 3, iters=500, seed=1))
+    assert ((est - T).norm() / T.norm()).item() < 1e-3
+    with pytest.raises(ValueError, match="rank"):
+        cp_wopt(T, W, 0)
+
+
+def test_nearest_matches_brute_force():
+    g = torch.Generator().manual_seed(0)
+    s = torch.zeros(1, 1, 15, 20, dtype=torch.float64)
+    pts = torch.randperm(300, generator=g)[:12]
+    s.view(-1)[pts] = torch.arange(1, 13, dtype=torch.float64)
+    out = nearest_fill(s)[0, 0]
+    rr, cc = torch.nonzero(s[0, 0] > 0, as_tuple=True)
+    for r in range(15):
+        for c in range(20):
+            d2 = (rr - r) ** 2 + (cc - c) ** 2
+            best = d2 == d2.min()
+            assert out[r, c] in s[0, 0, rr[best], cc[best]]
+
+
+def _blocks(dtype=torch.float32):
+    """A near box (5 m) in front of a far wall (20 m), sampled on sparse rows."""
+    truth = torch.full((1, 1, 64, 96), 20.0, dtype=dtype)
+    truth[..., 20:50, 30:60] = 5.0
+    sparse = torch.zeros_like(truth)
+    sparse[..., ::4, ::2] = truth[..., ::4, ::2]
+    grey = torch.where(truth < 10, 0.8, 0.2).to(dtype)
+    return grey, sparse, truth
+
+
+@pytest.mark.parametrize(
+    "module", [NearestDensifier(), DCTDensifier(s=1.0), MorphologicalDensifier(), CPDensifier(rank=8, iters=100)]
+)
+def test_baselines_share_the_interface_and_fill_densely(module):
+    grey, sparse, truth = _blocks()
+    with torch.no_grad():
+        depth, var = module(grey, sparse)
+    assert var is None and depth.shape == truth.shape and depth.dtype == truth.dtype
+    assert torch.isfinite(depth).all() and (depth > 0).all()
+    assert (depth - truth).abs().median() < 1.0
+    with pytest.raises(ValueError, match=r"\(B, 1, H, W\)"):
+        module(grey[0], sparse[0])
+
+
+def test_morphological_prefers_near_surfaces_at_edges():
+    grey, sparse, truth = _blocks()
+    depth, _ = MorphologicalDensifier()(grey, sparse)
+    # inside the box, far from its border, IP-Basic recovers the near depth
+    assert (depth[..., 25:45, 35:55] - 5.0).abs().max() < 0.5
+    with pytest.raises(ValueError, match="max_depth"):
+        MorphologicalDensifier(max_depth=10.0)(grey, sparse)
