@@ -39,8 +39,14 @@ class LidarCameraFrame:
 
     def grey(self) -> torch.Tensor:
         """The image as grey levels in [0, 1], shape (H, W), float32."""
-        g = cv2.cvtColor(self.image, cv2.COLOR_RGB2GRAY)
-        return torch.from_numpy(g.astype(np.float32) / 255.0)
+        return rgb_to_grey(self.image)
+
+
+def rgb_to_grey(rgb: np.ndarray) -> torch.Tensor:
+    """(H, W, 3) uint8 RGB -> (H, W) float32 grey in [0, 1] (ITU-R 601 luma, as OpenCV)."""
+    if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+        raise ValueError(f"expected an (H, W, 3) uint8 RGB image, got {rgb.shape} {rgb.dtype}")
+    return torch.from_numpy(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY).astype(np.float32) / 255.0)
 
 
 def read_image_rgb(path: str | Path) -> np.ndarray:
