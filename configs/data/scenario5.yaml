@@ -1,10 +1,5 @@
-# Built-in scenario 5 (SPEC §5), simulated on first use. See fusionnet/data/scenarios.py.
-kind: scenario
-name: scenario5
-scenario: 5
-frames: 12           # LiDAR sweeps used (evenly spaced over the drive); null = all ~54
-width: 512
-height: 256
-train_seed: 1        # rendering used for training (textures, noise, vibration differ)
-test_seed: 0         # rendering used for evaluation: no test frame is ever trained on
-cache_dir: ${paths.root_dir}/outputs/sequences
+# Built-in scenario 5 (SPEC §5), simulated on first use into cache_dir. See fusionnet/data/scenarios.py.
+defaults:
+  - all
+  - _self_
+scenarios: [5]

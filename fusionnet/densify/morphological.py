@@ -21,8 +21,8 @@ def ip_basic_fill(depth: np.ndarray, max_depth: float = 100.0, extrapolate: bool
 
     Steps: invert (``max_depth - d``, so dilation favours near points), diamond dilation,
     closing, 7x7 hole fill, optional extrapolation (each column's top value upwards, then a
-    31x31 fill), median blur, Gaussian blur of valid pixels, invert back. Pixels still empty
-    at the end get the nearest filled value, so the output is dense.
+    31x31 fill), nearest fill of what is still empty, median blur, Gaussian blur of valid pixels,
+    invert back. The output is dense.
     """
     d = depth.astype(np.float32).copy()
     valid = d > 0.1
@@ -42,6 +42,14 @@ def ip_basic_fill(depth: np.ndarray, max_depth: float = 100.0, extrapolate: bool
         empty = d < 0.1
         dil = cv2.dilate(d, FULL_31)
         d[empty] = dil[empty]
+    empty = d < 0.1
+    if empty.any() and (~empty).any():
+        # holes larger than the 31x31 fill (e.g. the floor inside a LiDAR's blind spot at the
+        # bottom of a wide-angle image): nearest filled value, so the blurs below never mix in zeros
+        from scipy import ndimage
+
+        _, (ri, ci) = ndimage.distance_transform_edt(empty, return_indices=True)
+        d = d[ri, ci]
     d = cv2.medianBlur(d, 5)
     valid = d > 0.1
     blur = cv2.GaussianBlur(d, (5, 5), 0)

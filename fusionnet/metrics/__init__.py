@@ -1,5 +1,6 @@
 """Metrics: depth errors and uncertainty calibration (SPEC §4)."""
 
+from fusionnet.metrics.masks import mask_metrics
 from fusionnet.metrics.depth import (
     ause,
     coverage,
@@ -9,4 +10,4 @@ from fusionnet.metrics.depth import (
     uncertainty_metrics,
 )
 
-__all__ = ["ause", "coverage", "depth_errors", "gaussian_nll", "sparsification_curve", "uncertainty_metrics"]
+__all__ = ["mask_metrics", "ause", "coverage", "depth_errors", "gaussian_nll", "sparsification_curve", "uncertainty_metrics"]

@@ -1,0 +1,4 @@
+# @package _global_
+# Input ablation: the head sees the grey image only.
+model:
+  inputs: [grey]

@@ -1,0 +1,21 @@
+# @package _global_
+# A fast end-to-end run of everything (CI): all six scenarios, all methods, few small frames.
+data:
+  frames: 3
+  width: 256
+  height: 128
+fsd:
+  svm:
+    n_patches: 300
+    train_frames: 8
+    C: [1.0, 10.0]
+    gamma: [1.0]
+model:
+  width: 8
+  ablation:
+    - [grey]
+    - [grey, depth, logvar]
+trainer:
+  max_epochs: 2
+eval:
+  motion: false

@@ -1,0 +1,5 @@
+# Occupancy grids (SPEC §4): 0.1 m cells over 20 m x 20 m around the robot.
+resolution: 0.1
+size: 20.0
+obstacle_height: 0.10   # a LiDAR return higher than this above the floor occupies its cell
+image_weight: 0.3       # image confidence outside the blind spot where the LiDAR saw something

@@ -1,0 +1,25 @@
+# fusionnet-train: train the learned free-space head. Examples:
+#   fusionnet-train                                  # grey + depth + log-variance, all scenarios
+#   fusionnet-train experiment=head_depth_only
+#   fusionnet-train trainer=ddp                      # 2 CPU processes (gloo)
+#   fusionnet-train ckpt_path=outputs/train/<run>/checkpoints/last.ckpt   # resume
+defaults:
+  - _self_
+  - paths: default
+  - data: all
+  - densifier: gp
+  - sensor: paper
+  - model: fsd_head
+  - trainer: default
+  - logger: csv
+  - experiment: null
+
+seed: 0
+threads: 2
+ckpt_path: null
+
+hydra:
+  run:
+    dir: outputs/train/${now:%Y-%m-%d_%H-%M-%S}
+  job:
+    chdir: false
