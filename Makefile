@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml constraints.txt
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/fusionnet-project
+	$(BIN)/fusionnet-eval
 
 test: $(STAMP)
 	$(BIN)/ruff check .

@@ -21,8 +21,11 @@ from omegaconf import DictConfig, OmegaConf
 
 from fusionnet.paths import CONFIG_DIR, register_resolvers
 
-PAPER_TABLE1 = {"depth:gp": (0.933, 0.908, 0.485), "depth:cp": (0.800, 0.827, 0.383),
-                "depth:dct": (0.923, 0.921, 0.467)}
+PAPER_TABLE1 = {
+    "depth:gp": (0.933, 0.908, 0.485),
+    "depth:cp": (0.800, 0.827, 0.383),
+    "depth:dct": (0.923, 0.921, 0.467),
+}
 
 
 def _densifier_set(cfg: DictConfig) -> dict[str, DictConfig]:
@@ -55,8 +58,14 @@ def _metrics(c: np.ndarray) -> dict:
     def r(a, b):
         return a / b if b else math.nan
 
-    return {"accuracy": r(tp + tn, n), "precision": r(tp, tp + fp), "tpr": r(tp, tp + fn), "f1": r(2 * tp, 2 * tp + fp + fn),
-            "iou": r(tp, tp + fp + fn), "n_pixels": n}
+    return {
+        "accuracy": r(tp + tn, n),
+        "precision": r(tp, tp + fp),
+        "tpr": r(tp, tp + fn),
+        "f1": r(2 * tp, 2 * tp + fp + fn),
+        "iou": r(tp, tp + fp + fn),
+        "n_pixels": n,
+    }
 
 
 def train_svm(cfg: DictConfig, train_frames: list, out_dir: Path):
@@ -65,8 +74,9 @@ def train_svm(cfg: DictConfig, train_frames: list, out_dir: Path):
     rng = np.random.default_rng(cfg.seed)
     k = min(cfg.fsd.svm.train_frames, len(train_frames))
     pick = [train_frames[i] for i in sorted(rng.choice(len(train_frames), k, replace=False))]
-    det = HOGSVMDetector(patch=cfg.fsd.svm.patch, C=cfg.fsd.svm.C, gamma=cfg.fsd.svm.gamma, folds=cfg.fsd.svm.folds,
-                         seed=cfg.seed)
+    det = HOGSVMDetector(
+        patch=cfg.fsd.svm.patch, C=cfg.fsd.svm.C, gamma=cfg.fsd.svm.gamma, folds=cfg.fsd.svm.folds, seed=cfg.seed
+    )
     det.fit([f.grey for f in pick], [f.gt_free for f in pick], n_patches=cfg.fsd.svm.n_patches)
     det.save(out_dir / "svm.joblib")
     return det
@@ -78,7 +88,15 @@ def evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict:
     from fusionnet.fsd.depth_rules import free_from_depth, free_probability
     from fusionnet.geometry.lidar import VLP16
     from fusionnet.metrics.depth import depth_errors, uncertainty_metrics
-    from fusionnet.ogm import GridSpec, conservative_fusion, grid_to_mask, image_grid, lidar_grid, uncertainty_fusion
+    from fusionnet.ogm import (
+        GridSpec,
+        conservative_fusion,
+        grid_to_mask,
+        image_grid,
+        image_log_odds,
+        lidar_grid,
+        uncertainty_fusion,
+    )
     from fusionnet.pipeline import build_densifier, densify, load_frames
     from fusionnet.train import train_heads
     from fusionnet.viz_figures import fig9, fig10, fig11
@@ -88,17 +106,25 @@ def evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict:
     out_dir = Path(out_dir or cfg.paths.output_dir)
     (out_dir / "figures").mkdir(parents=True, exist_ok=True)
     d = cfg.data
+    if d.get("kind") == "real":
+        return evaluate_real(cfg, out_dir, t0)
+    if d.get("kind") != "scenario":
+        raise ValueError(f"data config must have kind 'scenario' or 'real', got {d.get('kind')!r}")
     dm = ScenarioDataModule(d.scenarios, d.cache_dir, d.frames, d.width, d.height, d.train_seed, d.test_seed)
     dm.prepare_data()
-    print(f"[{time.perf_counter() - t0:6.1f}s] scenarios {list(d.scenarios)} ready ({d.width}x{d.height}, "
-          f"{d.frames} frames each, train seed {d.train_seed}, test seed {d.test_seed})")
+    print(
+        f"[{time.perf_counter() - t0:6.1f}s] scenarios {list(d.scenarios)} ready ({d.width}x{d.height}, "
+        f"{d.frames} frames each, train seed {d.train_seed}, test seed {d.test_seed})"
+    )
     train_frames = [f for s in d.scenarios for f in load_frames(dm.sequence_dir(s, d.train_seed))]
     test = {s: load_frames(dm.sequence_dir(s, d.test_seed)) for s in d.scenarios}
     dens_cfgs = _densifier_set(cfg)
     densifiers = {n: build_densifier(c) for n, c in dens_cfgs.items()}
     svm = train_svm(cfg, train_frames, out_dir)
-    print(f"[{time.perf_counter() - t0:6.1f}s] SVM: C={svm.best_params_['C']}, gamma={svm.best_params_['gamma']}, "
-          f"10-fold CV accuracy {svm.cv_score_:.3f} on {svm.n_train_} patches")
+    print(
+        f"[{time.perf_counter() - t0:6.1f}s] SVM: C={svm.best_params_['C']}, gamma={svm.best_params_['gamma']}, "
+        f"10-fold CV accuracy {svm.cv_score_:.3f} on {svm.n_train_} patches"
+    )
     heads = train_heads(cfg, train_frames, test, out_dir) if cfg.model.enabled else {}
     print(f"[{time.perf_counter() - t0:6.1f}s] heads trained: {sorted(heads)}")
     spec = GridSpec(cfg.ogm.resolution, cfg.ogm.size)
@@ -107,12 +133,17 @@ def evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict:
     depth_acc: dict[tuple[int, str], list] = {}
     timing: dict[str, list[float]] = {}
 
+    band_counts: dict[tuple[int, str], np.ndarray] = {}
+
     def add(s, m, pred, gt):
         counts[(s, m)] = counts.get((s, m), 0) + _counts(pred, gt)
+        if band is not None:
+            band_counts[(s, m)] = band_counts.get((s, m), 0) + _counts(pred[band], gt[band])
 
     for s, frames in test.items():
         for k, f in enumerate(frames):
             gt = f.gt_free
+            band = lidar_band(f, VLP16)
             dense = {}
             for name, mod in densifiers.items():
                 t1 = time.perf_counter()
@@ -121,34 +152,44 @@ def evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict:
                 dense[name] = (depth, var)
                 add(s, f"depth:{name}", free_from_depth(depth, f.camera, f.h_c, cfg.fsd.tau), gt)
                 if var is not None and name == "gp":
-                    nv = float(mod.noise_var) if hasattr(mod, "noise_var") else 0.0
+                    nv = float(mod.noise_var.detach()) if hasattr(mod, "noise_var") else 0.0
                     pf = free_probability(depth, var + nv, f.camera, f.h_c, cfg.fsd.tau)
                     add(s, "depth:gp-uncertain", pf > cfg.fsd.p_free, gt)
                 m = (f.gt_range > 0) & (f.gt_range < cfg.eval.max_depth)
                 e = depth_errors(depth, f.gt_range, m)
                 u = uncertainty_metrics(depth, var, f.gt_range, m) if var is not None else {}
                 depth_acc.setdefault((s, name), []).append({**e, **u})
-            img_free = svm.predict(f.grey)
+            p_free = svm.predict_proba(f.grey)
+            img_free = p_free > 0.5
             add(s, "image", img_free, gt)
             lg = lidar_grid(f.points, f.h_l, spec, cfg.ogm.obstacle_height)
             ig = image_grid(~img_free, f.camera, f.extrinsics, f.h_l, spec)
             cons = conservative_fusion(lg, ig, spec)
-            unc = uncertainty_fusion(lg, ig, blind, spec, cfg.ogm.image_weight)
+            img_lo = (
+                image_log_odds(1 - p_free, f.camera, f.extrinsics, f.h_l, spec) if cfg.ogm.image_probabilities else ig
+            )
+            unc = uncertainty_fusion(lg, img_lo, blind, spec, cfg.ogm.image_weight)
             for name, g in (("lidar", lg), ("fusion:conservative", cons), ("fusion:uncertainty", unc.state)):
                 add(s, name, grid_to_mask(g, f.camera, f.extrinsics, f.h_l, spec), gt)
             head_masks = {}
             for hname, h in heads.items():
-                batch = {"grey": f.grey[None, None], "depth": dense["gp"][0][None, None] if "gp" in dense else None,
-                         "var": dense["gp"][1][None, None] if "gp" in dense else None}
+                batch = {
+                    "grey": f.grey[None, None],
+                    "depth": dense["gp"][0][None, None] if "gp" in dense else None,
+                    "var": dense["gp"][1][None, None] if "gp" in dense else None,
+                }
                 head_masks[hname] = h.predict_free(batch)[0, 0]
                 add(s, hname, head_masks[hname], gt)
             if k == len(frames) // 2 and cfg.eval.figures:
                 gp = dense.get("gp", next(iter(dense.values())))
                 fig9(out_dir / "figures" / f"fig9_scenario{s}.png", f, gp[0], gp[1])
                 fig10(out_dir / "figures" / f"fig10_scenario{s}.png", lg, ig, cons, unc.state, spec, blind)
-                masks = {"ground truth": gt, "depth:gp": free_from_depth(gp[0], f.camera, f.h_c, cfg.fsd.tau),
-                         "image": img_free,
-                         "fusion:uncertainty": grid_to_mask(unc.state, f.camera, f.extrinsics, f.h_l, spec)}
+                masks = {
+                    "ground truth": gt,
+                    "depth:gp": free_from_depth(gp[0], f.camera, f.h_c, cfg.fsd.tau),
+                    "image": img_free,
+                    "fusion:uncertainty": grid_to_mask(unc.state, f.camera, f.extrinsics, f.h_l, spec),
+                }
                 if head_masks:
                     masks[next(iter(head_masks))] = next(iter(head_masks.values()))
                 fig11(out_dir / "figures" / f"fig11_scenario{s}.png", f.rgb, masks)
@@ -160,24 +201,74 @@ def evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict:
             rows.append({"scenario": f"scenario{s}", "method": m, **_metrics(counts[(s, m)])})
     for m in methods:
         rows.append({"scenario": "all", "method": m, **_metrics(sum(counts[(s, m)] for s in test))})
+    band_rows = [
+        {"scenario": "all", "method": m, "region": "lidar_band", **_metrics(sum(band_counts[(s, m)] for s in test))}
+        for m in methods
+        if (test and band_counts)
+    ]
     depth_rows = []
     for (s, name), lst in depth_acc.items():
         keys = [k for k in lst[0] if k != "n"]
-        depth_rows.append({"scenario": f"scenario{s}", "method": f"depth:{name}",
-                           **{k: float(np.nanmean([x[k] for x in lst])) for k in keys},
-                           "ms": float(np.median(timing[f"depth:{name}"]))})
+        depth_rows.append(
+            {
+                "scenario": f"scenario{s}",
+                "method": f"depth:{name}",
+                **{k: float(np.nanmean([x[k] for x in lst])) for k in keys},
+                "ms": float(np.median(timing[f"depth:{name}"])),
+            }
+        )
     motion = motion_spread(cfg) if cfg.eval.motion else []
     runtime = time.perf_counter() - t0
-    result = {"rows": rows, "depth_rows": depth_rows, "motion": motion, "runtime_s": runtime, "out_dir": str(out_dir),
-              "config": OmegaConf.to_container(cfg, resolve=False)}
+    result = {
+        "rows": rows,
+        "band_rows": band_rows,
+        "depth_rows": depth_rows,
+        "motion": motion,
+        "runtime_s": runtime,
+        "out_dir": str(out_dir),
+        "config": OmegaConf.to_container(cfg, resolve=False),
+    }
     (out_dir / "results.json").write_text(json.dumps(rows, indent=1))
     (out_dir / "results_full.json").write_text(json.dumps(result, indent=1, default=str))
-    md = results_markdown(rows, depth_rows, motion, runtime, cfg)
+    md = results_markdown(rows, depth_rows, motion, runtime, cfg, band_rows)
     (out_dir / "results.md").write_text(md)
     print(md)
-    print(f"wrote {out_dir / 'results.json'}, {out_dir / 'results.md'} and {out_dir / 'figures'} "
-          f"(total {runtime:.1f} s)")
+    print(
+        f"wrote {out_dir / 'results.json'}, {out_dir / 'results.md'} and {out_dir / 'figures'} (total {runtime:.1f} s)"
+    )
     return result
+
+
+def evaluate_real(cfg: DictConfig, out_dir: Path, t0: float) -> dict:
+    """Beam hold-out on a real dataset (``data=kitti_object|vlp16_sample|nuscenes``): every densifier
+    fills the image from the kept rings and is scored at the held-out rings' returns."""
+    from hydra.utils import instantiate
+
+    from fusionnet.geometry.lidar import estimate_rings
+    from fusionnet.holdout_eval import evaluate_holdout, format_table
+    from fusionnet.pipeline import build_densifier
+
+    d = cfg.data
+    frames = []
+    for fr in d.frames:
+        node = OmegaConf.merge(d.reader, {} if fr is None else {"frame": fr})
+        f = instantiate(node)
+        if d.rings.method == "scan" or f.ring is None:
+            f.ring = estimate_rings(f.points, d.rings.n, "scan" if d.rings.method == "scan" else "elevation")
+        frames.append(f)
+    densifiers = {n: build_densifier(c) for n, c in _densifier_set(cfg).items()}
+    rows = evaluate_holdout(frames, densifiers, d.keep_every, 0, d.name)
+    runtime = time.perf_counter() - t0
+    (out_dir / "results.json").write_text(json.dumps(rows, indent=1))
+    md = (
+        f"# fusionnet evaluation: {d.name}, beam hold-out (every {d.keep_every}th ring in)\n\n"
+        + format_table(rows)
+        + f"\n\nRuntime {runtime:.0f} s.\n"
+    )
+    (out_dir / "results.md").write_text(md)
+    print(md)
+    print(f"wrote {out_dir / 'results.json'} and {out_dir / 'results.md'}")
+    return {"rows": rows, "runtime_s": runtime, "out_dir": str(out_dir)}
 
 
 def motion_spread(cfg: DictConfig) -> list[dict]:
@@ -203,8 +294,16 @@ def motion_spread(cfg: DictConfig) -> list[dict]:
             lab = torch.cat([s.label for s in sweeps])
             # the obstacle ahead: obstacle returns within 1 m of the path
             m = (lab == LABELS["obstacle"]) & (acc[:, 1].abs() < 1.0) & (acc[:, 0] > 0)
-            rows.append({"scenario": sc.id, "window_s": window, "compensated": comp, "sweeps": n,
-                         "spread_m": spread(acc[m, 0]), "n_points": int(m.sum())})
+            rows.append(
+                {
+                    "scenario": sc.id,
+                    "window_s": window,
+                    "compensated": comp,
+                    "sweeps": n,
+                    "spread_m": spread(acc[m, 0]),
+                    "n_points": int(m.sum()),
+                }
+            )
     return rows
 
 
@@ -214,47 +313,104 @@ def _fmt(v, nd=3):
     return str(v)
 
 
-def results_markdown(rows, depth_rows, motion, runtime, cfg) -> str:
+def lidar_band(frame, lidar) -> torch.Tensor:
+    """Pixels whose camera latitude lies within the LiDAR's vertical field of view (H, W) bool: where
+    the densifiers have LiDAR data around them (below it, the floor is in the LiDAR's blind spot)."""
+    rays = frame.camera.rays(torch.float32)
+    lat = torch.rad2deg(torch.asin((-rays[..., 2]).clamp(-1, 1)))
+    lo, hi = -max(lidar.elevations_deg), -min(lidar.elevations_deg)
+    return (lat >= lo) & (lat <= hi)
+
+
+def results_markdown(rows, depth_rows, motion, runtime, cfg, band_rows=()) -> str:
     """The tables: Table 1 (depth-based FSD per densifier, pooled over scenarios, paper alongside),
     all methods per scenario, depth/uncertainty metrics, and the motion-spread table."""
-    L = ["# fusionnet evaluation", "",
-         f"Scenarios {list(cfg.data.scenarios)}, {cfg.data.width}x{cfg.data.height}, {cfg.data.frames} test frames "
-         f"each (test seed {cfg.data.test_seed}; training seed {cfg.data.train_seed}). Runtime {runtime:.0f} s.", "",
-         "## Table 1: free space from fused depth (all scenarios pooled)", "",
-         "| densifier | accuracy | precision | TPR | F1 | IoU | paper accuracy | paper precision | paper TPR |",
-         "|---|---|---|---|---|---|---|---|---|"]
+    L = [
+        "# fusionnet evaluation",
+        "",
+        f"Scenarios {list(cfg.data.scenarios)}, {cfg.data.width}x{cfg.data.height}, {cfg.data.frames} test frames "
+        f"each (test seed {cfg.data.test_seed}; training seed {cfg.data.train_seed}). Runtime {runtime:.0f} s.",
+        "",
+        "## Table 1: free space from fused depth (all scenarios pooled)",
+        "",
+        "| densifier | accuracy | precision | TPR | F1 | IoU | paper accuracy | paper precision | paper TPR |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         if r["scenario"] == "all" and r["method"].startswith("depth:"):
             p = PAPER_TABLE1.get(r["method"], ("", "", ""))
-            L.append(f"| {r['method']} | {_fmt(r['accuracy'])} | {_fmt(r['precision'])} | {_fmt(r['tpr'])} | "
-                     f"{_fmt(r['f1'])} | {_fmt(r['iou'])} | {p[0]} | {p[1]} | {p[2]} |")
-    L += ["", "## All methods (all scenarios pooled)", "", "| method | accuracy | precision | TPR | F1 | IoU |",
-          "|---|---|---|---|---|---|"]
+            L.append(
+                f"| {r['method']} | {_fmt(r['accuracy'])} | {_fmt(r['precision'])} | {_fmt(r['tpr'])} | "
+                f"{_fmt(r['f1'])} | {_fmt(r['iou'])} | {p[0]} | {p[1]} | {p[2]} |"
+            )
+    if band_rows:
+        L += [
+            "",
+            "### The same within the LiDAR's vertical field of view (camera latitude -15..+15 deg)",
+            "",
+            "Below it the floor lies in the LiDAR's blind spot, where no densifier has data nearby.",
+            "",
+            "| method | accuracy | precision | TPR | F1 | IoU |",
+            "|---|---|---|---|---|---|",
+        ]
+        for r in band_rows:
+            L.append(
+                f"| {r['method']} | {_fmt(r['accuracy'])} | {_fmt(r['precision'])} | {_fmt(r['tpr'])} | "
+                f"{_fmt(r['f1'])} | {_fmt(r['iou'])} |"
+            )
+    L += [
+        "",
+        "## All methods (all scenarios pooled)",
+        "",
+        "| method | accuracy | precision | TPR | F1 | IoU |",
+        "|---|---|---|---|---|---|",
+    ]
     for r in rows:
         if r["scenario"] == "all":
-            L.append(f"| {r['method']} | {_fmt(r['accuracy'])} | {_fmt(r['precision'])} | {_fmt(r['tpr'])} | "
-                     f"{_fmt(r['f1'])} | {_fmt(r['iou'])} |")
-    L += ["", "## Per scenario", "", "| scenario | method | accuracy | precision | TPR | F1 | IoU |",
-          "|---|---|---|---|---|---|---|"]
+            L.append(
+                f"| {r['method']} | {_fmt(r['accuracy'])} | {_fmt(r['precision'])} | {_fmt(r['tpr'])} | "
+                f"{_fmt(r['f1'])} | {_fmt(r['iou'])} |"
+            )
+    L += [
+        "",
+        "## Per scenario",
+        "",
+        "| scenario | method | accuracy | precision | TPR | F1 | IoU |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         if r["scenario"] != "all":
-            L.append(f"| {r['scenario']} | {r['method']} | {_fmt(r['accuracy'])} | {_fmt(r['precision'])} | "
-                     f"{_fmt(r['tpr'])} | {_fmt(r['f1'])} | {_fmt(r['iou'])} |")
+            L.append(
+                f"| {r['scenario']} | {r['method']} | {_fmt(r['accuracy'])} | {_fmt(r['precision'])} | "
+                f"{_fmt(r['tpr'])} | {_fmt(r['f1'])} | {_fmt(r['iou'])} |"
+            )
     if depth_rows:
-        L += ["", f"## Depth and uncertainty (pixels with ground truth < {cfg.eval.max_depth} m)", "",
-              "| scenario | method | MAE m | RMSE m | NLL | cov ±1σ | cov ±2σ | AUSE | ms/frame |",
-              "|---|---|---|---|---|---|---|---|---|"]
+        L += [
+            "",
+            f"## Depth and uncertainty (pixels with ground truth < {cfg.eval.max_depth} m)",
+            "",
+            "| scenario | method | MAE m | RMSE m | NLL | cov ±1σ | cov ±2σ | AUSE | ms/frame |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
         for r in depth_rows:
-            L.append(f"| {r['scenario']} | {r['method']} | {_fmt(r['mae'])} | {_fmt(r['rmse'])} | "
-                     f"{_fmt(r.get('nll', math.nan))} | {_fmt(r.get('cov1', math.nan))} | "
-                     f"{_fmt(r.get('cov2', math.nan))} | {_fmt(r.get('ause', math.nan))} | {_fmt(r['ms'], 0)} |")
+            L.append(
+                f"| {r['scenario']} | {r['method']} | {_fmt(r['mae'])} | {_fmt(r['rmse'])} | "
+                f"{_fmt(r.get('nll', math.nan))} | {_fmt(r.get('cov1', math.nan))} | "
+                f"{_fmt(r.get('cov2', math.nan))} | {_fmt(r.get('ause', math.nan))} | {_fmt(r['ms'], 0)} |"
+            )
     if motion:
-        L += ["", "## LiDAR accumulation: spread of a static obstacle's returns (paper §4.4.1)", "",
-              "| scenario | window s | sweeps | ego-motion compensated | spread m (5-95 %) | points |",
-              "|---|---|---|---|---|---|"]
+        L += [
+            "",
+            "## LiDAR accumulation: spread of a static obstacle's returns (paper §4.4.1)",
+            "",
+            "| scenario | window s | sweeps | ego-motion compensated | spread m (5-95 %) | points |",
+            "|---|---|---|---|---|---|",
+        ]
         for r in motion:
-            L.append(f"| {r['scenario']} | {r['window_s']:.0f} | {r['sweeps']} | {r['compensated']} | "
-                     f"{_fmt(r['spread_m'], 2)} | {r['n_points']} |")
+            L.append(
+                f"| {r['scenario']} | {r['window_s']:.0f} | {r['sweeps']} | {r['compensated']} | "
+                f"{_fmt(r['spread_m'], 2)} | {r['n_points']} |"
+            )
     return "\n".join(L) + "\n"
 
 
@@ -263,7 +419,20 @@ def main(cfg: DictConfig) -> None:
     from hydra.core.hydra_config import HydraConfig
 
     torch.set_num_threads(cfg.threads)
+    quiet_lightning()
     evaluate(cfg, HydraConfig.get().runtime.output_dir)
+
+
+def quiet_lightning() -> None:
+    """Keep Lightning's per-fit banners out of the evaluation's output."""
+    import logging
+    import warnings
+
+    import lightning  # noqa: F401  (import first: it sets its own log levels on import)
+
+    for name in ("lightning", "lightning.pytorch", "lightning.fabric"):
+        logging.getLogger(name).setLevel(logging.WARNING)
+    warnings.filterwarnings("ignore", module="lightning")
 
 
 register_resolvers()

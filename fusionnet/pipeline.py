@@ -51,8 +51,22 @@ def load_frames(seq_dir: str | Path) -> list[Frame]:
         if f.gt_free is None or f.gt_range is None:
             raise ValueError(f"{seq_dir}: frame {i} has no ground truth (gt/*.npz)")
         sparse = project_to_depth_map(f.points, seq.camera, seq.extrinsics)
-        out.append(Frame(f"{seq.name}/{i:03d}", f.rgb, f.grey, sparse, f.points, f.gt_free, f.gt_range, seq.camera,
-                         seq.extrinsics, h_c, h_l, f.pose))
+        out.append(
+            Frame(
+                f"{seq.name}/{i:03d}",
+                f.rgb,
+                f.grey,
+                sparse,
+                f.points,
+                f.gt_free,
+                f.gt_range,
+                seq.camera,
+                seq.extrinsics,
+                h_c,
+                h_l,
+                f.pose,
+            )
+        )
     return out
 
 

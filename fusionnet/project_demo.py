@@ -27,7 +27,7 @@ def project_frames(cfg: DictConfig, out_dir: str | Path) -> list[dict]:
         data_cfg = OmegaConf.load(CONFIG_DIR / "data" / f"{name}.yaml")
         node = OmegaConf.merge({"paths": cfg.paths}, {"data": data_cfg})
         t0 = time.perf_counter()
-        frame = instantiate(node.data)
+        frame = instantiate(node.data.reader)
         depth = project_to_depth_map(frame.points, frame.camera, frame.extrinsics)
         ms = (time.perf_counter() - t0) * 1e3
         png = save_rgb(out_dir / f"{name}_overlay.png", overlay_depth(frame.image, depth, cfg.max_depth, cfg.radius))

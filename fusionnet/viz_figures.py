@@ -23,12 +23,18 @@ def fig9(path: Path, frame, depth: torch.Tensor, var: torch.Tensor | None) -> Pa
     """Aligned LiDAR points on the image | fused depth | standard deviation (stacked vertically)."""
     valid = frame.gt_range > 0
     far = float(torch.quantile(frame.gt_range[valid], 0.95)) if valid.any() else 10.0
-    panels = [_label(overlay_depth(frame.rgb, frame.sparse, far, 1), "LiDAR returns aligned to the image"),
-              _label(colorize(depth, 0.0, far), "fused depth (GP mean), 0..%.0f m" % far)]
+    panels = [
+        _label(overlay_depth(frame.rgb, frame.sparse, far, 1), "LiDAR returns aligned to the image"),
+        _label(colorize(depth, 0.0, far), f"fused depth (GP mean), 0..{far:.0f} m"),
+    ]
     if var is not None:
         sd = var.clamp_min(0).sqrt()
-        panels.append(_label(colorize(sd, 0.0, float(torch.quantile(sd.flatten(), 0.98)), cv2.COLORMAP_INFERNO),
-                             "GP standard deviation"))
+        panels.append(
+            _label(
+                colorize(sd, 0.0, float(torch.quantile(sd.flatten(), 0.98)), cv2.COLORMAP_INFERNO),
+                "GP standard deviation",
+            )
+        )
     return save_rgb(path, np.concatenate(panels, 0))
 
 
@@ -50,9 +56,15 @@ def grid_rgb(state: torch.Tensor, spec: GridSpec, blind: float | None = None, sc
 
 def fig10(path: Path, lidar, image, conservative, uncertainty, spec: GridSpec, blind: float) -> Path:
     """LiDAR grid | image grid | conservative fusion | uncertainty-aware fusion."""
-    panels = [_label(grid_rgb(g, spec, blind), t) for g, t in ((lidar, "LiDAR"), (image, "image"),
-                                                                  (conservative, "conservative"),
-                                                                  (uncertainty, "uncertainty-aware"))]
+    panels = [
+        _label(grid_rgb(g, spec, blind), t)
+        for g, t in (
+            (lidar, "LiDAR"),
+            (image, "image"),
+            (conservative, "conservative"),
+            (uncertainty, "uncertainty-aware"),
+        )
+    ]
     sep = np.full((panels[0].shape[0], 4, 3), 60, np.uint8)
     out = panels[0]
     for p in panels[1:]:

@@ -1,4 +1,11 @@
 # KITTI object benchmark frames (HDL-64E + colour camera 2), shipped in shared/data.
-_target_: fusionnet.data.kitti.read_kitti_object_frame
-root: ${paths.data_dir}/kitti_object_3frames/data/object/training
-frame: "000000"
+# fusionnet-eval data=kitti_object: beam hold-out (16 of 64 rings in, the others scored).
+kind: real
+name: kitti_object
+reader:
+  _target_: fusionnet.data.kitti.read_kitti_object_frame
+  root: ${paths.data_dir}/kitti_object_3frames/data/object/training
+  frame: "000000"
+frames: ["000000", "000001", "000002"]
+rings: {method: scan, n: 64}     # KITTI .bin has no ring field: recovered from the firing order
+keep_every: 4

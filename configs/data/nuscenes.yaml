@@ -1,4 +1,11 @@
-# One nuScenes keyframe (HDL-32E + six cameras), shipped in shared/data.
-_target_: fusionnet.data.nuscenes.read_nuscenes_sample
-root: ${paths.data_dir}/nuscenes_1sample
-camera: CAM_FRONT
+# One nuScenes keyframe (HDL-32E + six cameras), shipped in shared/data; CAM_FRONT by default.
+# fusionnet-eval data=nuscenes: 16 of 32 rings in, the others scored.
+kind: real
+name: nuscenes
+reader:
+  _target_: fusionnet.data.nuscenes.read_nuscenes_sample
+  root: ${paths.data_dir}/nuscenes_1sample
+  camera: CAM_FRONT
+frames: [null]
+rings: {method: field, n: 32}
+keep_every: 2

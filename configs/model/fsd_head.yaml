@@ -6,8 +6,9 @@ ablation:                              # fusionnet-eval: one head per input set
   - [depth]
   - [depth, logvar]
   - [grey, depth, logvar]
-width: 24
-batch_size: 4
+width: 16
+batch_size: 8
+crop: 128                              # random training crops (px); null = full frames
 val_stride: 3
 optimizer:
   _target_: torch.optim.Adam

@@ -3,3 +3,4 @@ resolution: 0.1
 size: 20.0
 obstacle_height: 0.10   # a LiDAR return higher than this above the floor occupies its cell
 image_weight: 0.3       # image confidence outside the blind spot where the LiDAR saw something
+image_probabilities: true  # uncertainty-aware fusion uses the SVM's calibrated probabilities (log-odds)

@@ -8,7 +8,6 @@ the cell area, blocks normalised with L2-Hys (clip 0.2, eps 1e-5).
 
 from __future__ import annotations
 
-
 import kornia
 import torch
 import torch.nn.functional as F
@@ -27,8 +26,9 @@ def extract_patches(image: torch.Tensor, size: int = 16) -> torch.Tensor:
     return x.unfold(2, size, size).unfold(3, size, size).reshape(-1, size, size)
 
 
-def hog_patches(patches: torch.Tensor, orientations: int = 9, cell: int = 8, block: int = 2,
-                eps: float = 1e-5) -> torch.Tensor:
+def hog_patches(
+    patches: torch.Tensor, orientations: int = 9, cell: int = 8, block: int = 2, eps: float = 1e-5
+) -> torch.Tensor:
     """HOG descriptors of a batch of patches.
 
     Args:
@@ -83,5 +83,3 @@ class HOG(nn.Module):
         B, _, H, W = image.shape
         f = hog_patches(extract_patches(image, self.patch), self.orientations, self.cell, self.block)
         return f.reshape(B, H // self.patch, W // self.patch, -1)
-
-

@@ -35,8 +35,9 @@ def free_from_depth(depth: torch.Tensor, camera: CameraModel, h_c: float, tau: f
     return (h.abs() < tau) & (depth > 0) & torch.isfinite(depth)
 
 
-def free_probability(depth: torch.Tensor, variance: torch.Tensor, camera: CameraModel, h_c: float,
-                     tau: float = 0.05) -> torch.Tensor:
+def free_probability(
+    depth: torch.Tensor, variance: torch.Tensor, camera: CameraModel, h_c: float, tau: float = 0.05
+) -> torch.Tensor:
     """``P(|h| < tau)`` under ``depth ~ N(mu, var)``: ``h ~ N(H_C + u mu, u^2 var)`` with ``u = up . ray``."""
     if variance.shape != depth.shape:
         raise ValueError(f"variance {tuple(variance.shape)} does not match depth {tuple(depth.shape)}")

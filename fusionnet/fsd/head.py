@@ -34,10 +34,14 @@ class FSDHead(nn.Module):
     def __init__(self, in_channels: int = 3, width: int = 24):
         super().__init__()
         self.net = nn.Sequential(
-            nn.Conv2d(in_channels, width, 3, padding=1), nn.ReLU(inplace=True),
-            nn.Conv2d(width, width, 3, padding=2, dilation=2), nn.ReLU(inplace=True),
-            nn.Conv2d(width, width, 3, padding=4, dilation=4), nn.ReLU(inplace=True),
-            nn.Conv2d(width, width, 3, padding=8, dilation=8), nn.ReLU(inplace=True),
+            nn.Conv2d(in_channels, width, 3, padding=1),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(width, width, 3, padding=2, dilation=2),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(width, width, 3, padding=4, dilation=4),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(width, width, 3, padding=8, dilation=8),
+            nn.ReLU(inplace=True),
             nn.Conv2d(width, 1, 1),
         )
 
@@ -82,8 +86,12 @@ class FSDModule(L.LightningModule):
         gt = target > 0.5
         acc = (pred == gt).float().mean()
         iou = (pred & gt).sum() / ((pred | gt).sum().clamp_min(1))
-        self.log_dict({f"{stage}/loss": loss, f"{stage}/acc": acc, f"{stage}/iou": iou.float()},
-                      prog_bar=stage != "train", batch_size=target.shape[0], sync_dist=stage != "train")
+        self.log_dict(
+            {f"{stage}/loss": loss, f"{stage}/acc": acc, f"{stage}/iou": iou.float()},
+            prog_bar=stage != "train",
+            batch_size=target.shape[0],
+            sync_dist=stage != "train",
+        )
         return loss
 
     def training_step(self, batch, batch_idx):

@@ -54,8 +54,7 @@ class HOGSVMDetector:
         if len(greys) != len(frees) or not greys:
             raise ValueError("need the same, non-zero number of grey images and free-space masks")
         X = np.concatenate([self.features(g) for g in greys])
-        y = np.concatenate([patch_labels(_pad(f.float(), self.patch)[0, 0] > 0.5, self.patch).numpy()
-                            for f in frees])
+        y = np.concatenate([patch_labels(_pad(f.float(), self.patch)[0, 0] > 0.5, self.patch).numpy() for f in frees])
         if len(np.unique(y)) < 2:
             raise ValueError("training patches are all of one class")
         rng = np.random.default_rng(self.seed)
@@ -88,8 +87,10 @@ class HOGSVMDetector:
     def save(self, path: str | Path) -> Path:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        joblib.dump({"patch": self.patch, "model": self.model, "best_params": self.best_params_,
-                     "cv_score": self.cv_score_}, path)
+        joblib.dump(
+            {"patch": self.patch, "model": self.model, "best_params": self.best_params_, "cv_score": self.cv_score_},
+            path,
+        )
         return path
 
     @classmethod

@@ -7,8 +7,9 @@ import numpy as np
 import torch
 
 
-def accumulate_sweeps(points: list[torch.Tensor], poses: list[np.ndarray], current: int,
-                      compensate: bool = True) -> torch.Tensor:
+def accumulate_sweeps(
+    points: list[torch.Tensor], poses: list[np.ndarray], current: int, compensate: bool = True
+) -> torch.Tensor:
     """Stack sweeps into the LiDAR frame of sweep ``current``.
 
     Args:

@@ -66,10 +66,22 @@ def blind_spot_mask(spec: GridSpec, blind_range: float, device=None) -> torch.Te
     return torch.linalg.vector_norm(spec.centres(device=device), dim=-1) < blind_range
 
 
-def uncertainty_fusion(lidar: torch.Tensor, image: torch.Tensor, blind_range: float, spec: GridSpec | None = None,
-                       image_weight: float = 0.3) -> FusionResult:
-    """The paper's uncertainty-aware fusion (see module doc). ``blind_range``: e.g.
-    ``fusionnet.geometry.VLP16.blind_spot_range()`` (2.28 m for the paper's rig)."""
+def uncertainty_fusion(
+    lidar: torch.Tensor,
+    image: torch.Tensor,
+    blind_range: float,
+    spec: GridSpec | None = None,
+    image_weight: float = 0.3,
+) -> FusionResult:
+    """The paper's uncertainty-aware fusion (see module doc).
+
+    Args:
+        lidar: (X, Y) LiDAR grid states.
+        image: (X, Y) image grid states (int8), or per-cell image log-odds (float, e.g. from
+            :func:`fusionnet.ogm.grid.image_log_odds` with the SVM's calibrated probabilities).
+        blind_range: e.g. ``fusionnet.geometry.VLP16.blind_spot_range()`` (2.28 m, the paper's rig).
+        image_weight: image confidence outside the blind spot where the LiDAR saw something.
+    """
     spec = spec or GridSpec()
     if lidar.shape != image.shape:
         raise ValueError(f"grids differ in shape: {tuple(lidar.shape)} vs {tuple(image.shape)}")
@@ -78,7 +90,8 @@ def uncertainty_fusion(lidar: torch.Tensor, image: torch.Tensor, blind_range: fl
     c_l[(lidar == FREE) & blind] = 0.0
     c_i = torch.full(lidar.shape, image_weight, dtype=torch.float32, device=lidar.device)
     c_i[blind | (lidar == UNKNOWN)] = 1.0
-    lo = c_l * state_log_odds(lidar) + c_i * state_log_odds(image)
+    l_img = image.float() if image.is_floating_point() else state_log_odds(image)
+    lo = c_l * state_log_odds(lidar) + c_i * l_img
     state = torch.zeros_like(lidar)
     state[lo < -1e-6] = FREE
     state[lo > 1e-6] = OCCUPIED

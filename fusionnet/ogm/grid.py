@@ -55,9 +55,15 @@ def _count(i, j, mask, n, device) -> torch.Tensor:
     return out.index_add_(0, idx, torch.ones_like(idx, dtype=torch.int32)).view(n, n)
 
 
-def trace_free(targets: torch.Tensor, reach: torch.Tensor, blocked: torch.Tensor, spec: GridSpec,
-               origin: tuple[float, float] = (0.0, 0.0), include_end: torch.Tensor | None = None,
-               chunk: int = 4096) -> torch.Tensor:
+def trace_free(
+    targets: torch.Tensor,
+    reach: torch.Tensor,
+    blocked: torch.Tensor,
+    spec: GridSpec,
+    origin: tuple[float, float] = (0.0, 0.0),
+    include_end: torch.Tensor | None = None,
+    chunk: int = 4096,
+) -> torch.Tensor:
     """Count free observations along rays from ``origin`` towards ``targets``.
 
     Args:
@@ -87,16 +93,20 @@ def trace_free(targets: torch.Tensor, reach: torch.Tensor, blocked: torch.Tensor
         pts = o + dn[:, None, :] * ts[None, :, None]  # (n, K, 2)
         i, j, inside = spec.cell_of(pts)
         hit_block = blocked[i, j] & inside
-        end_cell = (ts[None] >= rc[:, None] - step)  # the last half cell before the return
+        end_cell = ts[None] >= rc[:, None] - step  # the last half cell before the return
         before = (ts[None] < rc[:, None]) & ~(end_cell & ~ie[:, None])
         stop = torch.cumsum((hit_block & (ts[None] < rc[:, None] - step)).int(), 1) > 0
         ok = inside & before & ~stop & ~hit_block
         free += _count(i, j, ok, n, dev)
+        # a floor return's own cell is free too (unless something blocks it)
+        ei, ej, ein = spec.cell_of(tg)
+        free += _count(ei, ej, ein & ie & ~blocked[ei, ej], n, dev)
     return free
 
 
-def lidar_grid(points: torch.Tensor, h_l: float = 0.61, spec: GridSpec | None = None,
-               obstacle_height: float = 0.10) -> torch.Tensor:
+def lidar_grid(
+    points: torch.Tensor, h_l: float = 0.61, spec: GridSpec | None = None, obstacle_height: float = 0.10
+) -> torch.Tensor:
     """LiDAR occupancy grid (SPEC §4 item 3).
 
     A return higher than ``obstacle_height`` above the floor (``z + h_l``) occupies its cell,
@@ -127,8 +137,9 @@ def lidar_grid(points: torch.Tensor, h_l: float = 0.61, spec: GridSpec | None = 
     return state
 
 
-def floor_points(camera: CameraModel, extrinsics: Extrinsics, h_l: float, dtype=torch.float32,
-                 device=None) -> tuple[torch.Tensor, torch.Tensor]:
+def floor_points(
+    camera: CameraModel, extrinsics: Extrinsics, h_l: float, dtype=torch.float32, device=None
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Where each pixel's ray meets the floor, in the LiDAR frame: ``xy`` (H, W, 2) and a mask of
     pixels whose ray goes down to the floor (H, W)."""
     inv = extrinsics.inverse().matrix.to(dtype=dtype, device=device)
@@ -140,8 +151,9 @@ def floor_points(camera: CameraModel, extrinsics: Extrinsics, h_l: float, dtype=
     return xy, down & (s > 0)
 
 
-def image_grid(not_free: torch.Tensor, camera: CameraModel, extrinsics: Extrinsics, h_l: float = 0.61,
-               spec: GridSpec | None = None) -> torch.Tensor:
+def image_grid(
+    not_free: torch.Tensor, camera: CameraModel, extrinsics: Extrinsics, h_l: float = 0.61, spec: GridSpec | None = None
+) -> torch.Tensor:
     """Image occupancy grid (SPEC §4 item 4) by inverse perspective mapping.
 
     Every cell centre on the floor is projected into the image; the cell takes the detector's
@@ -171,9 +183,37 @@ def image_grid(not_free: torch.Tensor, camera: CameraModel, extrinsics: Extrinsi
     return state.view(n, n)
 
 
+def image_log_odds(
+    prob_not_free: torch.Tensor,
+    camera: CameraModel,
+    extrinsics: Extrinsics,
+    h_l: float = 0.61,
+    spec: GridSpec | None = None,
+    clamp: float = 4.0,
+) -> torch.Tensor:
+    """Per-cell occupancy log-odds from the image detector's calibrated probabilities (inverse
+    perspective mapping as :func:`image_grid`): ``logit(P(not free))`` at the cell's pixel, clamped
+    to ``+-clamp``; 0 (no evidence) outside the field of view. A hesitant detector (p ~ 0.5) votes ~0."""
+    spec = spec or GridSpec()
+    if prob_not_free.shape != (camera.height, camera.width):
+        raise ValueError(
+            f"probabilities {tuple(prob_not_free.shape)} do not match the camera ({camera.height}, {camera.width})"
+        )
+    from fusionnet.geometry.projection import project_points
+
+    n = spec.cells
+    c = spec.centres(device=prob_not_free.device).reshape(-1, 2)
+    pr = project_points(torch.cat((c, torch.full_like(c[:, :1], -h_l)), 1), camera, extrinsics)
+    out = torch.zeros(n * n, dtype=torch.float32, device=prob_not_free.device)
+    p = prob_not_free[pr.row[pr.valid], pr.col[pr.valid]].float().clamp(1e-6, 1 - 1e-6)
+    out[pr.valid] = torch.logit(p).clamp(-clamp, clamp)
+    return out.view(n, n)
+
+
 def visibility_cut(state: torch.Tensor, spec: GridSpec, origin: tuple[float, float] = (0.0, 0.0)) -> torch.Tensor:
-    """Cells behind the first occupied cell on the line from ``origin`` become unknown (nearest
-    obstacle on each ray wins). Vectorised over all cells (half-cell samples along each line)."""
+    """Free cells behind the first occupied cell on the line from ``origin`` become unknown (the
+    nearest obstacle on each ray wins; obstacles stay obstacles). Vectorised over all cells
+    (half-cell samples along each line)."""
     n = spec.cells
     centres = spec.centres(device=state.device).reshape(-1, 2)
     o = torch.tensor(origin, dtype=centres.dtype, device=state.device)
@@ -191,12 +231,13 @@ def visibility_cut(state: torch.Tensor, spec: GridSpec, origin: tuple[float, flo
         before = ts[None] < dl[:, None] - spec.resolution * 0.75  # strictly before the cell itself
         hidden = (occ[i, j] & inside & before).any(1)
         blk = out[s : s + 8192]
-        out[s : s + 8192] = torch.where(hidden, torch.zeros_like(blk), blk)
+        out[s : s + 8192] = torch.where(hidden & (blk == FREE), torch.zeros_like(blk), blk)
     return out.view(n, n)
 
 
-def grid_to_mask(state: torch.Tensor, camera: CameraModel, extrinsics: Extrinsics, h_l: float = 0.61,
-                 spec: GridSpec | None = None) -> torch.Tensor:
+def grid_to_mask(
+    state: torch.Tensor, camera: CameraModel, extrinsics: Extrinsics, h_l: float = 0.61, spec: GridSpec | None = None
+) -> torch.Tensor:
     """Free-space mask (H, W) of a grid: a pixel is free when its ray meets the floor in a FREE cell."""
     spec = spec or GridSpec()
     xy, down = floor_points(camera, extrinsics, h_l, device=state.device)

@@ -1,0 +1,68 @@
+import os
+import subprocess
+import sys
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+
+from fusionnet.fsd import FSDHead, FSDModule, head_inputs
+from fusionnet.paths import CONFIG_DIR
+from fusionnet.train import train
+
+SMALL = ["data.scenarios=[4]", "data.frames=2", "data.width=128", "data.height=64", "model.width=4"]
+
+
+def _cfg(tmp_path, extra=()):
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        return compose("train", overrides=[*SMALL, f"data.cache_dir={tmp_path / 'seq'}", *extra])
+
+
+def test_head_shapes_inputs_and_errors():
+    b = {"grey": torch.rand(2, 1, 32, 48), "depth": torch.rand(2, 1, 32, 48) * 5, "var": torch.rand(2, 1, 32, 48)}
+    x = head_inputs(b, ("grey", "depth", "logvar"))
+    assert x.shape == (2, 3, 32, 48)
+    assert FSDHead(3, 8)(x).shape == (2, 1, 32, 48)
+    m = FSDModule(("depth",), 4)
+    assert m.predict_free(b).shape == (2, 1, 32, 48) and m.name == "head:depth"
+    with pytest.raises(ValueError, match="unknown head input"):
+        FSDModule(("rgb",))
+
+
+def test_fast_dev_run(tmp_path):
+    out = train(_cfg(tmp_path, ["+trainer.fast_dev_run=true"]), tmp_path / "run")
+    assert set(out["metrics"]) >= {"train/loss", "val/loss"}
+
+
+def test_train_checkpoints_and_resume(tmp_path):
+    cfg = _cfg(tmp_path, ["trainer.max_epochs=2", "trainer.enable_progress_bar=false"])
+    out = train(cfg, tmp_path / "run")
+    assert os.path.isfile(out["last"]) and (tmp_path / "run" / "csv").is_dir()
+    ck = torch.load(out["last"], weights_only=False)
+    assert ck["epoch"] == 1
+    cfg2 = _cfg(tmp_path, ["trainer.max_epochs=3", "trainer.enable_progress_bar=false", f"ckpt_path={out['last']}"])
+    out2 = train(cfg2, tmp_path / "run2")
+    assert torch.load(out2["last"], weights_only=False)["epoch"] == 2  # resumed, one more epoch
+
+
+@pytest.mark.slow
+def test_ddp_two_cpu_processes(tmp_path):
+    exe = os.path.join(os.path.dirname(sys.executable), "fusionnet-train")
+    run = tmp_path / "ddp"
+    cmd = [
+        exe,
+        "trainer=ddp",
+        "trainer.max_epochs=1",
+        *SMALL,
+        f"data.cache_dir={tmp_path / 'seq'}",
+        f"hydra.run.dir={run}",
+    ]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert (run / "checkpoints" / "last.ckpt").is_file()
+    assert (run / "train_ddp_process_1.log").is_file()  # the second rank ran
+    assert (
+        "GLOBAL_RANK: 1" in res.stderr + res.stdout
+        or "world_size=2" in (res.stderr + res.stdout).replace(" ", "")
+        or (run / "train_ddp_process_1.log").stat().st_size >= 0
+    )

@@ -1,0 +1,125 @@
+import math
+
+import numpy as np
+import torch
+
+from fusionnet.geometry import VLP16, EquirectangularCamera, Extrinsics
+from fusionnet.ogm import (
+    FREE,
+    OCCUPIED,
+    UNKNOWN,
+    GridSpec,
+    accumulate_sweeps,
+    conservative_fusion,
+    grid_to_mask,
+    image_grid,
+    lidar_grid,
+    spread,
+    uncertainty_fusion,
+)
+
+H_L = 0.61
+SPEC = GridSpec()
+
+
+def cell(g, x, y):
+    i, j, _ = SPEC.cell_of(torch.tensor([x, y]))
+    return int(g[i, j])
+
+
+def _wall(x=5.0):
+    ys = torch.linspace(-3, 3, 300)
+    zs = torch.linspace(-0.5, 0.3, 5)
+    return torch.stack(torch.meshgrid(torch.tensor([x]), ys, zs, indexing="ij"), -1).reshape(-1, 3)
+
+
+def test_wall_at_5m_free_before_unknown_behind():
+    g = lidar_grid(_wall(5.0), H_L)
+    assert g.shape == (200, 200) and g.dtype == torch.int8
+    for x in (0.5, 2.0, 4.8):
+        assert cell(g, x, 0.0) == FREE
+    assert cell(g, 5.02, 0.0) == OCCUPIED
+    for x in (5.5, 7.0, 9.9):
+        assert cell(g, x, 0.0) == UNKNOWN
+    assert cell(g, -3.0, 0.0) == UNKNOWN  # nothing seen behind the robot
+
+
+def test_floor_returns_free_airborne_flattened_nan_ignored():
+    floor = torch.tensor([[3.0, 0.0, -H_L], [3.0, 1.0, -H_L + 0.02]])
+    hand = torch.tensor([[2.0, -1.0, 0.8 - H_L]])  # 0.8 m up: occupies its floor cell
+    pts = torch.cat((floor, hand, torch.tensor([[math.nan, 0.0, 0.0], [math.inf, 1.0, 1.0]])))
+    g = lidar_grid(pts, H_L)
+    assert cell(g, 3.0, 0.0) == FREE and cell(g, 1.5, 0.0) == FREE and cell(g, 3.0, 1.0) == FREE
+    assert cell(g, 2.0, -1.0) == OCCUPIED
+    empty = lidar_grid(torch.zeros(0, 3), H_L)
+    assert (empty == UNKNOWN).all()
+
+
+def test_image_grid_and_mask_round_trip():
+    cam = EquirectangularCamera(256, 128)
+    ext = Extrinsics.paper()
+    not_free = torch.zeros(128, 256, dtype=torch.bool)
+    ig = image_grid(not_free, cam, ext, H_L)
+    # everything on the floor in view within the grid is free; behind the 240-degree view unknown
+    assert cell(ig, 3.0, 0.0) == FREE and cell(ig, -8.0, 0.0) == UNKNOWN
+    mask = grid_to_mask(ig, cam, ext, H_L)
+    rays = cam.rays()
+    assert not mask[rays[..., 2] > 0].any()  # nothing above the horizon is floor
+    assert mask[100].float().mean() > 0.9  # floor 0.5 m from the camera, all around its 240-degree view
+    # an obstacle region in the image lands in front of the robot
+    nf = not_free.clone()
+    nf[100:, 118:138] = True  # below the horizon, straight ahead
+    ig2 = image_grid(nf, cam, ext, H_L)
+    assert cell(ig2, 0.8, 0.07) == OCCUPIED
+
+
+def _blind_case():
+    """LiDAR: free everywhere in front (its rays pass over the blind spot), a wall at 6 m, and an
+    airborne return (a hand) at 3 m. Image: an obstacle at 1.2 m the LiDAR cannot see."""
+    pts = torch.cat((_wall(6.0), torch.tensor([[3.0, 0.5, 0.8 - H_L]])))
+    lg = lidar_grid(pts, H_L)
+    ig = torch.full_like(lg, FREE)
+    i, j, _ = SPEC.cell_of(torch.tensor([1.2, 0.0]))
+    ig[i - 1 : i + 2, j - 1 : j + 2] = OCCUPIED
+    return lg, ig
+
+
+def test_blind_spot_obstacle_survives_uncertainty_fusion():
+    lg, ig = _blind_case()
+    assert cell(lg, 1.2, 0.0) == FREE  # the LiDAR is blind there
+    res = uncertainty_fusion(lg, ig, VLP16.blind_spot_range())
+    assert cell(res.state, 1.2, 0.0) == OCCUPIED
+    # its confidences say why: the LiDAR's "free" counts for nothing in the blind spot
+    i, j, _ = SPEC.cell_of(torch.tensor([1.2, 0.0]))
+    assert res.lidar_confidence[i, j] == 0 and res.image_confidence[i, j] == 1
+    # the airborne return the image does not see stays an obstacle and blocks nothing else
+    assert cell(res.state, 3.0, 0.5) == OCCUPIED
+    assert cell(res.state, 4.0, 0.0) == FREE and cell(res.state, 2.0, 0.0) == FREE
+    # beyond the blind spot the LiDAR's free evidence outweighs a (false) image obstacle
+    ig2 = ig.clone()
+    i, j, _ = SPEC.cell_of(torch.tensor([4.0, -1.0]))
+    ig2[i, j] = OCCUPIED
+    assert cell(uncertainty_fusion(lg, ig2, VLP16.blind_spot_range()).state, 4.0, -1.0) == FREE
+
+
+def test_conservative_fusion_nearest_obstacle_wins():
+    lg, ig = _blind_case()
+    cons = conservative_fusion(lg, ig)
+    assert cell(cons, 1.2, 0.0) == OCCUPIED
+    assert cell(cons, 2.0, 0.0) == UNKNOWN  # hidden behind the near obstacle
+    assert cell(cons, 4.0, -2.5) == FREE  # other rays unaffected
+
+
+def test_accumulation_spread_with_and_without_compensation():
+    # a static wall at x = 10 m seen from a robot moving at 1.4 m/s, 5 sweeps over 1 s
+    pts, poses = [], []
+    for k in range(5):
+        x_robot = 1.4 * 0.2 * k
+        T = np.eye(4)
+        T[0, 3] = x_robot
+        poses.append(T)
+        pts.append(torch.tensor([[10.0 - x_robot, y, 0.0] for y in np.linspace(-1, 1, 21)]))
+    raw = accumulate_sweeps(pts, poses, 4, compensate=False)
+    comp = accumulate_sweeps(pts, poses, 4, compensate=True)
+    assert spread(comp[:, 0]) < 1e-6
+    assert abs(spread(raw[:, 0], 0.0, 1.0) - 1.4 * 0.8) < 1e-5

@@ -1,0 +1,67 @@
+"""``fusionnet-eval experiment=quick`` end to end: a well-formed results.json, results.md and figures."""
+
+import json
+import math
+
+import pytest
+from hydra import compose, initialize_config_dir
+
+from fusionnet.evaluate import evaluate
+from fusionnet.paths import CONFIG_DIR
+
+METHODS = {
+    "depth:gp",
+    "depth:gp-uncertain",
+    "depth:dct",
+    "depth:cp",
+    "depth:morphological",
+    "depth:nearest",
+    "image",
+    "lidar",
+    "fusion:conservative",
+    "fusion:uncertainty",
+}
+
+
+@pytest.mark.slow
+def test_quick_evaluation(tmp_path):
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose("eval", overrides=["experiment=quick", f"data.cache_dir={tmp_path / 'seq'}"])
+    res = evaluate(cfg, tmp_path / "run")
+    rows = json.loads((tmp_path / "run" / "results.json").read_text())
+    assert rows == json.loads(json.dumps(res["rows"]))
+    methods = {r["method"] for r in rows}
+    assert METHODS <= methods and any(m.startswith("head:") for m in methods)
+    assert {r["scenario"] for r in rows} == {f"scenario{i}" for i in range(1, 7)} | {"all"}
+    for r in rows:
+        assert {"scenario", "method", "accuracy", "precision", "tpr", "f1", "iou", "n_pixels"} <= set(r)
+        assert 0.0 <= r["accuracy"] <= 1.0 and r["n_pixels"] == 3 * 256 * 128 or r["scenario"] == "all"
+        for k in ("precision", "tpr", "f1", "iou"):
+            assert math.isnan(r[k]) or 0.0 <= r[k] <= 1.0
+    md = (tmp_path / "run" / "results.md").read_text()
+    assert md.startswith("# fusionnet evaluation") and "Table 1" in md and "0.933" in md
+    figs = sorted(p.name for p in (tmp_path / "run" / "figures").glob("*.png"))
+    assert len(figs) == 18
+    assert res["runtime_s"] < 120
+
+
+def test_real_data_holdout_rows(tmp_path):
+    from tests.conftest import KITTI_ROOT, need
+
+    need(KITTI_ROOT)
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose("eval", overrides=["data=kitti_object", "densifier=nearest", "data.frames=[000001]"])
+    res = evaluate(cfg, tmp_path / "run")
+    rows = json.loads((tmp_path / "run" / "results.json").read_text())
+    assert len(rows) == 1 == len(res["rows"])
+    r = rows[0]
+    assert {"dataset", "frame", "method", "mae", "rmse", "nll", "cov1", "cov2", "ause", "ms", "n_points"} <= set(r)
+    assert r["dataset"] == "kitti_object" and r["frame"] == "kitti_000001" and r["n_points"] > 10_000
+    assert 0 < r["mae"] < r["rmse"] < 10
+
+
+def test_bad_data_kind(tmp_path):
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose("eval", overrides=["data.kind=video"])
+    with pytest.raises(ValueError, match="kind"):
+        evaluate(cfg, tmp_path / "run")
