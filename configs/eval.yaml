@@ -23,6 +23,7 @@ eval:
   figures: true
   motion: true             # LiDAR accumulation spread table (paper §4.4.1)
   motion_scenario: 4
+  fit_iters: 0             # real data: >0 fits the GP per frame on its input rings (type-II ML) first
 
 hydra:
   run:

@@ -106,10 +106,10 @@ def evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict:
     out_dir = Path(out_dir or cfg.paths.output_dir)
     (out_dir / "figures").mkdir(parents=True, exist_ok=True)
     d = cfg.data
-    if d.get("kind") == "real":
+    if d.get("kind") in ("real", "sequence"):
         return evaluate_real(cfg, out_dir, t0)
     if d.get("kind") != "scenario":
-        raise ValueError(f"data config must have kind 'scenario' or 'real', got {d.get('kind')!r}")
+        raise ValueError(f"data config must have kind 'scenario', 'real' or 'sequence', got {d.get('kind')!r}")
     dm = ScenarioDataModule(d.scenarios, d.cache_dir, d.frames, d.width, d.height, d.train_seed, d.test_seed)
     dm.prepare_data()
     print(
@@ -242,22 +242,20 @@ def evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict:
 def evaluate_real(cfg: DictConfig, out_dir: Path, t0: float) -> dict:
     """Beam hold-out on a real dataset (``data=kitti_object|vlp16_sample|nuscenes``): every densifier
     fills the image from the kept rings and is scored at the held-out rings' returns."""
-    from hydra.utils import instantiate
 
-    from fusionnet.geometry.lidar import estimate_rings
     from fusionnet.holdout_eval import evaluate_holdout, format_table
     from fusionnet.pipeline import build_densifier
 
     d = cfg.data
-    frames = []
-    for fr in d.frames:
-        node = OmegaConf.merge(d.reader, {} if fr is None else {"frame": fr})
-        f = instantiate(node)
-        if d.rings.method == "scan" or f.ring is None:
-            f.ring = estimate_rings(f.points, d.rings.n, "scan" if d.rings.method == "scan" else "elevation")
-        frames.append(f)
+    frames = real_frames(d)
     densifiers = {n: build_densifier(c) for n, c in _densifier_set(cfg).items()}
-    rows = evaluate_holdout(frames, densifiers, d.keep_every, 0, d.name)
+    rows = evaluate_holdout(frames, densifiers, d.keep_every, 0, d.name, fit_iters=cfg.eval.fit_iters)
+    if cfg.eval.figures:
+        from fusionnet.viz_figures import fig_real
+
+        gp = densifiers.get("gp", next(iter(densifiers.values())))
+        for f in frames:
+            fig_real(out_dir / "figures" / f"real_{f.name}.png", f, gp, d.keep_every)
     runtime = time.perf_counter() - t0
     (out_dir / "results.json").write_text(json.dumps(rows, indent=1))
     md = (
@@ -269,6 +267,34 @@ def evaluate_real(cfg: DictConfig, out_dir: Path, t0: float) -> dict:
     print(md)
     print(f"wrote {out_dir / 'results.json'} and {out_dir / 'results.md'}")
     return {"rows": rows, "runtime_s": runtime, "out_dir": str(out_dir)}
+
+
+def real_frames(d: DictConfig) -> list:
+    """Frames (with ring indices) of a real dataset config or of a sequence folder."""
+    from hydra.utils import instantiate
+
+    from fusionnet.data.frame import LidarCameraFrame
+    from fusionnet.data.sequence import Sequence
+    from fusionnet.geometry.lidar import estimate_rings
+
+    frames = []
+    if d.kind == "sequence":
+        seq = Sequence(d.path)
+        for i in range(len(seq)):
+            s = seq.load(i)
+            frames.append(
+                LidarCameraFrame(
+                    s.points, s.rgb, seq.camera_of(i), seq.extrinsics_of(i), s.intensity, s.ring, f"{seq.name}_{i:03d}"
+                )
+            )
+    else:
+        for fr in d.frames:
+            frames.append(instantiate(OmegaConf.merge(d.reader, {} if fr is None else {"frame": fr})))
+    for f in frames:
+        if d.rings.method in ("scan", "elevation") or f.ring is None:
+            method = d.rings.method if d.rings.method in ("scan", "elevation") else "elevation"
+            f.ring = estimate_rings(f.points, d.rings.n, method)
+    return frames
 
 
 def motion_spread(cfg: DictConfig) -> list[dict]:

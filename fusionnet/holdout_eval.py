@@ -28,6 +28,7 @@ def evaluate_holdout(
     dataset: str = "",
     dtype: torch.dtype = torch.float32,
     noisy_variance: bool = True,
+    fit_iters: int = 0,
 ) -> list[dict]:
     """One row per (frame, method): ``dataset, frame, method, mae, rmse, nll, cov1, cov2, ause, ms, n_points``.
 
@@ -37,7 +38,12 @@ def evaluate_holdout(
         keep_every, offset: ring split (see :func:`fusionnet.data.holdout.ring_holdout`).
         noisy_variance: score the GP's predictive variance of a *measurement* (latent variance
             plus ``sigma_n^2``), since the held-out returns are noisy measurements too.
+        fit_iters: if > 0, fit each GP's hyperparameters by type-II maximum likelihood on the
+            frame's *input* rings first (unsupervised; the held-out rings are never seen); a copy
+            of the module is fitted, the configured one is left unchanged.
     """
+    import copy
+
     rows = []
     for frame in frames:
         split = ring_holdout(frame, keep_every, offset)
@@ -45,6 +51,9 @@ def evaluate_holdout(
         sparse = split.sparse[None, None].to(dtype)
         target = split.target.to(dtype)
         for name, module in densifiers.items():
+            if fit_iters > 0 and isinstance(module, GPDensifier):
+                module = copy.deepcopy(module)
+                module.fit(grey, sparse, iters=fit_iters, max_patches=512)
             with torch.inference_mode():
                 module(grey, sparse)  # warm-up (allocations, thread pools)
                 t0 = time.perf_counter()

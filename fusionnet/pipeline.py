@@ -50,7 +50,7 @@ def load_frames(seq_dir: str | Path) -> list[Frame]:
         f = seq.load(i)
         if f.gt_free is None or f.gt_range is None:
             raise ValueError(f"{seq_dir}: frame {i} has no ground truth (gt/*.npz)")
-        sparse = project_to_depth_map(f.points, seq.camera, seq.extrinsics)
+        sparse = project_to_depth_map(f.points, seq.camera_of(i), seq.extrinsics_of(i))
         out.append(
             Frame(
                 f"{seq.name}/{i:03d}",
@@ -60,8 +60,8 @@ def load_frames(seq_dir: str | Path) -> list[Frame]:
                 f.points,
                 f.gt_free,
                 f.gt_range,
-                seq.camera,
-                seq.extrinsics,
+                seq.camera_of(i),
+                seq.extrinsics_of(i),
                 h_c,
                 h_l,
                 f.pose,

@@ -81,3 +81,40 @@ def fig11(path: Path, rgb: np.ndarray, masks: dict[str, torch.Tensor]) -> Path:
         img[mm] = 0.45 * img[mm] + 0.55 * np.array([0, 255, 0], np.float32)
         panels.append(_label(img.astype(np.uint8), name))
     return save_rgb(path, np.concatenate(panels, 0))
+
+
+def fig_real(path: Path, frame, densifier, keep_every: int) -> Path:
+    """A real frame under beam hold-out: kept returns on the image | densified depth | standard
+    deviation | absolute error at the held-out returns (dots, 0..2 m)."""
+    from fusionnet.data.holdout import ring_holdout
+
+    split = ring_holdout(frame, keep_every)
+    grey = frame.grey()[None, None]
+    with torch.inference_mode():
+        depth, var = densifier(grey, split.sparse[None, None])
+    depth = depth[0, 0]
+    far = float(torch.quantile(split.sparse[split.sparse > 0], 0.95)) if (split.sparse > 0).any() else 30.0
+    panels = [
+        _label(overlay_depth(frame.image, split.sparse, far, 1), f"input: 1 ring in {keep_every}"),
+        _label(colorize(depth, 0.0, far), f"densified depth 0..{far:.0f} m"),
+    ]
+    if var is not None:
+        sd = var[0, 0].clamp_min(0).sqrt()
+        panels.append(
+            _label(
+                colorize(sd, 0.0, float(torch.quantile(sd.flatten(), 0.98)), cv2.COLORMAP_INFERNO), "standard deviation"
+            )
+        )
+    err = torch.where(split.target > 0, (depth - split.target).abs(), torch.zeros_like(depth))
+    hit = (split.target > 0).numpy().astype(np.uint8)
+    k = np.ones((5, 5), np.uint8)
+    grown = cv2.dilate(hit, k) > 0
+    err_img = cv2.dilate(err.numpy().astype(np.float32), k)  # max error in the neighbourhood
+    dots = (frame.image.astype(np.float32) * 0.3).astype(np.uint8)
+    dots[grown] = colorize(np.clip(err_img, 0, 2.0), 0.0, 2.0)[grown]
+    panels.append(_label(dots, "|error| at held-out returns, 0..2 m"))
+    h, w = panels[0].shape[:2]
+    small = [cv2.resize(p, (w // 2, h // 2), interpolation=cv2.INTER_AREA) for p in panels]
+    while len(small) < 4:
+        small.append(np.zeros_like(small[0]))
+    return save_rgb(path, np.concatenate([np.concatenate(small[:2], 1), np.concatenate(small[2:], 1)], 0))

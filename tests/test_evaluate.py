@@ -65,3 +65,16 @@ def test_bad_data_kind(tmp_path):
         cfg = compose("eval", overrides=["data.kind=video"])
     with pytest.raises(ValueError, match="kind"):
         evaluate(cfg, tmp_path / "run")
+
+
+def test_imported_sequence_holdout_and_figure(tmp_path):
+    from fusionnet.data.importers import import_recording
+    from tests.conftest import VLP16_ROOT, need
+
+    import_recording("vlp16_sample", need(VLP16_ROOT), tmp_path / "seq")
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose("eval", overrides=["data=sequence", f"data.path={tmp_path / 'seq'}", "densifier=nearest"])
+    res = evaluate(cfg, tmp_path / "run")
+    (r,) = res["rows"]
+    assert r["method"] == "depth:nearest" and r["n_points"] > 500 and r["rmse"] > 0
+    assert (tmp_path / "run" / "figures" / "real_seq_000.png").is_file()

@@ -42,7 +42,7 @@ class SequenceDataset(Dataset):
         s, i = self.index[k]
         seq = self.sequences[s]
         f = seq.load(i)
-        sparse = project_to_depth_map(f.points, seq.camera, seq.extrinsics)
+        sparse = project_to_depth_map(f.points, seq.camera_of(i), seq.extrinsics_of(i))
         item = {"grey": f.grey[None], "sparse": sparse[None].float(), "sequence": seq.name, "index": i}
         if f.gt_range is not None:
             item["gt_range"] = f.gt_range[None]

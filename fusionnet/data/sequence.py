@@ -127,6 +127,19 @@ class Sequence:
     def __len__(self) -> int:
         return len(self.manifest["frames"])
 
+    def camera_of(self, i: int) -> CameraModel:
+        """The frame's camera: a per-frame ``camera`` entry (recordings with several calibrations,
+        e.g. KITTI object frames or the six nuScenes cameras) or the sequence's."""
+        f = self.manifest["frames"][i]
+        return camera_from_dict(f["camera"], f"frames[{i}]") if "camera" in f else self.camera
+
+    def extrinsics_of(self, i: int) -> Extrinsics:
+        f = self.manifest["frames"][i]
+        if "extrinsics" in f:
+            _need(f["extrinsics"], ("matrix",), f"frames[{i}].extrinsics")
+            return Extrinsics(torch.tensor(f["extrinsics"]["matrix"], dtype=torch.float64))
+        return self.extrinsics
+
     def __getitem__(self, i: int) -> SequenceFrame:
         return self.load(i)
 
@@ -135,10 +148,10 @@ class Sequence:
             raise IndexError(f"frame {i} out of range for {len(self)} frames")
         f = self.manifest["frames"][i]
         rgb = read_image_rgb(self.root / f["image"])
-        if rgb.shape[:2] != (self.camera.height, self.camera.width):
+        cam = self.camera_of(i)
+        if rgb.shape[:2] != (cam.height, cam.width):
             raise ValueError(
-                f"{self.root / f['image']}: image is {rgb.shape[1]}x{rgb.shape[0]}, camera says "
-                f"{self.camera.width}x{self.camera.height}"
+                f"{self.root / f['image']}: image is {rgb.shape[1]}x{rgb.shape[0]}, camera says {cam.width}x{cam.height}"
             )
         grey = rgb_to_grey(rgb)
         lid = _load_npz(self.root / f["lidar"])
@@ -201,8 +214,16 @@ class SequenceWriter:
         }
 
     def add(
-        self, rgb: np.ndarray, lidar: dict[str, np.ndarray], pose: np.ndarray, gt: dict | None = None, **info
+        self,
+        rgb: np.ndarray,
+        lidar: dict[str, np.ndarray],
+        pose: np.ndarray,
+        gt: dict | None = None,
+        camera: CameraModel | None = None,
+        extrinsics: Extrinsics | None = None,
+        **info,
     ) -> int:
+        """Append a frame; ``camera`` / ``extrinsics`` override the sequence's for this frame."""
         import cv2
 
         i = len(self.manifest["frames"])
@@ -217,6 +238,10 @@ class SequenceWriter:
             "pose": np.asarray(pose).tolist(),
             **info,
         }
+        if camera is not None:
+            entry["camera"] = camera_to_dict(camera)
+        if extrinsics is not None:
+            entry["extrinsics"] = {"matrix": extrinsics.matrix.tolist()}
         if gt:
             np.savez_compressed(self.root / "gt" / f"{name}.npz", **gt)
             entry["gt"] = f"gt/{name}.npz"
