@@ -32,9 +32,20 @@ def _densifier_set(cfg: DictConfig) -> dict[str, DictConfig]:
     from fusionnet.pipeline import densifier_config
 
     if cfg.get("densifier") is not None:
-        name = cfg.get("densifier_name") or _hydra_choice("densifier") or "custom"
+        name = cfg.get("densifier_name") or _hydra_choice("densifier") or _config_name(cfg.densifier) or "custom"
         return {name: cfg.densifier}
     return {n: densifier_config(n) for n in cfg.densifiers}
+
+
+def _config_name(node: DictConfig) -> str | None:
+    """Which ``configs/densifier/*.yaml`` a composed node came from (outside a Hydra app)."""
+    from fusionnet.pipeline import densifier_config
+
+    want = OmegaConf.to_container(node, resolve=True)
+    for p in sorted((CONFIG_DIR / "densifier").glob("*.yaml")):
+        if OmegaConf.to_container(densifier_config(p.stem), resolve=True) == want:
+            return p.stem
+    return None
 
 
 def _hydra_choice(group: str) -> str | None:

@@ -151,7 +151,8 @@ class Sequence:
         cam = self.camera_of(i)
         if rgb.shape[:2] != (cam.height, cam.width):
             raise ValueError(
-                f"{self.root / f['image']}: image is {rgb.shape[1]}x{rgb.shape[0]}, camera says {cam.width}x{cam.height}"
+                f"{self.root / f['image']}: image is {rgb.shape[1]}x{rgb.shape[0]}, "
+                f"camera says {cam.width}x{cam.height}"
             )
         grey = rgb_to_grey(rgb)
         lid = _load_npz(self.root / f["lidar"])
