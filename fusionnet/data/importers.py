@@ -5,7 +5,7 @@ Formats: ``kitti_object`` (a split folder with image_2/, velodyne/, calib/), ``k
 ``calib_velo_to_cam.txt`` in the date folder), ``nuscenes`` (the sample folder; every camera becomes
 a frame with its own calibration), ``vlp16_sample``, and ``pcd`` (a folder of ``<stem>.pcd`` +
 ``<stem>.png|jpg`` pairs with a ``calib.json``: ``K``, ``width``, ``height``, ``lidar_to_camera`` 4x4,
-optional ``dist``). Frames that fail to read are skipped and listed (file and reason), never silently.
+optional ``dist``), ``rosbag`` (ROS 1 / ROS 2 bag with PointCloud2 + Image topics and a calib.json). Frames that fail to read are skipped and listed (file and reason), never silently.
 """
 
 from __future__ import annotations
@@ -160,16 +160,7 @@ def read_pcd_pair(pcd: Path, image: Path, calib: dict) -> LidarCameraFrame:
 
 
 def _pcd(src: Path):
-    cpath = src / "calib.json"
-    if not cpath.is_file():
-        raise FileNotFoundError(f"{src}: calib.json missing (K, width, height, lidar_to_camera)")
-    try:
-        calib = json.loads(cpath.read_text())
-    except json.JSONDecodeError as e:
-        raise ValueError(f"{cpath}: not valid JSON ({e})") from None
-    for k in ("K", "width", "height", "lidar_to_camera"):
-        if k not in calib:
-            raise ValueError(f"{cpath}: missing key {k!r}")
+    calib = _load_calib(src / "calib.json")
     out = []
     for pcd in sorted(src.glob("*.pcd")):
         imgs = [pcd.with_suffix(s) for s in (".png", ".jpg", ".jpeg") if pcd.with_suffix(s).is_file()]
@@ -185,20 +176,44 @@ def _pcd(src: Path):
     return out
 
 
+def _load_calib(cpath: Path) -> dict:
+    if not cpath.is_file():
+        raise FileNotFoundError(f"calibration not found: {cpath} (K, width, height, lidar_to_camera)")
+    try:
+        calib = json.loads(cpath.read_text())
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{cpath}: not valid JSON ({e})") from None
+    for k in ("K", "width", "height", "lidar_to_camera"):
+        if k not in calib:
+            raise ValueError(f"{cpath}: missing key {k!r}")
+    return calib
+
+
+def _rosbag(src: Path, calib: str | None = None, cloud_topic: str | None = None, image_topic: str | None = None):
+    from fusionnet.data.rosbag import read_rosbag
+
+    cpath = Path(calib) if calib else src.parent / "calib.json"  # next to the bag (file or folder)
+    return read_rosbag(src, _load_calib(cpath), cloud_topic, image_topic)
+
+
 FORMATS = {
     "kitti_object": _kitti_object,
     "kitti_raw": _kitti_raw,
     "nuscenes": _nuscenes,
     "vlp16_sample": _vlp16,
     "pcd": _pcd,
+    "rosbag": _rosbag,
 }
 
 
-def import_recording(fmt: str, src: str | Path, out: str | Path) -> ImportReport:
-    """Import ``src`` of format ``fmt`` into the sequence folder ``out``."""
+def import_recording(fmt: str, src: str | Path, out: str | Path, **options) -> ImportReport:
+    """Import ``src`` of format ``fmt`` into the sequence folder ``out`` (``options``: for ``rosbag``,
+    ``calib`` (path to calib.json, default next to the bag), ``cloud_topic``, ``image_topic``)."""
     if fmt not in FORMATS:
         raise ValueError(f"unknown format {fmt!r}; known: {sorted(FORMATS)}")
     src = Path(src)
     if not src.exists():
         raise FileNotFoundError(f"source not found: {src}")
-    return write_frames(FORMATS[fmt](src), out, {"name": Path(out).name, "source_format": fmt, "source": str(src)})
+    return write_frames(
+        FORMATS[fmt](src, **options), out, {"name": Path(out).name, "source_format": fmt, "source": str(src)}
+    )
