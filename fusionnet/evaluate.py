@@ -119,8 +119,10 @@ def evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict:
     d = cfg.data
     if d.get("kind") in ("real", "sequence"):
         return evaluate_real(cfg, out_dir, t0)
+    if d.get("kind") == "road":
+        return evaluate_road(cfg, out_dir, t0)
     if d.get("kind") != "scenario":
-        raise ValueError(f"data config must have kind 'scenario', 'real' or 'sequence', got {d.get('kind')!r}")
+        raise ValueError(f"data config must have kind 'scenario', 'real', 'sequence' or 'road', got {d.get('kind')!r}")
     dm = ScenarioDataModule(d.scenarios, d.cache_dir, d.frames, d.width, d.height, d.train_seed, d.test_seed)
     dm.prepare_data()
     print(
@@ -277,6 +279,97 @@ def evaluate_real(cfg: DictConfig, out_dir: Path, t0: float) -> dict:
     (out_dir / "results.md").write_text(md)
     print(md)
     print(f"wrote {out_dir / 'results.json'} and {out_dir / 'results.md'}")
+    return {"rows": rows, "runtime_s": runtime, "out_dir": str(out_dir)}
+
+
+def read_road_mask(path: str | Path) -> tuple[torch.Tensor, torch.Tensor]:
+    """A KITTI road ground-truth PNG: magenta (255, 0, 255) road, red (255, 0, 0) not road, black
+    outside the valid area. Returns ``(road, valid)`` (H, W) bool."""
+    from fusionnet.data.frame import read_image_rgb
+
+    m = read_image_rgb(path).astype(np.int32)
+    road = (m[..., 0] > 127) & (m[..., 2] > 127)
+    valid = m.sum(-1) > 0
+    if not valid.any():
+        raise ValueError(f"{path}: no valid pixel (not a KITTI road mask?)")
+    return torch.from_numpy(road), torch.from_numpy(valid)
+
+
+def max_f(prob: torch.Tensor, gt: torch.Tensor, valid: torch.Tensor, steps: int = 101) -> tuple[float, float]:
+    """KITTI road MaxF: the best F1 over thresholds of a probability map, and that threshold."""
+    p, g = prob[valid].float(), gt[valid].bool()
+    best = (0.0, 0.5)
+    for th in torch.linspace(0, 1, steps).tolist():  # thresholds, not pixels
+        pr = p >= th
+        tp = int((pr & g).sum())
+        f1 = 2 * tp / max(int(pr.sum()) + int(g.sum()), 1)
+        if f1 > best[0]:
+            best = (f1, th)
+    return best
+
+
+def evaluate_road(cfg: DictConfig, out_dir: Path, t0: float) -> dict:
+    """Camera-only transfer test on KITTI road frames: the HOG + SVM detector and the grey-only head,
+    trained on the scenarios, scored against the road masks (accuracy, precision, TPR, F1, MaxF)."""
+    from fusionnet.data.datamodule import ScenarioDataModule
+    from fusionnet.data.frame import read_image_rgb, rgb_to_grey
+    from fusionnet.pipeline import load_frames
+    from fusionnet.train import train_heads
+    from fusionnet.viz_figures import fig11
+
+    d = cfg.data
+    tr = d.train
+    dm = ScenarioDataModule(tr.scenarios, tr.cache_dir, tr.frames, tr.width, tr.height, tr.train_seed, tr.test_seed)
+    dm.prepare_data()
+    train_frames = [f for s in tr.scenarios for f in load_frames(dm.sequence_dir(s, tr.train_seed))]
+    svm = train_svm(cfg, train_frames, out_dir)
+    test = {s: load_frames(dm.sequence_dir(s, tr.test_seed)) for s in tr.scenarios}
+    head_cfg = OmegaConf.merge(cfg, {"model": {"ablation": [["grey"]]}})
+    heads = train_heads(head_cfg, train_frames, test, out_dir) if cfg.model.enabled else {}
+    rows = []
+    for fr in d.frames:
+        rgb = read_image_rgb(Path(d.root) / fr.image)
+        road, valid = read_road_mask(Path(d.root) / fr.gt)
+        if road.shape != rgb.shape[:2]:
+            raise ValueError(f"{fr.gt}: mask {tuple(road.shape)} does not match image {rgb.shape[:2]}")
+        grey = rgb_to_grey(rgb)
+        probs = {"image": svm.predict_proba(grey)}
+        for name, h in heads.items():
+            with torch.no_grad():
+                probs[name] = torch.sigmoid(h({"grey": grey[None, None]}))[0, 0]
+        masks = {"ground truth": road & valid}
+        for name, p in probs.items():
+            m = _metrics(_counts((p > 0.5)[valid], road[valid]))
+            mf, th = max_f(p, road, valid)
+            rows.append(
+                {
+                    "dataset": d.name,
+                    "frame": Path(fr.image).stem,
+                    "method": name,
+                    **m,
+                    "max_f": mf,
+                    "max_f_threshold": th,
+                }
+            )
+            masks[name] = p > 0.5
+        if cfg.eval.figures:
+            fig11(out_dir / "figures" / f"road_{Path(fr.image).stem}.png", rgb, masks)
+    runtime = time.perf_counter() - t0
+    (out_dir / "results.json").write_text(json.dumps(rows, indent=1))
+    L = [
+        f"# fusionnet evaluation: {d.name} (camera only; detectors trained on the scenarios)",
+        "",
+        "| frame | method | accuracy | precision | TPR | F1 | MaxF |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        L.append(
+            f"| {r['frame']} | {r['method']} | {_fmt(r['accuracy'])} | {_fmt(r['precision'])} | "
+            f"{_fmt(r['tpr'])} | {_fmt(r['f1'])} | {_fmt(r['max_f'])} |"
+        )
+    md = "\n".join(L) + f"\n\nRuntime {runtime:.0f} s.\n"
+    (out_dir / "results.md").write_text(md)
+    print(md)
     return {"rows": rows, "runtime_s": runtime, "out_dir": str(out_dir)}
 
 

@@ -78,3 +78,26 @@ def test_imported_sequence_holdout_and_figure(tmp_path):
     (r,) = res["rows"]
     assert r["method"] == "depth:nearest" and r["n_points"] > 500 and r["rmse"] > 0
     assert (tmp_path / "run" / "figures" / "real_seq_000.png").is_file()
+
+
+def test_road_mask_and_max_f(tmp_path):
+    import cv2
+    import numpy as np
+    import torch
+
+    from fusionnet.evaluate import max_f, read_road_mask
+
+    m = np.zeros((4, 6, 3), np.uint8)
+    m[:2] = (255, 0, 255)  # road (RGB magenta)
+    m[2] = (255, 0, 0)  # not road
+    cv2.imwrite(str(tmp_path / "gt.png"), m[..., ::-1])
+    road, valid = read_road_mask(tmp_path / "gt.png")
+    assert road.sum() == 12 and valid.sum() == 18
+    prob = torch.zeros(4, 6)
+    prob[:2] = 0.7
+    prob[2, :3] = 0.6  # false positives below 0.65
+    f, th = max_f(prob, road, valid)
+    assert f == pytest.approx(1.0) and 0.6 < th <= 0.7
+    (tmp_path / "black.png").write_bytes(cv2.imencode(".png", np.zeros((2, 2, 3), np.uint8))[1].tobytes())
+    with pytest.raises(ValueError, match="no valid pixel"):
+        read_road_mask(tmp_path / "black.png")

@@ -5,7 +5,8 @@ Formats: ``kitti_object`` (a split folder with image_2/, velodyne/, calib/), ``k
 ``calib_velo_to_cam.txt`` in the date folder), ``nuscenes`` (the sample folder; every camera becomes
 a frame with its own calibration), ``vlp16_sample``, and ``pcd`` (a folder of ``<stem>.pcd`` +
 ``<stem>.png|jpg`` pairs with a ``calib.json``: ``K``, ``width``, ``height``, ``lidar_to_camera`` 4x4,
-optional ``dist``), ``rosbag`` (ROS 1 / ROS 2 bag with PointCloud2 + Image topics and a calib.json). Frames that fail to read are skipped and listed (file and reason), never silently.
+optional ``dist``), ``rosbag`` (ROS 1 / ROS 2 bag with PointCloud2 + Image topics and a
+calib.json). Frames that fail to read are skipped and listed (file and reason), never silently.
 """
 
 from __future__ import annotations

@@ -93,7 +93,7 @@ def read_rosbag(
             return [c for c in conns if c.topic == conns[0].topic]
 
         pc, im = pick("sensor_msgs/msg/PointCloud2", cloud_topic), pick("sensor_msgs/msg/Image", image_topic)
-        for conn, t, raw in reader.messages(connections=pc + im):
+        for conn, _, raw in reader.messages(connections=pc + im):
             msg = reader.deserialize(raw, conn.msgtype)
             (clouds if conn.msgtype.endswith("PointCloud2") else images).append((_stamp(msg), msg))
     if not images:
@@ -102,8 +102,9 @@ def read_rosbag(
     out = []
     for k, (t, cloud) in enumerate(clouds):
         j = int(np.argmin(np.abs(img_t - t)))
+        gap = float(abs(img_t[j] - t))
 
-        def load(cloud=cloud, img=images[j][1], dt=abs(img_t[j] - t), k=k):
+        def load(cloud=cloud, img=images[j][1], dt=gap, k=k):
             if dt > max_dt:
                 raise ValueError(f"no image within {max_dt} s of cloud {k} (nearest {dt:.3f} s)")
             f = cloud_to_arrays(cloud)
