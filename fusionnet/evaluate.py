@@ -262,7 +262,10 @@ def evaluate_real(cfg: DictConfig, out_dir: Path, t0: float) -> dict:
     d = cfg.data
     frames = real_frames(d)
     densifiers = {n: build_densifier(c) for n, c in _densifier_set(cfg).items()}
-    rows = evaluate_holdout(frames, densifiers, d.keep_every, 0, d.name, fit_iters=cfg.eval.fit_iters)
+    protocol = d.get("protocol", "every")
+    rows = evaluate_holdout(
+        frames, densifiers, d.keep_every, 0, d.name, fit_iters=cfg.eval.fit_iters, protocol=protocol
+    )
     if cfg.eval.figures:
         from fusionnet.viz_figures import fig_real
 
@@ -271,8 +274,9 @@ def evaluate_real(cfg: DictConfig, out_dir: Path, t0: float) -> dict:
             fig_real(out_dir / "figures" / f"real_{f.name}.png", f, gp, d.keep_every)
     runtime = time.perf_counter() - t0
     (out_dir / "results.json").write_text(json.dumps(rows, indent=1))
+    what = "each ring held out in turn" if protocol == "leave_one_out" else f"1 ring in {d.keep_every} as input"
     md = (
-        f"# fusionnet evaluation: {d.name}, beam hold-out (every {d.keep_every}th ring in)\n\n"
+        f"# fusionnet evaluation: {d.name}, beam hold-out ({what})\n\n"
         + format_table(rows)
         + f"\n\nRuntime {runtime:.0f} s.\n"
     )

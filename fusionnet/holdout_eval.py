@@ -11,11 +11,12 @@ import math
 import time
 from collections.abc import Iterable
 
+import numpy as np
 import torch
 from torch import nn
 
 from fusionnet.data.frame import LidarCameraFrame
-from fusionnet.data.holdout import ring_holdout
+from fusionnet.data.holdout import ring_holdout, ring_leave_one_out
 from fusionnet.densify.gp_densifier import GPDensifier
 from fusionnet.metrics.depth import depth_errors, uncertainty_metrics
 
@@ -29,6 +30,7 @@ def evaluate_holdout(
     dtype: torch.dtype = torch.float32,
     noisy_variance: bool = True,
     fit_iters: int = 0,
+    protocol: str = "every",
 ) -> list[dict]:
     """One row per (frame, method): ``dataset, frame, method, mae, rmse, nll, cov1, cov2, ause, ms, n_points``.
 
@@ -36,6 +38,8 @@ def evaluate_holdout(
         frames: frames with a ``ring`` index.
         densifiers: name -> module with ``forward(grey, sparse) -> (depth, variance | None)``.
         keep_every, offset: ring split (see :func:`fusionnet.data.holdout.ring_holdout`).
+        protocol: ``every`` (keep every ``keep_every``-th ring) or ``leave_one_out`` (each ring in
+            turn is held out, the others are the input; errors pooled over the rings).
         noisy_variance: score the GP's predictive variance of a *measurement* (latent variance
             plus ``sigma_n^2``), since the held-out returns are noisy measurements too.
         fit_iters: if > 0, fit each GP's hyperparameters by type-II maximum likelihood on the
@@ -46,28 +50,45 @@ def evaluate_holdout(
 
     rows = []
     for frame in frames:
-        split = ring_holdout(frame, keep_every, offset)
+        if protocol == "leave_one_out":
+            splits = list(ring_leave_one_out(frame))
+        elif protocol == "every":
+            splits = [ring_holdout(frame, keep_every, offset)]
+        else:
+            raise ValueError(f"unknown hold-out protocol {protocol!r}; use 'every' or 'leave_one_out'")
         grey = frame.grey()[None, None].to(dtype)
-        sparse = split.sparse[None, None].to(dtype)
-        target = split.target.to(dtype)
         for name, module in densifiers.items():
             if fit_iters > 0 and isinstance(module, GPDensifier):
                 module = copy.deepcopy(module)
-                module.fit(grey, sparse, iters=fit_iters, max_patches=512)
-            with torch.inference_mode():
-                module(grey, sparse)  # warm-up (allocations, thread pools)
-                t0 = time.perf_counter()
-                depth, var = module(grey, sparse)
-                ms = (time.perf_counter() - t0) * 1e3
-            depth = depth[0, 0]
-            row = {"dataset": dataset, "frame": frame.name, "method": f"depth:{name}", "ms": round(ms, 1)}
-            err = depth_errors(depth, target)
+                module.fit(grey, splits[0].sparse[None, None].to(dtype), iters=fit_iters, max_patches=512)
+            preds, vars_, targets, times = [], [], [], []
+            for split in splits:  # one split (every-k) or one per ring (leave-one-out); metrics pooled
+                sparse = split.sparse[None, None].to(dtype)
+                with torch.inference_mode():
+                    module(grey, sparse)  # warm-up (allocations, thread pools)
+                    t0 = time.perf_counter()
+                    depth, var = module(grey, sparse)
+                    times.append((time.perf_counter() - t0) * 1e3)
+                m = split.target > 0
+                preds.append(depth[0, 0][m])
+                targets.append(split.target.to(dtype)[m])
+                if var is not None:
+                    v = var[0, 0]
+                    if noisy_variance and isinstance(module, GPDensifier):
+                        v = v + module.noise_var.detach().to(v)
+                    vars_.append(v[m])
+            pred, target = torch.cat(preds), torch.cat(targets)
+            row = {
+                "dataset": dataset,
+                "frame": frame.name,
+                "method": f"depth:{name}",
+                "protocol": protocol,
+                "ms": round(float(np.median(times)), 1),
+            }
+            err = depth_errors(pred, target)
             row.update(mae=err["mae"], rmse=err["rmse"], n_points=err["n"])
-            if var is not None:
-                v = var[0, 0]
-                if noisy_variance and isinstance(module, GPDensifier):
-                    v = v + module.noise_var.detach().to(v)
-                row.update(uncertainty_metrics(depth, v, target))
+            if vars_:
+                row.update(uncertainty_metrics(pred, torch.cat(vars_), target))
             else:
                 row.update(nll=math.nan, cov1=math.nan, cov2=math.nan, ause=math.nan)
             rows.append(row)

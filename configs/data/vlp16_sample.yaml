@@ -1,5 +1,5 @@
 # One real VLP-16 sweep + 1280x720 pinhole camera, shipped in shared/data.
-# fusionnet-eval data=vlp16_sample: every other ring in, the others scored.
+# fusionnet-eval data=vlp16_sample: each of the 16 rings held out in turn (the other 15 are the input).
 kind: real
 name: vlp16_sample
 reader:
@@ -8,3 +8,4 @@ reader:
 frames: [null]
 rings: {method: field, n: 16}
 keep_every: 2
+protocol: leave_one_out

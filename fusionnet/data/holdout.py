@@ -46,3 +46,16 @@ def ring_holdout(frame: LidarCameraFrame, keep_every: int = 4, offset: int = 0) 
     target = torch.where(sparse > 0, torch.zeros_like(target), target)
     rings = sorted(int(r) for r in torch.unique(frame.ring[keep]))
     return HoldoutSplit(sparse, target, rings)
+
+
+def ring_leave_one_out(frame: LidarCameraFrame):
+    """Yield one split per ring: every other ring is the input, that ring is the target (the VLP-16
+    protocol: with 16 beams, dropping 3 of 4 would leave too little)."""
+    if frame.ring is None:
+        raise ValueError(f"{frame.name}: no ring index (use fusionnet.geometry.estimate_rings first)")
+    for r in sorted(int(x) for x in torch.unique(frame.ring)):
+        held = frame.ring == r
+        sparse = project_to_depth_map(frame.points[~held], frame.camera, frame.extrinsics)
+        target = project_to_depth_map(frame.points[held], frame.camera, frame.extrinsics)
+        target = torch.where(sparse > 0, torch.zeros_like(target), target)
+        yield HoldoutSplit(sparse, target, [x for x in sorted(int(v) for v in torch.unique(frame.ring)) if x != r])
