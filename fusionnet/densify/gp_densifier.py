@@ -333,13 +333,27 @@ class GPDensifier(nn.Module):
         self.double()
         opt = torch.optim.Adam(self.parameters(), lr=lr)
         hist = []
+        # gradients are accumulated over groups of patches of similar size, so that memory stays
+        # bounded (about `budget` Gram-matrix entries alive at once) however dense the windows are
+        order = torch.argsort(lengths, descending=True)
+        groups, start, budget = [], 0, 2_000_000
+        while start < order.numel():  # largest first: a group's first patch sets its padded size
+            nmax = max(int(lengths[order[start]]), 1)
+            size = max(1, budget // (nmax * nmax))
+            groups.append((order[start : start + size], nmax))
+            start += size
         try:
             for it in range(iters):
                 opt.zero_grad()
-                loss = -gp_log_marginal_likelihood(x, y, lengths, self.kernel, self.noise_var, None)
-                loss.backward()
+                total = 0.0
+                for idx, nmax in groups:  # groups of patches, each batched
+                    loss = -gp_log_marginal_likelihood(
+                        x[idx, :nmax], y[idx, :nmax], lengths[idx], self.kernel, self.noise_var, None
+                    )
+                    loss.backward()
+                    total += loss.item()
                 opt.step()
-                hist.append(loss.item() / n_points)
+                hist.append(total / n_points)
                 if verbose and it % 25 == 0:
                     print(
                         f"iter {it:4d}  -lml/point {hist[-1]:.4f}  {self.kernel.extra_repr()}  "
