@@ -167,3 +167,18 @@ def test_fit_recovers_generating_hyperparameters():
     assert gp.kernel.outputscale.item() == pytest.approx(2.0, rel=0.2)
     assert gp.noise_var.item() == pytest.approx(0.01, rel=0.3)
     assert next(gp.parameters()).dtype == torch.float32  # dtype restored
+
+
+def test_fit_groups_patches_without_changing_the_objective():
+    from fusionnet.densify import gp_log_marginal_likelihood
+
+    g = torch.Generator().manual_seed(1)
+    P, N = 120, 300  # 120 x 300^2 Gram entries: split into several groups by the 2M-entry budget
+    x = torch.rand(P, N, 3, generator=g, dtype=torch.float64) * torch.tensor([32.0, 32.0, 1.0], dtype=torch.float64)
+    y = torch.randn(P, N, generator=g, dtype=torch.float64)
+    lengths = torch.randint(1, N + 1, (P,), generator=g)
+    gp = GPDensifier().double()
+    with torch.no_grad():
+        ref = -gp_log_marginal_likelihood(x, y, lengths, gp.kernel, gp.noise_var).item() / int(lengths.sum())
+    hist = gp.fit_points(x, y, lengths, iters=1)
+    assert hist[0] == pytest.approx(ref, rel=1e-9)
