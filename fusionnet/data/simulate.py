@@ -60,6 +60,7 @@ def simulate_sequence(
         "lidar_elevations_deg": list(rig.lidar.elevations_deg),
         "rig": {"h_c": rig.h_c, "h_l": rig.h_l, "dx": rig.dx, "dy": rig.dy},
         "ground_truth": True,
+        "objects": object_list(sc.scene),
     }
     w = SequenceWriter(out, rig.camera, rig.extrinsics, meta)
     mid = len(sweeps) // 2
@@ -82,6 +83,37 @@ def simulate_sequence(
             depth = project_to_depth_map(sweep.points(), rig.camera, rig.extrinsics)
             write_preview(out / "preview.png", cam.rgb, depth, cam.range, cam.free)
     w.close()
+    return out
+
+
+def object_list(scene) -> list[dict]:
+    """The scene's objects (world frame, metres) for the manifest: kind, label and geometry."""
+    out = [
+        {
+            "kind": "floor",
+            "label": "floor",
+            "z": 0.0,
+            "texture": scene.floor.texture,
+            "zones": [{"x_start": x, "texture": m.texture} for x, m in scene.floor_zones],
+        }
+    ]
+    out += [{"kind": "box", "label": b.label, "lo": list(b.lo), "hi": list(b.hi)} for b in scene.boxes]
+    out += [
+        {"kind": "cylinder", "label": c.label, "centre": list(c.centre), "radius": c.radius, "z": list(c.z)}
+        for c in scene.cylinders
+    ]
+    out += [
+        {
+            "kind": "sphere",
+            "label": s.label,
+            "centre": list(s.centre),
+            "radius": s.radius,
+            "velocity": list(s.velocity),
+            "t0": s.t0,
+            "active": list(s.active),
+        }
+        for s in scene.spheres
+    ]
     return out
 
 

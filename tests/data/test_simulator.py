@@ -119,6 +119,8 @@ def test_sequence_round_trip_and_dataset(tmp_path):
     assert (out / "preview.png").is_file()
     seq = Sequence(out)
     assert len(seq) == 2 and seq.camera.width == 128
+    objs = seq.manifest["objects"]
+    assert objs[0]["kind"] == "floor" and any(o["label"] == "ball" and o["kind"] == "sphere" for o in objs)
     f = seq.load(1)
     sim = _sim(6, 128, 64)
     sweep = sim.scan_lidar(f.lidar_time)
