@@ -17,15 +17,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import torch
 
+from fusionnet.data.cloud import camera_from_calib, cloud_from_fields
 from fusionnet.data.frame import LidarCameraFrame, read_image_rgb
 from fusionnet.data.kitti import kitti_camera_and_extrinsics, read_kitti_calib, read_velodyne_bin
 from fusionnet.data.pcd import read_pcd
 from fusionnet.data.sequence import SequenceWriter
-from fusionnet.geometry.extrinsics import Extrinsics
 from fusionnet.geometry.lidar import estimate_rings
-from fusionnet.geometry.pinhole import PinholeCamera
 
 
 @dataclass
@@ -143,20 +141,11 @@ def _vlp16(src: Path):
 
 def read_pcd_pair(pcd: Path, image: Path, calib: dict) -> LidarCameraFrame:
     """A PCD cloud with its image and a ``calib.json`` dict (see module doc)."""
-    cloud = read_pcd(pcd)
-    for k in ("x", "y", "z"):
-        if k not in cloud:
-            raise ValueError(f"{pcd}: PCD lacks field {k!r}")
-    pts = torch.from_numpy(np.stack([cloud["x"], cloud["y"], cloud["z"]], 1).astype(np.float32))
+    pts, ring, inten = cloud_from_fields(read_pcd(pcd), str(pcd))
     img = read_image_rgb(image)
-    cam = PinholeCamera(
-        torch.tensor(calib["K"], dtype=torch.float64), calib["width"], calib["height"], calib.get("dist")
-    )
+    cam, ext = camera_from_calib(calib)
     if img.shape[:2] != (cam.height, cam.width):
         raise ValueError(f"{image}: image is {img.shape[1]}x{img.shape[0]}, calib.json says {cam.width}x{cam.height}")
-    ring = torch.from_numpy(cloud["ring"].astype(np.int64)) if "ring" in cloud else None
-    inten = torch.from_numpy(cloud["intensity"].astype(np.float32)) if "intensity" in cloud else None
-    ext = Extrinsics(torch.tensor(calib["lidar_to_camera"], dtype=torch.float64))
     return LidarCameraFrame(pts, img, cam, ext, inten, ring, pcd.stem)
 
 

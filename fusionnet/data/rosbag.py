@@ -6,11 +6,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import torch
 
+from fusionnet.data.cloud import camera_from_calib, cloud_from_fields
 from fusionnet.data.frame import LidarCameraFrame
-from fusionnet.geometry.extrinsics import Extrinsics
-from fusionnet.geometry.pinhole import PinholeCamera
 
 # sensor_msgs/PointField datatypes
 _PF = {1: "i1", 2: "u1", 3: "<i2", 4: "<u2", 5: "<i4", 6: "<u4", 7: "<f4", 8: "<f8"}
@@ -79,10 +77,7 @@ def read_rosbag(
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"bag not found: {path}")
-    cam = PinholeCamera(
-        torch.tensor(calib["K"], dtype=torch.float64), calib["width"], calib["height"], calib.get("dist")
-    )
-    ext = Extrinsics(torch.tensor(calib["lidar_to_camera"], dtype=torch.float64))
+    cam, ext = camera_from_calib(calib)
     clouds, images = [], []
     with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
 
@@ -107,18 +102,12 @@ def read_rosbag(
         def load(cloud=cloud, img=images[j][1], dt=gap, k=k):
             if dt > max_dt:
                 raise ValueError(f"no image within {max_dt} s of cloud {k} (nearest {dt:.3f} s)")
-            f = cloud_to_arrays(cloud)
-            for c in ("x", "y", "z"):
-                if c not in f:
-                    raise ValueError(f"cloud {k}: PointCloud2 lacks field {c!r}")
-            pts = torch.from_numpy(np.stack([f["x"], f["y"], f["z"]], 1).astype(np.float32))
+            pts, ring, inten = cloud_from_fields(cloud_to_arrays(cloud), f"cloud {k}")
             rgb = image_to_rgb(img)
             if rgb.shape[:2] != (cam.height, cam.width):
                 raise ValueError(
                     f"cloud {k}: image is {rgb.shape[1]}x{rgb.shape[0]}, calib says {cam.width}x{cam.height}"
                 )
-            ring = torch.from_numpy(f["ring"].astype(np.int64)) if "ring" in f else None
-            inten = torch.from_numpy(f["intensity"].astype(np.float32)) if "intensity" in f else None
             return LidarCameraFrame(pts, rgb, cam, ext, inten, ring, f"cloud{k:05d}")
 
         out.append((f"cloud{k:05d}@{t:.3f}", load))
