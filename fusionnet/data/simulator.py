@@ -142,26 +142,30 @@ def _shade(scenario: Scenario, hits, dirs, time: float, seed: int, shadows: bool
     lam = (hits.normal.to(dirs.dtype) @ -ldir).clamp_min(0)
     vis = torch.ones_like(lam)
     if shadows:
+        # the light is inside the room: walls and ceiling cast no shadow, objects do. Each caster is
+        # tested only against the lit points inside its shadow footprint (plus every lit point off
+        # the floor, whose footprint test does not apply): one loop over the ~10 casters
         casters = shadow_casters(scene)
-        lit = hit & (lam > 0)
-        # floor points outside every caster's shadow footprint cannot be shadowed: skip their rays
         fp = shadow_footprints(casters, ldir, time)
+        lit = hit & (lam > 0)
         if fp is not None:
             p = hits.point
-            on_floor = floor & (p[:, 2].abs() < 1e-3)
-            inside = (
-                (p[:, None, 0] >= fp[None, :, 0])
-                & (p[:, None, 0] <= fp[None, :, 2])
-                & (p[:, None, 1] >= fp[None, :, 1])
-                & (p[:, None, 1] <= fp[None, :, 3])
-            ).any(1)
-            lit = lit & (~on_floor | inside)
-        idx = torch.nonzero(lit).squeeze(1)
-        if idx.numel() and fp is not None:
-            o = hits.point[idx] + hits.normal[idx] * 1e-3
-            # the light is inside the room: walls and ceiling cast no shadow, objects do
-            sh = cast_rays(casters, o, (-ldir).expand(idx.numel(), 3).contiguous(), time, eps=1e-4)
-            vis[idx] = torch.isinf(sh.t).to(vis.dtype)
+            off_floor = ~(floor & (p[:, 2].abs() < 1e-3))
+            singles = [replace(casters, boxes=[b], cylinders=[], spheres=[]) for b in casters.boxes]
+            singles += [replace(casters, boxes=[], cylinders=[c], spheres=[]) for c in casters.cylinders]
+            singles += [
+                replace(casters, boxes=[], cylinders=[], spheres=[sp])
+                for sp in casters.spheres
+                if sp.active[0] <= time <= sp.active[1]
+            ]
+            for k, single in enumerate(singles):
+                inside = (p[:, 0] >= fp[k, 0]) & (p[:, 0] <= fp[k, 2]) & (p[:, 1] >= fp[k, 1]) & (p[:, 1] <= fp[k, 3])
+                idx = torch.nonzero(lit & (inside | off_floor) & (vis > 0)).squeeze(1)
+                if idx.numel() == 0:
+                    continue
+                o = p[idx] + hits.normal[idx] * 1e-3
+                sh = cast_rays(single, o, (-ldir).expand(idx.numel(), 3).contiguous(), time, eps=1e-4)
+                vis[idx] = torch.where(torch.isinf(sh.t), vis[idx], torch.zeros_like(vis[idx]))
     grey = base * (light.ambient + light.intensity * lam * vis) + emis[prim]
     for gl in scene.glare:
         d2 = (hits.point[:, 0] - gl.centre[0]) ** 2 + (hits.point[:, 1] - gl.centre[1]) ** 2
