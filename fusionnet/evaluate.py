@@ -185,12 +185,11 @@ def evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict:
             for name, g in (("lidar", lg), ("fusion:conservative", cons), ("fusion:uncertainty", unc.state)):
                 add(s, name, grid_to_mask(g, f.camera, f.extrinsics, f.h_l, spec), gt)
             head_masks = {}
+            # the heads were trained on the same densifier's output (train._densifier): gp by default
+            hd, hv = dense["gp"] if "gp" in dense else next(iter(dense.values()))
+            hv = torch.ones_like(hd) if hv is None else hv
             for hname, h in heads.items():
-                batch = {
-                    "grey": f.grey[None, None],
-                    "depth": dense["gp"][0][None, None] if "gp" in dense else None,
-                    "var": dense["gp"][1][None, None] if "gp" in dense else None,
-                }
+                batch = {"grey": f.grey[None, None], "depth": hd[None, None], "var": hv[None, None]}
                 head_masks[hname] = h.predict_free(batch)[0, 0]
                 add(s, hname, head_masks[hname], gt)
             if k == len(frames) // 2 and cfg.eval.figures:

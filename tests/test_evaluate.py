@@ -101,3 +101,20 @@ def test_road_mask_and_max_f(tmp_path):
     (tmp_path / "black.png").write_bytes(cv2.imencode(".png", np.zeros((2, 2, 3), np.uint8))[1].tobytes())
     with pytest.raises(ValueError, match="no valid pixel"):
         read_road_mask(tmp_path / "black.png")
+
+
+def test_single_densifier_run_feeds_the_heads_its_own_depth(tmp_path):
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose(
+            "eval",
+            overrides=[
+                "experiment=quick",
+                "data=scenario4",
+                "densifier=nearest",
+                "eval.figures=false",
+                f"data.cache_dir={tmp_path / 'seq'}",
+            ],
+        )
+    res = evaluate(cfg, tmp_path / "run")
+    methods = {r["method"] for r in res["rows"]}
+    assert "depth:nearest" in methods and "depth:gp" not in methods and "head:grey+depth+logvar" in methods
