@@ -1,0 +1,142 @@
+"""``torch.utils.data.Dataset`` over sequence folders and a ``LightningDataModule`` for the scenarios.
+
+Train/test split: the built-in scenarios are rendered twice, with ``train_seed`` (textures,
+noise, vibration, dropouts differ) for training and ``test_seed`` for evaluation, so no test frame
+(nor a near-duplicate neighbour of one) is ever trained on.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import lightning as L
+import torch
+import torch.nn.functional as F
+from torch.utils.data import DataLoader, Dataset
+
+from fusionnet.data.sequence import Sequence
+from fusionnet.geometry.projection import project_to_depth_map
+
+
+class SequenceDataset(Dataset):
+    """Frames of one or more sequences as tensors.
+
+    Each item is a dict: ``grey`` (1, H, W), ``sparse`` (1, H, W) LiDAR depth in the camera (0 =
+    none), ``gt_range`` (1, H, W) and ``gt_free`` (1, H, W) float when the sequence has ground
+    truth, plus ``sequence`` (name) and ``index``.
+
+    Args:
+        roots: sequence folders.
+        transform: optional ``dict -> dict`` applied to each item (e.g. densification).
+    """
+
+    def __init__(self, roots: list[str | Path], transform=None):
+        self.sequences = [Sequence(r) for r in roots]
+        self.index = [(s, i) for s, seq in enumerate(self.sequences) for i in range(len(seq))]
+        self.transform = transform
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def __getitem__(self, k: int) -> dict:
+        s, i = self.index[k]
+        seq = self.sequences[s]
+        f = seq.load(i)
+        sparse = project_to_depth_map(f.points, seq.camera_of(i), seq.extrinsics_of(i))
+        item = {"grey": f.grey[None], "sparse": sparse[None].float(), "sequence": seq.name, "index": i}
+        if f.gt_range is not None:
+            item["gt_range"] = f.gt_range[None]
+        if f.gt_free is not None:
+            item["gt_free"] = f.gt_free[None].float()
+        return self.transform(item) if self.transform else item
+
+
+def downsample_item(item: dict, factor: int) -> dict:
+    """Halve (or more) an item's resolution: grey by area, depth maps by nearest valid (min pooling
+    would bias), masks by majority."""
+    if factor == 1:
+        return item
+    out = dict(item)
+    out["grey"] = F.avg_pool2d(item["grey"][None], factor)[0]
+    for k in ("sparse", "gt_range"):
+        if k in item:
+            out[k] = item[k][..., ::factor, ::factor].contiguous()
+    if "gt_free" in item:
+        out["gt_free"] = (F.avg_pool2d(item["gt_free"][None], factor)[0] > 0.5).float()
+    return out
+
+
+class ScenarioDataModule(L.LightningDataModule):
+    """The six built-in scenarios, simulated on first use into ``cache_dir``.
+
+    Args:
+        scenarios: scenario ids.
+        cache_dir: where sequences are written (``<cache>/seed<k>/scenario<i>``).
+        frames: sweeps per scenario (None: all).
+        width, height: camera size.
+        train_seed, test_seed: renderings used for training and for val/test.
+        batch_size, num_workers: loader settings.
+        transform: per-item transform (e.g. attach densified depth).
+    """
+
+    def __init__(
+        self,
+        scenarios=(1, 2, 3, 4, 5, 6),
+        cache_dir: str = "outputs/sequences",
+        frames: int | None = 12,
+        width: int = 256,
+        height: int = 128,
+        train_seed: int = 1,
+        test_seed: int = 0,
+        batch_size: int = 4,
+        num_workers: int = 0,
+        transform=None,
+    ):
+        super().__init__()
+        self.scenarios = list(scenarios)
+        self.cache_dir = Path(cache_dir)
+        self.frames, self.width, self.height = frames, width, height
+        self.train_seed, self.test_seed = train_seed, test_seed
+        self.batch_size, self.num_workers = batch_size, num_workers
+        self.transform = transform
+
+    def sequence_dir(self, scenario: int, seed: int) -> Path:
+        return self.cache_dir / f"{self.width}x{self.height}_f{self.frames}" / f"seed{seed}" / f"scenario{scenario}"
+
+    def prepare_data(self) -> None:
+        from fusionnet.data.simulate import simulate_sequence
+
+        for seed in (self.train_seed, self.test_seed):
+            for sid in self.scenarios:
+                d = self.sequence_dir(sid, seed)
+                if not (d / "manifest.json").is_file():
+                    simulate_sequence(sid, d, self.frames, seed, self.width, self.height, progress=False)
+
+    def setup(self, stage: str | None = None) -> None:
+        self.train_set = SequenceDataset(
+            [self.sequence_dir(s, self.train_seed) for s in self.scenarios], self.transform
+        )
+        self.test_set = SequenceDataset([self.sequence_dir(s, self.test_seed) for s in self.scenarios], self.transform)
+
+    def _loader(self, ds, shuffle):
+        return DataLoader(
+            ds, batch_size=self.batch_size, shuffle=shuffle, num_workers=self.num_workers, collate_fn=collate
+        )
+
+    def train_dataloader(self):
+        return self._loader(self.train_set, True)
+
+    def val_dataloader(self):
+        return self._loader(self.test_set, False)
+
+    def test_dataloader(self):
+        return self._loader(self.test_set, False)
+
+
+def collate(items: list[dict]) -> dict:
+    """Stack tensors; keep other values as lists."""
+    out = {}
+    for k in items[0]:
+        v = [it[k] for it in items]
+        out[k] = torch.stack(v) if isinstance(v[0], torch.Tensor) else v
+    return out

@@ -1,0 +1,61 @@
+"""Beam hold-out protocol for scoring densification on real LiDAR without dense ground truth.
+
+Feed a subset of rings to the densifier and score its prediction at the pixels hit by the
+held-out rings (and not by the kept ones). The held-out returns are never part of the input.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from fusionnet.data.frame import LidarCameraFrame
+from fusionnet.geometry.projection import project_to_depth_map
+
+
+@dataclass
+class HoldoutSplit:
+    """Input and target depth maps (H, W) of one frame (0 = none)."""
+
+    sparse: torch.Tensor
+    target: torch.Tensor
+    kept_rings: list[int]
+
+    @property
+    def target_mask(self) -> torch.Tensor:
+        return self.target > 0
+
+
+def ring_holdout(frame: LidarCameraFrame, keep_every: int = 4, offset: int = 0) -> HoldoutSplit:
+    """Keep rings ``offset, offset + keep_every, ...``; target = the other rings' returns.
+
+    Target pixels that also hold an input return are removed from the target, so the score
+    is on pixels the densifier had to fill.
+
+    Raises:
+        ValueError: when the frame has no ring index.
+    """
+    if frame.ring is None:
+        raise ValueError(f"{frame.name}: no ring index (use fusionnet.geometry.estimate_rings first)")
+    if keep_every < 2 or not 0 <= offset < keep_every:
+        raise ValueError(f"need keep_every >= 2 and 0 <= offset < keep_every, got {keep_every}, {offset}")
+    keep = (frame.ring % keep_every) == offset
+    sparse = project_to_depth_map(frame.points[keep], frame.camera, frame.extrinsics)
+    target = project_to_depth_map(frame.points[~keep], frame.camera, frame.extrinsics)
+    target = torch.where(sparse > 0, torch.zeros_like(target), target)
+    rings = sorted(int(r) for r in torch.unique(frame.ring[keep]))
+    return HoldoutSplit(sparse, target, rings)
+
+
+def ring_leave_one_out(frame: LidarCameraFrame):
+    """Yield one split per ring: every other ring is the input, that ring is the target (the VLP-16
+    protocol: with 16 beams, dropping 3 of 4 would leave too little)."""
+    if frame.ring is None:
+        raise ValueError(f"{frame.name}: no ring index (use fusionnet.geometry.estimate_rings first)")
+    for r in sorted(int(x) for x in torch.unique(frame.ring)):
+        held = frame.ring == r
+        sparse = project_to_depth_map(frame.points[~held], frame.camera, frame.extrinsics)
+        target = project_to_depth_map(frame.points[held], frame.camera, frame.extrinsics)
+        target = torch.where(sparse > 0, torch.zeros_like(target), target)
+        yield HoldoutSplit(sparse, target, [x for x in sorted(int(v) for v in torch.unique(frame.ring)) if x != r])

@@ -1,0 +1,111 @@
+"""KITTI object / raw readers: Velodyne ``.bin`` and calibration text files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from fusionnet.data.frame import LidarCameraFrame, read_image_rgb
+from fusionnet.geometry.extrinsics import Extrinsics
+from fusionnet.geometry.pinhole import PinholeCamera
+
+
+def read_velodyne_bin(path: str | Path) -> tuple[torch.Tensor, torch.Tensor]:
+    """Read a KITTI Velodyne scan (float32 little-endian, N x 4: x, y, z, reflectance).
+
+    Returns:
+        ``points`` (N, 3) float32 and ``reflectance`` (N,) float32.
+
+    Raises:
+        FileNotFoundError, or ValueError when the size is not a multiple of 16 bytes (truncated).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"velodyne scan not found: {path}")
+    raw = np.fromfile(str(path), dtype="<f4")
+    if raw.size % 4:
+        raise ValueError(f"{path}: {raw.size * 4} bytes is not a whole number of 16-byte points (truncated file?)")
+    pts = torch.from_numpy(raw.reshape(-1, 4).copy())
+    return pts[:, :3].contiguous(), pts[:, 3].contiguous()
+
+
+def read_kitti_calib(path: str | Path) -> dict[str, np.ndarray]:
+    """Parse a KITTI calibration text file (``KEY: v1 v2 ...`` per line) into float64 arrays.
+
+    Handles the object format (``Tr_velo_to_cam``) and the raw ``calib_velo_to_cam.txt`` style
+    (``R:`` and ``T:``), and ``R_rect_00`` as ``R0_rect``.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"calibration file not found: {path}")
+    out: dict[str, np.ndarray] = {}
+    for n, line in enumerate(path.read_text().splitlines(), 1):
+        if not line.strip() or ":" not in line:
+            continue
+        key, _, vals = line.partition(":")
+        key = key.strip()
+        try:
+            arr = np.array([float(v) for v in vals.split()], dtype=np.float64)
+        except ValueError:
+            if key in ("calib_time",):
+                continue
+            raise ValueError(f"{path}:{n}: non-numeric value for {key!r}") from None
+        out[key] = arr
+    if "R_rect_00" in out and "R0_rect" not in out:
+        out["R0_rect"] = out["R_rect_00"]
+    if "Tr_velo_to_cam" not in out and "R" in out and "T" in out:
+        out["Tr_velo_to_cam"] = np.concatenate([np.c_[out["R"].reshape(3, 3), out["T"].reshape(3, 1)].ravel()])
+    return out
+
+
+def _need(calib: dict, key: str, size: int, path) -> np.ndarray:
+    if key not in calib:
+        raise ValueError(f"{path}: calibration key {key!r} missing (have {sorted(calib)})")
+    v = calib[key]
+    if v.size != size:
+        raise ValueError(f"{path}: calibration key {key!r} has {v.size} values, expected {size}")
+    if not np.all(np.isfinite(v)):
+        raise ValueError(f"{path}: calibration key {key!r} has non-finite values")
+    return v
+
+
+def kitti_camera_and_extrinsics(
+    calib: dict[str, np.ndarray], width: int, height: int, cam: int = 2, path: str = "calib"
+) -> tuple[PinholeCamera, Extrinsics]:
+    """Split KITTI's ``P_cam · R0_rect · Tr_velo_to_cam`` into a pinhole camera and a rigid transform.
+
+    ``P = K [I | b]`` with ``b = K^-1 P[:, 3]`` (the offset from camera 0), so the LiDAR -> camera
+    extrinsic is ``[I | b] · R0_rect · Tr_velo_to_cam`` and intrinsics ``K = P[:, :3]``.
+    """
+    P = _need(calib, f"P{cam}", 12, path).reshape(3, 4)
+    R0 = _need(calib, "R0_rect", 9, path).reshape(3, 3)
+    Tr = _need(calib, "Tr_velo_to_cam", 12, path).reshape(3, 4)
+    K = P[:, :3]
+    b = np.linalg.solve(K, P[:, 3])
+    m_b = np.eye(4)
+    m_b[:3, 3] = b
+    m_r = np.eye(4)
+    m_r[:3, :3] = R0
+    m_t = np.eye(4)
+    m_t[:3, :] = Tr
+    ext = Extrinsics(torch.from_numpy(m_b @ m_r @ m_t))
+    return PinholeCamera(torch.from_numpy(K.copy()), width, height), ext
+
+
+def read_kitti_object_frame(root: str | Path, frame: str = "000000", cam: int = 2) -> LidarCameraFrame:
+    """Read one frame of a KITTI object split folder (``image_2/``, ``velodyne/``, ``calib/``).
+
+    Args:
+        root: the split folder (e.g. ``.../data/object/training``).
+        frame: the six-digit frame id.
+    """
+    root = Path(root)
+    image = read_image_rgb(root / f"image_{cam}" / f"{frame}.png")
+    pts, refl = read_velodyne_bin(root / "velodyne" / f"{frame}.bin")
+    calib_path = root / "calib" / f"{frame}.txt"
+    camera, ext = kitti_camera_and_extrinsics(
+        read_kitti_calib(calib_path), image.shape[1], image.shape[0], cam, str(calib_path)
+    )
+    return LidarCameraFrame(pts, image, camera, ext, intensity=refl, ring=None, name=f"kitti_{frame}")

@@ -1,0 +1,255 @@
+"""On-disk sequence format shared by the built-in scenarios and imported recordings.
+
+A sequence is a folder::
+
+    manifest.json         sensors, calibration, and one entry per frame (times, poses, files)
+    images/000000.png     RGB camera frame paired with the sweep
+    lidar/000000.npz      the sweep: d, beta, gamma (LiDAR polar, SPEC §1), intensity, ring, t
+                          (firing time), optionally label; or xyz for recordings without polar data
+    gt/000000.npz         optional ground truth: range (camera range per pixel, 0 = none),
+                          label (semantic ids, fusionnet.data.scene.LABELS), free (bool)
+
+Poses are 4x4 world-from-LiDAR matrices at the sweep time (``pose``) and at the camera frame
+time (``camera_pose``).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from fusionnet.data.frame import read_image_rgb, rgb_to_grey
+from fusionnet.geometry.camera import CameraModel
+from fusionnet.geometry.equirectangular import EquirectangularCamera
+from fusionnet.geometry.extrinsics import Extrinsics
+from fusionnet.geometry.lidar import polar_to_cartesian
+from fusionnet.geometry.pinhole import PinholeCamera
+
+FORMAT = "fusionnet-sequence"
+VERSION = 1
+
+
+def camera_to_dict(cam: CameraModel) -> dict:
+    if isinstance(cam, EquirectangularCamera):
+        return {
+            "model": "equirectangular",
+            "width": cam.width,
+            "height": cam.height,
+            "lon_range_deg": list(cam.lon_range_deg),
+            "lat_range_deg": list(cam.lat_range_deg),
+        }
+    if isinstance(cam, PinholeCamera):
+        return {
+            "model": "pinhole",
+            "width": cam.width,
+            "height": cam.height,
+            "K": cam.K.tolist(),
+            "dist": None if cam.dist is None else cam.dist.tolist(),
+        }
+    raise ValueError(f"cannot serialise camera {type(cam).__name__}")
+
+
+def camera_from_dict(d: dict, where: str = "manifest") -> CameraModel:
+    _need(d, ("model", "width", "height"), f"{where}: camera")
+    if d["model"] == "equirectangular":
+        return EquirectangularCamera(
+            d["width"],
+            d["height"],
+            tuple(d.get("lon_range_deg", (-120, 120))),
+            tuple(d.get("lat_range_deg", (-90, 90))),
+        )
+    if d["model"] == "pinhole":
+        _need(d, ("K",), f"{where}: camera")
+        return PinholeCamera(torch.tensor(d["K"], dtype=torch.float64), d["width"], d["height"], d.get("dist"))
+    raise ValueError(f"{where}: unknown camera model {d['model']!r}")
+
+
+def _need(d: dict, keys, where: str) -> None:
+    if not isinstance(d, dict):
+        raise ValueError(f"{where}: expected an object, got {type(d).__name__}")
+    for k in keys:
+        if k not in d:
+            raise ValueError(f"{where}: missing key {k!r}")
+
+
+@dataclass
+class SequenceFrame:
+    """One loaded frame of a sequence."""
+
+    index: int
+    rgb: np.ndarray
+    grey: torch.Tensor
+    points: torch.Tensor
+    ring: torch.Tensor | None
+    times: torch.Tensor | None
+    intensity: torch.Tensor | None
+    lidar_label: torch.Tensor | None
+    gt_range: torch.Tensor | None
+    gt_label: torch.Tensor | None
+    gt_free: torch.Tensor | None
+    pose: np.ndarray
+    camera_pose: np.ndarray
+    lidar_time: float
+    camera_time: float
+
+
+class Sequence:
+    """A sequence folder opened for reading (frames load lazily).
+
+    Raises:
+        FileNotFoundError: no manifest. ValueError: malformed manifest (names the key).
+    """
+
+    def __init__(self, root: str | Path):
+        self.root = Path(root)
+        mpath = self.root / "manifest.json"
+        if not mpath.is_file():
+            raise FileNotFoundError(f"not a sequence folder (no manifest.json): {self.root}")
+        try:
+            m = json.loads(mpath.read_text())
+        except json.JSONDecodeError as e:
+            raise ValueError(f"{mpath}: not valid JSON ({e})") from None
+        _need(m, ("format", "camera", "extrinsics", "frames"), str(mpath))
+        if m["format"] != FORMAT:
+            raise ValueError(f"{mpath}: format is {m['format']!r}, expected {FORMAT!r}")
+        self.manifest = m
+        self.camera = camera_from_dict(m["camera"], str(mpath))
+        _need(m["extrinsics"], ("matrix",), f"{mpath}: extrinsics")
+        self.extrinsics = Extrinsics(torch.tensor(m["extrinsics"]["matrix"], dtype=torch.float64))
+        for i, f in enumerate(m["frames"]):
+            _need(f, ("image", "lidar", "pose"), f"{mpath}: frames[{i}]")
+        self.name = m.get("name", self.root.name)
+
+    def __len__(self) -> int:
+        return len(self.manifest["frames"])
+
+    def camera_of(self, i: int) -> CameraModel:
+        """The frame's camera: a per-frame ``camera`` entry (recordings with several calibrations,
+        e.g. KITTI object frames or the six nuScenes cameras) or the sequence's."""
+        f = self.manifest["frames"][i]
+        return camera_from_dict(f["camera"], f"frames[{i}]") if "camera" in f else self.camera
+
+    def extrinsics_of(self, i: int) -> Extrinsics:
+        f = self.manifest["frames"][i]
+        if "extrinsics" in f:
+            _need(f["extrinsics"], ("matrix",), f"frames[{i}].extrinsics")
+            return Extrinsics(torch.tensor(f["extrinsics"]["matrix"], dtype=torch.float64))
+        return self.extrinsics
+
+    def __getitem__(self, i: int) -> SequenceFrame:
+        return self.load(i)
+
+    def load(self, i: int) -> SequenceFrame:
+        if not -len(self) <= i < len(self):
+            raise IndexError(f"frame {i} out of range for {len(self)} frames")
+        f = self.manifest["frames"][i]
+        rgb = read_image_rgb(self.root / f["image"])
+        cam = self.camera_of(i)
+        if rgb.shape[:2] != (cam.height, cam.width):
+            raise ValueError(
+                f"{self.root / f['image']}: image is {rgb.shape[1]}x{rgb.shape[0]}, "
+                f"camera says {cam.width}x{cam.height}"
+            )
+        grey = rgb_to_grey(rgb)
+        lid = _load_npz(self.root / f["lidar"])
+        if "xyz" in lid:
+            pts = torch.from_numpy(lid["xyz"].astype(np.float32))
+        else:
+            for k in ("d", "beta", "gamma"):
+                if k not in lid:
+                    raise ValueError(f"{self.root / f['lidar']}: missing array {k!r} (or 'xyz')")
+            pts = polar_to_cartesian(
+                torch.from_numpy(lid["d"]).float(),
+                torch.from_numpy(lid["beta"]).float(),
+                torch.from_numpy(lid["gamma"]).float(),
+            )
+        opt = {k: (torch.from_numpy(lid[k]) if k in lid else None) for k in ("ring", "t", "intensity", "label")}
+        gt = _load_npz(self.root / f["gt"]) if f.get("gt") else {}
+        return SequenceFrame(
+            index=i,
+            rgb=rgb,
+            grey=grey,
+            points=pts,
+            ring=None if opt["ring"] is None else opt["ring"].long(),
+            times=opt["t"],
+            intensity=opt["intensity"],
+            lidar_label=opt["label"],
+            gt_range=torch.from_numpy(gt["range"]).float() if "range" in gt else None,
+            gt_label=torch.from_numpy(gt["label"]) if "label" in gt else None,
+            gt_free=torch.from_numpy(gt["free"]).bool() if "free" in gt else None,
+            pose=np.asarray(f["pose"], dtype=np.float64),
+            camera_pose=np.asarray(f.get("camera_pose", f["pose"]), dtype=np.float64),
+            lidar_time=float(f.get("lidar_time", 0.0)),
+            camera_time=float(f.get("camera_time", 0.0)),
+        )
+
+
+def _load_npz(path: Path) -> dict[str, np.ndarray]:
+    if not path.is_file():
+        raise FileNotFoundError(f"missing file: {path}")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except (ValueError, OSError, EOFError) as e:
+        raise ValueError(f"{path}: corrupt or not an .npz file ({e})") from None
+
+
+class SequenceWriter:
+    """Writes a sequence folder frame by frame; :meth:`close` writes the manifest."""
+
+    def __init__(self, root: str | Path, camera: CameraModel, extrinsics: Extrinsics, meta: dict | None = None):
+        self.root = Path(root)
+        for sub in ("images", "lidar", "gt"):
+            (self.root / sub).mkdir(parents=True, exist_ok=True)
+        self.manifest = {
+            "format": FORMAT,
+            "version": VERSION,
+            "camera": camera_to_dict(camera),
+            "extrinsics": {"matrix": extrinsics.matrix.tolist()},
+            "frames": [],
+            **(meta or {}),
+        }
+
+    def add(
+        self,
+        rgb: np.ndarray,
+        lidar: dict[str, np.ndarray],
+        pose: np.ndarray,
+        gt: dict | None = None,
+        camera: CameraModel | None = None,
+        extrinsics: Extrinsics | None = None,
+        **info,
+    ) -> int:
+        """Append a frame; ``camera`` / ``extrinsics`` override the sequence's for this frame."""
+        import cv2
+
+        i = len(self.manifest["frames"])
+        name = f"{i:06d}"
+        if not cv2.imwrite(str(self.root / "images" / f"{name}.png"), np.ascontiguousarray(rgb[..., ::-1])):
+            raise OSError(f"could not write image {name}")
+        np.savez_compressed(self.root / "lidar" / f"{name}.npz", **lidar)
+        entry = {
+            "index": i,
+            "image": f"images/{name}.png",
+            "lidar": f"lidar/{name}.npz",
+            "pose": np.asarray(pose).tolist(),
+            **info,
+        }
+        if camera is not None:
+            entry["camera"] = camera_to_dict(camera)
+        if extrinsics is not None:
+            entry["extrinsics"] = {"matrix": extrinsics.matrix.tolist()}
+        if gt:
+            np.savez_compressed(self.root / "gt" / f"{name}.npz", **gt)
+            entry["gt"] = f"gt/{name}.npz"
+        self.manifest["frames"].append(entry)
+        return i
+
+    def close(self) -> Path:
+        path = self.root / "manifest.json"
+        path.write_text(json.dumps(self.manifest, indent=1))
+        return path

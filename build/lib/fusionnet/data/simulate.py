@@ -1,0 +1,132 @@
+"""Simulate a scenario into a sequence folder (the body of ``fusionnet-simulate``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from fusionnet.data.scenarios import get_scenario
+from fusionnet.data.sequence import SequenceWriter
+from fusionnet.data.simulator import CAMERA_FPS, LIDAR_HZ, Rig, Simulator
+from fusionnet.geometry.equirectangular import EquirectangularCamera
+from fusionnet.geometry.projection import project_to_depth_map
+from fusionnet.viz import colorize, overlay_depth, save_rgb
+
+
+def select_sweeps(times: np.ndarray, frames: int | None) -> np.ndarray:
+    """All sweep times, or ``frames`` of them evenly spaced over the sequence (first and last included)."""
+    if frames is None or frames >= len(times):
+        return times
+    if frames < 1:
+        raise ValueError(f"frames must be >= 1, got {frames}")
+    return times[np.unique(np.round(np.linspace(0, len(times) - 1, frames)).astype(int))]
+
+
+def simulate_sequence(
+    scenario: int | str,
+    out: str | Path,
+    frames: int | None = None,
+    seed: int = 0,
+    width: int = 1024,
+    height: int = 512,
+    dropout: float = 0.01,
+    lost_beam: int | None = None,
+    progress: bool = True,
+    preview: bool = True,
+    times: list[float] | None = None,
+) -> Path:
+    """Render the paired (sweep, camera frame) samples of a scenario and write them as a sequence.
+
+    Returns the sequence folder. A ``preview.png`` shows, for the middle frame, the image with the
+    LiDAR returns overlaid, the ground-truth depth and the ground-truth free-space mask.
+    """
+    sc = get_scenario(scenario)
+    rig = Rig(camera=EquirectangularCamera(width, height))
+    sim = Simulator(sc, rig, seed=seed, dropout=dropout, lost_beam=lost_beam)
+    sweeps = np.asarray(times, dtype=np.float64) if times is not None else select_sweeps(sim.lidar_times(), frames)
+    out = Path(out)
+    meta = {
+        "name": f"scenario{sc.id}",
+        "scenario": sc.id,
+        "scenario_name": sc.name,
+        "description": sc.description,
+        "seed": seed,
+        "camera_fps": CAMERA_FPS,
+        "lidar_hz": LIDAR_HZ,
+        "lidar_model": rig.lidar.name,
+        "lidar_elevations_deg": list(rig.lidar.elevations_deg),
+        "rig": {"h_c": rig.h_c, "h_l": rig.h_l, "dx": rig.dx, "dy": rig.dy},
+        "ground_truth": True,
+        "objects": object_list(sc.scene),
+    }
+    w = SequenceWriter(out, rig.camera, rig.extrinsics, meta)
+    mid = len(sweeps) // 2
+    for k, t in enumerate(tqdm(sweeps, desc=f"scenario {sc.id}", disable=not progress, unit="frame")):
+        sweep = sim.scan_lidar(float(t))
+        tc = sim.paired_camera_time(float(t))
+        cam = sim.render_camera(tc)
+        lidar = {
+            "d": sweep.d.numpy(),
+            "beta": sweep.beta.numpy(),
+            "gamma": sweep.gamma.numpy(),
+            "intensity": sweep.intensity.numpy(),
+            "ring": sweep.ring.numpy().astype(np.int16),
+            "t": sweep.t.numpy(),
+            "label": sweep.label.numpy(),
+        }
+        gt = {"range": cam.range.numpy().astype(np.float32), "label": cam.label.numpy(), "free": cam.free.numpy()}
+        w.add(cam.rgb, lidar, sweep.pose, gt, lidar_time=float(t), camera_time=tc, camera_pose=cam.pose.tolist())
+        if preview and k == mid:
+            depth = project_to_depth_map(sweep.points(), rig.camera, rig.extrinsics)
+            write_preview(out / "preview.png", cam.rgb, depth, cam.range, cam.free)
+    w.close()
+    return out
+
+
+def object_list(scene) -> list[dict]:
+    """The scene's objects (world frame, metres) for the manifest: kind, label and geometry."""
+    out = [
+        {
+            "kind": "floor",
+            "label": "floor",
+            "z": 0.0,
+            "texture": scene.floor.texture,
+            "zones": [{"x_start": x, "texture": m.texture} for x, m in scene.floor_zones],
+        }
+    ]
+    out += [{"kind": "box", "label": b.label, "lo": list(b.lo), "hi": list(b.hi)} for b in scene.boxes]
+    out += [
+        {"kind": "cylinder", "label": c.label, "centre": list(c.centre), "radius": c.radius, "z": list(c.z)}
+        for c in scene.cylinders
+    ]
+    out += [
+        {
+            "kind": "sphere",
+            "label": s.label,
+            "centre": list(s.centre),
+            "radius": s.radius,
+            "velocity": list(s.velocity),
+            "t0": s.t0,
+            "active": list(s.active),
+        }
+        for s in scene.spheres
+    ]
+    return out
+
+
+def write_preview(
+    path: Path, rgb: np.ndarray, sparse: torch.Tensor, gt_range: torch.Tensor, gt_free: torch.Tensor
+) -> Path:
+    """Image + LiDAR overlay | GT depth | GT free-space mask, side by side (half resolution each)."""
+    import cv2
+
+    far = float(torch.quantile(gt_range[gt_range > 0], 0.95)) if (gt_range > 0).any() else 10.0
+    over = overlay_depth(rgb, sparse, max_depth=far, radius=1)
+    depth = colorize(gt_range, 0.0, far, invalid=(gt_range <= 0).numpy())
+    free = np.repeat((gt_free.numpy()[..., None] * 255).astype(np.uint8), 3, 2)
+    h, w = rgb.shape[:2]
+    panels = [cv2.resize(p, (w // 2, h // 2), interpolation=cv2.INTER_AREA) for p in (over, depth, free)]
+    return save_rgb(path, np.concatenate(panels, 1))

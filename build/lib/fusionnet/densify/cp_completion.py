@@ -1,0 +1,118 @@
+"""CP tensor factorisation with missing values (CP-WOPT, Acar et al. 2011) for depth completion.
+
+The depth map and the grey image are stacked into an (H, W, 2) tensor ``T`` with weights
+``Wt`` (1 where known: every grey pixel, the LiDAR pixels of the depth slice). A rank-R CP
+model ``T ~ sum_r a_r o b_r o c_r`` is fitted by minimising the weighted least squares
+``0.5 ||Wt * (T - [[A, B, C]])||^2 + 0.5 lambda (||A||^2 + ||B||^2 + ||C||^2)`` with L-BFGS,
+in torch (any device). Each slice is standardised first (depth by its observed mean and
+standard deviation, grey likewise) so both count equally.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from fusionnet.densify.patches import check_inputs, clean_sparse
+
+
+def cp_reconstruct(factors: list[torch.Tensor]) -> torch.Tensor:
+    """Full tensor from CP factors ``[(I, R), (J, R), (K, R), ...]``."""
+    letters = "abcdefgh"
+    spec = ",".join(f"{letters[i]}r" for i in range(len(factors))) + "->" + letters[: len(factors)]
+    return torch.einsum(spec, *factors)
+
+
+def cp_wopt(
+    tensor: torch.Tensor,
+    weights: torch.Tensor,
+    rank: int,
+    iters: int = 200,
+    reg: float = 0.0,
+    seed: int = 0,
+    tol: float = 1e-10,
+) -> list[torch.Tensor]:
+    """Weighted CP factorisation by L-BFGS (CP-WOPT).
+
+    Args:
+        tensor: (I, J, K, ...) data; entries with weight 0 are ignored.
+        weights: same shape, non-negative (0 = missing).
+        rank: R.
+        iters: maximum L-BFGS iterations.
+        reg: Tikhonov weight ``lambda`` on the factors.
+        seed: random initialisation seed.
+        tol: tolerance on the change of the loss.
+
+    Returns:
+        The factor matrices, one (dim, R) per mode.
+    """
+    if weights.shape != tensor.shape:
+        raise ValueError(f"weights {tuple(weights.shape)} do not match tensor {tuple(tensor.shape)}")
+    if rank < 1:
+        raise ValueError(f"rank must be >= 1, got {rank}")
+    # optimisation needs autograd even when called under no_grad / inference_mode
+    with torch.inference_mode(False), torch.enable_grad():
+        tensor, weights = tensor.clone(), weights.clone()
+        g = torch.Generator(device="cpu").manual_seed(seed)
+        scale = (tensor[weights > 0].abs().mean().clamp_min(1e-12) ** (1.0 / tensor.ndim)).item()
+        factors = [
+            (torch.randn(d, rank, generator=g, dtype=tensor.dtype) * scale / rank ** (0.5 / tensor.ndim))
+            .to(tensor.device)
+            .requires_grad_(True)
+            for d in tensor.shape
+        ]
+        t = torch.where(weights > 0, tensor, torch.zeros_like(tensor))
+        opt = torch.optim.LBFGS(
+            factors,
+            lr=1,
+            max_iter=iters,
+            tolerance_grad=1e-12,
+            tolerance_change=tol,
+            history_size=20,
+            line_search_fn="strong_wolfe",
+        )
+
+        def closure():
+            opt.zero_grad()
+            r = weights * (t - cp_reconstruct(factors))
+            loss = 0.5 * (r * r).sum()
+            if reg:
+                loss = loss + 0.5 * reg * sum((f * f).sum() for f in factors)
+            loss.backward()
+            return loss
+
+        opt.step(closure)
+    return [f.detach() for f in factors]
+
+
+class CPDensifier(nn.Module):
+    """Baseline: CP-WOPT completion of the stacked (depth, grey) tensor (no variance).
+
+    Args:
+        rank: CP rank.
+        iters: L-BFGS iterations.
+        reg: factor regularisation (on standardised data).
+        seed: initialisation seed.
+    """
+
+    def __init__(self, rank: int = 16, iters: int = 300, reg: float = 1e-2, seed: int = 0):
+        super().__init__()
+        self.rank, self.iters, self.reg, self.seed = rank, iters, reg, seed
+
+    def forward(self, grey: torch.Tensor, sparse_depth: torch.Tensor):
+        check_inputs(grey, sparse_depth)
+        sparse_depth = clean_sparse(sparse_depth)
+        out = torch.zeros_like(sparse_depth)
+        for b in range(sparse_depth.shape[0]):  # frames, not pixels
+            d, gr = sparse_depth[b, 0], grey[b, 0]
+            obs = d > 0
+            if not obs.any():
+                continue
+            dm, ds = d[obs].mean(), d[obs].std().clamp_min(1e-6) if obs.sum() > 1 else d.new_tensor(1.0)
+            gm, gs = gr.mean(), gr.std().clamp_min(1e-6)
+            T = torch.stack(((d - dm) / ds, (gr - gm) / gs), -1)
+            Wt = torch.stack((obs.to(d.dtype), torch.ones_like(gr)), -1)
+            f = cp_wopt(T, Wt, self.rank, self.iters, self.reg, self.seed)
+            rec = cp_reconstruct(f)[..., 0] * ds + dm
+            out[b, 0] = torch.where(obs, d, rec).clamp_min(0)
+        return out, None

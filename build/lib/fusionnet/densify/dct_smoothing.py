@@ -1,0 +1,140 @@
+"""Robust DCT-based smoothing of gridded data with missing values (Garcia 2010, "smoothn").
+
+Penalised least squares ``min_z ||W^(1/2) (y - z)||^2 + s ||D z||^2`` solved in the DCT domain,
+where ``D`` is the second-difference operator: ``z = IDCT(Gamma * DCT(W (y - z) + z))`` iterated,
+``Gamma = 1 / (1 + s Lambda^2)``, ``Lambda`` the eigenvalues of ``D``. Missing pixels have weight
+0; robust bisquare weights down-weight outliers; ``s`` is fixed or chosen by generalised
+cross-validation (GCV).
+
+Convention: ``s`` is Garcia's (``Gamma = 1 / (1 + s Lambda^2)``). openpiv's ``smoothn`` writes
+``Gamma = 1 / (1 + (s Lambda)^2)``, so its ``s`` is the square root of ours.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+from fusionnet.densify.dct import dct2, idct2
+from fusionnet.densify.nearest import nearest_fill
+from fusionnet.densify.patches import check_inputs, clean_sparse
+
+
+def _lambda(h: int, w: int, dtype, device) -> torch.Tensor:
+    lr = -2 + 2 * torch.cos(math.pi * torch.arange(h, dtype=dtype, device=device) / h)
+    lc = -2 + 2 * torch.cos(math.pi * torch.arange(w, dtype=dtype, device=device) / w)
+    return lr[:, None] + lc[None, :]
+
+
+def _bisquare(r: torch.Tensor, w: torch.Tensor, h: float) -> torch.Tensor:
+    obs = w > 0
+    rr = r[obs]
+    mad = (rr - rr.median()).abs().median().clamp_min(1e-12)
+    u = (r / (1.4826 * mad * math.sqrt(max(1 - h, 1e-6)))).abs()
+    return torch.where(u < 4.685, (1 - (u / 4.685) ** 2) ** 2, torch.zeros_like(u)) * obs
+
+
+def smoothn(
+    y: torch.Tensor,
+    weights: torch.Tensor,
+    s: float | None = None,
+    robust: bool = False,
+    max_iter: int = 100,
+    tol: float = 1e-3,
+    z0: torch.Tensor | None = None,
+) -> tuple[torch.Tensor, float]:
+    """Smooth a 2-D field with missing values.
+
+    Args:
+        y: (H, W) data (values at zero-weight pixels are ignored).
+        weights: (H, W) non-negative weights, 0 = missing.
+        s: smoothing parameter (Garcia's convention); None chooses it by GCV.
+        robust: iteratively re-weight with bisquare weights (3 robust steps).
+        max_iter: iterations per robust step.
+        tol: relative change of ``z`` that stops the iteration.
+        z0: initial guess (default: nearest-neighbour fill of the observed pixels).
+
+    Returns:
+        ``(z, s)``: the smooth field (H, W) and the smoothing parameter used.
+    """
+    if y.ndim != 2 or weights.shape != y.shape:
+        raise ValueError(f"y and weights must be (H, W) of one shape, got {tuple(y.shape)}, {tuple(weights.shape)}")
+    if (weights < 0).any():
+        raise ValueError("weights must be non-negative")
+    w = weights.to(y.dtype) * torch.isfinite(y)
+    y = torch.where(w > 0, y, torch.zeros_like(y))
+    if not (w > 0).any():
+        raise ValueError("smoothn needs at least one observed value")
+    H, W = y.shape
+    lam = _lambda(H, W, y.dtype, y.device)
+    weighted = bool((w != 1).any())
+    if z0 is None:
+        z0 = (
+            nearest_fill(torch.where(w > 0, y.clamp_min(1e-30), torch.zeros_like(y))[None, None])[0, 0]
+            if weighted
+            else torch.zeros_like(y)
+        )
+        z0 = torch.where(w > 0, y, z0)
+    z = z0.clone()
+    rf = 1.75 if weighted else 1.0  # relaxation factor (Garcia) speeds up convergence
+    n_obs = float((w > 0).sum())
+    auto = s is None
+    n = y.numel()
+    log_s = torch.linspace(-3, 6, 28, dtype=torch.float64).tolist()
+    wtot = w.clone()
+    steps = 3 if robust else 1
+    for _ in range(steps):
+        it = 0
+        change = math.inf
+        while change > tol and it < max_iter:
+            it += 1
+            dct_y = dct2(wtot * (y - z) + z)
+            if auto and (it & (it - 1)) == 0:  # GCV at iterations 1, 2, 4, 8, ...
+                best = None
+                for ls in log_s:
+                    gam = 1 / (1 + 10**ls * lam**2)
+                    yhat = idct2(gam * dct_y)
+                    rss = float((wtot * (y - yhat) ** 2).sum())
+                    trh = float(gam.sum())
+                    score = rss / n_obs / (1 - trh / n) ** 2
+                    if best is None or score < best[0]:
+                        best = (score, 10**ls)
+                s = best[1]
+            gam = 1 / (1 + s * lam**2)
+            z_new = rf * idct2(gam * dct_y) + (1 - rf) * z
+            change = float(torch.linalg.vector_norm(z - z_new) / torch.linalg.vector_norm(z_new).clamp_min(1e-30))
+            z = z_new
+            if not weighted:
+                break
+        if robust:
+            h = math.sqrt(1 + 16 * s)
+            h = math.sqrt(1 + h) / math.sqrt(2) / h
+            wtot = w * _bisquare(y - z, w, h)
+    return z, float(s)
+
+
+class DCTDensifier(nn.Module):
+    """Baseline: robust DCT smoothing of the sparse depth map (no variance).
+
+    Args:
+        s: fixed smoothing parameter (Garcia's convention); None = GCV (poor at LiDAR sparsity).
+        robust: bisquare re-weighting.
+        max_iter, tol: iteration control.
+    """
+
+    def __init__(self, s: float | None = 1.0, robust: bool = True, max_iter: int = 100, tol: float = 1e-3):
+        super().__init__()
+        self.s, self.robust, self.max_iter, self.tol = s, robust, max_iter, tol
+
+    def forward(self, grey: torch.Tensor, sparse_depth: torch.Tensor):
+        check_inputs(grey, sparse_depth)
+        sparse_depth = clean_sparse(sparse_depth)
+        out = torch.zeros_like(sparse_depth)
+        for b in range(sparse_depth.shape[0]):  # frames, not pixels
+            d = sparse_depth[b, 0]
+            if not (d > 0).any():
+                continue
+            out[b, 0], _ = smoothn(d, (d > 0).to(d.dtype), self.s, self.robust, self.max_iter, self.tol)
+        return out, None

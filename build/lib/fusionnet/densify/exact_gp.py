@@ -1,0 +1,231 @@
+"""Batched exact GP regression over padded, ragged patches (SPEC §3, corrected eqs. 9-10).
+
+For each patch ``p`` with ``N_p = lengths[p]`` training points::
+
+    K_y  = K(X, X) + sigma_n^2 I
+    mu*  = m + K(X, X*)^T K_y^-1 (f - m)
+    var* = diag K(X*, X*) - diag K(X, X*)^T K_y^-1 K(X, X*)
+
+Padding (rows ``i >= N_p``) is inert: identity rows/columns in ``K_y``, zero targets, zero
+cross-covariance, so a padded patch gives exactly the unpadded result.
+
+Numerics: the Cholesky factorisation of every system is attempted in the input dtype; systems
+that fail get jitter (``1e-6, 1e-4, 1e-2`` times the signal variance) added *to themselves
+only*; systems that still fail are solved in float64. Counts are returned in :class:`SolveStats`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import torch
+
+from fusionnet.densify.kernels import rbf_ard
+
+JITTERS = (1e-6, 1e-4, 1e-2)
+
+
+@dataclass
+class SolveStats:
+    """How many systems needed each rescue (all counts are patches)."""
+
+    systems: int = 0
+    jitter: int = 0
+    float64: int = 0
+    failed: int = 0
+
+    def __iadd__(self, other: SolveStats) -> SolveStats:
+        self.systems += other.systems
+        self.jitter += other.jitter
+        self.float64 += other.float64
+        self.failed += other.failed
+        return self
+
+
+def _check_batch(x_train, y_train, x_query, lengths):
+    if x_train.ndim != 3 or x_query.ndim != 3:
+        raise ValueError(
+            f"x_train and x_query must be (P, N, D) and (P, M, D), got {tuple(x_train.shape)}, {tuple(x_query.shape)}"
+        )
+    P, N, D = x_train.shape
+    if x_query.shape[0] != P or x_query.shape[2] != D:
+        raise ValueError(f"x_query {tuple(x_query.shape)} does not match x_train {tuple(x_train.shape)}")
+    if y_train.shape != (P, N):
+        raise ValueError(f"y_train must have shape ({P}, {N}), got {tuple(y_train.shape)}")
+    if lengths.shape != (P,):
+        raise ValueError(f"lengths must have shape ({P},), got {tuple(lengths.shape)}")
+    if lengths.numel() and (int(lengths.min()) < 0 or int(lengths.max()) > N):
+        raise ValueError(f"lengths must lie in [0, {N}]")
+
+
+def padding_mask(lengths: torch.Tensor, n: int) -> torch.Tensor:
+    """(P, N) bool, True for real (non-padding) entries."""
+    return torch.arange(n, device=lengths.device)[None, :] < lengths[:, None]
+
+
+def robust_cholesky(K: torch.Tensor, scale: torch.Tensor | float) -> tuple[torch.Tensor, SolveStats]:
+    """Cholesky of a batch of SPD matrices (P, N, N) with per-system rescue.
+
+    Returns the lower factor in K's dtype when possible; systems that fail even with jitter are
+    factorised in float64 and cast back (their factor is still accurate to the dtype's precision
+    for the solves that follow, since the jittered float64 system is well defined). Systems that
+    fail everywhere get the factor of ``diag(K)`` (independent points) and are counted as failed.
+    """
+    stats = SolveStats(systems=K.shape[0])
+    L, info = torch.linalg.cholesky_ex(K)
+    bad = info != 0
+    if not bad.any():
+        return L, stats
+    L = L.clone()
+    eye = torch.eye(K.shape[-1], dtype=K.dtype, device=K.device)
+    idx = torch.nonzero(bad).squeeze(1)
+    scale_t = torch.as_tensor(scale, dtype=K.dtype, device=K.device)
+    for j in JITTERS:
+        Kj = K[idx] + (j * scale_t) * eye
+        Lj, infoj = torch.linalg.cholesky_ex(Kj)
+        okj = infoj == 0
+        if okj.any():
+            L[idx[okj]] = Lj[okj]
+            stats.jitter += int(okj.sum())
+        idx = idx[~okj]
+        if idx.numel() == 0:
+            return L, stats
+    K64 = K[idx].double() + (JITTERS[0] * float(scale_t)) * torch.eye(K.shape[-1], dtype=torch.float64, device=K.device)
+    L64, info64 = torch.linalg.cholesky_ex(K64)
+    ok64 = info64 == 0
+    if ok64.any():
+        L[idx[ok64]] = L64[ok64].to(K.dtype)
+        stats.float64 += int(ok64.sum())
+    left = idx[~ok64]
+    if left.numel():
+        d = torch.diagonal(K[left], dim1=-2, dim2=-1).clamp_min(float(scale_t) * 1e-2)
+        L[left] = torch.diag_embed(d.sqrt())
+        stats.failed += int(left.numel())
+    return L, stats
+
+
+def gp_posterior(
+    x_train: torch.Tensor,
+    y_train: torch.Tensor,
+    x_query: torch.Tensor,
+    lengths: torch.Tensor,
+    lengthscale: torch.Tensor,
+    signal_var: float | torch.Tensor,
+    noise_var: float | torch.Tensor,
+    mean: torch.Tensor | None = None,
+    kernel: Callable | None = None,
+    return_stats: bool = False,
+):
+    """Posterior mean and variance of an exact GP, batched over padded patches.
+
+    Args:
+        x_train: (P, N, D) training inputs, padded.
+        y_train: (P, N) targets (padding values are ignored).
+        x_query: (P, M, D) query inputs.
+        lengths: (P,) number of real training points per patch (0 allowed: prior).
+        lengthscale: (D,) ARD length scales.
+        signal_var: ``sigma_f^2``.
+        noise_var: ``sigma_n^2``.
+        mean: (P,) constant prior mean per patch (default 0).
+        kernel: optional ``kernel(x1, x2) -> (P, N, M)`` replacing the RBF (then
+            ``lengthscale``/``signal_var`` are only used for scaling the jitter).
+        return_stats: also return :class:`SolveStats`.
+
+    Returns:
+        ``(mean (P, M), var (P, M))`` of the latent function (add ``noise_var`` for a noisy
+        observation), in the input dtype.
+
+    Example:
+        >>> x = torch.tensor([[[0.0], [1.0]]]); q = torch.tensor([[[0.0]]])
+        >>> m, v = gp_posterior(x, torch.tensor([[1.0, 1.0]]), q, torch.tensor([2]), torch.ones(1), 1.0, 1e-6)
+        >>> round(m.item(), 4), v.item() < 1e-5
+        (1.0, True)
+    """
+    _check_batch(x_train, y_train, x_query, lengths)
+    P, N, _ = x_train.shape
+    M = x_query.shape[1]
+    dt, dev = x_train.dtype, x_train.device
+    lengths = lengths.to(dev)
+    if mean is None:
+        mean = torch.zeros(P, dtype=dt, device=dev)
+    sv = torch.as_tensor(signal_var, dtype=dt, device=dev)
+    nv = torch.as_tensor(noise_var, dtype=dt, device=dev)
+    kfun = kernel if kernel is not None else (lambda a, b: rbf_ard(a, b, lengthscale, sv))
+    real = padding_mask(lengths, N)
+    Kxx = kfun(x_train, x_train)
+    Kxq = kfun(x_train, x_query)
+    if kernel is None:
+        prior_var = sv.expand(P, M)
+    else:
+        prior_var = torch.diagonal(kfun(x_query, x_query), dim1=-2, dim2=-1)
+    resid = y_train - mean[:, None]
+    dmu, var, stats = solve_posterior(Kxx, Kxq, resid, real, nv, prior_var, sv.detach())
+    mu = mean[:, None] + dmu
+    if return_stats:
+        return mu, var, stats
+    return mu, var
+
+
+def solve_posterior(
+    Kxx: torch.Tensor,
+    Kxq: torch.Tensor,
+    resid: torch.Tensor,
+    real: torch.Tensor,
+    noise_var: torch.Tensor,
+    prior_var: torch.Tensor,
+    scale: torch.Tensor | float,
+    cross_masked: bool = False,
+) -> tuple[torch.Tensor, torch.Tensor, SolveStats]:
+    """The shared solve: given noise-free ``K(X, X)`` (P, N, N), ``K(X, X*)`` (P, N, M), residual
+    targets (P, N) and the padding mask (P, N), return the posterior mean offset ``K*^T K_y^-1 r``,
+    the variance ``prior_var - diag(K*^T K_y^-1 K*)`` (P, M) and the rescue counts.
+    ``cross_masked``: the caller already zeroed the padding rows of ``Kxq`` (saves a pass).
+    ``prior_var`` may be a scalar tensor (stationary kernel)."""
+    P, N = resid.shape
+    dt, dev = Kxx.dtype, Kxx.device
+    realf = real.to(dt)
+    Kxx = Kxx * (realf[:, :, None] * realf[:, None, :])
+    diag = torch.where(real, noise_var.to(dt).expand(P, N), torch.ones((), dtype=dt, device=dev))
+    Kxx = Kxx + torch.diag_embed(diag)
+    if not cross_masked:
+        Kxq = Kxq * realf[:, :, None]
+    r = torch.where(real, resid, torch.zeros((), dtype=dt, device=dev))
+    L, stats = robust_cholesky(Kxx, scale)
+    alpha = torch.cholesky_solve(r.unsqueeze(-1), L)  # (P, N, 1) = K_y^-1 r
+    dmu = (Kxq.transpose(1, 2) @ alpha).squeeze(-1)  # K*^T K_y^-1 r
+    # L^-1 once per system, then one batched matmul (much faster than a batched trsm over M columns)
+    eye = torch.eye(N, dtype=dt, device=dev).expand(P, N, N)
+    Linv = torch.linalg.solve_triangular(L, eye, upper=False)
+    Vt = Kxq.transpose(1, 2) @ Linv.transpose(1, 2)  # (P, M, N) = (L^-1 K*)^T, rows contiguous
+    var = (prior_var - (Vt * Vt).sum(-1)).clamp_min(0)
+    return dmu, var, stats
+
+
+def gp_log_marginal_likelihood(
+    x_train: torch.Tensor,
+    y_train: torch.Tensor,
+    lengths: torch.Tensor,
+    kernel: Callable,
+    noise_var: torch.Tensor,
+    mean: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """Summed log marginal likelihood ``sum_p log N(f_p | m_p, K_y,p)`` over padded patches.
+
+    Padding contributes exactly zero (identity rows, zero residuals). Differentiable in the
+    kernel's parameters and ``noise_var``.
+    """
+    P, N, _ = x_train.shape
+    dt, dev = x_train.dtype, x_train.device
+    real = padding_mask(lengths.to(dev), N)
+    realf = real.to(dt)
+    K = kernel(x_train, x_train) * (realf[:, :, None] * realf[:, None, :])
+    diag = torch.where(real, noise_var.to(dt).expand(P, N), torch.ones((), dtype=dt, device=dev))
+    K = K + torch.diag_embed(diag)
+    m = torch.zeros(P, dtype=dt, device=dev) if mean is None else mean
+    r = torch.where(real, y_train - m[:, None], torch.zeros((), dtype=dt, device=dev))
+    L, _ = robust_cholesky(K, 1.0)
+    a = torch.linalg.solve_triangular(L, r.unsqueeze(-1), upper=False).squeeze(-1)
+    logdet = 2 * torch.log(torch.diagonal(L, dim1=-2, dim2=-1)).sum(-1)
+    return (-0.5 * (a * a).sum(-1) - 0.5 * logdet - 0.5 * lengths.to(dt) * math.log(2 * math.pi)).sum()

@@ -1,0 +1,364 @@
+"""The batched exact-GP densifier (SPEC §3): sparse LiDAR depth + grey image -> dense depth and variance."""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from fusionnet.densify.exact_gp import SolveStats, gp_log_marginal_likelihood, solve_posterior
+from fusionnet.densify.kernels import KERNELS, Kernel, SpatialGreyKernel, inv_softplus, log_sqrt_tiny
+from fusionnet.densify.patches import (
+    PatchBatch,
+    check_inputs,
+    clean_sparse,
+    fill_from_neighbours,
+    gather_patches,
+    untile,
+)
+
+MEANS = ("constant", "zero", "plane")
+
+
+@dataclass
+class DensifyOutput:
+    """Dense result of a densifier.
+
+    Attributes:
+        depth: (B, 1, H, W) posterior mean (metres).
+        variance: (B, 1, H, W) posterior variance of the latent depth (m^2), or None for
+            methods without one.
+        prior_mask: (B, 1, H, W) bool, True where the context window had no LiDAR pixel and
+            the output is the prior (mean from neighbouring patches, variance ``sigma_f^2``).
+        stats: numerical rescues (see :class:`fusionnet.densify.exact_gp.SolveStats`).
+    """
+
+    depth: torch.Tensor
+    variance: torch.Tensor | None
+    prior_mask: torch.Tensor | None = None
+    stats: SolveStats = field(default_factory=SolveStats)
+
+
+def exp_no_subnormal_(arg: torch.Tensor) -> torch.Tensor:
+    """In-place ``exp`` that returns exact zeros below ``sqrt(tiny)`` (1e-19 in float32, 1e-154 in float64).
+
+    Kernel values of far-apart pixels are tiny; their products in the solve (``V * V``, ``L^-1 K``)
+    become subnormal numbers, whose arithmetic is several times slower on CPUs. Zeroing the kernel
+    below ``sqrt(tiny)`` keeps every product normal and changes results by < 1e-15 relative.
+    """
+    return F.threshold_(arg, log_sqrt_tiny(arg.dtype), -math.inf).exp_()
+
+
+def grid_cross_covariance(
+    kernel: Kernel, x_train: torch.Tensor, query_grey: torch.Tensor, n: int, real: torch.Tensor | None = None
+) -> torch.Tensor:
+    """``K(X, X*)`` (P, N, n*n) for an RBF kernel when X* is the patch's n x n pixel grid.
+
+    The spatial exponent is separable on the grid: ``-dr^2/2l_r^2 - dc^2/2l_c^2`` is an outer sum of
+    (P, N, n) row and column terms, so the full (P, N, n*n) tensor is built with one add, the grey
+    term and one exp. The signal variance and the padding mask ``real`` (P, N) are folded into the
+    small row term.
+    """
+    ls = kernel.lengthscale.to(x_train)
+    q = torch.arange(n, dtype=x_train.dtype, device=x_train.device)
+    log_sv = torch.log(kernel.outputscale.to(x_train))
+    ar = -0.5 * ((x_train[..., 0:1] - q) / ls[0]) ** 2 + log_sv  # (P, N, n)
+    if real is not None:
+        ar = ar.masked_fill(~real[..., None], -math.inf)
+    ac = -0.5 * ((x_train[..., 1:2] - q) / ls[1]) ** 2
+    P, N, _ = x_train.shape
+    lo = log_sqrt_tiny(x_train.dtype)
+    grad = torch.is_grad_enabled() and (x_train.requires_grad or ls.requires_grad or log_sv.requires_grad)
+    if 2 not in kernel.features:
+        arg = (ar[..., :, None] + ac[..., None, :]).reshape(P, N, n * n)
+    elif grad:
+        d = (x_train[..., 2:3] - query_grey[:, None, :]) / ls[2]
+        arg = (ar[..., :, None] + ac[..., None, :]).reshape(P, N, n * n) - 0.5 * d * d
+    else:  # fused in-place passes: arg = ar (+) ac - d^2, built in the (P, N, n, n) layout
+        c = 0.7071067811865476 / ls[2]
+        d = (x_train[..., 2:3] * c - query_grey[:, None, :] * c).view(P, N, n, n)
+        arg = torch.addcmul(ar[..., :, None], d, d, value=-1.0).add_(ac[..., None, :]).view(P, N, n * n)
+    if grad:
+        return torch.exp(F.threshold(arg, lo, -math.inf))
+    return exp_no_subnormal_(arg)
+
+
+def _plane_fit(x: torch.Tensor, y: torch.Tensor, lengths: torch.Tensor, ridge: float = 1e-3) -> torch.Tensor:
+    """Least-squares plane ``depth = a + b row + c col`` per patch, (P, 3); constant when N < 3."""
+    P, N, _ = x.shape
+    real = (torch.arange(N, device=x.device)[None] < lengths[:, None]).to(x.dtype)
+    A = torch.cat((torch.ones_like(x[..., :1]), x[..., :2] / 16.0), -1) * real[..., None]
+    AtA = A.transpose(1, 2) @ A + ridge * torch.eye(3, dtype=x.dtype, device=x.device)
+    Aty = A.transpose(1, 2) @ (y * real).unsqueeze(-1)
+    coef = torch.linalg.solve(AtA, Aty).squeeze(-1)
+    const = (y * real).sum(1) / lengths.clamp_min(1).to(x.dtype)
+    few = lengths < 3
+    coef = torch.where(few[:, None], torch.stack((const, torch.zeros_like(const), torch.zeros_like(const)), 1), coef)
+    return coef
+
+
+class GPDensifier(nn.Module):
+    """Patch-wise exact GP resolution matching (the paper's method, SPEC §3).
+
+    Args:
+        kernel: a :class:`~fusionnet.densify.kernels.Kernel` or a name in ``KERNELS``
+            (default: the paper's spatial x grey kernel).
+        noise_std: initial observation noise ``sigma_n`` (m).
+        noise_floor: lower bound of ``sigma_n`` (m); at least the sensor's range noise.
+        patch_size: n (default 16).
+        context: pixels of context on each side (default n // 2).
+        mean: prior mean: ``constant`` (window mean, the paper's), ``zero`` or ``plane``.
+        chunk_size: patches solved together (bounds memory; patches are bucketed by their
+            number of points so padding stays small).
+        max_points: optional cap on training points per window (nearest the patch centre).
+        kernel_kwargs: passed to the kernel class when ``kernel`` is a name.
+
+    Example:
+        >>> gp = GPDensifier()
+        >>> grey = torch.rand(1, 1, 32, 48); sparse = torch.zeros(1, 1, 32, 48)
+        >>> sparse[..., ::4, ::4] = 5.0
+        >>> depth, var = gp(grey, sparse)
+        >>> depth.shape, bool((depth - 5).abs().max() < 1e-3)
+        (torch.Size([1, 1, 32, 48]), True)
+    """
+
+    def __init__(
+        self,
+        kernel: Kernel | str | None = None,
+        noise_std: float = 0.05,
+        noise_floor: float = 0.03,
+        patch_size: int = 16,
+        context: int | None = None,
+        mean: str = "constant",
+        chunk_size: int = 32,
+        max_points: int | None = None,
+        kernel_kwargs: dict | None = None,
+    ):
+        super().__init__()
+        if isinstance(kernel, str):
+            if kernel not in KERNELS:
+                raise ValueError(f"unknown kernel {kernel!r}; known: {sorted(KERNELS)}")
+            kernel = KERNELS[kernel](**(kernel_kwargs or {}))
+        self.kernel = kernel if kernel is not None else SpatialGreyKernel(**(kernel_kwargs or {}))
+        if mean not in MEANS:
+            raise ValueError(f"unknown prior mean {mean!r}; known: {MEANS}")
+        if patch_size < 2:
+            raise ValueError(f"patch_size must be >= 2, got {patch_size}")
+        if noise_std < noise_floor:
+            raise ValueError(f"noise_std {noise_std} is below noise_floor {noise_floor}")
+        self.noise_floor = float(noise_floor)
+        self.raw_noise = nn.Parameter(torch.tensor(inv_softplus(max(noise_std**2 - noise_floor**2, 1e-8))))
+        self.patch_size = int(patch_size)
+        self.context = self.patch_size // 2 if context is None else int(context)
+        self.mean = mean
+        self.chunk_size = int(chunk_size)
+        self.max_points = max_points
+
+    @property
+    def noise_var(self) -> torch.Tensor:
+        """``sigma_n^2`` = softplus(raw) + floor^2."""
+        return F.softplus(self.raw_noise) + self.noise_floor**2
+
+    def _means(self, pb: PatchBatch) -> tuple[torch.Tensor, torch.Tensor]:
+        """Prior mean at the training points (P, N) and at the patch pixels (P, n*n)."""
+        x, y, lengths = pb.x_train, pb.y_train, pb.lengths
+        P, N = y.shape
+        n = pb.patch_size
+        if self.mean == "zero":
+            return torch.zeros_like(y), y.new_zeros(P, n * n)
+        if self.mean == "constant":
+            m = y.sum(1) / lengths.clamp_min(1).to(y.dtype)
+            return m[:, None].expand(P, N), m[:, None].expand(P, n * n)
+        coef = _plane_fit(x, y, lengths)
+        q = torch.arange(n, dtype=y.dtype, device=y.device) / 16.0
+        qr = q[:, None].expand(n, n).reshape(-1)
+        qc = q[None, :].expand(n, n).reshape(-1)
+        mt = coef[:, :1] + coef[:, 1:2] * x[..., 0] / 16.0 + coef[:, 2:3] * x[..., 1] / 16.0
+        mq = coef[:, :1] + coef[:, 1:2] * qr + coef[:, 2:3] * qc
+        return mt, mq
+
+    def _cross(self, x: torch.Tensor, qg: torch.Tensor, real: torch.Tensor) -> torch.Tensor:
+        """K(X, X*) with padding rows zeroed."""
+        n = self.patch_size
+        if self.kernel.kind == "rbf":
+            return grid_cross_covariance(self.kernel, x, qg, n, real)
+        q = torch.arange(n, dtype=x.dtype, device=x.device)
+        xq = torch.stack((q[:, None].expand(n, n).reshape(-1), q[None, :].expand(n, n).reshape(-1)), -1)
+        xq = torch.cat((xq.expand(x.shape[0], -1, -1), qg[..., None]), -1)
+        return self.kernel(x, xq) * real[..., None].to(x.dtype)
+
+    def densify(self, grey: torch.Tensor, sparse_depth: torch.Tensor) -> DensifyOutput:
+        """Dense depth, variance, prior flags and rescue counts for (B, 1, H, W) inputs.
+
+        NaN/inf depths count as missing; negative depths and non-finite grey raise ``ValueError``.
+        Kernel values below the smallest normal float are set to zero (see :func:`exp_no_subnormal_`).
+        """
+        check_inputs(grey, sparse_depth)
+        sparse_depth = clean_sparse(sparse_depth).to(grey.dtype)
+        pb = gather_patches(grey, sparse_depth, self.patch_size, self.context, self.max_points)
+        P = pb.lengths.shape[0]
+        nn2 = self.patch_size**2
+        dt, dev = grey.dtype, grey.device
+        mt, mq = self._means(pb)
+        mu = mq.clone()
+        sv = self.kernel.outputscale.to(dt)
+        var = sv.expand(P, nn2).clone()
+        nv = self.noise_var.to(dt)
+        stats = SolveStats()
+        has = pb.lengths > 0
+        order = torch.argsort(pb.lengths, stable=True)
+        order = order[has[order]]
+        # one gather into size order; the chunks below are then contiguous slices (views)
+        lens_s = pb.lengths[order]
+        x_s, r_s = pb.x_train[order], pb.y_train[order] - mt[order]
+        qg_s, mq_s = pb.query_grey[order], mq[order]
+        mu_s = torch.empty_like(mq_s)
+        var_s = torch.empty_like(mq_s)
+
+        def solve_chunk(start: int) -> SolveStats:
+            stop = min(start + self.chunk_size, order.numel())
+            nmax = int(lens_s[stop - 1])  # sorted ascending: the last is the largest
+            x = x_s[start:stop, :nmax]
+            real = torch.arange(nmax, device=dev)[None] < lens_s[start:stop, None]
+            Kxx = self.kernel(x, x)
+            Kxq = self._cross(x, qg_s[start:stop], real)
+            dmu, v, st = solve_posterior(Kxx, Kxq, r_s[start:stop, :nmax], real, nv, sv, sv.detach(), cross_masked=True)
+            mu_s[start:stop] = mq_s[start:stop] + dmu
+            var_s[start:stop] = v
+            return st
+
+        for start in range(0, order.numel(), self.chunk_size):  # cache-sized chunks, bucketed by size
+            stats += solve_chunk(start)
+        mu[order] = mu_s
+        var[order] = var_s
+        prior = ~has
+        if prior.any():
+            if not has.any():
+                warnings.warn(
+                    "no LiDAR pixel in the frame: output is the prior (depth 0, variance sigma_f^2), "
+                    "flagged in prior_mask",
+                    stacklevel=2,
+                )
+            centre = mq.mean(1)
+            filled = fill_from_neighbours(centre, has, pb.grid)
+            mu[prior] = filled[prior][:, None].expand(-1, nn2)
+        prior_img = untile(prior[:, None].expand(P, nn2).to(dt), pb) > 0.5
+        return DensifyOutput(untile(mu, pb), untile(var, pb), prior_img, stats)
+
+    def forward(self, grey: torch.Tensor, sparse_depth: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(depth (B, 1, H, W), variance (B, 1, H, W))``; see :meth:`densify`."""
+        out = self.densify(grey, sparse_depth)
+        return out.depth, out.variance
+
+    def log_marginal_likelihood(
+        self,
+        grey: torch.Tensor,
+        sparse_depth: torch.Tensor,
+        max_patches: int | None = None,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
+        """Summed log marginal likelihood of the LiDAR pixels of all (or ``max_patches`` random) patches."""
+        check_inputs(grey, sparse_depth)
+        pb = gather_patches(
+            grey, clean_sparse(sparse_depth).to(grey.dtype), self.patch_size, self.context, self.max_points
+        )
+        keep = torch.nonzero(pb.lengths > 0).squeeze(1)
+        if max_patches is not None and keep.numel() > max_patches:
+            keep = keep[torch.randperm(keep.numel(), generator=generator, device=keep.device)[:max_patches]]
+        nmax = int(pb.lengths[keep].max()) if keep.numel() else 0
+        x, y, lens = pb.x_train[keep, :nmax], pb.y_train[keep, :nmax], pb.lengths[keep]
+        sub = PatchBatch(x, y, lens, pb.query_grey[keep], pb.grid, pb.shape, pb.patch_size)
+        mt, _ = self._means(sub)
+        return gp_log_marginal_likelihood(x, y - mt, lens, self.kernel, self.noise_var, None)
+
+    def fit(
+        self,
+        grey: torch.Tensor,
+        sparse_depth: torch.Tensor,
+        iters: int = 150,
+        lr: float = 0.05,
+        max_patches: int | None = 1024,
+        seed: int = 0,
+        verbose: bool = False,
+    ) -> list[float]:
+        """Type-II maximum likelihood on the LiDAR pixels of (B, 1, H, W) frames; see :meth:`fit_points`."""
+        check_inputs(grey, sparse_depth)
+        pb = gather_patches(
+            grey.double(), clean_sparse(sparse_depth).double(), self.patch_size, self.context, self.max_points
+        )
+        keep = torch.nonzero(pb.lengths > 0).squeeze(1)
+        g = torch.Generator(device=keep.device).manual_seed(seed)
+        if max_patches is not None and keep.numel() > max_patches:
+            keep = keep[torch.randperm(keep.numel(), generator=g, device=keep.device)[:max_patches]]
+        if keep.numel() == 0:
+            raise ValueError("cannot fit hyperparameters: no LiDAR pixel in the input")
+        nmax = int(pb.lengths[keep].max())
+        sub = PatchBatch(
+            pb.x_train[keep, :nmax],
+            pb.y_train[keep, :nmax],
+            pb.lengths[keep],
+            pb.query_grey[keep],
+            pb.grid,
+            pb.shape,
+            pb.patch_size,
+        )
+        mt, _ = self._means(sub)
+        return self.fit_points(sub.x_train, sub.y_train - mt, sub.lengths, iters, lr, verbose)
+
+    def fit_points(
+        self,
+        x: torch.Tensor,
+        y: torch.Tensor,
+        lengths: torch.Tensor,
+        iters: int = 150,
+        lr: float = 0.05,
+        verbose: bool = False,
+    ) -> list[float]:
+        """Maximise the summed log marginal likelihood of padded patch data with Adam, in float64.
+
+        Args:
+            x: (P, N, 3) features ``(row, col, grey)``; y: (P, N) targets with the prior mean
+                already removed; lengths: (P,).
+
+        Returns:
+            Negative LML per training point at each iteration.
+        """
+        x, y = x.double(), y.double()
+        n_points = max(int(lengths.sum()), 1)
+        orig = next(self.parameters()).dtype
+        self.double()
+        opt = torch.optim.Adam(self.parameters(), lr=lr)
+        hist = []
+        # gradients are accumulated over groups of patches of similar size, so that memory stays
+        # bounded (about `budget` Gram-matrix entries alive at once) however dense the windows are
+        order = torch.argsort(lengths, descending=True)
+        groups, start, budget = [], 0, 2_000_000
+        while start < order.numel():  # largest first: a group's first patch sets its padded size
+            nmax = max(int(lengths[order[start]]), 1)
+            size = max(1, budget // (nmax * nmax))
+            groups.append((order[start : start + size], nmax))
+            start += size
+        try:
+            for it in range(iters):
+                opt.zero_grad()
+                total = 0.0
+                for idx, nmax in groups:  # groups of patches, each batched
+                    loss = -gp_log_marginal_likelihood(
+                        x[idx, :nmax], y[idx, :nmax], lengths[idx], self.kernel, self.noise_var, None
+                    )
+                    loss.backward()
+                    total += loss.item()
+                opt.step()
+                hist.append(total / n_points)
+                if verbose and it % 25 == 0:
+                    print(
+                        f"iter {it:4d}  -lml/point {hist[-1]:.4f}  {self.kernel.extra_repr()}  "
+                        f"sigma_n={math.sqrt(self.noise_var.item()):.4f}"
+                    )
+        finally:
+            self.to(orig)
+        return hist

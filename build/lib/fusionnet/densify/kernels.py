@@ -1,0 +1,177 @@
+"""Covariance functions for the GP densifier (SPEC §3).
+
+Each kernel stores raw parameters behind softplus (positive by construction), exposes
+``lengthscale`` and ``outputscale`` (the signal variance ``sigma_f^2``, its own factor), and
+says which pixel features it uses. Features of a pixel are ``(row, col, grey)``; ``row`` and
+``col`` in pixels, ``grey`` in [0, 1].
+
+* :class:`SpatialGreyKernel` -- the paper's kernel: ``sigma_f^2 exp(-|x-x'|^2 / 2K_p) exp(-(I-I')^2 / 2K_I)``,
+  i.e. an ARD RBF over (row, col, grey) with length scales ``(sqrt K_p, sqrt K_p, sqrt K_I)``.
+* :class:`SpatialKernel` -- spatial closeness only (the grey factor switched off).
+* :class:`Matern52Kernel` -- Matern-5/2 over the same ARD distance.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+
+def inv_softplus(x: float) -> float:
+    """Inverse of softplus, for initialising raw parameters."""
+    return x + math.log(-math.expm1(-x)) if x < 20 else x
+
+
+def log_sqrt_tiny(dtype: torch.dtype) -> float:
+    """``log(sqrt(smallest normal number))`` of a float dtype: below it kernel values are zeroed."""
+    return 0.5 * math.log(torch.finfo(dtype).tiny)
+
+
+def scaled_sqdist(x1: torch.Tensor, x2: torch.Tensor, lengthscale: torch.Tensor) -> torch.Tensor:
+    """Squared ARD distance ``sum_d ((x1_d - x2_d) / l_d)^2``.
+
+    Args:
+        x1: (P, N, D). x2: (P, M, D). lengthscale: (D,).
+
+    Returns:
+        (P, N, M), computed by broadcasting differences (exact; no ``a^2 + b^2 - 2ab`` cancellation).
+    """
+    if x1.shape[-1] != x2.shape[-1] or lengthscale.shape[-1] != x1.shape[-1]:
+        raise ValueError(
+            f"feature dimensions differ: x1 {tuple(x1.shape)}, x2 {tuple(x2.shape)}, "
+            f"lengthscale {tuple(lengthscale.shape)}"
+        )
+    ls = lengthscale.to(x1)
+    a = x1 / ls
+    b = x2 / ls
+    if not (torch.is_grad_enabled() and (a.requires_grad or b.requires_grad)):
+        # exact differences (no matmul expansion), one fused op; its gradient at zero distance is
+        # not usable, hence the loop below when autograd is on
+        return torch.cdist(a, b, compute_mode="donot_use_mm_for_euclid_dist").square_()
+    d = torch.zeros(a.shape[:-1] + (b.shape[-2],), dtype=a.dtype, device=a.device)
+    for k in range(a.shape[-1]):  # D is 2 or 3: a loop over features, not points
+        diff = a[..., :, None, k] - b[..., None, :, k]
+        d = d + diff * diff
+    return d
+
+
+def rbf_ard(x1: torch.Tensor, x2: torch.Tensor, lengthscale: torch.Tensor, signal_var) -> torch.Tensor:
+    """ARD squared-exponential kernel ``signal_var * exp(-0.5 * sqdist)``, shape (P, N, M).
+
+    Example:
+        >>> x = torch.zeros(1, 2, 3)
+        >>> rbf_ard(x, x, torch.ones(3), 2.0)[0].tolist()
+        [[2.0, 2.0], [2.0, 2.0]]
+    """
+    arg = -0.5 * scaled_sqdist(x1, x2, lengthscale)
+    # exact zeros instead of values whose products go subnormal (slow on CPUs, numerically irrelevant)
+    return signal_var * torch.exp(F.threshold(arg, log_sqrt_tiny(arg.dtype), -math.inf))
+
+
+def matern52_ard(x1: torch.Tensor, x2: torch.Tensor, lengthscale: torch.Tensor, signal_var) -> torch.Tensor:
+    """ARD Matern-5/2 kernel, shape (P, N, M)."""
+    r = torch.sqrt(scaled_sqdist(x1, x2, lengthscale).clamp_min(1e-30)) * math.sqrt(5.0)
+    return signal_var * (1 + r + r * r / 3) * torch.exp(-r)
+
+
+class Kernel(nn.Module):
+    """Base: positive ``lengthscale`` (D,) and ``outputscale`` via softplus.
+
+    Args:
+        lengthscale: initial raw length scales (subclasses map them to one per used feature).
+        outputscale: initial signal variance ``sigma_f^2`` (m^2).
+        features: indices into ``(row, col, grey)`` that the kernel reads.
+    """
+
+    kind = "rbf"
+
+    def __init__(self, lengthscale, outputscale: float, features: tuple[int, ...]):
+        super().__init__()
+        ls = torch.as_tensor(lengthscale, dtype=torch.float64).flatten()
+        if (ls <= 0).any() or outputscale <= 0:
+            raise ValueError("length scales and outputscale must be positive")
+        self.features = tuple(features)
+        self.raw_lengthscale = nn.Parameter(torch.tensor([inv_softplus(float(v)) for v in ls]))
+        self.raw_outputscale = nn.Parameter(torch.tensor(inv_softplus(float(outputscale))))
+
+    @property
+    def lengthscale(self) -> torch.Tensor:
+        return F.softplus(self.raw_lengthscale)
+
+    @property
+    def outputscale(self) -> torch.Tensor:
+        return F.softplus(self.raw_outputscale)
+
+    def select(self, x: torch.Tensor) -> torch.Tensor:
+        """Pick this kernel's features from (..., 3) ``(row, col, grey)``."""
+        if x.shape[-1] == len(self.features):
+            return x
+        return x[..., list(self.features)]
+
+    def forward(self, x1: torch.Tensor, x2: torch.Tensor) -> torch.Tensor:
+        """Covariance (P, N, M) between feature sets (P, N, 3) and (P, M, 3)."""
+        f = rbf_ard if self.kind == "rbf" else matern52_ard
+        return f(self.select(x1), self.select(x2), self.lengthscale, self.outputscale)
+
+    def extra_repr(self) -> str:
+        return f"lengthscale={self.lengthscale.tolist()}, outputscale={self.outputscale.item():.4g}"
+
+
+class SpatialGreyKernel(Kernel):
+    """The paper's kernel (eqs. 11-12 with a signal variance): ARD RBF over (row, col, grey).
+
+    Args:
+        k_p: spatial width ``K_p`` (pixels^2); length scale ``sqrt(K_p)``.
+        k_i: grey-level width ``K_I``; length scale ``sqrt(K_I)``.
+        outputscale: ``sigma_f^2``.
+        k_p_rows: optional separate spatial width along the rows (an anisotropic extension).
+    """
+
+    def __init__(self, k_p: float = 36.0, k_i: float = 0.01, outputscale: float = 1.0, k_p_rows: float | None = None):
+        # isotropic (the paper): one spatial length scale; k_p_rows given: rows get their own
+        # (LiDAR rings are far apart vertically and dense horizontally)
+        self.ard = k_p_rows is not None
+        init = [math.sqrt(k_p_rows), math.sqrt(k_p), math.sqrt(k_i)] if self.ard else [math.sqrt(k_p), math.sqrt(k_i)]
+        super().__init__(init, outputscale, (0, 1, 2))
+
+    @property
+    def lengthscale(self) -> torch.Tensor:
+        ls = F.softplus(self.raw_lengthscale)
+        if self.ard:
+            return ls
+        return torch.stack((ls[0], ls[0], ls[1]))
+
+    @property
+    def k_p(self) -> torch.Tensor:
+        """Spatial width ``K_p`` (along the columns when the rows have their own)."""
+        return self.lengthscale[1] ** 2
+
+    @property
+    def k_i(self) -> torch.Tensor:
+        return self.lengthscale[2] ** 2
+
+
+class SpatialKernel(Kernel):
+    """Spatial closeness only (eq. 11): isotropic RBF over (row, col)."""
+
+    def __init__(self, k_p: float = 36.0, outputscale: float = 1.0):
+        super().__init__([math.sqrt(k_p)], outputscale, (0, 1))
+
+    @property
+    def lengthscale(self) -> torch.Tensor:
+        return F.softplus(self.raw_lengthscale).expand(2)
+
+    def select(self, x):
+        return x[..., :2]
+
+
+class Matern52Kernel(SpatialGreyKernel):
+    """Matern-5/2 over the paper's (row, col, grey) distance."""
+
+    kind = "matern52"
+
+
+KERNELS = {"spatial_grey": SpatialGreyKernel, "spatial": SpatialKernel, "matern52": Matern52Kernel}

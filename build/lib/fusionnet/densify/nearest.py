@@ -1,0 +1,34 @@
+"""Nearest-neighbour fill: each pixel takes the depth of the nearest LiDAR pixel (Euclidean)."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from scipy import ndimage
+from torch import nn
+
+from fusionnet.densify.patches import check_inputs, clean_sparse
+
+
+def nearest_fill(sparse_depth: torch.Tensor) -> torch.Tensor:
+    """(B, 1, H, W) -> (B, 1, H, W): exact Euclidean nearest observed pixel (scipy EDT per frame).
+
+    Frames with no observed pixel stay 0.
+    """
+    out = torch.zeros_like(sparse_depth)
+    d = sparse_depth.detach().cpu().numpy()
+    for b in range(d.shape[0]):  # frames, not pixels
+        miss = d[b, 0] <= 0
+        if miss.all():
+            continue
+        _, (ri, ci) = ndimage.distance_transform_edt(miss, return_indices=True)
+        out[b, 0] = torch.from_numpy(np.ascontiguousarray(d[b, 0][ri, ci])).to(out)
+    return out
+
+
+class NearestDensifier(nn.Module):
+    """Baseline: nearest-neighbour fill (no variance)."""
+
+    def forward(self, grey: torch.Tensor, sparse_depth: torch.Tensor):
+        check_inputs(grey, sparse_depth)
+        return nearest_fill(clean_sparse(sparse_depth)), None

@@ -1,0 +1,160 @@
+"""Tiling an image into n x n patches with context windows, and gathering their LiDAR pixels.
+
+All ops are vectorised over batch and patches (``unfold`` + one sort); no Python loop over
+patches or pixels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+
+
+@dataclass
+class PatchBatch:
+    """Training sets of all patches of a batch of frames.
+
+    Attributes:
+        x_train: (P, N, 3) ``(row, col, grey)`` of observed pixels in each context window,
+            rows/cols relative to the patch's top-left pixel, padded to N = max count.
+        y_train: (P, N) their depths (0 in padding).
+        lengths: (P,) number of observed pixels per window.
+        query_grey: (P, n * n) grey level of each patch pixel (row-major).
+        grid: (Gh, Gw) patches per frame; P = B * Gh * Gw.
+        shape: (B, H, W) of the input.
+    """
+
+    x_train: torch.Tensor
+    y_train: torch.Tensor
+    lengths: torch.Tensor
+    query_grey: torch.Tensor
+    grid: tuple[int, int]
+    shape: tuple[int, int, int]
+    patch_size: int
+
+
+def check_inputs(grey: torch.Tensor, sparse: torch.Tensor) -> None:
+    """Shape/dtype checks shared by every densifier (``grey``, ``sparse`` both (B, 1, H, W))."""
+    for name, t in (("grey", grey), ("sparse_depth", sparse)):
+        if not isinstance(t, torch.Tensor):
+            raise TypeError(f"{name} must be a torch.Tensor, got {type(t).__name__}")
+        if t.ndim != 4 or t.shape[1] != 1:
+            raise ValueError(f"{name} must have shape (B, 1, H, W), got {tuple(t.shape)}")
+        if not t.is_floating_point():
+            raise ValueError(f"{name} must be floating point, got {t.dtype}")
+    if grey.shape != sparse.shape:
+        raise ValueError(f"grey {tuple(grey.shape)} and sparse_depth {tuple(sparse.shape)} differ in shape")
+    if not _all_finite(grey):
+        raise ValueError("grey contains NaN or inf")
+    if (sparse < 0).any():
+        raise ValueError("sparse_depth has negative values (0 marks missing, depths are positive)")
+
+
+def _all_finite(t: torch.Tensor) -> bool:
+    """Fast path: a finite sum means every element is finite; otherwise check element-wise."""
+    if bool(torch.isfinite(t.sum())):
+        return True
+    return bool(torch.isfinite(t).all())
+
+
+def clean_sparse(sparse: torch.Tensor) -> torch.Tensor:
+    """NaN/inf depths are treated as missing (documented): replaced by 0."""
+    if _all_finite(sparse):
+        return sparse
+    return torch.where(torch.isfinite(sparse), sparse, torch.zeros((), dtype=sparse.dtype, device=sparse.device))
+
+
+def gather_patches(
+    grey: torch.Tensor,
+    sparse: torch.Tensor,
+    patch_size: int = 16,
+    context: int | None = None,
+    max_points: int | None = None,
+) -> PatchBatch:
+    """Cut (B, 1, H, W) inputs into patches and collect each context window's observed pixels.
+
+    Args:
+        grey: (B, 1, H, W) in [0, 1].
+        sparse: (B, 1, H, W) depth, 0 = missing.
+        patch_size: n.
+        context: extra pixels on every side of a patch (default n // 2).
+        max_points: keep at most this many observed pixels per window, chosen as the ones
+            nearest the patch centre (None: keep all).
+    """
+    n = int(patch_size)
+    c = n // 2 if context is None else int(context)
+    B, _, H, W = grey.shape
+    gh, gw = -(-H // n), -(-W // n)
+    ph, pw = gh * n - H, gw * n - W
+    g = F.pad(grey, (0, pw, 0, ph), mode="replicate")
+    s = F.pad(sparse, (0, pw, 0, ph))
+    gc = F.pad(g, (c, c, c, c), mode="replicate")
+    sc = F.pad(s, (c, c, c, c))
+    k = n + 2 * c
+    # strided views (B, 1, gh, gw, k, k) of the overlapping windows, then one copy each
+    win_d = sc.unfold(2, k, n).unfold(3, k, n).reshape(-1, k * k)  # (P, k*k)
+    win_g = gc.unfold(2, k, n).unfold(3, k, n).reshape(-1, k * k)
+    q_g = g.unfold(2, n, n).unfold(3, n, n).reshape(-1, n * n)
+    obs = win_d > 0
+    dev, dt = grey.device, grey.dtype
+    off = torch.arange(k, device=dev, dtype=dt) - c
+    rr = off[:, None].expand(k, k).reshape(-1)
+    cc = off[None, :].expand(k, k).reshape(-1)
+    lengths = obs.sum(1)
+    if max_points is not None and int(lengths.max()) > int(max_points):
+        centre = (n - 1) / 2
+        dist = (rr - centre) ** 2 + (cc - centre) ** 2
+        key = torch.where(obs, dist[None].expand_as(win_d), torch.full_like(win_d, float("inf")))
+        idx = torch.argsort(key, dim=1, stable=True)[:, : int(max_points)]
+        lengths = lengths.clamp(max=int(max_points))
+        nmax = int(lengths.max())
+        idx = idx[:, :nmax]
+        x = torch.stack((rr[idx], cc[idx], torch.gather(win_g, 1, idx)), -1)
+        y = torch.gather(win_d, 1, idx)
+        real = torch.arange(nmax, device=dev)[None] < lengths[:, None]
+        y = torch.where(real, y, torch.zeros((), dtype=dt, device=dev))
+        x = torch.where(real[..., None], x, torch.zeros((), dtype=dt, device=dev))
+    else:
+        # compaction without a sort: each observed pixel's slot is its rank among the observed;
+        # unobserved pixels are scattered into a spare last column that is then dropped
+        nmax = int(lengths.max()) if lengths.numel() else 0
+        P = win_d.shape[0]
+        slot = torch.cumsum(obs.to(torch.int32), 1, dtype=torch.int32).long() - 1
+        slot.masked_fill_(~obs, nmax)
+        feats = torch.stack((rr.expand_as(win_d), cc.expand_as(win_d), win_g, win_d), 1)  # (P, 4, k*k)
+        out = torch.zeros(P, 4, nmax + 1, dtype=dt, device=dev)
+        out.scatter_(2, slot[:, None, :].expand(P, 4, k * k), feats)
+        x = out[:, :3, :nmax].transpose(1, 2).contiguous()
+        y = out[:, 3, :nmax].contiguous()
+    return PatchBatch(x, y, lengths, q_g, (gh, gw), (B, H, W), n)
+
+
+def untile(values: torch.Tensor, batch: PatchBatch) -> torch.Tensor:
+    """(P, n * n) per-patch values -> (B, 1, H, W) image."""
+    B, H, W = batch.shape
+    gh, gw = batch.grid
+    n = batch.patch_size
+    img = values.reshape(B, gh, gw, n, n).permute(0, 1, 3, 2, 4).reshape(B, 1, gh * n, gw * n)
+    return img[..., :H, :W]
+
+
+def fill_from_neighbours(values: torch.Tensor, known: torch.Tensor, grid: tuple[int, int]) -> torch.Tensor:
+    """Fill unknown entries of a per-patch scalar (P,) on the (B, Gh, Gw) patch grid with the mean of
+    the nearest known patches (growing 3x3 neighbourhoods). Frames with no known patch get 0."""
+    gh, gw = grid
+    v = torch.where(known, values, torch.zeros_like(values)).reshape(-1, 1, gh, gw)
+    k = known.to(values.dtype).reshape(-1, 1, gh, gw)
+    out = v.clone()
+    have = k.clone()
+    ones = torch.ones(1, 1, 3, 3, dtype=values.dtype, device=values.device)
+    for _ in range(gh + gw):  # iterations of a growing front, each one vectorised over the grid
+        if bool((have > 0).all()):
+            break
+        s = F.conv2d(out * have, ones, padding=1)
+        cnt = F.conv2d(have, ones, padding=1)
+        new = (have == 0) & (cnt > 0)
+        out = torch.where(new, s / cnt.clamp_min(1), out)
+        have = torch.where(new, torch.ones_like(have), have)
+    return out.reshape(-1)

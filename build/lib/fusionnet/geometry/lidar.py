@@ -1,0 +1,210 @@
+"""Spinning LiDAR models and the polar <-> Cartesian conversion of SPEC §1.
+
+A return is ``(d, beta, gamma_l)``: range, latitude (positive *below* the horizon) and
+longitude (positive to the left). In the LiDAR frame (x forward, y left, z up)::
+
+    x = d cos(beta) cos(gamma_l),  y = d cos(beta) sin(gamma_l),  z = -d sin(beta)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import torch
+
+from fusionnet.geometry._checks import check_points
+
+
+def polar_to_cartesian(d: torch.Tensor, beta: torch.Tensor, gamma_l: torch.Tensor) -> torch.Tensor:
+    """LiDAR returns to points in the LiDAR frame.
+
+    Args:
+        d: ranges in metres, shape (...).
+        beta: latitude in radians, positive below the horizon, broadcastable to ``d``.
+        gamma_l: longitude in radians, positive to the left, broadcastable to ``d``.
+
+    Returns:
+        Points of shape (..., 3).
+
+    Example:
+        >>> p = polar_to_cartesian(torch.tensor(2.0), torch.tensor(0.0), torch.tensor(math.pi / 2))
+        >>> torch.allclose(p, torch.tensor([0.0, 2.0, 0.0]), atol=1e-6)
+        True
+    """
+    d, beta, gamma_l = torch.broadcast_tensors(d, beta, gamma_l)
+    cb = torch.cos(beta)
+    return torch.stack((d * cb * torch.cos(gamma_l), d * cb * torch.sin(gamma_l), -d * torch.sin(beta)), -1)
+
+
+def cartesian_to_polar(points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Inverse of :func:`polar_to_cartesian`.
+
+    Args:
+        points: shape (..., 3) in the LiDAR frame.
+
+    Returns:
+        ``(d, beta, gamma_l)``, each of shape (...). The origin maps to ``(0, 0, 0)``.
+    """
+    check_points(points)
+    x, y, z = points.unbind(-1)
+    d = torch.linalg.vector_norm(points, dim=-1)
+    beta = torch.atan2(-z, torch.hypot(x, y))
+    gamma = torch.atan2(y, x)
+    return d, beta, gamma
+
+
+@dataclass(frozen=True)
+class LidarModel:
+    """A spinning multi-beam LiDAR.
+
+    Attributes:
+        name: model name.
+        elevations_deg: beam elevations in degrees, positive *up* (datasheet convention),
+            one per ring, ordered by ring index. Latitude is ``beta = -elevation``.
+        azimuth_step_deg: horizontal angular step.
+        max_range: metres; returns beyond are dropped.
+        range_noise: one-sigma range noise in metres.
+        mount_height: height of the LiDAR centre above the floor (``H_L``), metres.
+    """
+
+    name: str
+    elevations_deg: tuple[float, ...]
+    azimuth_step_deg: float = 0.1
+    max_range: float = 100.0
+    range_noise: float = 0.03
+    mount_height: float = 0.61
+    min_range: float = 0.3
+    extra: dict = field(default_factory=dict, compare=False)
+
+    @property
+    def n_beams(self) -> int:
+        return len(self.elevations_deg)
+
+    @property
+    def n_azimuth(self) -> int:
+        return int(round(360.0 / self.azimuth_step_deg))
+
+    def beam_latitudes(self, dtype: torch.dtype = torch.float32, device=None) -> torch.Tensor:
+        """Latitude ``beta`` (radians, positive below the horizon) of each ring, shape (R,)."""
+        e = torch.tensor(self.elevations_deg, dtype=dtype, device=device)
+        return -torch.deg2rad(e)
+
+    def scan_angles(self, dtype: torch.dtype = torch.float32, device=None) -> tuple[torch.Tensor, torch.Tensor]:
+        """All beam directions of one sweep: ``(beta, gamma_l)`` each of shape (R, A)."""
+        beta = self.beam_latitudes(dtype, device)
+        gamma = torch.arange(self.n_azimuth, dtype=dtype, device=device) * math.radians(self.azimuth_step_deg)
+        gamma = torch.remainder(gamma + math.pi, 2 * math.pi) - math.pi
+        return torch.broadcast_tensors(beta[:, None], gamma[None, :])
+
+    def blind_spot_range(self, object_height: float = 0.0) -> float:
+        """Horizontal distance below which an object of ``object_height`` is missed by the lowest beam."""
+        low = -min(self.elevations_deg)
+        if low <= 0:
+            return 0.0
+        return max(self.mount_height - object_height, 0.0) / math.tan(math.radians(low))
+
+    def ring_of(self, points: torch.Tensor) -> torch.Tensor:
+        """Nearest ring index (long, shape (...)) of points in the LiDAR frame, from their elevation.
+
+        Used for formats that store no ring (KITTI HDL-64E).
+        """
+        _, beta, _ = cartesian_to_polar(points)
+        elev = -torch.rad2deg(beta)
+        table = torch.tensor(self.elevations_deg, dtype=points.dtype, device=points.device)
+        return (elev[..., None] - table).abs().argmin(-1)
+
+
+VLP16 = LidarModel("VLP-16", tuple(float(e) for e in range(-15, 16, 2)))
+"""Velodyne VLP-16: 16 beams, -15..+15 degrees in 2-degree steps (SPEC §1). Rings are ordered by
+elevation here; the sensor's own firing order interleaves them."""
+
+HDL32E = LidarModel(
+    "HDL-32E",
+    tuple(-30.67 + i * (41.33 / 31) for i in range(32)),
+    azimuth_step_deg=0.16,
+    max_range=100.0,
+    range_noise=0.02,
+    mount_height=1.84,
+)
+"""Velodyne HDL-32E: 32 beams evenly spaced over -30.67..+10.67 degrees."""
+
+HDL64E = LidarModel(
+    "HDL-64E",
+    tuple([2.0 - i * (10.33 / 31) for i in range(32)][::-1] + [-8.33 - i * (16.5 / 31) for i in range(1, 33)][::-1]),
+    azimuth_step_deg=0.08,
+    max_range=120.0,
+    range_noise=0.02,
+    mount_height=1.73,
+)
+"""Velodyne HDL-64E (KITTI): 64 beams, upper block +2..-8.33 deg, lower block -8.33..-24.8 deg
+(nominal; real units vary by a fraction of a degree, so KITTI rings are best found by
+:func:`fusionnet.geometry.estimate_rings`)."""
+
+LIDAR_MODELS = {"vlp16": VLP16, "hdl32e": HDL32E, "hdl64e": HDL64E}
+
+
+def get_lidar_model(name: str) -> LidarModel:
+    """Look a preset up by name (``vlp16``, ``hdl32e``, ``hdl64e``)."""
+    key = name.lower().replace("-", "").replace("_", "")
+    if key not in LIDAR_MODELS:
+        raise ValueError(f"unknown LiDAR model {name!r}; known: {sorted(LIDAR_MODELS)}")
+    return LIDAR_MODELS[key]
+
+
+def estimate_rings(points: torch.Tensor, n_rings: int, method: str = "elevation") -> torch.Tensor:
+    """Ring index per point (0 = lowest beam), for clouds that store none.
+
+    Methods:
+        ``elevation``: the ``n_rings - 1`` largest gaps of the elevation histogram (0.02-degree
+            bins) split the points. Works for sensors whose beams have distinct, stable
+            elevations (VLP-16, HDL-32E).
+        ``scan``: the cloud is in firing order, one ring after another, each starting straight
+            ahead (KITTI's HDL-64E ``.bin``): a new ring starts where the azimuth crosses from
+            negative to non-negative; rings are then numbered from the lowest. Raises if the
+            number of rings found differs from ``n_rings``.
+
+    Args:
+        points: (N, 3) in the LiDAR frame.
+        n_rings: number of beams of the sensor.
+        method: ``elevation`` or ``scan``.
+
+    Returns:
+        (N,) long ring index in ``[0, n_rings)``.
+    """
+    check_points(points)
+    if points.ndim != 2:
+        raise ValueError(f"points must have shape (N, 3), got {tuple(points.shape)}")
+    if points.shape[0] == 0:
+        return torch.zeros(0, dtype=torch.long, device=points.device)
+    if method == "scan":
+        yaw = torch.atan2(points[:, 1].double(), points[:, 0].double())
+        start = (yaw[:-1] < 0) & (yaw[1:] >= 0) & ((yaw[1:] - yaw[:-1]) < 1.0)
+        seg = torch.cat((torch.zeros(1, dtype=torch.long, device=points.device), torch.cumsum(start.long(), 0)))
+        found = int(seg[-1]) + 1
+        if found != n_rings:
+            raise ValueError(
+                f"scan-order ring estimation found {found} rings, expected {n_rings} (is the cloud in firing order?)"
+            )
+        _, beta_all, _ = cartesian_to_polar(points.double())
+        # ring order by elevation: the segment with the lowest mean elevation is ring 0
+        elev = -beta_all
+        sums = torch.zeros(found, dtype=elev.dtype, device=elev.device).index_add_(0, seg, elev)
+        med = sums / torch.bincount(seg, minlength=found).clamp_min(1)  # mean elevation per segment
+        rank = torch.argsort(torch.argsort(med))
+        return rank[seg]
+    if method != "elevation":
+        raise ValueError(f"unknown ring estimation method {method!r}; use 'elevation' or 'scan'")
+    _, beta, _ = cartesian_to_polar(points.double())
+    elev = -torch.rad2deg(beta)
+    bins = 0.02
+    idx = torch.floor((elev - elev.min()) / bins).long()
+    counts = torch.bincount(idx)
+    occupied = torch.nonzero(counts > max(2, int(0.05 * counts.float().mean().item()))).squeeze(1)
+    if occupied.numel() < n_rings:
+        raise ValueError(f"cannot find {n_rings} rings: only {occupied.numel()} distinct elevations")
+    gaps = occupied[1:] - occupied[:-1]
+    cut = torch.topk(gaps, n_rings - 1).indices.sort().values
+    # boundary elevations: midway across each of the largest gaps
+    bounds = (occupied[cut] + occupied[cut + 1]).double() * 0.5 * bins + elev.min()
+    return torch.bucketize(elev, bounds).clamp_(0, n_rings - 1)

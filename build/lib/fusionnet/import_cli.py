@@ -1,0 +1,40 @@
+"""``fusionnet-import <format> <src> out=<dir>``: convert a recording into the sequence format.
+
+Formats: kitti_object, kitti_raw, nuscenes, vlp16_sample, pcd, rosbag (see fusionnet.data.importers).
+Prints what was written and every skipped frame with its reason; exits 1 if nothing could be read.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def main(argv: list[str] | None = None) -> int:
+    from fusionnet.data.importers import FORMATS, import_recording
+
+    ap = argparse.ArgumentParser(
+        prog="fusionnet-import", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("format", choices=sorted(FORMATS))
+    ap.add_argument("src")
+    ap.add_argument("out", help="out=<dir> (or just <dir>)")
+    ap.add_argument("--calib", help="rosbag: calib.json (default: next to the bag)")
+    ap.add_argument("--cloud-topic", help="rosbag: PointCloud2 topic (default: the first)")
+    ap.add_argument("--image-topic", help="rosbag: Image topic (default: the first)")
+    a = ap.parse_args(argv)
+    out = a.out.split("=", 1)[1] if a.out.startswith("out=") else a.out
+    opts = (
+        {"calib": a.calib, "cloud_topic": a.cloud_topic, "image_topic": a.image_topic} if a.format == "rosbag" else {}
+    )
+    try:
+        report = import_recording(a.format, a.src, out, **opts)
+    except (OSError, ValueError, ImportError) as e:
+        print(f"fusionnet-import: {e}", file=sys.stderr)
+        return 1
+    print(report.summary())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,21 @@
+"""Metrics: depth errors and uncertainty calibration (SPEC §4)."""
+
+from fusionnet.metrics.depth import (
+    ause,
+    coverage,
+    depth_errors,
+    gaussian_nll,
+    sparsification_curve,
+    uncertainty_metrics,
+)
+from fusionnet.metrics.masks import mask_metrics
+
+__all__ = [
+    "mask_metrics",
+    "ause",
+    "coverage",
+    "depth_errors",
+    "gaussian_nll",
+    "sparsification_curve",
+    "uncertainty_metrics",
+]

@@ -1,0 +1,245 @@
+"""Occupancy grids on the floor plane (SPEC §4): LiDAR grid, image grid, and grid -> image mask.
+
+Grid frame: the LiDAR frame at the current time (x forward, y left), origin at the LiDAR centre;
+``GridSpec`` cells of ``resolution`` metres covering ``size`` x ``size`` metres centred on the
+robot. A grid is a tensor of states ``(X, Y)`` int8: ``UNKNOWN = 0``, ``FREE = 1``, ``OCCUPIED = 2``
+(cell ``(i, j)`` spans x in ``[-size/2 + i res, ...)`` and y likewise).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+from fusionnet.geometry.camera import CameraModel
+from fusionnet.geometry.extrinsics import Extrinsics
+
+UNKNOWN, FREE, OCCUPIED = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class GridSpec:
+    """Square grid: ``resolution`` m cells over ``size`` m (default 0.1 m, 20 m: 200 x 200 cells)."""
+
+    resolution: float = 0.1
+    size: float = 20.0
+
+    def __post_init__(self):
+        if self.resolution <= 0 or self.size <= 0 or self.size < self.resolution:
+            raise ValueError(f"invalid grid: resolution {self.resolution}, size {self.size}")
+
+    @property
+    def cells(self) -> int:
+        return int(round(self.size / self.resolution))
+
+    def cell_of(self, xy: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Cell indices ``(i, j)`` (long) of points (..., 2) and a mask of those inside the grid."""
+        half = self.size / 2
+        i = torch.floor((xy[..., 0] + half) / self.resolution)
+        j = torch.floor((xy[..., 1] + half) / self.resolution)
+        n = self.cells
+        inside = (i >= 0) & (i < n) & (j >= 0) & (j < n) & torch.isfinite(xy).all(-1)
+        return i.clamp(0, n - 1).long(), j.clamp(0, n - 1).long(), inside
+
+    def centres(self, dtype=torch.float32, device=None) -> torch.Tensor:
+        """Cell centres (X, Y, 2) in metres."""
+        c = (torch.arange(self.cells, dtype=dtype, device=device) + 0.5) * self.resolution - self.size / 2
+        return torch.stack(torch.meshgrid(c, c, indexing="ij"), -1)
+
+
+def _count(i, j, mask, n, device) -> torch.Tensor:
+    out = torch.zeros(n * n, dtype=torch.int32, device=device)
+    idx = (i * n + j)[mask]
+    return out.index_add_(0, idx, torch.ones_like(idx, dtype=torch.int32)).view(n, n)
+
+
+def trace_free(
+    targets: torch.Tensor,
+    reach: torch.Tensor,
+    blocked: torch.Tensor,
+    spec: GridSpec,
+    origin: tuple[float, float] = (0.0, 0.0),
+    include_end: torch.Tensor | None = None,
+    chunk: int = 4096,
+) -> torch.Tensor:
+    """Count free observations along rays from ``origin`` towards ``targets``.
+
+    Args:
+        targets: (N, 2) ray directions' end points (xy).
+        reach: (N,) distance along each ray up to which cells are free (the return's range).
+        blocked: (X, Y) bool, cells that stop a ray (occupied).
+        include_end: (N,) bool, whether the end cell itself is free (a floor return).
+
+    Returns:
+        (X, Y) int32 free counts. Sampling is at half-cell steps; each ray stops at the first
+        blocked cell it meets.
+    """
+    n = spec.cells
+    dev = targets.device
+    free = torch.zeros(n, n, dtype=torch.int32, device=dev)
+    o = torch.tensor(origin, dtype=targets.dtype, device=dev)
+    step = spec.resolution / 2
+    max_t = float(reach.max()) if reach.numel() else 0.0
+    max_t = min(max_t, spec.size * math.sqrt(2) / 2 + abs(origin[0]) + abs(origin[1]))
+    ts = torch.arange(0.0, max_t + step, step, dtype=targets.dtype, device=dev)
+    if include_end is None:
+        include_end = torch.zeros(targets.shape[0], dtype=torch.bool, device=dev)
+    for s in range(0, targets.shape[0], chunk):  # chunks of rays; samples along rays are vectorised
+        tg, rc, ie = targets[s : s + chunk], reach[s : s + chunk], include_end[s : s + chunk]
+        d = tg - o
+        dn = d / torch.linalg.vector_norm(d, dim=1, keepdim=True).clamp_min(1e-9)
+        pts = o + dn[:, None, :] * ts[None, :, None]  # (n, K, 2)
+        i, j, inside = spec.cell_of(pts)
+        hit_block = blocked[i, j] & inside
+        end_cell = ts[None] >= rc[:, None] - step  # the last half cell before the return
+        before = (ts[None] < rc[:, None]) & ~(end_cell & ~ie[:, None])
+        stop = torch.cumsum((hit_block & (ts[None] < rc[:, None] - step)).int(), 1) > 0
+        ok = inside & before & ~stop & ~hit_block
+        free += _count(i, j, ok, n, dev)
+        # a floor return's own cell is free too (unless something blocks it)
+        ei, ej, ein = spec.cell_of(tg)
+        free += _count(ei, ej, ein & ie & ~blocked[ei, ej], n, dev)
+    return free
+
+
+def lidar_grid(
+    points: torch.Tensor, h_l: float = 0.61, spec: GridSpec | None = None, obstacle_height: float = 0.10
+) -> torch.Tensor:
+    """LiDAR occupancy grid (SPEC §4 item 3).
+
+    A return higher than ``obstacle_height`` above the floor (``z + h_l``) occupies its cell,
+    whatever its height (an airborne hand is flattened onto the floor); cells along each ray up to
+    the first occupied cell are free; the rest is unknown. Non-finite returns are ignored.
+
+    Args:
+        points: (N, 3) in the LiDAR frame (already motion-compensated to one time if accumulated).
+
+    Returns:
+        (X, Y) int8 states.
+    """
+    spec = spec or GridSpec()
+    if points.ndim != 2 or points.shape[-1] != 3:
+        raise ValueError(f"points must have shape (N, 3), got {tuple(points.shape)}")
+    pts = points[torch.isfinite(points).all(1)].float()
+    n = spec.cells
+    state = torch.zeros(n, n, dtype=torch.int8, device=points.device)
+    if pts.shape[0] == 0:
+        return state
+    high = pts[:, 2] + h_l > obstacle_height
+    i, j, inside = spec.cell_of(pts[:, :2])
+    occ = _count(i, j, inside & high, n, points.device) > 0
+    rng = torch.linalg.vector_norm(pts[:, :2], dim=1)
+    free = trace_free(pts[:, :2], rng, occ, spec, include_end=~high)
+    state[free > 0] = FREE
+    state[occ] = OCCUPIED
+    return state
+
+
+def floor_points(
+    camera: CameraModel, extrinsics: Extrinsics, h_l: float, dtype=torch.float32, device=None
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Where each pixel's ray meets the floor, in the LiDAR frame: ``xy`` (H, W, 2) and a mask of
+    pixels whose ray goes down to the floor (H, W)."""
+    inv = extrinsics.inverse().matrix.to(dtype=dtype, device=device)
+    rays = camera.rays(dtype, device) @ inv[:3, :3].T  # directions in the LiDAR frame
+    c = inv[:3, 3]  # camera centre in the LiDAR frame
+    down = rays[..., 2] < -1e-6
+    s = (-h_l - c[2]) / torch.where(down, rays[..., 2], -torch.ones_like(rays[..., 2]))
+    xy = c[:2] + rays[..., :2] * s[..., None]
+    return xy, down & (s > 0)
+
+
+def image_grid(
+    not_free: torch.Tensor, camera: CameraModel, extrinsics: Extrinsics, h_l: float = 0.61, spec: GridSpec | None = None
+) -> torch.Tensor:
+    """Image occupancy grid (SPEC §4 item 4) by inverse perspective mapping.
+
+    Every cell centre on the floor is projected into the image; the cell takes the detector's
+    answer at that pixel: not-free pixels become obstacles at floor level (OCCUPIED), free pixels
+    FREE; cells outside the field of view stay UNKNOWN. (Mapping cells to pixels, rather than
+    pixels to cells, leaves no gaps between image rows far away.)
+
+    Args:
+        not_free: (H, W) bool from the image detector.
+
+    Returns:
+        (X, Y) int8 states.
+    """
+    spec = spec or GridSpec()
+    if not_free.shape != (camera.height, camera.width):
+        raise ValueError(f"mask {tuple(not_free.shape)} does not match the camera ({camera.height}, {camera.width})")
+    n = spec.cells
+    c = spec.centres(device=not_free.device).reshape(-1, 2)
+    pts = torch.cat((c, torch.full_like(c[:, :1], -h_l)), 1)  # cell centres on the floor, LiDAR frame
+    from fusionnet.geometry.projection import project_points
+
+    pr = project_points(pts, camera, extrinsics)
+    state = torch.zeros(n * n, dtype=torch.int8, device=not_free.device)
+    v = pr.valid
+    nf = not_free[pr.row[v], pr.col[v]]
+    state[v] = torch.where(nf, torch.tensor(OCCUPIED, dtype=torch.int8), torch.tensor(FREE, dtype=torch.int8))
+    return state.view(n, n)
+
+
+def image_log_odds(
+    prob_not_free: torch.Tensor,
+    camera: CameraModel,
+    extrinsics: Extrinsics,
+    h_l: float = 0.61,
+    spec: GridSpec | None = None,
+    clamp: float = 4.0,
+) -> torch.Tensor:
+    """Per-cell occupancy log-odds from the image detector's calibrated probabilities (inverse
+    perspective mapping as :func:`image_grid`): ``logit(P(not free))`` at the cell's pixel, clamped
+    to ``+-clamp``; 0 (no evidence) outside the field of view. A hesitant detector (p ~ 0.5) votes ~0."""
+    spec = spec or GridSpec()
+    if prob_not_free.shape != (camera.height, camera.width):
+        raise ValueError(
+            f"probabilities {tuple(prob_not_free.shape)} do not match the camera ({camera.height}, {camera.width})"
+        )
+    from fusionnet.geometry.projection import project_points
+
+    n = spec.cells
+    c = spec.centres(device=prob_not_free.device).reshape(-1, 2)
+    pr = project_points(torch.cat((c, torch.full_like(c[:, :1], -h_l)), 1), camera, extrinsics)
+    out = torch.zeros(n * n, dtype=torch.float32, device=prob_not_free.device)
+    p = prob_not_free[pr.row[pr.valid], pr.col[pr.valid]].float().clamp(1e-6, 1 - 1e-6)
+    out[pr.valid] = torch.logit(p).clamp(-clamp, clamp)
+    return out.view(n, n)
+
+
+def visibility_cut(state: torch.Tensor, spec: GridSpec, origin: tuple[float, float] = (0.0, 0.0)) -> torch.Tensor:
+    """Free cells behind the first occupied cell on the line from ``origin`` become unknown (the
+    nearest obstacle on each ray wins; obstacles stay obstacles). Vectorised over all cells
+    (half-cell samples along each line)."""
+    n = spec.cells
+    centres = spec.centres(device=state.device).reshape(-1, 2)
+    o = torch.tensor(origin, dtype=centres.dtype, device=state.device)
+    d = centres - o
+    dist = torch.linalg.vector_norm(d, dim=1)
+    step = spec.resolution / 2
+    ts = torch.arange(0.0, float(dist.max()) + step, step, dtype=centres.dtype, device=state.device)
+    occ = state == OCCUPIED
+    out = state.clone().reshape(-1)
+    for s in range(0, centres.shape[0], 8192):  # chunks of cells
+        dd = d[s : s + 8192]
+        dl = dist[s : s + 8192]
+        pts = o + dd[:, None, :] / dl.clamp_min(1e-9)[:, None, None] * ts[None, :, None]
+        i, j, inside = spec.cell_of(pts)
+        before = ts[None] < dl[:, None] - spec.resolution * 0.75  # strictly before the cell itself
+        hidden = (occ[i, j] & inside & before).any(1)
+        blk = out[s : s + 8192]
+        out[s : s + 8192] = torch.where(hidden & (blk == FREE), torch.zeros_like(blk), blk)
+    return out.view(n, n)
+
+
+def grid_to_mask(
+    state: torch.Tensor, camera: CameraModel, extrinsics: Extrinsics, h_l: float = 0.61, spec: GridSpec | None = None
+) -> torch.Tensor:
+    """Free-space mask (H, W) of a grid: a pixel is free when its ray meets the floor in a FREE cell."""
+    spec = spec or GridSpec()
+    xy, down = floor_points(camera, extrinsics, h_l, device=state.device)
+    i, j, inside = spec.cell_of(xy)
+    return down & inside & (state[i, j] == FREE)

@@ -1,0 +1,60 @@
+"""``fusionnet-project``: project real LiDAR sweeps into their camera images (SPEC §2).
+
+For each frame it prints the number of returns, how many land in the image, and the path of
+an overlay PNG (returns drawn on the image, coloured by camera depth, near = blue, far = red).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import hydra
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+
+from fusionnet.paths import CONFIG_DIR, register_resolvers
+from fusionnet.viz import overlay_depth, save_rgb
+
+
+def project_frames(cfg: DictConfig, out_dir: str | Path) -> list[dict]:
+    """Load each configured frame, project it, write ``<name>_overlay.png``; return a summary row each."""
+    from fusionnet.geometry import project_to_depth_map
+
+    out_dir = Path(out_dir)
+    rows = []
+    for name in cfg.frames:
+        data_cfg = OmegaConf.load(CONFIG_DIR / "data" / f"{name}.yaml")
+        node = OmegaConf.merge({"paths": cfg.paths}, {"data": data_cfg})
+        t0 = time.perf_counter()
+        frame = instantiate(node.data.reader)
+        depth = project_to_depth_map(frame.points, frame.camera, frame.extrinsics)
+        ms = (time.perf_counter() - t0) * 1e3
+        png = save_rgb(out_dir / f"{name}_overlay.png", overlay_depth(frame.image, depth, cfg.max_depth, cfg.radius))
+        row = {
+            "frame": name,
+            "points": int(frame.points.shape[0]),
+            "pixels_with_depth": int((depth > 0).sum()),
+            "image": f"{frame.camera.width}x{frame.camera.height}",
+            "ms": round(ms, 1),
+            "overlay": str(png),
+        }
+        print(
+            f"{name:14s} {row['points']:7d} returns -> {row['pixels_with_depth']:6d} pixels with depth "
+            f"in {row['image']} ({ms:.0f} ms incl. reading) -> {png}"
+        )
+        rows.append(row)
+    return rows
+
+
+@hydra.main(version_base="1.3", config_path=str(CONFIG_DIR), config_name="project")
+def main(cfg: DictConfig) -> None:
+    from hydra.core.hydra_config import HydraConfig
+
+    project_frames(cfg, HydraConfig.get().runtime.output_dir)
+
+
+register_resolvers()
+
+if __name__ == "__main__":
+    main()

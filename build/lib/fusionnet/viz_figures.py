@@ -1,0 +1,120 @@
+"""The evaluation figures (paper Figs. 9-11), written as PNG files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from fusionnet.ogm.grid import FREE, OCCUPIED, GridSpec
+from fusionnet.viz import colorize, overlay_depth, save_rgb
+
+
+def _label(img: np.ndarray, text: str) -> np.ndarray:
+    img = img.copy()
+    cv2.putText(img, text, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 3, cv2.LINE_AA)
+    cv2.putText(img, text, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
+    return img
+
+
+def fig9(path: Path, frame, depth: torch.Tensor, var: torch.Tensor | None) -> Path:
+    """Aligned LiDAR points on the image | fused depth | standard deviation (stacked vertically)."""
+    valid = frame.gt_range > 0
+    far = float(torch.quantile(frame.gt_range[valid], 0.95)) if valid.any() else 10.0
+    panels = [
+        _label(overlay_depth(frame.rgb, frame.sparse, far, 1), "LiDAR returns aligned to the image"),
+        _label(colorize(depth, 0.0, far), f"fused depth (GP mean), 0..{far:.0f} m"),
+    ]
+    if var is not None:
+        sd = var.clamp_min(0).sqrt()
+        panels.append(
+            _label(
+                colorize(sd, 0.0, float(torch.quantile(sd.flatten(), 0.98)), cv2.COLORMAP_INFERNO),
+                "GP standard deviation",
+            )
+        )
+    return save_rgb(path, np.concatenate(panels, 0))
+
+
+def grid_rgb(state: torch.Tensor, spec: GridSpec, blind: float | None = None, scale: int = 2) -> np.ndarray:
+    """Occupancy grid as an image, robot forward = up, left = left: unknown grey, free white,
+    occupied black; the blind-spot circle in red."""
+    s = state.cpu().numpy()
+    img = np.full(s.shape + (3,), 128, np.uint8)
+    img[s == FREE] = 255
+    img[s == OCCUPIED] = 0
+    img = img[::-1, ::-1].copy()  # rows: x decreasing (forward up); cols: y decreasing (left on the left)
+    img = cv2.resize(img, (img.shape[1] * scale, img.shape[0] * scale), interpolation=cv2.INTER_NEAREST)
+    c = img.shape[0] // 2
+    cv2.circle(img, (c, c), 3, (0, 120, 255), -1)
+    if blind:
+        cv2.circle(img, (c, c), int(blind / spec.resolution * scale), (220, 0, 0), 1)
+    return img
+
+
+def fig10(path: Path, lidar, image, conservative, uncertainty, spec: GridSpec, blind: float) -> Path:
+    """LiDAR grid | image grid | conservative fusion | uncertainty-aware fusion."""
+    panels = [
+        _label(grid_rgb(g, spec, blind), t)
+        for g, t in (
+            (lidar, "LiDAR"),
+            (image, "image"),
+            (conservative, "conservative"),
+            (uncertainty, "uncertainty-aware"),
+        )
+    ]
+    sep = np.full((panels[0].shape[0], 4, 3), 60, np.uint8)
+    out = panels[0]
+    for p in panels[1:]:
+        out = np.concatenate([out, sep, p], 1)
+    return save_rgb(path, out)
+
+
+def fig11(path: Path, rgb: np.ndarray, masks: dict[str, torch.Tensor]) -> Path:
+    """Free space (green) over the image, one panel per method."""
+    panels = []
+    for name, m in masks.items():
+        img = rgb.astype(np.float32)
+        mm = m.cpu().numpy().astype(bool)
+        img[mm] = 0.45 * img[mm] + 0.55 * np.array([0, 255, 0], np.float32)
+        panels.append(_label(img.astype(np.uint8), name))
+    return save_rgb(path, np.concatenate(panels, 0))
+
+
+def fig_real(path: Path, frame, densifier, keep_every: int) -> Path:
+    """A real frame under beam hold-out: kept returns on the image | densified depth | standard
+    deviation | absolute error at the held-out returns (dots, 0..2 m)."""
+    from fusionnet.data.holdout import ring_holdout
+
+    split = ring_holdout(frame, keep_every)
+    grey = frame.grey()[None, None]
+    with torch.inference_mode():
+        depth, var = densifier(grey, split.sparse[None, None])
+    depth = depth[0, 0]
+    far = float(torch.quantile(split.sparse[split.sparse > 0], 0.95)) if (split.sparse > 0).any() else 30.0
+    panels = [
+        _label(overlay_depth(frame.image, split.sparse, far, 1), f"input: 1 ring in {keep_every}"),
+        _label(colorize(depth, 0.0, far), f"densified depth 0..{far:.0f} m"),
+    ]
+    if var is not None:
+        sd = var[0, 0].clamp_min(0).sqrt()
+        panels.append(
+            _label(
+                colorize(sd, 0.0, float(torch.quantile(sd.flatten(), 0.98)), cv2.COLORMAP_INFERNO), "standard deviation"
+            )
+        )
+    err = torch.where(split.target > 0, (depth - split.target).abs(), torch.zeros_like(depth))
+    hit = (split.target > 0).numpy().astype(np.uint8)
+    k = np.ones((5, 5), np.uint8)
+    grown = cv2.dilate(hit, k) > 0
+    err_img = cv2.dilate(err.numpy().astype(np.float32), k)  # max error in the neighbourhood
+    dots = (frame.image.astype(np.float32) * 0.3).astype(np.uint8)
+    dots[grown] = colorize(np.clip(err_img, 0, 2.0), 0.0, 2.0)[grown]
+    panels.append(_label(dots, "|error| at held-out returns, 0..2 m"))
+    h, w = panels[0].shape[:2]
+    small = [cv2.resize(p, (w // 2, h // 2), interpolation=cv2.INTER_AREA) for p in panels]
+    while len(small) < 4:
+        small.append(np.zeros_like(small[0]))
+    return save_rgb(path, np.concatenate([np.concatenate(small[:2], 1), np.concatenate(small[2:], 1)], 0))
