@@ -69,6 +69,17 @@ def write_frames(
     return report
 
 
+def _with_scan_rings(read, *args):
+    """A loader for an HDL-64E frame (no ring field): read it, then recover rings from the firing order."""
+
+    def load():
+        f = read(*args)
+        f.ring = estimate_rings(f.points, 64, "scan")
+        return f
+
+    return load
+
+
 def _kitti_object(src: Path):
     from fusionnet.data.kitti import read_kitti_object_frame
 
@@ -76,15 +87,7 @@ def _kitti_object(src: Path):
     if not ids:
         raise FileNotFoundError(f"no velodyne/*.bin under {src}")
 
-    def loader(fid):
-        def load():
-            f = read_kitti_object_frame(src, fid)
-            f.ring = estimate_rings(f.points, 64, "scan")
-            return f
-
-        return load
-
-    return [(fid, loader(fid)) for fid in ids]
+    return [(fid, _with_scan_rings(read_kitti_object_frame, src, fid)) for fid in ids]
 
 
 def read_kitti_raw_frame(
@@ -115,15 +118,7 @@ def _kitti_raw(src: Path):
     if not files:
         raise FileNotFoundError(f"no velodyne_points/data/*.bin under {src}")
 
-    def loader(i):
-        def load():
-            f = read_kitti_raw_frame(src, i)
-            f.ring = estimate_rings(f.points, 64, "scan")
-            return f
-
-        return load
-
-    return [(p.stem, loader(int(p.stem))) for p in files]
+    return [(p.stem, _with_scan_rings(read_kitti_raw_frame, src, int(p.stem))) for p in files]
 
 
 def _nuscenes(src: Path):

@@ -170,8 +170,8 @@ def write_pcd(path: str | Path, fields: dict[str, np.ndarray], data: str = "bina
     with open(path, "wb") as fh:
         fh.write(("\n".join(head) + "\n").encode())
         if data == "ascii":
-            for i in range(n):
-                fh.write((" ".join(repr(c[i].item()) for c in cols) + "\n").encode())
+            cells = [np.char.mod("%.9g", c) if c.dtype.kind == "f" else c.astype(str) for c in cols]
+            fh.write(("\n".join(" ".join(row) for row in zip(*cells, strict=True)) + "\n").encode())
         elif data == "binary":
             dt = np.dtype([(k, c.dtype.newbyteorder("<")) for k, c in zip(names, cols, strict=True)])
             arr = np.empty(n, dtype=dt)

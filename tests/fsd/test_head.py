@@ -60,9 +60,6 @@ def test_ddp_two_cpu_processes(tmp_path):
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr[-3000:]
     assert (run / "checkpoints" / "last.ckpt").is_file()
-    assert (run / "train_ddp_process_1.log").is_file()  # the second rank ran
-    assert (
-        "GLOBAL_RANK: 1" in res.stderr + res.stdout
-        or "world_size=2" in (res.stderr + res.stdout).replace(" ", "")
-        or (run / "train_ddp_process_1.log").stat().st_size >= 0
-    )
+    out = res.stdout + res.stderr
+    assert "MEMBER: 2/2" in out and "distributed_backend=gloo" in out  # two ranks joined, over gloo
+    assert (run / "train_ddp_process_1.log").is_file()
