@@ -35,7 +35,8 @@ def test_quick_evaluation(tmp_path):
     assert {r["scenario"] for r in rows} == {f"scenario{i}" for i in range(1, 7)} | {"all"}
     for r in rows:
         assert {"scenario", "method", "accuracy", "precision", "tpr", "f1", "iou", "n_pixels"} <= set(r)
-        assert 0.0 <= r["accuracy"] <= 1.0 and r["n_pixels"] == 3 * 256 * 128 or r["scenario"] == "all"
+        assert 0.0 <= r["accuracy"] <= 1.0
+        assert r["n_pixels"] == (6 if r["scenario"] == "all" else 1) * 3 * 256 * 128
         for k in ("precision", "tpr", "f1", "iou"):
             assert math.isnan(r[k]) or 0.0 <= r[k] <= 1.0
     md = (tmp_path / "run" / "results.md").read_text()

@@ -40,7 +40,13 @@ def test_nuscenes_and_vlp16_import(tmp_path):
     rep = import_recording("nuscenes", need(NUSC_ROOT), tmp_path / "n")
     assert len(rep.written) == 6 and not rep.skipped
     seq = Sequence(tmp_path / "n")
-    assert {seq.camera_of(i).K[0, 0].item() for i in range(6)} != {seq.camera.K[0, 0].item()} or len(seq) == 6
+    from fusionnet.data.nuscenes import read_nuscenes_sample
+
+    assert len(seq) == 6 and len({seq.camera_of(i).K[0, 0].item() for i in range(6)}) > 1
+    for i, cam in enumerate(rep.written):  # each frame keeps its own camera's calibration
+        ref = read_nuscenes_sample(need(NUSC_ROOT), cam)
+        assert torch.equal(seq.camera_of(i).K, ref.camera.K)
+        assert torch.allclose(seq.extrinsics_of(i).matrix, ref.extrinsics.matrix)
     rep = import_recording("vlp16_sample", need(VLP16_ROOT), tmp_path / "v")
     assert rep.written == ["vlp16_sample"] and int(Sequence(tmp_path / "v").load(0).ring.max()) == 15
 

@@ -2,7 +2,6 @@ import json
 
 import numpy as np
 import pytest
-import torch
 
 from fusionnet.data.nuscenes import read_nuscenes_sample
 from fusionnet.data.pcd import lzf_decompress, read_pcd, write_pcd
@@ -113,4 +112,3 @@ def test_pcd_lying_header(tmp_path):
     (tmp_path / "c.pcd").write_bytes(b"VERSION 0.7\nFIELDS x\n")
     with pytest.raises(ValueError, match="no DATA"):
         read_pcd(tmp_path / "c.pcd")
-    assert isinstance(torch.tensor(0), torch.Tensor)
