@@ -2,11 +2,13 @@
 #   fusionnet-eval                                   # everything, default settings
 #   fusionnet-eval experiment=quick                  # few small frames (CI)
 #   fusionnet-eval -m data=scenario1,scenario3 densifier=gp,dct
+#   fusionnet-eval 'method=[lidar,fusion_uncertainty]' densifier=gp
 defaults:
   - _self_
   - paths: default
   - data: all
   - densifier: null        # choose one (densifier=gp); null = every one in `densifiers`
+  - method: [depth, depth_uncertain, image, lidar, fusion_conservative, fusion_uncertainty, heads]
   - sensor: paper
   - fsd: default
   - ogm: default
@@ -16,14 +18,22 @@ defaults:
   - experiment: null
 
 densifiers: [gp, dct, cp, morphological, nearest]
+densifier_name: null       # the row name of a densifier given as a node (default: its config file's name)
 seed: 0
 threads: 2
 eval:
   max_depth: 30.0          # depth metrics on pixels with ground truth below this (m)
+  regions: [image, lidar_band]   # scores per region (fusionnet.eval.regions)
   figures: true
+  figure_densifier: null   # the densifier of Fig. 9 / the real-data figures (null: the first evaluated)
+  figure_methods: [depth, image, fusion_uncertainty, heads]   # Fig. 11 panels: first row of each
   motion: true             # LiDAR accumulation spread table (paper §4.4.1)
   motion_scenario: 4
   fit_iters: 0             # real data: >0 fits the GP per frame on its input rings (type-II ML) first
+  detectors:               # the trained SVM and heads (fusionnet.train.detectors)
+    cache_dir: ${paths.root_dir}/outputs/detectors
+    reuse: true            # load a cached training with the same settings and data instead of retraining
+    dir: null              # or load them from this folder (svm.npz, heads/<inputs>.ckpt)
 
 hydra:
   run:

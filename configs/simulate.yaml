@@ -1,6 +1,7 @@
 # fusionnet-simulate: render a built-in scenario (SPEC §5) into a sequence folder.
 defaults:
   - paths: default
+  - sensor: paper
   - _self_
 
 scenario: 1          # 1-6, or "all"

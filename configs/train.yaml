@@ -1,5 +1,6 @@
 # fusionnet-train: train the learned free-space head. Examples:
 #   fusionnet-train                                  # grey + depth + log-variance, all scenarios
+#   fusionnet-train model.densifier=dct              # the head on another densifier's depth
 #   fusionnet-train experiment=head_depth_only
 #   fusionnet-train trainer=ddp                      # 2 CPU processes (gloo)
 #   fusionnet-train ckpt_path=outputs/train/<run>/checkpoints/last.ckpt   # resume
@@ -7,7 +8,6 @@ defaults:
   - _self_
   - paths: default
   - data: all
-  - densifier: gp
   - sensor: paper
   - model: fsd_head
   - trainer: default

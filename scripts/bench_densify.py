@@ -39,13 +39,13 @@ def make_frame(name: str) -> tuple[torch.Tensor, torch.Tensor]:
     from fusionnet.geometry import VLP16, EquirectangularCamera, Extrinsics, polar_to_cartesian, project_to_depth_map
 
     if name == "kitti":
+        from fusionnet.config import shared_data_dir
         from fusionnet.data.kitti import read_kitti_object_frame
-        from fusionnet.paths import shared_data_dir
 
         f = read_kitti_object_frame(shared_data_dir() / "kitti_object_3frames/data/object/training", "000000")
         cam = f.camera.resized(1216, 352)
         sparse = project_to_depth_map(f.points, cam, f.extrinsics)
-        grey = F.interpolate(f.grey()[None, None], (352, 1216), mode="bilinear", align_corners=False)[0, 0]
+        grey = F.interpolate(f.grey[None, None], (352, 1216), mode="bilinear", align_corners=False)[0, 0]
         return grey[None, None], sparse[None, None]
     if name == "vlp16":
         beta, gamma = VLP16.scan_angles(torch.float64)
@@ -70,7 +70,7 @@ def build(method: str):
     from hydra import compose, initialize_config_dir
     from hydra.utils import instantiate
 
-    from fusionnet.paths import CONFIG_DIR
+    from fusionnet.config import CONFIG_DIR
 
     def cfg(name):
         with initialize_config_dir(str(CONFIG_DIR / "densifier"), version_base="1.3"):

@@ -1,57 +1,122 @@
-"""Every config file composes, and every object node instantiates (lightning-hydra-template style)."""
+"""Every config option composes, and every object node in it instantiates to the right type
+(lightning-hydra-template style): not only ``callable(...)``."""
 
 from pathlib import Path
 
 import pytest
 from hydra import compose, initialize_config_dir
-from hydra.utils import instantiate
+from hydra.utils import get_class, get_method, instantiate
+from omegaconf import DictConfig, ListConfig, OmegaConf
 
-from fusionnet.paths import CONFIG_DIR
-from fusionnet.pipeline import build_densifier, densifier_config
+from fusionnet.config import CONFIG_DIR, compose_option, group_options
 
-GROUPS = {p.parent.name for p in CONFIG_DIR.glob("*/*.yaml")}
-
-
-@pytest.mark.parametrize("primary", ["eval", "train", "simulate", "project"])
-def test_primary_configs_compose(primary):
-    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
-        cfg = compose(primary, return_hydra_config=True)
-    assert cfg.paths.root_dir == str(CONFIG_DIR.parent)
+OPTIONS = sorted(p.relative_to(CONFIG_DIR) for p in CONFIG_DIR.glob("*/**/*.yaml"))
 
 
-@pytest.mark.parametrize("option", sorted(p.relative_to(CONFIG_DIR) for p in CONFIG_DIR.glob("*/*.yaml")), ids=str)
-def test_every_group_option_composes_into_eval_or_train(option: Path):
-    group, name = option.parent.name, option.stem
-    primary = "train" if group in ("trainer",) and name == "ddp" else "eval"
+def _object_nodes(node, path=""):
+    """(path, node) of every top-most sub-node with a ``_target_``."""
+    if isinstance(node, DictConfig):
+        if "_target_" in node:
+            yield path, node
+            return
+        for k in node:
+            if not path and k in ("hydra", "paths"):
+                continue  # run-time values (output_dir needs a running app), no objects
+            if not OmegaConf.is_missing(node, k):
+                yield from _object_nodes(node[k], f"{path}.{k}" if path else str(k))
+    elif isinstance(node, ListConfig):
+        for i, v in enumerate(node):
+            yield from _object_nodes(v, f"{path}[{i}]")
+
+
+def _expected_type(target: str):
+    try:
+        return get_class(target)
+    except Exception:
+        return None  # a function (e.g. a reader or Extrinsics.paper): checked by calling it
+
+
+def _primary(group: str, name: str) -> str:
+    if group == "trainer" and name == "ddp":
+        return "train"
     if group == "experiment" and name.startswith("head_"):
-        primary = "train"
+        return "train"
+    return "eval"
+
+
+@pytest.mark.parametrize("option", OPTIONS, ids=str)
+def test_every_option_composes_and_instantiates(option: Path, tmp_path):
+    group, name = str(option.parent), option.stem
+    overrides = [f"{group}={name}"]
+    if group == "densifier/kernel":  # a nested group: chosen inside a GP densifier
+        overrides.insert(0, "densifier=gp")
+    if group == "logger" and name == "tensorboard":
+        pytest.importorskip("tensorboard", reason="tensorboard logger needs the tensorboard package")
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
-        cfg = compose(primary, overrides=[f"{group}={name}"], return_hydra_config=True)
-    if group == "densifier":
-        instantiate(cfg.densifier)
-    if group == "logger" and name == "csv":
-        instantiate(cfg.logger, save_dir="/tmp")
-    if group == "model":
-        instantiate(cfg.model.optimizer)
-    if group == "data" and cfg.data.kind == "scenario":
-        assert set(cfg.data.scenarios) <= {1, 2, 3, 4, 5, 6}
-    if group == "data" and cfg.data.kind == "real":
-        from fusionnet.data.frame import LidarCameraFrame
+        cfg = compose(_primary(group, name), overrides=overrides, return_hydra_config=True)
+    root = group.split("/")[0]
+    node = cfg if root in ("experiment", "paths") else cfg[root]
+    built = 0
+    for path, obj in _object_nodes(node, "" if node is cfg else root):
+        if path.endswith("reader") and not Path(obj.root).exists():
+            continue  # shared data absent on this machine
+        kwargs = {"save_dir": str(tmp_path)} if path.startswith("logger") else {}
+        value = instantiate(obj, **kwargs)
+        want = _expected_type(obj._target_)
+        if want is not None:
+            assert isinstance(value, want), (path, type(value), want)
+        else:
+            assert value is not None and callable(get_method(obj._target_)), path
+        built += 1
+    if group == "densifier/kernel":
+        assert type(instantiate(cfg.densifier).kernel).__name__ == get_class(cfg.densifier.kernel._target_).__name__
+    if root not in ("paths", "ogm"):
+        assert built > 0, f"{option}: no object node to instantiate"
 
-        if Path(cfg.data.reader.root).exists():
-            assert isinstance(instantiate(cfg.data.reader), LidarCameraFrame)
+
+def test_primary_configs_compose():
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        for primary in ("eval", "train", "simulate", "project"):
+            cfg = compose(primary, return_hydra_config=True)
+            assert cfg.paths.root_dir == str(CONFIG_DIR.parent)
 
 
-@pytest.mark.parametrize("name", sorted(p.stem for p in (CONFIG_DIR / "densifier").glob("*.yaml")))
-def test_densifier_configs_instantiate(name):
-    m = build_densifier(densifier_config(name))
-    assert callable(m)
+@pytest.mark.parametrize("name", group_options("densifier"))
+def test_densifier_options_build_modules_that_run(name):
+    import torch
+
+    m = instantiate(compose_option("densifier", name))
+    grey = torch.rand(1, 1, 32, 48)
+    sparse = torch.zeros(1, 1, 32, 48)
+    sparse[..., ::4, ::3] = 5.0 + torch.rand(1, 1, 8, 16)
+    depth, var = m(grey, sparse)
+    assert depth.shape == grey.shape and torch.isfinite(depth).all()
+    assert var is None or (var.shape == grey.shape and (var >= 0).all())
 
 
-def test_unknown_densifier_is_a_clear_error():
-    with pytest.raises(ValueError, match="unknown densifier"):
-        densifier_config("bilateral")
+def test_kernel_is_a_nested_group():
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose("eval", overrides=["densifier=gp", "densifier/kernel=matern52"])
+    from fusionnet.densify import GPDensifier, Matern52Kernel
+
+    m = instantiate(cfg.densifier)
+    assert isinstance(m, GPDensifier) and isinstance(m.kernel, Matern52Kernel)
+
+
+def test_rig_comes_from_the_sensor_group():
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose("eval", overrides=["sensor.h_l=0.8"])
+    dm = instantiate(cfg.data.datamodule)
+    assert dm.rig["h_l"] == 0.8 and "rig" in str(dm.sequence_dir(1, 0))
+    assert float(instantiate(cfg.sensor.extrinsics).camera_centre[2]) == pytest.approx(0.55 - 0.8)
+
+
+def test_unknown_option_is_a_clear_error():
+    with pytest.raises(ValueError, match="unknown densifier 'bilateral'"):
+        compose_option("densifier", "bilateral")
 
 
 def test_groups_present():
-    assert {"data", "densifier", "fsd", "ogm", "model", "trainer", "logger", "paths", "experiment", "sensor"} <= GROUPS
+    groups = {p.parent.name for p in CONFIG_DIR.glob("*/*.yaml")}
+    need = {"data", "densifier", "method", "fsd", "ogm", "model", "trainer", "logger", "paths", "experiment", "sensor"}
+    assert need <= groups

@@ -1,8 +1,8 @@
 import cv2
 from hydra import compose, initialize_config_dir
 
-from fusionnet.paths import CONFIG_DIR
-from fusionnet.project_demo import project_frames
+from fusionnet.cli.project import project_frames
+from fusionnet.config import CONFIG_DIR
 from tests.conftest import KITTI_ROOT, VLP16_ROOT, need
 
 

@@ -1,7 +1,8 @@
 # The six built-in scenarios (SPEC §5), simulated on first use and cached.
 # Train/test: every scenario is rendered twice; train_seed frames train the SVM and the heads,
 # test_seed frames (different textures, noise, vibration, dropouts) are scored. Never mixed.
-kind: scenario
+task:
+  _target_: fusionnet.eval.tasks.ScenarioEvaluation
 scenarios: [1, 2, 3, 4, 5, 6]
 frames: 12           # LiDAR sweeps per scenario and rendering, evenly spaced over the drive (null = all 54)
 width: 512
@@ -9,3 +10,17 @@ height: 256
 train_seed: 1
 test_seed: 0
 cache_dir: ${paths.root_dir}/outputs/sequences
+datamodule:
+  _target_: fusionnet.data.ScenarioDataModule
+  scenarios: ${data.scenarios}
+  cache_dir: ${data.cache_dir}
+  frames: ${data.frames}
+  width: ${data.width}
+  height: ${data.height}
+  train_seed: ${data.train_seed}
+  test_seed: ${data.test_seed}
+  rig: {h_c: "${sensor.h_c}", h_l: "${sensor.h_l}", dx: "${sensor.dx}", dy: "${sensor.dy}"}
+  batch_size: ${model.batch_size}
+  crop: ${model.crop}
+  val_stride: ${model.val_stride}
+  seed: ${seed}

@@ -1,6 +1,7 @@
 # One nuScenes keyframe (HDL-32E + six cameras), shipped in shared/data; CAM_FRONT by default.
 # fusionnet-eval data=nuscenes: 16 of 32 rings in, the others scored.
-kind: real
+task:
+  _target_: fusionnet.eval.tasks.HoldoutEvaluation
 name: nuscenes
 reader:
   _target_: fusionnet.data.nuscenes.read_nuscenes_sample

@@ -1,11 +1,6 @@
-# Anisotropic variant: rows and columns get their own spatial width (LiDAR rings are sparse
-# vertically and dense horizontally). Type-II ML fit on KITTI object frame 000000, 16 beams.
+# Anisotropic variant: the anisotropic kernel with its own fitted noise (KITTI 000000, 16 beams).
 defaults:
   - gp
+  - override kernel: anisotropic
   - _self_
-kernel:
-  k_p_rows: 67.8
-  k_p: 22.8
-  k_i: 0.000295
-  outputscale: 2.82
 noise_std: 0.083

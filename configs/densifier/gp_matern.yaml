@@ -1,6 +1,5 @@
 # Ablation: Matern-5/2 over the same (row, col, grey) distance.
 defaults:
   - gp
+  - override kernel: matern52
   - _self_
-kernel:
-  _target_: fusionnet.densify.Matern52Kernel

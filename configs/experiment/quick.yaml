@@ -8,8 +8,9 @@ fsd:
   svm:
     n_patches: 300
     train_frames: 8
-    C: [1.0, 10.0]
-    gamma: [1.0]
+    detector:
+      C: [1.0, 10.0]
+      gamma: [1.0]
 model:
   width: 8
   ablation:

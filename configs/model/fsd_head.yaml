@@ -1,5 +1,6 @@
 # The learned free-space head (fusionnet.fsd.head.FSDModule).
 enabled: true
+densifier: gp                          # configs/densifier/<name> whose depth and variance the heads take
 inputs: [grey, depth, logvar]          # fusionnet-train: the input set of the one head trained
 ablation:                              # fusionnet-eval: one head per input set
   - [grey]
@@ -9,8 +10,13 @@ ablation:                              # fusionnet-eval: one head per input set
 width: 16
 batch_size: 8
 crop: 128                              # random training crops (px); null = full frames
-val_stride: 3
-optimizer:
-  _target_: torch.optim.Adam
-  _partial_: true
-  lr: 0.002
+val_stride: 3                          # validation: every val_stride-th test frame
+module:
+  _target_: fusionnet.fsd.head.FSDModule
+  _convert_: all
+  inputs: ${model.inputs}
+  width: ${model.width}
+  optimizer:
+    _target_: torch.optim.Adam
+    _partial_: true
+    lr: 0.002

@@ -1,4 +1,6 @@
-# Lightning Trainer arguments.
+# Lightning Trainer arguments (instantiated by fusionnet.train.heads.make_trainer with the logger and
+# a checkpoint callback).
+_target_: lightning.pytorch.Trainer
 accelerator: cpu
 devices: 1
 max_epochs: 15

@@ -14,8 +14,11 @@ import torch
 import torch.nn.functional as F
 from torch.utils.data import DataLoader, Dataset
 
+from fusionnet.data.frame import Frame
 from fusionnet.data.sequence import Sequence
-from fusionnet.geometry.projection import project_to_depth_map
+from fusionnet.geometry.extrinsics import PAPER_RIG
+
+RIG_KEYS = ("h_c", "h_l", "dx", "dy")
 
 
 class SequenceDataset(Dataset):
@@ -42,8 +45,7 @@ class SequenceDataset(Dataset):
         s, i = self.index[k]
         seq = self.sequences[s]
         f = seq.load(i)
-        sparse = project_to_depth_map(f.points, seq.camera_of(i), seq.extrinsics_of(i))
-        item = {"grey": f.grey[None], "sparse": sparse[None].float(), "sequence": seq.name, "index": i}
+        item = {"grey": f.grey[None], "sparse": f.sparse[None].float(), "sequence": seq.name, "index": i}
         if f.gt_range is not None:
             item["gt_range"] = f.gt_range[None]
         if f.gt_free is not None:
@@ -66,6 +68,52 @@ def downsample_item(item: dict, factor: int) -> dict:
     return out
 
 
+class DensifiedFrames(Dataset):
+    """Frames as dicts of (1, H, W) tensors ``grey, depth, var, gt_free``, densified once and kept in
+    memory (the learned head's training and validation sets).
+
+    Args:
+        frames: frames with ground truth.
+        densifier: module ``forward(grey, sparse) -> (depth, variance | None)`` (variance None -> 1).
+        crop: if set, each access returns a random ``crop`` x ``crop`` window (training
+            augmentation; the head is fully convolutional, so it runs on full frames afterwards).
+        seed: crop sampling seed.
+    """
+
+    def __init__(self, frames: list[Frame], densifier, crop: int | None = None, seed: int = 0):
+        self.crop = crop
+        self.gen = torch.Generator().manual_seed(seed)
+        self.items = []
+        for f in frames:
+            if not f.has_ground_truth:
+                raise ValueError(f"{f.name}: no ground truth to train on")
+            with torch.inference_mode():
+                d, v = densifier(f.grey[None, None], f.sparse[None, None])
+            depth = d[0, 0]
+            var = torch.ones_like(depth) if v is None else v[0, 0]
+            self.items.append(
+                {
+                    "grey": f.grey[None].float(),
+                    "depth": depth[None].float().clone(),
+                    "var": var[None].float().clone(),
+                    "gt_free": f.gt_free[None].float(),
+                }
+            )
+
+    def __len__(self):
+        return len(self.items)
+
+    def __getitem__(self, i):
+        it = self.items[i]
+        if not self.crop:
+            return it
+        H, W = it["grey"].shape[-2:]
+        c = min(self.crop, H, W)
+        r0 = int(torch.randint(0, H - c + 1, (1,), generator=self.gen))
+        c0 = int(torch.randint(0, W - c + 1, (1,), generator=self.gen))
+        return {k: v[..., r0 : r0 + c, c0 : c0 + c] for k, v in it.items()}
+
+
 class ScenarioDataModule(L.LightningDataModule):
     """The six built-in scenarios, simulated on first use into ``cache_dir``.
 
@@ -76,7 +124,11 @@ class ScenarioDataModule(L.LightningDataModule):
         width, height: camera size.
         train_seed, test_seed: renderings used for training and for val/test.
         batch_size, num_workers: loader settings.
-        transform: per-item transform (e.g. attach densified depth).
+        transform: per-item transform of the plain :class:`SequenceDataset` items.
+        rig: ``{"h_c", "h_l", "dx", "dy"}`` of the simulated platform (``configs/sensor/``).
+        densifier: if given, the loaders serve :class:`DensifiedFrames` (grey, depth, var, gt_free)
+            for training the learned head: training frames with random ``crop`` windows (seeded by
+            ``seed``), validation frames every ``val_stride``-th test frame, full size.
     """
 
     def __init__(
@@ -91,6 +143,11 @@ class ScenarioDataModule(L.LightningDataModule):
         batch_size: int = 4,
         num_workers: int = 0,
         transform=None,
+        rig: dict | None = None,
+        densifier=None,
+        crop: int | None = None,
+        val_stride: int = 1,
+        seed: int = 0,
     ):
         super().__init__()
         self.scenarios = list(scenarios)
@@ -99,9 +156,22 @@ class ScenarioDataModule(L.LightningDataModule):
         self.train_seed, self.test_seed = train_seed, test_seed
         self.batch_size, self.num_workers = batch_size, num_workers
         self.transform = transform
+        self.rig = {k: float(v) for k, v in (rig or {}).items() if k in RIG_KEYS}
+        self.densifier, self.crop, self.val_stride, self.seed = densifier, crop, max(1, int(val_stride)), seed
+        self.train_set = self.test_set = None
 
     def sequence_dir(self, scenario: int, seed: int) -> Path:
-        return self.cache_dir / f"{self.width}x{self.height}_f{self.frames}" / f"seed{seed}" / f"scenario{scenario}"
+        tag = f"{self.width}x{self.height}_f{self.frames}"
+        if self.rig and self.rig != PAPER_RIG:
+            tag += "_rig" + "_".join(f"{self.rig.get(k, PAPER_RIG[k]):g}" for k in RIG_KEYS)
+        return self.cache_dir / tag / f"seed{seed}" / f"scenario{scenario}"
+
+    def frames_of(self, seed: int) -> list[Frame]:
+        """Every frame (with ground truth) of the rendering ``seed``, scenario by scenario."""
+        return [f for s in self.scenarios for f in self.scenario_frames(s, seed)]
+
+    def scenario_frames(self, scenario: int, seed: int) -> list[Frame]:
+        return Sequence(self.sequence_dir(scenario, seed)).frames(require_ground_truth=True)
 
     def prepare_data(self) -> None:
         from fusionnet.data.simulate import simulate_sequence
@@ -110,17 +180,28 @@ class ScenarioDataModule(L.LightningDataModule):
             for sid in self.scenarios:
                 d = self.sequence_dir(sid, seed)
                 if not (d / "manifest.json").is_file():
-                    simulate_sequence(sid, d, self.frames, seed, self.width, self.height, progress=False)
+                    simulate_sequence(
+                        sid, d, self.frames, seed, self.width, self.height, progress=False, rig=self.rig or None
+                    )
 
     def setup(self, stage: str | None = None) -> None:
+        """Build the datasets once (Lightning calls this on every ``fit``; the crops' generator and
+        the densified tensors are kept across fits)."""
+        if self.train_set is not None:
+            return
+        if self.densifier is not None:
+            self.train_set = DensifiedFrames(self.frames_of(self.train_seed), self.densifier, self.crop, self.seed)
+            self.test_set = DensifiedFrames(self.frames_of(self.test_seed)[:: self.val_stride], self.densifier)
+            return
         self.train_set = SequenceDataset(
             [self.sequence_dir(s, self.train_seed) for s in self.scenarios], self.transform
         )
         self.test_set = SequenceDataset([self.sequence_dir(s, self.test_seed) for s in self.scenarios], self.transform)
 
     def _loader(self, ds, shuffle):
+        collate_fn = None if self.densifier is not None else collate
         return DataLoader(
-            ds, batch_size=self.batch_size, shuffle=shuffle, num_workers=self.num_workers, collate_fn=collate
+            ds, batch_size=self.batch_size, shuffle=shuffle, num_workers=self.num_workers, collate_fn=collate_fn
         )
 
     def train_dataloader(self):

@@ -1,8 +1,13 @@
-"""One synchronised LiDAR sweep + camera image, the unit every reader returns."""
+"""The one frame type: a synchronised LiDAR sweep + camera image, with optional ground truth.
+
+Every reader (KITTI, nuScenes, PCD folders, ROS bags, the VLP-16 sample), the sequence format
+(built-in scenarios and imported recordings) and the DataModule produce :class:`Frame`.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import cv2
@@ -11,39 +16,80 @@ import torch
 
 from fusionnet.geometry.camera import CameraModel
 from fusionnet.geometry.extrinsics import Extrinsics
+from fusionnet.geometry.projection import project_to_depth_map
 
 
-@dataclass
-class LidarCameraFrame:
+@dataclass(eq=False)
+class Frame:
     """A LiDAR sweep with the image it is paired with.
 
     Attributes:
         points: (N, 3) float32 LiDAR-frame points (x forward, y left, z up for every reader;
             readers rotate datasets that use other axes).
-        image: (H, W, 3) uint8 RGB.
-        camera: the camera model of ``image``.
+        rgb: (H, W, 3) uint8 RGB (``image`` is an alias).
+        camera: the camera model of ``rgb``.
         extrinsics: LiDAR -> camera transform.
         intensity: (N,) float32 or None.
         ring: (N,) long beam index (0 = lowest beam) or None.
         name: an identifier for messages and file names.
+        meta: free-form reader metadata.
+        index: position in its sequence.
+        times: (N,) firing times (s) or None. lidar_label: (N,) semantic ids of the returns (simulator).
+        gt_range: (H, W) camera range per pixel (0 = none), gt_label: (H, W) semantic ids,
+            gt_free: (H, W) bool free-space mask; None without ground truth.
+        pose, camera_pose: 4 x 4 world-from-LiDAR at the sweep and at the camera time.
+        lidar_time, camera_time: seconds.
+        h_l, h_c: LiDAR and camera heights above the floor (m) when the rig is known.
     """
 
     points: torch.Tensor
-    image: np.ndarray
+    rgb: np.ndarray
     camera: CameraModel
     extrinsics: Extrinsics
     intensity: torch.Tensor | None = None
     ring: torch.Tensor | None = None
     name: str = ""
     meta: dict = field(default_factory=dict)
+    index: int = 0
+    times: torch.Tensor | None = None
+    lidar_label: torch.Tensor | None = None
+    gt_range: torch.Tensor | None = None
+    gt_label: torch.Tensor | None = None
+    gt_free: torch.Tensor | None = None
+    pose: np.ndarray = field(default_factory=lambda: np.eye(4))
+    camera_pose: np.ndarray = field(default_factory=lambda: np.eye(4))
+    lidar_time: float = 0.0
+    camera_time: float = 0.0
+    h_l: float | None = None
+    h_c: float | None = None
 
+    @property
+    def image(self) -> np.ndarray:
+        """The RGB image (alias of ``rgb``)."""
+        return self.rgb
+
+    @property
+    def has_ground_truth(self) -> bool:
+        return self.gt_range is not None and self.gt_free is not None
+
+    @cached_property
     def grey(self) -> torch.Tensor:
         """The image as grey levels in [0, 1], shape (H, W), float32."""
-        return rgb_to_grey(self.image)
+        return rgb_to_grey(self.rgb)
+
+    @cached_property
+    def sparse(self) -> torch.Tensor:
+        """(H, W) LiDAR depth in the camera (nearest return per pixel, 0 = none)."""
+        return project_to_depth_map(self.points, self.camera, self.extrinsics)
 
 
 def rgb_to_grey(rgb: np.ndarray) -> torch.Tensor:
-    """(H, W, 3) uint8 RGB -> (H, W) float32 grey in [0, 1] (ITU-R 601 luma, as OpenCV)."""
+    """(H, W, 3) uint8 RGB -> (H, W) float32 grey in [0, 1] (ITU-R 601 luma, as OpenCV).
+
+    Example:
+        >>> float(rgb_to_grey(np.full((1, 1, 3), 255, np.uint8))[0, 0])
+        1.0
+    """
     if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
         raise ValueError(f"expected an (H, W, 3) uint8 RGB image, got {rgb.shape} {rgb.dtype}")
     return torch.from_numpy(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY).astype(np.float32) / 255.0)

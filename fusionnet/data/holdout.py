@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import torch
 
-from fusionnet.data.frame import LidarCameraFrame
+from fusionnet.data.frame import Frame
 from fusionnet.geometry.projection import project_to_depth_map
 
 
@@ -27,7 +27,7 @@ class HoldoutSplit:
         return self.target > 0
 
 
-def ring_holdout(frame: LidarCameraFrame, keep_every: int = 4, offset: int = 0) -> HoldoutSplit:
+def ring_holdout(frame: Frame, keep_every: int = 4, offset: int = 0) -> HoldoutSplit:
     """Keep rings ``offset, offset + keep_every, ...``; target = the other rings' returns.
 
     Target pixels that also hold an input return are removed from the target, so the score
@@ -48,7 +48,7 @@ def ring_holdout(frame: LidarCameraFrame, keep_every: int = 4, offset: int = 0) 
     return HoldoutSplit(sparse, target, rings)
 
 
-def ring_leave_one_out(frame: LidarCameraFrame):
+def ring_leave_one_out(frame: Frame):
     """Yield one split per ring: every other ring is the input, that ring is the target (the VLP-16
     protocol: with 16 beams, dropping 3 of 4 would leave too little)."""
     if frame.ring is None:

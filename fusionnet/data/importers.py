@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from fusionnet.data.cloud import camera_from_calib, cloud_from_fields
-from fusionnet.data.frame import LidarCameraFrame, read_image_rgb
+from fusionnet.data.frame import Frame, read_image_rgb
 from fusionnet.data.kitti import kitti_camera_and_extrinsics, read_kitti_calib, read_velodyne_bin
 from fusionnet.data.pcd import read_pcd
 from fusionnet.data.sequence import SequenceWriter
@@ -40,9 +40,7 @@ class ImportReport:
         return "\n".join(lines)
 
 
-def write_frames(
-    frames: Iterable[tuple[str, Callable[[], LidarCameraFrame]]], out: str | Path, meta: dict
-) -> ImportReport:
+def write_frames(frames: Iterable[tuple[str, Callable[[], Frame]]], out: str | Path, meta: dict) -> ImportReport:
     """Write frames produced lazily by ``(name, loader)`` pairs; a loader that raises is skipped."""
     out = Path(out)
     report = ImportReport(out)
@@ -90,9 +88,7 @@ def _kitti_object(src: Path):
     return [(fid, _with_scan_rings(read_kitti_object_frame, src, fid)) for fid in ids]
 
 
-def read_kitti_raw_frame(
-    drive: str | Path, index: int, calib_dir: str | Path | None = None, cam: int = 2
-) -> LidarCameraFrame:
+def read_kitti_raw_frame(drive: str | Path, index: int, calib_dir: str | Path | None = None, cam: int = 2) -> Frame:
     """One frame of a KITTI raw drive (``<date>/<date>_drive_XXXX_sync``); calibration from the date folder."""
     drive = Path(drive)
     calib_dir = Path(calib_dir) if calib_dir else drive.parent
@@ -110,7 +106,7 @@ def read_kitti_raw_frame(
     camera, ext = kitti_camera_and_extrinsics(
         calib, image.shape[1], image.shape[0], 2, str(calib_dir / "calib_*_to_cam.txt")
     )
-    return LidarCameraFrame(pts, image, camera, ext, refl, None, f"kitti_raw_{name}")
+    return Frame(pts, image, camera, ext, refl, None, f"kitti_raw_{name}")
 
 
 def _kitti_raw(src: Path):
@@ -134,14 +130,14 @@ def _vlp16(src: Path):
     return [("vlp16_sample", lambda: read_vlp16_sample(src))]
 
 
-def read_pcd_pair(pcd: Path, image: Path, calib: dict) -> LidarCameraFrame:
+def read_pcd_pair(pcd: Path, image: Path, calib: dict) -> Frame:
     """A PCD cloud with its image and a ``calib.json`` dict (see module doc)."""
     pts, ring, inten = cloud_from_fields(read_pcd(pcd), str(pcd))
     img = read_image_rgb(image)
     cam, ext = camera_from_calib(calib)
     if img.shape[:2] != (cam.height, cam.width):
         raise ValueError(f"{image}: image is {img.shape[1]}x{img.shape[0]}, calib.json says {cam.width}x{cam.height}")
-    return LidarCameraFrame(pts, img, cam, ext, inten, ring, pcd.stem)
+    return Frame(pts, img, cam, ext, inten, ring, pcd.stem)
 
 
 def _pcd(src: Path):

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from fusionnet.data.frame import LidarCameraFrame, read_image_rgb
+from fusionnet.data.frame import Frame, read_image_rgb
 from fusionnet.geometry.extrinsics import Extrinsics
 from fusionnet.geometry.pinhole import PinholeCamera
 
@@ -94,7 +94,7 @@ def kitti_camera_and_extrinsics(
     return PinholeCamera(torch.from_numpy(K.copy()), width, height), ext
 
 
-def read_kitti_object_frame(root: str | Path, frame: str = "000000", cam: int = 2) -> LidarCameraFrame:
+def read_kitti_object_frame(root: str | Path, frame: str = "000000", cam: int = 2) -> Frame:
     """Read one frame of a KITTI object split folder (``image_2/``, ``velodyne/``, ``calib/``).
 
     Args:
@@ -108,4 +108,4 @@ def read_kitti_object_frame(root: str | Path, frame: str = "000000", cam: int = 
     camera, ext = kitti_camera_and_extrinsics(
         read_kitti_calib(calib_path), image.shape[1], image.shape[0], cam, str(calib_path)
     )
-    return LidarCameraFrame(pts, image, camera, ext, intensity=refl, ring=None, name=f"kitti_{frame}")
+    return Frame(pts, image, camera, ext, intensity=refl, ring=None, name=f"kitti_{frame}")

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from fusionnet.data.frame import LidarCameraFrame, read_image_rgb
+from fusionnet.data.frame import Frame, read_image_rgb
 from fusionnet.geometry.extrinsics import Extrinsics
 from fusionnet.geometry.pinhole import PinholeCamera
 
@@ -37,7 +37,7 @@ def read_nuscenes_lidar(path: str | Path, n_features: int = 5) -> tuple[torch.Te
     )
 
 
-def read_nuscenes_sample(root: str | Path, camera: str = "CAM_FRONT") -> LidarCameraFrame:
+def read_nuscenes_sample(root: str | Path, camera: str = "CAM_FRONT") -> Frame:
     """Read the sample folder (``demo/data/nuscenes/*`` and ``derived/calib_and_boxes.json``)."""
     root = Path(root)
     jpath = root / "derived" / "calib_and_boxes.json"
@@ -59,7 +59,7 @@ def read_nuscenes_sample(root: str | Path, camera: str = "CAM_FRONT") -> LidarCa
     image = read_image_rgb(data / Path(cam["img_path"]).name)
     ext = Extrinsics(torch.tensor(np.asarray(cam["lidar2cam"], dtype=np.float64) @ NUSC_FROM_OURS))
     K = torch.tensor(np.asarray(cam["cam2img"], dtype=np.float64))
-    return LidarCameraFrame(
+    return Frame(
         pts,
         image,
         PinholeCamera(K, image.shape[1], image.shape[0]),

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from fusionnet.data.cloud import camera_from_calib, cloud_from_fields
-from fusionnet.data.frame import LidarCameraFrame
+from fusionnet.data.frame import Frame
 
 # sensor_msgs/PointField datatypes
 _PF = {1: "i1", 2: "u1", 3: "<i2", 4: "<u2", 5: "<i4", 6: "<u4", 7: "<f4", 8: "<f8"}
@@ -108,7 +108,7 @@ def read_rosbag(
                 raise ValueError(
                     f"cloud {k}: image is {rgb.shape[1]}x{rgb.shape[0]}, calib says {cam.width}x{cam.height}"
                 )
-            return LidarCameraFrame(pts, rgb, cam, ext, inten, ring, f"cloud{k:05d}")
+            return Frame(pts, rgb, cam, ext, inten, ring, f"cloud{k:05d}")
 
         out.append((f"cloud{k:05d}@{t:.3f}", load))
     return out

@@ -16,13 +16,12 @@ time (``camera_pose``).
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from fusionnet.data.frame import read_image_rgb, rgb_to_grey
+from fusionnet.data.frame import Frame, read_image_rgb
 from fusionnet.geometry.camera import CameraModel
 from fusionnet.geometry.equirectangular import EquirectangularCamera
 from fusionnet.geometry.extrinsics import Extrinsics
@@ -76,27 +75,6 @@ def _need(d: dict, keys, where: str) -> None:
             raise ValueError(f"{where}: missing key {k!r}")
 
 
-@dataclass
-class SequenceFrame:
-    """One loaded frame of a sequence."""
-
-    index: int
-    rgb: np.ndarray
-    grey: torch.Tensor
-    points: torch.Tensor
-    ring: torch.Tensor | None
-    times: torch.Tensor | None
-    intensity: torch.Tensor | None
-    lidar_label: torch.Tensor | None
-    gt_range: torch.Tensor | None
-    gt_label: torch.Tensor | None
-    gt_free: torch.Tensor | None
-    pose: np.ndarray
-    camera_pose: np.ndarray
-    lidar_time: float
-    camera_time: float
-
-
 class Sequence:
     """A sequence folder opened for reading (frames load lazily).
 
@@ -140,10 +118,10 @@ class Sequence:
             return Extrinsics(torch.tensor(f["extrinsics"]["matrix"], dtype=torch.float64))
         return self.extrinsics
 
-    def __getitem__(self, i: int) -> SequenceFrame:
+    def __getitem__(self, i: int) -> Frame:
         return self.load(i)
 
-    def load(self, i: int) -> SequenceFrame:
+    def load(self, i: int) -> Frame:
         if not -len(self) <= i < len(self):
             raise IndexError(f"frame {i} out of range for {len(self)} frames")
         f = self.manifest["frames"][i]
@@ -154,7 +132,6 @@ class Sequence:
                 f"{self.root / f['image']}: image is {rgb.shape[1]}x{rgb.shape[0]}, "
                 f"camera says {cam.width}x{cam.height}"
             )
-        grey = rgb_to_grey(rgb)
         lid = _load_npz(self.root / f["lidar"])
         if "xyz" in lid:
             pts = torch.from_numpy(lid["xyz"].astype(np.float32))
@@ -169,14 +146,17 @@ class Sequence:
             )
         opt = {k: (torch.from_numpy(lid[k]) if k in lid else None) for k in ("ring", "t", "intensity", "label")}
         gt = _load_npz(self.root / f["gt"]) if f.get("gt") else {}
-        return SequenceFrame(
-            index=i,
-            rgb=rgb,
-            grey=grey,
+        h_l, h_c = self.rig_heights()
+        return Frame(
             points=pts,
-            ring=None if opt["ring"] is None else opt["ring"].long(),
-            times=opt["t"],
+            rgb=rgb,
+            camera=cam,
+            extrinsics=self.extrinsics_of(i),
             intensity=opt["intensity"],
+            ring=None if opt["ring"] is None else opt["ring"].long(),
+            name=f"{self.name}_{i % len(self):03d}",
+            index=i % len(self),
+            times=opt["t"],
             lidar_label=opt["label"],
             gt_range=torch.from_numpy(gt["range"]).float() if "range" in gt else None,
             gt_label=torch.from_numpy(gt["label"]) if "label" in gt else None,
@@ -185,7 +165,25 @@ class Sequence:
             camera_pose=np.asarray(f.get("camera_pose", f["pose"]), dtype=np.float64),
             lidar_time=float(f.get("lidar_time", 0.0)),
             camera_time=float(f.get("camera_time", 0.0)),
+            h_l=h_l,
+            h_c=h_c,
         )
+
+    def rig_heights(self) -> tuple[float | None, float | None]:
+        """``(h_l, h_c)`` from the manifest's ``rig`` (None when the recording does not say)."""
+        rig = self.manifest.get("rig") or {}
+        if "h_l" not in rig:
+            return None, None
+        h_l = float(rig["h_l"])
+        return h_l, float(rig.get("h_c", h_l + float(self.extrinsics.camera_centre[2])))
+
+    def frames(self, require_ground_truth: bool = False) -> list[Frame]:
+        """Every frame, loaded; with ``require_ground_truth`` a frame without gt/*.npz is an error."""
+        out = [self.load(i) for i in range(len(self))]
+        for f in out:
+            if require_ground_truth and not f.has_ground_truth:
+                raise ValueError(f"{self.root}: frame {f.index} has no ground truth (gt/*.npz)")
+        return out
 
 
 def _load_npz(path: Path) -> dict[str, np.ndarray]:

@@ -5,15 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import torch
 from tqdm import tqdm
 
 from fusionnet.data.scenarios import get_scenario
 from fusionnet.data.sequence import SequenceWriter
 from fusionnet.data.simulator import CAMERA_FPS, LIDAR_HZ, Rig, Simulator
 from fusionnet.geometry.equirectangular import EquirectangularCamera
-from fusionnet.geometry.projection import project_to_depth_map
-from fusionnet.viz import colorize, overlay_depth, save_rgb
 
 
 def select_sweeps(times: np.ndarray, frames: int | None) -> np.ndarray:
@@ -35,16 +32,19 @@ def simulate_sequence(
     dropout: float = 0.01,
     lost_beam: int | None = None,
     progress: bool = True,
-    preview: bool = True,
     times: list[float] | None = None,
+    rig: dict | None = None,
 ) -> Path:
     """Render the paired (sweep, camera frame) samples of a scenario and write them as a sequence.
 
-    Returns the sequence folder. A ``preview.png`` shows, for the middle frame, the image with the
-    LiDAR returns overlaid, the ground-truth depth and the ground-truth free-space mask.
+    Args:
+        rig: ``{"h_c", "h_l", "dx", "dy"}`` (m; ``configs/sensor/``); None = the paper's rig.
+
+    Returns the sequence folder (``fusionnet.viz.figures.write_preview`` draws a preview of it).
     """
     sc = get_scenario(scenario)
-    rig = Rig(camera=EquirectangularCamera(width, height))
+    geometry = {k: float(v) for k, v in (rig or {}).items() if k in ("h_c", "h_l", "dx", "dy")}
+    rig = Rig(camera=EquirectangularCamera(width, height), **geometry)
     sim = Simulator(sc, rig, seed=seed, dropout=dropout, lost_beam=lost_beam)
     sweeps = np.asarray(times, dtype=np.float64) if times is not None else select_sweeps(sim.lidar_times(), frames)
     out = Path(out)
@@ -63,8 +63,7 @@ def simulate_sequence(
         "objects": object_list(sc.scene),
     }
     w = SequenceWriter(out, rig.camera, rig.extrinsics, meta)
-    mid = len(sweeps) // 2
-    for k, t in enumerate(tqdm(sweeps, desc=f"scenario {sc.id}", disable=not progress, unit="frame")):
+    for t in tqdm(sweeps, desc=f"scenario {sc.id}", disable=not progress, unit="frame"):
         sweep = sim.scan_lidar(float(t))
         tc = sim.paired_camera_time(float(t))
         cam = sim.render_camera(tc)
@@ -79,9 +78,6 @@ def simulate_sequence(
         }
         gt = {"range": cam.range.numpy().astype(np.float32), "label": cam.label.numpy(), "free": cam.free.numpy()}
         w.add(cam.rgb, lidar, sweep.pose, gt, lidar_time=float(t), camera_time=tc, camera_pose=cam.pose.tolist())
-        if preview and k == mid:
-            depth = project_to_depth_map(sweep.points(), rig.camera, rig.extrinsics)
-            write_preview(out / "preview.png", cam.rgb, depth, cam.range, cam.free)
     w.close()
     return out
 
@@ -115,18 +111,3 @@ def object_list(scene) -> list[dict]:
         for s in scene.spheres
     ]
     return out
-
-
-def write_preview(
-    path: Path, rgb: np.ndarray, sparse: torch.Tensor, gt_range: torch.Tensor, gt_free: torch.Tensor
-) -> Path:
-    """Image + LiDAR overlay | GT depth | GT free-space mask, side by side (half resolution each)."""
-    import cv2
-
-    far = float(torch.quantile(gt_range[gt_range > 0], 0.95)) if (gt_range > 0).any() else 10.0
-    over = overlay_depth(rgb, sparse, max_depth=far, radius=1)
-    depth = colorize(gt_range, 0.0, far, invalid=(gt_range <= 0).numpy())
-    free = np.repeat((gt_free.numpy()[..., None] * 255).astype(np.uint8), 3, 2)
-    h, w = rgb.shape[:2]
-    panels = [cv2.resize(p, (w // 2, h // 2), interpolation=cv2.INTER_AREA) for p in (over, depth, free)]
-    return save_rgb(path, np.concatenate(panels, 1))

@@ -21,7 +21,7 @@ from fusionnet.data.scenarios import Scenario
 from fusionnet.data.scene import LABELS, TEXTURES, Scene, cast_rays, primitive_tables
 from fusionnet.data.textures import hash01, texture_value
 from fusionnet.geometry.equirectangular import EquirectangularCamera
-from fusionnet.geometry.extrinsics import Extrinsics, rotation_from_rpy
+from fusionnet.geometry.extrinsics import PAPER_RIG, Extrinsics, rotation_from_rpy
 from fusionnet.geometry.lidar import VLP16, LidarModel, polar_to_cartesian
 
 CAMERA_FPS = 29.0
@@ -33,10 +33,10 @@ TEXTURES_INDEX = {t: i for i, t in enumerate(TEXTURES)}
 class Rig:
     """The sensor platform (defaults: the paper's, SPEC §1)."""
 
-    h_c: float = 0.55
-    h_l: float = 0.61
-    dx: float = 0.50
-    dy: float = 0.07
+    h_c: float = PAPER_RIG["h_c"]
+    h_l: float = PAPER_RIG["h_l"]
+    dx: float = PAPER_RIG["dx"]
+    dy: float = PAPER_RIG["dy"]
     lidar: LidarModel = VLP16
     camera: EquirectangularCamera = field(default_factory=lambda: EquirectangularCamera(1024, 512))
 

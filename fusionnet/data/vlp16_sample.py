@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from fusionnet.data.frame import LidarCameraFrame, read_image_rgb
+from fusionnet.data.frame import Frame, read_image_rgb
 from fusionnet.data.pcd import read_pcd
 from fusionnet.geometry.calibration import OPTICAL_FROM_BODY
 from fusionnet.geometry.extrinsics import Extrinsics
@@ -34,7 +34,7 @@ def read_matrix_text(path: str | Path, keys: dict[str, int]) -> dict[str, np.nda
     return found
 
 
-def read_vlp16_sample(root: str | Path) -> LidarCameraFrame:
+def read_vlp16_sample(root: str | Path) -> Frame:
     """Read the sample: PCD with ring, the JPEG, and the transcribed calibration.
 
     The calibration maps a LiDAR point to the optical frame as ``Rlc · (-y, -z, x) + Tlc`` and
@@ -63,4 +63,4 @@ def read_vlp16_sample(root: str | Path) -> LidarCameraFrame:
     cam = PinholeCamera(torch.from_numpy(mc), image.shape[1], image.shape[0])
     ring = torch.from_numpy(cloud["ring"].astype(np.int64)) if "ring" in cloud else None
     inten = torch.from_numpy(cloud["intensity"].astype(np.float32)) if "intensity" in cloud else None
-    return LidarCameraFrame(pts, image, cam, ext, intensity=inten, ring=ring, name="vlp16_sample")
+    return Frame(pts, image, cam, ext, intensity=inten, ring=ring, name="vlp16_sample")

@@ -2,13 +2,18 @@
 
 Model selection: C and gamma by 10-fold stratified cross-validation (``GridSearchCV``); calibrated
 probabilities by ``CalibratedClassifierCV`` (``SVC(probability=True)`` is deprecated).
+
+A trained detector is saved as plain arrays in an ``.npz`` (support vectors, dual coefficients,
+intercepts, RBF gamma and the sigmoid calibration of each fold), never a pickle: loading a model
+file from someone else cannot run code.
 """
 
 from __future__ import annotations
 
+import math
+import zipfile
 from pathlib import Path
 
-import joblib
 import numpy as np
 import torch
 import torch.nn.functional as F
@@ -85,23 +90,93 @@ class HOGSVMDetector:
         return self.predict_proba(grey) > 0.5
 
     def save(self, path: str | Path) -> Path:
+        """Write the fitted detector as plain arrays (``.npz``, no pickle)."""
+        if self.model is None:
+            raise RuntimeError("HOGSVMDetector is not fitted; nothing to save")
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        joblib.dump(
-            {"patch": self.patch, "model": self.model, "best_params": self.best_params_, "cv_score": self.cv_score_},
+        rbf = self.model if isinstance(self.model, CalibratedRBF) else CalibratedRBF.from_sklearn(self.model)
+        arrays = {f"fold{i}_{k}": v for i, fold in enumerate(rbf.folds) for k, v in fold.items()}
+        meta = {"patch": self.patch, "n_folds": len(rbf.folds), "cv_score": self.cv_score_ or math.nan}
+        meta.update({f"best_{k}": float(v) for k, v in (self.best_params_ or {}).items()})
+        np.savez(
             path,
+            format=np.array(MODEL_FORMAT),
+            meta_keys=np.array(list(meta)),
+            meta=np.array(list(meta.values()), np.float64),
+            **arrays,
         )
         return path
 
     @classmethod
     def load(cls, path: str | Path) -> HOGSVMDetector:
+        """Read a detector written by :meth:`save`; anything else (a pickle, a truncated or foreign
+        file) is refused with a ``ValueError`` naming the file, without executing it."""
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"SVM model not found: {path}")
         try:
-            d = joblib.load(path)
-            det = cls(patch=d["patch"])
-            det.model, det.best_params_, det.cv_score_ = d["model"], d["best_params"], d["cv_score"]
-        except (KeyError, EOFError, ValueError, TypeError) as e:
+            with np.load(path, allow_pickle=False) as z:
+                if "format" not in z.files or str(z["format"]) != MODEL_FORMAT:
+                    raise ValueError(f"not a {MODEL_FORMAT} file")
+                meta = dict(zip((str(k) for k in z["meta_keys"]), (float(v) for v in z["meta"]), strict=True))
+                folds = [
+                    {k: z[f"fold{i}_{k}"].astype(np.float64) for k in CalibratedRBF.KEYS}
+                    for i in range(int(meta["n_folds"]))
+                ]
+        except (ValueError, KeyError, OSError, EOFError, zipfile.BadZipFile) as e:
             raise ValueError(f"{path}: not a saved HOGSVMDetector ({e})") from None
+        det = cls(patch=int(meta["patch"]))
+        det.model = CalibratedRBF(folds)
+        det.cv_score_ = meta["cv_score"]
+        det.best_params_ = {k[5:]: v for k, v in meta.items() if k.startswith("best_")}
         return det
+
+
+MODEL_FORMAT = "fusionnet-hog-svm-v1"
+
+
+class CalibratedRBF:
+    """The prediction of a fitted ``CalibratedClassifierCV(SVC(kernel="rbf"), method="sigmoid")`` from
+    plain arrays: per fold ``f(x) = sum_j dual_j exp(-gamma |x - sv_j|^2) + intercept`` and
+    ``p(free) = 1 / (1 + exp(a f + b))``, averaged over the folds."""
+
+    KEYS = ("sv", "dual", "intercept", "gamma", "a", "b")
+
+    def __init__(self, folds: list[dict]):
+        for f in folds:
+            if f["sv"].ndim != 2 or f["dual"].shape != (f["sv"].shape[0],):
+                raise ValueError(f"inconsistent support vectors {f['sv'].shape} / coefficients {f['dual'].shape}")
+        if not folds:
+            raise ValueError("no calibrated fold")
+        self.folds = folds
+
+    @classmethod
+    def from_sklearn(cls, model: CalibratedClassifierCV) -> CalibratedRBF:
+        folds = []
+        for cc in model.calibrated_classifiers_:
+            svc, cal = cc.estimator, cc.calibrators[0]
+            if not isinstance(svc, SVC) or svc.kernel != "rbf" or not hasattr(cal, "a_"):
+                raise ValueError("only sigmoid-calibrated RBF SVCs can be saved")
+            folds.append(
+                {
+                    "sv": svc.support_vectors_.astype(np.float64),
+                    "dual": svc.dual_coef_[0].astype(np.float64),
+                    "intercept": np.float64(svc.intercept_[0]),
+                    "gamma": np.float64(svc._gamma),
+                    "a": np.float64(cal.a_),
+                    "b": np.float64(cal.b_),
+                }
+            )
+        return cls(folds)
+
+    def predict_proba(self, X: np.ndarray) -> np.ndarray:
+        """(n, 2) class probabilities (not free, free) of (n, d) features."""
+        X = np.asarray(X, np.float64)
+        p = np.zeros(len(X))
+        for f in self.folds:
+            d2 = (X**2).sum(1)[:, None] + (f["sv"] ** 2).sum(1)[None] - 2 * X @ f["sv"].T
+            dec = np.exp(-f["gamma"] * np.maximum(d2, 0)) @ f["dual"] + f["intercept"]
+            p += 1.0 / (1.0 + np.exp(f["a"] * dec + f["b"]))
+        p /= len(self.folds)
+        return np.stack([1 - p, p], 1)

@@ -20,7 +20,7 @@ import torch
 from scipy.optimize import least_squares
 
 from fusionnet.geometry.camera import CameraModel
-from fusionnet.geometry.extrinsics import Extrinsics
+from fusionnet.geometry.extrinsics import PAPER_RIG, Extrinsics
 
 TARGET_SIZE = (0.375, 0.265)
 """Spacing of the four circle centres of the paper's board (width, height), metres."""
@@ -113,7 +113,7 @@ def calibrate_extrinsics(
     n_par = 6 if estimate_rotation else 3
     if 2 * pts.shape[0] < n_par + 1:
         raise ValueError(f"need at least {(n_par + 2) // 2} correspondences, got {pts.shape[0]}")
-    init = {"h_c": 0.55, "h_l": 0.61, "dx": 0.50, "dy": 0.07}
+    init = dict(PAPER_RIG)
     if initial:
         unknown = set(initial) - set(init)
         if unknown:

@@ -32,6 +32,11 @@ def rotation_from_rpy(roll: torch.Tensor, pitch: torch.Tensor, yaw: torch.Tensor
     return rz @ ry @ rx
 
 
+# The paper's rig (SPEC §1), in metres: the single Python copy of configs/sensor/paper.yaml, used
+# only as defaults of functions called outside the configs.
+PAPER_RIG = {"h_c": 0.55, "h_l": 0.61, "dx": 0.50, "dy": 0.07}
+
+
 class Extrinsics:
     """A rigid transform from the LiDAR frame into a camera frame.
 
@@ -64,10 +69,10 @@ class Extrinsics:
     @classmethod
     def paper(
         cls,
-        h_c: float = 0.55,
-        h_l: float = 0.61,
-        dx: float = 0.50,
-        dy: float = 0.07,
+        h_c: float = PAPER_RIG["h_c"],
+        h_l: float = PAPER_RIG["h_l"],
+        dx: float = PAPER_RIG["dx"],
+        dy: float = PAPER_RIG["dy"],
         rpy: Sequence[float] = (0.0, 0.0, 0.0),
         dtype: torch.dtype = torch.float64,
     ) -> Extrinsics:
@@ -123,8 +128,8 @@ def lidar_to_camera_angles(
     d: torch.Tensor,
     beta: torch.Tensor,
     gamma_l: torch.Tensor,
-    h_c: float | torch.Tensor = 0.55,
-    h_l: float | torch.Tensor = 0.61,
+    h_c: float | torch.Tensor = PAPER_RIG["h_c"],
+    h_l: float | torch.Tensor = PAPER_RIG["h_l"],
     dx: float | torch.Tensor = 0.50,
     dy: float | torch.Tensor = 0.07,
 ) -> tuple[torch.Tensor, torch.Tensor]:

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import torch
 
 from fusionnet.geometry._checks import check_points
+from fusionnet.geometry.extrinsics import PAPER_RIG
 
 
 def polar_to_cartesian(d: torch.Tensor, beta: torch.Tensor, gamma_l: torch.Tensor) -> torch.Tensor:
@@ -73,7 +74,7 @@ class LidarModel:
     azimuth_step_deg: float = 0.1
     max_range: float = 100.0
     range_noise: float = 0.03
-    mount_height: float = 0.61
+    mount_height: float = PAPER_RIG["h_l"]
     min_range: float = 0.3
     extra: dict = field(default_factory=dict, compare=False)
 

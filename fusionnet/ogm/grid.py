@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import torch
 
 from fusionnet.geometry.camera import CameraModel
-from fusionnet.geometry.extrinsics import Extrinsics
+from fusionnet.geometry.extrinsics import PAPER_RIG, Extrinsics
 
 UNKNOWN, FREE, OCCUPIED = 0, 1, 2
 
@@ -105,7 +105,7 @@ def trace_free(
 
 
 def lidar_grid(
-    points: torch.Tensor, h_l: float = 0.61, spec: GridSpec | None = None, obstacle_height: float = 0.10
+    points: torch.Tensor, h_l: float = PAPER_RIG["h_l"], spec: GridSpec | None = None, obstacle_height: float = 0.10
 ) -> torch.Tensor:
     """LiDAR occupancy grid (SPEC §4 item 3).
 
@@ -152,7 +152,11 @@ def floor_points(
 
 
 def image_grid(
-    not_free: torch.Tensor, camera: CameraModel, extrinsics: Extrinsics, h_l: float = 0.61, spec: GridSpec | None = None
+    not_free: torch.Tensor,
+    camera: CameraModel,
+    extrinsics: Extrinsics,
+    h_l: float = PAPER_RIG["h_l"],
+    spec: GridSpec | None = None,
 ) -> torch.Tensor:
     """Image occupancy grid (SPEC §4 item 4) by inverse perspective mapping.
 
@@ -187,7 +191,7 @@ def image_log_odds(
     prob_not_free: torch.Tensor,
     camera: CameraModel,
     extrinsics: Extrinsics,
-    h_l: float = 0.61,
+    h_l: float = PAPER_RIG["h_l"],
     spec: GridSpec | None = None,
     clamp: float = 4.0,
 ) -> torch.Tensor:
@@ -236,7 +240,11 @@ def visibility_cut(state: torch.Tensor, spec: GridSpec, origin: tuple[float, flo
 
 
 def grid_to_mask(
-    state: torch.Tensor, camera: CameraModel, extrinsics: Extrinsics, h_l: float = 0.61, spec: GridSpec | None = None
+    state: torch.Tensor,
+    camera: CameraModel,
+    extrinsics: Extrinsics,
+    h_l: float = PAPER_RIG["h_l"],
+    spec: GridSpec | None = None,
 ) -> torch.Tensor:
     """Free-space mask (H, W) of a grid: a pixel is free when its ray meets the floor in a FREE cell."""
     spec = spec or GridSpec()

@@ -5,12 +5,12 @@ import numpy as np
 import pytest
 import torch
 
+from fusionnet.cli.importer import main as import_main
 from fusionnet.data.importers import import_recording, read_kitti_raw_frame
 from fusionnet.data.kitti import read_kitti_object_frame
 from fusionnet.data.pcd import write_pcd
 from fusionnet.data.sequence import Sequence
 from fusionnet.geometry import project_to_depth_map
-from fusionnet.import_cli import main as import_main
 from tests.conftest import KITTI_ROOT, NUSC_ROOT, VLP16_ROOT, need
 
 

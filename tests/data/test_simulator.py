@@ -8,12 +8,14 @@ import torch
 import torch.nn.functional as F
 
 from fusionnet.data.datamodule import SequenceDataset
+from fusionnet.data.frame import read_image_rgb
 from fusionnet.data.scenarios import get_scenario
 from fusionnet.data.scene import LABELS, Box, Material, Scene, Sphere, cast_rays
 from fusionnet.data.sequence import Sequence
 from fusionnet.data.simulate import simulate_sequence
 from fusionnet.data.simulator import Rig, Simulator
 from fusionnet.geometry import VLP16, EquirectangularCamera, project_points
+from fusionnet.viz.figures import write_preview
 
 
 def _sim(sid, w=512, h=256, **kw):
@@ -116,8 +118,9 @@ def test_lost_beam_and_dropout():
 
 def test_sequence_round_trip_and_dataset(tmp_path):
     out = simulate_sequence(6, tmp_path / "s6", frames=2, width=128, height=64, progress=False)
-    assert (out / "preview.png").is_file()
     seq = Sequence(out)
+    write_preview(out / "preview.png", seq.load(1))
+    assert read_image_rgb(out / "preview.png").shape == (32, 3 * 64, 3)
     assert len(seq) == 2 and seq.camera.width == 128
     objs = seq.manifest["objects"]
     assert objs[0]["kind"] == "floor" and any(o["label"] == "ball" and o["kind"] == "sphere" for o in objs)
@@ -143,13 +146,13 @@ def test_bad_scenes_and_files(tmp_path):
         Material(0.5, "marble")
     with pytest.raises(ValueError, match="unknown scenario"):
         get_scenario(7)
-    out = simulate_sequence(4, tmp_path / "s", frames=1, width=64, height=32, progress=False, preview=False)
+    out = simulate_sequence(4, tmp_path / "s", frames=1, width=64, height=32, progress=False)
     m = json.loads((out / "manifest.json").read_text())
     del m["extrinsics"]
     (out / "manifest.json").write_text(json.dumps(m))
     with pytest.raises(ValueError, match="extrinsics"):
         Sequence(out)
-    out2 = simulate_sequence(4, tmp_path / "s2", frames=1, width=64, height=32, progress=False, preview=False)
+    out2 = simulate_sequence(4, tmp_path / "s2", frames=1, width=64, height=32, progress=False)
     (out2 / "lidar" / "000000.npz").write_bytes(b"garbage")
     with pytest.raises(ValueError, match="corrupt"):
         Sequence(out2).load(0)

@@ -7,10 +7,10 @@ import torch
 from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 
+from fusionnet.config import CONFIG_DIR
 from fusionnet.data.kitti import read_kitti_object_frame
+from fusionnet.eval.tasks.holdout import evaluate_holdout
 from fusionnet.geometry import estimate_rings
-from fusionnet.holdout_eval import evaluate_holdout
-from fusionnet.paths import CONFIG_DIR
 from tests.conftest import KITTI_ROOT, need
 
 
@@ -50,5 +50,5 @@ def test_no_patch_fails_in_float32():
 
         full = project_to_depth_map(f.points, f.camera, f.extrinsics)  # all 64 beams: the densest case
         with torch.no_grad():
-            out = gp.densify(f.grey()[None, None], full[None, None])
+            out = gp.densify(f.grey[None, None], full[None, None])
         assert out.stats.failed == 0 and torch.isfinite(out.depth).all() and torch.isfinite(out.variance).all()

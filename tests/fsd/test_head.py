@@ -6,8 +6,8 @@ import pytest
 import torch
 from hydra import compose, initialize_config_dir
 
+from fusionnet.config import CONFIG_DIR
 from fusionnet.fsd import FSDHead, FSDModule, head_inputs
-from fusionnet.paths import CONFIG_DIR
 from fusionnet.train import train
 
 SMALL = ["data.scenarios=[4]", "data.frames=2", "data.width=128", "data.height=64", "model.width=4"]

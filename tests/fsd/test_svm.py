@@ -1,3 +1,7 @@
+import pathlib
+import pickle
+
+import numpy as np
 import pytest
 import torch
 
@@ -24,8 +28,13 @@ def test_fit_predict_save_load(tmp_path):
     p = det.predict_proba(grey)
     assert p.shape == grey.shape
     assert ((p > 0.5) == free).float().mean() > 0.95
-    path = det.save(tmp_path / "svm.joblib")
-    assert torch.equal(HOGSVMDetector.load(path).predict_proba(grey), p)
+    path = det.save(tmp_path / "svm.npz")
+    loaded = HOGSVMDetector.load(path)
+    # the plain-array predictor against scikit-learn's own CalibratedClassifierCV
+    assert torch.allclose(loaded.predict_proba(grey), p, atol=1e-6)
+    X = det.features(grey)
+    assert np.allclose(loaded.model.predict_proba(X), det.model.predict_proba(X), atol=1e-9)
+    assert loaded.best_params_ == det.best_params_ and loaded.cv_score_ == pytest.approx(det.cv_score_)
 
 
 def test_errors(tmp_path):
@@ -36,9 +45,39 @@ def test_errors(tmp_path):
         HOGSVMDetector().predict(grey)
     with pytest.raises(FileNotFoundError):
         HOGSVMDetector.load(tmp_path / "none.joblib")
-    (tmp_path / "bad.joblib").write_bytes(b"junk")
-    with pytest.raises(Exception):  # noqa: B017 - joblib raises its own unpickling errors
-        HOGSVMDetector.load(tmp_path / "bad.joblib")
+    (tmp_path / "bad.npz").write_bytes(b"junk")
+    with pytest.raises(ValueError, match="bad.npz: not a saved HOGSVMDetector"):
+        HOGSVMDetector.load(tmp_path / "bad.npz")
+    np.savez(tmp_path / "other.npz", x=np.zeros(3))
+    with pytest.raises(ValueError, match="not a saved HOGSVMDetector"):
+        HOGSVMDetector.load(tmp_path / "other.npz")
+    with pytest.raises(RuntimeError, match="nothing to save"):
+        HOGSVMDetector().save(tmp_path / "x.npz")
+
+
+class _Payload:
+    """Unpickling this creates a marker file: what a hostile model file would do."""
+
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        return (pathlib.Path.touch, (pathlib.Path(self.marker),))
+
+
+@pytest.mark.parametrize("wrap", ["pickle", "npz_object"])
+def test_hostile_model_file_is_refused_without_running_it(tmp_path, wrap):
+    marker = tmp_path / "pwned"
+    path = tmp_path / "svm.npz"
+    if wrap == "pickle":  # a joblib/pickle model file renamed
+        path.write_bytes(pickle.dumps({"patch": 16, "model": _Payload(str(marker))}))
+    else:  # an npz whose array is a pickled object
+        np.savez(path, format=np.array("fusionnet-hog-svm-v1"), meta=np.array([_Payload(str(marker))], dtype=object))
+    with pytest.raises(ValueError, match="not a saved HOGSVMDetector"):
+        HOGSVMDetector.load(path)
+    assert not marker.exists()
+    pickle.loads(path.read_bytes()) if wrap == "pickle" else None  # the payload is live: it does run
+    assert marker.exists() == (wrap == "pickle")
 
 
 def test_patch_labels_majority():

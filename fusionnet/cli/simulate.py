@@ -12,21 +12,27 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig
 
-from fusionnet.paths import CONFIG_DIR, register_resolvers
+from fusionnet.config import CONFIG_DIR, register_resolvers
+from fusionnet.data.sequence import Sequence
+from fusionnet.data.simulate import simulate_sequence
+from fusionnet.viz.figures import write_preview
 
 
 def simulate(cfg: DictConfig) -> list[Path]:
-    """Simulate the configured scenario(s); prints one line per sequence and returns their folders."""
-    from fusionnet.data.simulate import simulate_sequence
+    """Simulate the configured scenario(s) with the ``sensor`` rig; prints one line per sequence,
+    writes each one's ``preview.png`` (middle frame) and returns their folders."""
 
     ids = list(range(1, 7)) if str(cfg.scenario) == "all" else [int(cfg.scenario)]
     outs = []
     for sid in ids:
         out = Path(cfg.out) / f"scenario{sid}" if len(ids) > 1 else Path(cfg.out)
         t0 = time.perf_counter()
+        rig = {k: cfg.sensor[k] for k in ("h_c", "h_l", "dx", "dy")}
         path = simulate_sequence(
-            sid, out, cfg.frames, cfg.seed, cfg.width, cfg.height, cfg.dropout, cfg.lost_beam, progress=cfg.progress
+            sid, out, cfg.frames, cfg.seed, cfg.width, cfg.height, cfg.dropout, cfg.lost_beam, cfg.progress, rig=rig
         )
+        seq = Sequence(path)
+        write_preview(path / "preview.png", seq.load(len(seq) // 2))
         print(f"scenario {sid}: wrote {path} ({time.perf_counter() - t0:.1f} s), preview {path / 'preview.png'}")
         outs.append(path)
     return outs

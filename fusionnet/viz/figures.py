@@ -9,7 +9,7 @@ import numpy as np
 import torch
 
 from fusionnet.ogm.grid import FREE, OCCUPIED, GridSpec
-from fusionnet.viz import colorize, overlay_depth, save_rgb
+from fusionnet.viz.images import colorize, overlay_depth, save_rgb
 
 
 def _label(img: np.ndarray, text: str) -> np.ndarray:
@@ -54,17 +54,11 @@ def grid_rgb(state: torch.Tensor, spec: GridSpec, blind: float | None = None, sc
     return img
 
 
-def fig10(path: Path, lidar, image, conservative, uncertainty, spec: GridSpec, blind: float) -> Path:
-    """LiDAR grid | image grid | conservative fusion | uncertainty-aware fusion."""
-    panels = [
-        _label(grid_rgb(g, spec, blind), t)
-        for g, t in (
-            (lidar, "LiDAR"),
-            (image, "image"),
-            (conservative, "conservative"),
-            (uncertainty, "uncertainty-aware"),
-        )
-    ]
+def fig10(path: Path, grids: dict[str, torch.Tensor], spec: GridSpec, blind: float) -> Path:
+    """Occupancy grids side by side, e.g. LiDAR | image | conservative fusion | uncertainty-aware fusion."""
+    if not grids:
+        raise ValueError("fig10 needs at least one grid")
+    panels = [_label(grid_rgb(g, spec, blind), t) for t, g in grids.items()]
     sep = np.full((panels[0].shape[0], 4, 3), 60, np.uint8)
     out = panels[0]
     for p in panels[1:]:
@@ -89,7 +83,7 @@ def fig_real(path: Path, frame, densifier, keep_every: int) -> Path:
     from fusionnet.data.holdout import ring_holdout
 
     split = ring_holdout(frame, keep_every)
-    grey = frame.grey()[None, None]
+    grey = frame.grey[None, None]
     with torch.inference_mode():
         depth, var = densifier(grey, split.sparse[None, None])
     depth = depth[0, 0]
@@ -118,3 +112,16 @@ def fig_real(path: Path, frame, densifier, keep_every: int) -> Path:
     while len(small) < 4:
         small.append(np.zeros_like(small[0]))
     return save_rgb(path, np.concatenate([np.concatenate(small[:2], 1), np.concatenate(small[2:], 1)], 0))
+
+
+def write_preview(path: Path, frame) -> Path:
+    """Image + LiDAR overlay | GT depth | GT free-space mask of a frame with ground truth, side by
+    side (half resolution each)."""
+    rgb, sparse, gt_range, gt_free = frame.rgb, frame.sparse, frame.gt_range, frame.gt_free
+    far = float(torch.quantile(gt_range[gt_range > 0], 0.95)) if (gt_range > 0).any() else 10.0
+    over = overlay_depth(rgb, sparse, max_depth=far, radius=1)
+    depth = colorize(gt_range, 0.0, far, invalid=(gt_range <= 0).numpy())
+    free = np.repeat((gt_free.numpy()[..., None] * 255).astype(np.uint8), 3, 2)
+    h, w = rgb.shape[:2]
+    panels = [cv2.resize(p, (w // 2, h // 2), interpolation=cv2.INTER_AREA) for p in (over, depth, free)]
+    return save_rgb(path, np.concatenate(panels, 1))

@@ -9,10 +9,10 @@ from __future__ import annotations
 import argparse
 import sys
 
+from fusionnet.data.importers import FORMATS, import_recording
+
 
 def main(argv: list[str] | None = None) -> int:
-    from fusionnet.data.importers import FORMATS, import_recording
-
     ap = argparse.ArgumentParser(
         prog="fusionnet-import", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )

@@ -6,8 +6,8 @@ import math
 import pytest
 from hydra import compose, initialize_config_dir
 
-from fusionnet.evaluate import evaluate
-from fusionnet.paths import CONFIG_DIR
+from fusionnet.config import CONFIG_DIR
+from fusionnet.eval import evaluate
 
 METHODS = {
     "depth:gp",
@@ -26,17 +26,28 @@ METHODS = {
 @pytest.mark.slow
 def test_quick_evaluation(tmp_path):
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
-        cfg = compose("eval", overrides=["experiment=quick", f"data.cache_dir={tmp_path / 'seq'}"])
+        cfg = compose(
+            "eval",
+            overrides=[
+                "experiment=quick",
+                f"data.cache_dir={tmp_path / 'seq'}",
+                f"eval.detectors.cache_dir={tmp_path / 'det'}",
+            ],
+        )
     res = evaluate(cfg, tmp_path / "run")
     rows = json.loads((tmp_path / "run" / "results.json").read_text())
     assert rows == json.loads(json.dumps(res["rows"]))
     methods = {r["method"] for r in rows}
     assert METHODS <= methods and any(m.startswith("head:") for m in methods)
     assert {r["scenario"] for r in rows} == {f"scenario{i}" for i in range(1, 7)} | {"all"}
+    assert {r["region"] for r in rows} == {"image", "lidar_band"}
+    band = {r["n_pixels"] for r in rows if r["region"] == "lidar_band" and r["scenario"] == "scenario1"}
+    assert len(band) == 1 and 0 < band.pop() < 3 * 256 * 128
     for r in rows:
-        assert {"scenario", "method", "accuracy", "precision", "tpr", "f1", "iou", "n_pixels"} <= set(r)
+        assert {"scenario", "method", "region", "accuracy", "precision", "tpr", "f1", "iou", "n_pixels"} <= set(r)
         assert 0.0 <= r["accuracy"] <= 1.0
-        assert r["n_pixels"] == (6 if r["scenario"] == "all" else 1) * 3 * 256 * 128
+        if r["region"] == "image":
+            assert r["n_pixels"] == (6 if r["scenario"] == "all" else 1) * 3 * 256 * 128
         for k in ("precision", "tpr", "f1", "iou"):
             assert math.isnan(r[k]) or 0.0 <= r[k] <= 1.0
     md = (tmp_path / "run" / "results.md").read_text()
@@ -51,7 +62,11 @@ def test_real_data_holdout_rows(tmp_path):
 
     need(KITTI_ROOT)
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
-        cfg = compose("eval", overrides=["data=kitti_object", "densifier=nearest", "data.frames=[000001]"])
+        cfg = compose(
+            "eval",
+            overrides=["data=kitti_object", "densifier=nearest", "data.frames=[000001]"],
+            return_hydra_config=True,
+        )
     res = evaluate(cfg, tmp_path / "run")
     rows = json.loads((tmp_path / "run" / "results.json").read_text())
     assert len(rows) == 1 == len(res["rows"])
@@ -61,11 +76,25 @@ def test_real_data_holdout_rows(tmp_path):
     assert 0 < r["mae"] < r["rmse"] < 10
 
 
-def test_bad_data_kind(tmp_path):
+def test_data_without_task_or_with_a_bad_task(tmp_path):
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
-        cfg = compose("eval", overrides=["data.kind=video"])
-    with pytest.raises(ValueError, match="kind"):
+        cfg = compose("eval", overrides=["~data.task"])
+        bad = compose("eval", overrides=["data.task._target_=fusionnet.eval.tables.fmt", "+data.task.v=1"])
+    with pytest.raises(ValueError, match="names no evaluation task"):
         evaluate(cfg, tmp_path / "run")
+    with pytest.raises(ValueError, match="has no run"):
+        evaluate(bad, tmp_path / "run")
+
+
+def test_a_densifier_node_without_a_name_is_a_clear_error(tmp_path):
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose("eval", overrides=["densifier=nearest", "data=kitti_object"])
+    from fusionnet.eval.tasks.common import densifier_configs
+
+    with pytest.raises(ValueError, match="densifier_name"):
+        densifier_configs(cfg)
+    cfg.densifier_name = "mine"
+    assert list(densifier_configs(cfg)) == ["mine"]
 
 
 def test_imported_sequence_holdout_and_figure(tmp_path):
@@ -74,7 +103,11 @@ def test_imported_sequence_holdout_and_figure(tmp_path):
 
     import_recording("vlp16_sample", need(VLP16_ROOT), tmp_path / "seq")
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
-        cfg = compose("eval", overrides=["data=sequence", f"data.path={tmp_path / 'seq'}", "densifier=nearest"])
+        cfg = compose(
+            "eval",
+            overrides=["data=sequence", f"data.path={tmp_path / 'seq'}", "densifier=nearest"],
+            return_hydra_config=True,
+        )
     res = evaluate(cfg, tmp_path / "run")
     (r,) = res["rows"]
     assert r["method"] == "depth:nearest" and r["n_points"] > 500 and r["rmse"] > 0
@@ -86,7 +119,7 @@ def test_road_mask_and_max_f(tmp_path):
     import numpy as np
     import torch
 
-    from fusionnet.evaluate import max_f, read_road_mask
+    from fusionnet.eval.tasks import max_f, read_road_mask
 
     m = np.zeros((4, 6, 3), np.uint8)
     m[:2] = (255, 0, 255)  # road (RGB magenta)
@@ -104,18 +137,32 @@ def test_road_mask_and_max_f(tmp_path):
         read_road_mask(tmp_path / "black.png")
 
 
-def test_single_densifier_run_feeds_the_heads_its_own_depth(tmp_path):
+def _quick(tmp_path, *extra):
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
-        cfg = compose(
+        return compose(
             "eval",
             overrides=[
                 "experiment=quick",
                 "data=scenario4",
-                "densifier=nearest",
                 "eval.figures=false",
                 f"data.cache_dir={tmp_path / 'seq'}",
+                f"eval.detectors.cache_dir={tmp_path / 'det'}",
+                *extra,
             ],
+            return_hydra_config=True,
         )
-    res = evaluate(cfg, tmp_path / "run")
+
+
+def test_single_densifier_run_feeds_the_heads_the_configured_depth(tmp_path):
+    res = evaluate(_quick(tmp_path, "densifier=nearest", "model.densifier=nearest"), tmp_path / "run")
     methods = {r["method"] for r in res["rows"]}
     assert "depth:nearest" in methods and "depth:gp" not in methods and "head:grey+depth+logvar" in methods
+    assert "depth:nearest-uncertain" not in methods  # no variance, no uncertainty-aware row
+
+
+@pytest.mark.slow
+def test_any_densifier_with_a_variance_gets_the_uncertain_row(tmp_path):
+    """The bug of issue 9: ``densifier=gp_scenarios`` lost its uncertainty-aware row (keyed on "gp")."""
+    res = evaluate(_quick(tmp_path, "densifier=gp_scenarios", "method=[depth,depth_uncertain]"), tmp_path / "run")
+    methods = [r["method"] for r in res["rows"] if r["scenario"] == "all" and r["region"] == "image"]
+    assert methods == ["depth:gp_scenarios", "depth:gp_scenarios-uncertain"]

@@ -13,14 +13,13 @@ import hydra
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
-from fusionnet.paths import CONFIG_DIR, register_resolvers
-from fusionnet.viz import overlay_depth, save_rgb
+from fusionnet.config import CONFIG_DIR, register_resolvers
+from fusionnet.geometry import project_to_depth_map
+from fusionnet.viz.images import overlay_depth, save_rgb
 
 
 def project_frames(cfg: DictConfig, out_dir: str | Path) -> list[dict]:
     """Load each configured frame, project it, write ``<name>_overlay.png``; return a summary row each."""
-    from fusionnet.geometry import project_to_depth_map
-
     out_dir = Path(out_dir)
     rows = []
     for name in cfg.frames:

@@ -1,0 +1,38 @@
+"""``fusionnet-eval``: the evaluation task of the chosen data config (default: every method on the six
+scenarios, paper Table 1 and more); writes ``results.json``, ``results.md`` and ``figures/``."""
+
+from __future__ import annotations
+
+import logging
+import warnings
+
+import hydra
+import torch
+from omegaconf import DictConfig
+
+from fusionnet.config import CONFIG_DIR, register_resolvers
+from fusionnet.eval.run import evaluate
+
+
+def quiet_lightning() -> None:
+    """Keep Lightning's per-fit banners out of the evaluation's output."""
+    import lightning  # noqa: F401  (import first: it sets its own log levels on import)
+
+    for name in ("lightning", "lightning.pytorch", "lightning.fabric"):
+        logging.getLogger(name).setLevel(logging.WARNING)
+    warnings.filterwarnings("ignore", module="lightning")
+
+
+@hydra.main(version_base="1.3", config_path=str(CONFIG_DIR), config_name="eval")
+def main(cfg: DictConfig) -> None:
+    from hydra.core.hydra_config import HydraConfig
+
+    torch.set_num_threads(cfg.threads)
+    quiet_lightning()
+    evaluate(cfg, HydraConfig.get().runtime.output_dir)
+
+
+register_resolvers()
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,28 @@
+"""``fusionnet-train``: train the learned free-space head on the scenarios (Hydra + Lightning).
+
+Examples: ``fusionnet-train``, ``fusionnet-train experiment=head_depth_only``, ``fusionnet-train
+trainer=ddp``, ``fusionnet-train ckpt_path=<run>/checkpoints/last.ckpt`` (resume).
+"""
+
+from __future__ import annotations
+
+import hydra
+import torch
+from omegaconf import DictConfig
+
+from fusionnet.config import CONFIG_DIR, register_resolvers
+from fusionnet.train.heads import train
+
+
+@hydra.main(version_base="1.3", config_path=str(CONFIG_DIR), config_name="train")
+def main(cfg: DictConfig) -> None:
+    from hydra.core.hydra_config import HydraConfig
+
+    torch.set_num_threads(cfg.threads)
+    train(cfg, HydraConfig.get().runtime.output_dir)
+
+
+register_resolvers()
+
+if __name__ == "__main__":
+    main()

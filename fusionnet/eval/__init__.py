@@ -1,0 +1,39 @@
+"""Evaluation as a composition of configured parts: a task (``data.task``), free-space methods
+(``configs/method/``), densifiers (``configs/densifier/``), regions, confusion counts and one table
+writer."""
+
+from fusionnet.eval.context import Densified, FrameContext, densify
+from fusionnet.eval.methods import (
+    ConservativeFusion,
+    FreeFromDepth,
+    FreeFromDepthUncertain,
+    FreeSpaceMethod,
+    ImageDetector,
+    LearnedHeads,
+    LidarGridMethod,
+    UncertaintyFusion,
+)
+from fusionnet.eval.regions import lidar_band, region_masks
+from fusionnet.eval.run import evaluate
+from fusionnet.eval.scoring import ConfusionTable, scores_from_counts
+from fusionnet.eval.tables import markdown_table
+
+__all__ = [
+    "ConfusionTable",
+    "ConservativeFusion",
+    "Densified",
+    "FrameContext",
+    "FreeFromDepth",
+    "FreeFromDepthUncertain",
+    "FreeSpaceMethod",
+    "ImageDetector",
+    "LearnedHeads",
+    "LidarGridMethod",
+    "UncertaintyFusion",
+    "densify",
+    "evaluate",
+    "lidar_band",
+    "markdown_table",
+    "region_masks",
+    "scores_from_counts",
+]

@@ -1,0 +1,73 @@
+"""Per-frame state shared by the free-space methods: the frame, the densifiers' outputs (computed
+once and timed), the trained detectors, and a memo for shared intermediate results (grids, the
+image detector's probability map)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import torch
+
+from fusionnet.data.frame import Frame
+from fusionnet.train.detectors import Detectors
+
+
+@dataclass
+class Densified:
+    """One densifier's output on a frame: depth and variance (H, W), the measurement-noise variance
+    to add for a predictive variance (0 when the method has none), and the time it took (ms)."""
+
+    depth: torch.Tensor
+    variance: torch.Tensor | None
+    noise_var: float
+    ms: float
+
+
+def densify(module, frame: Frame) -> Densified:
+    """Run a densifier ``forward(grey (B,1,H,W), sparse (B,1,H,W)) -> (depth, variance | None)`` on a frame."""
+    t0 = time.perf_counter()
+    with torch.inference_mode():
+        d, v = module(frame.grey[None, None], frame.sparse[None, None])
+    ms = (time.perf_counter() - t0) * 1e3
+    nv = getattr(module, "noise_var", None)
+    noise = float(nv.detach()) if isinstance(nv, torch.Tensor) else float(nv or 0.0)
+    return Densified(d[0, 0], None if v is None else v[0, 0], noise, ms)
+
+
+@dataclass
+class FrameContext:
+    """What the methods see for one frame.
+
+    Attributes:
+        frame: a frame with ``h_l`` / ``h_c`` set.
+        densifiers: name -> densifier module (the evaluated ones).
+        detectors: the trained detectors.
+        extra_densifiers: densifiers needed as input (e.g. the heads') but not scored.
+        grids: occupancy grids the grid methods built (for the figures), with their ``grid_spec``.
+    """
+
+    frame: Frame
+    densifiers: dict
+    detectors: Detectors
+    extra_densifiers: dict = field(default_factory=dict)
+    grids: dict = field(default_factory=dict)
+    grid_spec: object = None
+    _memo: dict = field(default_factory=dict)
+
+    def densified(self, name: str) -> Densified:
+        """The named densifier's output on this frame (computed once)."""
+        key = ("densified", name)
+        if key not in self._memo:
+            mod = self.densifiers.get(name, self.extra_densifiers.get(name))
+            if mod is None:
+                raise KeyError(f"densifier {name!r} is not configured (have {sorted(self.densifiers)})")
+            self._memo[key] = densify(mod, self.frame)
+        return self._memo[key]
+
+    def memo(self, key, fn: Callable):
+        """``fn()`` computed once per frame under ``key``."""
+        if key not in self._memo:
+            self._memo[key] = fn()
+        return self._memo[key]

@@ -1,0 +1,185 @@
+"""Free-space methods as objects: ``masks(ctx) -> {row name: (H, W) bool free-space mask}``.
+
+Each is one class here and one file in ``configs/method/``; the evaluation scores whatever the
+``method`` config group lists. A method returns several masks when it stands for a family (one
+per densifier, one per learned head) and none where it does not apply (no variance, no head).
+"""
+
+from __future__ import annotations
+
+import torch
+
+from fusionnet.eval.context import FrameContext
+from fusionnet.fsd.depth_rules import free_from_depth, free_probability
+from fusionnet.geometry.lidar import VLP16
+from fusionnet.ogm import (
+    GridSpec,
+    conservative_fusion,
+    grid_to_mask,
+    image_grid,
+    image_log_odds,
+    lidar_grid,
+    uncertainty_fusion,
+)
+
+
+class FreeSpaceMethod:
+    """Base class: ``masks(ctx)`` returns row name -> (H, W) bool free-space mask.
+
+    ``needs_detectors``: the method uses the trained SVM or heads (the task loads them only then).
+    """
+
+    needs_detectors = False
+
+    def masks(self, ctx: FrameContext) -> dict[str, torch.Tensor]:
+        raise NotImplementedError
+
+
+class FreeFromDepth(FreeSpaceMethod):
+    """SPEC §4 item 1: a pixel is free where the fused depth puts it on the floor (``|h| < tau``),
+    for every evaluated densifier (rows ``depth:<densifier>``)."""
+
+    def __init__(self, tau: float = 0.05):
+        self.tau = float(tau)
+
+    def masks(self, ctx):
+        f = ctx.frame
+        return {
+            f"depth:{n}": free_from_depth(ctx.densified(n).depth, f.camera, f.h_c, self.tau) for n in ctx.densifiers
+        }
+
+
+class FreeFromDepthUncertain(FreeSpaceMethod):
+    """The uncertainty-aware rule ``P(|h| < tau) > p_free`` under the predictive variance (latent
+    variance + measurement noise), for every densifier that returns a variance
+    (rows ``depth:<densifier>-uncertain``)."""
+
+    def __init__(self, tau: float = 0.05, p_free: float = 0.5):
+        self.tau, self.p_free = float(tau), float(p_free)
+
+    def masks(self, ctx):
+        f, out = ctx.frame, {}
+        for n in ctx.densifiers:
+            d = ctx.densified(n)
+            if d.variance is not None:
+                p = free_probability(d.depth, d.variance + d.noise_var, f.camera, f.h_c, self.tau)
+                out[f"depth:{n}-uncertain"] = p > self.p_free
+        return out
+
+
+def svm_probability(ctx: FrameContext) -> torch.Tensor:
+    """The HOG + SVM free-space probability (H, W) of the frame (computed once)."""
+    if ctx.detectors.svm is None:
+        raise RuntimeError("no trained image detector (HOG + SVM) in the evaluation context")
+    return ctx.memo("svm_probability", lambda: ctx.detectors.svm.predict_proba(ctx.frame.grey))
+
+
+class ImageDetector(FreeSpaceMethod):
+    """SPEC §4 item 2: the HOG + RBF-SVM image baseline (row ``image``)."""
+
+    needs_detectors = True
+
+    def __init__(self, threshold: float = 0.5):
+        self.threshold = float(threshold)
+
+    def masks(self, ctx):
+        return {"image": svm_probability(ctx) > self.threshold}
+
+
+class _GridMethod(FreeSpaceMethod):
+    """Shared grid construction (0.1 m cells, 20 m square) for the LiDAR grid and the fusions."""
+
+    def __init__(self, resolution: float = 0.1, size: float = 20.0, obstacle_height: float = 0.10):
+        self.spec = GridSpec(resolution, size)
+        self.obstacle_height = float(obstacle_height)
+
+    def lidar_grid(self, ctx):
+        f = ctx.frame
+        key = ("lidar_grid", self.spec, self.obstacle_height)
+        return ctx.memo(key, lambda: lidar_grid(f.points, f.h_l, self.spec, self.obstacle_height))
+
+    def image_grid(self, ctx):
+        f = ctx.frame
+        return ctx.memo(
+            ("image_grid", self.spec),
+            lambda: image_grid(~(svm_probability(ctx) > 0.5), f.camera, f.extrinsics, f.h_l, self.spec),
+        )
+
+    def to_mask(self, ctx, state):
+        f = ctx.frame
+        return grid_to_mask(state, f.camera, f.extrinsics, f.h_l, self.spec)
+
+    def keep(self, ctx, name, state):
+        """Remember a grid for the figures (``ctx.grids[name]``) and return it."""
+        ctx.grids[name], ctx.grid_spec = state, self.spec
+        return state
+
+
+class LidarGridMethod(_GridMethod):
+    """SPEC §4 item 3: the LiDAR occupancy grid (row ``lidar``)."""
+
+    def masks(self, ctx):
+        return {"lidar": self.to_mask(ctx, self.keep(ctx, "lidar", self.lidar_grid(ctx)))}
+
+
+class ConservativeFusion(_GridMethod):
+    """SPEC §4 item 5: a cell is free only where both the LiDAR and the image grid say free
+    (row ``fusion:conservative``)."""
+
+    needs_detectors = True
+
+    def masks(self, ctx):
+        self.keep(ctx, "image", self.image_grid(ctx))
+        state = conservative_fusion(self.lidar_grid(ctx), self.image_grid(ctx), self.spec)
+        return {"fusion:conservative": self.to_mask(ctx, self.keep(ctx, "fusion:conservative", state))}
+
+
+class UncertaintyFusion(_GridMethod):
+    """SPEC §4 item 6: log-odds fusion that trusts the image in the LiDAR's blind spot and weights it
+    by ``image_weight`` elsewhere (row ``fusion:uncertainty``).
+
+    Args:
+        image_probabilities: use the SVM's calibrated probabilities as log-odds (else its hard grid).
+        blind_range: the LiDAR blind-spot radius (m); default from the VLP-16 at the paper's height.
+    """
+
+    needs_detectors = True
+
+    def __init__(
+        self,
+        resolution: float = 0.1,
+        size: float = 20.0,
+        obstacle_height: float = 0.10,
+        image_weight: float = 0.3,
+        image_probabilities: bool = True,
+        blind_range: float | None = None,
+    ):
+        super().__init__(resolution, size, obstacle_height)
+        self.image_weight, self.image_probabilities = float(image_weight), bool(image_probabilities)
+        self.blind_range = VLP16.blind_spot_range() if blind_range is None else float(blind_range)
+
+    def masks(self, ctx):
+        f = ctx.frame
+        if self.image_probabilities:
+            lo = image_log_odds(1 - svm_probability(ctx), f.camera, f.extrinsics, f.h_l, self.spec)
+        else:
+            lo = self.image_grid(ctx)
+        unc = uncertainty_fusion(self.lidar_grid(ctx), lo, self.blind_range, self.spec, self.image_weight)
+        return {"fusion:uncertainty": self.to_mask(ctx, self.keep(ctx, "fusion:uncertainty", unc.state))}
+
+
+class LearnedHeads(FreeSpaceMethod):
+    """SPEC §4 item 7: every trained learned head (rows ``head:<inputs>``), fed the depth and variance
+    of the densifier it was trained on (``model.densifier``)."""
+
+    needs_detectors = True
+
+    def masks(self, ctx):
+        heads = ctx.detectors.heads
+        if not heads:
+            return {}
+        f = ctx.frame
+        d = ctx.densified(ctx.detectors.head_densifier)
+        var = torch.ones_like(d.depth) if d.variance is None else d.variance
+        batch = {"grey": f.grey[None, None], "depth": d.depth[None, None], "var": var[None, None]}
+        return {name: h.predict_free(batch)[0, 0] for name, h in heads.items()}

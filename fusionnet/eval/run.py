@@ -1,0 +1,31 @@
+"""``evaluate(cfg)``: instantiate the task the data config names and run it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+from hydra.utils import instantiate
+from omegaconf import DictConfig
+
+from fusionnet.eval.tasks.common import Log
+
+
+def evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict:
+    """Run ``cfg.data.task`` (scenarios, real hold-out, road transfer, ...) into ``out_dir``.
+
+    Returns the task's result dict (``rows``, ``runtime_s``, ``out_dir``, task-specific extras).
+    """
+    task_cfg = cfg.data.get("task")
+    if task_cfg is None or "_target_" not in task_cfg:
+        raise ValueError("the data config names no evaluation task (data.task._target_)")
+    task = instantiate(task_cfg)
+    if not callable(getattr(task, "run", None)):
+        raise ValueError(f"data.task {task_cfg._target_!r} has no run(cfg, out_dir, log) method")
+    torch.manual_seed(cfg.seed)
+    out_dir = Path(out_dir or cfg.paths.output_dir)
+    (out_dir / "figures").mkdir(parents=True, exist_ok=True)
+    log = Log()
+    result = task.run(cfg, out_dir, log)
+    print(f"wrote {out_dir / 'results.json'} and {out_dir / 'results.md'} (total {log.elapsed:.1f} s)")
+    return result

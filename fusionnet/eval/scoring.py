@@ -1,0 +1,64 @@
+"""Confusion counts per (group, method, region), accumulated with torchmetrics' ``BinaryStatScores``,
+and the scores derived from them."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torchmetrics.classification import BinaryStatScores
+
+
+def scores_from_counts(tp: int, fp: int, tn: int, fn: int) -> dict:
+    """Accuracy, precision, TPR, F1, IoU (NaN where undefined) and the pixel count.
+
+    Example:
+        >>> s = scores_from_counts(tp=1, fp=1, tn=1, fn=1)
+        >>> s["accuracy"], s["precision"], s["tpr"], s["n_pixels"]
+        (0.5, 0.5, 0.5, 4)
+    """
+    n = tp + fp + fn + tn
+
+    def r(a, b):
+        return a / b if b else math.nan
+
+    return {
+        "accuracy": r(tp + tn, n),
+        "precision": r(tp, tp + fp),
+        "tpr": r(tp, tp + fn),
+        "f1": r(2 * tp, 2 * tp + fp + fn),
+        "iou": r(tp, tp + fp + fn),
+        "n_pixels": n,
+    }
+
+
+class ConfusionTable:
+    """``BinaryStatScores`` per key (e.g. ``(scenario, method, region)``), updated frame by frame."""
+
+    def __init__(self):
+        self._metrics: dict[tuple, BinaryStatScores] = {}
+
+    def update(self, key: tuple, pred: torch.Tensor, gt: torch.Tensor) -> None:
+        """Add a frame's (N,) or (H, W) boolean prediction against its ground truth."""
+        if pred.shape != gt.shape:
+            raise ValueError(f"{key}: prediction {tuple(pred.shape)} and ground truth {tuple(gt.shape)} differ")
+        if key not in self._metrics:
+            self._metrics[key] = BinaryStatScores()
+        if pred.numel():
+            self._metrics[key].update(pred.reshape(-1).long(), gt.reshape(-1).long())
+
+    def keys(self) -> list[tuple]:
+        return list(self._metrics)
+
+    def counts(self, key: tuple) -> tuple[int, int, int, int]:
+        """``(tp, fp, tn, fn)`` of one key."""
+        tp, fp, tn, fn, _ = (int(v) for v in self._metrics[key].compute())
+        return tp, fp, tn, fn
+
+    def scores(self, *keys: tuple) -> dict:
+        """Scores of the pooled counts of ``keys``."""
+        tot = [0, 0, 0, 0]
+        for k in keys:
+            tot = [a + b for a, b in zip(tot, self.counts(k), strict=True)]
+        tp, fp, tn, fn = tot
+        return scores_from_counts(tp, fp, tn, fn)

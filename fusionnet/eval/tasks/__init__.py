@@ -1,0 +1,15 @@
+"""Evaluation tasks, chosen by the data config's ``task._target_``: each has ``run(cfg, out_dir, log)``."""
+
+from fusionnet.eval.tasks.holdout import HoldoutEvaluation, evaluate_holdout, real_frames
+from fusionnet.eval.tasks.road import RoadTransferEvaluation, max_f, read_road_mask
+from fusionnet.eval.tasks.scenarios import ScenarioEvaluation
+
+__all__ = [
+    "HoldoutEvaluation",
+    "RoadTransferEvaluation",
+    "ScenarioEvaluation",
+    "evaluate_holdout",
+    "max_f",
+    "read_road_mask",
+    "real_frames",
+]

@@ -1,0 +1,70 @@
+"""What every evaluation task shares: the densifiers and methods from the configs, logging with
+elapsed time, and writing results atomically."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+
+from hydra.utils import instantiate
+from omegaconf import DictConfig
+
+from fusionnet.config import compose_option, hydra_choice
+
+
+def densifier_configs(cfg: DictConfig) -> dict[str, DictConfig]:
+    """Name -> config node of the densifiers to evaluate: the one chosen with ``densifier=<name>``
+    (named after its config file, or ``densifier_name``), else every name in ``densifiers``."""
+    if cfg.get("densifier") is not None:
+        name = cfg.get("densifier_name") or hydra_choice(cfg, "densifier")
+        if not name:
+            raise ValueError(
+                "cannot tell which densifier config was chosen: set densifier_name=<name> (or compose "
+                "with return_hydra_config=True)"
+            )
+        return {str(name): cfg.densifier}
+    return {str(n): compose_option("densifier", str(n)) for n in cfg.densifiers}
+
+
+def build_densifiers(cfg: DictConfig) -> dict:
+    """Name -> instantiated densifier module."""
+    return {n: instantiate(c) for n, c in densifier_configs(cfg).items()}
+
+
+def build_methods(cfg: DictConfig) -> dict:
+    """Name -> free-space method object, one per entry of the ``method`` config group."""
+    return {str(n): instantiate(node) for n, node in (cfg.get("method") or {}).items()}
+
+
+class Log:
+    """Progress lines prefixed with the seconds since the run started."""
+
+    def __init__(self):
+        self.t0 = time.perf_counter()
+
+    @property
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.t0
+
+    def __call__(self, msg: str) -> None:
+        print(f"[{self.elapsed:7.1f}s] {msg}", flush=True)
+
+
+def write_text_atomic(path: Path, text: str) -> Path:
+    """Write ``text`` to ``path`` through a temporary file renamed into place."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+    return path
+
+
+def write_results(out_dir: Path, rows: list[dict], md: str, full: dict | None = None) -> None:
+    """``results.json`` (rows), ``results.md`` and optionally ``results_full.json``."""
+    write_text_atomic(out_dir / "results.json", json.dumps(rows, indent=1))
+    if full is not None:
+        write_text_atomic(out_dir / "results_full.json", json.dumps(full, indent=1, default=str))
+    write_text_atomic(out_dir / "results.md", md)

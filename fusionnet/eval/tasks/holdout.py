@@ -1,0 +1,142 @@
+"""Beam hold-out on real LiDAR (``data=kitti_object|vlp16_sample|nuscenes|sequence``): every
+densifier fills the image from the kept rings and is scored at the held-out rings' returns (no
+dense ground truth needed). Methods without a variance report NaN for the uncertainty metrics."""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+import torch
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+from torch import nn
+
+from fusionnet.data.frame import Frame
+from fusionnet.data.holdout import ring_holdout, ring_leave_one_out
+from fusionnet.data.sequence import Sequence
+from fusionnet.densify.gp_densifier import GPDensifier
+from fusionnet.eval.tables import markdown_table
+from fusionnet.eval.tasks.common import Log, build_densifiers, write_results
+from fusionnet.geometry.lidar import estimate_rings
+from fusionnet.metrics.depth import depth_errors, uncertainty_metrics
+from fusionnet.viz.figures import fig_real
+
+HOLDOUT_COLUMNS = ("frame", "method", "mae", "rmse", "nll", "cov1", "cov2", "ause", "ms", "n_points")
+
+
+def real_frames(d: DictConfig) -> list[Frame]:
+    """Frames (with ring indices) of a real dataset config or of a sequence folder."""
+    if d.get("path") is not None:
+        frames = Sequence(d.path).frames()
+    else:
+        frames = [instantiate(OmegaConf.merge(d.reader, {} if fr is None else {"frame": fr})) for fr in d.frames]
+    for f in frames:
+        if d.rings.method in ("scan", "elevation") or f.ring is None:
+            method = d.rings.method if d.rings.method in ("scan", "elevation") else "elevation"
+            f.ring = estimate_rings(f.points, d.rings.n, method)
+    return frames
+
+
+def _splits(frame: Frame, protocol: str, keep_every: int, offset: int) -> list:
+    if protocol == "leave_one_out":
+        return list(ring_leave_one_out(frame))
+    if protocol == "every":
+        return [ring_holdout(frame, keep_every, offset)]
+    raise ValueError(f"unknown hold-out protocol {protocol!r}; use 'every' or 'leave_one_out'")
+
+
+def _run_splits(module, grey, splits, dtype, noisy_variance: bool):
+    """Predictions, variances, targets at the target pixels of every split, and the times (ms)."""
+    preds, vars_, targets, times = [], [], [], []
+    for split in splits:
+        sparse = split.sparse[None, None].to(dtype)
+        with torch.inference_mode():
+            module(grey, sparse)  # warm-up (allocations, thread pools)
+            t0 = time.perf_counter()
+            depth, var = module(grey, sparse)
+            times.append((time.perf_counter() - t0) * 1e3)
+        m = split.target > 0
+        preds.append(depth[0, 0][m])
+        targets.append(split.target.to(dtype)[m])
+        if var is not None:
+            v = var[0, 0]
+            if noisy_variance and isinstance(module, GPDensifier):
+                v = v + module.noise_var.detach().to(v)
+            vars_.append(v[m])
+    return preds, vars_, targets, times
+
+
+def evaluate_holdout(
+    frames: Iterable[Frame],
+    densifiers: dict[str, nn.Module],
+    keep_every: int = 4,
+    offset: int = 0,
+    dataset: str = "",
+    dtype: torch.dtype = torch.float32,
+    noisy_variance: bool = True,
+    fit_iters: int = 0,
+    protocol: str = "every",
+) -> list[dict]:
+    """One row per (frame, method): ``dataset, frame, method, mae, rmse, nll, cov1, cov2, ause, ms, n_points``.
+
+    Args:
+        frames: frames with a ``ring`` index.
+        densifiers: name -> module with ``forward(grey, sparse) -> (depth, variance | None)``.
+        keep_every, offset: ring split (see :func:`fusionnet.data.holdout.ring_holdout`).
+        protocol: ``every`` (keep every ``keep_every``-th ring) or ``leave_one_out`` (each ring in
+            turn is held out, the others are the input; errors pooled over the rings).
+        noisy_variance: score the GP's predictive variance of a *measurement* (latent variance
+            plus ``sigma_n^2``), since the held-out returns are noisy measurements too.
+        fit_iters: if > 0, fit each GP's hyperparameters by type-II maximum likelihood on the
+            frame's *input* rings first (the held-out rings are never seen); a copy is fitted.
+    """
+    rows = []
+    for frame in frames:
+        splits = _splits(frame, protocol, keep_every, offset)
+        grey = frame.grey[None, None].to(dtype)
+        for name, module in densifiers.items():
+            if fit_iters > 0 and isinstance(module, GPDensifier):
+                module = copy.deepcopy(module)
+                module.fit(grey, splits[0].sparse[None, None].to(dtype), iters=fit_iters, max_patches=512)
+            preds, vars_, targets, times = _run_splits(module, grey, splits, dtype, noisy_variance)
+            pred, target = torch.cat(preds), torch.cat(targets)
+            row = {"dataset": dataset, "frame": frame.name, "method": f"depth:{name}", "protocol": protocol}
+            row["ms"] = round(float(np.median(times)), 1)
+            err = depth_errors(pred, target)
+            row.update(mae=err["mae"], rmse=err["rmse"], n_points=err["n"])
+            if vars_:
+                row.update(uncertainty_metrics(pred, torch.cat(vars_), target))
+            else:
+                row.update(nll=math.nan, cov1=math.nan, cov2=math.nan, ause=math.nan)
+            rows.append(row)
+    return rows
+
+
+class HoldoutEvaluation:
+    """``fusionnet-eval data=<real set>``: the beam hold-out table (+ one figure per frame)."""
+
+    def run(self, cfg: DictConfig, out_dir: Path, log: Log) -> dict:
+        d = cfg.data
+        frames = real_frames(d)
+        log(f"{d.name}: {len(frames)} frames read")
+        densifiers = build_densifiers(cfg)
+        protocol = d.get("protocol", "every")
+        rows = evaluate_holdout(
+            frames, densifiers, d.keep_every, 0, d.name, fit_iters=cfg.eval.fit_iters, protocol=protocol
+        )
+        if cfg.eval.figures:
+            name = cfg.eval.figure_densifier or next(iter(densifiers))
+            for f in frames:
+                fig_real(out_dir / "figures" / f"real_{f.name}.png", f, densifiers[name], d.keep_every)
+        runtime = log.elapsed
+        what = "each ring held out in turn" if protocol == "leave_one_out" else f"1 ring in {d.keep_every} as input"
+        md = f"# fusionnet evaluation: {d.name}, beam hold-out ({what})\n\n" + markdown_table(rows, HOLDOUT_COLUMNS)
+        md += f"\n\nRuntime {runtime:.0f} s.\n"
+        write_results(out_dir, rows, md)
+        print(md)
+        return {"rows": rows, "runtime_s": runtime, "out_dir": str(out_dir)}

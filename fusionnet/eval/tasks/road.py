@@ -1,0 +1,80 @@
+"""Camera-only transfer test on KITTI road frames (``data=kitti_road``): the HOG + SVM detector and the
+grey-only learned head, trained on the built-in scenarios, scored against the road masks (accuracy,
+precision, TPR, F1 and KITTI's MaxF)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+from torchmetrics.classification import BinaryPrecisionRecallCurve
+
+from fusionnet.data.frame import read_image_rgb, rgb_to_grey
+from fusionnet.eval.scoring import ConfusionTable
+from fusionnet.eval.tables import SCORE_COLUMNS, SCORE_HEADERS, markdown_table
+from fusionnet.eval.tasks.common import Log, write_results
+from fusionnet.train.detectors import load_or_train_detectors
+from fusionnet.viz.figures import fig11
+
+
+def read_road_mask(path: str | Path) -> tuple[torch.Tensor, torch.Tensor]:
+    """A KITTI road ground-truth PNG: magenta (255, 0, 255) road, red (255, 0, 0) not road, black
+    outside the valid area. Returns ``(road, valid)`` (H, W) bool."""
+    m = read_image_rgb(path).astype(np.int32)
+    road = (m[..., 0] > 127) & (m[..., 2] > 127)
+    valid = m.sum(-1) > 0
+    if not valid.any():
+        raise ValueError(f"{path}: no valid pixel (not a KITTI road mask?)")
+    return torch.from_numpy(road), torch.from_numpy(valid)
+
+
+def max_f(prob: torch.Tensor, gt: torch.Tensor, valid: torch.Tensor, steps: int = 101) -> tuple[float, float]:
+    """KITTI road MaxF: the best F1 over ``steps`` evenly spaced thresholds (``p >= t``) of a
+    probability map within ``valid``, and that threshold (the lowest one on ties)."""
+    curve = BinaryPrecisionRecallCurve(thresholds=steps)
+    curve.update(prob[valid].float().clamp(0, 1), gt[valid].long())
+    precision, recall, thresholds = curve.compute()
+    p, r = precision[: len(thresholds)], recall[: len(thresholds)]
+    f1 = torch.where(p + r > 0, 2 * p * r / (p + r).clamp_min(1e-12), torch.zeros_like(p))
+    i = int(torch.argmax(f1))
+    return float(f1[i]), float(thresholds[i])
+
+
+class RoadTransferEvaluation:
+    """Scores the image-only detectors, trained on the scenarios' training rendering, on KITTI road."""
+
+    def run(self, cfg: DictConfig, out_dir: Path, log: Log) -> dict:
+        d = cfg.data
+        head_cfg = OmegaConf.merge(cfg, {"model": {"ablation": [["grey"]]}})
+        det = load_or_train_detectors(head_cfg, log)
+        rows = []
+        for fr in d.road_frames:
+            rgb = read_image_rgb(Path(d.road_root) / fr.image)
+            road, valid = read_road_mask(Path(d.road_root) / fr.gt)
+            if road.shape != rgb.shape[:2]:
+                raise ValueError(f"{fr.gt}: mask {tuple(road.shape)} does not match image {rgb.shape[:2]}")
+            grey = rgb_to_grey(rgb)
+            probs = {"image": det.svm.predict_proba(grey)}
+            for name, h in det.heads.items():
+                with torch.no_grad():
+                    probs[name] = torch.sigmoid(h({"grey": grey[None, None]}))[0, 0]
+            masks = {"ground truth": road & valid}
+            for name, p in probs.items():
+                table = ConfusionTable()
+                table.update((name,), (p > 0.5)[valid], road[valid])
+                mf, th = max_f(p, road, valid)
+                row = {"dataset": d.name, "frame": Path(fr.image).stem, "method": name, **table.scores((name,))}
+                rows.append({**row, "max_f": mf, "max_f_threshold": th})
+                masks[name] = p > 0.5
+            if cfg.eval.figures:
+                fig11(out_dir / "figures" / f"road_{Path(fr.image).stem}.png", rgb, masks)
+        runtime = log.elapsed
+        cols = ("frame", "method", *SCORE_COLUMNS[:4], "max_f")
+        md = f"# fusionnet evaluation: {d.name} (camera only; detectors trained on the scenarios)\n\n"
+        md += markdown_table(rows, cols, ("frame", "method", *SCORE_HEADERS[:4], "MaxF"))
+        md += f"\n\nRuntime {runtime:.0f} s.\n"
+        write_results(out_dir, rows, md)
+        print(md)
+        return {"rows": rows, "runtime_s": runtime, "out_dir": str(out_dir)}

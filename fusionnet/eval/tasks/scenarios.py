@@ -1,0 +1,158 @@
+"""The six-scenario evaluation (paper Table 1 and more): every free-space method on every test frame,
+scored per scenario and region, plus depth / uncertainty metrics of every densifier."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+
+from fusionnet.eval.context import FrameContext
+from fusionnet.eval.regions import region_masks
+from fusionnet.eval.report import scenario_markdown
+from fusionnet.eval.scoring import ConfusionTable
+from fusionnet.eval.tasks.common import Log, build_densifiers, build_methods, write_results
+from fusionnet.eval.tasks.motion import motion_spread
+from fusionnet.geometry.lidar import VLP16
+from fusionnet.metrics.depth import depth_errors, uncertainty_metrics
+from fusionnet.train.detectors import Detectors, load_or_train_detectors
+from fusionnet.train.heads import head_densifier
+from fusionnet.viz.figures import fig9, fig10, fig11
+
+
+def ordered(names: list[str]) -> list[str]:
+    """Row order: first appearance, with each ``<m>-uncertain`` right after ``<m>``.
+
+    Example:
+        >>> ordered(["depth:a", "depth:b", "depth:a-uncertain", "image"])
+        ['depth:a', 'depth:a-uncertain', 'depth:b', 'image']
+    """
+    base = [n for n in names if not (n.endswith("-uncertain") and n[: -len("-uncertain")] in names)]
+    out = []
+    for n in base:
+        out.append(n)
+        if f"{n}-uncertain" in names:
+            out.append(f"{n}-uncertain")
+    return out
+
+
+class ScenarioEvaluation:
+    """``fusionnet-eval`` on the built-in scenarios (``data=all`` or ``data=scenario<k>``)."""
+
+    def run(self, cfg: DictConfig, out_dir: Path, log: Log) -> dict:
+        d = cfg.data
+        dm = instantiate(d.datamodule)
+        dm.prepare_data()
+        log(
+            f"scenarios {list(d.scenarios)} ready ({d.width}x{d.height}, {d.frames} frames each, "
+            f"train seed {d.train_seed}, test seed {d.test_seed})"
+        )
+        methods = build_methods(cfg)
+        needs = any(m.needs_detectors for m in methods.values())
+        detectors = load_or_train_detectors(cfg, log) if needs else Detectors()
+        densifiers = build_densifiers(cfg)
+        extra = {}
+        if detectors.heads and detectors.head_densifier not in densifiers:
+            extra[detectors.head_densifier] = head_densifier(cfg)
+        table, depth_acc = ConfusionTable(), {}
+        for s in d.scenarios:
+            frames = dm.scenario_frames(s, d.test_seed)
+            for k, f in enumerate(frames):
+                ctx = FrameContext(f, densifiers, detectors, extra)
+                masks = score_frame(ctx, methods, table, s, list(cfg.eval.regions))
+                depth_acc.setdefault(s, []).append(depth_scores(ctx, cfg.eval.max_depth))
+                if k == len(frames) // 2 and cfg.eval.figures:
+                    write_figures(out_dir / "figures", s, ctx, masks, cfg)
+            log(f"scenario {s}: {len(frames)} test frames scored")
+        rows = table_rows(table, [f"scenario{s}" for s in d.scenarios], list(cfg.eval.regions))
+        depth_rows = depth_table(depth_acc)
+        motion = motion_spread(cfg.eval.motion_scenario, d.test_seed) if cfg.eval.motion else []
+        runtime = log.elapsed
+        md = scenario_markdown(rows, depth_rows, motion, runtime, cfg)
+        full = {"rows": rows, "depth_rows": depth_rows, "motion": motion, "runtime_s": runtime}
+        write_results(out_dir, rows, md, {**full, "config": OmegaConf.to_container(cfg, resolve=False)})
+        print(md)
+        return {**full, "out_dir": str(out_dir)}
+
+
+def score_frame(ctx: FrameContext, methods: dict, table: ConfusionTable, scenario, regions) -> dict:
+    """Every method's masks on one frame, added to ``table`` under ``(scenario<k>, row, region)``;
+    returns ``{method config name: {row: mask}}``."""
+    f = ctx.frame
+    region = region_masks(f, VLP16, regions)
+    out = {}
+    for mname, method in methods.items():
+        out[mname] = method.masks(ctx)
+        for row, mask in out[mname].items():
+            for rname, rmask in region.items():
+                table.update((f"scenario{scenario}", row, rname), mask[rmask], f.gt_free[rmask])
+    return out
+
+
+def depth_scores(ctx: FrameContext, max_depth: float) -> dict:
+    """Depth and uncertainty metrics of every evaluated densifier against the frame's ground truth."""
+    f = ctx.frame
+    m = (f.gt_range > 0) & (f.gt_range < max_depth)
+    out = {}
+    for name in ctx.densifiers:
+        dn = ctx.densified(name)
+        e = depth_errors(dn.depth, f.gt_range, m)
+        u = uncertainty_metrics(dn.depth, dn.variance, f.gt_range, m) if dn.variance is not None else {}
+        out[name] = {**e, **u, "ms": dn.ms}
+    return out
+
+
+def table_rows(table: ConfusionTable, groups: list[str], regions: list[str]) -> list[dict]:
+    """One row per (region, scenario, method), then the pooled ``scenario: "all"`` rows per region."""
+    methods = ordered(list(dict.fromkeys(k[1] for k in table.keys())))
+    rows = []
+    for region in regions:
+        for g in groups:
+            rows += [{"scenario": g, "method": m, "region": region, **table.scores((g, m, region))} for m in methods]
+        for m in methods:
+            rows.append(
+                {"scenario": "all", "method": m, "region": region, **table.scores(*[(g, m, region) for g in groups])}
+            )
+    return rows
+
+
+def depth_table(acc: dict) -> list[dict]:
+    """Per (scenario, densifier): frame means of the depth metrics and the median time (ms)."""
+    rows = []
+    for s, frames in acc.items():
+        for name in frames[0]:
+            vals = [fr[name] for fr in frames]
+            keys = [k for k in vals[0] if k not in ("n", "ms")]
+            row = {"scenario": f"scenario{s}", "method": f"depth:{name}"}
+            row.update({k: float(np.nanmean([v[k] for v in vals])) for k in keys})
+            row["ms"] = float(np.median([v["ms"] for v in vals]))
+            rows.append(row)
+    return rows
+
+
+def write_figures(folder: Path, scenario, ctx: FrameContext, masks: dict, cfg: DictConfig) -> None:
+    """Figs. 9-11 of the paper for one frame: LiDAR/depth/std, the grids, free space per method."""
+    f = ctx.frame
+    name = cfg.eval.figure_densifier or next(iter(ctx.densifiers))
+    dn = ctx.densified(name)
+    fig9(folder / f"fig9_scenario{scenario}.png", f, dn.depth, dn.variance)
+    grids = {t: ctx.grids[k] for k, t in FIG10_GRIDS.items() if k in ctx.grids}
+    if grids:
+        fig10(folder / f"fig10_scenario{scenario}.png", grids, ctx.grid_spec, VLP16.blind_spot_range())
+    panels = {"ground truth": f.gt_free}
+    for mname in cfg.eval.figure_methods:
+        rows = masks.get(mname) or {}
+        pick = f"depth:{name}" if f"depth:{name}" in rows else next(iter(rows), None)
+        if pick is not None:
+            panels[pick] = rows[pick]
+    fig11(folder / f"fig11_scenario{scenario}.png", f.rgb, panels)
+
+
+FIG10_GRIDS = {
+    "lidar": "LiDAR",
+    "image": "image",
+    "fusion:conservative": "conservative",
+    "fusion:uncertainty": "uncertainty-aware",
+}

@@ -1,0 +1,117 @@
+"""The training step of the evaluation, cached: the HOG + SVM and the learned heads are trained once
+per (configuration, data) and saved (``svm.npz``, ``heads/<inputs>.ckpt``); later evaluations with
+the same settings load them instead of training (``eval.detectors.reuse``)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+
+import fusionnet
+from fusionnet.config import compose_option
+from fusionnet.fsd.svm import HOGSVMDetector
+from fusionnet.train.heads import head_densifier, load_head, train_head
+from fusionnet.train.svm import train_svm
+
+
+@dataclass
+class Detectors:
+    """Trained image-side detectors: the HOG + SVM (or None), the learned heads by name, and the
+    densifier whose output the heads take."""
+
+    svm: HOGSVMDetector | None = None
+    heads: dict = field(default_factory=dict)
+    head_densifier: str | None = None
+
+
+def _plain(node) -> object:
+    return OmegaConf.to_container(node, resolve=True) if isinstance(node, DictConfig) else node
+
+
+def detector_key(cfg: DictConfig) -> str:
+    """A hash of everything the trained detectors depend on: the training data (scenarios, size,
+    seeds, rig), the SVM, head, trainer and heads' densifier settings, the seed and the version."""
+    dm = {k: v for k, v in _plain(cfg.data.datamodule).items() if k not in ("_target_",)}
+    parts = {
+        "version": fusionnet.__version__,
+        "seed": cfg.seed,
+        "datamodule": dm,
+        "svm": _plain(cfg.fsd.svm),
+        "model": _plain(cfg.model) if cfg.model.enabled else None,
+        "trainer": _plain(cfg.trainer) if cfg.model.enabled else None,
+        "head_densifier": _plain(compose_option("densifier", cfg.model.densifier)) if cfg.model.enabled else None,
+    }
+    return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def _train_into(cfg: DictConfig, datamodule, folder: Path, log) -> None:
+    """Train the SVM and every head of ``cfg.model.ablation`` into ``folder``."""
+    t0 = time.perf_counter()
+    svm = train_svm(cfg.fsd.svm, datamodule.frames_of(datamodule.train_seed), cfg.seed)
+    svm.save(folder / "svm.npz")
+    log(
+        f"SVM: C={svm.best_params_['C']}, gamma={svm.best_params_['gamma']}, {svm.folds}-fold CV accuracy "
+        f"{svm.cv_score_:.3f} on {svm.n_train_} patches ({time.perf_counter() - t0:.0f} s)"
+    )
+    if not cfg.model.enabled:
+        return
+    datamodule.densifier = head_densifier(cfg)
+    for inputs in cfg.model.ablation:
+        t1 = time.perf_counter()
+        name = "+".join(inputs)
+        module, trainer = train_head(
+            cfg, datamodule, inputs, folder / "runs" / name, enable_progress_bar=False, enable_model_summary=False
+        )
+        (folder / "heads").mkdir(exist_ok=True)
+        trainer.save_checkpoint(folder / "heads" / f"{name}.ckpt", weights_only=True)
+        log(f"head:{name} trained ({trainer.current_epoch} epochs, {time.perf_counter() - t1:.0f} s)")
+
+
+def load_detectors(folder: str | Path, cfg: DictConfig) -> Detectors:
+    """The detectors saved in ``folder`` (``svm.npz``, ``heads/*.ckpt``), loaded without running code."""
+    folder = Path(folder)
+    svm = HOGSVMDetector.load(folder / "svm.npz")
+    heads = {}
+    if cfg.model.enabled:
+        for inputs in cfg.model.ablation:
+            h = load_head(folder / "heads" / f"{'+'.join(inputs)}.ckpt")
+            heads[h.name] = h
+    return Detectors(svm, heads, cfg.model.densifier if heads else None)
+
+
+def load_or_train_detectors(cfg: DictConfig, log=print) -> Detectors:
+    """Load the detectors for ``cfg`` from ``eval.detectors.dir`` (a folder you trained before), or
+    from the cache ``eval.detectors.cache_dir/<key>``, training them there first when absent (or
+    when ``eval.detectors.reuse=false``). Training writes into a temporary folder renamed into place,
+    so an interrupted run never leaves a half-written cache entry."""
+    d = cfg.eval.detectors
+    if d.get("dir"):
+        log(f"detectors loaded from {d.dir}")
+        return load_detectors(d.dir, cfg)
+    folder = Path(d.cache_dir) / detector_key(cfg)
+    if folder.is_dir() and d.reuse:
+        log(f"detectors reused from {folder} (same configuration and training data)")
+        return load_detectors(folder, cfg)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}-", dir=folder.parent))
+    try:
+        dm = instantiate(cfg.data.datamodule)
+        dm.prepare_data()
+        _train_into(cfg, dm, tmp, log)
+        (tmp / "config.json").write_text(json.dumps({"key": folder.name, "config": _plain(cfg.model)}, indent=1))
+        if folder.exists():
+            shutil.rmtree(folder)
+        tmp.rename(folder)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+    log(f"detectors trained and cached in {folder}")
+    return load_detectors(folder, cfg)
