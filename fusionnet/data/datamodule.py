@@ -16,6 +16,7 @@ from torch.utils.data import DataLoader, Dataset
 
 from fusionnet.data.frame import Frame
 from fusionnet.data.sequence import Sequence
+from fusionnet.data.simulate import simulate_sequence
 from fusionnet.geometry.extrinsics import PAPER_RIG
 
 RIG_KEYS = ("h_c", "h_l", "dx", "dy")
@@ -174,7 +175,6 @@ class ScenarioDataModule(L.LightningDataModule):
         return Sequence(self.sequence_dir(scenario, seed)).frames(require_ground_truth=True)
 
     def prepare_data(self) -> None:
-        from fusionnet.data.simulate import simulate_sequence
 
         for seed in (self.train_seed, self.test_seed):
             for sid in self.scenarios:

@@ -20,9 +20,17 @@ import numpy as np
 
 from fusionnet.data.cloud import camera_from_calib, cloud_from_fields
 from fusionnet.data.frame import Frame, read_image_rgb
-from fusionnet.data.kitti import kitti_camera_and_extrinsics, read_kitti_calib, read_velodyne_bin
+from fusionnet.data.kitti import (
+    kitti_camera_and_extrinsics,
+    read_kitti_calib,
+    read_kitti_object_frame,
+    read_velodyne_bin,
+)
+from fusionnet.data.nuscenes import read_nuscenes_sample
 from fusionnet.data.pcd import read_pcd
+from fusionnet.data.rosbag import read_rosbag
 from fusionnet.data.sequence import SequenceWriter
+from fusionnet.data.vlp16_sample import read_vlp16_sample
 from fusionnet.geometry.lidar import estimate_rings
 
 
@@ -79,7 +87,6 @@ def _with_scan_rings(read, *args):
 
 
 def _kitti_object(src: Path):
-    from fusionnet.data.kitti import read_kitti_object_frame
 
     ids = sorted(p.stem for p in (src / "velodyne").glob("*.bin"))
     if not ids:
@@ -118,14 +125,12 @@ def _kitti_raw(src: Path):
 
 
 def _nuscenes(src: Path):
-    from fusionnet.data.nuscenes import read_nuscenes_sample
 
     info = json.loads((src / "derived" / "calib_and_boxes.json").read_text())
     return [(cam, (lambda c=cam: read_nuscenes_sample(src, c))) for cam in info.get("images", {})]
 
 
 def _vlp16(src: Path):
-    from fusionnet.data.vlp16_sample import read_vlp16_sample
 
     return [("vlp16_sample", lambda: read_vlp16_sample(src))]
 
@@ -171,7 +176,6 @@ def _load_calib(cpath: Path) -> dict:
 
 
 def _rosbag(src: Path, calib: str | None = None, cloud_topic: str | None = None, image_topic: str | None = None):
-    from fusionnet.data.rosbag import read_rosbag
 
     cpath = Path(calib) if calib else src.parent / "calib.json"  # next to the bag (file or folder)
     return read_rosbag(src, _load_calib(cpath), cloud_topic, image_topic)

@@ -59,17 +59,8 @@ def lzf_decompress(data: bytes, out_size: int) -> bytes:
     return bytes(out)
 
 
-def read_pcd(path: str | Path) -> dict[str, np.ndarray]:
-    """Read a PCD v0.7 file into a dict of field name -> (N,) array (COUNT > 1 gives (N, C)).
-
-    Raises:
-        FileNotFoundError; ValueError naming the file when the header is malformed, a
-        field type is unsupported, or the data section is shorter than the header says.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"PCD file not found: {path}")
-    blob = path.read_bytes()
+def _read_header(blob: bytes, path: Path) -> tuple[dict[str, list[str]], int]:
+    """The header lines up to and including DATA, and the byte offset of the data section."""
     header: dict[str, list[str]] = {}
     pos = 0
     while True:
@@ -84,16 +75,74 @@ def read_pcd(path: str | Path) -> dict[str, np.ndarray]:
         header[key.upper()] = vals
         if key.upper() == "DATA":
             break
-    for k in ("FIELDS", "SIZE", "TYPE", "POINTS"):
-        if k not in header:
-            raise ValueError(f"{path}: PCD header lacks {k}")
+    for k in ("FIELDS", "SIZE", "TYPE", "POINTS", "DATA"):
+        if not header.get(k):
+            raise ValueError(f"{path}: PCD header lacks {k} (or its value)")
+    return header, pos
+
+
+def _read_ascii(body: bytes, n: int, dtypes: list, counts: list[int], path: Path) -> dict[str, np.ndarray]:
+    rows = [r for r in body.decode("ascii", errors="replace").split("\n") if r.strip()]
+    if len(rows) < n:
+        raise ValueError(f"{path}: header says {n} points, ASCII data has {len(rows)} rows")
+    try:
+        vals = np.array(" ".join(rows[:n]).split(), dtype=np.float64)
+    except ValueError as e:
+        raise ValueError(f"{path}: ASCII data is not numeric ({e})") from None
+    width = sum(counts)
+    if vals.size != n * width:
+        raise ValueError(f"{path}: ASCII data has {vals.size} values, expected {n} x {width}")
+    vals = vals.reshape(n, width)
+    out, col = {}, 0
+    for (f, t, *_), c in zip(dtypes, counts, strict=True):
+        v = vals[:, col : col + c].astype(t)
+        out[f] = v[:, 0] if c == 1 else v
+        col += c
+    return out
+
+
+def _read_compressed(body: bytes, n: int, dt: np.dtype, dtypes: list, counts, path: Path) -> dict[str, np.ndarray]:
+    if len(body) < 8:
+        raise ValueError(f"{path}: binary_compressed data is truncated")
+    csize, usize = (int(v) for v in np.frombuffer(body[:8], dtype="<u4"))  # Python ints: no uint32 wrap
+    if usize != n * dt.itemsize:  # checked before decompressing: a lying header allocates nothing
+        raise ValueError(f"{path}: header says {n} points ({n * dt.itemsize} bytes), compressed block holds {usize}")
+    if len(body) < 8 + csize:
+        raise ValueError(f"{path}: compressed block of {csize} bytes is truncated")
+    raw = lzf_decompress(body[8 : 8 + csize], usize)
+    out, off = {}, 0
+    for (f, t, *_), c in zip(dtypes, counts, strict=True):  # column-major layout
+        nbytes = n * np.dtype(t).itemsize * c
+        v = np.frombuffer(raw[off : off + nbytes], dtype=t)
+        out[f] = (v.reshape(n, c) if c > 1 else v).copy()
+        off += nbytes
+    return out
+
+
+def read_pcd(path: str | Path) -> dict[str, np.ndarray]:
+    """Read a PCD v0.7 file into a dict of field name -> (N,) array (COUNT > 1 gives (N, C)).
+
+    Raises:
+        FileNotFoundError; ValueError naming the file when the header is malformed, a
+        field type is unsupported, or the data section is shorter than the header says.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"PCD file not found: {path}")
+    blob = path.read_bytes()
+    header, pos = _read_header(blob, path)
     fields = header["FIELDS"]
-    sizes = [int(s) for s in header["SIZE"]]
+    try:
+        sizes = [int(s) for s in header["SIZE"]]
+        counts = [int(c) for c in header.get("COUNT", ["1"] * len(fields))]
+        n = int(header["POINTS"][0])
+    except ValueError as e:
+        raise ValueError(f"{path}: PCD header SIZE/COUNT/POINTS is not an integer ({e})") from None
     types = header["TYPE"]
-    counts = [int(c) for c in header.get("COUNT", ["1"] * len(fields))]
     if not (len(fields) == len(sizes) == len(types) == len(counts)):
         raise ValueError(f"{path}: PCD header FIELDS/SIZE/TYPE/COUNT lengths differ")
-    n = int(header["POINTS"][0])
+    if n < 0 or min(counts) < 1:
+        raise ValueError(f"{path}: PCD header has a negative POINTS or a COUNT below 1")
     kind = header["DATA"][0].lower()
     dtypes = []
     for f, s, t, c in zip(fields, sizes, types, counts, strict=True):
@@ -103,21 +152,7 @@ def read_pcd(path: str | Path) -> dict[str, np.ndarray]:
     dt = np.dtype(dtypes)
     body = blob[pos:]
     if kind == "ascii":
-        rows = body.decode("ascii", errors="replace").split("\n")
-        rows = [r for r in rows if r.strip()]
-        if len(rows) < n:
-            raise ValueError(f"{path}: header says {n} points, ASCII data has {len(rows)} rows")
-        vals = np.array(" ".join(rows[:n]).split(), dtype=np.float64)
-        width = sum(counts)
-        if vals.size != n * width:
-            raise ValueError(f"{path}: ASCII data has {vals.size} values, expected {n} x {width}")
-        vals = vals.reshape(n, width)
-        out, col = {}, 0
-        for (f, t, *_), c in zip(dtypes, counts, strict=True):
-            v = vals[:, col : col + c].astype(t)
-            out[f] = v[:, 0] if c == 1 else v
-            col += c
-        return out
+        return _read_ascii(body, n, dtypes, counts, path)
     if kind == "binary":
         need = n * dt.itemsize
         if len(body) < need:
@@ -125,25 +160,7 @@ def read_pcd(path: str | Path) -> dict[str, np.ndarray]:
         arr = np.frombuffer(body[:need], dtype=dt)
         return {f: arr[f].copy() for f in fields}
     if kind == "binary_compressed":
-        if len(body) < 8:
-            raise ValueError(f"{path}: binary_compressed data is truncated")
-        csize, usize = np.frombuffer(body[:8], dtype="<u4")
-        if len(body) < 8 + csize:
-            raise ValueError(f"{path}: compressed block of {csize} bytes is truncated")
-        raw = lzf_decompress(body[8 : 8 + int(csize)], int(usize))
-        if usize != n * dt.itemsize:
-            raise ValueError(f"{path}: decompressed {usize} bytes, expected {n * dt.itemsize}")
-        out, off = {}, 0
-        for (f, t, *_), c in zip(dtypes, counts, strict=True):  # column-major layout
-            nbytes = n * np.dtype(t).itemsize * c
-            v = (
-                np.frombuffer(raw[off : off + nbytes], dtype=t).reshape(n, c)
-                if c > 1
-                else np.frombuffer(raw[off : off + nbytes], dtype=t)
-            )
-            out[f] = v.copy()
-            off += nbytes
-        return out
+        return _read_compressed(body, n, dt, dtypes, counts, path)
     raise ValueError(f"{path}: unknown PCD DATA kind {kind!r}")
 
 

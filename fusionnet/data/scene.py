@@ -125,6 +125,104 @@ class Hits:
     point: torch.Tensor
 
 
+def _primitive_arrays(scene: Scene, time: float, dt, dev) -> dict:
+    """Box corners, cylinder centres / radii / z ranges and sphere centres at ``time`` as tensors."""
+    a = {"nb": len(scene.boxes), "nc": len(scene.cylinders), "ns": len(scene.spheres)}
+    if a["nb"]:
+        a["lo"] = torch.tensor([b.lo for b in scene.boxes], dtype=dt, device=dev)
+        a["hi"] = torch.tensor([b.hi for b in scene.boxes], dtype=dt, device=dev)
+    if a["nc"]:
+        a["cc"] = torch.tensor([c.centre for c in scene.cylinders], dtype=dt, device=dev)
+        a["cr"] = torch.tensor([c.radius for c in scene.cylinders], dtype=dt, device=dev)
+        a["cz"] = torch.tensor([c.z for c in scene.cylinders], dtype=dt, device=dev)
+    if a["ns"]:
+        a["sc"] = torch.tensor(
+            [[c + v * (time - s.t0) for c, v in zip(s.centre, s.velocity, strict=True)] for s in scene.spheres],
+            dtype=dt,
+            device=dev,
+        )
+        a["sr"] = torch.tensor([s.radius for s in scene.spheres], dtype=dt, device=dev)
+        a["s_on"] = torch.tensor([s.active[0] <= time <= s.active[1] for s in scene.spheres], device=dev)
+    return a
+
+
+def _box_t(o, d, lo, hi, shared: bool, eps: float, inf):
+    """(rays, boxes) entry distances by the slab test (inf where missed)."""
+    inv = 1.0 / torch.where(d.abs() < 1e-12, torch.full_like(d, 1e-12), d)
+    tnear = tfar = None
+    for k in range(3):  # slab test axis by axis on (rays, boxes) arrays; no reductions
+        if shared:
+            t1 = inv[:, k : k + 1] * (lo[:, k] - o[0, k])[None]
+            t2 = inv[:, k : k + 1] * (hi[:, k] - o[0, k])[None]
+        else:
+            oi = (o[:, k] * inv[:, k])[:, None]
+            t1 = torch.addcmul(-oi, inv[:, k : k + 1], lo[None, :, k])
+            t2 = torch.addcmul(-oi, inv[:, k : k + 1], hi[None, :, k])
+        a, b = torch.minimum(t1, t2), torch.maximum(t1, t2)
+        tnear = a if tnear is None else torch.maximum(tnear, a)
+        tfar = b if tfar is None else torch.minimum(tfar, b)
+    return torch.where((tnear <= tfar) & (tnear > eps), tnear, inf)
+
+
+def _cylinder_t(o, d, cc, cr, cz, eps: float, inf):
+    """(rays, cylinders) distances to the side or the top cap (inf where missed)."""
+    ox = o[:, None, 0] - cc[None, :, 0]
+    oy = o[:, None, 1] - cc[None, :, 1]
+    a = (d[:, 0:1] ** 2 + d[:, 1:2] ** 2).clamp_min(1e-12)
+    b = 2 * (ox * d[:, 0:1] + oy * d[:, 1:2])
+    disc = b * b - 4 * a * (ox**2 + oy**2 - cr[None] ** 2)
+    t_side = (-b - torch.sqrt(disc.clamp_min(0))) / (2 * a)
+    z = o[:, None, 2] + t_side * d[:, 2:3]
+    side_ok = (disc >= 0) & (t_side > eps) & (z >= cz[None, :, 0]) & (z <= cz[None, :, 1])
+    dz = torch.where(d[:, 2:3].abs() < 1e-12, torch.full_like(d[:, 2:3], -1e-12), d[:, 2:3])
+    t_cap = (cz[None, :, 1] - o[:, None, 2]) / dz
+    cap_ok = (t_cap > eps) & ((ox + t_cap * d[:, 0:1]) ** 2 + (oy + t_cap * d[:, 1:2]) ** 2 <= cr[None] ** 2)
+    cap_ok &= d[:, 2:3] < 0
+    return torch.minimum(torch.where(side_ok, t_side, inf), torch.where(cap_ok, t_cap, inf))
+
+
+def _sphere_t(o, d, sc, sr, s_on, eps: float, inf):
+    """(rays, spheres) distances to active spheres (inf where missed)."""
+    oc = o[:, None, :] - sc[None]
+    b = (oc * d[:, None, :]).sum(-1)
+    disc = b * b - ((oc * oc).sum(-1) - sr[None] ** 2)
+    sq = torch.sqrt(disc.clamp_min(0))
+    ts = torch.where(-b - sq > eps, -b - sq, -b + sq)
+    return torch.where((disc >= 0) & (ts > eps) & s_on[None], ts, inf)
+
+
+def _normals(point: torch.Tensor, p_out: torch.Tensor, a: dict) -> torch.Tensor:
+    """Surface normals (R, 3) of the winning primitives (floor and misses: +z)."""
+    dt, dev = point.dtype, point.device
+    nb, nc = a["nb"], a["nc"]
+    normal = torch.zeros_like(point)
+    normal[:, 2] = 1.0  # floor (and misses)
+    m = (p_out >= 1) & (p_out <= nb)
+    if nb and m.any():
+        k = p_out[m] - 1
+        p = point[m]
+        dist = torch.cat(((p - a["lo"][k]).abs(), (p - a["hi"][k]).abs()), 1)  # distance to the 6 faces
+        f = dist.argmin(1)
+        nrm = torch.zeros_like(p)
+        nrm.scatter_(1, (f % 3)[:, None], torch.where(f < 3, -1.0, 1.0).to(dt)[:, None])
+        normal[m] = nrm
+    m = (p_out > nb) & (p_out <= nb + nc)
+    if nc and m.any():
+        k = p_out[m] - 1 - nb
+        p = point[m]
+        cc, cr, cz = a["cc"], a["cr"], a["cz"]
+        radial = torch.stack((p[:, 0] - cc[k, 0], p[:, 1] - cc[k, 1], torch.zeros_like(p[:, 0])), 1)
+        on_cap = (p[:, 2] - cz[k, 1]).abs() < 1e-4
+        normal[m] = torch.where(
+            on_cap[:, None], torch.tensor([0.0, 0.0, 1.0], dtype=dt, device=dev), radial / cr[k, None]
+        )
+    m = p_out > nb + nc
+    if a["ns"] and m.any():
+        k = p_out[m] - 1 - nb - nc
+        normal[m] = (point[m] - a["sc"][k]) / a["sr"][k, None]
+    return normal
+
+
 def cast_rays(
     scene: Scene, origins: torch.Tensor, dirs: torch.Tensor, time: float = 0.0, eps: float = 1e-6, chunk: int = 1 << 16
 ) -> Hits:
@@ -145,97 +243,24 @@ def cast_rays(
     R = dirs.shape[0]
     shared = origins.ndim == 1  # one origin for all rays (a camera): box offsets precomputed once
     origins = origins.expand(R, 3)
-    nb, nc, ns = len(scene.boxes), len(scene.cylinders), len(scene.spheres)
-    if nb:
-        lo = torch.tensor([b.lo for b in scene.boxes], dtype=dt, device=dev)
-        hi = torch.tensor([b.hi for b in scene.boxes], dtype=dt, device=dev)
-    if nc:
-        cc = torch.tensor([c.centre for c in scene.cylinders], dtype=dt, device=dev)
-        cr = torch.tensor([c.radius for c in scene.cylinders], dtype=dt, device=dev)
-        cz = torch.tensor([c.z for c in scene.cylinders], dtype=dt, device=dev)
-    if ns:
-        sc = torch.tensor(
-            [[c + v * (time - s.t0) for c, v in zip(s.centre, s.velocity, strict=True)] for s in scene.spheres],
-            dtype=dt,
-            device=dev,
-        )
-        sr = torch.tensor([s.radius for s in scene.spheres], dtype=dt, device=dev)
-        s_on = torch.tensor([s.active[0] <= time <= s.active[1] for s in scene.spheres], device=dev)
+    a = _primitive_arrays(scene, time, dt, dev)
     inf = torch.tensor(float("inf"), dtype=dt, device=dev)
     t_out = torch.empty(R, dtype=dt, device=dev)
     p_out = torch.empty(R, dtype=torch.long, device=dev)
     for s0 in range(0, R, chunk):  # chunks of rays, each fully vectorised over rays and primitives
         o, d = origins[s0 : s0 + chunk], dirs[s0 : s0 + chunk]
         cands = [torch.where((d[:, 2] < 0) & (o[:, 2] > 0), -o[:, 2] / d[:, 2].clamp(max=-1e-12), inf)[:, None]]
-        if nb:
-            inv = 1.0 / torch.where(d.abs() < 1e-12, torch.full_like(d, 1e-12), d)
-            tnear = tfar = None
-            for k in range(3):  # slab test axis by axis on (rays, boxes) arrays; no reductions
-                if shared:
-                    t1 = inv[:, k : k + 1] * (lo[:, k] - o[0, k])[None]
-                    t2 = inv[:, k : k + 1] * (hi[:, k] - o[0, k])[None]
-                else:
-                    oi = (o[:, k] * inv[:, k])[:, None]
-                    t1 = torch.addcmul(-oi, inv[:, k : k + 1], lo[None, :, k])
-                    t2 = torch.addcmul(-oi, inv[:, k : k + 1], hi[None, :, k])
-                a, b = torch.minimum(t1, t2), torch.maximum(t1, t2)
-                tnear = a if tnear is None else torch.maximum(tnear, a)
-                tfar = b if tfar is None else torch.minimum(tfar, b)
-            cands.append(torch.where((tnear <= tfar) & (tnear > eps), tnear, inf))
-        if nc:
-            ox = o[:, None, 0] - cc[None, :, 0]
-            oy = o[:, None, 1] - cc[None, :, 1]
-            a = (d[:, 0:1] ** 2 + d[:, 1:2] ** 2).clamp_min(1e-12)
-            b = 2 * (ox * d[:, 0:1] + oy * d[:, 1:2])
-            disc = b * b - 4 * a * (ox**2 + oy**2 - cr[None] ** 2)
-            t_side = (-b - torch.sqrt(disc.clamp_min(0))) / (2 * a)
-            z = o[:, None, 2] + t_side * d[:, 2:3]
-            side_ok = (disc >= 0) & (t_side > eps) & (z >= cz[None, :, 0]) & (z <= cz[None, :, 1])
-            dz = torch.where(d[:, 2:3].abs() < 1e-12, torch.full_like(d[:, 2:3], -1e-12), d[:, 2:3])
-            t_cap = (cz[None, :, 1] - o[:, None, 2]) / dz
-            cap_ok = (t_cap > eps) & ((ox + t_cap * d[:, 0:1]) ** 2 + (oy + t_cap * d[:, 1:2]) ** 2 <= cr[None] ** 2)
-            cap_ok &= d[:, 2:3] < 0
-            cands.append(torch.minimum(torch.where(side_ok, t_side, inf), torch.where(cap_ok, t_cap, inf)))
-        if ns:
-            oc = o[:, None, :] - sc[None]
-            b = (oc * d[:, None, :]).sum(-1)
-            disc = b * b - ((oc * oc).sum(-1) - sr[None] ** 2)
-            sq = torch.sqrt(disc.clamp_min(0))
-            ts = torch.where(-b - sq > eps, -b - sq, -b + sq)
-            cands.append(torch.where((disc >= 0) & (ts > eps) & s_on[None], ts, inf))
+        if a["nb"]:
+            cands.append(_box_t(o, d, a["lo"], a["hi"], shared, eps, inf))
+        if a["nc"]:
+            cands.append(_cylinder_t(o, d, a["cc"], a["cr"], a["cz"], eps, inf))
+        if a["ns"]:
+            cands.append(_sphere_t(o, d, a["sc"], a["sr"], a["s_on"], eps, inf))
         tbest, ib = torch.cat(cands, 1).min(1)
         t_out[s0 : s0 + chunk] = tbest
         p_out[s0 : s0 + chunk] = torch.where(torch.isinf(tbest), torch.full_like(ib, -1), ib)
     point = origins + t_out.clamp(max=1e6)[:, None] * dirs
-    # normals of the winners only
-    normal = torch.zeros_like(point)
-    normal[:, 2] = 1.0  # floor (and misses)
-    if nb:
-        m = (p_out >= 1) & (p_out <= nb)
-        if m.any():
-            k = p_out[m] - 1
-            p = point[m]
-            dist = torch.cat(((p - lo[k]).abs(), (p - hi[k]).abs()), 1)  # distance to the 6 faces
-            f = dist.argmin(1)
-            nrm = torch.zeros_like(p)
-            nrm.scatter_(1, (f % 3)[:, None], torch.where(f < 3, -1.0, 1.0).to(dt)[:, None])
-            normal[m] = nrm
-    if nc:
-        m = (p_out > nb) & (p_out <= nb + nc)
-        if m.any():
-            k = p_out[m] - 1 - nb
-            p = point[m]
-            radial = torch.stack((p[:, 0] - cc[k, 0], p[:, 1] - cc[k, 1], torch.zeros_like(p[:, 0])), 1)
-            on_cap = (p[:, 2] - cz[k, 1]).abs() < 1e-4
-            normal[m] = torch.where(
-                on_cap[:, None], torch.tensor([0.0, 0.0, 1.0], dtype=dt, device=dev), radial / cr[k, None]
-            )
-    if ns:
-        m = p_out > nb + nc
-        if m.any():
-            k = p_out[m] - 1 - nb - nc
-            normal[m] = (point[m] - sc[k]) / sr[k, None]
-    return Hits(t_out, p_out, normal, point)
+    return Hits(t_out, p_out, _normals(point, p_out, a), point)
 
 
 def primitive_tables(scene: Scene, device=None):

@@ -75,6 +75,39 @@ class CalibrationResult:
         return Extrinsics(a @ e.matrix)
 
 
+def _check_correspondences(points, pixels, n_par: int) -> tuple[torch.Tensor, torch.Tensor]:
+    pts = torch.as_tensor(points, dtype=torch.float64)
+    pix = torch.as_tensor(pixels, dtype=torch.float64)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise ValueError(f"points must have shape (N, 3), got {tuple(pts.shape)}")
+    if pix.shape != (pts.shape[0], 2):
+        raise ValueError(f"pixels must have shape ({pts.shape[0]}, 2), got {tuple(pix.shape)}")
+    if not (torch.isfinite(pts).all() and torch.isfinite(pix).all()):
+        raise ValueError("correspondences contain NaN or inf")
+    if 2 * pts.shape[0] < n_par + 1:
+        raise ValueError(f"need at least {(n_par + 2) // 2} correspondences, got {pts.shape[0]}")
+    return pts, pix
+
+
+def _initial_values(initial: dict | None) -> dict:
+    init = dict(PAPER_RIG)
+    if initial:
+        unknown = set(initial) - set(init)
+        if unknown:
+            raise ValueError(f"unknown initial keys {sorted(unknown)}; expected {sorted(init)}")
+        init.update({k: float(v) for k, v in initial.items()})
+    return init
+
+
+def _floor_height(floor_points) -> float:
+    """``H_L`` from LiDAR returns on the floor: minus their median z."""
+    fp = torch.as_tensor(floor_points, dtype=torch.float64)
+    if fp.ndim != 2 or fp.shape[1] != 3 or fp.shape[0] == 0:
+        raise ValueError(f"floor_points must have shape (M>0, 3), got {tuple(fp.shape)}")
+    fp = fp[torch.isfinite(fp).all(1)]
+    return float(-fp[:, 2].median())
+
+
 def calibrate_extrinsics(
     points: torch.Tensor,
     pixels: torch.Tensor,
@@ -102,30 +135,9 @@ def calibrate_extrinsics(
     Raises:
         ValueError: on wrong shapes, non-finite input, or too few correspondences.
     """
-    pts = torch.as_tensor(points, dtype=torch.float64)
-    pix = torch.as_tensor(pixels, dtype=torch.float64)
-    if pts.ndim != 2 or pts.shape[1] != 3:
-        raise ValueError(f"points must have shape (N, 3), got {tuple(pts.shape)}")
-    if pix.shape != (pts.shape[0], 2):
-        raise ValueError(f"pixels must have shape ({pts.shape[0]}, 2), got {tuple(pix.shape)}")
-    if not (torch.isfinite(pts).all() and torch.isfinite(pix).all()):
-        raise ValueError("correspondences contain NaN or inf")
-    n_par = 6 if estimate_rotation else 3
-    if 2 * pts.shape[0] < n_par + 1:
-        raise ValueError(f"need at least {(n_par + 2) // 2} correspondences, got {pts.shape[0]}")
-    init = dict(PAPER_RIG)
-    if initial:
-        unknown = set(initial) - set(init)
-        if unknown:
-            raise ValueError(f"unknown initial keys {sorted(unknown)}; expected {sorted(init)}")
-        init.update({k: float(v) for k, v in initial.items()})
-    h_l = init["h_l"]
-    if floor_points is not None:
-        fp = torch.as_tensor(floor_points, dtype=torch.float64)
-        if fp.ndim != 2 or fp.shape[1] != 3 or fp.shape[0] == 0:
-            raise ValueError(f"floor_points must have shape (M>0, 3), got {tuple(fp.shape)}")
-        fp = fp[torch.isfinite(fp).all(1)]
-        h_l = float(-fp[:, 2].median())
+    pts, pix = _check_correspondences(points, pixels, 6 if estimate_rotation else 3)
+    init = _initial_values(initial)
+    h_l = init["h_l"] if floor_points is None else _floor_height(floor_points)
 
     def unpack(x):
         rpy = tuple(x[3:6]) if estimate_rotation else (0.0, 0.0, 0.0)

@@ -15,6 +15,7 @@ import torch
 
 from fusionnet.geometry.camera import CameraModel
 from fusionnet.geometry.extrinsics import PAPER_RIG, Extrinsics
+from fusionnet.geometry.projection import project_points
 
 UNKNOWN, FREE, OCCUPIED = 0, 1, 2
 
@@ -177,7 +178,6 @@ def image_grid(
     n = spec.cells
     c = spec.centres(device=not_free.device).reshape(-1, 2)
     pts = torch.cat((c, torch.full_like(c[:, :1], -h_l)), 1)  # cell centres on the floor, LiDAR frame
-    from fusionnet.geometry.projection import project_points
 
     pr = project_points(pts, camera, extrinsics)
     state = torch.zeros(n * n, dtype=torch.int8, device=not_free.device)
@@ -203,7 +203,6 @@ def image_log_odds(
         raise ValueError(
             f"probabilities {tuple(prob_not_free.shape)} do not match the camera ({camera.height}, {camera.width})"
         )
-    from fusionnet.geometry.projection import project_points
 
     n = spec.cells
     c = spec.centres(device=prob_not_free.device).reshape(-1, 2)

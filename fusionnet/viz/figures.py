@@ -8,6 +8,7 @@ import cv2
 import numpy as np
 import torch
 
+from fusionnet.data.holdout import ring_holdout
 from fusionnet.ogm.grid import FREE, OCCUPIED, GridSpec
 from fusionnet.viz.images import colorize, overlay_depth, save_rgb
 
@@ -80,7 +81,6 @@ def fig11(path: Path, rgb: np.ndarray, masks: dict[str, torch.Tensor]) -> Path:
 def fig_real(path: Path, frame, densifier, keep_every: int) -> Path:
     """A real frame under beam hold-out: kept returns on the image | densified depth | standard
     deviation | absolute error at the held-out returns (dots, 0..2 m)."""
-    from fusionnet.data.holdout import ring_holdout
 
     split = ring_holdout(frame, keep_every)
     grey = frame.grey[None, None]

@@ -1,0 +1,76 @@
+"""The package's shape, checked: one-way imports between layers, size limits, no hidden imports."""
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PKG = Path(__file__).resolve().parent.parent / "fusionnet"
+
+# Data flows one way: a module may import its own layer or lower ones only.
+LAYERS = {
+    "config": 0,
+    "geometry": 0,
+    "metrics": 0,
+    "data": 1,
+    "densify": 2,
+    "features": 2,
+    "fsd": 3,
+    "ogm": 3,
+    "viz": 4,
+    "train": 5,
+    "eval": 6,
+    "cli": 7,
+}
+MODULES = sorted(p for p in PKG.rglob("*.py"))
+
+
+def _part(mod: str) -> str | None:
+    parts = mod.split(".")
+    return parts[1] if parts[0] == "fusionnet" and len(parts) > 1 else None
+
+
+def _imports(tree):
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module:
+            yield node, node.module
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                yield node, a.name
+
+
+def _layer_of(path: Path) -> tuple[str, int]:
+    rel = path.relative_to(PKG)
+    part = rel.parts[0].removesuffix(".py")
+    return part, LAYERS.get(part, -1)
+
+
+def test_every_subpackage_has_a_layer():
+    parts = {_layer_of(p)[0] for p in MODULES} - {"__init__"}
+    assert parts <= set(LAYERS), parts - set(LAYERS)
+
+
+@pytest.mark.parametrize("path", MODULES, ids=lambda p: str(p.relative_to(PKG)))
+def test_no_lower_layer_imports_a_higher_one(path):
+    part, layer = _layer_of(path)
+    if part == "__init__":
+        return
+    bad = []
+    for _, mod in _imports(ast.parse(path.read_text())):
+        other = _part(mod)
+        if other in LAYERS and LAYERS[other] > layer:
+            bad.append(mod)
+    assert not bad, f"{part} (layer {layer}) imports higher layers: {bad}"
+
+
+@pytest.mark.parametrize("path", MODULES, ids=lambda p: str(p.relative_to(PKG)))
+def test_size_limits_and_no_hidden_package_imports(path):
+    src = path.read_text()
+    assert len(src.splitlines()) <= 400, "module over 400 lines"
+    tree = ast.parse(src)
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            n = node.end_lineno - node.lineno + 1
+            assert n <= 80, f"{node.name} is {n} lines (limit 80)"
+            inner = [m for sub, m in _imports(node) if _part(m)]
+            assert not inner, f"{node.name} imports {inner} inside the function: import at the top"
