@@ -159,7 +159,8 @@ class ScenarioDataModule(L.LightningDataModule):
         self.transform = transform
         self.rig = {k: float(v) for k, v in (rig or {}).items() if k in RIG_KEYS}
         self.densifier, self.crop, self.val_stride, self.seed = densifier, crop, max(1, int(val_stride)), seed
-        self.train_set = self.test_set = None
+        self.train_set: Dataset | None = None
+        self.test_set: Dataset | None = None
 
     def sequence_dir(self, scenario: int, seed: int) -> Path:
         tag = f"{self.width}x{self.height}_f{self.frames}"

@@ -78,7 +78,8 @@ def read_rosbag(
     if not path.exists():
         raise FileNotFoundError(f"bag not found: {path}")
     cam, ext = camera_from_calib(calib)
-    clouds, images = [], []
+    clouds: list = []
+    images: list = []
     with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
 
         def pick(msgtype, topic):

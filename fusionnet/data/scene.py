@@ -9,6 +9,7 @@ at once (no Python loop over rays or pixels; one loop over the three primitive k
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import torch
 
@@ -127,7 +128,7 @@ class Hits:
 
 def _primitive_arrays(scene: Scene, time: float, dt, dev) -> dict:
     """Box corners, cylinder centres / radii / z ranges and sphere centres at ``time`` as tensors."""
-    a = {"nb": len(scene.boxes), "nc": len(scene.cylinders), "ns": len(scene.spheres)}
+    a: dict[str, Any] = {"nb": len(scene.boxes), "nc": len(scene.cylinders), "ns": len(scene.spheres)}
     if a["nb"]:
         a["lo"] = torch.tensor([b.lo for b in scene.boxes], dtype=dt, device=dev)
         a["hi"] = torch.tensor([b.hi for b in scene.boxes], dtype=dt, device=dev)

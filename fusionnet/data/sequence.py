@@ -229,7 +229,7 @@ class SequenceWriter:
         name = f"{i:06d}"
         if not cv2.imwrite(str(self.root / "images" / f"{name}.png"), np.ascontiguousarray(rgb[..., ::-1])):
             raise OSError(f"could not write image {name}")
-        np.savez_compressed(self.root / "lidar" / f"{name}.npz", **lidar)
+        np.savez_compressed(self.root / "lidar" / f"{name}.npz", **lidar)  # type: ignore[arg-type]
         entry = {
             "index": i,
             "image": f"images/{name}.png",

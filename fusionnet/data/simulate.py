@@ -44,8 +44,8 @@ def simulate_sequence(
     """
     sc = get_scenario(scenario)
     geometry = {k: float(v) for k, v in (rig or {}).items() if k in ("h_c", "h_l", "dx", "dy")}
-    rig = Rig(camera=EquirectangularCamera(width, height), **geometry)
-    sim = Simulator(sc, rig, seed=seed, dropout=dropout, lost_beam=lost_beam)
+    platform = Rig(camera=EquirectangularCamera(width, height), **geometry)  # type: ignore[arg-type]
+    sim = Simulator(sc, platform, seed=seed, dropout=dropout, lost_beam=lost_beam)
     sweeps = np.asarray(times, dtype=np.float64) if times is not None else select_sweeps(sim.lidar_times(), frames)
     out = Path(out)
     meta = {
@@ -56,13 +56,13 @@ def simulate_sequence(
         "seed": seed,
         "camera_fps": CAMERA_FPS,
         "lidar_hz": LIDAR_HZ,
-        "lidar_model": rig.lidar.name,
-        "lidar_elevations_deg": list(rig.lidar.elevations_deg),
-        "rig": {"h_c": rig.h_c, "h_l": rig.h_l, "dx": rig.dx, "dy": rig.dy},
+        "lidar_model": platform.lidar.name,
+        "lidar_elevations_deg": list(platform.lidar.elevations_deg),
+        "platform": {"h_c": platform.h_c, "h_l": platform.h_l, "dx": platform.dx, "dy": platform.dy},
         "ground_truth": True,
         "objects": object_list(sc.scene),
     }
-    w = SequenceWriter(out, rig.camera, rig.extrinsics, meta)
+    w = SequenceWriter(out, platform.camera, platform.extrinsics, meta)
     for t in tqdm(sweeps, desc=f"scenario {sc.id}", disable=not progress, unit="frame"):
         sweep = sim.scan_lidar(float(t))
         tc = sim.paired_camera_time(float(t))

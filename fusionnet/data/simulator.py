@@ -109,7 +109,12 @@ def shadow_footprints(scene: Scene, ldir: torch.Tensor, time: float) -> torch.Te
     for sp in scene.spheres:
         if sp.active[0] <= time <= sp.active[1]:
             c = [a + v * (time - sp.t0) for a, v in zip(sp.centre, sp.velocity, strict=True)]
-            boxes.append((tuple(x - sp.radius for x in c), tuple(x + sp.radius for x in c)))
+            boxes.append(
+                (
+                    (c[0] - sp.radius, c[1] - sp.radius, c[2] - sp.radius),
+                    (c[0] + sp.radius, c[1] + sp.radius, c[2] + sp.radius),
+                )
+            )
     if not boxes or float(ldir[2]) >= 0:
         return None
     lo = torch.tensor([b[0] for b in boxes], dtype=ldir.dtype)

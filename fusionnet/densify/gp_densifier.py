@@ -50,7 +50,7 @@ def exp_no_subnormal_(arg: torch.Tensor) -> torch.Tensor:
     become subnormal numbers, whose arithmetic is several times slower on CPUs. Zeroing the kernel
     below ``sqrt(tiny)`` keeps every product normal and changes results by < 1e-15 relative.
     """
-    return F.threshold_(arg, log_sqrt_tiny(arg.dtype), -math.inf).exp_()
+    return F.threshold_(arg, log_sqrt_tiny(arg.dtype), -math.inf).exp_()  # type: ignore[attr-defined]
 
 
 def grid_cross_covariance(
@@ -143,7 +143,11 @@ class GPDensifier(nn.Module):
             if kernel not in KERNELS:
                 raise ValueError(f"unknown kernel {kernel!r}; known: {sorted(KERNELS)}")
             kernel = KERNELS[kernel](**(kernel_kwargs or {}))
-        self.kernel = kernel if kernel is not None else SpatialGreyKernel(**(kernel_kwargs or {}))
+        if kernel is None:
+            kernel = SpatialGreyKernel(**(kernel_kwargs or {}))
+        if not isinstance(kernel, Kernel):
+            raise TypeError(f"kernel must be a Kernel or one of {sorted(KERNELS)}, got {type(kernel).__name__}")
+        self.kernel: Kernel = kernel
         if mean not in MEANS:
             raise ValueError(f"unknown prior mean {mean!r}; known: {MEANS}")
         if patch_size < 2:

@@ -24,7 +24,7 @@ def ip_basic_fill(depth: np.ndarray, max_depth: float = 100.0, extrapolate: bool
     31x31 fill), nearest fill of what is still empty, median blur, Gaussian blur of valid pixels,
     invert back. The output is dense.
     """
-    d = depth.astype(np.float32).copy()
+    d: np.ndarray = depth.astype(np.float32).copy()
     valid = d > 0.1
     d[valid] = max_depth - d[valid]
     d = cv2.dilate(d, DIAMOND_5)

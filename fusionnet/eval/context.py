@@ -7,6 +7,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import torch
 
@@ -53,7 +54,7 @@ class FrameContext:
     detectors: Detectors
     extra_densifiers: dict = field(default_factory=dict)
     grids: dict = field(default_factory=dict)
-    grid_spec: object = None
+    grid_spec: Any = None
     _memo: dict = field(default_factory=dict)
 
     def densified(self, name: str) -> Densified:

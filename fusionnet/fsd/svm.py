@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 import zipfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -46,7 +47,7 @@ class HOGSVMDetector:
 
     def __init__(self, patch: int = 16, C=(1.0, 10.0, 100.0), gamma=(0.1, 1.0, 10.0), folds: int = 10, seed: int = 0):
         self.patch, self.C, self.gamma, self.folds, self.seed = patch, list(C), list(gamma), folds, seed
-        self.model = None
+        self.model: Any = None
         self.best_params_: dict | None = None
         self.cv_score_: float | None = None
 

@@ -164,7 +164,7 @@ def calibrate_extrinsics(
         h_l=float(h_l),
         dx=float(p["dx"]),
         dy=float(p["dy"]),
-        rpy=tuple(float(a) for a in p["rpy"]),
+        rpy=(float(p["rpy"][0]), float(p["rpy"][1]), float(p["rpy"][2])),
         rms_px=float(np.sqrt(np.mean(norms**2))),
         initial_rms_px=float(np.sqrt(np.mean(r0.reshape(-1, 2) ** 2 * 2))),
         residuals_px=norms,

@@ -43,7 +43,7 @@ def grid_rgb(state: torch.Tensor, spec: GridSpec, blind: float | None = None, sc
     """Occupancy grid as an image, robot forward = up, left = left: unknown grey, free white,
     occupied black; the blind-spot circle in red."""
     s = state.cpu().numpy()
-    img = np.full(s.shape + (3,), 128, np.uint8)
+    img: np.ndarray = np.full((*s.shape, 3), 128, np.uint8)
     img[s == FREE] = 255
     img[s == OCCUPIED] = 0
     img = img[::-1, ::-1].copy()  # rows: x decreasing (forward up); cols: y decreasing (left on the left)

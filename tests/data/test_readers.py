@@ -112,3 +112,23 @@ def test_pcd_lying_header(tmp_path):
     (tmp_path / "c.pcd").write_bytes(b"VERSION 0.7\nFIELDS x\n")
     with pytest.raises(ValueError, match="no DATA"):
         read_pcd(tmp_path / "c.pcd")
+
+
+def test_pcd_lying_sizes_are_refused_before_allocating(tmp_path):
+    import struct
+    import time
+
+    from fusionnet.data.pcd import read_pcd
+
+    head = b"VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1000\nHEIGHT 1\nPOINTS 1000\n"
+    cases = {
+        "huge.pcd": head + b"DATA binary_compressed\n" + struct.pack("<II", 10, 0xFFFFFFF0) + b"\0" * 10,
+        "wrap.pcd": head + b"DATA binary_compressed\n" + struct.pack("<II", 0xFFFFFFFC, 12000) + b"\0" * 10,
+        "nopoints.pcd": head.replace(b"POINTS 1000", b"POINTS") + b"DATA ascii\n1 2 3\n",
+    }
+    for name, blob in cases.items():
+        (tmp_path / name).write_bytes(blob)
+        t0 = time.perf_counter()
+        with pytest.raises(ValueError, match=name):
+            read_pcd(tmp_path / name)
+        assert time.perf_counter() - t0 < 1.0, name

@@ -9,6 +9,7 @@ import math
 import time
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -105,7 +106,8 @@ def evaluate_holdout(
                 module.fit(grey, splits[0].sparse[None, None].to(dtype), iters=fit_iters, max_patches=512)
             preds, vars_, targets, times = _run_splits(module, grey, splits, dtype, noisy_variance)
             pred, target = torch.cat(preds), torch.cat(targets)
-            row = {"dataset": dataset, "frame": frame.name, "method": f"depth:{name}", "protocol": protocol}
+            row: dict[str, Any] = {"dataset": dataset, "frame": frame.name, "method": f"depth:{name}"}
+            row["protocol"] = protocol
             row["ms"] = round(float(np.median(times)), 1)
             err = depth_errors(pred, target)
             row.update(mae=err["mae"], rmse=err["rmse"], n_points=err["n"])

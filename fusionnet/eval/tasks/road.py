@@ -5,6 +5,7 @@ precision, TPR, F1 and KITTI's MaxF)."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import torch
@@ -47,7 +48,7 @@ class RoadTransferEvaluation:
 
     def run(self, cfg: DictConfig, out_dir: Path, log: Log) -> dict:
         d = cfg.data
-        head_cfg = OmegaConf.merge(cfg, {"model": {"ablation": [["grey"]]}})
+        head_cfg = cast(DictConfig, OmegaConf.merge(cfg, {"model": {"ablation": [["grey"]]}}))
         det = load_or_train_detectors(head_cfg, log)
         rows = []
         for fr in d.road_frames:

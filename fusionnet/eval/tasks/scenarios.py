@@ -4,6 +4,7 @@ scored per scenario and region, plus depth / uncertainty metrics of every densif
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 from hydra.utils import instantiate
@@ -56,7 +57,7 @@ class ScenarioEvaluation:
         extra = {}
         if detectors.heads and detectors.head_densifier not in densifiers:
             extra[detectors.head_densifier] = head_densifier(cfg)
-        table, depth_acc = ConfusionTable(), {}
+        table, depth_acc = ConfusionTable(), cast(dict[int, list[dict]], {})
         for s in d.scenarios:
             frames = dm.scenario_frames(s, d.test_seed)
             for k, f in enumerate(frames):
@@ -125,7 +126,7 @@ def depth_table(acc: dict) -> list[dict]:
         for name in frames[0]:
             vals = [fr[name] for fr in frames]
             keys = [k for k in vals[0] if k not in ("n", "ms")]
-            row = {"scenario": f"scenario{s}", "method": f"depth:{name}"}
+            row: dict[str, Any] = {"scenario": f"scenario{s}", "method": f"depth:{name}"}
             row.update({k: float(np.nanmean([v[k] for v in vals])) for k in keys})
             row["ms"] = float(np.median([v["ms"] for v in vals]))
             rows.append(row)
