@@ -70,7 +70,7 @@ def test_every_option_composes_and_instantiates(option: Path, tmp_path):
         built += 1
     if group == "densifier/kernel":
         assert type(instantiate(cfg.densifier).kernel).__name__ == get_class(cfg.densifier.kernel._target_).__name__
-    if root not in ("paths", "ogm"):
+    if root != "paths":
         assert built > 0, f"{option}: no object node to instantiate"
 
 

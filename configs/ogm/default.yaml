@@ -4,3 +4,7 @@ size: 20.0
 obstacle_height: 0.10   # a LiDAR return higher than this above the floor occupies its cell
 image_weight: 0.3       # image confidence outside the blind spot where the LiDAR saw something
 image_probabilities: true  # uncertainty-aware fusion uses the SVM's calibrated probabilities (log-odds)
+spec:                   # the grid geometry as an object (the grid methods take resolution/size directly)
+  _target_: fusionnet.ogm.GridSpec
+  resolution: ${ogm.resolution}
+  size: ${ogm.size}
