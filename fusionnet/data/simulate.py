@@ -58,7 +58,7 @@ def simulate_sequence(
         "lidar_hz": LIDAR_HZ,
         "lidar_model": platform.lidar.name,
         "lidar_elevations_deg": list(platform.lidar.elevations_deg),
-        "platform": {"h_c": platform.h_c, "h_l": platform.h_l, "dx": platform.dx, "dy": platform.dy},
+        "rig": {"h_c": platform.h_c, "h_l": platform.h_l, "dx": platform.dx, "dy": platform.dy},
         "ground_truth": True,
         "objects": object_list(sc.scene),
     }

@@ -57,6 +57,10 @@ class FrameContext:
     grid_spec: Any = None
     _memo: dict = field(default_factory=dict)
 
+    def __post_init__(self):
+        if self.frame.h_l is None or self.frame.h_c is None:
+            raise ValueError(f"{self.frame.name}: the rig heights h_l / h_c are unknown (no 'rig' in the manifest)")
+
     def densified(self, name: str) -> Densified:
         """The named densifier's output on this frame (computed once)."""
         key = ("densified", name)

@@ -120,6 +120,7 @@ def test_sequence_round_trip_and_dataset(tmp_path):
     out = simulate_sequence(6, tmp_path / "s6", frames=2, width=128, height=64, progress=False)
     seq = Sequence(out)
     write_preview(out / "preview.png", seq.load(1))
+    assert seq.load(1).h_l == pytest.approx(0.61) and seq.load(1).h_c == pytest.approx(0.55)  # the rig
     assert read_image_rgb(out / "preview.png").shape == (32, 3 * 64, 3)
     assert len(seq) == 2 and seq.camera.width == 128
     objs = seq.manifest["objects"]
