@@ -8,7 +8,7 @@ defaults:
   - paths: default
   - data: all
   - densifier: null        # choose one (densifier=gp); null = every one in `densifiers`
-  - method: [depth, depth_uncertain, image, lidar, fusion_conservative, fusion_uncertainty, heads]
+  - method: [depth, depth_uncertain, image, lidar, fusion_conservative, fusion_uncertainty, fusion_conservative_head, fusion_uncertainty_head, heads]
   - sensor: paper
   - fsd: default
   - ogm: default
@@ -23,7 +23,7 @@ seed: 0
 threads: 2
 eval:
   max_depth: 30.0          # depth metrics on pixels with ground truth below this (m)
-  regions: [image, lidar_band]   # scores per region (fusionnet.eval.regions)
+  regions: [image, blind_spot, lidar_band, beyond]   # scores per region (fusionnet.eval.regions)
   figures: true
   figure_densifier: null   # the densifier of Fig. 9 / the real-data figures (null: the first evaluated)
   figure_methods: [depth, image, fusion_uncertainty, heads]   # Fig. 11 panels: first row of each

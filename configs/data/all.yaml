@@ -9,6 +9,8 @@ width: 512
 height: 256
 train_seed: 1
 test_seed: 0
+head_train_seeds: [2]  # further training renderings for the learned heads (the SVM uses train_seed)
+val_seed: 3            # the heads' validation rendering (model selection by val/loss); never the test one
 cache_dir: ${paths.root_dir}/outputs/sequences
 datamodule:
   _target_: fusionnet.data.ScenarioDataModule
@@ -24,3 +26,5 @@ datamodule:
   crop: ${model.crop}
   val_stride: ${model.val_stride}
   seed: ${seed}
+  extra_train_seeds: ${data.head_train_seeds}
+  val_seed: ${data.val_seed}

@@ -1,9 +1,10 @@
 # @package _global_
 # A fast end-to-end run of everything (CI): all six scenarios, all methods, few small frames.
 data:
-  frames: 3
+  frames: 3            # plus one frame per hazard event (fusionnet.data.hazards)
   width: 256
   height: 128
+  head_train_seeds: []
 fsd:
   svm:
     n_patches: 300

@@ -5,3 +5,4 @@ fusion_conservative:
   resolution: ${ogm.resolution}
   size: ${ogm.size}
   obstacle_height: ${ogm.obstacle_height}
+  image_source: ${ogm.image_source}

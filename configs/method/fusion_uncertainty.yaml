@@ -7,3 +7,4 @@ fusion_uncertainty:
   obstacle_height: ${ogm.obstacle_height}
   image_weight: ${ogm.image_weight}
   image_probabilities: ${ogm.image_probabilities}
+  image_source: ${ogm.image_source}

@@ -16,7 +16,7 @@ from torch.utils.data import DataLoader, Dataset
 
 from fusionnet.data.frame import Frame
 from fusionnet.data.sequence import Sequence
-from fusionnet.data.simulate import simulate_sequence
+from fusionnet.data.simulate import SCENE_VERSION, simulate_sequence
 from fusionnet.geometry.extrinsics import PAPER_RIG
 
 RIG_KEYS = ("h_c", "h_l", "dx", "dy")
@@ -128,8 +128,9 @@ class ScenarioDataModule(L.LightningDataModule):
         transform: per-item transform of the plain :class:`SequenceDataset` items.
         rig: ``{"h_c", "h_l", "dx", "dy"}`` of the simulated platform (``configs/sensor/``).
         densifier: if given, the loaders serve :class:`DensifiedFrames` (grey, depth, var, gt_free)
-            for training the learned head: training frames with random ``crop`` windows (seeded by
-            ``seed``), validation frames every ``val_stride``-th test frame, full size.
+            for training the learned head: training frames (``train_seed`` and ``extra_train_seeds``
+            renderings) with random ``crop`` windows (seeded by ``seed``), validation frames every
+            ``val_stride``-th frame of the ``val_seed`` rendering (default: the test rendering), full size.
     """
 
     def __init__(
@@ -149,6 +150,8 @@ class ScenarioDataModule(L.LightningDataModule):
         crop: int | None = None,
         val_stride: int = 1,
         seed: int = 0,
+        extra_train_seeds=(),
+        val_seed: int | None = None,
     ):
         super().__init__()
         self.scenarios = list(scenarios)
@@ -159,11 +162,16 @@ class ScenarioDataModule(L.LightningDataModule):
         self.transform = transform
         self.rig = {k: float(v) for k, v in (rig or {}).items() if k in RIG_KEYS}
         self.densifier, self.crop, self.val_stride, self.seed = densifier, crop, max(1, int(val_stride)), seed
+        self.extra_train_seeds, self.val_seed = [int(s) for s in extra_train_seeds], val_seed
+        if val_seed is not None and val_seed in (test_seed, train_seed, *self.extra_train_seeds):
+            raise ValueError(f"val_seed {val_seed} must be a rendering of its own (not train or test)")
+        if test_seed in (train_seed, *self.extra_train_seeds):
+            raise ValueError(f"the test rendering (seed {test_seed}) must not be trained on")
         self.train_set: Dataset | None = None
         self.test_set: Dataset | None = None
 
     def sequence_dir(self, scenario: int, seed: int) -> Path:
-        tag = f"{self.width}x{self.height}_f{self.frames}"
+        tag = f"{self.width}x{self.height}_f{self.frames}_v{SCENE_VERSION}"
         if self.rig and self.rig != PAPER_RIG:
             tag += "_rig" + "_".join(f"{self.rig.get(k, PAPER_RIG[k]):g}" for k in RIG_KEYS)
         return self.cache_dir / tag / f"seed{seed}" / f"scenario{scenario}"
@@ -177,7 +185,9 @@ class ScenarioDataModule(L.LightningDataModule):
 
     def prepare_data(self) -> None:
 
-        for seed in (self.train_seed, self.test_seed):
+        seeds = [self.train_seed, self.test_seed, *self.extra_train_seeds]
+        seeds += [] if self.val_seed is None else [self.val_seed]
+        for seed in seeds:
             for sid in self.scenarios:
                 d = self.sequence_dir(sid, seed)
                 if not (d / "manifest.json").is_file():
@@ -191,8 +201,10 @@ class ScenarioDataModule(L.LightningDataModule):
         if self.train_set is not None:
             return
         if self.densifier is not None:
-            self.train_set = DensifiedFrames(self.frames_of(self.train_seed), self.densifier, self.crop, self.seed)
-            self.test_set = DensifiedFrames(self.frames_of(self.test_seed)[:: self.val_stride], self.densifier)
+            train = [f for s in (self.train_seed, *self.extra_train_seeds) for f in self.frames_of(s)]
+            val = self.frames_of(self.test_seed) if self.val_seed is None else self.frames_of(self.val_seed)
+            self.train_set = DensifiedFrames(train, self.densifier, self.crop, self.seed)
+            self.test_set = DensifiedFrames(val[:: self.val_stride], self.densifier)
             return
         self.train_set = SequenceDataset(
             [self.sequence_dir(s, self.train_seed) for s in self.scenarios], self.transform

@@ -36,7 +36,8 @@ class Frame:
         index: position in its sequence.
         times: (N,) firing times (s) or None. lidar_label: (N,) semantic ids of the returns (simulator).
         gt_range: (H, W) camera range per pixel (0 = none), gt_label: (H, W) semantic ids,
-            gt_free: (H, W) bool free-space mask; None without ground truth.
+            gt_free: (H, W) bool free-space mask, gt_instance: (H, W) hazard instance ids (0 = none);
+            None without ground truth. lidar_instance: (N,) hazard instance id of each return.
         pose, camera_pose: 4 x 4 world-from-LiDAR at the sweep and at the camera time.
         lidar_time, camera_time: seconds.
         h_l, h_c: LiDAR and camera heights above the floor (m) when the rig is known.
@@ -56,6 +57,8 @@ class Frame:
     gt_range: torch.Tensor | None = None
     gt_label: torch.Tensor | None = None
     gt_free: torch.Tensor | None = None
+    gt_instance: torch.Tensor | None = None
+    lidar_instance: torch.Tensor | None = None
     pose: np.ndarray = field(default_factory=lambda: np.eye(4))
     camera_pose: np.ndarray = field(default_factory=lambda: np.eye(4))
     lidar_time: float = 0.0

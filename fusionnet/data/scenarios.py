@@ -2,13 +2,26 @@
 
 Each is a straight drive along +x at 1.4 m/s that stops 1.3 m before the obstacle blocking the
 way at ``x = 16 m`` (10.5 s of driving). Scene layouts are fixed; ``seed`` varies textures,
-noise and vibration phases.
+noise and vibration phases, and places the hazards (:mod:`fusionnet.data.hazards`): in every
+scenario two low obstacles on the path that end up inside the LiDAR blind spot and one dark box
+whose LiDAR returns mostly drop out.
+
+Hazards per scenario (kinds and counts fixed; positions, sizes and times from the seed):
+
+1. a low box (0.10-0.30 m) and a cable strip (0.03-0.05 m); plus the window glare on the floor;
+2. a toy (0.06-0.15 m) and a kerb strip (0.08-0.15 m); artificial grass;
+3. a cable strip and a low box; hard low-angle shadows;
+4. a low box and a toy; a plain floor;
+5. a kerb strip and a toy; the paving-to-grass change and the airborne hand (LiDAR only);
+6. a toy and a cable strip, and a ball rolling slowly across the path (in view for 3-5 s), crossing
+   it inside the blind spot.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from fusionnet.data.hazards import add_hazards
 from fusionnet.data.scene import Box, Cylinder, Glare, Light, Material, Scene, Sphere
 
 SPEED = 1.4
@@ -29,6 +42,8 @@ class Scenario:
     vibration_deg: float = 0.2
     vibration_z: float = 0.003
     extra: dict = field(default_factory=dict)
+    hazards: list = field(default_factory=list)
+    """:class:`fusionnet.data.hazards.Hazard` list (empty for the seed-free base scene)."""
 
     @property
     def drive_time(self) -> float:
@@ -177,11 +192,14 @@ def scenario_6() -> Scenario:
 SCENARIOS = {i: f for i, f in enumerate((scenario_1, scenario_2, scenario_3, scenario_4, scenario_5, scenario_6), 1)}
 
 
-def get_scenario(scenario: int | str) -> Scenario:
-    """Scenario by number 1-6 (or its name)."""
+def get_scenario(scenario: int | str, seed: int | None = None, h_l: float = 0.61) -> Scenario:
+    """Scenario by number 1-6 (or its name); with ``seed``, its hazards placed by that seed
+    (:mod:`fusionnet.data.hazards`; ``h_l``: LiDAR height, for the blind-spot times)."""
+    if isinstance(scenario, bool) or isinstance(scenario, float):
+        raise ValueError(f"scenario must be an integer 1-6 or a name, got {scenario!r}")
     for i, f in SCENARIOS.items():
         sc = f()
         if scenario in (i, str(i), sc.name):
             sc.scene.validate()
-            return sc
+            return sc if seed is None else add_hazards(sc, seed, h_l)
     raise ValueError(f"unknown scenario {scenario!r}; use 1-6 or one of {[f().name for f in SCENARIOS.values()]}")

@@ -13,7 +13,7 @@ from typing import Any
 
 import torch
 
-LABELS = {"none": 0, "floor": 1, "wall": 2, "obstacle": 3, "hand": 4, "ball": 5, "window": 6}
+LABELS = {"none": 0, "floor": 1, "wall": 2, "obstacle": 3, "hand": 4, "ball": 5, "window": 6, "hazard": 7}
 """Semantic label ids used in the ground truth."""
 
 TEXTURES = ("plain", "tiles", "grass", "carpet", "paving", "window")
@@ -27,12 +27,17 @@ class Material:
     texture: str = "plain"
     tint: tuple[float, float, float] = (1.0, 1.0, 1.0)
     emission: float = 0.0
+    lidar_return: float = 1.0
+    """Probability that a LiDAR beam hitting the surface returns (dark, low-reflectivity surfaces
+    absorb most of the laser: their returns mostly drop out)."""
 
     def __post_init__(self):
         if self.texture not in TEXTURES:
             raise ValueError(f"unknown texture {self.texture!r}; known: {TEXTURES}")
         if not 0.0 <= self.albedo <= 1.0:
             raise ValueError(f"albedo must lie in [0, 1], got {self.albedo}")
+        if not 0.0 <= self.lidar_return <= 1.0:
+            raise ValueError(f"lidar_return must lie in [0, 1], got {self.lidar_return}")
 
 
 @dataclass
@@ -41,6 +46,8 @@ class Box:
     hi: tuple[float, float, float]
     label: str = "obstacle"
     material: Material = field(default_factory=Material)
+    instance: int = 0
+    """Hazard instance id in the ground truth (0 = not a scored hazard)."""
 
 
 @dataclass
@@ -54,6 +61,7 @@ class Sphere:
     """The sphere is at ``centre`` at time ``t0`` and moves with ``velocity`` (m/s)."""
     active: tuple[float, float] = (-float("inf"), float("inf"))
     """Time window in which the sphere exists (a thrown ball is in the scene only during its flight)."""
+    instance: int = 0
 
 
 @dataclass
@@ -63,6 +71,7 @@ class Cylinder:
     z: tuple[float, float]
     label: str = "obstacle"
     material: Material = field(default_factory=Material)
+    instance: int = 0
 
 
 @dataclass
@@ -262,6 +271,14 @@ def cast_rays(
         p_out[s0 : s0 + chunk] = torch.where(torch.isinf(tbest), torch.full_like(ib, -1), ib)
     point = origins + t_out.clamp(max=1e6)[:, None] * dirs
     return Hits(t_out, p_out, _normals(point, p_out, a), point)
+
+
+def primitive_instances(scene: Scene, device=None) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per-primitive hazard instance id (0 = none) and LiDAR return probability (length = #primitives)."""
+    prims = scene.primitives()
+    inst = [0 if p == "floor" else p.instance for p in prims]
+    ret = [scene.floor.lidar_return if p == "floor" else p.material.lidar_return for p in prims]
+    return torch.tensor(inst, device=device), torch.tensor(ret, device=device)
 
 
 def primitive_tables(scene: Scene, device=None):

@@ -144,7 +144,9 @@ class Sequence:
                 torch.from_numpy(lid["beta"]).float(),
                 torch.from_numpy(lid["gamma"]).float(),
             )
-        opt = {k: (torch.from_numpy(lid[k]) if k in lid else None) for k in ("ring", "t", "intensity", "label")}
+        opt = {
+            k: (torch.from_numpy(lid[k]) if k in lid else None) for k in ("ring", "t", "intensity", "label", "instance")
+        }
         gt = _load_npz(self.root / f["gt"]) if f.get("gt") else {}
         h_l, h_c = self.rig_heights()
         return Frame(
@@ -161,6 +163,8 @@ class Sequence:
             gt_range=torch.from_numpy(gt["range"]).float() if "range" in gt else None,
             gt_label=torch.from_numpy(gt["label"]) if "label" in gt else None,
             gt_free=torch.from_numpy(gt["free"]).bool() if "free" in gt else None,
+            gt_instance=torch.from_numpy(gt["instance"]).long() if "instance" in gt else None,
+            lidar_instance=None if opt["instance"] is None else opt["instance"].long(),
             pose=np.asarray(f["pose"], dtype=np.float64),
             camera_pose=np.asarray(f.get("camera_pose", f["pose"]), dtype=np.float64),
             lidar_time=float(f.get("lidar_time", 0.0)),

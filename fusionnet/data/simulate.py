@@ -12,14 +12,20 @@ from fusionnet.data.sequence import SequenceWriter
 from fusionnet.data.simulator import CAMERA_FPS, LIDAR_HZ, Rig, Simulator
 from fusionnet.geometry.equirectangular import EquirectangularCamera
 
+SCENE_VERSION = 2
+"""Bumped when the built-in scenes change (2: seeded hazards); part of the cache paths and keys."""
 
-def select_sweeps(times: np.ndarray, frames: int | None) -> np.ndarray:
-    """All sweep times, or ``frames`` of them evenly spaced over the sequence (first and last included)."""
+
+def select_sweeps(times: np.ndarray, frames: int | None, include=()) -> np.ndarray:
+    """All sweep times, or ``frames`` of them evenly spaced over the sequence (first and last included)
+    plus the sweeps nearest to each time in ``include`` (the hazards' events), in time order."""
     if frames is None or frames >= len(times):
         return times
-    if frames < 1:
-        raise ValueError(f"frames must be >= 1, got {frames}")
-    return times[np.unique(np.round(np.linspace(0, len(times) - 1, frames)).astype(int))]
+    if isinstance(frames, bool) or not isinstance(frames, (int, np.integer)) or frames < 1:
+        raise ValueError(f"frames must be an integer >= 1 (or null for all), got {frames!r}")
+    idx = set(np.round(np.linspace(0, len(times) - 1, frames)).astype(int).tolist())
+    idx |= {int(np.argmin(np.abs(times - t))) for t in include if t is not None}
+    return times[sorted(idx)]
 
 
 def simulate_sequence(
@@ -42,11 +48,14 @@ def simulate_sequence(
 
     Returns the sequence folder (``fusionnet.viz.figures.write_preview`` draws a preview of it).
     """
-    sc = get_scenario(scenario)
     geometry = {k: float(v) for k, v in (rig or {}).items() if k in ("h_c", "h_l", "dx", "dy")}
+    sc = get_scenario(scenario, seed=seed, h_l=geometry.get("h_l", 0.61))
     platform = Rig(camera=EquirectangularCamera(width, height), **geometry)  # type: ignore[arg-type]
     sim = Simulator(sc, platform, seed=seed, dropout=dropout, lost_beam=lost_beam)
-    sweeps = np.asarray(times, dtype=np.float64) if times is not None else select_sweeps(sim.lidar_times(), frames)
+    events = [h.blind_time if h.blind_time is not None else h.event_time for h in sc.hazards]
+    sweeps = (
+        np.asarray(times, dtype=np.float64) if times is not None else select_sweeps(sim.lidar_times(), frames, events)
+    )
     out = Path(out)
     meta = {
         "name": f"scenario{sc.id}",
@@ -61,6 +70,7 @@ def simulate_sequence(
         "rig": {"h_c": platform.h_c, "h_l": platform.h_l, "dx": platform.dx, "dy": platform.dy},
         "ground_truth": True,
         "objects": object_list(sc.scene),
+        "hazards": [h.to_dict() for h in sc.hazards],
     }
     w = SequenceWriter(out, platform.camera, platform.extrinsics, meta)
     for t in tqdm(sweeps, desc=f"scenario {sc.id}", disable=not progress, unit="frame"):
@@ -75,8 +85,10 @@ def simulate_sequence(
             "ring": sweep.ring.numpy().astype(np.int16),
             "t": sweep.t.numpy(),
             "label": sweep.label.numpy(),
+            "instance": sweep.instance.numpy(),
         }
         gt = {"range": cam.range.numpy().astype(np.float32), "label": cam.label.numpy(), "free": cam.free.numpy()}
+        gt["instance"] = cam.instance.numpy()
         w.add(cam.rgb, lidar, sweep.pose, gt, lidar_time=float(t), camera_time=tc, camera_pose=cam.pose.tolist())
     w.close()
     return out

@@ -18,7 +18,7 @@ import torch
 
 from fusionnet.data.frame import rgb_to_grey
 from fusionnet.data.scenarios import Scenario
-from fusionnet.data.scene import LABELS, TEXTURES, Scene, cast_rays, primitive_tables
+from fusionnet.data.scene import LABELS, TEXTURES, Scene, cast_rays, primitive_instances, primitive_tables
 from fusionnet.data.textures import hash01, texture_value
 from fusionnet.geometry.equirectangular import EquirectangularCamera
 from fusionnet.geometry.extrinsics import PAPER_RIG, Extrinsics, rotation_from_rpy
@@ -192,6 +192,8 @@ class CameraFrame:
     label: torch.Tensor
     free: torch.Tensor
     pose: np.ndarray
+    instance: torch.Tensor | None = None
+    """(H, W) hazard instance id per pixel (0 = none)."""
 
 
 @dataclass
@@ -207,6 +209,8 @@ class LidarSweep:
     t: torch.Tensor
     label: torch.Tensor
     pose: np.ndarray
+    instance: torch.Tensor | None = None
+    """(N,) hazard instance id of each return (0 = none)."""
 
     def points(self) -> torch.Tensor:
         """(N, 3) in the LiDAR frame at each return's firing time."""
@@ -274,9 +278,11 @@ class Simulator:
         rgb8 = (rgb.reshape(H, W, 3) * 255 + 0.5).to(torch.uint8).numpy()
         rng = torch.where(torch.isinf(hits.t), torch.zeros_like(hits.t), hits.t).reshape(H, W)
         label = label.reshape(H, W).to(torch.uint8)
-        return CameraFrame(
-            time, rgb_to_grey(rgb8), rgb8, rng, label, label == LABELS["floor"], self.trajectory.pose_matrix(time)
-        )
+        inst_table, _ = primitive_instances(self.scenario.scene)
+        inst = torch.where(hits.prim >= 0, inst_table[hits.prim.clamp_min(0)], 0).reshape(H, W).to(torch.uint8)
+        free = label == LABELS["floor"]
+        pose = self.trajectory.pose_matrix(time)
+        return CameraFrame(time, rgb_to_grey(rgb8), rgb8, rng, label, free, pose, inst)
 
     def scan_lidar(self, time: float) -> LidarSweep:
         lid = self.rig.lidar
@@ -293,7 +299,9 @@ class Simulator:
         # objects are evaluated per group of 45 degrees of azimuth (25 ms), at the group's mean time
         d = torch.full(beta.shape, float("inf"), dtype=torch.float64)
         lab = torch.zeros(beta.shape, dtype=torch.long)
+        prim = torch.full(beta.shape, -1, dtype=torch.long)
         labels, _, _, _, _ = primitive_tables(self.scenario.scene)
+        inst_table, ret_table = primitive_instances(self.scenario.scene)
         groups = 8
         for k in range(groups):  # 8 time slices of the sweep, each fully vectorised
             sl = slice(k * A // groups, (k + 1) * A // groups)
@@ -303,6 +311,7 @@ class Simulator:
             )
             d[:, sl] = hits.t.double().reshape(lid.n_beams, -1)
             lab[:, sl] = torch.where(hits.prim >= 0, labels[hits.prim.clamp_min(0)], 0).reshape(lid.n_beams, -1)
+            prim[:, sl] = hits.prim.reshape(lid.n_beams, -1)
         sweep_idx = int(round(time * LIDAR_HZ))
         g = torch.Generator().manual_seed(self.seed * 7_000_003 + sweep_idx)
         noise = torch.randn(d.shape, generator=g, dtype=torch.float64) * lid.range_noise
@@ -310,6 +319,11 @@ class Simulator:
         keep &= torch.rand(d.shape, generator=g, dtype=torch.float64) >= self.dropout
         if self.lost_beam is not None:
             keep &= ring != self.lost_beam
+        absorbing = ret_table < 1.0
+        if bool(absorbing.any()):  # dark surfaces: most returns drop out (own stream: other returns unchanged)
+            g2 = torch.Generator().manual_seed(self.seed * 9_000_011 + sweep_idx)
+            p_ret = ret_table.double()[prim.clamp_min(0)]
+            keep &= torch.rand(d.shape, generator=g2, dtype=torch.float64) < p_ret
         dn = (d + noise)[keep]
         inten = (50 + 50 * hash01(ring[keep], lab[keep], self.seed)).float()
         return LidarSweep(
@@ -322,6 +336,7 @@ class Simulator:
             t_fire[keep].float(),
             lab[keep].to(torch.uint8),
             self.trajectory.pose_matrix(time),
+            torch.where(prim >= 0, inst_table[prim.clamp_min(0)], 0)[keep].to(torch.uint8),
         )
 
     def sweep_to_camera_time(self, sweep: LidarSweep, t_ref: float) -> torch.Tensor:

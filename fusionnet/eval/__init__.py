@@ -13,7 +13,7 @@ from fusionnet.eval.methods import (
     LidarGridMethod,
     UncertaintyFusion,
 )
-from fusionnet.eval.regions import lidar_band, region_masks
+from fusionnet.eval.regions import REGIONS, region_masks
 from fusionnet.eval.run import evaluate
 from fusionnet.eval.scoring import ConfusionTable, scores_from_counts
 from fusionnet.eval.tables import markdown_table
@@ -32,7 +32,7 @@ __all__ = [
     "UncertaintyFusion",
     "densify",
     "evaluate",
-    "lidar_band",
+    "REGIONS",
     "markdown_table",
     "region_masks",
     "scores_from_counts",

@@ -74,6 +74,26 @@ def svm_probability(ctx: FrameContext) -> torch.Tensor:
     return ctx.memo("svm_probability", lambda: ctx.detectors.svm.predict_proba(ctx.frame.grey))
 
 
+def head_batch(ctx: FrameContext) -> dict:
+    """The learned heads' input for the frame: grey, and the depth / variance of their densifier."""
+    f = ctx.frame
+    d = ctx.densified(ctx.detectors.head_densifier)
+    var = torch.ones_like(d.depth) if d.variance is None else d.variance
+    return {"grey": f.grey[None, None], "depth": d.depth[None, None], "var": var[None, None]}
+
+
+def image_probability(ctx: FrameContext, source: str = "svm") -> torch.Tensor:
+    """Free-space probability (H, W) from an image-side detector: ``svm`` (HOG + SVM) or a trained
+    head by row name (``head:grey``)."""
+    if source == "svm":
+        return svm_probability(ctx)
+    head = ctx.detectors.heads.get(source)
+    if head is None:
+        raise ValueError(f"image source {source!r}: no such trained head (have {sorted(ctx.detectors.heads)})")
+    with torch.no_grad():
+        return ctx.memo(("head_probability", source), lambda: torch.sigmoid(head(head_batch(ctx)))[0, 0])
+
+
 class ImageDetector(FreeSpaceMethod):
     """SPEC §4 item 2: the HOG + RBF-SVM image baseline (row ``image``)."""
 
@@ -87,22 +107,37 @@ class ImageDetector(FreeSpaceMethod):
 
 
 class _GridMethod(FreeSpaceMethod):
-    """Shared grid construction (0.1 m cells, 20 m square) for the LiDAR grid and the fusions."""
+    """Shared grid construction (0.1 m cells, 20 m square) for the LiDAR grid and the fusions.
 
-    def __init__(self, resolution: float = 0.1, size: float = 20.0, obstacle_height: float = 0.10):
+    ``image_source``: the image evidence of the fusions, ``svm`` (the paper's HOG + SVM) or a learned
+    head (``head:grey``); rows of a non-default source are suffixed ``[<source>]``.
+    """
+
+    def __init__(
+        self, resolution: float = 0.1, size: float = 20.0, obstacle_height: float = 0.10, image_source: str = "svm"
+    ):
         self.spec = GridSpec(resolution, size)
         self.obstacle_height = float(obstacle_height)
+        self.image_source = str(image_source)
+        self.suffix = "" if self.image_source == "svm" else f"[{self.image_source}]"
 
     def lidar_grid(self, ctx):
         f = ctx.frame
         key = ("lidar_grid", self.spec, self.obstacle_height)
         return ctx.memo(key, lambda: lidar_grid(f.points, f.h_l, self.spec, self.obstacle_height))
 
+    def image_probability(self, ctx):
+        return image_probability(ctx, self.image_source)
+
+    def has_image_source(self, ctx) -> bool:
+        """False when the configured head was not trained (``model.enabled=false``): no row then."""
+        return self.image_source == "svm" or self.image_source in ctx.detectors.heads
+
     def image_grid(self, ctx):
         f = ctx.frame
         return ctx.memo(
-            ("image_grid", self.spec),
-            lambda: image_grid(~(svm_probability(ctx) > 0.5), f.camera, f.extrinsics, f.h_l, self.spec),
+            ("image_grid", self.spec, self.image_source),
+            lambda: image_grid(~(self.image_probability(ctx) > 0.5), f.camera, f.extrinsics, f.h_l, self.spec),
         )
 
     def to_mask(self, ctx, state):
@@ -129,9 +164,12 @@ class ConservativeFusion(_GridMethod):
     needs_detectors = True
 
     def masks(self, ctx):
-        self.keep(ctx, "image", self.image_grid(ctx))
+        if not self.has_image_source(ctx):
+            return {}
+        name = "fusion:conservative" + self.suffix
+        self.keep(ctx, "image" + self.suffix, self.image_grid(ctx))
         state = conservative_fusion(self.lidar_grid(ctx), self.image_grid(ctx), self.spec)
-        return {"fusion:conservative": self.to_mask(ctx, self.keep(ctx, "fusion:conservative", state))}
+        return {name: self.to_mask(ctx, self.keep(ctx, name, state))}
 
 
 class UncertaintyFusion(_GridMethod):
@@ -153,19 +191,23 @@ class UncertaintyFusion(_GridMethod):
         image_weight: float = 0.3,
         image_probabilities: bool = True,
         blind_range: float | None = None,
+        image_source: str = "svm",
     ):
-        super().__init__(resolution, size, obstacle_height)
+        super().__init__(resolution, size, obstacle_height, image_source)
         self.image_weight, self.image_probabilities = float(image_weight), bool(image_probabilities)
         self.blind_range = VLP16.blind_spot_range() if blind_range is None else float(blind_range)
 
     def masks(self, ctx):
+        if not self.has_image_source(ctx):
+            return {}
         f = ctx.frame
         if self.image_probabilities:
-            lo = image_log_odds(1 - svm_probability(ctx), f.camera, f.extrinsics, f.h_l, self.spec)
+            lo = image_log_odds(1 - self.image_probability(ctx), f.camera, f.extrinsics, f.h_l, self.spec)
         else:
             lo = self.image_grid(ctx)
         unc = uncertainty_fusion(self.lidar_grid(ctx), lo, self.blind_range, self.spec, self.image_weight)
-        return {"fusion:uncertainty": self.to_mask(ctx, self.keep(ctx, "fusion:uncertainty", unc.state))}
+        name = "fusion:uncertainty" + self.suffix
+        return {name: self.to_mask(ctx, self.keep(ctx, name, unc.state))}
 
 
 class LearnedHeads(FreeSpaceMethod):
@@ -178,8 +220,5 @@ class LearnedHeads(FreeSpaceMethod):
         heads = ctx.detectors.heads
         if not heads:
             return {}
-        f = ctx.frame
-        d = ctx.densified(ctx.detectors.head_densifier)
-        var = torch.ones_like(d.depth) if d.variance is None else d.variance
-        batch = {"grey": f.grey[None, None], "depth": d.depth[None, None], "var": var[None, None]}
+        batch = head_batch(ctx)
         return {name: h.predict_free(batch)[0, 0] for name, h in heads.items()}

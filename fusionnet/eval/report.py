@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from omegaconf import DictConfig
 
-from fusionnet.eval.tables import SCORE_COLUMNS, SCORE_HEADERS, markdown_table
+from fusionnet.eval.tables import SCORE_COLUMNS, SCORE_HEADERS, fmt, markdown_table
 
 PAPER_TABLE1 = {
     "depth:gp": (0.933, 0.908, 0.485),
@@ -52,6 +52,37 @@ def _motion(motion) -> list[str]:
     ]
 
 
+REGION_TITLES = {
+    "image": "Whole image",
+    "blind_spot": "LiDAR blind spot (points below the lowest beam: no return reaches them)",
+    "lidar_band": "Within the LiDAR's beams, up to 20 m",
+    "beyond": "Beyond (farther than 20 m, above the beams, sky)",
+}
+
+
+def _hazard_table(rows) -> list[str]:
+    """Hazard recall per scenario and method, one column per region (recall, with the number of
+    visible hazard instances summed over the scored frames)."""
+    regions = [r for r in REGION_TITLES if r != "image" and any(x.get("region") == r for x in rows)]
+    by: dict[tuple, dict] = {}
+    for r in rows:
+        if r.get("hazards"):
+            by.setdefault((r["scenario"], r["method"]), {})[r.get("region", "image")] = r
+    if not by:
+        return []
+    out = []
+    for (sc, m), regs in by.items():
+        cell = {g: f"{fmt(regs[g]['hazard_recall'])} ({regs[g]['hazards']})" for g in regs}
+        out.append({"scenario": sc, "method": m, **cell})
+    cols = ("scenario", "method", "image", *regions)
+    return [
+        "## Hazard recall (fraction of visible hazard instances called at least half not free; visible count)",
+        "",
+        markdown_table(out, cols),
+        "",
+    ]
+
+
 def scenario_markdown(rows, depth_rows, motion, runtime: float, cfg: DictConfig) -> str:
     """Table 1 (depth-based FSD per densifier, pooled, paper alongside), every method within the
     LiDAR band and over the whole image, per scenario, depth / uncertainty and the motion table."""
@@ -64,18 +95,14 @@ def scenario_markdown(rows, depth_rows, motion, runtime: float, cfg: DictConfig)
         "",
         *_table1(rows),
     ]
-    band = _select(rows, region="lidar_band")
-    if band:
-        L += [
-            "",
-            "### The same within the LiDAR's vertical field of view (camera latitude -15..+15 deg)",
-            "",
-            "Below it the floor lies in the LiDAR's blind spot, where no densifier has data nearby.",
-            "",
-            markdown_table(band, ("method", *SCORE_COLUMNS), ("method", *SCORE_HEADERS)),
-        ]
-    L += ["", "## All methods (all scenarios pooled)", ""]
-    L.append(markdown_table(_select(rows), ("method", *SCORE_COLUMNS), ("method", *SCORE_HEADERS)))
+    L += ["", "## All methods (all scenarios pooled), per region", ""]
+    cols = ("method", *SCORE_COLUMNS, "hazards", "hazard_recall")
+    heads = ("method", *SCORE_HEADERS, "hazards", "hazard recall")
+    for region, title in REGION_TITLES.items():
+        sel = _select(rows, region=region)
+        if sel:
+            L += [f"### {title}", "", markdown_table(sel, cols, heads), ""]
+    L += _hazard_table(rows)
     L += ["", "## Per scenario", ""]
     per = _select(rows, pooled=False)
     L.append(markdown_table(per, ("scenario", "method", *SCORE_COLUMNS), ("scenario", "method", *SCORE_HEADERS)))

@@ -43,7 +43,7 @@ class ConfusionTable:
         if pred.shape != gt.shape:
             raise ValueError(f"{key}: prediction {tuple(pred.shape)} and ground truth {tuple(gt.shape)} differ")
         if key not in self._metrics:
-            self._metrics[key] = BinaryStatScores()
+            self._metrics[key] = BinaryStatScores(validate_args=False)
         if pred.numel():
             self._metrics[key].update(pred.reshape(-1).long(), gt.reshape(-1).long())
 
@@ -62,3 +62,45 @@ class ConfusionTable:
             tot = [a + b for a, b in zip(tot, self.counts(k), strict=True)]
         tp, fp, tn, fn = tot
         return scores_from_counts(tp, fp, tn, fn)
+
+
+def hazard_counts(
+    pred_free: torch.Tensor, instance: torch.Tensor, region: torch.Tensor, min_pixels: int = 10
+) -> tuple[int, int]:
+    """``(visible, detected)`` hazard instances of one frame in one region: an instance is visible
+    with at least ``min_pixels`` pixels in the region, detected when the method calls at least half
+    of those pixels not free.
+
+    Example:
+        >>> inst = torch.tensor([[1, 1, 2, 2], [0, 0, 2, 2]])
+        >>> free = torch.tensor([[True, False, True, True], [True, True, True, False]])
+        >>> hazard_counts(free, inst, torch.ones(2, 4, dtype=torch.bool), min_pixels=2)
+        (2, 1)
+    """
+    inst = instance[region].reshape(-1).long()
+    if inst.numel() == 0:
+        return 0, 0
+    n = int(inst.max()) + 1
+    count = torch.bincount(inst, minlength=n)[1:]
+    blocked = torch.bincount(inst, weights=(~pred_free[region].reshape(-1)).double(), minlength=n)[1:]
+    visible = count >= min_pixels
+    return int(visible.sum()), int((visible & (blocked >= 0.5 * count)).sum())
+
+
+class HazardTable:
+    """Visible / detected hazard instances per key, summed over frames."""
+
+    def __init__(self):
+        self._n: dict[tuple, list[int]] = {}
+
+    def update(self, key: tuple, pred_free, instance, region, min_pixels: int = 10) -> None:
+        v, d = hazard_counts(pred_free, instance, region, min_pixels)
+        acc = self._n.setdefault(key, [0, 0])
+        acc[0] += v
+        acc[1] += d
+
+    def scores(self, *keys: tuple) -> dict:
+        """``hazards`` (visible instances, summed over frames) and ``hazard_recall`` (NaN if none)."""
+        v = sum(self._n.get(k, [0, 0])[0] for k in keys)
+        d = sum(self._n.get(k, [0, 0])[1] for k in keys)
+        return {"hazards": v, "hazard_recall": d / v if v else math.nan}

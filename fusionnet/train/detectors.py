@@ -13,11 +13,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import torch
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 import fusionnet
 from fusionnet.config import compose_option
+from fusionnet.data.simulate import SCENE_VERSION
 from fusionnet.fsd.svm import HOGSVMDetector
 from fusionnet.train.heads import head_densifier, load_head, train_head
 from fusionnet.train.svm import train_svm
@@ -43,6 +45,7 @@ def detector_key(cfg: DictConfig) -> str:
     dm = {k: v for k, v in _plain(cfg.data.datamodule).items() if k not in ("_target_",)}
     parts = {
         "version": fusionnet.__version__,
+        "scenes": SCENE_VERSION,
         "seed": cfg.seed,
         "datamodule": dm,
         "svm": _plain(cfg.fsd.svm),
@@ -71,9 +74,16 @@ def _train_into(cfg: DictConfig, datamodule, folder: Path, log) -> None:
         module, trainer = train_head(
             cfg, datamodule, inputs, folder / "runs" / name, enable_progress_bar=False, enable_model_summary=False
         )
+        best = trainer.checkpoint_callback.best_model_path
+        if best:  # model selection on the validation rendering: the epoch with the lowest val/loss
+            module.load_state_dict(torch.load(best, map_location="cpu", weights_only=True)["state_dict"])
         (folder / "heads").mkdir(exist_ok=True)
         trainer.save_checkpoint(folder / "heads" / f"{name}.ckpt", weights_only=True)
-        log(f"head:{name} trained ({trainer.current_epoch} epochs, {time.perf_counter() - t1:.0f} s)")
+        score = trainer.checkpoint_callback.best_model_score
+        log(
+            f"head:{name} trained ({trainer.current_epoch} epochs, best val/loss "
+            f"{float(score) if score is not None else float('nan'):.3f}, {time.perf_counter() - t1:.0f} s)"
+        )
 
 
 def load_detectors(folder: str | Path, cfg: DictConfig) -> Detectors:

@@ -122,16 +122,18 @@ def test_sequence_round_trip_and_dataset(tmp_path):
     write_preview(out / "preview.png", seq.load(1))
     assert seq.load(1).h_l == pytest.approx(0.61) and seq.load(1).h_c == pytest.approx(0.55)  # the rig
     assert read_image_rgb(out / "preview.png").shape == (32, 3 * 64, 3)
-    assert len(seq) == 2 and seq.camera.width == 128
+    hazards = seq.manifest["hazards"]
+    assert len(hazards) == 4 and {h["kind"] for h in hazards} >= {"ball", "dark"}
+    assert 2 < len(seq) <= 2 + len(hazards) and seq.camera.width == 128  # 2 evenly spaced + hazard events
     objs = seq.manifest["objects"]
     assert objs[0]["kind"] == "floor" and any(o["label"] == "ball" and o["kind"] == "sphere" for o in objs)
     f = seq.load(1)
-    sim = _sim(6, 128, 64)
+    sim = Simulator(get_scenario(6, seed=0), Rig(camera=EquirectangularCamera(128, 64)))
     sweep = sim.scan_lidar(f.lidar_time)
     cam = sim.render_camera(f.camera_time)
     assert torch.allclose(f.points, sweep.points(), atol=1e-5)
     assert np.array_equal(f.rgb, cam.rgb) and torch.equal(f.gt_free, cam.free)
-    assert torch.equal(f.gt_range, cam.range.float())
+    assert torch.equal(f.gt_range, cam.range.float()) and torch.equal(f.gt_instance, cam.instance.long())
     ds = SequenceDataset([out])
     item = ds[0]
     assert item["grey"].shape == (1, 64, 128) and item["sparse"].shape == (1, 64, 128)

@@ -20,6 +20,8 @@ METHODS = {
     "lidar",
     "fusion:conservative",
     "fusion:uncertainty",
+    "fusion:conservative[head:grey]",
+    "fusion:uncertainty[head:grey]",
 }
 
 
@@ -40,21 +42,29 @@ def test_quick_evaluation(tmp_path):
     methods = {r["method"] for r in rows}
     assert METHODS <= methods and any(m.startswith("head:") for m in methods)
     assert {r["scenario"] for r in rows} == {f"scenario{i}" for i in range(1, 7)} | {"all"}
-    assert {r["region"] for r in rows} == {"image", "lidar_band"}
-    band = {r["n_pixels"] for r in rows if r["region"] == "lidar_band" and r["scenario"] == "scenario1"}
-    assert len(band) == 1 and 0 < band.pop() < 3 * 256 * 128
-    for r in rows:
-        assert {"scenario", "method", "region", "accuracy", "precision", "tpr", "f1", "iou", "n_pixels"} <= set(r)
+    assert {r["region"] for r in rows} == {"image", "blind_spot", "lidar_band", "beyond"}
+    by = {(r["scenario"], r["method"], r["region"]): r for r in rows}
+    for (sc, m, region), r in by.items():
+        assert {"accuracy", "precision", "tpr", "f1", "iou", "n_pixels", "hazards", "hazard_recall"} <= set(r)
         assert 0.0 <= r["accuracy"] <= 1.0
-        if r["region"] == "image":
-            assert r["n_pixels"] == (6 if r["scenario"] == "all" else 1) * 3 * 256 * 128
-        for k in ("precision", "tpr", "f1", "iou"):
+        if region == "image":  # whole frames (3 evenly spaced + one per hazard event), regions partition them
+            assert r["n_pixels"] % (256 * 128) == 0 and r["n_pixels"] >= 3 * 256 * 128
+            assert sum(by[(sc, m, g)]["n_pixels"] for g in ("blind_spot", "lidar_band", "beyond")) == r["n_pixels"]
+        if sc == "all":
+            parts = [by[(f"scenario{i}", m, region)] for i in range(1, 7)]
+            assert r["n_pixels"] == sum(p["n_pixels"] for p in parts)
+            assert r["hazards"] == sum(p["hazards"] for p in parts)
+    blind = by[("all", "lidar", "blind_spot")]
+    assert blind["hazards"] >= 12 and blind["hazard_recall"] <= 0.2  # no return reaches them: the LiDAR misses them
+    for r in rows:
+        for k in ("precision", "tpr", "f1", "iou", "hazard_recall"):
             assert math.isnan(r[k]) or 0.0 <= r[k] <= 1.0
     md = (tmp_path / "run" / "results.md").read_text()
     assert md.startswith("# fusionnet evaluation") and "Table 1" in md and "0.933" in md
     figs = sorted(p.name for p in (tmp_path / "run" / "figures").glob("*.png"))
     assert len(figs) == 18
-    assert res["runtime_s"] < 120
+    assert res["runtime_s"] < 300
+    assert "Hazard recall" in md and "LiDAR blind spot" in md
 
 
 def test_real_data_holdout_rows(tmp_path):

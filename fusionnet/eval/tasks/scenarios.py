@@ -13,7 +13,7 @@ from omegaconf import DictConfig, OmegaConf
 from fusionnet.eval.context import FrameContext
 from fusionnet.eval.regions import region_masks
 from fusionnet.eval.report import scenario_markdown
-from fusionnet.eval.scoring import ConfusionTable
+from fusionnet.eval.scoring import ConfusionTable, HazardTable
 from fusionnet.eval.tasks.common import Log, build_densifiers, build_methods, write_results
 from fusionnet.eval.tasks.motion import motion_spread
 from fusionnet.geometry.lidar import VLP16
@@ -57,17 +57,17 @@ class ScenarioEvaluation:
         extra = {}
         if detectors.heads and detectors.head_densifier not in densifiers:
             extra[detectors.head_densifier] = head_densifier(cfg)
-        table, depth_acc = ConfusionTable(), cast(dict[int, list[dict]], {})
+        table, hazards, depth_acc = ConfusionTable(), HazardTable(), cast(dict[int, list[dict]], {})
         for s in d.scenarios:
             frames = dm.scenario_frames(s, d.test_seed)
             for k, f in enumerate(frames):
                 ctx = FrameContext(f, densifiers, detectors, extra)
-                masks = score_frame(ctx, methods, table, s, list(cfg.eval.regions))
+                masks = score_frame(ctx, methods, (table, hazards), s, list(cfg.eval.regions))
                 depth_acc.setdefault(s, []).append(depth_scores(ctx, cfg.eval.max_depth))
-                if k == len(frames) // 2 and cfg.eval.figures:
+                if k == figure_frame(frames) and cfg.eval.figures:
                     write_figures(out_dir / "figures", s, ctx, masks, cfg)
             log(f"scenario {s}: {len(frames)} test frames scored")
-        rows = table_rows(table, [f"scenario{s}" for s in d.scenarios], list(cfg.eval.regions))
+        rows = table_rows((table, hazards), [f"scenario{s}" for s in d.scenarios], list(cfg.eval.regions))
         depth_rows = depth_table(depth_acc)
         motion = motion_spread(cfg.eval.motion_scenario, d.test_seed) if cfg.eval.motion else []
         runtime = log.elapsed
@@ -78,18 +78,32 @@ class ScenarioEvaluation:
         return {**full, "out_dir": str(out_dir)}
 
 
-def score_frame(ctx: FrameContext, methods: dict, table: ConfusionTable, scenario, regions) -> dict:
-    """Every method's masks on one frame, added to ``table`` under ``(scenario<k>, row, region)``;
-    returns ``{method config name: {row: mask}}``."""
+def score_frame(ctx: FrameContext, methods: dict, tables, scenario, regions) -> dict:
+    """Every method's masks on one frame, added to the confusion and hazard tables under
+    ``(scenario<k>, row, region)``; returns ``{method config name: {row: mask}}``."""
     f = ctx.frame
+    table, hazards = tables
     region = region_masks(f, VLP16, regions)
     out = {}
     for mname, method in methods.items():
         out[mname] = method.masks(ctx)
         for row, mask in out[mname].items():
             for rname, rmask in region.items():
-                table.update((f"scenario{scenario}", row, rname), mask[rmask], f.gt_free[rmask])
+                key = (f"scenario{scenario}", row, rname)
+                table.update(key, mask[rmask], f.gt_free[rmask])
+                if f.gt_instance is not None:
+                    hazards.update(key, mask, f.gt_instance, rmask)
     return out
+
+
+def figure_frame(frames) -> int:
+    """The frame of the figures: the first with a hazard inside the LiDAR blind spot (else the middle)."""
+    for k, f in enumerate(frames):
+        if f.gt_instance is not None and f.gt_instance.any():
+            blind = region_masks(f, VLP16, ("blind_spot",))["blind_spot"]
+            if int((f.gt_instance[blind] > 0).sum()) >= 10:
+                return k
+    return len(frames) // 2
 
 
 def depth_scores(ctx: FrameContext, max_depth: float) -> dict:
@@ -105,17 +119,19 @@ def depth_scores(ctx: FrameContext, max_depth: float) -> dict:
     return out
 
 
-def table_rows(table: ConfusionTable, groups: list[str], regions: list[str]) -> list[dict]:
-    """One row per (region, scenario, method), then the pooled ``scenario: "all"`` rows per region."""
+def table_rows(tables, groups: list[str], regions: list[str]) -> list[dict]:
+    """One row per (region, scenario, method), then the pooled ``scenario: "all"`` rows per region:
+    confusion scores plus ``hazards`` and ``hazard_recall``."""
+    table, hazards = tables
     methods = ordered(list(dict.fromkeys(k[1] for k in table.keys())))
     rows = []
     for region in regions:
-        for g in groups:
-            rows += [{"scenario": g, "method": m, "region": region, **table.scores((g, m, region))} for m in methods]
-        for m in methods:
-            rows.append(
-                {"scenario": "all", "method": m, "region": region, **table.scores(*[(g, m, region) for g in groups])}
-            )
+        for g in [*groups, "all"]:
+            for m in methods:
+                keys = [(x, m, region) for x in (groups if g == "all" else [g])]
+                rows.append(
+                    {"scenario": g, "method": m, "region": region, **table.scores(*keys), **hazards.scores(*keys)}
+                )
     return rows
 
 
