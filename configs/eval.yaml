@@ -17,7 +17,7 @@ defaults:
   - logger: csv
   - experiment: null
 
-densifiers: [gp, dct, cp, morphological, nearest]
+densifiers: [gp, dct, cp, morphological, nearest, guided]
 densifier_name: null       # the row name of a densifier given as a node (default: its config file's name)
 seed: 0
 threads: 2

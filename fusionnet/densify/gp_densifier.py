@@ -18,10 +18,11 @@ from fusionnet.densify.patches import (
     clean_sparse,
     fill_from_neighbours,
     gather_patches,
+    tile,
     untile,
 )
 
-MEANS = ("constant", "zero", "plane")
+MEANS = ("constant", "zero", "plane", "fill")
 
 
 @dataclass
@@ -111,7 +112,17 @@ class GPDensifier(nn.Module):
         noise_floor: lower bound of ``sigma_n`` (m); at least the sensor's range noise.
         patch_size: n (default 16).
         context: pixels of context on each side (default n // 2).
-        mean: prior mean: ``constant`` (window mean, the paper's), ``zero`` or ``plane``.
+        mean: prior mean: ``constant`` (window mean, the paper's), ``zero``, ``plane``, or ``fill``:
+            the global dense fill of ``prior`` (the GP then models that fill's residual; far from
+            data it falls back on the fill, and patch seams disappear).
+        prior: a densifier ``forward(grey, sparse) -> (depth, _)`` giving the ``fill`` mean
+            (e.g. :class:`~fusionnet.densify.GuidedDensifier`).
+        log_depth: model log-depth: depths are positive by construction; the output is the
+            log-normal measurement's median ``exp(m)`` (``log_estimate="median"``, never inflated far
+            from data) or mean ``exp(m + s/2)``, and its variance ``(e^s - 1) e^(2m + s)`` (which then
+            includes the noise: :attr:`predictive_noise_var` is 0).
+        variance_scale: calibration factor of the predictive variance (log space when
+            ``log_depth``), fitted on input-only ring hold-out (``scripts/fit_gp.py``).
         chunk_size: patches solved together (bounds memory; patches are bucketed by their
             number of points so padding stays small).
         max_points: optional cap on training points per window (nearest the patch centre).
@@ -137,8 +148,22 @@ class GPDensifier(nn.Module):
         chunk_size: int = 32,
         max_points: int | None = None,
         kernel_kwargs: dict | None = None,
+        prior: nn.Module | None = None,
+        log_depth: bool = False,
+        variance_scale: float = 1.0,
+        log_estimate: str = "median",
     ):
         super().__init__()
+        if log_estimate not in ("median", "mean"):
+            raise ValueError(f"log_estimate must be 'median' or 'mean', got {log_estimate!r}")
+        self.log_estimate = log_estimate
+        if mean == "fill" and prior is None:
+            raise ValueError("mean='fill' needs a prior densifier (prior=...)")
+        if variance_scale <= 0:
+            raise ValueError(f"variance_scale must be positive, got {variance_scale}")
+        self.prior = prior
+        self.log_depth = bool(log_depth)
+        self.variance_scale = float(variance_scale)
         if isinstance(kernel, str):
             if kernel not in KERNELS:
                 raise ValueError(f"unknown kernel {kernel!r}; known: {sorted(KERNELS)}")
@@ -166,6 +191,31 @@ class GPDensifier(nn.Module):
     def noise_var(self) -> torch.Tensor:
         """``sigma_n^2`` = softplus(raw) + floor^2."""
         return F.softplus(self.raw_noise) + self.noise_floor**2
+
+    @property
+    def predictive_noise_var(self) -> torch.Tensor | float:
+        """What to add to the returned variance for a measurement's predictive variance: ``sigma_n^2``
+        (times the calibration), or 0 in log-depth mode, whose variance already includes it."""
+        return 0.0 if self.log_depth else self.noise_var * self.variance_scale
+
+    def _gather(self, grey: torch.Tensor, sparse: torch.Tensor):
+        """Patches in the GP's space (depth or log-depth) and the prior mean at the training points
+        (P, N) and the patch pixels (P, n * n)."""
+        obs = sparse > 0
+        val = torch.where(obs, sparse.clamp_min(1e-6).log(), torch.zeros_like(sparse)) if self.log_depth else sparse
+        n, c = self.patch_size, self.context
+        pb = gather_patches(grey, val, n, c, self.max_points, observed=obs if self.log_depth else None)
+        if self.mean != "fill":
+            mt, mq = self._means(pb)
+            return pb, mt, mq
+        with torch.no_grad():
+            fill, _ = self.prior(grey, sparse)
+        fill = fill.to(sparse.dtype)
+        if self.log_depth:  # a fill never below the nearest data's scale (log of <= 0 is undefined)
+            floor = sparse[obs].min() * 0.5 if obs.any() else torch.tensor(0.1, dtype=sparse.dtype)
+            fill = torch.log(fill.clamp_min(float(floor)))
+        at_obs = gather_patches(grey, torch.where(obs, fill, torch.zeros_like(fill)), n, c, self.max_points, obs)
+        return pb, at_obs.y_train, tile(fill, n)
 
     def _means(self, pb: PatchBatch) -> tuple[torch.Tensor, torch.Tensor]:
         """Prior mean at the training points (P, N) and at the patch pixels (P, n*n)."""
@@ -203,11 +253,10 @@ class GPDensifier(nn.Module):
         """
         check_inputs(grey, sparse_depth)
         sparse_depth = clean_sparse(sparse_depth).to(grey.dtype)
-        pb = gather_patches(grey, sparse_depth, self.patch_size, self.context, self.max_points)
+        pb, mt, mq = self._gather(grey, sparse_depth)
         P = pb.lengths.shape[0]
         nn2 = self.patch_size**2
         dt, dev = grey.dtype, grey.device
-        mt, mq = self._means(pb)
         mu = mq.clone()
         sv = self.kernel.outputscale.to(dt)
         var = sv.expand(P, nn2).clone()
@@ -240,7 +289,7 @@ class GPDensifier(nn.Module):
         mu[order] = mu_s
         var[order] = var_s
         prior = ~has
-        if prior.any():
+        if prior.any() and self.mean != "fill":  # the fill mean is dense: nothing to borrow
             if not has.any():
                 warnings.warn(
                     "no LiDAR pixel in the frame: output is the prior (depth 0, variance sigma_f^2), "
@@ -251,7 +300,14 @@ class GPDensifier(nn.Module):
             filled = fill_from_neighbours(centre, has, pb.grid)
             mu[prior] = filled[prior][:, None].expand(-1, nn2)
         prior_img = untile(prior[:, None].expand(P, nn2).to(dt), pb) > 0.5
-        return DensifyOutput(untile(mu, pb), untile(var, pb), prior_img, stats)
+        depth, var_img = untile(mu, pb), untile(var, pb)
+        if self.log_depth:  # log-normal measurement: mean exp(m + s/2), variance (e^s - 1) e^(2m + s)
+            s = (var_img + nv) * self.variance_scale
+            var_img = torch.expm1(s) * torch.exp(2 * depth + s)
+            depth = torch.exp(depth + 0.5 * s) if self.log_estimate == "mean" else torch.exp(depth)
+        else:
+            var_img = var_img * self.variance_scale
+        return DensifyOutput(depth, var_img, prior_img, stats)
 
     def forward(self, grey: torch.Tensor, sparse_depth: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(depth (B, 1, H, W), variance (B, 1, H, W))``; see :meth:`densify`."""
@@ -267,17 +323,13 @@ class GPDensifier(nn.Module):
     ) -> torch.Tensor:
         """Summed log marginal likelihood of the LiDAR pixels of all (or ``max_patches`` random) patches."""
         check_inputs(grey, sparse_depth)
-        pb = gather_patches(
-            grey, clean_sparse(sparse_depth).to(grey.dtype), self.patch_size, self.context, self.max_points
-        )
+        pb, mt, _ = self._gather(grey, clean_sparse(sparse_depth).to(grey.dtype))
         keep = torch.nonzero(pb.lengths > 0).squeeze(1)
         if max_patches is not None and keep.numel() > max_patches:
             keep = keep[torch.randperm(keep.numel(), generator=generator, device=keep.device)[:max_patches]]
         nmax = int(pb.lengths[keep].max()) if keep.numel() else 0
         x, y, lens = pb.x_train[keep, :nmax], pb.y_train[keep, :nmax], pb.lengths[keep]
-        sub = PatchBatch(x, y, lens, pb.query_grey[keep], pb.grid, pb.shape, pb.patch_size)
-        mt, _ = self._means(sub)
-        return gp_log_marginal_likelihood(x, y - mt, lens, self.kernel, self.noise_var, None)
+        return gp_log_marginal_likelihood(x, y - mt[keep, :nmax], lens, self.kernel, self.noise_var, None)
 
     def fit(
         self,
@@ -291,9 +343,7 @@ class GPDensifier(nn.Module):
     ) -> list[float]:
         """Type-II maximum likelihood on the LiDAR pixels of (B, 1, H, W) frames; see :meth:`fit_points`."""
         check_inputs(grey, sparse_depth)
-        pb = gather_patches(
-            grey.double(), clean_sparse(sparse_depth).double(), self.patch_size, self.context, self.max_points
-        )
+        pb, mt, _ = self._gather(grey.double(), clean_sparse(sparse_depth).double())
         keep = torch.nonzero(pb.lengths > 0).squeeze(1)
         g = torch.Generator(device=keep.device).manual_seed(seed)
         if max_patches is not None and keep.numel() > max_patches:
@@ -301,17 +351,8 @@ class GPDensifier(nn.Module):
         if keep.numel() == 0:
             raise ValueError("cannot fit hyperparameters: no LiDAR pixel in the input")
         nmax = int(pb.lengths[keep].max())
-        sub = PatchBatch(
-            pb.x_train[keep, :nmax],
-            pb.y_train[keep, :nmax],
-            pb.lengths[keep],
-            pb.query_grey[keep],
-            pb.grid,
-            pb.shape,
-            pb.patch_size,
-        )
-        mt, _ = self._means(sub)
-        return self.fit_points(sub.x_train, sub.y_train - mt, sub.lengths, iters, lr, verbose)
+        x, y = pb.x_train[keep, :nmax], pb.y_train[keep, :nmax] - mt[keep, :nmax]
+        return self.fit_points(x, y, pb.lengths[keep], iters, lr, verbose)
 
     def fit_points(
         self,

@@ -72,6 +72,7 @@ def gather_patches(
     patch_size: int = 16,
     context: int | None = None,
     max_points: int | None = None,
+    observed: torch.Tensor | None = None,
 ) -> PatchBatch:
     """Cut (B, 1, H, W) inputs into patches and collect each context window's observed pixels.
 
@@ -93,11 +94,13 @@ def gather_patches(
     gc = F.pad(g, (c, c, c, c), mode="replicate")
     sc = F.pad(s, (c, c, c, c))
     k = n + 2 * c
+    if observed is not None:  # which pixels are data, when values may be <= 0 (log-depth residuals)
+        oc = F.pad(F.pad(observed.to(grey.dtype), (0, pw, 0, ph)), (c, c, c, c))
     # strided views (B, 1, gh, gw, k, k) of the overlapping windows, then one copy each
     win_d = sc.unfold(2, k, n).unfold(3, k, n).reshape(-1, k * k)  # (P, k*k)
     win_g = gc.unfold(2, k, n).unfold(3, k, n).reshape(-1, k * k)
     q_g = g.unfold(2, n, n).unfold(3, n, n).reshape(-1, n * n)
-    obs = win_d > 0
+    obs = win_d > 0 if observed is None else oc.unfold(2, k, n).unfold(3, k, n).reshape(-1, k * k) > 0.5
     dev, dt = grey.device, grey.dtype
     off = torch.arange(k, device=dev, dtype=dt) - c
     rr = off[:, None].expand(k, k).reshape(-1)
@@ -129,6 +132,15 @@ def gather_patches(
         x = out[:, :3, :nmax].transpose(1, 2).contiguous()
         y = out[:, 3, :nmax].contiguous()
     return PatchBatch(x, y, lengths, q_g, (gh, gw), (B, H, W), n)
+
+
+def tile(image: torch.Tensor, n: int) -> torch.Tensor:
+    """(B, 1, H, W) -> (P, n * n) per-patch pixel values (replicate-padded to whole patches, the
+    layout of ``PatchBatch.query_grey``); :func:`untile` is its inverse."""
+    B, _, H, W = image.shape
+    gh, gw = -(-H // n), -(-W // n)
+    g = F.pad(image, (0, gw * n - W, 0, gh * n - H), mode="replicate")
+    return g.unfold(2, n, n).unfold(3, n, n).reshape(-1, n * n)
 
 
 def untile(values: torch.Tensor, batch: PatchBatch) -> torch.Tensor:

@@ -26,14 +26,20 @@ class Densified:
     ms: float
 
 
+def predictive_noise(module, like: torch.Tensor) -> torch.Tensor:
+    """The variance a densifier says to add to its output variance for a measurement's predictive
+    variance (``predictive_noise_var``; 0 for methods that do not say)."""
+    nv = getattr(module, "predictive_noise_var", 0.0)
+    return torch.as_tensor(nv.detach() if isinstance(nv, torch.Tensor) else nv, dtype=like.dtype, device=like.device)
+
+
 def densify(module, frame: Frame) -> Densified:
     """Run a densifier ``forward(grey (B,1,H,W), sparse (B,1,H,W)) -> (depth, variance | None)`` on a frame."""
     t0 = time.perf_counter()
     with torch.inference_mode():
         d, v = module(frame.grey[None, None], frame.sparse[None, None])
     ms = (time.perf_counter() - t0) * 1e3
-    nv = getattr(module, "noise_var", None)
-    noise = float(nv.detach()) if isinstance(nv, torch.Tensor) else float(nv or 0.0)
+    noise = float(predictive_noise(module, d))
     return Densified(d[0, 0], None if v is None else v[0, 0], noise, ms)
 
 

@@ -21,6 +21,7 @@ from fusionnet.data.frame import Frame
 from fusionnet.data.holdout import ring_holdout, ring_leave_one_out
 from fusionnet.data.sequence import Sequence
 from fusionnet.densify.gp_densifier import GPDensifier
+from fusionnet.eval.context import predictive_noise
 from fusionnet.eval.tables import markdown_table
 from fusionnet.eval.tasks.common import Log, build_densifiers, write_results
 from fusionnet.geometry.lidar import estimate_rings
@@ -28,6 +29,7 @@ from fusionnet.metrics.depth import depth_errors, uncertainty_metrics
 from fusionnet.viz.figures import fig_real
 
 HOLDOUT_COLUMNS = ("frame", "method", "mae", "rmse", "nll", "cov1", "cov2", "ause", "ms", "n_points")
+RANGE_COLUMNS = ("frame", "method", "rmse_0_20", "rmse_20_40", "rmse_40_inf", "n_0_20", "n_20_40", "n_40_inf")
 
 
 def real_frames(d: DictConfig) -> list[Frame]:
@@ -41,6 +43,24 @@ def real_frames(d: DictConfig) -> list[Frame]:
             method = d.rings.method if d.rings.method in ("scan", "elevation") else "elevation"
             f.ring = estimate_rings(f.points, d.rings.n, method)
     return frames
+
+
+RANGE_BINS = ((0.0, 20.0), (20.0, 40.0), (40.0, math.inf))
+
+
+def range_bin_errors(pred: torch.Tensor, target: torch.Tensor, bins=RANGE_BINS) -> dict:
+    """MAE, RMSE and count per target-range bin: keys ``mae_0_20``, ``rmse_0_20``, ``n_0_20``, ...
+    (``inf`` for an open bin; NaN errors for an empty one)."""
+    out = {}
+    for lo, hi in bins:
+        tag = f"{lo:g}_{hi:g}"
+        m = (target >= lo) & (target < hi)
+        e = (pred[m] - target[m]).double()
+        n = int(m.sum())
+        out[f"mae_{tag}"] = float(e.abs().mean()) if n else math.nan
+        out[f"rmse_{tag}"] = float(e.pow(2).mean().sqrt()) if n else math.nan
+        out[f"n_{tag}"] = n
+    return out
 
 
 def _splits(frame: Frame, protocol: str, keep_every: int, offset: int) -> list:
@@ -66,8 +86,8 @@ def _run_splits(module, grey, splits, dtype, noisy_variance: bool):
         targets.append(split.target.to(dtype)[m])
         if var is not None:
             v = var[0, 0]
-            if noisy_variance and isinstance(module, GPDensifier):
-                v = v + module.noise_var.detach().to(v)
+            if noisy_variance:
+                v = v + predictive_noise(module, v)
             vars_.append(v[m])
     return preds, vars_, targets, times
 
@@ -111,6 +131,7 @@ def evaluate_holdout(
             row["ms"] = round(float(np.median(times)), 1)
             err = depth_errors(pred, target)
             row.update(mae=err["mae"], rmse=err["rmse"], n_points=err["n"])
+            row.update(range_bin_errors(pred, target))
             if vars_:
                 row.update(uncertainty_metrics(pred, torch.cat(vars_), target))
             else:
@@ -138,6 +159,7 @@ class HoldoutEvaluation:
         runtime = log.elapsed
         what = "each ring held out in turn" if protocol == "leave_one_out" else f"1 ring in {d.keep_every} as input"
         md = f"# fusionnet evaluation: {d.name}, beam hold-out ({what})\n\n" + markdown_table(rows, HOLDOUT_COLUMNS)
+        md += "\n\n## RMSE (m) by range of the held-out return\n\n" + markdown_table(rows, RANGE_COLUMNS)
         md += f"\n\nRuntime {runtime:.0f} s.\n"
         write_results(out_dir, rows, md)
         print(md)

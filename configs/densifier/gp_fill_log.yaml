@@ -1,0 +1,20 @@
+# The GP on the residual of a global guided fill, in log-depth (positive by construction; far from
+# data it returns the fill, so no patch seams). Hyperparameters here are starting values: fit them
+# per sensor with scripts/fit_gp.py (ML-II and variance calibration on input rings only), which
+# writes e.g. gp_kitti.yaml. In log space sigma_n and sqrt(outputscale) are relative errors.
+defaults:
+  - gp
+  - _self_
+mean: fill
+prior:
+  _target_: fusionnet.densify.GuidedDensifier
+  window: 31
+  eps: 0.01
+log_depth: true
+log_estimate: median
+noise_std: 0.02
+noise_floor: 0.005
+kernel:
+  k_p: 100.0
+  k_i: 0.01
+  outputscale: 0.05

@@ -1,0 +1,81 @@
+"""The GP's global prior mean (``mean="fill"``) and log-depth mode."""
+
+import pytest
+import torch
+from torch import nn
+
+from fusionnet.densify import GPDensifier, GuidedDensifier, SpatialGreyKernel
+
+
+class ConstantFill(nn.Module):
+    def __init__(self, c):
+        super().__init__()
+        self.c = c
+
+    def forward(self, grey, sparse):
+        return torch.full_like(sparse, self.c), None
+
+
+def _scene(seed=0, H=48, W=64, dtype=torch.float64):
+    g = torch.Generator().manual_seed(seed)
+    grey = torch.rand(1, 1, H, W, generator=g, dtype=dtype)
+    depth = 4.0 + 3.0 * torch.linspace(0, 1, W, dtype=dtype).expand(1, 1, H, W) + 0.3 * grey
+    sparse = torch.zeros_like(depth)
+    sparse[..., ::5, ::2] = depth[..., ::5, ::2]
+    return grey, sparse, depth
+
+
+def _gp(**kw):
+    return GPDensifier(SpatialGreyKernel(30.0, 0.05, 2.0), noise_std=0.05, context=8, **kw).double()
+
+
+def test_residual_gp_with_a_constant_fill_equals_the_plain_gp():
+    grey, sparse, _ = _scene()
+    c = 2.5
+    fill = _gp(mean="fill", prior=ConstantFill(c))(grey, sparse)
+    shifted = torch.where(sparse > 0, sparse - c, sparse)
+    plain = _gp(mean="zero")(grey, shifted)
+    assert torch.allclose(fill[0], plain[0] + c, atol=1e-9) and torch.allclose(fill[1], plain[1], atol=1e-9)
+
+
+def test_log_depth_mean_and_variance_against_monte_carlo():
+    grey, sparse, _ = _scene(1)
+    log_gp = _gp(mean="zero", log_depth=True, log_estimate="mean")
+    depth, var = log_gp(grey, sparse)
+    # the same GP on log-depth values, in linear mode, gives the latent mean and variance
+    lin = _gp(mean="zero")
+    logs = torch.where(sparse > 0, sparse.log(), sparse)
+    mu, s = lin(grey, logs)
+    s = s + lin.noise_var
+    g = torch.Generator().manual_seed(0)
+    near = torch.nonzero(s.reshape(-1) < 0.05).squeeze(1)  # near data (a heavy-tailed prior converges slowly)
+    idx = near[torch.randint(0, near.numel(), (40,), generator=g)]
+    z = torch.randn(40, 200_000, generator=g, dtype=torch.float64)
+    y = torch.exp(mu.reshape(-1)[idx, None] + s.reshape(-1)[idx, None].sqrt() * z)
+    assert torch.allclose(depth.reshape(-1)[idx], y.mean(1), rtol=2e-3)
+    assert torch.allclose(var.reshape(-1)[idx], y.var(1), rtol=3e-2)
+    assert log_gp.predictive_noise_var == 0.0
+
+
+def test_log_depth_is_positive_and_the_fill_removes_seams():
+    grey, sparse, depth = _scene(2, 64, 96)
+    spike = sparse.clone()
+    spike[..., 30, 50] = 0.3  # one near return next to far ones: a linear GP overshoots below zero
+    d_log, _ = _gp(mean="constant", log_depth=True)(grey, spike)
+    assert (d_log > 0).all()
+    sparse[..., :, 40:] = 0  # a wide hole: far from data
+    fill, _ = GuidedDensifier(31, 1e-2)(grey, sparse)
+    d_fill, v_fill = _gp(mean="fill", prior=GuidedDensifier(31, 1e-2), log_depth=True)(grey, sparse)
+    d_const, _ = _gp(mean="constant", log_depth=True)(grey, sparse)
+    assert (d_fill > 0).all() and torch.isfinite(v_fill).all()
+
+    assert torch.allclose(d_fill[..., 48:], fill[..., 48:], rtol=1e-9)
+    # the paper's window-mean prior instead repeats the mean of the nearest window with data
+    assert not torch.allclose(d_const[..., 48:], fill[..., 48:], rtol=1e-3)
+
+
+def test_bad_options():
+    with pytest.raises(ValueError, match="prior densifier"):
+        GPDensifier(mean="fill")
+    with pytest.raises(ValueError, match="variance_scale"):
+        GPDensifier(variance_scale=0.0)
