@@ -10,6 +10,7 @@ import hydra
 import torch
 from omegaconf import DictConfig
 
+from fusionnet.cli.errors import run_reporting_user_errors
 from fusionnet.config import CONFIG_DIR, register_resolvers
 from fusionnet.eval.run import evaluate
 
@@ -29,7 +30,7 @@ def main(cfg: DictConfig) -> None:
 
     torch.set_num_threads(cfg.threads)
     quiet_lightning()
-    evaluate(cfg, HydraConfig.get().runtime.output_dir)
+    run_reporting_user_errors("fusionnet-eval", evaluate, cfg, HydraConfig.get().runtime.output_dir)
 
 
 register_resolvers()

@@ -13,6 +13,7 @@ import hydra
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
+from fusionnet.cli.errors import run_reporting_user_errors
 from fusionnet.config import CONFIG_DIR, register_resolvers
 from fusionnet.geometry import project_to_depth_map
 from fusionnet.viz.images import overlay_depth, save_rgb
@@ -50,7 +51,7 @@ def project_frames(cfg: DictConfig, out_dir: str | Path) -> list[dict]:
 def main(cfg: DictConfig) -> None:
     from hydra.core.hydra_config import HydraConfig
 
-    project_frames(cfg, HydraConfig.get().runtime.output_dir)
+    run_reporting_user_errors("fusionnet-project", project_frames, cfg, HydraConfig.get().runtime.output_dir)
 
 
 register_resolvers()

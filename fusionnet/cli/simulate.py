@@ -12,6 +12,7 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig
 
+from fusionnet.cli.errors import run_reporting_user_errors
 from fusionnet.config import CONFIG_DIR, register_resolvers
 from fusionnet.data.sequence import Sequence
 from fusionnet.data.simulate import simulate_sequence
@@ -22,7 +23,12 @@ def simulate(cfg: DictConfig) -> list[Path]:
     """Simulate the configured scenario(s) with the ``sensor`` rig; prints one line per sequence,
     writes each one's ``preview.png`` (middle frame) and returns their folders."""
 
-    ids = list(range(1, 7)) if str(cfg.scenario) == "all" else [int(cfg.scenario)]
+    if str(cfg.scenario) == "all":
+        ids = list(range(1, 7))
+    elif isinstance(cfg.scenario, int) and not isinstance(cfg.scenario, bool) and 1 <= cfg.scenario <= 6:
+        ids = [cfg.scenario]
+    else:
+        raise ValueError(f"scenario must be 1-6 or 'all', got {cfg.scenario!r}")
     outs = []
     for sid in ids:
         out = Path(cfg.out) / f"scenario{sid}" if len(ids) > 1 else Path(cfg.out)
@@ -40,7 +46,7 @@ def simulate(cfg: DictConfig) -> list[Path]:
 
 @hydra.main(version_base="1.3", config_path=str(CONFIG_DIR), config_name="simulate")
 def main(cfg: DictConfig) -> None:
-    simulate(cfg)
+    run_reporting_user_errors("fusionnet-simulate", simulate, cfg)
 
 
 register_resolvers()

@@ -10,6 +10,7 @@ import hydra
 import torch
 from omegaconf import DictConfig
 
+from fusionnet.cli.errors import run_reporting_user_errors
 from fusionnet.config import CONFIG_DIR, register_resolvers
 from fusionnet.train.heads import train
 
@@ -19,7 +20,7 @@ def main(cfg: DictConfig) -> None:
     from hydra.core.hydra_config import HydraConfig
 
     torch.set_num_threads(cfg.threads)
-    train(cfg, HydraConfig.get().runtime.output_dir)
+    run_reporting_user_errors("fusionnet-train", train, cfg, HydraConfig.get().runtime.output_dir)
 
 
 register_resolvers()

@@ -245,6 +245,8 @@ class Simulator:
         self.seed = int(seed)
         self.dropout, self.lost_beam = float(dropout), lost_beam
         self.image_noise, self.shadows = float(image_noise), bool(shadows)
+        if not 0.0 <= self.dropout < 1.0:
+            raise ValueError(f"dropout must lie in [0, 1), got {dropout}")
         if lost_beam is not None and not 0 <= lost_beam < self.rig.lidar.n_beams:
             raise ValueError(f"lost_beam must be a ring index in [0, {self.rig.lidar.n_beams}), got {lost_beam}")
         self.trajectory = Trajectory(scenario, self.rig, seed)

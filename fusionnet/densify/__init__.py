@@ -4,9 +4,17 @@ from fusionnet.densify.cp_completion import CPDensifier, cp_reconstruct, cp_wopt
 from fusionnet.densify.dct import dct, dct2, idct, idct2
 from fusionnet.densify.dct_smoothing import DCTDensifier, smoothn
 from fusionnet.densify.exact_gp import SolveStats, gp_log_marginal_likelihood, gp_posterior, robust_cholesky
-from fusionnet.densify.gp_densifier import DensifyOutput, GPDensifier, grid_cross_covariance
+from fusionnet.densify.gp_densifier import DensifyOutput, GPDensifier
 from fusionnet.densify.guided import GuidedDensifier, box_mean, guided_fill, guided_filter
-from fusionnet.densify.kernels import KERNELS, Kernel, Matern52Kernel, SpatialGreyKernel, SpatialKernel, rbf_ard
+from fusionnet.densify.kernels import (
+    KERNELS,
+    Kernel,
+    Matern52Kernel,
+    SpatialGreyKernel,
+    SpatialKernel,
+    grid_cross_covariance,
+    rbf_ard,
+)
 from fusionnet.densify.morphological import MorphologicalDensifier, ip_basic_fill
 from fusionnet.densify.nearest import NearestDensifier, nearest_fill
 

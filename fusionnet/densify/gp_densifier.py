@@ -11,7 +11,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from fusionnet.densify.exact_gp import SolveStats, gp_log_marginal_likelihood, solve_posterior
-from fusionnet.densify.kernels import KERNELS, Kernel, SpatialGreyKernel, inv_softplus, log_sqrt_tiny
+from fusionnet.densify.kernels import KERNELS, Kernel, SpatialGreyKernel, grid_cross_covariance, inv_softplus
 from fusionnet.densify.patches import (
     PatchBatch,
     check_inputs,
@@ -42,50 +42,6 @@ class DensifyOutput:
     variance: torch.Tensor | None
     prior_mask: torch.Tensor | None = None
     stats: SolveStats = field(default_factory=SolveStats)
-
-
-def exp_no_subnormal_(arg: torch.Tensor) -> torch.Tensor:
-    """In-place ``exp`` that returns exact zeros below ``sqrt(tiny)`` (1e-19 in float32, 1e-154 in float64).
-
-    Kernel values of far-apart pixels are tiny; their products in the solve (``V * V``, ``L^-1 K``)
-    become subnormal numbers, whose arithmetic is several times slower on CPUs. Zeroing the kernel
-    below ``sqrt(tiny)`` keeps every product normal and changes results by < 1e-15 relative.
-    """
-    return F.threshold_(arg, log_sqrt_tiny(arg.dtype), -math.inf).exp_()  # type: ignore[attr-defined]
-
-
-def grid_cross_covariance(
-    kernel: Kernel, x_train: torch.Tensor, query_grey: torch.Tensor, n: int, real: torch.Tensor | None = None
-) -> torch.Tensor:
-    """``K(X, X*)`` (P, N, n*n) for an RBF kernel when X* is the patch's n x n pixel grid.
-
-    The spatial exponent is separable on the grid: ``-dr^2/2l_r^2 - dc^2/2l_c^2`` is an outer sum of
-    (P, N, n) row and column terms, so the full (P, N, n*n) tensor is built with one add, the grey
-    term and one exp. The signal variance and the padding mask ``real`` (P, N) are folded into the
-    small row term.
-    """
-    ls = kernel.lengthscale.to(x_train)
-    q = torch.arange(n, dtype=x_train.dtype, device=x_train.device)
-    log_sv = torch.log(kernel.outputscale.to(x_train))
-    ar = -0.5 * ((x_train[..., 0:1] - q) / ls[0]) ** 2 + log_sv  # (P, N, n)
-    if real is not None:
-        ar = ar.masked_fill(~real[..., None], -math.inf)
-    ac = -0.5 * ((x_train[..., 1:2] - q) / ls[1]) ** 2
-    P, N, _ = x_train.shape
-    lo = log_sqrt_tiny(x_train.dtype)
-    grad = torch.is_grad_enabled() and (x_train.requires_grad or ls.requires_grad or log_sv.requires_grad)
-    if 2 not in kernel.features:
-        arg = (ar[..., :, None] + ac[..., None, :]).reshape(P, N, n * n)
-    elif grad:
-        d = (x_train[..., 2:3] - query_grey[:, None, :]) / ls[2]
-        arg = (ar[..., :, None] + ac[..., None, :]).reshape(P, N, n * n) - 0.5 * d * d
-    else:  # fused in-place passes: arg = ar (+) ac - d^2, built in the (P, N, n, n) layout
-        c = 0.7071067811865476 / ls[2]
-        d = (x_train[..., 2:3] * c - query_grey[:, None, :] * c).view(P, N, n, n)
-        arg = torch.addcmul(ar[..., :, None], d, d, value=-1.0).add_(ac[..., None, :]).view(P, N, n * n)
-    if grad:
-        return torch.exp(F.threshold(arg, lo, -math.inf))
-    return exp_no_subnormal_(arg)
 
 
 def _plane_fit(x: torch.Tensor, y: torch.Tensor, lengths: torch.Tensor, ridge: float = 1e-3) -> torch.Tensor:

@@ -1,0 +1,30 @@
+"""A user error at the command line is one line on stderr and exit status 2; a traceback only with
+HYDRA_FULL_ERROR=1."""
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+BIN = os.path.dirname(sys.executable)
+
+
+def _run(*args, env=None):
+    return subprocess.run([os.path.join(BIN, args[0]), *args[1:]], capture_output=True, text=True, timeout=120, env=env)
+
+
+@pytest.mark.parametrize(
+    "cmd, needle",
+    [
+        (("fusionnet-eval", "data=sequence", "data.path=/nonexistent/seq", "hydra.run.dir=/tmp/fn_err"), "manifest"),
+        (("fusionnet-simulate", "scenario=1.9", "out=/tmp/fn_err_sim", "hydra.run.dir=/tmp/fn_err"), "scenario"),
+    ],
+)
+def test_user_error_is_one_line(cmd, needle):
+    res = _run(*cmd)
+    assert res.returncode == 2, res.stderr[-2000:]
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith(f"{cmd[0]}: error:") and needle in lines[0], res.stderr
+    full = _run(*cmd, env={**os.environ, "HYDRA_FULL_ERROR": "1"})
+    assert full.returncode != 0 and "Traceback" in full.stderr
