@@ -13,36 +13,21 @@ from typing import Any
 
 import numpy as np
 import torch
-from hydra.utils import instantiate
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 from torch import nn
 
 from fusionnet.data.frame import Frame
 from fusionnet.data.holdout import ring_holdout, ring_leave_one_out
-from fusionnet.data.sequence import Sequence
+from fusionnet.data.sources import real_frames
 from fusionnet.densify.gp_densifier import GPDensifier
 from fusionnet.eval.context import predictive_noise
 from fusionnet.eval.tables import markdown_table
 from fusionnet.eval.tasks.common import Log, build_densifiers, write_results
-from fusionnet.geometry.lidar import estimate_rings
 from fusionnet.metrics.depth import depth_errors, uncertainty_metrics
 from fusionnet.viz.figures import fig_real
 
 HOLDOUT_COLUMNS = ("frame", "method", "mae", "rmse", "nll", "cov1", "cov2", "ause", "ms", "n_points")
 RANGE_COLUMNS = ("frame", "method", "rmse_0_20", "rmse_20_40", "rmse_40_inf", "n_0_20", "n_20_40", "n_40_inf")
-
-
-def real_frames(d: DictConfig) -> list[Frame]:
-    """Frames (with ring indices) of a real dataset config or of a sequence folder."""
-    if d.get("path") is not None:
-        frames = Sequence(d.path).frames()
-    else:
-        frames = [instantiate(OmegaConf.merge(d.reader, {} if fr is None else {"frame": fr})) for fr in d.frames]
-    for f in frames:
-        if d.rings.method in ("scan", "elevation") or f.ring is None:
-            method = d.rings.method if d.rings.method in ("scan", "elevation") else "elevation"
-            f.ring = estimate_rings(f.points, d.rings.n, method)
-    return frames
 
 
 RANGE_BINS = ((0.0, 20.0), (20.0, 40.0), (40.0, math.inf))

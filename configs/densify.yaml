@@ -1,0 +1,25 @@
+# fusionnet-densify: densify a dataset into <out>/<frame>.npz (float32 depth and variance). Examples:
+#   fusionnet-densify data=kitti_object out=outputs/dense/kitti
+#   fusionnet-densify data=sequence data.path=<dir> densifier=dct out=<dir>
+#   fusionnet-densify data=all out=<dir> trainer.devices=2 trainer.strategy=ddp   # 2 processes
+# Resumable: frames already written are skipped.
+defaults:
+  - _self_
+  - paths: default
+  - data: kitti_object
+  - densifier: gp
+  - sensor: paper
+  - model: fsd_head
+  - trainer: default
+
+out: ???
+seed: 0
+threads: 2
+trainer:
+  enable_progress_bar: true
+
+hydra:
+  run:
+    dir: outputs/hydra/densify/${now:%Y-%m-%d_%H-%M-%S}
+  job:
+    chdir: false

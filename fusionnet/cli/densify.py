@@ -1,0 +1,125 @@
+"""``fusionnet-densify``: densify a whole dataset into ``<out>/<frame>.npz`` (float32 ``depth`` and
+``variance``, image shape; ``variance`` is NaN for methods without one) through Lightning's
+``predict``, so ``trainer.devices=N`` / ``trainer.num_nodes=M`` spread the frames over processes,
+GPUs and machines. Resumable: frames whose file exists are skipped; each file is written to a
+temporary name and renamed into place, so an interrupted run never leaves a partial file."""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+import hydra
+import lightning as L
+import numpy as np
+import torch
+from hydra.utils import instantiate
+from omegaconf import DictConfig
+from torch.utils.data import Dataset
+
+from fusionnet.cli.errors import run_reporting_user_errors
+from fusionnet.config import CONFIG_DIR, register_resolvers
+from fusionnet.data.frame import Frame
+from fusionnet.data.sequence import Sequence
+from fusionnet.data.sources import real_frames
+
+
+def safe_name(name: str) -> str:
+    """A frame name usable as a file name (path separators and odd characters become ``_``).
+
+    Example:
+        >>> safe_name("scenario1/003")
+        'scenario1_003'
+    """
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("._") or "frame"
+
+
+class FrameInputs(Dataset):
+    """(grey, sparse, name) of the frames still to densify (loaded lazily from a frame factory)."""
+
+    def __init__(self, frames: list[Frame]):
+        self.frames = frames
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def __getitem__(self, i: int) -> dict:
+        f = self.frames[i]
+        return {"grey": f.grey[None], "sparse": f.sparse[None].float(), "name": safe_name(f.name)}
+
+
+def _single(items: list[dict]) -> dict:
+    return items[0]  # frames differ in size: one frame per batch
+
+
+def write_npz_atomic(path: Path, **arrays: np.ndarray) -> Path:
+    """``np.savez`` to ``path`` through a temporary file renamed into place."""
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    with open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)  # type: ignore[arg-type]
+    os.replace(tmp, path)
+    return path
+
+
+class DensifyWriter(L.LightningModule):
+    """Wraps a densifier; ``predict_step`` densifies one frame and writes its file."""
+
+    def __init__(self, densifier, out_dir: str | Path):
+        super().__init__()
+        self.densifier, self.out_dir = densifier, Path(out_dir)
+
+    def predict_step(self, batch, batch_idx):
+        grey, sparse = batch["grey"][None].to(self.device), batch["sparse"][None].to(self.device)
+        with torch.inference_mode():
+            d, v = self.densifier(grey, sparse)
+        depth = d[0, 0].float().cpu().numpy()
+        var = np.full_like(depth, np.nan) if v is None else v[0, 0].float().cpu().numpy()
+        write_npz_atomic(self.out_dir / f"{batch['name']}.npz", depth=depth, variance=var)
+        return batch["name"]
+
+
+def dataset_frames(cfg: DictConfig) -> list[Frame]:
+    """The frames of ``cfg.data``: a real dataset (reader + frames), a sequence folder, or the
+    built-in scenarios (every frame of the test rendering)."""
+    d = cfg.data
+    if d.get("datamodule") is not None:
+        dm = instantiate(d.datamodule)
+        dm.prepare_data()
+        return dm.frames_of(d.test_seed)
+    if d.get("path") is not None:
+        return Sequence(d.path).frames()
+    return real_frames(d)
+
+
+def densify_dataset(cfg: DictConfig) -> dict:
+    """Densify every frame of ``cfg.data`` with ``cfg.densifier`` into ``cfg.out``; returns counts."""
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    frames = dataset_frames(cfg)
+    if not frames:
+        raise ValueError(f"no frames in data={cfg.data.get('name', 'config')}")
+    names = [safe_name(f.name) for f in frames]
+    if len(set(names)) != len(names):
+        raise ValueError("frame names are not unique; cannot name one file per frame")
+    todo = [f for f, n in zip(frames, names, strict=True) if not (out / f"{n}.npz").is_file()]
+    skipped = len(frames) - len(todo)
+    if todo:
+        loader = torch.utils.data.DataLoader(FrameInputs(todo), batch_size=1, collate_fn=_single)
+        trainer = instantiate(cfg.trainer, logger=False, enable_checkpointing=False, default_root_dir=str(out))
+        trainer.predict(DensifyWriter(instantiate(cfg.densifier), out), loader, return_predictions=False)
+    written = sorted(p.name for p in out.glob("*.npz"))
+    print(f"fusionnet-densify: {len(todo)} frames densified, {skipped} already there; {len(written)} files in {out}")
+    return {"densified": len(todo), "skipped": skipped, "files": written}
+
+
+@hydra.main(version_base="1.3", config_path=str(CONFIG_DIR), config_name="densify")
+def main(cfg: DictConfig) -> None:
+    torch.set_num_threads(cfg.threads)
+    run_reporting_user_errors("fusionnet-densify", densify_dataset, cfg)
+
+
+register_resolvers()
+
+if __name__ == "__main__":
+    main()

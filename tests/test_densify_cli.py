@@ -1,0 +1,69 @@
+"""``fusionnet-densify``: one well-formed file per frame, resumable, and 2 processes write the same
+files as 1."""
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+
+from fusionnet.cli.densify import densify_dataset, safe_name
+from fusionnet.config import CONFIG_DIR
+from fusionnet.data.sequence import Sequence
+from fusionnet.data.simulate import simulate_sequence
+
+
+@pytest.fixture(scope="module")
+def seq(tmp_path_factory):
+    return simulate_sequence(4, tmp_path_factory.mktemp("s") / "s4", frames=2, width=128, height=64, progress=False)
+
+
+def _cfg(seq, out, *extra):
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        return compose(
+            "densify",
+            overrides=["data=sequence", f"data.path={seq}", f"out={out}", "trainer.enable_progress_bar=false", *extra],
+        )
+
+
+def test_files_well_formed_and_resumable(seq, tmp_path):
+    out = tmp_path / "dense"
+    res = densify_dataset(_cfg(seq, out, "densifier=gp"))
+    n = len(Sequence(seq))
+    assert res["densified"] == n and res["skipped"] == 0 and len(res["files"]) == n
+    f0 = Sequence(seq).load(0)
+    with np.load(out / f"{safe_name(f0.name)}.npz") as z:
+        assert set(z.files) == {"depth", "variance"}
+        assert z["depth"].dtype == np.float32 and z["depth"].shape == (64, 128) == z["variance"].shape
+        assert np.isfinite(z["depth"]).all() and (z["variance"] >= 0).all()
+    first = (out / res["files"][0]).stat().st_mtime_ns
+    (out / res["files"][1]).unlink()  # as if the run had been killed before this frame
+    again = densify_dataset(_cfg(seq, out, "densifier=gp"))
+    assert again["densified"] == 1 and again["skipped"] == n - 1
+    assert (out / res["files"][0]).stat().st_mtime_ns == first  # kept, not rewritten
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary file left
+    nv = densify_dataset(_cfg(seq, tmp_path / "nearest", "densifier=nearest"))
+    with np.load(tmp_path / "nearest" / nv["files"][0]) as z:
+        assert np.isnan(z["variance"]).all()  # a method without a variance
+
+
+@pytest.mark.slow
+def test_two_processes_write_the_same_files_as_one(seq, tmp_path):
+    one = tmp_path / "one"
+    densify_dataset(_cfg(seq, one, "densifier=dct"))
+    exe = os.path.join(os.path.dirname(sys.executable), "fusionnet-densify")
+    two = tmp_path / "two"
+    cmd = [exe, "data=sequence", f"data.path={seq}", f"out={two}", "densifier=dct", "trainer=ddp",
+           "trainer.enable_progress_bar=false", f"hydra.run.dir={tmp_path / 'h'}"]  # fmt: skip
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert "MEMBER: 2/2" in res.stdout + res.stderr
+    names = sorted(p.name for p in one.glob("*.npz"))
+    assert names == sorted(p.name for p in two.glob("*.npz")) and len(names) >= 2
+    for name in names:
+        with np.load(one / name) as a, np.load(two / name) as b:
+            assert np.array_equal(a["depth"], b["depth"]) and np.array_equal(
+                a["variance"], b["variance"], equal_nan=True
+            )
