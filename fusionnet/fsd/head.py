@@ -9,6 +9,7 @@ import lightning as L
 import torch
 import torch.nn.functional as F
 from torch import nn
+from torchmetrics.classification import BinaryJaccardIndex
 
 INPUTS = ("grey", "depth", "logvar")
 
@@ -70,6 +71,8 @@ class FSDModule(L.LightningModule):
         self.save_hyperparameters(ignore=["optimizer"])
         self.head = FSDHead(len(self.inputs), width)
         self.optimizer_factory = optimizer or functools.partial(torch.optim.Adam, lr=2e-3)
+        # IoU over the whole epoch (pooled counts), not a mean of per-batch ratios
+        self.iou = nn.ModuleDict({f"{s}_iou": BinaryJaccardIndex() for s in ("train", "val", "test")})
 
     @property
     def name(self) -> str:
@@ -85,13 +88,15 @@ class FSDModule(L.LightningModule):
         pred = logits > 0
         gt = target > 0.5
         acc = (pred == gt).float().mean()
-        iou = (pred & gt).sum() / ((pred | gt).sum().clamp_min(1))
+        iou = self.iou[f"{stage}_iou"]
+        iou.update(pred.long(), gt.long())
         self.log_dict(
-            {f"{stage}/loss": loss, f"{stage}/acc": acc, f"{stage}/iou": iou.float()},
+            {f"{stage}/loss": loss, f"{stage}/acc": acc},
             prog_bar=stage != "train",
             batch_size=target.shape[0],
             sync_dist=stage != "train",
         )
+        self.log(f"{stage}/iou", iou, prog_bar=stage != "train", on_step=False, on_epoch=True)
         return loss
 
     def training_step(self, batch, batch_idx):
