@@ -10,7 +10,14 @@ from collections.abc import Callable
 from hydra.errors import InstantiationException
 from omegaconf.errors import OmegaConfBaseException
 
-USER_ERRORS = (ValueError, FileNotFoundError, NotADirectoryError, InstantiationException, OmegaConfBaseException)
+USER_ERRORS = (
+    ValueError,
+    FileNotFoundError,
+    FileExistsError,
+    NotADirectoryError,
+    InstantiationException,
+    OmegaConfBaseException,
+)
 
 
 def run_reporting_user_errors(prog: str, fn: Callable, *args, **kwargs):

@@ -19,6 +19,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("format", choices=sorted(FORMATS))
     ap.add_argument("src")
     ap.add_argument("out", help="out=<dir> (or just <dir>)")
+    ap.add_argument("--overwrite", action="store_true", help="replace an existing non-empty output folder")
     ap.add_argument("--calib", help="rosbag: calib.json (default: next to the bag)")
     ap.add_argument("--cloud-topic", help="rosbag: PointCloud2 topic (default: the first)")
     ap.add_argument("--image-topic", help="rosbag: Image topic (default: the first)")
@@ -28,7 +29,7 @@ def main(argv: list[str] | None = None) -> int:
         {"calib": a.calib, "cloud_topic": a.cloud_topic, "image_topic": a.image_topic} if a.format == "rosbag" else {}
     )
     try:
-        report = import_recording(a.format, a.src, out, **opts)
+        report = import_recording(a.format, a.src, out, overwrite=a.overwrite, **opts)
     except (OSError, ValueError, ImportError) as e:
         print(f"fusionnet-import: {e}", file=sys.stderr)
         return 1

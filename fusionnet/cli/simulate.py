@@ -35,7 +35,17 @@ def simulate(cfg: DictConfig) -> list[Path]:
         t0 = time.perf_counter()
         rig = {k: cfg.sensor[k] for k in ("h_c", "h_l", "dx", "dy")}
         path = simulate_sequence(
-            sid, out, cfg.frames, cfg.seed, cfg.width, cfg.height, cfg.dropout, cfg.lost_beam, cfg.progress, rig=rig
+            sid,
+            out,
+            cfg.frames,
+            cfg.seed,
+            cfg.width,
+            cfg.height,
+            cfg.dropout,
+            cfg.lost_beam,
+            cfg.progress,
+            rig=rig,
+            overwrite=cfg.overwrite,
         )
         seq = Sequence(path)
         write_preview(path / "preview.png", seq.load(len(seq) // 2))

@@ -190,9 +190,9 @@ class ScenarioDataModule(L.LightningDataModule):
         for seed in seeds:
             for sid in self.scenarios:
                 d = self.sequence_dir(sid, seed)
-                if not (d / "manifest.json").is_file():
+                if not (d / "manifest.json").is_file():  # a folder without a manifest is incomplete: replace it
                     simulate_sequence(
-                        sid, d, self.frames, seed, self.width, self.height, progress=False, rig=self.rig or None
+                        sid, d, self.frames, seed, self.width, self.height, False, rig=self.rig or None, overwrite=True
                     )
 
     def setup(self, stage: str | None = None) -> None:

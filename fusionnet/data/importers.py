@@ -48,31 +48,45 @@ class ImportReport:
         return "\n".join(lines)
 
 
-def write_frames(frames: Iterable[tuple[str, Callable[[], Frame]]], out: str | Path, meta: dict) -> ImportReport:
-    """Write frames produced lazily by ``(name, loader)`` pairs; a loader that raises is skipped."""
+def write_frames(
+    frames: Iterable[tuple[str, Callable[[], Frame]]], out: str | Path, meta: dict, overwrite: bool = False
+) -> ImportReport:
+    """Write frames produced lazily by ``(name, loader)`` pairs, atomically; a frame whose loader (or
+    conversion) raises anything is skipped and listed with the reason."""
     out = Path(out)
     report = ImportReport(out)
+    if out.exists() and (not out.is_dir() or any(out.iterdir())) and not overwrite:
+        raise FileExistsError(f"{out} exists and is not empty (pass --overwrite to replace it)")
     writer = None
-    for name, load in frames:
-        try:
-            f = load()
-        except (OSError, ValueError) as e:
-            report.skipped.append((name, str(e)))
-            continue
-        if writer is None:
-            writer = SequenceWriter(out, f.camera, f.extrinsics, {"ground_truth": False, **meta})
-        lidar = {"xyz": f.points.numpy().astype(np.float32)}
-        if f.ring is not None:
-            lidar["ring"] = f.ring.numpy().astype(np.int16)
-        if f.intensity is not None:
-            lidar["intensity"] = f.intensity.numpy().astype(np.float32)
-        writer.add(f.image, lidar, np.eye(4), camera=f.camera, extrinsics=f.extrinsics, source=name)
-        report.written.append(name)
-    if writer is None:
-        raise ValueError(f"no frame could be imported; problems: {report.skipped}")
+    try:
+        for name, load in frames:
+            try:
+                f = load()
+                if writer is None:
+                    writer = SequenceWriter(out, f.camera, f.extrinsics, {"ground_truth": False, **meta}, overwrite)
+                writer.add(f.image, _lidar_arrays(f), np.eye(4), camera=f.camera, extrinsics=f.extrinsics, source=name)
+            except Exception as e:  # any bad frame is skipped, whatever raised
+                report.skipped.append((name, f"{type(e).__name__}: {e}"))
+                continue
+            report.written.append(name)
+        if writer is None or not report.written:
+            raise ValueError(f"no frame could be imported; problems: {report.skipped}")
+    except BaseException:
+        if writer is not None:
+            writer.abort()
+        raise
     writer.manifest["skipped"] = [{"frame": n, "reason": r} for n, r in report.skipped]
     writer.close()
     return report
+
+
+def _lidar_arrays(f: Frame) -> dict[str, np.ndarray]:
+    lidar = {"xyz": f.points.numpy().astype(np.float32)}
+    if f.ring is not None:
+        lidar["ring"] = f.ring.numpy().astype(np.int16)
+    if f.intensity is not None:
+        lidar["intensity"] = f.intensity.numpy().astype(np.float32)
+    return lidar
 
 
 def _with_scan_rings(read, *args):
@@ -191,7 +205,7 @@ FORMATS = {
 }
 
 
-def import_recording(fmt: str, src: str | Path, out: str | Path, **options) -> ImportReport:
+def import_recording(fmt: str, src: str | Path, out: str | Path, overwrite: bool = False, **options) -> ImportReport:
     """Import ``src`` of format ``fmt`` into the sequence folder ``out`` (``options``: for ``rosbag``,
     ``calib`` (path to calib.json, default next to the bag), ``cloud_topic``, ``image_topic``)."""
     if fmt not in FORMATS:
@@ -199,6 +213,5 @@ def import_recording(fmt: str, src: str | Path, out: str | Path, **options) -> I
     src = Path(src)
     if not src.exists():
         raise FileNotFoundError(f"source not found: {src}")
-    return write_frames(
-        FORMATS[fmt](src, **options), out, {"name": Path(out).name, "source_format": fmt, "source": str(src)}
-    )
+    meta = {"name": Path(out).name, "source_format": fmt, "source": str(src)}
+    return write_frames(FORMATS[fmt](src, **options), out, meta, overwrite)

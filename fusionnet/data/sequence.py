@@ -16,6 +16,8 @@ time (``camera_pose``).
 from __future__ import annotations
 
 import json
+import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -201,12 +203,32 @@ def _load_npz(path: Path) -> dict[str, np.ndarray]:
 
 
 class SequenceWriter:
-    """Writes a sequence folder frame by frame; :meth:`close` writes the manifest."""
+    """Writes a sequence folder frame by frame, atomically: frames go to a hidden temporary folder
+    beside ``root`` and :meth:`close` writes the manifest there and renames it into place, so a run
+    killed midway leaves either the old complete sequence or nothing (plus the hidden folder).
 
-    def __init__(self, root: str | Path, camera: CameraModel, extrinsics: Extrinsics, meta: dict | None = None):
+    Raises:
+        FileExistsError: ``root`` exists and is not empty, unless ``overwrite`` (then :meth:`close`
+            replaces it whole: no stale file of the old sequence survives).
+    """
+
+    def __init__(
+        self,
+        root: str | Path,
+        camera: CameraModel,
+        extrinsics: Extrinsics,
+        meta: dict | None = None,
+        overwrite: bool = False,
+    ):
         self.root = Path(root)
+        if self.root.exists() and (not self.root.is_dir() or any(self.root.iterdir())) and not overwrite:
+            raise FileExistsError(f"{self.root} exists and is not empty (pass overwrite=true to replace it)")
+        self.root.parent.mkdir(parents=True, exist_ok=True)
+        self.tmp = self.root.parent / f".{self.root.name}.partial-{os.getpid()}"
+        if self.tmp.exists():
+            shutil.rmtree(self.tmp)
         for sub in ("images", "lidar", "gt"):
-            (self.root / sub).mkdir(parents=True, exist_ok=True)
+            (self.tmp / sub).mkdir(parents=True, exist_ok=True)
         self.manifest = {
             "format": FORMAT,
             "version": VERSION,
@@ -231,9 +253,9 @@ class SequenceWriter:
 
         i = len(self.manifest["frames"])
         name = f"{i:06d}"
-        if not cv2.imwrite(str(self.root / "images" / f"{name}.png"), np.ascontiguousarray(rgb[..., ::-1])):
+        if not cv2.imwrite(str(self.tmp / "images" / f"{name}.png"), np.ascontiguousarray(rgb[..., ::-1])):
             raise OSError(f"could not write image {name}")
-        np.savez_compressed(self.root / "lidar" / f"{name}.npz", **lidar)  # type: ignore[arg-type]
+        np.savez_compressed(self.tmp / "lidar" / f"{name}.npz", **lidar)  # type: ignore[arg-type]
         entry = {
             "index": i,
             "image": f"images/{name}.png",
@@ -246,12 +268,23 @@ class SequenceWriter:
         if extrinsics is not None:
             entry["extrinsics"] = {"matrix": extrinsics.matrix.tolist()}
         if gt:
-            np.savez_compressed(self.root / "gt" / f"{name}.npz", **gt)
+            np.savez_compressed(self.tmp / "gt" / f"{name}.npz", **gt)
             entry["gt"] = f"gt/{name}.npz"
         self.manifest["frames"].append(entry)
         return i
 
     def close(self) -> Path:
-        path = self.root / "manifest.json"
-        path.write_text(json.dumps(self.manifest, indent=1))
-        return path
+        """Write the manifest and move the sequence into place (replacing an old one whole)."""
+        (self.tmp / "manifest.json").write_text(json.dumps(self.manifest, indent=1))
+        old = None
+        if self.root.exists():
+            old = self.root.parent / f".{self.root.name}.old-{os.getpid()}"
+            self.root.rename(old)
+        self.tmp.rename(self.root)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+        return self.root / "manifest.json"
+
+    def abort(self) -> None:
+        """Drop the frames written so far (the target is left as it was)."""
+        shutil.rmtree(self.tmp, ignore_errors=True)

@@ -40,11 +40,14 @@ def simulate_sequence(
     progress: bool = True,
     times: list[float] | None = None,
     rig: dict | None = None,
+    overwrite: bool = False,
 ) -> Path:
     """Render the paired (sweep, camera frame) samples of a scenario and write them as a sequence.
 
     Args:
         rig: ``{"h_c", "h_l", "dx", "dy"}`` (m; ``configs/sensor/``); None = the paper's rig.
+        overwrite: replace an existing non-empty ``out`` (else ``FileExistsError``). The sequence is
+            written atomically (:class:`~fusionnet.data.sequence.SequenceWriter`).
 
     Returns the sequence folder (``fusionnet.viz.figures.write_preview`` draws a preview of it).
     """
@@ -72,8 +75,18 @@ def simulate_sequence(
         "objects": object_list(sc.scene),
         "hazards": [h.to_dict() for h in sc.hazards],
     }
-    w = SequenceWriter(out, platform.camera, platform.extrinsics, meta)
-    for t in tqdm(sweeps, desc=f"scenario {sc.id}", disable=not progress, unit="frame"):
+    w = SequenceWriter(out, platform.camera, platform.extrinsics, meta, overwrite=overwrite)
+    try:
+        _render_all(sim, sweeps, w, sc.id, progress)
+    except BaseException:
+        w.abort()
+        raise
+    w.close()
+    return out
+
+
+def _render_all(sim, sweeps, w, sid: int, progress: bool) -> None:
+    for t in tqdm(sweeps, desc=f"scenario {sid}", disable=not progress, unit="frame"):
         sweep = sim.scan_lidar(float(t))
         tc = sim.paired_camera_time(float(t))
         cam = sim.render_camera(tc)
@@ -90,8 +103,6 @@ def simulate_sequence(
         gt = {"range": cam.range.numpy().astype(np.float32), "label": cam.label.numpy(), "free": cam.free.numpy()}
         gt["instance"] = cam.instance.numpy()
         w.add(cam.rgb, lidar, sweep.pose, gt, lidar_time=float(t), camera_time=tc, camera_pose=cam.pose.tolist())
-    w.close()
-    return out
 
 
 def object_list(scene) -> list[dict]:

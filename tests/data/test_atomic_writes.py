@@ -1,0 +1,73 @@
+"""Sequences and imports are written atomically: a killed run leaves the old complete output or
+nothing, an existing folder is refused unless overwrite, which replaces it whole."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import torch
+
+from fusionnet.data.frame import Frame
+from fusionnet.data.importers import write_frames
+from fusionnet.data.sequence import Sequence
+from fusionnet.data.simulate import simulate_sequence
+from fusionnet.geometry import EquirectangularCamera, Extrinsics
+
+
+def _frame():
+    pts = torch.tensor([[5.0, 0.0, 0.0], [4.0, 1.0, 0.2]])
+    return Frame(pts, np.zeros((32, 64, 3), np.uint8), EquirectangularCamera(64, 32), Extrinsics.paper())
+
+
+def test_refuse_then_replace_whole(tmp_path):
+    out = tmp_path / "s"
+    simulate_sequence(4, out, frames=1, width=64, height=32, progress=False)
+    (out / "stale.txt").write_text("old")
+    with pytest.raises(FileExistsError, match="overwrite"):
+        simulate_sequence(4, out, frames=1, width=64, height=32, progress=False)
+    simulate_sequence(4, out, frames=2, width=64, height=32, progress=False, overwrite=True)
+    assert not (out / "stale.txt").exists() and len(Sequence(out)) >= 2
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_import_skips_any_bad_frame_and_is_atomic(tmp_path):
+    def bad():
+        raise RuntimeError("decoder exploded")
+
+    rep = write_frames([("a", _frame), ("b", bad), ("c", _frame)], tmp_path / "imp", {"name": "imp"})
+    assert rep.written == ["a", "c"] and rep.skipped[0][0] == "b" and "RuntimeError" in rep.skipped[0][1]
+    assert json.loads((tmp_path / "imp" / "manifest.json").read_text())["skipped"][0]["frame"] == "b"
+    with pytest.raises(ValueError, match="no frame could be imported"):
+        write_frames([("b", bad)], tmp_path / "none", {"name": "none"})
+    assert not (tmp_path / "none").exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+    with pytest.raises(FileExistsError):
+        write_frames([("a", _frame)], tmp_path / "imp", {"name": "imp"})
+
+
+@pytest.mark.parametrize("previous", [False, True])
+def test_sigkill_during_simulate_leaves_old_output_or_nothing(tmp_path, previous):
+    out = tmp_path / "sim"
+    if previous:
+        simulate_sequence(4, out, frames=1, width=64, height=32, progress=False)
+        old = (out / "manifest.json").read_text()
+    exe = os.path.join(os.path.dirname(sys.executable), "fusionnet-simulate")
+    cmd = [exe, "scenario=2", f"out={out}", "frames=40", "width=512", "height=256", "overwrite=true",
+           "progress=false", f"hydra.run.dir={tmp_path / 'h'}"]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 60
+    while time.time() < deadline and not list(tmp_path.glob(".sim.partial-*/images/*.png")):
+        time.sleep(0.1)  # until it is writing frames
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    if previous:
+        assert (out / "manifest.json").read_text() == old
+        seq = Sequence(out)
+        assert len(seq) == len(json.loads(old)["frames"])  # the old complete sequence, every file there
+        assert all(seq.load(i).gt_range is not None for i in range(len(seq)))
+    else:
+        assert not out.exists()
