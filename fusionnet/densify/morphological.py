@@ -61,19 +61,27 @@ def ip_basic_fill(depth: np.ndarray, max_depth: float = 100.0, extrapolate: bool
 
 
 class MorphologicalDensifier(nn.Module):
-    """Baseline: IP-Basic morphological completion (no variance)."""
+    """Baseline: IP-Basic morphological completion (no variance).
 
-    def __init__(self, max_depth: float = 100.0, extrapolate: bool = True):
+    Args:
+        max_depth: the inversion depth (m); None sizes it to the data: ``max(100, 1.01 max + 1)``
+            per batch, so a 64-beam outdoor sweep (returns up to 120-230 m) works.
+    """
+
+    def __init__(self, max_depth: float | None = None, extrapolate: bool = True):
         super().__init__()
-        self.max_depth, self.extrapolate = float(max_depth), bool(extrapolate)
+        self.max_depth = None if max_depth is None else float(max_depth)
+        self.extrapolate = bool(extrapolate)
 
     def forward(self, grey: torch.Tensor, sparse_depth: torch.Tensor):
         check_inputs(grey, sparse_depth)
         sparse_depth = clean_sparse(sparse_depth)
-        if (sparse_depth >= self.max_depth).any():
-            raise ValueError(f"depths >= max_depth ({self.max_depth} m) cannot be inverted; raise max_depth")
+        top = float(sparse_depth.max()) if sparse_depth.numel() else 0.0
+        max_depth = max(100.0, 1.01 * top + 1.0) if self.max_depth is None else self.max_depth
+        if top >= max_depth:
+            raise ValueError(f"depths >= max_depth ({max_depth} m) cannot be inverted; raise max_depth or use null")
         arr = sparse_depth.detach().cpu().numpy()
-        out = np.stack([ip_basic_fill(arr[b, 0], self.max_depth, self.extrapolate) for b in range(arr.shape[0])])
+        out = np.stack([ip_basic_fill(arr[b, 0], max_depth, self.extrapolate) for b in range(arr.shape[0])])
         res = torch.from_numpy(out)[:, None].to(sparse_depth)
         hole = (res <= 0) & (sparse_depth.amax((1, 2, 3), keepdim=True) > 0)
         if hole.any():

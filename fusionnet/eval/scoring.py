@@ -37,6 +37,7 @@ class ConfusionTable:
 
     def __init__(self):
         self._metrics: dict[tuple, BinaryStatScores] = {}
+        self.owner: dict[str, str] = {}  # row name -> the method (config) that produced it
 
     def update(self, key: tuple, pred: torch.Tensor, gt: torch.Tensor) -> None:
         """Add a frame's (N,) or (H, W) boolean prediction against its ground truth."""

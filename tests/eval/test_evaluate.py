@@ -176,3 +176,41 @@ def test_any_densifier_with_a_variance_gets_the_uncertain_row(tmp_path):
     res = evaluate(_quick(tmp_path, "densifier=gp_scenarios", "method=[depth,depth_uncertain]"), tmp_path / "run")
     methods = [r["method"] for r in res["rows"] if r["scenario"] == "all" and r["region"] == "image"]
     assert methods == ["depth:gp_scenarios", "depth:gp_scenarios-uncertain"]
+
+
+def test_a_failing_method_is_reported_and_the_others_are_written(tmp_path):
+    cfg = _quick(tmp_path, "densifier=nearest", "model.enabled=false", "method=[depth,lidar]")
+    from omegaconf import open_dict
+
+    with open_dict(cfg):
+        cfg.method["broken"] = {"_target_": "fusionnet.eval.methods.FreeSpaceMethod"}  # masks() raises
+    res = evaluate(cfg, tmp_path / "run")
+    assert "broken" in res["failures"] and "NotImplementedError" in res["failures"]["broken"]
+    assert {r["method"] for r in res["rows"]} == {"depth:nearest", "lidar"}
+    assert "Failed methods" in (tmp_path / "run" / "results.md").read_text()
+
+
+def test_a_failing_densifier_on_real_data_keeps_the_other_rows(tmp_path):
+    from tests.conftest import KITTI_ROOT, need
+
+    need(KITTI_ROOT)
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose(
+            "eval",
+            overrides=[
+                "data=kitti_object",
+                "data.frames=[000001]",
+                "densifiers=[nearest,morphological]",
+                "eval.figures=false",
+            ],  # fmt: skip
+        )
+    from fusionnet.data.sources import real_frames
+    from fusionnet.densify import MorphologicalDensifier, NearestDensifier
+    from fusionnet.eval.tasks.holdout import evaluate_holdout
+
+    frames = real_frames(cfg.data)
+    rows = evaluate_holdout(frames, {"nearest": NearestDensifier(), "ipb": MorphologicalDensifier(max_depth=10.0)})
+    by = {r["method"]: r for r in rows}
+    assert by["depth:nearest"]["rmse"] > 0 and "max_depth" in by["depth:ipb"]["error"]
+    auto = evaluate_holdout(frames, {"ipb": MorphologicalDensifier()})  # sized to the sensor: works
+    assert auto[0]["rmse"] > 0 and "error" not in auto[0]

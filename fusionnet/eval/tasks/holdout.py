@@ -106,10 +106,16 @@ def evaluate_holdout(
         splits = _splits(frame, protocol, keep_every, offset)
         grey = frame.grey[None, None].to(dtype)
         for name, module in densifiers.items():
-            if fit_iters > 0 and isinstance(module, GPDensifier):
-                module = copy.deepcopy(module)
-                module.fit(grey, splits[0].sparse[None, None].to(dtype), iters=fit_iters, max_patches=512)
-            preds, vars_, targets, times = _run_splits(module, grey, splits, dtype, noisy_variance)
+            try:  # one failing method is reported in its row; the others still run
+                if fit_iters > 0 and isinstance(module, GPDensifier):
+                    module = copy.deepcopy(module)
+                    module.fit(grey, splits[0].sparse[None, None].to(dtype), iters=fit_iters, max_patches=512)
+                preds, vars_, targets, times = _run_splits(module, grey, splits, dtype, noisy_variance)
+            except Exception as e:
+                msg = f"{type(e).__name__}: {e}"
+                print(f"{frame.name}: depth:{name} failed ({msg})", flush=True)
+                rows.append({"dataset": dataset, "frame": frame.name, "method": f"depth:{name}", "error": msg})
+                continue
             pred, target = torch.cat(preds), torch.cat(targets)
             row: dict[str, Any] = {"dataset": dataset, "frame": frame.name, "method": f"depth:{name}"}
             row["protocol"] = protocol
@@ -145,6 +151,9 @@ class HoldoutEvaluation:
         what = "each ring held out in turn" if protocol == "leave_one_out" else f"1 ring in {d.keep_every} as input"
         md = f"# fusionnet evaluation: {d.name}, beam hold-out ({what})\n\n" + markdown_table(rows, HOLDOUT_COLUMNS)
         md += "\n\n## RMSE (m) by range of the held-out return\n\n" + markdown_table(rows, RANGE_COLUMNS)
+        failed = [r for r in rows if "error" in r]
+        if failed:
+            md += "\n\n## Failed\n\n" + markdown_table(failed, ("frame", "method", "error"))
         md += f"\n\nRuntime {runtime:.0f} s.\n"
         write_results(out_dir, rows, md)
         print(md)

@@ -58,36 +58,50 @@ class ScenarioEvaluation:
         if detectors.heads and detectors.head_densifier not in densifiers:
             extra[detectors.head_densifier] = head_densifier(cfg)
         table, hazards, depth_acc = ConfusionTable(), HazardTable(), cast(dict[int, list[dict]], {})
+        failures: dict[str, str] = {}
         for s in d.scenarios:
             frames = dm.scenario_frames(s, d.test_seed)
             for k, f in enumerate(frames):
                 ctx = FrameContext(f, densifiers, detectors, extra)
-                masks = score_frame(ctx, methods, (table, hazards), s, list(cfg.eval.regions))
+                live = {n: m for n, m in methods.items() if n not in failures}
+                masks = score_frame(ctx, live, (table, hazards), s, list(cfg.eval.regions), failures, log)
                 depth_acc.setdefault(s, []).append(depth_scores(ctx, cfg.eval.max_depth))
                 if k == figure_frame(frames) and cfg.eval.figures:
                     write_figures(out_dir / "figures", s, ctx, masks, cfg)
             log(f"scenario {s}: {len(frames)} test frames scored")
         rows = table_rows((table, hazards), [f"scenario{s}" for s in d.scenarios], list(cfg.eval.regions))
+        rows = [r for r in rows if table.owner.get(r["method"]) not in failures]
         depth_rows = depth_table(depth_acc)
         motion = motion_spread(cfg.eval.motion_scenario, d.test_seed) if cfg.eval.motion else []
         runtime = log.elapsed
         md = scenario_markdown(rows, depth_rows, motion, runtime, cfg)
-        full = {"rows": rows, "depth_rows": depth_rows, "motion": motion, "runtime_s": runtime}
+        full = {"rows": rows, "depth_rows": depth_rows, "motion": motion, "runtime_s": runtime, "failures": failures}
+        if failures:
+            md += "\n## Failed methods (no rows)\n\n" + "\n".join(f"* {n}: {e}" for n, e in failures.items()) + "\n"
         write_results(out_dir, rows, md, {**full, "config": OmegaConf.to_container(cfg, resolve=False)})
         print(md)
         return {**full, "out_dir": str(out_dir)}
 
 
-def score_frame(ctx: FrameContext, methods: dict, tables, scenario, regions) -> dict:
+def score_frame(ctx: FrameContext, methods: dict, tables, scenario, regions, failures=None, log=print) -> dict:
     """Every method's masks on one frame, added to the confusion and hazard tables under
-    ``(scenario<k>, row, region)``; returns ``{method config name: {row: mask}}``."""
+    ``(scenario<k>, row, region)``; returns ``{method config name: {row: mask}}``. A method that
+    raises is recorded in ``failures`` (name -> message) and logged; the others go on."""
     f = ctx.frame
     table, hazards = tables
     region = region_masks(f, VLP16, regions)
     out = {}
     for mname, method in methods.items():
-        out[mname] = method.masks(ctx)
+        try:
+            out[mname] = method.masks(ctx)
+        except Exception as e:
+            if failures is None:
+                raise
+            failures[mname] = f"{type(e).__name__}: {e}"
+            log(f"method {mname} failed on {f.name} and is left out: {failures[mname]}")
+            continue
         for row, mask in out[mname].items():
+            table.owner[row] = mname
             for rname, rmask in region.items():
                 key = (f"scenario{scenario}", row, rname)
                 table.update(key, mask[rmask], f.gt_free[rmask])
@@ -112,7 +126,10 @@ def depth_scores(ctx: FrameContext, max_depth: float) -> dict:
     m = (f.gt_range > 0) & (f.gt_range < max_depth)
     out = {}
     for name in ctx.densifiers:
-        dn = ctx.densified(name)
+        try:
+            dn = ctx.densified(name)
+        except Exception:  # reported by the method that uses it
+            continue
         e = depth_errors(dn.depth, f.gt_range, m)
         u = uncertainty_metrics(dn.depth, dn.variance, f.gt_range, m) if dn.variance is not None else {}
         out[name] = {**e, **u, "ms": dn.ms}
