@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -100,8 +101,15 @@ class Sequence:
         self.camera = camera_from_dict(m["camera"], str(mpath))
         _need(m["extrinsics"], ("matrix",), f"{mpath}: extrinsics")
         self.extrinsics = Extrinsics(torch.tensor(m["extrinsics"]["matrix"], dtype=torch.float64))
+        if not isinstance(m["frames"], list):
+            raise ValueError(f"{mpath}: 'frames' must be a list, got {type(m['frames']).__name__}")
         for i, f in enumerate(m["frames"]):
             _need(f, ("image", "lidar", "pose"), f"{mpath}: frames[{i}]")
+            for key in ("image", "lidar"):
+                if not isinstance(f[key], str):
+                    raise ValueError(f"{mpath}: frames[{i}].{key} must be a file name, got {f[key]!r}")
+            if np.asarray(f["pose"], dtype=object).shape != (4, 4):
+                raise ValueError(f"{mpath}: frames[{i}].pose must be a 4x4 matrix")
         self.name = m.get("name", self.root.name)
 
     def __len__(self) -> int:
@@ -150,6 +158,11 @@ class Sequence:
             k: (torch.from_numpy(lid[k]) if k in lid else None) for k in ("ring", "t", "intensity", "label", "instance")
         }
         gt = _load_npz(self.root / f["gt"]) if f.get("gt") else {}
+        for key, arr in gt.items():
+            if key in ("range", "label", "free", "instance") and arr.shape != (cam.height, cam.width):
+                raise ValueError(
+                    f"{self.root / f['gt']}: ground truth {key!r} is {arr.shape}, camera is {(cam.height, cam.width)}"
+                )
         h_l, h_c = self.rig_heights()
         return Frame(
             points=pts,
@@ -198,8 +211,8 @@ def _load_npz(path: Path) -> dict[str, np.ndarray]:
     try:
         with np.load(path, allow_pickle=False) as z:
             return {k: z[k] for k in z.files}
-    except (ValueError, OSError, EOFError) as e:
-        raise ValueError(f"{path}: corrupt or not an .npz file ({e})") from None
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile, KeyError) as e:  # truncated: what a killed writer leaves
+        raise ValueError(f"{path}: corrupt or not an .npz file ({type(e).__name__}: {e})") from None
 
 
 class SequenceWriter:

@@ -43,8 +43,8 @@ class Extrinsics:
     Args:
         matrix: (4, 4) homogeneous transform, ``p_cam = matrix @ [p_lidar, 1]``.
 
-    The last row must be ``[0, 0, 0, 1]`` and the rotation block orthonormal (checked to 1e-3,
-    so that rounded calibration files pass).
+    The last row must be ``[0, 0, 0, 1]`` and the rotation block a rotation: orthonormal (checked
+    to 1e-3, so that rounded calibration files pass) with determinant +1 (a mirror is refused).
     """
 
     def __init__(self, matrix: torch.Tensor | Sequence):
@@ -64,6 +64,8 @@ class Extrinsics:
         eye = torch.eye(3, dtype=m.dtype, device=m.device)
         if not torch.allclose(r @ r.T, eye, atol=1e-3):
             raise ValueError("extrinsic rotation block is not orthonormal (tolerance 1e-3)")
+        if float(torch.linalg.det(r.double())) < 0:
+            raise ValueError("extrinsic rotation block is a reflection (determinant -1), not a rotation")
         self.matrix = m
 
     @classmethod

@@ -178,6 +178,11 @@ def estimate_rings(points: torch.Tensor, n_rings: int, method: str = "elevation"
         raise ValueError(f"points must have shape (N, 3), got {tuple(points.shape)}")
     if points.shape[0] == 0:
         return torch.zeros(0, dtype=torch.long, device=points.device)
+    if not torch.isfinite(points).all():
+        raise ValueError(
+            f"{int((~torch.isfinite(points).all(1)).sum())} of {points.shape[0]} points are NaN/inf: "
+            "drop them before estimating rings (readers do)"
+        )
     if method == "scan":
         yaw = torch.atan2(points[:, 1].double(), points[:, 0].double())
         start = (yaw[:-1] < 0) & (yaw[1:] >= 0) & ((yaw[1:] - yaw[:-1]) < 1.0)

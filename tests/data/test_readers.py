@@ -132,3 +132,38 @@ def test_pcd_lying_sizes_are_refused_before_allocating(tmp_path):
         with pytest.raises(ValueError, match=name):
             read_pcd(tmp_path / name)
         assert time.perf_counter() - t0 < 1.0, name
+
+
+def test_hostile_sequences_and_geometry_are_clear_errors(tmp_path):
+    import torch
+
+    from fusionnet.data.sequence import Sequence
+    from fusionnet.data.simulate import simulate_sequence
+    from fusionnet.geometry import Extrinsics, estimate_rings
+
+    mirror = torch.eye(4, dtype=torch.float64)
+    mirror[1, 1] = -1.0
+    with pytest.raises(ValueError, match="reflection"):
+        Extrinsics(mirror)
+    pts = torch.randn(100, 3)
+    pts[7, 0] = float("nan")
+    with pytest.raises(ValueError, match="NaN"):
+        estimate_rings(pts, 16)
+    out = simulate_sequence(4, tmp_path / "s", frames=1, width=64, height=32, progress=False)
+    gt = sorted((out / "gt").glob("*.npz"))[0]
+    with np.load(gt) as z:
+        arrays = {k: z[k] for k in z.files}
+    np.savez(gt, **{**arrays, "range": np.zeros((10, 10), np.float32)})
+    with pytest.raises(ValueError, match="ground truth 'range'"):
+        Sequence(out).load(0)
+    gt.write_bytes(gt.read_bytes()[:100])  # what a killed writer leaves
+    with pytest.raises(ValueError, match=f"{gt.name}: corrupt"):
+        Sequence(out).load(0)
+    m = json.loads((out / "manifest.json").read_text())
+    for bad, needle in (
+        ({**m, "frames": {"0": 1}}, "must be a list"),
+        ({**m, "frames": [{**m["frames"][0], "pose": 3}]}, "4x4"),
+    ):
+        (out / "manifest.json").write_text(json.dumps(bad))
+        with pytest.raises(ValueError, match=needle):
+            Sequence(out)

@@ -104,6 +104,10 @@ def evaluate_holdout(
     rows = []
     for frame in frames:
         splits = _splits(frame, protocol, keep_every, offset)
+        if not any(bool((s.sparse > 0).any()) for s in splits):
+            raise ValueError(f"{frame.name}: no input pixel (no LiDAR return lands in the image)")
+        if not any(bool((s.target > 0).any()) for s in splits):
+            raise ValueError(f"{frame.name}: no scored return (the held-out rings do not reach the image)")
         grey = frame.grey[None, None].to(dtype)
         for name, module in densifiers.items():
             try:  # one failing method is reported in its row; the others still run
@@ -137,6 +141,8 @@ class HoldoutEvaluation:
     def run(self, cfg: DictConfig, out_dir: Path, log: Log) -> dict:
         d = cfg.data
         frames = real_frames(d)
+        if not frames:
+            raise ValueError(f"{d.name}: no frames to evaluate")
         log(f"{d.name}: {len(frames)} frames read")
         densifiers = build_densifiers(cfg)
         protocol = d.get("protocol", "every")
