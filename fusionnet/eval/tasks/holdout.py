@@ -87,6 +87,7 @@ def evaluate_holdout(
     noisy_variance: bool = True,
     fit_iters: int = 0,
     protocol: str = "every",
+    collect: dict | None = None,
 ) -> list[dict]:
     """One row per (frame, method): ``dataset, frame, method, mae, rmse, nll, cov1, cov2, ause, ms, n_points``.
 
@@ -100,6 +101,8 @@ def evaluate_holdout(
             plus ``sigma_n^2``), since the held-out returns are noisy measurements too.
         fit_iters: if > 0, fit each GP's hyperparameters by type-II maximum likelihood on the
             frame's *input* rings first (the held-out rings are never seen); a copy is fitted.
+        collect: if given, ``collect[method]`` gathers the standardised errors ``(pred - target) / sd``
+            of every scored return (for calibration curves).
     """
     rows = []
     for frame in frames:
@@ -129,6 +132,9 @@ def evaluate_holdout(
             row.update(range_bin_errors(pred, target))
             if vars_:
                 row.update(uncertainty_metrics(pred, torch.cat(vars_), target))
+                if collect is not None:
+                    z = (pred - target) / torch.cat(vars_).clamp_min(1e-12).sqrt()
+                    collect.setdefault(row["method"], []).append(z.detach().double())
             else:
                 row.update(nll=math.nan, cov1=math.nan, cov2=math.nan, ause=math.nan)
             rows.append(row)

@@ -1,0 +1,126 @@
+"""Kernel ablation (``fusionnet-eval experiment=kernel_ablation``): GP kernels x prior mean x depth
+space, scored by the beam hold-out on the shipped real sets and on the built-in scenarios' test
+rendering; one row per (dataset, variant), a Markdown table and a calibration plot."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, cast
+
+import cv2
+import numpy as np
+import torch
+from hydra import compose
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+
+from fusionnet.config import _hydra_context, compose_option
+from fusionnet.data.sources import real_frames
+from fusionnet.eval.tables import markdown_table
+from fusionnet.eval.tasks.common import Log, write_results
+from fusionnet.eval.tasks.holdout import evaluate_holdout
+from fusionnet.viz.images import save_rgb
+
+COLUMNS = ("dataset", "kernel", "mean", "space", "mae", "rmse", "nll", "cov1", "cov2", "ause", "ms", "n_points")
+LEVELS = np.linspace(0.05, 0.99, 40)
+
+
+def gp_variant(kernel: str, mean: str, space: str):
+    """The paper's GP with ``densifier/kernel=<kernel>``, prior ``mean`` (``constant`` or ``fill``:
+    the guided fill) in ``linear`` or ``log`` depth (log: noise and signal scales in log units)."""
+    with _hydra_context():
+        node = compose("eval", overrides=["densifier=gp", f"densifier/kernel={kernel}"]).densifier
+    node = cast(dict[str, Any], OmegaConf.to_container(node, resolve=True))
+    if mean == "fill":
+        node.update(mean="fill", prior={"_target_": "fusionnet.densify.GuidedDensifier", "window": 31, "eps": 0.01})
+    else:
+        node["mean"] = mean
+    if space == "log":
+        node.update(log_depth=True, noise_std=0.02, noise_floor=0.005)
+        node["kernel"]["outputscale"] = 0.05
+    return instantiate(node)
+
+
+def _frames(name: str, cfg: DictConfig, per_scenario: int):
+    """Frames and hold-out settings of one dataset (``scenarios``: the test rendering)."""
+    if name == "scenarios":
+        dm = instantiate(cfg.data.datamodule)
+        dm.prepare_data()
+        frames = []
+        for s in cfg.data.scenarios:
+            fs = dm.scenario_frames(s, cfg.data.test_seed)
+            frames += [fs[i] for i in np.linspace(0, len(fs) - 1, per_scenario).round().astype(int)]
+        return frames, 2, "every"
+    d = compose_option("data", name)
+    return real_frames(d), int(d.keep_every), str(d.get("protocol", "every"))
+
+
+def pooled(rows: list[dict]) -> dict:
+    """Per-point pooling of per-frame rows: MAE, NLL and coverages weighted by points, RMSE from
+    the pooled squared error, AUSE averaged, time median."""
+    n = np.array([r["n_points"] for r in rows], float)
+    w = n / max(n.sum(), 1)
+    out = {"n_points": int(n.sum()), "ms": float(np.median([r["ms"] for r in rows]))}
+    for k in ("mae", "nll", "cov1", "cov2"):
+        out[k] = float(np.sum(w * np.array([r[k] for r in rows], float)))
+    out["rmse"] = float(math.sqrt(np.sum(w * np.array([r["rmse"] for r in rows], float) ** 2)))
+    out["ause"] = float(np.nanmean([r["ause"] for r in rows]))
+    return out
+
+
+def coverage_curve(z: torch.Tensor) -> np.ndarray:
+    """Empirical coverage of the central intervals of nominal probability ``LEVELS``."""
+    q = torch.distributions.Normal(0.0, 1.0).icdf(torch.tensor((1 + LEVELS) / 2))
+    a = z.abs().double()
+    return np.array([float((a <= qq).double().mean()) for qq in q])
+
+
+def calibration_plot(path: Path, curves: dict[str, np.ndarray], size: int = 480) -> Path:
+    """Empirical vs nominal coverage, one line per variant (the diagonal is perfect calibration)."""
+    img = np.full((size, size, 3), 255, np.uint8)
+    m = 40
+
+    def px(x, y):
+        return int(m + x * (size - 2 * m)), int(size - m - y * (size - 2 * m))
+
+    cv2.rectangle(img, px(0, 0), px(1, 1), (0, 0, 0), 1)
+    cv2.line(img, px(0, 0), px(1, 1), (150, 150, 150), 1, cv2.LINE_AA)
+    rng = np.random.default_rng(0)
+    for i, (name, c) in enumerate(curves.items()):
+        col = tuple(int(v) for v in rng.integers(0, 200, 3))
+        pts = np.array([px(x, y) for x, y in zip(LEVELS, c, strict=True)], np.int32)
+        cv2.polylines(img, [pts], False, col, 1, cv2.LINE_AA)
+        cv2.putText(img, name, (m + 5, m + 14 * (i + 1)), cv2.FONT_HERSHEY_SIMPLEX, 0.35, col, 1, cv2.LINE_AA)
+    cv2.putText(img, "nominal coverage", (size // 2 - 50, size - 10), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1)
+    cv2.putText(img, "empirical", (2, m - 10), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1)
+    return save_rgb(path, img)
+
+
+class KernelAblation:
+    """Every (kernel, mean, space) of ``cfg.ablation`` on every dataset of ``cfg.ablation.datasets``."""
+
+    def run(self, cfg: DictConfig, out_dir: Path, log: Log) -> dict:
+        a = cfg.ablation
+        variants = {f"{k}/{m}/{s}": gp_variant(k, m, s) for k in a.kernels for m in a.means for s in a.depth_spaces}
+        rows: list[dict] = []
+        curves: dict[str, list] = {}
+        for name in a.datasets:
+            frames, keep, protocol = _frames(name, cfg, int(a.scenario_frames))
+            collect: dict = {}
+            per_frame = evaluate_holdout(frames, variants, keep, 0, name, protocol=protocol, collect=collect)
+            for v in variants:
+                mine = [r for r in per_frame if r["method"] == f"depth:{v}" and "error" not in r]
+                if mine:
+                    k, m, s = v.split("/")
+                    rows.append({"dataset": name, "kernel": k, "mean": m, "space": s, **pooled(mine)})
+                    curves.setdefault(v, []).extend(collect.get(f"depth:{v}", []))
+            log(f"{name}: {len(frames)} frames, {len(variants)} variants scored")
+        plot = calibration_plot(
+            out_dir / "figures" / "calibration.png", {v: coverage_curve(torch.cat(z)) for v, z in curves.items() if z}
+        )
+        md = "# Kernel ablation (beam hold-out; pooled over each dataset's frames)\n\n" + markdown_table(rows, COLUMNS)
+        md += f"\n\nCalibration plot: {plot}. Runtime {log.elapsed:.0f} s.\n"
+        write_results(out_dir, rows, md)
+        print(md)
+        return {"rows": rows, "runtime_s": log.elapsed, "out_dir": str(out_dir)}
