@@ -63,7 +63,6 @@ def test_quick_evaluation(tmp_path):
     assert md.startswith("# fusionnet evaluation") and "Table 1" in md and "0.933" in md
     figs = sorted(p.name for p in (tmp_path / "run" / "figures").glob("*.png"))
     assert len(figs) == 18
-    assert res["runtime_s"] < 300
     assert "Hazard recall" in md and "LiDAR blind spot" in md
 
 

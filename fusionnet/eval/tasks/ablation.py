@@ -53,7 +53,8 @@ def _frames(name: str, cfg: DictConfig, per_scenario: int):
             frames += [fs[i] for i in np.linspace(0, len(fs) - 1, per_scenario).round().astype(int)]
         return frames, 2, "every"
     d = compose_option("data", name)
-    return real_frames(d), int(d.keep_every), str(d.get("protocol", "every"))
+    # one split per frame everywhere (a leave-one-ring-out protocol would run every variant 16-32 times)
+    return real_frames(d), int(d.keep_every), "every"
 
 
 def pooled(rows: list[dict]) -> dict:
