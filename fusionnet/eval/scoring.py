@@ -8,28 +8,7 @@ import math
 import torch
 from torchmetrics.classification import BinaryStatScores
 
-
-def scores_from_counts(tp: int, fp: int, tn: int, fn: int) -> dict:
-    """Accuracy, precision, TPR, F1, IoU (NaN where undefined) and the pixel count.
-
-    Example:
-        >>> s = scores_from_counts(tp=1, fp=1, tn=1, fn=1)
-        >>> s["accuracy"], s["precision"], s["tpr"], s["n_pixels"]
-        (0.5, 0.5, 0.5, 4)
-    """
-    n = tp + fp + fn + tn
-
-    def r(a, b):
-        return a / b if b else math.nan
-
-    return {
-        "accuracy": r(tp + tn, n),
-        "precision": r(tp, tp + fp),
-        "tpr": r(tp, tp + fn),
-        "f1": r(2 * tp, 2 * tp + fp + fn),
-        "iou": r(tp, tp + fp + fn),
-        "n_pixels": n,
-    }
+from fusionnet.metrics.masks import scores_from_counts
 
 
 class ConfusionTable:

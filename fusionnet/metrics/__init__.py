@@ -8,10 +8,11 @@ from fusionnet.metrics.depth import (
     sparsification_curve,
     uncertainty_metrics,
 )
-from fusionnet.metrics.masks import mask_metrics
+from fusionnet.metrics.masks import mask_metrics, scores_from_counts
 
 __all__ = [
     "mask_metrics",
+    "scores_from_counts",
     "ause",
     "coverage",
     "depth_errors",

@@ -29,19 +29,29 @@ def mask_metrics(pred: torch.Tensor, gt: torch.Tensor, valid: torch.Tensor | Non
         if valid.shape != gt.shape:
             raise ValueError(f"valid {tuple(valid.shape)} does not match gt {tuple(gt.shape)}")
         p, g = p[valid.bool()], g[valid.bool()]
-    n = p.numel()
     tp = int((p & g).sum())
     fp = int((p & ~g).sum())
     fn = int((~p & g).sum())
+    return scores_from_counts(tp, fp, p.numel() - tp - fp - fn, fn)
+
+
+def scores_from_counts(tp: int, fp: int, tn: int, fn: int) -> dict:
+    """Accuracy, precision, TPR, F1, IoU (NaN where undefined) and the pixel count of confusion counts.
+
+    Example:
+        >>> s = scores_from_counts(tp=1, fp=1, tn=1, fn=1)
+        >>> s["accuracy"], s["precision"], s["tpr"], s["n_pixels"]
+        (0.5, 0.5, 0.5, 4)
+    """
+    n = tp + fp + fn + tn
 
     def ratio(a, b):
         return a / b if b else math.nan
 
-    prec, tpr = ratio(tp, tp + fp), ratio(tp, tp + fn)
     return {
-        "accuracy": ratio(n - fp - fn, n),
-        "precision": prec,
-        "tpr": tpr,
+        "accuracy": ratio(tp + tn, n),
+        "precision": ratio(tp, tp + fp),
+        "tpr": ratio(tp, tp + fn),
         "f1": ratio(2 * tp, 2 * tp + fp + fn),
         "iou": ratio(tp, tp + fp + fn),
         "n_pixels": n,

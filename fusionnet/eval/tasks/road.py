@@ -13,9 +13,9 @@ from omegaconf import DictConfig, OmegaConf
 from torchmetrics.classification import BinaryPrecisionRecallCurve
 
 from fusionnet.data.frame import read_image_rgb, rgb_to_grey
-from fusionnet.eval.scoring import ConfusionTable
 from fusionnet.eval.tables import SCORE_COLUMNS, SCORE_HEADERS, markdown_table
 from fusionnet.eval.tasks.common import Log, write_results
+from fusionnet.metrics.masks import mask_metrics
 from fusionnet.train.detectors import load_or_train_detectors
 from fusionnet.viz.figures import fig11
 
@@ -63,10 +63,9 @@ class RoadTransferEvaluation:
                     probs[name] = torch.sigmoid(h({"grey": grey[None, None]}))[0, 0]
             masks = {"ground truth": road & valid}
             for name, p in probs.items():
-                table = ConfusionTable()
-                table.update((name,), (p > 0.5)[valid], road[valid])
                 mf, th = max_f(p, road, valid)
-                row = {"dataset": d.name, "frame": Path(fr.image).stem, "method": name, **table.scores((name,))}
+                row = {"dataset": d.name, "frame": Path(fr.image).stem, "method": name}
+                row.update(mask_metrics(p > 0.5, road, valid))
                 rows.append({**row, "max_f": mf, "max_f_threshold": th})
                 masks[name] = p > 0.5
             if cfg.eval.figures:
