@@ -59,10 +59,11 @@ def _splits(frame: Frame, protocol: str, keep_every: int, offset: int) -> list:
 def _run_splits(module, grey, splits, dtype, noisy_variance: bool):
     """Predictions, variances, targets at the target pixels of every split, and the times (ms)."""
     preds, vars_, targets, times = [], [], [], []
-    for split in splits:
+    for k, split in enumerate(splits):
         sparse = split.sparse[None, None].to(dtype)
         with torch.inference_mode():
-            module(grey, sparse)  # warm-up (allocations, thread pools)
+            if k == 0:
+                module(grey, sparse)  # warm-up (allocations, thread pools), once per frame and method
             t0 = time.perf_counter()
             depth, var = module(grey, sparse)
             times.append((time.perf_counter() - t0) * 1e3)

@@ -61,12 +61,13 @@ class ScenarioEvaluation:
         failures: dict[str, str] = {}
         for s in d.scenarios:
             frames = dm.scenario_frames(s, d.test_seed)
+            fig_k = figure_frame(frames) if cfg.eval.figures else -1
             for k, f in enumerate(frames):
                 ctx = FrameContext(f, densifiers, detectors, extra)
                 live = {n: m for n, m in methods.items() if n not in failures}
                 masks = score_frame(ctx, live, (table, hazards), s, list(cfg.eval.regions), failures, log)
                 depth_acc.setdefault(s, []).append(depth_scores(ctx, cfg.eval.max_depth))
-                if k == figure_frame(frames) and cfg.eval.figures:
+                if k == fig_k:
                     write_figures(out_dir / "figures", s, ctx, masks, cfg)
             log(f"scenario {s}: {len(frames)} test frames scored")
         rows = table_rows((table, hazards), [f"scenario{s}" for s in d.scenarios], list(cfg.eval.regions))
