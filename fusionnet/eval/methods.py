@@ -119,6 +119,8 @@ class _GridMethod(FreeSpaceMethod):
         self.spec = GridSpec(resolution, size)
         self.obstacle_height = float(obstacle_height)
         self.image_source = str(image_source)
+        if self.image_source != "svm" and not self.image_source.startswith("head:"):
+            raise ValueError(f"image_source must be 'svm' or a head row name like 'head:grey', got {image_source!r}")
         self.suffix = "" if self.image_source == "svm" else f"[{self.image_source}]"
 
     def lidar_grid(self, ctx):
@@ -130,8 +132,18 @@ class _GridMethod(FreeSpaceMethod):
         return image_probability(ctx, self.image_source)
 
     def has_image_source(self, ctx) -> bool:
-        """False when the configured head was not trained (``model.enabled=false``): no row then."""
-        return self.image_source == "svm" or self.image_source in ctx.detectors.heads
+        """False when no head was trained (``model.enabled=false``): no row then. A head that is not
+        among the trained ones is a configuration error."""
+        if self.image_source == "svm":
+            return True
+        if not ctx.detectors.heads:
+            return False
+        if self.image_source not in ctx.detectors.heads:
+            raise ValueError(
+                f"image_source {self.image_source!r} is not a trained head (have {sorted(ctx.detectors.heads)}; "
+                "add its inputs to model.ablation)"
+            )
+        return True
 
     def image_grid(self, ctx):
         f = ctx.frame

@@ -213,3 +213,18 @@ def test_a_failing_densifier_on_real_data_keeps_the_other_rows(tmp_path):
     assert by["depth:nearest"]["rmse"] > 0 and "max_depth" in by["depth:ipb"]["error"]
     auto = evaluate_holdout(frames, {"ipb": MorphologicalDensifier()})  # sized to the sensor: works
     assert auto[0]["rmse"] > 0 and "error" not in auto[0]
+
+
+def test_image_source_typos_are_errors_not_missing_rows():
+    from types import SimpleNamespace
+
+    from fusionnet.eval.methods import UncertaintyFusion
+
+    with pytest.raises(ValueError, match="image_source"):
+        UncertaintyFusion(image_source="hed:grey")
+    m = UncertaintyFusion(image_source="head:gray")
+    assert m.suffix == "[head:gray]"
+    no_heads = SimpleNamespace(detectors=SimpleNamespace(heads={}))
+    assert m.has_image_source(no_heads) is False  # model.enabled=false: the row is simply absent
+    with pytest.raises(ValueError, match="not a trained head"):
+        m.has_image_source(SimpleNamespace(detectors=SimpleNamespace(heads={"head:grey": None})))
