@@ -67,3 +67,26 @@ def test_two_processes_write_the_same_files_as_one(seq, tmp_path):
             assert np.array_equal(a["depth"], b["depth"]) and np.array_equal(
                 a["variance"], b["variance"], equal_nan=True
             )
+
+
+def test_reader_frames_are_loaded_lazily_and_resume(tmp_path):
+    from tests.conftest import KITTI_ROOT, need
+
+    need(KITTI_ROOT)
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose(
+            "densify",
+            overrides=[
+                "data=kitti_object",
+                "data.frames=[000001]",
+                "densifier=nearest",
+                f"out={tmp_path / 'k'}",
+                "trainer.enable_progress_bar=false",
+            ],
+        )
+    first = densify_dataset(cfg)
+    assert first["densified"] == 1 and first["files"] == ["kitti_000001.npz"]
+    mtime = (tmp_path / "k" / "kitti_000001.npz").stat().st_mtime_ns
+    again = densify_dataset(cfg)  # the name is known only once loaded: skipped before densifying
+    assert again["densified"] == 0 and again["skipped"] == 1
+    assert (tmp_path / "k" / "kitti_000001.npz").stat().st_mtime_ns == mtime

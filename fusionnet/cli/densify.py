@@ -6,8 +6,10 @@ temporary name and renamed into place, so an interrupted run never leaves a part
 
 from __future__ import annotations
 
+import functools
 import os
 import re
+from collections.abc import Callable
 from pathlib import Path
 
 import hydra
@@ -15,14 +17,13 @@ import lightning as L
 import numpy as np
 import torch
 from hydra.utils import instantiate
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 from torch.utils.data import Dataset
 
 from fusionnet.cli.errors import run_reporting_user_errors
 from fusionnet.config import CONFIG_DIR, register_resolvers
 from fusionnet.data.frame import Frame
 from fusionnet.data.sequence import Sequence
-from fusionnet.data.sources import real_frames
 
 
 def safe_name(name: str) -> str:
@@ -36,16 +37,17 @@ def safe_name(name: str) -> str:
 
 
 class FrameInputs(Dataset):
-    """(grey, sparse, name) of the frames still to densify (loaded lazily from a frame factory)."""
+    """(grey, sparse, name) of frames loaded one at a time by ``(name, loader)`` pairs (the name is
+    None where only loading tells it, e.g. a reader that names its frames)."""
 
-    def __init__(self, frames: list[Frame]):
-        self.frames = frames
+    def __init__(self, items: list[tuple[str | None, Callable[[], Frame]]]):
+        self.items = items
 
     def __len__(self) -> int:
-        return len(self.frames)
+        return len(self.items)
 
     def __getitem__(self, i: int) -> dict:
-        f = self.frames[i]
+        f = self.items[i][1]()
         return {"grey": f.grey[None], "sparse": f.sparse[None].float(), "name": safe_name(f.name)}
 
 
@@ -70,6 +72,8 @@ class DensifyWriter(L.LightningModule):
         self.densifier, self.out_dir = densifier, Path(out_dir)
 
     def predict_step(self, batch, batch_idx):
+        if (self.out_dir / f"{batch['name']}.npz").is_file():  # named only once loaded: already done
+            return None
         grey, sparse = batch["grey"][None].to(self.device), batch["sparse"][None].to(self.device)
         with torch.inference_mode():
             d, v = self.densifier(grey, sparse)
@@ -79,38 +83,47 @@ class DensifyWriter(L.LightningModule):
         return batch["name"]
 
 
-def dataset_frames(cfg: DictConfig) -> list[Frame]:
-    """The frames of ``cfg.data``: a real dataset (reader + frames), a sequence folder, or the
-    built-in scenarios (every frame of the test rendering)."""
+def _sequence_items(seq: Sequence) -> list[tuple[str | None, Callable[[], Frame]]]:
+    return [(seq.frame_name(i), functools.partial(seq.load, i)) for i in range(len(seq))]
+
+
+def dataset_items(cfg: DictConfig) -> list[tuple[str | None, Callable[[], Frame]]]:
+    """``(name, loader)`` of every frame of ``cfg.data`` (nothing is loaded yet): a sequence folder, the
+    built-in scenarios (every frame of the test rendering), or a real dataset (reader + frames)."""
     d = cfg.data
     if d.get("datamodule") is not None:
         dm = instantiate(d.datamodule)
         dm.prepare_data()
-        return dm.frames_of(d.test_seed)
+        return [it for s in d.scenarios for it in _sequence_items(Sequence(dm.sequence_dir(s, d.test_seed)))]
     if d.get("path") is not None:
-        return Sequence(d.path).frames()
-    return real_frames(d)
+        return _sequence_items(Sequence(d.path))
+    return [
+        (None, functools.partial(instantiate, OmegaConf.merge(d.reader, {} if fr is None else {"frame": fr})))
+        for fr in d.frames
+    ]
 
 
 def densify_dataset(cfg: DictConfig) -> dict:
-    """Densify every frame of ``cfg.data`` with ``cfg.densifier`` into ``cfg.out``; returns counts."""
+    """Densify every frame of ``cfg.data`` with ``cfg.densifier`` into ``cfg.out``, loading frames one
+    at a time; returns how many files were written and how many were there already."""
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
-    frames = dataset_frames(cfg)
-    if not frames:
+    items = dataset_items(cfg)
+    if not items:
         raise ValueError(f"no frames in data={cfg.data.get('name', 'config')}")
-    names = [safe_name(f.name) for f in frames]
-    if len(set(names)) != len(names):
+    named = [n for n, _ in items if n is not None]
+    if len(set(named)) != len(named):
         raise ValueError("frame names are not unique; cannot name one file per frame")
-    todo = [f for f, n in zip(frames, names, strict=True) if not (out / f"{n}.npz").is_file()]
-    skipped = len(frames) - len(todo)
+    before = {p.name for p in out.glob("*.npz")}
+    todo = [(n, load) for n, load in items if n is None or f"{safe_name(n)}.npz" not in before]
     if todo:
         loader = torch.utils.data.DataLoader(FrameInputs(todo), batch_size=1, collate_fn=_single)
         trainer = instantiate(cfg.trainer, logger=False, enable_checkpointing=False, default_root_dir=str(out))
         trainer.predict(DensifyWriter(instantiate(cfg.densifier), out), loader, return_predictions=False)
     written = sorted(p.name for p in out.glob("*.npz"))
-    print(f"fusionnet-densify: {len(todo)} frames densified, {skipped} already there; {len(written)} files in {out}")
-    return {"densified": len(todo), "skipped": skipped, "files": written}
+    new = len(set(written) - before)
+    print(f"fusionnet-densify: {new} frames densified, {len(items) - new} already there; {len(written)} files in {out}")
+    return {"densified": new, "skipped": len(items) - new, "files": written}
 
 
 @hydra.main(version_base="1.3", config_path=str(CONFIG_DIR), config_name="densify")

@@ -171,7 +171,7 @@ class Sequence:
             extrinsics=self.extrinsics_of(i),
             intensity=opt["intensity"],
             ring=None if opt["ring"] is None else opt["ring"].long(),
-            name=f"{self.name}_{i % len(self):03d}",
+            name=self.frame_name(i),
             index=i % len(self),
             times=opt["t"],
             lidar_label=opt["label"],
@@ -187,6 +187,10 @@ class Sequence:
             h_l=h_l,
             h_c=h_c,
         )
+
+    def frame_name(self, i: int) -> str:
+        """The name of frame ``i`` (``<sequence>_<index>``), known without loading it."""
+        return f"{self.name}_{i % len(self):03d}"
 
     def rig_heights(self) -> tuple[float | None, float | None]:
         """``(h_l, h_c)`` from the manifest's ``rig`` (None when the recording does not say)."""
