@@ -31,7 +31,7 @@ register_resolvers()
 
 
 @contextmanager
-def _hydra_context():
+def hydra_context():
     """Hydra's compose API inside a running app (its GlobalHydra) or outside one (tests, scripts)."""
     from hydra import initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
@@ -59,7 +59,7 @@ def compose_option(group: str, name: str, primary: str = "eval") -> DictConfig:
 
     if name not in group_options(group):
         raise ValueError(f"unknown {group} {name!r}; known: {group_options(group)}")
-    with _hydra_context():
+    with hydra_context():
         cfg = compose(primary, overrides=[f"{group}={name}"])
     return cfg[group]
 

@@ -22,7 +22,7 @@ import torch
 from hydra import compose
 from hydra.utils import instantiate
 
-from fusionnet.config import _hydra_context, compose_option
+from fusionnet.config import compose_option, hydra_context
 from fusionnet.densify.calibration import fit_on_inputs, split_rings
 from fusionnet.eval.context import predictive_noise
 from fusionnet.eval.tasks.holdout import real_frames
@@ -68,7 +68,7 @@ def main() -> None:
     ap.add_argument("--iters", type=int, default=120)
     a = ap.parse_args()
     t0 = time.perf_counter()
-    with _hydra_context():
+    with hydra_context():
         cfg = compose("eval", overrides=[f"data={a.data}"])
     k = int(cfg.data.keep_every) if cfg.data.get("protocol", "every") == "every" else 2
     frames = real_frames(cfg.data)

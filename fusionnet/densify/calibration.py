@@ -1,10 +1,8 @@
 """Fitting a GP densifier honestly on the *input* of a ring hold-out: type-II maximum likelihood on
-the kept rings' pixels, and a predictive-variance calibration from a second hold-out *inside* the
-kept rings (half of them predict the other half). The held-out (scored) rings never reach either."""
+the kept rings' pixels, and the split *inside* the kept rings (half of them predict the other half)
+on which ``scripts/fit_gp.py`` calibrates the variance. The held-out (scored) rings reach neither."""
 
 from __future__ import annotations
-
-import math
 
 import torch
 import torch.nn.functional as F
@@ -35,26 +33,6 @@ def fit_on_inputs(
     return gp.fit_points(x, y, torch.cat(ls), iters=iters)
 
 
-def variance_scale(errors: torch.Tensor, variances: torch.Tensor, level: float = 0.6827) -> float:
-    """The factor on the predictive variance that makes ``level`` of the standardised errors fall
-    within one standard deviation (the ±1σ interval exact on these data).
-
-    Example:
-        >>> e = torch.randn(100_000, generator=torch.Generator().manual_seed(0)) * 2.0
-        >>> round(variance_scale(e, torch.ones_like(e)), 1)
-        4.0
-    """
-    z = (errors.abs() / variances.clamp_min(1e-12).sqrt()).double()
-    if z.numel() == 0:
-        raise ValueError("no scored point to calibrate on")
-    return float(torch.quantile(z, level)) ** 2
-
-
-def log_space_scale(errors_log: torch.Tensor, var_log: torch.Tensor, level: float = 0.6827) -> float:
-    """As :func:`variance_scale` for log-depth errors against the log-space predictive variance."""
-    return variance_scale(errors_log, var_log, level)
-
-
 def split_rings(ring: torch.Tensor, keep_every: int) -> tuple[torch.Tensor, torch.Tensor]:
     """Masks (N,) of the calibration split *within* the input rings ``ring % keep_every == 0``:
     every other input ring predicts the ones in between."""
@@ -63,4 +41,4 @@ def split_rings(ring: torch.Tensor, keep_every: int) -> tuple[torch.Tensor, torc
     return inp & (k % 2 == 0), inp & (k % 2 == 1)
 
 
-__all__ = ["fit_on_inputs", "log_space_scale", "split_rings", "variance_scale", "math"]
+__all__ = ["fit_on_inputs", "split_rings"]

@@ -63,12 +63,13 @@ def guided_fill(grey: torch.Tensor, sparse: torch.Tensor, radius: int = 15, eps:
     g = grey.to(sparse.dtype)
     both = guided_filter(g, torch.cat((sparse, mask), 1), radius, eps)  # the map and its mask at once
     num, den = both[:, :1], both[:, 1:]
-    near = nearest_fill(sparse)
     lo = -_window_max(-torch.where(mask > 0, sparse, torch.full_like(sparse, float("inf"))), radius)
     hi = _window_max(sparse, radius)
     out = num / den.clamp_min(min_weight)
     ok = (den > min_weight) & (out >= lo) & (out <= hi) & torch.isfinite(out)
-    return torch.where(ok, out, near)
+    if bool(ok.all()):
+        return out
+    return torch.where(ok, out, nearest_fill(sparse))  # the exact distance transform only when needed
 
 
 class GuidedDensifier(nn.Module):

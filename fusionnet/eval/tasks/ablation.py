@@ -15,7 +15,7 @@ from hydra import compose
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
-from fusionnet.config import _hydra_context, compose_option
+from fusionnet.config import compose_option, hydra_context
 from fusionnet.data.sources import real_frames
 from fusionnet.eval.tables import markdown_table
 from fusionnet.eval.tasks.common import Log, write_results
@@ -29,7 +29,7 @@ LEVELS = np.linspace(0.05, 0.99, 40)
 def gp_variant(kernel: str, mean: str, space: str):
     """The paper's GP with ``densifier/kernel=<kernel>``, prior ``mean`` (``constant`` or ``fill``:
     the guided fill) in ``linear`` or ``log`` depth (log: noise and signal scales in log units)."""
-    with _hydra_context():
+    with hydra_context():
         node = compose("eval", overrides=["densifier=gp", f"densifier/kernel={kernel}"]).densifier
     node = cast(dict[str, Any], OmegaConf.to_container(node, resolve=True))
     if mean == "fill":
