@@ -81,24 +81,85 @@ def _read_header(blob: bytes, path: Path) -> tuple[dict[str, list[str]], int]:
     return header, pos
 
 
+class PCDCloud(dict):
+    """The fields of a PCD file (name -> (N,) array, (N, C) for COUNT > 1) plus its layout.
+
+    ``width`` x ``height`` is the organisation (``height == 1``: unorganised); ``organized(name)``
+    reshapes a field to ``(height, width[, C])``; ``viewpoint`` is the 7 numbers of the header.
+    Padding fields (``_``) are dropped.
+    """
+
+    width: int
+    height: int
+    viewpoint: tuple[float, ...]
+
+    def organized(self, name: str) -> np.ndarray:
+        v = self[name]
+        return v.reshape(self.height, self.width, *v.shape[1:])
+
+
+def _layout(header: dict[str, list[str]], path: Path) -> tuple[list, list[int], int, int, int]:
+    """``(dtype spec, counts, points, width, height)`` from the header, all checked."""
+    fields = header["FIELDS"]
+    try:
+        sizes = [int(s) for s in header["SIZE"]]
+        counts = [int(c) for c in header.get("COUNT", ["1"] * len(fields))]
+        n = int(header["POINTS"][0])
+        width = int(header.get("WIDTH", [str(n)])[0])
+        height = int(header.get("HEIGHT", ["1"])[0])
+    except ValueError as e:
+        raise ValueError(f"{path}: PCD header SIZE/COUNT/POINTS/WIDTH/HEIGHT is not an integer ({e})") from None
+    types = header["TYPE"]
+    if not (len(fields) == len(sizes) == len(types) == len(counts)):
+        raise ValueError(f"{path}: PCD header FIELDS/SIZE/TYPE/COUNT lengths differ")
+    if n < 0 or min(counts) < 1 or min(sizes) < 1 or width < 0 or height < 0:
+        raise ValueError(f"{path}: PCD header has a negative POINTS/WIDTH/HEIGHT or a SIZE/COUNT below 1")
+    if width * height != n:
+        raise ValueError(f"{path}: PCD header says WIDTH {width} x HEIGHT {height} but POINTS {n}")
+    dtypes = []
+    for i, (f, s, t, c) in enumerate(zip(fields, sizes, types, counts, strict=True)):
+        if f == "_":  # padding (PCL, pointcloud_to_pcd): raw bytes of any declared type, dropped
+            dtypes.append((f"_pad{i}", f"V{s}", (c,)) if c > 1 else (f"_pad{i}", f"V{s}"))
+            continue
+        if (t.upper(), s) not in _TYPES:
+            raise ValueError(f"{path}: unsupported PCD field type {t}{s} for {f!r}")
+        if f in fields[:i]:
+            raise ValueError(f"{path}: PCD field {f!r} appears twice")
+        code = _TYPES[(t.upper(), s)]
+        dtypes.append((f, code, (c,)) if c > 1 else (f, code))
+    return dtypes, counts, n, width, height
+
+
 def _read_ascii(body: bytes, n: int, dtypes: list, counts: list[int], path: Path) -> dict[str, np.ndarray]:
     rows = [r for r in body.decode("ascii", errors="replace").split("\n") if r.strip()]
-    if len(rows) < n:
+    if len(rows) != n:
         raise ValueError(f"{path}: header says {n} points, ASCII data has {len(rows)} rows")
-    try:
-        vals = np.array(" ".join(rows[:n]).split(), dtype=np.float64)
-    except ValueError as e:
-        raise ValueError(f"{path}: ASCII data is not numeric ({e})") from None
     width = sum(counts)
-    if vals.size != n * width:
-        raise ValueError(f"{path}: ASCII data has {vals.size} values, expected {n} x {width}")
-    vals = vals.reshape(n, width)
+    cells = " ".join(rows).split()
+    if len(cells) != n * width:
+        raise ValueError(f"{path}: ASCII data has {len(cells)} values, expected {n} x {width}")
     out, col = {}, 0
     for (f, t, *_), c in zip(dtypes, counts, strict=True):
-        v = vals[:, col : col + c].astype(t)
-        out[f] = v[:, 0] if c == 1 else v
+        if not f.startswith("_pad"):
+            try:
+                v = np.array(cells[col::width] if c == 1 else [cells[col + k :: width] for k in range(c)], np.float64)
+            except ValueError as e:
+                raise ValueError(f"{path}: ASCII data of field {f!r} is not numeric ({e})") from None
+            out[f] = v.astype(t) if c == 1 else v.T.astype(t)
         col += c
     return out
+
+
+def _decompress(data: bytes, size: int) -> bytes:
+    """LZF-decode with the C ``lzf`` module when installed (about 40x faster), else in Python."""
+    try:
+        import lzf  # type: ignore[import-not-found]
+    except ImportError:
+        return lzf_decompress(data, size)
+    raw = lzf.decompress(data, size + 1) if size else b""  # +1: lzf returns None when the buffer is exactly full
+    if raw is None or len(raw) != size:
+        raise ValueError(f"corrupt LZF data: decoded {0 if raw is None else len(raw)} bytes, header says {size}")
+    return raw
 
 
 def _read_compressed(body: bytes, n: int, dt: np.dtype, dtypes: list, counts, path: Path) -> dict[str, np.ndarray]:
@@ -109,59 +170,67 @@ def _read_compressed(body: bytes, n: int, dt: np.dtype, dtypes: list, counts, pa
         raise ValueError(f"{path}: header says {n} points ({n * dt.itemsize} bytes), compressed block holds {usize}")
     if len(body) < 8 + csize:
         raise ValueError(f"{path}: compressed block of {csize} bytes is truncated")
-    raw = lzf_decompress(body[8 : 8 + csize], usize)
+    if usize > 256 * max(csize, 1):  # LZF expands at most ~256x (a back reference of 264 bytes in 2)
+        raise ValueError(f"{path}: {csize} compressed bytes cannot expand to {usize}")
+    try:
+        raw = _decompress(body[8 : 8 + csize], usize)
+    except ValueError as e:
+        raise ValueError(f"{path}: {e}") from None
     out, off = {}, 0
     for (f, t, *_), c in zip(dtypes, counts, strict=True):  # column-major layout
         nbytes = n * np.dtype(t).itemsize * c
-        v = np.frombuffer(raw[off : off + nbytes], dtype=t)
-        out[f] = (v.reshape(n, c) if c > 1 else v).copy()
+        if not f.startswith("_pad"):
+            v = np.frombuffer(raw[off : off + nbytes], dtype=t)
+            out[f] = (v.reshape(n, c) if c > 1 else v).copy()
         off += nbytes
     return out
 
 
-def read_pcd(path: str | Path) -> dict[str, np.ndarray]:
-    """Read a PCD v0.7 file into a dict of field name -> (N,) array (COUNT > 1 gives (N, C)).
-
-    Raises:
-        FileNotFoundError; ValueError naming the file when the header is malformed, a
-        field type is unsupported, or the data section is shorter than the header says.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"PCD file not found: {path}")
-    blob = path.read_bytes()
-    header, pos = _read_header(blob, path)
-    fields = header["FIELDS"]
-    try:
-        sizes = [int(s) for s in header["SIZE"]]
-        counts = [int(c) for c in header.get("COUNT", ["1"] * len(fields))]
-        n = int(header["POINTS"][0])
-    except ValueError as e:
-        raise ValueError(f"{path}: PCD header SIZE/COUNT/POINTS is not an integer ({e})") from None
-    types = header["TYPE"]
-    if not (len(fields) == len(sizes) == len(types) == len(counts)):
-        raise ValueError(f"{path}: PCD header FIELDS/SIZE/TYPE/COUNT lengths differ")
-    if n < 0 or min(counts) < 1:
-        raise ValueError(f"{path}: PCD header has a negative POINTS or a COUNT below 1")
-    kind = header["DATA"][0].lower()
-    dtypes = []
-    for f, s, t, c in zip(fields, sizes, types, counts, strict=True):
-        if (t, s) not in _TYPES:
-            raise ValueError(f"{path}: unsupported PCD field type {t}{s} for {f!r}")
-        dtypes.append((f, _TYPES[(t, s)], (c,)) if c > 1 else (f, _TYPES[(t, s)]))
+def _read_body(kind: str, body: bytes, n: int, dtypes: list, counts: list[int], path: Path) -> dict[str, np.ndarray]:
     dt = np.dtype(dtypes)
-    body = blob[pos:]
     if kind == "ascii":
         return _read_ascii(body, n, dtypes, counts, path)
     if kind == "binary":
         need = n * dt.itemsize
         if len(body) < need:
             raise ValueError(f"{path}: header says {n} points ({need} bytes), binary data has {len(body)} bytes")
+        if len(body) - need >= max(dt.itemsize, 1) and body[need:].strip(b"\0\r\n "):
+            raise ValueError(
+                f"{path}: header says {n} points ({need} bytes), binary data holds {len(body)} bytes "
+                f"({(len(body) - need) // max(dt.itemsize, 1)} more points): the header is wrong"
+            )
         arr = np.frombuffer(body[:need], dtype=dt)
-        return {f: arr[f].copy() for f in fields}
+        return {f: arr[f].copy() for f, *_ in dtypes if not f.startswith("_pad")}
     if kind == "binary_compressed":
         return _read_compressed(body, n, dt, dtypes, counts, path)
     raise ValueError(f"{path}: unknown PCD DATA kind {kind!r}")
+
+
+def read_pcd(path: str | Path) -> PCDCloud:
+    """Read a PCD (v0.5-0.7) file into a :class:`PCDCloud`: field name -> (N,) array (COUNT > 1
+    gives (N, C)), with ``width``/``height`` (organised clouds) and ``viewpoint``.
+
+    Padding fields named ``_`` (any number, any declared type) are skipped. A header that does
+    not match the data (POINTS against WIDTH x HEIGHT, the byte count, the compressed sizes) is
+    refused before anything is allocated.
+
+    Raises:
+        FileNotFoundError; ValueError naming the file when the header is malformed, a
+        field type is unsupported, or the data section does not hold what the header says.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"PCD file not found: {path}")
+    blob = path.read_bytes()
+    header, pos = _read_header(blob, path)
+    dtypes, counts, n, width, height = _layout(header, path)
+    out = PCDCloud(_read_body(header["DATA"][0].lower(), blob[pos:], n, dtypes, counts, path))
+    out.width, out.height = width, height
+    try:
+        out.viewpoint = tuple(float(v) for v in header.get("VIEWPOINT", "0 0 0 1 0 0 0".split()))
+    except ValueError:
+        raise ValueError(f"{path}: PCD VIEWPOINT is not numeric: {header['VIEWPOINT']}") from None
+    return out
 
 
 def write_pcd(path: str | Path, fields: dict[str, np.ndarray], data: str = "binary") -> None:

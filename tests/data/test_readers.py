@@ -105,7 +105,7 @@ def test_pcd_binary_compressed(tmp_path):
 
 def test_pcd_lying_header(tmp_path):
     write_pcd(tmp_path / "a.pcd", {"x": np.zeros(10, np.float32)}, "binary")
-    blob = (tmp_path / "a.pcd").read_bytes().replace(b"POINTS 10", b"POINTS 99")
+    blob = (tmp_path / "a.pcd").read_bytes().replace(b"POINTS 10", b"POINTS 99").replace(b"WIDTH 10", b"WIDTH 99")
     (tmp_path / "b.pcd").write_bytes(blob)
     with pytest.raises(ValueError, match="header says 99 points"):
         read_pcd(tmp_path / "b.pcd")
