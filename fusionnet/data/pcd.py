@@ -153,7 +153,7 @@ def _read_ascii(body: bytes, n: int, dtypes: list, counts: list[int], path: Path
 def _decompress(data: bytes, size: int) -> bytes:
     """LZF-decode with the C ``lzf`` module when installed (about 40x faster), else in Python."""
     try:
-        import lzf  # type: ignore[import-not-found]
+        import lzf
     except ImportError:
         return lzf_decompress(data, size)
     raw = lzf.decompress(data, size + 1) if size else b""  # +1: lzf returns None when the buffer is exactly full
