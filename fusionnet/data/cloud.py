@@ -21,9 +21,45 @@ def cloud_from_fields(fields: dict[str, np.ndarray], where: str):
     return pts, ring, inten
 
 
-def camera_from_calib(calib: dict) -> tuple[PinholeCamera, Extrinsics]:
-    """A ``calib.json`` dict (``K``, ``width``, ``height``, ``lidar_to_camera`` 4x4, optional ``dist``)."""
-    cam = PinholeCamera(
-        torch.tensor(calib["K"], dtype=torch.float64), calib["width"], calib["height"], calib.get("dist")
-    )
-    return cam, Extrinsics(torch.tensor(calib["lidar_to_camera"], dtype=torch.float64))
+CALIB_KEYS = ("K", "width", "height", "lidar_to_camera")
+
+
+def camera_from_calib(calib, where: str = "calib.json") -> tuple[PinholeCamera, Extrinsics]:
+    """A ``calib.json`` dict: ``K`` 3x3, ``width``, ``height`` (pixels), ``lidar_to_camera`` 4x4 (a
+    point in the LiDAR frame -> the camera's optical frame, x right, y down, z forward), optional
+    ``dist`` (OpenCV k1 k2 p1 p2 [k3]). Anything missing, of the wrong type or shape, or not a
+    rigid transform is a ValueError naming ``where`` and the key."""
+    if not isinstance(calib, dict):
+        raise ValueError(f"{where}: expected a JSON object, got {type(calib).__name__}")
+    for k in CALIB_KEYS:
+        if k not in calib:
+            raise ValueError(f"{where}: missing key {k!r} (a calib.json has {', '.join(CALIB_KEYS)}, optional dist)")
+    for k in ("width", "height"):
+        v = calib[k]
+        if isinstance(v, bool) or not isinstance(v, int | float) or v != int(v) or v <= 0:
+            raise ValueError(f"{where}: {k!r} must be a positive whole number of pixels, got {v!r:.80}")
+    K = json_matrix(calib["K"], (3, 3), f"{where}: 'K'")
+    T = json_matrix(calib["lidar_to_camera"], (4, 4), f"{where}: 'lidar_to_camera'")
+    dist = calib.get("dist")
+    if dist is not None:
+        if not isinstance(dist, list) or len(dist) not in (4, 5):
+            raise ValueError(f"{where}: 'dist' must be a list of 4 or 5 numbers (k1 k2 p1 p2 [k3]), got {dist!r:.80}")
+        dist = json_matrix([dist], (1, len(dist)), f"{where}: 'dist'")[0]
+    try:
+        cam = PinholeCamera(torch.from_numpy(K), int(calib["width"]), int(calib["height"]), dist)
+        return cam, Extrinsics(torch.from_numpy(T))
+    except ValueError as e:
+        raise ValueError(f"{where}: {e}") from None
+
+
+def json_matrix(value, shape: tuple[int, int], where: str) -> np.ndarray:
+    """``value`` (nested lists) as a finite float64 matrix of ``shape``, else a ValueError naming ``where``."""
+    try:
+        m = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{where} must be a numeric {shape[0]}x{shape[1]} matrix, got {value!r:.80}") from None
+    if m.shape != shape:
+        raise ValueError(f"{where} must be {shape[0]}x{shape[1]}, got shape {m.shape}")
+    if not np.all(np.isfinite(m)):
+        raise ValueError(f"{where} has non-finite values")
+    return m

@@ -26,7 +26,7 @@ from fusionnet.data.kitti import (
     read_kitti_object_frame,
     read_velodyne_bin,
 )
-from fusionnet.data.nuscenes import read_nuscenes_sample
+from fusionnet.data.nuscenes import load_nuscenes_info, nuscenes_cameras, read_nuscenes_sample
 from fusionnet.data.pcd import read_pcd
 from fusionnet.data.rosbag import read_rosbag
 from fusionnet.data.sequence import SequenceWriter
@@ -140,8 +140,8 @@ def _kitti_raw(src: Path):
 
 def _nuscenes(src: Path):
 
-    info = json.loads((src / "derived" / "calib_and_boxes.json").read_text())
-    return [(cam, (lambda c=cam: read_nuscenes_sample(src, c))) for cam in info.get("images", {})]
+    info, jpath = load_nuscenes_info(src)
+    return [(cam, (lambda c=cam: read_nuscenes_sample(src, c))) for cam in nuscenes_cameras(info, jpath)]
 
 
 def _vlp16(src: Path):
@@ -153,7 +153,7 @@ def read_pcd_pair(pcd: Path, image: Path, calib: dict) -> Frame:
     """A PCD cloud with its image and a ``calib.json`` dict (see module doc)."""
     pts, ring, inten = cloud_from_fields(read_pcd(pcd), str(pcd))
     img = read_image_rgb(image)
-    cam, ext = camera_from_calib(calib)
+    cam, ext = camera_from_calib(calib, "calib.json")
     if img.shape[:2] != (cam.height, cam.width):
         raise ValueError(f"{image}: image is {img.shape[1]}x{img.shape[0]}, calib.json says {cam.width}x{cam.height}")
     return Frame(pts, img, cam, ext, inten, ring, pcd.stem)
@@ -183,9 +183,7 @@ def _load_calib(cpath: Path) -> dict:
         calib = json.loads(cpath.read_text())
     except json.JSONDecodeError as e:
         raise ValueError(f"{cpath}: not valid JSON ({e})") from None
-    for k in ("K", "width", "height", "lidar_to_camera"):
-        if k not in calib:
-            raise ValueError(f"{cpath}: missing key {k!r}")
+    camera_from_calib(calib, str(cpath))  # checked once, before any frame is read
     return calib
 
 

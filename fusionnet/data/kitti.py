@@ -55,7 +55,7 @@ def read_kitti_calib(path: str | Path) -> dict[str, np.ndarray]:
         out[key] = arr
     if "R_rect_00" in out and "R0_rect" not in out:
         out["R0_rect"] = out["R_rect_00"]
-    if "Tr_velo_to_cam" not in out and "R" in out and "T" in out:
+    if "Tr_velo_to_cam" not in out and out.get("R", np.empty(0)).size == 9 and out.get("T", np.empty(0)).size == 3:
         out["Tr_velo_to_cam"] = np.concatenate([np.c_[out["R"].reshape(3, 3), out["T"].reshape(3, 1)].ravel()])
     return out
 

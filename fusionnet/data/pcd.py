@@ -72,6 +72,8 @@ def _read_header(blob: bytes, path: Path) -> tuple[dict[str, list[str]], int]:
         if not line or line.startswith("#"):
             continue
         key, *vals = line.split()
+        if not vals:
+            raise ValueError(f"{path}: PCD header line {key!r} has no value")
         header[key.upper()] = vals
         if key.upper() == "DATA":
             break
@@ -114,6 +116,8 @@ def _layout(header: dict[str, list[str]], path: Path) -> tuple[list, list[int], 
         raise ValueError(f"{path}: PCD header FIELDS/SIZE/TYPE/COUNT lengths differ")
     if n < 0 or min(counts) < 1 or min(sizes) < 1 or width < 0 or height < 0:
         raise ValueError(f"{path}: PCD header has a negative POINTS/WIDTH/HEIGHT or a SIZE/COUNT below 1")
+    if max(sizes) > 1 << 16 or max(counts) > 1 << 20:
+        raise ValueError(f"{path}: PCD header SIZE {max(sizes)} / COUNT {max(counts)} is not a point field")
     if width * height != n:
         raise ValueError(f"{path}: PCD header says WIDTH {width} x HEIGHT {height} but POINTS {n}")
     dtypes = []

@@ -19,9 +19,15 @@ def cloud_to_arrays(msg) -> dict[str, np.ndarray]:
     if msg.is_bigendian:
         raise ValueError("big-endian PointCloud2 is not supported")
     names, formats, offsets = [], [], []
+    if msg.point_step <= 0 or msg.width < 0 or msg.height < 0:
+        raise ValueError(f"PointCloud2 has point_step {msg.point_step}, width {msg.width}, height {msg.height}")
     for f in msg.fields:
         if f.datatype not in _PF:
             raise ValueError(f"PointCloud2 field {f.name!r} has unknown datatype {f.datatype}")
+        if f.name in names:
+            raise ValueError(f"PointCloud2 field {f.name!r} appears twice")
+        if f.offset < 0 or f.offset + np.dtype(_PF[f.datatype]).itemsize > msg.point_step:
+            raise ValueError(f"PointCloud2 field {f.name!r} at offset {f.offset} overruns point_step {msg.point_step}")
         names.append(f.name)
         formats.append(_PF[f.datatype])
         offsets.append(f.offset)
@@ -40,6 +46,8 @@ def image_to_rgb(msg) -> np.ndarray:
     ch = {"rgb8": 3, "bgr8": 3, "mono8": 1}.get(msg.encoding)
     if ch is None:
         raise ValueError(f"unsupported image encoding {msg.encoding!r} (rgb8, bgr8, mono8)")
+    if msg.width <= 0 or msg.height <= 0 or msg.step < msg.width * ch:
+        raise ValueError(f"image of {msg.width} x {msg.height} ({msg.encoding}) cannot have row step {msg.step}")
     if data.size < msg.height * msg.step:
         raise ValueError(f"image holds {data.size} bytes, header says {msg.height} x {msg.step}")
     img = (

@@ -19,11 +19,14 @@ import json
 import os
 import shutil
 import zipfile
+import zlib
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from fusionnet.data.cloud import json_matrix
 from fusionnet.data.frame import Frame, read_image_rgb
 from fusionnet.geometry.camera import CameraModel
 from fusionnet.geometry.equirectangular import EquirectangularCamera
@@ -56,7 +59,13 @@ def camera_to_dict(cam: CameraModel) -> dict:
 
 
 def camera_from_dict(d: dict, where: str = "manifest") -> CameraModel:
+    """The camera of a manifest entry; a malformed one is a ValueError naming ``where``."""
     _need(d, ("model", "width", "height"), f"{where}: camera")
+    with malformed(f"{where}: camera"):
+        return _camera_from_dict(d, where)
+
+
+def _camera_from_dict(d: dict, where: str) -> CameraModel:
     if d["model"] == "equirectangular":
         return EquirectangularCamera(
             d["width"],
@@ -68,6 +77,17 @@ def camera_from_dict(d: dict, where: str = "manifest") -> CameraModel:
         _need(d, ("K",), f"{where}: camera")
         return PinholeCamera(torch.tensor(d["K"], dtype=torch.float64), d["width"], d["height"], d.get("dist"))
     raise ValueError(f"{where}: unknown camera model {d['model']!r}")
+
+
+@contextmanager
+def malformed(where: str):
+    """Turn the errors that malformed JSON values raise deep inside numpy / torch (wrong types,
+    ragged lists) into one ValueError naming ``where``."""
+    try:
+        yield
+    except (TypeError, ValueError, KeyError, IndexError, AttributeError, OverflowError, RuntimeError) as e:
+        msg = str(e)
+        raise ValueError(msg if msg.startswith(where) else f"{where}: {type(e).__name__}: {msg}") from None
 
 
 def _need(d: dict, keys, where: str) -> None:
@@ -99,18 +119,16 @@ class Sequence:
             raise ValueError(f"{mpath}: format is {m['format']!r}, expected {FORMAT!r}")
         self.manifest = m
         self.camera = camera_from_dict(m["camera"], str(mpath))
-        _need(m["extrinsics"], ("matrix",), f"{mpath}: extrinsics")
-        self.extrinsics = Extrinsics(torch.tensor(m["extrinsics"]["matrix"], dtype=torch.float64))
+        self.extrinsics = _extrinsics(m["extrinsics"], f"{mpath}: extrinsics")
         if not isinstance(m["frames"], list):
             raise ValueError(f"{mpath}: 'frames' must be a list, got {type(m['frames']).__name__}")
         for i, f in enumerate(m["frames"]):
-            _need(f, ("image", "lidar", "pose"), f"{mpath}: frames[{i}]")
-            for key in ("image", "lidar"):
-                if not isinstance(f[key], str):
-                    raise ValueError(f"{mpath}: frames[{i}].{key} must be a file name, got {f[key]!r}")
-            if np.asarray(f["pose"], dtype=object).shape != (4, 4):
-                raise ValueError(f"{mpath}: frames[{i}].pose must be a 4x4 matrix")
-        self.name = m.get("name", self.root.name)
+            _check_frame_entry(f, f"{mpath}: frames[{i}]")
+        self.name = str(m.get("name", self.root.name))
+        if not isinstance(m.get("rig") or {}, dict):
+            raise ValueError(f"{mpath}: 'rig' must be an object with h_l (and h_c)")
+        with malformed(f"{mpath}: rig"):
+            self.rig_heights()
 
     def __len__(self) -> int:
         return len(self.manifest["frames"])
@@ -124,8 +142,7 @@ class Sequence:
     def extrinsics_of(self, i: int) -> Extrinsics:
         f = self.manifest["frames"][i]
         if "extrinsics" in f:
-            _need(f["extrinsics"], ("matrix",), f"frames[{i}].extrinsics")
-            return Extrinsics(torch.tensor(f["extrinsics"]["matrix"], dtype=torch.float64))
+            return _extrinsics(f["extrinsics"], f"{self.root / 'manifest.json'}: frames[{i}].extrinsics")
         return self.extrinsics
 
     def __getitem__(self, i: int) -> Frame:
@@ -134,6 +151,10 @@ class Sequence:
     def load(self, i: int) -> Frame:
         if not -len(self) <= i < len(self):
             raise IndexError(f"frame {i} out of range for {len(self)} frames")
+        with malformed(f"{self.root}: frame {i % len(self)} ({self.manifest['frames'][i]['lidar']})"):
+            return self._load(i)
+
+    def _load(self, i: int) -> Frame:
         f = self.manifest["frames"][i]
         rgb = read_image_rgb(self.root / f["image"])
         cam = self.camera_of(i)
@@ -142,21 +163,7 @@ class Sequence:
                 f"{self.root / f['image']}: image is {rgb.shape[1]}x{rgb.shape[0]}, "
                 f"camera says {cam.width}x{cam.height}"
             )
-        lid = _load_npz(self.root / f["lidar"])
-        if "xyz" in lid:
-            pts = torch.from_numpy(lid["xyz"].astype(np.float32))
-        else:
-            for k in ("d", "beta", "gamma"):
-                if k not in lid:
-                    raise ValueError(f"{self.root / f['lidar']}: missing array {k!r} (or 'xyz')")
-            pts = polar_to_cartesian(
-                torch.from_numpy(lid["d"]).float(),
-                torch.from_numpy(lid["beta"]).float(),
-                torch.from_numpy(lid["gamma"]).float(),
-            )
-        opt = {
-            k: (torch.from_numpy(lid[k]) if k in lid else None) for k in ("ring", "t", "intensity", "label", "instance")
-        }
+        pts, opt = _lidar_from_npz(self.root / f["lidar"])
         gt = _load_npz(self.root / f["gt"]) if f.get("gt") else {}
         for key, arr in gt.items():
             if key in ("range", "label", "free", "instance") and arr.shape != (cam.height, cam.width):
@@ -209,13 +216,59 @@ class Sequence:
         return out
 
 
+def _extrinsics(d, where: str) -> Extrinsics:
+    _need(d, ("matrix",), where)
+    with malformed(where):
+        return Extrinsics(torch.from_numpy(json_matrix(d["matrix"], (4, 4), f"{where}.matrix")))
+
+
+def _check_frame_entry(f, where: str) -> None:
+    _need(f, ("image", "lidar", "pose"), where)
+    for key in ("image", "lidar", "gt"):
+        if key in f and f[key] is not None and (not isinstance(f[key], str) or not f[key]):
+            raise ValueError(f"{where}.{key} must be a file name, got {f[key]!r:.80}")
+    for key in ("pose", "camera_pose"):
+        if key in f:
+            json_matrix(f[key], (4, 4), f"{where}.{key}")
+    for key in ("lidar_time", "camera_time"):
+        v = f.get(key, 0.0)
+        if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v):
+            raise ValueError(f"{where}.{key} must be a number of seconds, got {v!r:.80}")
+
+
+def _lidar_from_npz(path: Path) -> tuple[torch.Tensor, dict[str, torch.Tensor | None]]:
+    """Points (N, 3) and the optional per-point arrays of a lidar/*.npz, schema-checked."""
+    lid = _load_npz(path)
+    keys = ("xyz",) if "xyz" in lid else ("d", "beta", "gamma")
+    for k in keys:
+        if k not in lid:
+            raise ValueError(f"{path}: missing array {k!r} (or 'xyz')")
+        if lid[k].dtype.kind not in "fiu":
+            raise ValueError(f"{path}: array {k!r} has dtype {lid[k].dtype}, expected numbers")
+    if "xyz" in lid:
+        if lid["xyz"].ndim != 2 or lid["xyz"].shape[1] != 3:
+            raise ValueError(f"{path}: 'xyz' has shape {lid['xyz'].shape}, expected (N, 3)")
+        pts = torch.from_numpy(lid["xyz"].astype(np.float32))
+    else:
+        if not lid["d"].ndim == 1 or not lid["d"].shape == lid["beta"].shape == lid["gamma"].shape:
+            raise ValueError(f"{path}: 'd', 'beta', 'gamma' must be (N,) arrays of one length")
+        pts = polar_to_cartesian(*(torch.from_numpy(lid[k].astype(np.float32)) for k in keys))
+    opt: dict[str, torch.Tensor | None] = {}
+    for k in ("ring", "t", "intensity", "label", "instance"):
+        if k in lid and (lid[k].shape != (len(pts),) or lid[k].dtype.kind not in "fiub"):
+            shape = f"{lid[k].shape} {lid[k].dtype}"
+            raise ValueError(f"{path}: array {k!r} is {shape}, expected ({len(pts)},) numbers")
+        opt[k] = torch.from_numpy(lid[k]) if k in lid else None
+    return pts, opt
+
+
 def _load_npz(path: Path) -> dict[str, np.ndarray]:
     if not path.is_file():
         raise FileNotFoundError(f"missing file: {path}")
     try:
         with np.load(path, allow_pickle=False) as z:
             return {k: z[k] for k in z.files}
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile, KeyError) as e:  # truncated: what a killed writer leaves
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile, KeyError, zlib.error) as e:  # killed writer
         raise ValueError(f"{path}: corrupt or not an .npz file ({type(e).__name__}: {e})") from None
 
 
