@@ -20,14 +20,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("src")
     ap.add_argument("out", help="out=<dir> (or just <dir>)")
     ap.add_argument("--overwrite", action="store_true", help="replace an existing non-empty output folder")
-    ap.add_argument("--calib", help="rosbag: calib.json (default: next to the bag)")
+    ap.add_argument(
+        "--calib",
+        help="kitti_raw: folder of calib_cam_to_cam.txt + calib_velo_to_cam.txt (default: the date folder, "
+        "then the drive folder); pcd / rosbag: the calib.json (default: in the folder / next to the bag)",
+    )
+    ap.add_argument(
+        "--rings",
+        help="'auto' or the sensor's beam count, for clouds without a ring field "
+        "(KITTI: from the firing order, default 64; pcd / rosbag / dgp: from the beam elevations, "
+        "default: store no rings)",
+    )
     ap.add_argument("--cloud-topic", help="rosbag: PointCloud2 topic (default: the first)")
     ap.add_argument("--image-topic", help="rosbag: Image topic (default: the first)")
     a = ap.parse_args(argv)
     out = a.out.split("=", 1)[1] if a.out.startswith("out=") else a.out
-    opts = (
-        {"calib": a.calib, "cloud_topic": a.cloud_topic, "image_topic": a.image_topic} if a.format == "rosbag" else {}
-    )
+    opts = {"calib": a.calib, "cloud_topic": a.cloud_topic, "image_topic": a.image_topic, "rings": a.rings}
     try:
         report = import_recording(a.format, a.src, out, overwrite=a.overwrite, **opts)
     except (OSError, ValueError, ImportError) as e:

@@ -11,6 +11,7 @@ calib.json). Frames that fail to read are skipped and listed (file and reason), 
 
 from __future__ import annotations
 
+import inspect
 import json
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -30,8 +31,8 @@ from fusionnet.data.nuscenes import load_nuscenes_info, nuscenes_cameras, read_n
 from fusionnet.data.pcd import read_pcd
 from fusionnet.data.rosbag import read_rosbag
 from fusionnet.data.sequence import SequenceWriter
+from fusionnet.data.sources import rings_of
 from fusionnet.data.vlp16_sample import read_vlp16_sample
-from fusionnet.geometry.lidar import estimate_rings
 
 
 @dataclass
@@ -89,30 +90,46 @@ def _lidar_arrays(f: Frame) -> dict[str, np.ndarray]:
     return lidar
 
 
-def _with_scan_rings(read, *args):
-    """A loader for an HDL-64E frame (no ring field): read it, then recover rings from the firing order."""
+def _with_rings(read, rings: int | str | None, method: str, *args):
+    """A loader for a frame without a ring field: read it, then estimate the rings (``scan``: from
+    the firing order, KITTI's HDL-64E; ``elevation``: from the beam elevations; None: leave them
+    to the evaluation's ``data.rings``)."""
 
     def load():
         f = read(*args)
-        f.ring = estimate_rings(f.points, 64, "scan")
+        if f.ring is None and rings is not None:
+            f.ring = rings_of(f, rings, method)
         return f
 
     return load
 
 
-def _kitti_object(src: Path):
-
+def _kitti_object(src: Path, rings: int | str = 64):
     ids = sorted(p.stem for p in (src / "velodyne").glob("*.bin"))
     if not ids:
         raise FileNotFoundError(f"no velodyne/*.bin under {src}")
+    return [(fid, _with_rings(read_kitti_object_frame, rings, "scan", src, fid)) for fid in ids]
 
-    return [(fid, _with_scan_rings(read_kitti_object_frame, src, fid)) for fid in ids]
+
+def kitti_raw_calib_dir(drive: Path, calib_dir: str | Path | None = None) -> Path:
+    """Where a raw drive's ``calib_cam_to_cam.txt`` + ``calib_velo_to_cam.txt`` are: ``calib_dir``
+    if given, else the date folder above the drive (KITTI's layout), else the drive folder itself."""
+    tried = [Path(calib_dir)] if calib_dir else [drive.parent, drive]
+    for d in tried:
+        if (d / "calib_cam_to_cam.txt").is_file() and (d / "calib_velo_to_cam.txt").is_file():
+            return d
+    raise FileNotFoundError(
+        "KITTI raw calibration (calib_cam_to_cam.txt + calib_velo_to_cam.txt) not found; looked in "
+        + ", ".join(str(d) for d in tried)
+        + " (pass --calib <folder>)"
+    )
 
 
 def read_kitti_raw_frame(drive: str | Path, index: int, calib_dir: str | Path | None = None, cam: int = 2) -> Frame:
-    """One frame of a KITTI raw drive (``<date>/<date>_drive_XXXX_sync``); calibration from the date folder."""
+    """One frame of a KITTI raw drive (``<date>/<date>_drive_XXXX_sync``); calibration: see
+    :func:`kitti_raw_calib_dir`."""
     drive = Path(drive)
-    calib_dir = Path(calib_dir) if calib_dir else drive.parent
+    calib_dir = kitti_raw_calib_dir(drive, calib_dir)
     name = f"{index:010d}"
     image = read_image_rgb(drive / f"image_{cam:02d}" / "data" / f"{name}.png")
     pts, refl = read_velodyne_bin(drive / "velodyne_points" / "data" / f"{name}.bin")
@@ -130,12 +147,12 @@ def read_kitti_raw_frame(drive: str | Path, index: int, calib_dir: str | Path | 
     return Frame(pts, image, camera, ext, refl, None, f"kitti_raw_{name}")
 
 
-def _kitti_raw(src: Path):
+def _kitti_raw(src: Path, rings: int | str = 64, calib: str | None = None):
     files = sorted((src / "velodyne_points" / "data").glob("*.bin"))
     if not files:
         raise FileNotFoundError(f"no velodyne_points/data/*.bin under {src}")
-
-    return [(p.stem, _with_scan_rings(read_kitti_raw_frame, src, int(p.stem))) for p in files]
+    kitti_raw_calib_dir(src, calib)  # a missing calibration fails the import once, not every frame
+    return [(p.stem, _with_rings(read_kitti_raw_frame, rings, "scan", src, int(p.stem), calib)) for p in files]
 
 
 def _nuscenes(src: Path):
@@ -159,8 +176,8 @@ def read_pcd_pair(pcd: Path, image: Path, calib: dict) -> Frame:
     return Frame(pts, img, cam, ext, inten, ring, pcd.stem)
 
 
-def _pcd(src: Path):
-    calib = _load_calib(src / "calib.json")
+def _pcd(src: Path, rings: int | str | None = None, calib: str | None = None):
+    calib_d = _load_calib(Path(calib) if calib else src / "calib.json")
     out = []
     for pcd in sorted(src.glob("*.pcd")):
         imgs = [pcd.with_suffix(s) for s in (".png", ".jpg", ".jpeg") if pcd.with_suffix(s).is_file()]
@@ -168,9 +185,9 @@ def _pcd(src: Path):
         def load(p=pcd, im=imgs):
             if not im:
                 raise FileNotFoundError(f"{p}: no image with the same name (.png/.jpg)")
-            return read_pcd_pair(p, im[0], calib)
+            return read_pcd_pair(p, im[0], calib_d)
 
-        out.append((pcd.name, load))
+        out.append((pcd.name, _with_rings(load, rings, "elevation")))
     if not out:
         raise FileNotFoundError(f"no *.pcd files in {src}")
     return out
@@ -187,10 +204,16 @@ def _load_calib(cpath: Path) -> dict:
     return calib
 
 
-def _rosbag(src: Path, calib: str | None = None, cloud_topic: str | None = None, image_topic: str | None = None):
-
+def _rosbag(
+    src: Path,
+    calib: str | None = None,
+    cloud_topic: str | None = None,
+    image_topic: str | None = None,
+    rings: int | str | None = None,
+):
     cpath = Path(calib) if calib else src.parent / "calib.json"  # next to the bag (file or folder)
-    return read_rosbag(src, _load_calib(cpath), cloud_topic, image_topic)
+    pairs = read_rosbag(src, _load_calib(cpath), cloud_topic, image_topic)
+    return [(name, _with_rings(load, rings, "elevation")) for name, load in pairs]
 
 
 FORMATS = {
@@ -204,10 +227,29 @@ FORMATS = {
 
 
 def import_recording(fmt: str, src: str | Path, out: str | Path, overwrite: bool = False, **options) -> ImportReport:
-    """Import ``src`` of format ``fmt`` into the sequence folder ``out`` (``options``: for ``rosbag``,
-    ``calib`` (path to calib.json, default next to the bag), ``cloud_topic``, ``image_topic``)."""
+    """Import ``src`` of format ``fmt`` into the sequence folder ``out``.
+
+    Options (None = the default): ``rings`` (``auto`` or the sensor's beam count; kitti_object /
+    kitti_raw: default 64, found from the firing order; pcd / rosbag / dgp clouds without a ring
+    field: estimated from the beam elevations when given, else stored without rings, for
+    ``data.rings`` of the evaluation to estimate), ``calib`` (kitti_raw: the folder of calib_*_to_cam.txt,
+    default the date folder, then the drive folder; pcd / rosbag: the calib.json, default in the
+    folder / next to the bag), and for rosbag ``cloud_topic``, ``image_topic``. An option the
+    format does not take is an error.
+    """
     if fmt not in FORMATS:
         raise ValueError(f"unknown format {fmt!r}; known: {sorted(FORMATS)}")
+    accepted = inspect.signature(FORMATS[fmt]).parameters
+    for k, v in list(options.items()):
+        if v is None:
+            del options[k]
+        elif k not in accepted:
+            raise ValueError(f"format {fmt!r} does not take option {k!r} (it takes {sorted(accepted)[1:]})")
+    if "rings" in options and options["rings"] != "auto":
+        try:
+            options["rings"] = int(options["rings"])
+        except ValueError:
+            raise ValueError(f"rings must be 'auto' or a number of beams, got {options['rings']!r}") from None
     src = Path(src)
     if not src.exists():
         raise FileNotFoundError(f"source not found: {src}")

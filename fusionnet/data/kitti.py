@@ -31,6 +31,12 @@ def read_velodyne_bin(path: str | Path) -> tuple[torch.Tensor, torch.Tensor]:
     return pts[:, :3].contiguous(), pts[:, 3].contiguous()
 
 
+def write_velodyne_bin(path: str | Path, points: torch.Tensor, reflectance: torch.Tensor) -> None:
+    """Write a KITTI Velodyne scan (float32 N x 4), the inverse of :func:`read_velodyne_bin`."""
+    arr = torch.cat((points.reshape(-1, 3), reflectance.reshape(-1, 1)), 1).to(torch.float32).numpy()
+    arr.astype("<f4").tofile(str(path))
+
+
 def read_kitti_calib(path: str | Path) -> dict[str, np.ndarray]:
     """Parse a KITTI calibration text file (``KEY: v1 v2 ...`` per line) into float64 arrays.
 
@@ -94,6 +100,23 @@ def kitti_camera_and_extrinsics(
     return PinholeCamera(torch.from_numpy(K.copy()), width, height), ext
 
 
+def find_by_stem(folder: Path, stem: str, suffixes: tuple[str, ...]) -> Path:
+    """``folder/<stem><suffix>``, or else the one file whose numeric stem has the same value
+    (``0000000001.bin`` pairs with ``000001.txt``); a FileNotFoundError says what was looked for."""
+    for suf in suffixes:
+        if (folder / f"{stem}{suf}").is_file():
+            return folder / f"{stem}{suf}"
+    if stem.isdigit() and folder.is_dir():
+        same = [p for suf in suffixes for p in folder.glob(f"*{suf}") if p.stem.isdigit() and int(p.stem) == int(stem)]
+        if len(same) == 1:
+            return same[0]
+        if len(same) > 1:
+            raise ValueError(f"{folder}: several files number {int(stem)}: {sorted(p.name for p in same)}")
+    raise FileNotFoundError(
+        f"not found: {folder}/{stem}{'|'.join(suffixes)} (nor a file numbered {int(stem) if stem.isdigit() else stem})"
+    )
+
+
 def read_kitti_object_frame(root: str | Path, frame: str = "000000", cam: int = 2) -> Frame:
     """Read one frame of a KITTI object split folder (``image_2/``, ``velodyne/``, ``calib/``).
 
@@ -102,9 +125,9 @@ def read_kitti_object_frame(root: str | Path, frame: str = "000000", cam: int = 
         frame: the six-digit frame id.
     """
     root = Path(root)
-    image = read_image_rgb(root / f"image_{cam}" / f"{frame}.png")
-    pts, refl = read_velodyne_bin(root / "velodyne" / f"{frame}.bin")
-    calib_path = root / "calib" / f"{frame}.txt"
+    image = read_image_rgb(find_by_stem(root / f"image_{cam}", frame, (".png", ".jpg")))
+    pts, refl = read_velodyne_bin(find_by_stem(root / "velodyne", frame, (".bin",)))
+    calib_path = find_by_stem(root / "calib", frame, (".txt",))
     camera, ext = kitti_camera_and_extrinsics(
         read_kitti_calib(calib_path), image.shape[1], image.shape[0], cam, str(calib_path)
     )

@@ -3,6 +3,7 @@ with ring indices estimated where the recording has none."""
 
 from __future__ import annotations
 
+import torch
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
@@ -20,5 +21,17 @@ def real_frames(d: DictConfig) -> list[Frame]:
     for f in frames:
         if d.rings.method in ("scan", "elevation") or f.ring is None:
             method = d.rings.method if d.rings.method in ("scan", "elevation") else "elevation"
-            f.ring = estimate_rings(f.points, d.rings.n, method)
+            f.ring = rings_of(f, d.rings.n, method)
     return frames
+
+
+def rings_of(f: Frame, n: int | str = "auto", method: str = "elevation") -> torch.Tensor:
+    """Ring indices of a frame's points estimated from the finite ones (NaN / inf returns, which
+    never project, get ring 0); ``n``: the sensor's beams or ``auto``. Errors name the frame."""
+    finite = torch.isfinite(f.points).all(1)
+    ring = torch.zeros(len(f.points), dtype=torch.long)
+    try:
+        ring[finite] = estimate_rings(f.points[finite], n, method)
+    except ValueError as e:
+        raise ValueError(f"{f.name}: {e}") from None
+    return ring

@@ -153,29 +153,43 @@ def get_lidar_model(name: str) -> LidarModel:
     return LIDAR_MODELS[key]
 
 
-def estimate_rings(points: torch.Tensor, n_rings: int, method: str = "elevation") -> torch.Tensor:
+def estimate_rings(
+    points: torch.Tensor, n_rings: int | str | None = "auto", method: str = "elevation", start_deg: float = 0.0
+) -> torch.Tensor:
     """Ring index per point (0 = lowest beam), for clouds that store none.
 
     Methods:
-        ``elevation``: the ``n_rings - 1`` largest gaps of the elevation histogram (0.02-degree
-            bins) split the points. Works for sensors whose beams have distinct, stable
-            elevations (VLP-16, HDL-32E).
-        ``scan``: the cloud is in firing order, one ring after another, each starting straight
-            ahead (KITTI's HDL-64E ``.bin``): a new ring starts where the azimuth crosses from
-            negative to non-negative; rings are then numbered from the lowest. Raises if the
-            number of rings found differs from ``n_rings``.
+        ``elevation``: the elevation histogram (0.02-degree bins) is split at its gaps: the
+            ``n_rings - 1`` largest, or with ``n_rings="auto"`` every gap of at least 0.1 degree.
+            Works for sensors whose beams have distinct, stable elevations (VLP-16, HDL-32E).
+        ``scan``: the cloud is in firing order, one ring after another, each starting at the
+            azimuth ``start_deg`` (KITTI's HDL-64E ``.bin``: 0, straight ahead): a new ring starts
+            where the forward sweep of the azimuth between two consecutive points passes
+            ``start_deg``, which also holds in a cloud cropped to the camera's view (the sweep
+            jumps across the part cut away). Rings are then numbered from the lowest.
 
     Args:
-        points: (N, 3) in the LiDAR frame.
-        n_rings: number of beams of the sensor.
+        points: (N, 3) in the LiDAR frame, all finite.
+        n_rings: number of beams, or ``"auto"`` / None to count the rings present (a cloud cropped
+            to the camera keeps only some of the sensor's beams).
         method: ``elevation`` or ``scan``.
+        start_deg: ``scan``: the azimuth where the sensor starts a ring.
 
     Returns:
-        (N,) long ring index in ``[0, n_rings)``.
+        (N,) long ring index in ``[0, rings found)``.
+
+    Raises:
+        ValueError: non-finite points; an ``n_rings`` other than the rings found (``scan``) or
+        more than the distinct elevations (``elevation``); points that do not form rings at all
+        (``elevation``: several sensors merged into one cloud, so that each ring's elevation
+        spread exceeds half the spacing between rings).
     """
     check_points(points)
     if points.ndim != 2:
         raise ValueError(f"points must have shape (N, 3), got {tuple(points.shape)}")
+    auto = n_rings is None or n_rings == "auto"
+    if not auto and (isinstance(n_rings, bool) or not isinstance(n_rings, int) or n_rings < 1):
+        raise ValueError(f"n_rings must be a positive integer or 'auto', got {n_rings!r}")
     if points.shape[0] == 0:
         return torch.zeros(0, dtype=torch.long, device=points.device)
     if not torch.isfinite(points).all():
@@ -183,34 +197,77 @@ def estimate_rings(points: torch.Tensor, n_rings: int, method: str = "elevation"
             f"{int((~torch.isfinite(points).all(1)).sum())} of {points.shape[0]} points are NaN/inf: "
             "drop them before estimating rings (readers do)"
         )
-    if method == "scan":
-        yaw = torch.atan2(points[:, 1].double(), points[:, 0].double())
-        start = (yaw[:-1] < 0) & (yaw[1:] >= 0) & ((yaw[1:] - yaw[:-1]) < 1.0)
-        seg = torch.cat((torch.zeros(1, dtype=torch.long, device=points.device), torch.cumsum(start.long(), 0)))
-        found = int(seg[-1]) + 1
-        if found != n_rings:
-            raise ValueError(
-                f"scan-order ring estimation found {found} rings, expected {n_rings} (is the cloud in firing order?)"
-            )
-        _, beta_all, _ = cartesian_to_polar(points.double())
-        # ring order by elevation: the segment with the lowest mean elevation is ring 0
-        elev = -beta_all
-        sums = torch.zeros(found, dtype=elev.dtype, device=elev.device).index_add_(0, seg, elev)
-        med = sums / torch.bincount(seg, minlength=found).clamp_min(1)  # mean elevation per segment
-        rank = torch.argsort(torch.argsort(med))
-        return rank[seg]
-    if method != "elevation":
-        raise ValueError(f"unknown ring estimation method {method!r}; use 'elevation' or 'scan'")
     _, beta, _ = cartesian_to_polar(points.double())
     elev = -torch.rad2deg(beta)
+    if method == "scan":  # the firing order decides; elevations of one HDL-64E ring spread ~0.4 deg
+        return _scan_segments(points, None if auto else int(n_rings), start_deg)
+    if method != "elevation":
+        raise ValueError(f"unknown ring estimation method {method!r}; use 'elevation' or 'scan'")
+    ring = _elevation_clusters(elev, None if auto else int(n_rings))
+    _check_rings(elev, ring)
+    return ring
+
+
+def _scan_segments(points: torch.Tensor, n_rings: int | None, start_deg: float = 0.0) -> torch.Tensor:
+    yaw = torch.atan2(points[:, 1].double(), points[:, 0].double())
+    step = torch.remainder(yaw[1:] - yaw[:-1] + math.pi, 2 * math.pi) - math.pi  # wrapped azimuth step
+    # the azimuth sweeps forward (counter-clockwise); between two consecutive points it covers
+    # `arc` (a small backward jitter covers nothing, a jump back of more than 0.05 rad is the sweep
+    # going round out of the cropped view); a ring starts when the sweep passes the start azimuth
+    arc = torch.where(step >= 0, step, torch.where(step < -0.05, step + 2 * math.pi, torch.zeros_like(step)))
+    to_start = torch.remainder(math.radians(start_deg) - yaw[:-1], 2 * math.pi)
+    split = (to_start > 0) & (to_start <= arc + 1e-9)  # 1e-9: the wrap above rounds
+    seg = torch.cat((torch.zeros(1, dtype=torch.long, device=points.device), torch.cumsum(split.long(), 0)))
+    found = int(seg[-1]) + 1
+    if n_rings is not None and found != n_rings:
+        raise ValueError(
+            f"scan-order ring estimation found {found} rings, expected {n_rings} "
+            "(is the cloud in firing order? use rings=auto for a cloud cropped to the camera)"
+        )
+    _, beta_all, _ = cartesian_to_polar(points.double())
+    elev = -beta_all
+    sums = torch.zeros(found, dtype=elev.dtype, device=elev.device).index_add_(0, seg, elev)
+    mean = sums / torch.bincount(seg, minlength=found).clamp_min(1)  # mean elevation per segment
+    rank = torch.argsort(torch.argsort(mean))
+    return rank[seg]
+
+
+def _elevation_clusters(elev: torch.Tensor, n_rings: int | None) -> torch.Tensor:
     bins = 0.02
     idx = torch.floor((elev - elev.min()) / bins).long()
     counts = torch.bincount(idx)
     occupied = torch.nonzero(counts > max(2, int(0.05 * counts.float().mean().item()))).squeeze(1)
-    if occupied.numel() < n_rings:
-        raise ValueError(f"cannot find {n_rings} rings: only {occupied.numel()} distinct elevations")
+    if occupied.numel() == 0:
+        raise ValueError(f"cannot find rings in {elev.numel()} points: no elevation is hit by more than 2")
     gaps = occupied[1:] - occupied[:-1]
-    cut = torch.topk(gaps, n_rings - 1).indices.sort().values
-    # boundary elevations: midway across each of the largest gaps
+    if n_rings is None:
+        cut = torch.nonzero(gaps >= round(0.1 / bins)).squeeze(1)
+    else:
+        if occupied.numel() < n_rings:
+            raise ValueError(f"cannot find {n_rings} rings: only {occupied.numel()} distinct elevations")
+        cut = torch.topk(gaps, n_rings - 1).indices.sort().values
+    # boundary elevations: midway across each chosen gap
     bounds = (occupied[cut] + occupied[cut + 1]).double() * 0.5 * bins + elev.min()
-    return torch.bucketize(elev, bounds).clamp_(0, n_rings - 1)
+    return torch.bucketize(elev, bounds).clamp_(0, bounds.numel())
+
+
+def _check_rings(elev: torch.Tensor, ring: torch.Tensor) -> None:
+    """Refuse a split whose rings are not rings: more than 10 % of the points lie farther than a
+    quarter of the ring spacing from their ring's median elevation (one sensor: ~0 %)."""
+    n = int(ring.max()) + 1
+    if n < 2:
+        if elev.numel() > 100 and float(elev.max() - elev.min()) > 1.0:
+            raise ValueError(
+                f"the {elev.numel()} points span {float(elev.max() - elev.min()):.1f} degrees of elevation "
+                "but form one ring (merged sensors, or a cloud with no beam structure?): store a ring field"
+            )
+        return
+    med = torch.stack([elev[ring == r].median() if (ring == r).any() else elev.new_tensor(math.nan) for r in range(n)])
+    centres = med[torch.isfinite(med)].sort().values
+    spacing = float((centres[1:] - centres[:-1]).median())
+    off = float(((elev - med[ring]).abs() > 0.25 * spacing).double().mean())
+    if off > 0.1:
+        raise ValueError(
+            f"the points do not form {n} rings: {100 * off:.0f} % lie more than a quarter of the ring spacing "
+            f"({spacing:.2f} deg) from their ring's elevation (merged sensors?): store a ring field"
+        )

@@ -1,0 +1,108 @@
+"""Recordings as a new user brings them: camera-cropped KITTI clouds (rings=auto), merged sensors,
+calibration files whose stems differ from the clouds', raw-drive calibration lookup, options."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+import torch
+
+from fusionnet.cli.importer import main as import_main
+from fusionnet.data.importers import import_recording
+from fusionnet.data.kitti import read_kitti_object_frame, write_velodyne_bin
+from fusionnet.data.sequence import Sequence
+from fusionnet.data.vlp16_sample import read_vlp16_sample
+from fusionnet.geometry import estimate_rings
+from fusionnet.geometry.projection import project_points
+from tests.conftest import KITTI_ROOT, VLP16_ROOT, need
+
+
+def _cropped(frame):
+    """The frame's cloud cut to the camera's view, in firing order (what many KITTI tools store)."""
+    keep = project_points(frame.points, frame.camera, frame.extrinsics).valid
+    return frame.points[keep], frame.intensity[keep], keep
+
+
+@pytest.mark.parametrize("fid", ["000000", "000002"])
+def test_auto_rings_of_a_camera_cropped_kitti_cloud_match_the_full_scan(fid):
+    f = read_kitti_object_frame(need(KITTI_ROOT), fid)
+    full = estimate_rings(f.points, 64, "scan")
+    pts, _, keep = _cropped(f)
+    present = torch.unique(full[keep])
+    assert 30 < len(present) < 64  # the upper beams miss the image
+    with pytest.raises(ValueError, match="found .* rings, expected 64 .*rings=auto"):
+        estimate_rings(pts, 64, "scan")
+    auto = estimate_rings(pts, "auto", "scan")
+    # the same rings, numbered among those present: an independent reference is the full scan
+    renumber = torch.full((64,), -1, dtype=torch.long)
+    renumber[present] = torch.arange(len(present))
+    assert torch.equal(auto, renumber[full[keep]])
+
+
+def test_elevation_rings_auto_and_merged_sensors_refused():
+    f = read_vlp16_sample(need(VLP16_ROOT))
+    ok = torch.isfinite(f.points).all(1)
+    pts, ring = f.points[ok], f.ring[ok]
+    assert torch.equal(estimate_rings(pts, "auto", "elevation"), ring)  # the stored ring field
+    assert torch.equal(estimate_rings(pts, 16, "elevation"), ring)
+    # a second sensor, tilted 10 degrees and mounted 1 m higher, merged into the same cloud
+    c, s = np.cos(np.radians(10)), np.sin(np.radians(10))
+    R = torch.tensor([[1, 0, 0], [0, c, -s], [0, s, c]], dtype=pts.dtype)
+    merged = torch.cat([pts, pts @ R.T + torch.tensor([0.5, 0.0, 1.0])])
+    for n in ("auto", 16, 32):
+        with pytest.raises(ValueError, match="merged sensors"):
+            estimate_rings(merged, n, "elevation")
+    blob = torch.rand(2000, 3) * torch.tensor([20.0, 20, 4]) + torch.tensor([1.0, -10, -2])
+    with pytest.raises(ValueError, match="do not form|one ring"):
+        estimate_rings(blob, "auto", "elevation")
+    with pytest.raises(ValueError, match="positive integer or 'auto'"):
+        estimate_rings(pts, 0, "elevation")
+
+
+def test_import_cropped_kitti_with_rings_auto_and_mismatched_calib_stems(tmp_path, capsys):
+    root = need(KITTI_ROOT)
+    src = tmp_path / "kitti"
+    for d in ("image_2", "velodyne", "calib"):
+        (src / d).mkdir(parents=True)
+    f = read_kitti_object_frame(root, "000000")
+    pts, refl, _ = _cropped(f)
+    write_velodyne_bin(src / "velodyne" / "0000000000.bin", pts, refl)  # 10-digit cloud stems
+    shutil.copy(root / "image_2" / "000000.png", src / "image_2" / "000000.png")  # 6-digit others
+    shutil.copy(root / "calib" / "000000.txt", src / "calib" / "000000.txt")
+    with pytest.raises(ValueError, match="no frame could be imported.*found 46 rings, expected 64.*rings=auto"):
+        import_recording("kitti_object", src, tmp_path / "fixed")  # the stems pair up; 46 of 64 rings present
+    assert not (tmp_path / "fixed").exists()
+    assert import_main(["kitti_object", str(src), f"out={tmp_path / 'auto'}", "--rings", "auto"]) == 0
+    g = Sequence(tmp_path / "auto").load(0)
+    assert torch.equal(g.points, pts) and int(g.ring.max()) + 1 == 46
+    assert torch.allclose(g.extrinsics.matrix, f.extrinsics.matrix)
+    assert import_main(["kitti_object", str(src), f"out={tmp_path / 'x'}", "--rings", "many"]) == 1
+    assert "rings must be 'auto' or a number" in capsys.readouterr().err
+    assert import_main(["nuscenes", str(src), f"out={tmp_path / 'y'}", "--rings", "auto"]) == 1
+    assert "does not take option 'rings'" in capsys.readouterr().err
+    (src / "calib" / "000000.txt").rename(src / "calib" / "0000000.txt")
+    (src / "calib" / "00000.txt").write_text("")  # two files numbered 0
+    with pytest.raises(ValueError, match="several files number 0"):
+        read_kitti_object_frame(src, "0000000000")
+    (src / "calib" / "00000.txt").unlink()
+    (src / "calib" / "0000000.txt").rename(src / "calib" / "000007.txt")
+    with pytest.raises(FileNotFoundError, match=r"calib/0000000000.txt \(nor a file numbered 0\)"):
+        read_kitti_object_frame(src, "0000000000")
+
+
+def test_kitti_raw_calibration_lookup_is_reported(tmp_path):
+    from tests.data.test_importers import _kitti_raw_layout
+
+    drive = _kitti_raw_layout(tmp_path)
+    for name in ("calib_cam_to_cam.txt", "calib_velo_to_cam.txt"):  # beside the drive's data, not above
+        (drive.parent / name).rename(drive / name)
+    assert import_recording("kitti_raw", drive, tmp_path / "a").written == ["0000000000"]
+    elsewhere = tmp_path / "cal"
+    elsewhere.mkdir()
+    for name in ("calib_cam_to_cam.txt", "calib_velo_to_cam.txt"):
+        (drive / name).rename(elsewhere / name)
+    with pytest.raises(FileNotFoundError, match=f"looked in {drive.parent}, {drive} .*--calib"):
+        import_recording("kitti_raw", drive, tmp_path / "b")
+    assert import_recording("kitti_raw", drive, tmp_path / "c", calib=str(elsewhere)).written == ["0000000000"]
