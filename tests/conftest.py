@@ -3,6 +3,13 @@ from pathlib import Path
 
 import pytest
 import torch
+from hypothesis import settings
+
+# The suite's property tests are reproducible (the same 1000 cases each run, no example database);
+# `pytest --hypothesis-profile=explore` draws new cases.
+settings.register_profile("default", derandomize=True, database=None)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 
 SHARED = Path(os.environ.get("FUSIONNET_DATA", Path(__file__).resolve().parents[1].parent / "shared" / "data"))
 KITTI_ROOT = SHARED / "kitti_object_3frames" / "data" / "object" / "training"

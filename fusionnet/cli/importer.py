@@ -1,6 +1,6 @@
 """``fusionnet-import <format> <src> out=<dir>``: convert a recording into the sequence format.
 
-Formats: kitti_object, kitti_raw, nuscenes, vlp16_sample, pcd, rosbag (see fusionnet.data.importers).
+Formats: kitti_object, kitti_raw, nuscenes, vlp16_sample, pcd, rosbag, dgp (see fusionnet.data.importers).
 Prints what was written and every skipped frame with its reason; exits 1 if nothing could be read.
 """
 
@@ -33,9 +33,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--cloud-topic", help="rosbag: PointCloud2 topic (default: the first)")
     ap.add_argument("--image-topic", help="rosbag: Image topic (default: the first)")
+    ap.add_argument("--camera", help="dgp: camera sensor name (default: the first image datum)")
+    ap.add_argument("--lidar", help="dgp: LiDAR sensor name (default: the first point-cloud datum)")
     a = ap.parse_args(argv)
     out = a.out.split("=", 1)[1] if a.out.startswith("out=") else a.out
     opts = {"calib": a.calib, "cloud_topic": a.cloud_topic, "image_topic": a.image_topic, "rings": a.rings}
+    opts |= {"camera": a.camera, "lidar": a.lidar}
     try:
         report = import_recording(a.format, a.src, out, overwrite=a.overwrite, **opts)
     except (OSError, ValueError, ImportError) as e:

@@ -6,7 +6,9 @@ Formats: ``kitti_object`` (a split folder with image_2/, velodyne/, calib/), ``k
 a frame with its own calibration), ``vlp16_sample``, and ``pcd`` (a folder of ``<stem>.pcd`` +
 ``<stem>.png|jpg`` pairs with a ``calib.json``: ``K``, ``width``, ``height``, ``lidar_to_camera`` 4x4,
 optional ``dist``), ``rosbag`` (ROS 1 / ROS 2 bag with PointCloud2 + Image topics and a
-calib.json). Frames that fail to read are skipped and listed (file and reason), never silently.
+calib.json), ``dgp`` (a TRI DGP scene folder or its ``scene_*.json``; see fusionnet.data.dgp).
+Frames that fail to read are skipped and listed (file and reason), never silently. The layouts are
+documented in README.md ("Importing recordings").
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from fusionnet.data.cloud import camera_from_calib, cloud_from_fields
+from fusionnet.data.dgp import read_dgp_scene
 from fusionnet.data.frame import Frame, read_image_rgb
 from fusionnet.data.kitti import (
     kitti_camera_and_extrinsics,
@@ -216,7 +219,12 @@ def _rosbag(
     return [(name, _with_rings(load, rings, "elevation")) for name, load in pairs]
 
 
-FORMATS = {
+def _dgp(src: Path, camera: str | None = None, lidar: str | None = None, rings: int | str | None = None):
+    return [(name, _with_rings(load, rings, "elevation")) for name, load in read_dgp_scene(src, camera, lidar)]
+
+
+FORMATS: dict[str, Callable[..., list]] = {
+    "dgp": _dgp,
     "kitti_object": _kitti_object,
     "kitti_raw": _kitti_raw,
     "nuscenes": _nuscenes,
@@ -234,7 +242,8 @@ def import_recording(fmt: str, src: str | Path, out: str | Path, overwrite: bool
     field: estimated from the beam elevations when given, else stored without rings, for
     ``data.rings`` of the evaluation to estimate), ``calib`` (kitti_raw: the folder of calib_*_to_cam.txt,
     default the date folder, then the drive folder; pcd / rosbag: the calib.json, default in the
-    folder / next to the bag), and for rosbag ``cloud_topic``, ``image_topic``. An option the
+    folder / next to the bag), for rosbag ``cloud_topic``, ``image_topic``, for dgp ``camera``,
+    ``lidar`` (sensor names; default the first of each). An option the
     format does not take is an error.
     """
     if fmt not in FORMATS:

@@ -286,3 +286,41 @@ def test_any_ros_message_converts_or_is_refused(fields, step, w, h, nbytes, enc)
         assert img.shape == (h, w, 3) and img.dtype == np.uint8
     except ValueError as e:
         assert "image" in str(e)
+
+
+# -- DGP ----------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def dgp_root(tmp_path_factory):
+    root = tmp_path_factory.mktemp("dgp")
+    (root / "calibration").mkdir()
+    np.savez_compressed(root / "c.npz", data=np.random.default_rng(2).uniform(1, 5, (30, 4)))
+    cv2.imwrite(str(root / "i.png"), np.zeros((9, 16, 3), np.uint8))
+    intr = {"fx": 10.0, "fy": 10.0, "cx": 8.0, "cy": 4.5}
+    pose = {"translation": {"x": 0.1, "y": 0, "z": 1}, "rotation": {"qw": 1.0, "qx": 0, "qy": 0, "qz": 0}}
+    calib = {"names": ["CAM", "LIDAR"], "intrinsics": [intr, {}], "extrinsics": [pose, pose]}
+    cloud = {"point_cloud": {"filename": "c.npz", "point_format": ["X", "Y", "Z", "INTENSITY"]}}
+    data = [
+        {"id": {"name": "LIDAR"}, "key": "a", "datum": cloud},
+        {"id": {"name": "CAM"}, "key": "b", "datum": {"image": {"filename": "i.png"}}},
+    ]
+    scene = {"samples": [{"datum_keys": ["a", "b"], "calibration_key": "cc"}], "data": data}
+    return root, scene, calib
+
+
+@CASES
+@given(data=st.data(), which=st.booleans())
+def test_any_dgp_scene_or_calibration_reads_or_names_the_file(dgp_root, data, which):
+    from fusionnet.data.dgp import read_dgp_scene
+
+    root, scene, calib = dgp_root
+    s, c = (data.draw(mutated(scene)), calib) if which else (scene, data.draw(mutated(calib)))
+    (root / "scene_x.json").write_text(json.dumps(s))
+    (root / "calibration" / "cc.json").write_text(json.dumps(c))
+    try:
+        for _, load in read_dgp_scene(root):
+            f = load()
+            assert f.points.shape == (30, 3)
+    except Exception as e:  # noqa: BLE001
+        _check_error(e, str(root))
