@@ -1,0 +1,220 @@
+"""Calibration files from common tools -> the generic ``calib.json`` of the importers.
+
+``calib.json`` (every importer that has no calibration of its own: ``pcd``, ``rosbag``)::
+
+    {"K": [[fx, s, cx], [0, fy, cy], [0, 0, 1]], "width": W, "height": H,
+     "lidar_to_camera": 4x4 (a LiDAR-frame point -> the camera's optical frame: x right, y down,
+                         z forward), "dist": [k1, k2, p1, p2, k3] (optional, OpenCV's model)}
+
+Intrinsics read from: a ROS ``camera_info`` YAML (``image_width``, ``camera_matrix.data``,
+``distortion_coefficients.data``), an OpenCV ``FileStorage`` YAML / XML (``camera_matrix``,
+``distortion_coefficients``, ``image_width``, ``image_height``), a KITTI calibration text (``P2`` /
+``P_rect_02``; width and height given separately), or a JSON / YAML with ``K`` or ``fx fy cx cy``.
+
+Extrinsics read from: a text file of 12 or 16 numbers (a 3x4 / 4x4 matrix, row-major), of 7 numbers
+``x y z qx qy qz qw`` (ROS ``static_transform_publisher`` order), a KITTI ``Tr_velo_to_cam`` /
+``R`` + ``T`` text, or a JSON / YAML with ``matrix`` (4x4) or ``translation`` + ``rotation``
+(a quaternion ``{x y z w}`` / ``{qx qy qz qw}`` or a 3x3 matrix). Tools differ in direction:
+say whether the file maps LiDAR points into the camera (``lidar_to_camera``, the default) or the
+camera's into the LiDAR frame (``camera_to_lidar``, e.g. a tf from LiDAR to camera frame).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import yaml
+
+from fusionnet.data.cloud import camera_from_calib, json_matrix
+from fusionnet.data.dgp import quaternion_matrix
+from fusionnet.data.kitti import read_kitti_calib
+
+
+def _load_mapping(path: Path) -> dict | None:
+    """A JSON / YAML / OpenCV FileStorage file as a dict (None when it is not one)."""
+    text = path.read_text(errors="replace")
+    if text.lstrip().startswith("%YAML") or path.suffix.lower() == ".xml":
+        return _opencv_storage(path)
+    try:
+        data = json.loads(text) if path.suffix.lower() == ".json" else yaml.safe_load(text)
+    except (json.JSONDecodeError, yaml.YAMLError) as e:
+        raise ValueError(f"{path}: not valid {'JSON' if path.suffix == '.json' else 'YAML'} ({e})") from None
+    return data if isinstance(data, dict) else None
+
+
+def _opencv_storage(path: Path) -> dict:
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    try:
+        if not fs.isOpened():
+            raise ValueError(f"{path}: OpenCV FileStorage cannot open it")
+        out: dict = {}
+        root = fs.root()
+        for key in root.keys():
+            node = fs.getNode(key)
+            if node.isMap() and node.mat() is not None:
+                out[key] = node.mat().tolist()
+            elif node.isSeq():
+                out[key] = [node.at(i).real() for i in range(node.size())]
+            elif node.isReal() or node.isInt():
+                out[key] = node.real()
+        return out
+    finally:
+        fs.release()
+
+
+def _numbers(value, where: str) -> np.ndarray:
+    if isinstance(value, dict) and "data" in value:  # ROS / OpenCV {rows, cols, data}
+        value = value["data"]
+    try:
+        arr = np.asarray(value, dtype=np.float64).ravel()
+    except (TypeError, ValueError):
+        raise ValueError(f"{where}: expected numbers, got {value!r:.80}") from None
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{where}: non-finite values")
+    return arr
+
+
+def read_intrinsics(path: str | Path, width: int | None = None, height: int | None = None, cam: int = 2) -> dict:
+    """``{"K", "width", "height", "dist"?}`` from an intrinsics file (see the module doc)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"intrinsics file not found: {path}")
+    m = None if path.suffix.lower() == ".txt" else _load_mapping(path)
+    if m is None:  # KITTI text
+        kc = read_kitti_calib(path)
+        P = kc.get(f"P{cam}", kc.get(f"P_rect_{cam:02d}"))
+        if P is None or P.size != 12:
+            raise ValueError(f"{path}: no P{cam} / P_rect_{cam:02d} (3x4) in this KITTI calibration")
+        P = P.reshape(3, 4)
+        out = {"K": P[:, :3].tolist()}
+        if np.abs(P[:, 3]).max() > 1e-9:
+            raise ValueError(f"{path}: P{cam} has a baseline column: convert with fusionnet-import kitti_* instead")
+        size = kc.get(f"S_rect_{cam:02d}")
+        if size is not None and size.size == 2:
+            out["width"], out["height"] = int(size[0]), int(size[1])
+    else:
+        out = _intrinsics_from_mapping(m, path)
+    if width is not None:
+        out["width"] = int(width)
+    if height is not None:
+        out["height"] = int(height)
+    if "width" not in out or "height" not in out:
+        raise ValueError(f"{path}: the file gives no image size; pass width and height")
+    return out
+
+
+def _intrinsics_from_mapping(m: dict, path: Path) -> dict:
+    out: dict = {}
+    for k in ("camera_matrix", "K", "k", "intrinsic_matrix", "cameraMatrix"):
+        if k in m:
+            v = _numbers(m[k], f"{path}: {k}")
+            if v.size != 9:
+                raise ValueError(f"{path}: {k} has {v.size} numbers, expected a 3x3 matrix")
+            out["K"] = v.reshape(3, 3).tolist()
+            break
+    else:
+        if all(k in m for k in ("fx", "fy", "cx", "cy")):
+            fx, fy, cx, cy = (float(_numbers(m[k], f"{path}: {k}")[0]) for k in ("fx", "fy", "cx", "cy"))
+            skew = float(_numbers(m.get("skew", 0.0), f"{path}: skew")[0])
+            out["K"] = [[fx, skew, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]]
+    if out.get("K") is None:
+        raise ValueError(f"{path}: no camera matrix (camera_matrix, K, or fx fy cx cy)")
+    for k in ("distortion_coefficients", "dist", "D", "d", "distCoeffs", "dist_coeffs"):
+        if k in m and m[k] is not None:
+            d = _numbers(m[k], f"{path}: {k}")
+            if d.size and np.any(d):
+                if d.size not in (4, 5, 8) or (d.size == 8 and np.any(d[5:])):
+                    raise ValueError(f"{path}: {k} has {d.size} coefficients; only k1 k2 p1 p2 [k3] are supported")
+                out["dist"] = d[:5].tolist()
+            break
+    for key, names in (("width", ("image_width", "width")), ("height", ("image_height", "height"))):
+        for n in names:
+            if n in m:
+                out[key] = int(_numbers(m[n], f"{path}: {n}")[0])
+                break
+    return out
+
+
+def read_extrinsics(path: str | Path, direction: str = "lidar_to_camera") -> np.ndarray:
+    """The 4x4 LiDAR -> camera transform from an extrinsics file (see the module doc)."""
+    if direction not in ("lidar_to_camera", "camera_to_lidar"):
+        raise ValueError(f"direction must be lidar_to_camera or camera_to_lidar, got {direction!r}")
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"extrinsics file not found: {path}")
+    T = _extrinsics_matrix(path)
+    return np.linalg.inv(T) if direction == "camera_to_lidar" else T
+
+
+def _extrinsics_matrix(path: Path) -> np.ndarray:
+    if path.suffix.lower() in (".json", ".yaml", ".yml", ".xml"):
+        m = _load_mapping(path)
+        if m is None:
+            raise ValueError(f"{path}: expected an object with 'matrix' or 'translation' + 'rotation'")
+        return _extrinsics_from_mapping(m, path)
+    text = path.read_text(errors="replace")
+    if ":" in text:  # KITTI style KEY: values
+        kc = read_kitti_calib(path)
+        if "Tr_velo_to_cam" not in kc or kc["Tr_velo_to_cam"].size != 12:
+            raise ValueError(f"{path}: no Tr_velo_to_cam (or R + T) in this KITTI calibration")
+        return np.vstack([kc["Tr_velo_to_cam"].reshape(3, 4), [0, 0, 0, 1]])
+    try:
+        v = np.array(text.replace(",", " ").split(), dtype=np.float64)
+    except ValueError:
+        raise ValueError(f"{path}: expected 7, 12 or 16 numbers") from None
+    if v.size == 7:
+        return _rigid(v[:3], quaternion_matrix(v[6], v[3], v[4], v[5]))
+    if v.size in (12, 16):
+        return np.vstack([v.reshape(-1, 4)[:3], [0, 0, 0, 1]])
+    raise ValueError(f"{path}: expected 7 (x y z qx qy qz qw), 12 or 16 numbers, found {v.size}")
+
+
+def _rigid(t, R) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, t
+    return T
+
+
+def _extrinsics_from_mapping(m: dict, path: Path) -> np.ndarray:
+    for k in ("matrix", "lidar_to_camera", "T", "transform"):
+        if k in m and not isinstance(m[k], dict):
+            v = _numbers(m[k], f"{path}: {k}")
+            if v.size not in (12, 16):
+                raise ValueError(f"{path}: {k} has {v.size} numbers, expected 12 or 16")
+            return np.vstack([v.reshape(-1, 4)[:3], [0, 0, 0, 1]])
+    if "translation" not in m or "rotation" not in m:
+        raise ValueError(f"{path}: expected 'matrix' (4x4) or 'translation' + 'rotation'")
+    t, r = m["translation"], m["rotation"]
+    t = [t[k] for k in ("x", "y", "z")] if isinstance(t, dict) else t
+    t = _numbers(t, f"{path}: translation")
+    if t.size != 3:
+        raise ValueError(f"{path}: translation has {t.size} numbers, expected 3")
+    if isinstance(r, dict):
+        q = {k.lstrip("q"): r[k] for k in r}
+        try:
+            R = quaternion_matrix(*(float(q[k]) for k in ("w", "x", "y", "z")))
+        except (KeyError, TypeError, ValueError) as e:
+            raise ValueError(f"{path}: rotation must be a quaternion {{x, y, z, w}} ({e})") from None
+    else:
+        rv = _numbers(r, f"{path}: rotation")
+        if rv.size == 4:  # x y z w, as ROS / scipy write it
+            R = quaternion_matrix(rv[3], rv[0], rv[1], rv[2])
+        elif rv.size == 9:
+            R = rv.reshape(3, 3)
+        else:
+            raise ValueError(f"{path}: rotation has {rv.size} numbers: a quaternion (4) or a matrix (9)")
+    return _rigid(t, R)
+
+
+def write_calib_json(intrinsics: dict, lidar_to_camera: np.ndarray, out: str | Path) -> dict:
+    """Check (through the importers' own loader) and write a ``calib.json``; returns the dict."""
+    calib = {**intrinsics, "lidar_to_camera": json_matrix(lidar_to_camera.tolist(), (4, 4), "extrinsics").tolist()}
+    camera_from_calib(calib, str(out))  # the camera and a rigid transform, or a ValueError naming out
+    out = Path(out)
+    tmp = out.with_name(f".{out.name}.partial")
+    tmp.write_text(json.dumps(calib, indent=1))
+    tmp.replace(out)
+    return calib
