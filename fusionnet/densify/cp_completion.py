@@ -10,6 +10,8 @@ standard deviation, grey likewise) so both count equally.
 
 from __future__ import annotations
 
+from contextlib import contextmanager
+
 import torch
 from torch import nn
 
@@ -21,6 +23,22 @@ def cp_reconstruct(factors: list[torch.Tensor]) -> torch.Tensor:
     letters = "abcdefgh"
     spec = ",".join(f"{letters[i]}r" for i in range(len(factors))) + "->" + letters[: len(factors)]
     return torch.einsum(spec, *factors)
+
+
+@contextmanager
+def one_thread(device: torch.device):
+    """Run CPU work on one thread: L-BFGS over hundreds of iterations amplifies the last-bit
+    differences of multi-threaded reductions, so CP gave different depths with 1 and 2 threads
+    (KITTI 000002 RMSE 11.68 vs 13.92 m); on one thread it is the same whatever the process uses."""
+    if device.type != "cpu":
+        yield
+        return
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 def cp_wopt(
@@ -44,14 +62,15 @@ def cp_wopt(
         tol: tolerance on the change of the loss.
 
     Returns:
-        The factor matrices, one (dim, R) per mode.
+        The factor matrices, one (dim, R) per mode. On the CPU the fit runs on one thread, so
+        the result does not depend on ``torch.get_num_threads()``.
     """
     if weights.shape != tensor.shape:
         raise ValueError(f"weights {tuple(weights.shape)} do not match tensor {tuple(tensor.shape)}")
     if rank < 1:
         raise ValueError(f"rank must be >= 1, got {rank}")
     # optimisation needs autograd even when called under no_grad / inference_mode
-    with torch.inference_mode(False), torch.enable_grad():
+    with torch.inference_mode(False), torch.enable_grad(), one_thread(tensor.device):
         tensor, weights = tensor.clone(), weights.clone()
         g = torch.Generator(device="cpu").manual_seed(seed)
         scale = (tensor[weights > 0].abs().mean().clamp_min(1e-12) ** (1.0 / tensor.ndim)).item()
@@ -101,7 +120,10 @@ class CPDensifier(nn.Module):
 
     def forward(self, grey: torch.Tensor, sparse_depth: torch.Tensor):
         check_inputs(grey, sparse_depth)
-        sparse_depth = clean_sparse(sparse_depth)
+        with one_thread(sparse_depth.device):  # the standardisation too: its last bits steer L-BFGS
+            return self._complete(grey, clean_sparse(sparse_depth))
+
+    def _complete(self, grey: torch.Tensor, sparse_depth: torch.Tensor):
         out = torch.zeros_like(sparse_depth)
         for b in range(sparse_depth.shape[0]):  # frames, not pixels
             d, gr = sparse_depth[b, 0], grey[b, 0]

@@ -1,0 +1,49 @@
+"""Results do not depend on the thread count: every shipped densifier gives bit-identical depth and
+variance with 1 and 2 threads (CP gave KITTI 000002 RMSE 11.68 vs 13.92 m before it ran on one)."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from hydra.utils import instantiate
+
+from fusionnet.config import compose_option, group_options
+from fusionnet.data.holdout import ring_holdout
+from fusionnet.data.kitti import read_kitti_object_frame
+from fusionnet.densify.cp_completion import CPDensifier
+from fusionnet.geometry import estimate_rings
+from tests.conftest import KITTI_ROOT, need
+
+
+def _split(fid):
+    f = read_kitti_object_frame(need(KITTI_ROOT), fid)
+    f.ring = estimate_rings(f.points, 64, "scan")
+    return f, ring_holdout(f, 4)
+
+
+def _with_threads(n, fn):
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        with torch.no_grad():
+            return fn()
+    finally:
+        torch.set_num_threads(before)
+
+
+@pytest.mark.parametrize("name", group_options("densifier"))
+def test_densifier_is_bit_identical_with_one_and_two_threads(name):
+    f, s = _split("000000")
+    grey, sparse = f.grey[None, None][..., 300:700], s.sparse[None, None][..., 300:700]  # a 352 x 400 window
+    module = instantiate(compose_option("densifier", name))
+    (d1, v1), (d2, v2) = (_with_threads(n, lambda: module(grey, sparse)) for n in (1, 2))
+    assert torch.equal(d1, d2)
+    assert (v1 is None) == (v2 is None) and (v1 is None or torch.equal(v1, v2))
+
+
+def test_cp_on_the_frame_that_differed():
+    f, s = _split("000002")
+    grey, sparse = f.grey[None, None], s.sparse[None, None]
+    d1, d2 = (_with_threads(n, lambda: CPDensifier()(grey, sparse)[0]) for n in (1, 2))
+    assert torch.equal(d1, d2)
+    assert _with_threads(2, lambda: (CPDensifier(iters=2)(grey, sparse), torch.get_num_threads())[1]) == 2
