@@ -71,3 +71,39 @@ def test_sigkill_during_simulate_leaves_old_output_or_nothing(tmp_path, previous
         assert all(seq.load(i).gt_range is not None for i in range(len(seq)))
     else:
         assert not out.exists()
+
+
+def _kitti_links(src, root, n):
+    """A KITTI object folder of ``n`` frames, each a link to frame 000001."""
+    for d, ext in (("image_2", "png"), ("velodyne", "bin"), ("calib", "txt")):
+        (src / d).mkdir(parents=True)
+        for k in range(n):
+            os.symlink(root / d / f"000001.{ext}", src / d / f"{k:06d}.{ext}")
+
+
+@pytest.mark.parametrize("previous", [False, True])
+def test_sigkill_during_import_leaves_old_output_or_nothing(tmp_path, previous):
+    from fusionnet.data.importers import import_recording
+    from tests.conftest import KITTI_ROOT, need
+
+    root = need(KITTI_ROOT)
+    _kitti_links(tmp_path / "src", root, 40)  # long enough to be killed midway
+    out = tmp_path / "imp"
+    if previous:
+        _kitti_links(tmp_path / "one", root, 1)
+        import_recording("kitti_object", tmp_path / "one", out)
+        old = (out / "manifest.json").read_text()
+    exe = os.path.join(os.path.dirname(sys.executable), "fusionnet-import")
+    proc = subprocess.Popen([exe, "kitti_object", str(tmp_path / "src"), f"out={out}", "--overwrite"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    deadline = time.time() + 60
+    while time.time() < deadline and len(list(tmp_path.glob(".imp.partial-*/images/*.png"))) < 2:
+        time.sleep(0.05)  # until it is writing frames
+    assert proc.poll() is None, "the import finished before it could be killed"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    if previous:
+        assert (out / "manifest.json").read_text() == old
+        assert len(Sequence(out)) == 1 and Sequence(out).load(0).points.shape[1] == 3
+    else:
+        assert not out.exists()
