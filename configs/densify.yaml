@@ -14,7 +14,7 @@ defaults:
 
 out: ???
 seed: 0
-threads: 2
+threads: auto  # torch threads: auto = the idle CPUs at start-up (at least 1), or a number; results do not depend on it
 trainer:
   enable_progress_bar: true
 

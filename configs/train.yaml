@@ -15,7 +15,7 @@ defaults:
   - experiment: null
 
 seed: 0
-threads: 2
+threads: auto  # torch threads: auto = the idle CPUs at start-up (at least 1), or a number; results do not depend on it
 ckpt_path: null
 
 hydra:

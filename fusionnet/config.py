@@ -4,6 +4,7 @@ option of a config group (inside or outside a Hydra app)."""
 from __future__ import annotations
 
 import os
+import time
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -76,3 +77,46 @@ def hydra_choice(cfg: DictConfig, group: str) -> str | None:
         choice = HydraConfig.get().runtime.choices.get(group)
         return None if choice is None else str(choice)
     return None
+
+
+def usable_cpus() -> int:
+    """CPUs this process may run on: its affinity mask, capped by a cgroup v2 CPU quota."""
+    n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    try:
+        quota, period = Path("/sys/fs/cgroup/cpu.max").read_text().split()[:2]
+        if quota != "max":
+            n = min(n, max(1, int(float(quota) / float(period))))
+    except (OSError, ValueError):
+        pass
+    return max(1, n)
+
+
+def busy_cpus(sample_s: float = 0.1) -> float:
+    """How many CPUs other processes keep busy, sampled from ``/proc/stat`` over ``sample_s``
+    (0 where ``/proc/stat`` is unreadable)."""
+
+    def read():
+        fields = [float(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+        idle = fields[3] + (fields[4] if len(fields) > 4 else 0.0)  # idle + iowait
+        return sum(fields), idle
+
+    try:
+        t0, i0 = read()
+        time.sleep(sample_s)
+        t1, i1 = read()
+    except (OSError, ValueError, IndexError):
+        return 0.0
+    total = t1 - t0
+    return 0.0 if total <= 0 else (1.0 - (i1 - i0) / total) * (os.cpu_count() or 1)
+
+
+def resolve_threads(value) -> int:
+    """The torch thread count of a ``threads`` setting: a positive integer, or ``auto``: the usable
+    CPUs minus those other processes keep busy right now (at least 1). Threads beyond the idle cores
+    wait on descheduled workers: beside one busy process, 2 threads on 2 cores made the GP 5.7x
+    slower, 1 thread 1.4x (``scripts/bench_shared_cpu.py``)."""
+    if value == "auto" or value is None:
+        return max(1, min(usable_cpus(), round(usable_cpus() - busy_cpus())))
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"threads must be a positive integer or 'auto', got {value!r}")
+    return value

@@ -21,7 +21,7 @@ from omegaconf import DictConfig, OmegaConf
 from torch.utils.data import Dataset
 
 from fusionnet.cli.errors import run_reporting_user_errors
-from fusionnet.config import CONFIG_DIR, register_resolvers
+from fusionnet.config import CONFIG_DIR, register_resolvers, resolve_threads
 from fusionnet.data.frame import Frame
 from fusionnet.data.sequence import Sequence
 
@@ -128,7 +128,7 @@ def densify_dataset(cfg: DictConfig) -> dict:
 
 @hydra.main(version_base="1.3", config_path=str(CONFIG_DIR), config_name="densify")
 def main(cfg: DictConfig) -> None:
-    torch.set_num_threads(cfg.threads)
+    torch.set_num_threads(resolve_threads(cfg.threads))
     run_reporting_user_errors("fusionnet-densify", densify_dataset, cfg)
 
 

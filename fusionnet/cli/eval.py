@@ -11,7 +11,7 @@ import torch
 from omegaconf import DictConfig
 
 from fusionnet.cli.errors import run_reporting_user_errors
-from fusionnet.config import CONFIG_DIR, register_resolvers
+from fusionnet.config import CONFIG_DIR, register_resolvers, resolve_threads
 from fusionnet.eval.run import evaluate
 
 
@@ -28,7 +28,7 @@ def quiet_lightning() -> None:
 def main(cfg: DictConfig) -> None:
     from hydra.core.hydra_config import HydraConfig
 
-    torch.set_num_threads(cfg.threads)
+    torch.set_num_threads(resolve_threads(cfg.threads))
     quiet_lightning()
     run_reporting_user_errors("fusionnet-eval", evaluate, cfg, HydraConfig.get().runtime.output_dir)
 

@@ -26,6 +26,7 @@ def evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict:
     out_dir = Path(out_dir or cfg.paths.output_dir)
     (out_dir / "figures").mkdir(parents=True, exist_ok=True)
     log = Log()
+    log(f"torch threads: {torch.get_num_threads()} (threads={cfg.get('threads', 'auto')})")
     result = task.run(cfg, out_dir, log)
     print(f"wrote {out_dir / 'results.json'} and {out_dir / 'results.md'} (total {log.elapsed:.1f} s)")
     return result
