@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from fusionnet.data.cloud import camera_from_calib, cloud_from_fields
 from fusionnet.data.dgp import read_dgp_scene
@@ -63,7 +64,7 @@ def write_frames(
         raise FileExistsError(f"{out} exists and is not empty (pass --overwrite to replace it)")
     writer = None
     try:
-        for name, load in frames:
+        for name, load in tqdm(frames, desc="import", unit="frame", disable=None):
             try:
                 f = load()
                 if writer is None:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import hashlib
 import json
 import shutil
+import sys
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -72,7 +73,12 @@ def _train_into(cfg: DictConfig, datamodule, folder: Path, log) -> None:
         t1 = time.perf_counter()
         name = "+".join(inputs)
         module, trainer = train_head(
-            cfg, datamodule, inputs, folder / "runs" / name, enable_progress_bar=False, enable_model_summary=False
+            cfg,
+            datamodule,
+            inputs,
+            folder / "runs" / name,
+            enable_progress_bar=sys.stderr.isatty(),
+            enable_model_summary=False,
         )
         best = trainer.checkpoint_callback.best_model_path
         if best:  # model selection on the validation rendering: the epoch with the lowest val/loss

@@ -15,6 +15,7 @@ import numpy as np
 import torch
 from omegaconf import DictConfig
 from torch import nn
+from tqdm import tqdm
 
 from fusionnet.data.frame import Frame
 from fusionnet.data.holdout import ring_holdout, ring_leave_one_out
@@ -106,7 +107,7 @@ def evaluate_holdout(
             of every scored return (for calibration curves).
     """
     rows = []
-    for frame in frames:
+    for frame in tqdm(frames, desc=dataset, unit="frame", leave=False, disable=None):
         splits = _splits(frame, protocol, keep_every, offset)
         if not any(bool((s.sparse > 0).any()) for s in splits):
             raise ValueError(f"{frame.name}: no input pixel (no LiDAR return lands in the image)")

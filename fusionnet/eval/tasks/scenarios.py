@@ -9,6 +9,7 @@ from typing import Any, cast
 import numpy as np
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
+from tqdm import tqdm
 
 from fusionnet.eval.context import FrameContext
 from fusionnet.eval.regions import region_masks
@@ -62,7 +63,7 @@ class ScenarioEvaluation:
         for s in d.scenarios:
             frames = dm.scenario_frames(s, d.test_seed)
             fig_k = figure_frame(frames) if cfg.eval.figures else -1
-            for k, f in enumerate(frames):
+            for k, f in enumerate(tqdm(frames, desc=f"scenario {s}", unit="frame", leave=False, disable=None)):
                 ctx = FrameContext(f, densifiers, detectors, extra)
                 live = {n: m for n, m in methods.items() if n not in failures}
                 masks = score_frame(ctx, live, (table, hazards), s, list(cfg.eval.regions), failures, log)
