@@ -10,12 +10,11 @@ standard deviation, grey likewise) so both count equally.
 
 from __future__ import annotations
 
-from contextlib import contextmanager
-
 import torch
 from torch import nn
 
 from fusionnet.densify.patches import check_inputs, clean_sparse
+from fusionnet.densify.threads import one_thread
 
 
 def cp_reconstruct(factors: list[torch.Tensor]) -> torch.Tensor:
@@ -23,22 +22,6 @@ def cp_reconstruct(factors: list[torch.Tensor]) -> torch.Tensor:
     letters = "abcdefgh"
     spec = ",".join(f"{letters[i]}r" for i in range(len(factors))) + "->" + letters[: len(factors)]
     return torch.einsum(spec, *factors)
-
-
-@contextmanager
-def one_thread(device: torch.device):
-    """Run CPU work on one thread: L-BFGS over hundreds of iterations amplifies the last-bit
-    differences of multi-threaded reductions, so CP gave different depths with 1 and 2 threads
-    (KITTI 000002 RMSE 11.68 vs 13.92 m); on one thread it is the same whatever the process uses."""
-    if device.type != "cpu":
-        yield
-        return
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
 
 
 def cp_wopt(

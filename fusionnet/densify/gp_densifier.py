@@ -21,6 +21,7 @@ from fusionnet.densify.patches import (
     tile,
     untile,
 )
+from fusionnet.densify.threads import map_deterministic
 
 MEANS = ("constant", "zero", "plane", "fill")
 
@@ -240,8 +241,10 @@ class GPDensifier(nn.Module):
             var_s[start:stop] = v
             return st
 
-        for start in range(0, order.numel(), self.chunk_size):  # cache-sized chunks, bucketed by size
-            stats += solve_chunk(start)
+        # cache-sized chunks, bucketed by size, each on one thread (side by side on a pool): the
+        # result does not depend on the thread count (fusionnet.densify.threads)
+        for st in map_deterministic(solve_chunk, range(0, order.numel(), self.chunk_size), dev):
+            stats += st
         mu[order] = mu_s
         var[order] = var_s
         prior = ~has

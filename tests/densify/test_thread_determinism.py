@@ -47,3 +47,30 @@ def test_cp_on_the_frame_that_differed():
     d1, d2 = (_with_threads(n, lambda: CPDensifier()(grey, sparse)[0]) for n in (1, 2))
     assert torch.equal(d1, d2)
     assert _with_threads(2, lambda: (CPDensifier(iters=2)(grey, sparse), torch.get_num_threads())[1]) == 2
+
+
+@pytest.mark.parametrize("name", ["gp", "gp_scenarios"])
+def test_gp_on_a_dense_low_noise_scenario_frame(tmp_path, name):
+    # the scenarios' dense returns make ill-conditioned patch solves: threaded products differed by 5 mm
+    from fusionnet.data.sequence import Sequence
+    from fusionnet.data.simulate import simulate_sequence
+
+    simulate_sequence(5, tmp_path / "s", frames=1, width=256, height=128, progress=False)
+    f = Sequence(tmp_path / "s").load(0)
+    module = instantiate(compose_option("densifier", name))
+    (d1, v1), (d2, v2) = (_with_threads(n, lambda: module(f.grey[None, None], f.sparse[None, None])) for n in (1, 2))
+    assert torch.equal(d1, d2) and torch.equal(v1, v2)
+
+
+def test_map_deterministic_keeps_order_grad_mode_and_thread_count():
+    from fusionnet.densify.threads import map_deterministic
+
+    cpu = torch.device("cpu")
+    seen = _with_threads(
+        2,
+        lambda: list(map_deterministic(lambda i: (i, torch.is_grad_enabled(), torch.get_num_threads()), range(9), cpu)),
+    )
+    assert [s[0] for s in seen] == list(range(9))
+    assert all(not g and n == 1 for _, g, n in seen)  # no_grad from the caller, one thread each
+    after = _with_threads(2, lambda: (list(map_deterministic(abs, range(3), cpu)), torch.get_num_threads())[1])
+    assert after == 2  # the caller's thread count is restored
