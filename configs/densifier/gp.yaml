@@ -10,4 +10,4 @@ noise_floor: 0.03
 patch_size: 16
 context: 8
 mean: constant
-chunk_size: 32
+chunk_size: 128

@@ -102,7 +102,7 @@ class GPDensifier(nn.Module):
         patch_size: int = 16,
         context: int | None = None,
         mean: str = "constant",
-        chunk_size: int = 32,
+        chunk_size: int = 128,
         max_points: int | None = None,
         kernel_kwargs: dict | None = None,
         prior: nn.Module | None = None,

@@ -93,45 +93,79 @@ def gather_patches(
     s = F.pad(sparse, (0, pw, 0, ph))
     gc = F.pad(g, (c, c, c, c), mode="replicate")
     sc = F.pad(s, (c, c, c, c))
-    k = n + 2 * c
+    oc = None
     if observed is not None:  # which pixels are data, when values may be <= 0 (log-depth residuals)
         oc = F.pad(F.pad(observed.to(grey.dtype), (0, pw, 0, ph)), (c, c, c, c))
-    # strided views (B, 1, gh, gw, k, k) of the overlapping windows, then one copy each
+    q_g = g.unfold(2, n, n).unfold(3, n, n).reshape(-1, n * n)
+    x, y, lengths = _observed_in_windows(gc, sc, oc, n, c, (gh, gw))
+    if max_points is not None and lengths.numel() and int(lengths.max()) > int(max_points):
+        x, y, lengths = _nearest_in_windows(gc, sc, oc, n, c, int(max_points))
+    return PatchBatch(x, y, lengths, q_g, (gh, gw), (B, H, W), n)
+
+
+def _observed_in_windows(gc, sc, oc, n: int, c: int, grid: tuple[int, int]):
+    """Every context window's observed pixels, in row-major order within the window, as padded
+    ``x`` (P, N, 3) = (row, col relative to the patch, grey), ``y`` (P, N) and ``lengths`` (P,).
+
+    Works from the observed pixels (each lies in a few windows) rather than from every window's
+    k x k pixels, so its cost follows the number of returns, not the image size.
+    """
+    gh, gw = grid
+    k = n + 2 * c
+    dev, dt = sc.device, sc.dtype
+    B, _, Hc, Wc = sc.shape
+    obs = (sc[:, 0] > 0) if oc is None else (oc[:, 0] > 0.5)
+    b, r, q = torch.nonzero(obs, as_tuple=True)
+    span = -(-k // n)  # windows per axis a pixel can lie in
+    di = torch.arange(span, device=dev)
+    wi = (r // n)[:, None] - di[None]  # (M, span) candidate window rows
+    wj = (q // n)[:, None] - di[None]
+    ok_i = (wi >= 0) & (wi < gh) & (r[:, None] - wi * n < k)
+    ok_j = (wj >= 0) & (wj < gw) & (q[:, None] - wj * n < k)
+    pair = ok_i[:, :, None] & ok_j[:, None, :]  # (M, span, span)
+    m, a, bb = torch.nonzero(pair, as_tuple=True)
+    ii, jj = wi[m, a], wj[m, bb]
+    lr, lc = r[m] - ii * n, q[m] - jj * n  # position inside the window
+    win = (b[m] * gh + ii) * gw + jj
+    key, order = torch.sort(win * (k * k) + lr * k + lc)  # window, then row-major: the old order
+    win, m, lr, lc = win[order], m[order], lr[order], lc[order]
+    P = B * gh * gw
+    lengths = torch.bincount(win, minlength=P)
+    nmax = int(lengths.max()) if lengths.numel() else 0
+    start = torch.cumsum(lengths, 0) - lengths
+    slot = torch.arange(win.numel(), device=dev) - start[win]
+    pix = b[m] * (Hc * Wc) + r[m] * Wc + q[m]
+    x = torch.zeros(P, nmax, 3, dtype=dt, device=dev)
+    y = torch.zeros(P, nmax, dtype=dt, device=dev)
+    x[win, slot] = torch.stack(((lr - c).to(dt), (lc - c).to(dt), gc.reshape(-1)[pix]), -1)
+    y[win, slot] = sc.reshape(-1)[pix]
+    return x, y, lengths
+
+
+def _nearest_in_windows(gc, sc, oc, n: int, c: int, max_points: int):
+    """As :func:`_observed_in_windows`, keeping at most ``max_points`` per window: those nearest the
+    patch centre (ties in row-major order)."""
+    k = n + 2 * c
+    dev, dt = sc.device, sc.dtype
     win_d = sc.unfold(2, k, n).unfold(3, k, n).reshape(-1, k * k)  # (P, k*k)
     win_g = gc.unfold(2, k, n).unfold(3, k, n).reshape(-1, k * k)
-    q_g = g.unfold(2, n, n).unfold(3, n, n).reshape(-1, n * n)
-    obs = win_d > 0 if observed is None else oc.unfold(2, k, n).unfold(3, k, n).reshape(-1, k * k) > 0.5
-    dev, dt = grey.device, grey.dtype
+    obs = win_d > 0 if oc is None else oc.unfold(2, k, n).unfold(3, k, n).reshape(-1, k * k) > 0.5
     off = torch.arange(k, device=dev, dtype=dt) - c
     rr = off[:, None].expand(k, k).reshape(-1)
     cc = off[None, :].expand(k, k).reshape(-1)
     lengths = obs.sum(1)
-    if max_points is not None and int(lengths.max()) > int(max_points):
-        centre = (n - 1) / 2
-        dist = (rr - centre) ** 2 + (cc - centre) ** 2
-        key = torch.where(obs, dist[None].expand_as(win_d), torch.full_like(win_d, float("inf")))
-        idx = torch.argsort(key, dim=1, stable=True)[:, : int(max_points)]
-        lengths = lengths.clamp(max=int(max_points))
-        nmax = int(lengths.max())
-        idx = idx[:, :nmax]
-        x = torch.stack((rr[idx], cc[idx], torch.gather(win_g, 1, idx)), -1)
-        y = torch.gather(win_d, 1, idx)
-        real = torch.arange(nmax, device=dev)[None] < lengths[:, None]
-        y = torch.where(real, y, torch.zeros((), dtype=dt, device=dev))
-        x = torch.where(real[..., None], x, torch.zeros((), dtype=dt, device=dev))
-    else:
-        # compaction without a sort: each observed pixel's slot is its rank among the observed;
-        # unobserved pixels are scattered into a spare last column that is then dropped
-        nmax = int(lengths.max()) if lengths.numel() else 0
-        P = win_d.shape[0]
-        slot = torch.cumsum(obs.to(torch.int32), 1, dtype=torch.int32).long() - 1
-        slot.masked_fill_(~obs, nmax)
-        feats = torch.stack((rr.expand_as(win_d), cc.expand_as(win_d), win_g, win_d), 1)  # (P, 4, k*k)
-        out = torch.zeros(P, 4, nmax + 1, dtype=dt, device=dev)
-        out.scatter_(2, slot[:, None, :].expand(P, 4, k * k), feats)
-        x = out[:, :3, :nmax].transpose(1, 2).contiguous()
-        y = out[:, 3, :nmax].contiguous()
-    return PatchBatch(x, y, lengths, q_g, (gh, gw), (B, H, W), n)
+    centre = (n - 1) / 2
+    dist = (rr - centre) ** 2 + (cc - centre) ** 2
+    key = torch.where(obs, dist[None].expand_as(win_d), torch.full_like(win_d, float("inf")))
+    lengths = lengths.clamp(max=max_points)
+    nmax = int(lengths.max()) if lengths.numel() else 0
+    idx = torch.argsort(key, dim=1, stable=True)[:, :nmax]
+    x = torch.stack((rr[idx], cc[idx], torch.gather(win_g, 1, idx)), -1)
+    y = torch.gather(win_d, 1, idx)
+    real = torch.arange(nmax, device=dev)[None] < lengths[:, None]
+    y = torch.where(real, y, torch.zeros((), dtype=dt, device=dev))
+    x = torch.where(real[..., None], x, torch.zeros((), dtype=dt, device=dev))
+    return x, y, lengths
 
 
 def tile(image: torch.Tensor, n: int) -> torch.Tensor:

@@ -182,3 +182,33 @@ def test_fit_groups_patches_without_changing_the_objective():
         ref = -gp_log_marginal_likelihood(x, y, lengths, gp.kernel, gp.noise_var).item() / int(lengths.sum())
     hist = gp.fit_points(x, y, lengths, iters=1)
     assert hist[0] == pytest.approx(ref, rel=1e-9)
+
+
+def test_gather_patches_matches_a_per_window_loop():
+    """The vectorised window compaction against a plain loop over windows and pixels."""
+    import torch.nn.functional as F
+
+    from fusionnet.densify.patches import gather_patches
+
+    g = torch.Generator().manual_seed(3)
+    grey = torch.rand(2, 1, 29, 43, generator=g)
+    sparse = torch.where(torch.rand(2, 1, 29, 43, generator=g) < 0.15, torch.rand(2, 1, 29, 43, generator=g) + 1, 0.0)
+    for n, c in ((8, 4), (8, 0), (6, 5), (4, 7)):
+        pb = gather_patches(grey, sparse, n, c)
+        gh, gw = -(-29 // n), -(-43 // n)
+        gp_ = F.pad(F.pad(grey, (0, gw * n - 43, 0, gh * n - 29), mode="replicate"), (c,) * 4, mode="replicate")
+        sp_ = F.pad(sparse, (c, gw * n - 43 + c, c, gh * n - 29 + c))
+        p = 0
+        for b in range(2):
+            for i in range(gh):
+                for j in range(gw):
+                    gw_, sw_ = gp_[b, 0, i * n :, j * n :], sp_[b, 0, i * n :, j * n :]
+                    k = n + 2 * c
+                    ref = [(r - c, q - c, float(gw_[r, q]), float(sw_[r, q]))
+                           for r in range(k) for q in range(k) if sw_[r, q] > 0]  # fmt: skip
+                    L = int(pb.lengths[p])
+                    assert L == len(ref)
+                    got = torch.cat((pb.x_train[p, :L], pb.y_train[p, :L, None]), 1)
+                    assert torch.allclose(got, torch.tensor(ref, dtype=got.dtype).reshape(-1, 4))
+                    assert not pb.y_train[p, L:].any()
+                    p += 1
