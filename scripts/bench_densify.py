@@ -32,7 +32,10 @@ import torch.nn.functional as F
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-ALL_METHODS = ["gp_fp32", "gp_fp64", "gpytorch", "sklearn", "dct", "cp", "morphological", "nearest"]
+ALL_METHODS = [
+    *("gp_fp32", "gp_fp64", "plain_torch", "gpytorch", "sklearn"),
+    *("dct", "cp", "guided", "morphological", "nearest"),
+]
 
 
 def make_frame(name: str) -> tuple[torch.Tensor, torch.Tensor]:
@@ -82,8 +85,10 @@ def build(method: str):
             gp = gp.double()
             return lambda g, s: gp(g.double(), s.double())
         return gp
-    if method in ("dct", "cp", "morphological", "nearest"):
+    if method in ("dct", "cp", "guided", "morphological", "nearest"):
         return cfg(method)
+    if method == "plain_torch":
+        return plain_torch_runner(cfg("gp"))
     if method == "gpytorch":
         return gpytorch_runner(cfg("gp"))
     if method == "sklearn":
@@ -103,6 +108,29 @@ def _query(gp, pb, idx):
     qr, qc = q[:, None].expand(n, n).reshape(-1), q[None, :].expand(n, n).reshape(-1)
     base = torch.stack((qr, qc), -1).expand(idx.numel(), -1, -1)
     return torch.cat((base, pb.query_grey[idx][..., None]), -1)
+
+
+def plain_torch_runner(gp):
+    """The same exact GP written plainly in batched torch: every non-empty patch padded to the
+    largest window, one kernel matrix, one batched Cholesky and solve (no size buckets, no chunks)."""
+
+    def run(grey, sparse):
+        pb = _patches(gp, grey, sparse)
+        idx = torch.nonzero(pb.lengths > 0).squeeze(1)
+        x, y, lens = pb.x_train[idx], pb.y_train[idx], pb.lengths[idx]
+        real = torch.arange(x.shape[1])[None] < lens[:, None]
+        m = (y * real).sum(1, keepdim=True) / lens[:, None]
+        xq = _query(gp, pb, idx)
+        K = gp.kernel(x, x) * (real[:, :, None] & real[:, None, :])
+        K = K + torch.diag_embed(torch.where(real, float(gp.noise_var), 1.0))
+        Kq = gp.kernel(x, xq) * real[..., None]
+        L = torch.linalg.cholesky(K)
+        alpha = torch.cholesky_solve(((y - m) * real)[..., None], L)
+        mean = m + (Kq.transpose(1, 2) @ alpha)[..., 0]
+        v = torch.linalg.solve_triangular(L, Kq, upper=False)
+        return mean, float(gp.kernel.outputscale) - (v * v).sum(1)
+
+    return run
 
 
 def gpytorch_runner(gp):

@@ -59,6 +59,28 @@ def _plane_fit(x: torch.Tensor, y: torch.Tensor, lengths: torch.Tensor, ridge: f
     return coef
 
 
+CHUNK_BUDGET = 360_000
+"""Kernel-matrix entries (patches x N^2) per solved chunk: chunks of the small windows of a sparse
+frame hold up to ``chunk_size`` patches, those of dense windows fewer (KITTI, 2 threads: 16-beam
+input fastest with 128 patches, 64-beam with 16)."""
+
+
+def chunk_spans(lengths: list[int], chunk_size: int, budget: int = CHUNK_BUDGET) -> list[tuple[int, int]]:
+    """``(start, stop)`` chunks over patches sorted by ascending point count: at most
+    ``chunk_size`` patches and about ``budget`` kernel entries each (at least 8 patches).
+
+    >>> chunk_spans([2] * 20 + [100] * 20, 16, budget=100_000)
+    [(0, 16), (16, 26), (26, 36), (36, 40)]
+    """
+    spans, start, total = [], 0, len(lengths)
+    while start < total:
+        n_big = max(lengths[min(start + chunk_size, total) - 1], 1)
+        size = max(min(chunk_size, 8), min(chunk_size, budget // (n_big * n_big)))
+        spans.append((start, min(start + size, total)))
+        start += size
+    return spans
+
+
 class GPDensifier(nn.Module):
     """Patch-wise exact GP resolution matching (the paper's method, SPEC §3).
 
@@ -229,8 +251,8 @@ class GPDensifier(nn.Module):
         mu_s = torch.empty_like(mq_s)
         var_s = torch.empty_like(mq_s)
 
-        def solve_chunk(start: int) -> SolveStats:
-            stop = min(start + self.chunk_size, order.numel())
+        def solve_chunk(span: tuple[int, int]) -> SolveStats:
+            start, stop = span
             nmax = int(lens_s[stop - 1])  # sorted ascending: the last is the largest
             x = x_s[start:stop, :nmax]
             real = torch.arange(nmax, device=dev)[None] < lens_s[start:stop, None]
@@ -243,7 +265,7 @@ class GPDensifier(nn.Module):
 
         # cache-sized chunks, bucketed by size, each on one thread (side by side on a pool): the
         # result does not depend on the thread count (fusionnet.densify.threads)
-        for st in map_deterministic(solve_chunk, range(0, order.numel(), self.chunk_size), dev):
+        for st in map_deterministic(solve_chunk, chunk_spans(lens_s.tolist(), self.chunk_size), dev):
             stats += st
         mu[order] = mu_s
         var[order] = var_s
