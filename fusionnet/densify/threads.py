@@ -17,6 +17,7 @@ from typing import TypeVar
 import torch
 
 T = TypeVar("T")
+A = TypeVar("A")
 
 
 @contextmanager
@@ -33,7 +34,7 @@ def one_thread(device: torch.device):
         torch.set_num_threads(before)
 
 
-def map_deterministic(fn: Callable[[int], T], items: Iterable[int], device: torch.device) -> Iterator[T]:
+def map_deterministic(fn: Callable[[A], T], items: Iterable[A], device: torch.device) -> Iterator[T]:
     """``map(fn, items)`` with each call on one intra-op thread; on the CPU the calls run on a pool
     of ``torch.get_num_threads()`` workers (torch ops release the GIL), in order of ``items``."""
     workers = torch.get_num_threads() if device.type == "cpu" else 1
@@ -43,7 +44,7 @@ def map_deterministic(fn: Callable[[int], T], items: Iterable[int], device: torc
             return
         grad, inference = torch.is_grad_enabled(), torch.is_inference_mode_enabled()
 
-        def run(i: int) -> T:  # a pool thread has its own grad mode and OpenMP thread count
+        def run(i: A) -> T:  # a pool thread has its own grad mode and OpenMP thread count
             torch.set_num_threads(1)
             with torch.inference_mode(inference), torch.set_grad_enabled(grad):
                 return fn(i)
