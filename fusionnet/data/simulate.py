@@ -86,7 +86,8 @@ def simulate_sequence(
 
 
 def _render_all(sim, sweeps, w, sid: int, progress: bool) -> None:
-    for t in tqdm(sweeps, desc=f"scenario {sid}", disable=not progress, unit="frame"):
+    # disable=None: the bar shows on a terminal only, not in logs
+    for t in tqdm(sweeps, desc=f"scenario {sid}", disable=None if progress else True, unit="frame"):
         sweep = sim.scan_lidar(float(t))
         tc = sim.paired_camera_time(float(t))
         cam = sim.render_camera(tc)
