@@ -12,6 +12,7 @@ from typing import Any
 import torch
 
 from fusionnet.data.frame import Frame
+from fusionnet.eval.cache import DensifiedCache
 from fusionnet.train.detectors import Detectors
 
 
@@ -33,14 +34,21 @@ def predictive_noise(module, like: torch.Tensor) -> torch.Tensor:
     return torch.as_tensor(nv.detach() if isinstance(nv, torch.Tensor) else nv, dtype=like.dtype, device=like.device)
 
 
-def densify(module, frame: Frame) -> Densified:
-    """Run a densifier ``forward(grey (B,1,H,W), sparse (B,1,H,W)) -> (depth, variance | None)`` on a frame."""
+def densify(module, frame: Frame, cache: DensifiedCache | None = None, name: str = "") -> Densified:
+    """Run a densifier ``forward(grey (B,1,H,W), sparse (B,1,H,W)) -> (depth, variance | None)`` on a
+    frame, or load its output from ``cache`` when the densifier is one ``cache`` keeps."""
+    key = cache.key(name, module, frame) if cache is not None and name in cache.names else None
+    if key is not None and (hit := cache.get(name, key)) is not None:
+        return Densified(*hit)
     t0 = time.perf_counter()
     with torch.inference_mode():
         d, v = module(frame.grey[None, None], frame.sparse[None, None])
     ms = (time.perf_counter() - t0) * 1e3
     noise = float(predictive_noise(module, d))
-    return Densified(d[0, 0], None if v is None else v[0, 0], noise, ms)
+    out = Densified(d[0, 0], None if v is None else v[0, 0], noise, ms)
+    if key is not None:
+        cache.put(name, key, out.depth, out.variance, noise, ms)
+    return out
 
 
 @dataclass
@@ -52,6 +60,7 @@ class FrameContext:
         densifiers: name -> densifier module (the evaluated ones).
         detectors: the trained detectors.
         extra_densifiers: densifiers needed as input (e.g. the heads') but not scored.
+        cache: outputs of slow densifiers kept across runs (``eval.cache_densified``).
         grids: occupancy grids the grid methods built (for the figures), with their ``grid_spec``.
     """
 
@@ -61,6 +70,7 @@ class FrameContext:
     extra_densifiers: dict = field(default_factory=dict)
     grids: dict = field(default_factory=dict)
     grid_spec: Any = None
+    cache: DensifiedCache | None = None
     _memo: dict = field(default_factory=dict)
 
     def __post_init__(self):
@@ -74,7 +84,7 @@ class FrameContext:
             mod = self.densifiers.get(name, self.extra_densifiers.get(name))
             if mod is None:
                 raise KeyError(f"densifier {name!r} is not configured (have {sorted(self.densifiers)})")
-            self._memo[key] = densify(mod, self.frame)
+            self._memo[key] = densify(mod, self.frame, self.cache, name)
         return self._memo[key]
 
     def memo(self, key, fn: Callable):

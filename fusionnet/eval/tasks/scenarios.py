@@ -11,6 +11,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
+from fusionnet.eval.cache import DensifiedCache
 from fusionnet.eval.context import FrameContext
 from fusionnet.eval.regions import region_masks
 from fusionnet.eval.report import scenario_markdown
@@ -60,11 +61,15 @@ class ScenarioEvaluation:
             extra[detectors.head_densifier] = head_densifier(cfg)
         table, hazards, depth_acc = ConfusionTable(), HazardTable(), cast(dict[int, list[dict]], {})
         failures: dict[str, str] = {}
+        keep = list(cfg.eval.get("cache_densified") or [])
+        cache = DensifiedCache(cfg.eval.cache_dir, keep) if keep else None
+        if cache is not None:
+            log(f"outputs of {keep} reused from / kept in {cache.root} (keyed by code, settings and input)")
         for s in d.scenarios:
             frames = dm.scenario_frames(s, d.test_seed)
             fig_k = figure_frame(frames) if cfg.eval.figures else -1
             for k, f in enumerate(tqdm(frames, desc=f"scenario {s}", unit="frame", leave=False, disable=None)):
-                ctx = FrameContext(f, densifiers, detectors, extra)
+                ctx = FrameContext(f, densifiers, detectors, extra, cache=cache)
                 live = {n: m for n, m in methods.items() if n not in failures}
                 masks = score_frame(ctx, live, (table, hazards), s, list(cfg.eval.regions), failures, log)
                 depth_acc.setdefault(s, []).append(depth_scores(ctx, cfg.eval.max_depth))
