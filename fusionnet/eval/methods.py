@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import torch
 
+from fusionnet.densify.threads import one_thread
 from fusionnet.eval.context import FrameContext
 from fusionnet.fsd.depth_rules import free_from_depth, free_probability
 from fusionnet.geometry.lidar import VLP16
@@ -90,7 +91,7 @@ def image_probability(ctx: FrameContext, source: str = "svm") -> torch.Tensor:
     head = ctx.detectors.heads.get(source)
     if head is None:
         raise ValueError(f"image source {source!r}: no such trained head (have {sorted(ctx.detectors.heads)})")
-    with torch.no_grad():
+    with torch.no_grad(), one_thread(ctx.frame.grey.device):  # conv results must not depend on threads
         return ctx.memo(("head_probability", source), lambda: torch.sigmoid(head(head_batch(ctx)))[0, 0])
 
 
@@ -233,4 +234,5 @@ class LearnedHeads(FreeSpaceMethod):
         if not heads:
             return {}
         batch = head_batch(ctx)
-        return {name: h.predict_free(batch)[0, 0] for name, h in heads.items()}
+        with one_thread(ctx.frame.grey.device):  # threaded convolutions flip a few pixels otherwise
+            return {name: h.predict_free(batch)[0, 0] for name, h in heads.items()}
