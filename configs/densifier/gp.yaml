@@ -11,3 +11,4 @@ patch_size: 16
 context: 8
 mean: constant
 chunk_size: 128
+clamp_to_window: true   # each patch's mean stays within its window's data range (no negative / far overshoot)

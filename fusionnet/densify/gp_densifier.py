@@ -59,6 +59,20 @@ def _plane_fit(x: torch.Tensor, y: torch.Tensor, lengths: torch.Tensor, ridge: f
     return coef
 
 
+def _clamp_to_window(mu, var, pb: PatchBatch, has) -> tuple[torch.Tensor, torch.Tensor]:
+    """Keep each patch's posterior mean within the range of its window's data (in the GP's space):
+    an interpolating GP far from data or across a depth edge can otherwise overshoot to negative or
+    far-away depths (KITTI 000000: down to -62 m). The shift moved enters the variance."""
+    real = torch.arange(pb.y_train.shape[1], device=mu.device)[None] < pb.lengths[:, None]
+    big = torch.finfo(mu.dtype).max
+    lo = torch.where(real, pb.y_train, big).amin(1, keepdim=True)
+    hi = torch.where(real, pb.y_train, -big).amax(1, keepdim=True)
+    lo = torch.where(has[:, None], lo, torch.full_like(lo, -big))
+    hi = torch.where(has[:, None], hi, torch.full_like(hi, big))
+    clamped = torch.minimum(torch.maximum(mu, lo), hi)
+    return clamped, var + (mu - clamped) ** 2
+
+
 CHUNK_BUDGET = 360_000
 """Kernel-matrix entries (patches x N^2) per solved chunk: chunks of the small windows of a sparse
 frame hold up to ``chunk_size`` patches, those of dense windows fewer (KITTI, 2 threads: 16-beam
@@ -102,6 +116,8 @@ class GPDensifier(nn.Module):
             includes the noise: :attr:`predictive_noise_var` is 0).
         variance_scale: calibration factor of the predictive variance (log space when
             ``log_depth``), fitted on input-only ring hold-out (``scripts/fit_gp.py``).
+        clamp_to_window: keep each patch's mean within its window's data range (no negative or
+            far-away depths from overshoot); the amount clamped is added to the variance.
         chunk_size: patches solved together (bounds memory; patches are bucketed by their
             number of points so padding stays small).
         max_points: optional cap on training points per window (nearest the patch centre).
@@ -131,8 +147,10 @@ class GPDensifier(nn.Module):
         log_depth: bool = False,
         variance_scale: float = 1.0,
         log_estimate: str = "median",
+        clamp_to_window: bool = True,
     ):
         super().__init__()
+        self.clamp_to_window = bool(clamp_to_window)
         if log_estimate not in ("median", "mean"):
             raise ValueError(f"log_estimate must be 'median' or 'mean', got {log_estimate!r}")
         self.log_estimate = log_estimate
@@ -269,6 +287,8 @@ class GPDensifier(nn.Module):
             stats += st
         mu[order] = mu_s
         var[order] = var_s
+        if self.clamp_to_window and has.any():
+            mu, var = _clamp_to_window(mu, var, pb, has)
         prior = ~has
         if prior.any() and self.mean != "fill":  # the fill mean is dense: nothing to borrow
             if not has.any():

@@ -49,7 +49,9 @@ def _naive(gp, grey, sparse):
 @pytest.mark.parametrize("size", [(32, 48), (37, 53)])  # exact tiling and ragged borders
 def test_matches_naive_per_patch_sklearn(size):
     grey, sparse, _ = _frame(*size, density=0.1)
-    gp = GPDensifier(SpatialGreyKernel(k_p=16.0, k_i=0.04, outputscale=2.0), noise_std=0.05).double()
+    # the plain exact GP (the window clamp is checked against this reference below)
+    gp = GPDensifier(SpatialGreyKernel(k_p=16.0, k_i=0.04, outputscale=2.0), noise_std=0.05, clamp_to_window=False)
+    gp = gp.double()
     with torch.no_grad():
         out = gp.densify(grey, sparse)
     ref_m, ref_v = _naive(gp, grey, sparse)
@@ -60,7 +62,7 @@ def test_matches_naive_per_patch_sklearn(size):
 
 def test_module_equals_functional_on_one_patch():
     grey, sparse, _ = _frame(16, 16, density=0.2)
-    gp = GPDensifier(context=0).double()
+    gp = GPDensifier(context=0, clamp_to_window=False).double()
     with torch.no_grad():
         d, v = gp(grey, sparse)
         rr, cc = torch.nonzero(sparse[0, 0] > 0, as_tuple=True)
@@ -212,3 +214,26 @@ def test_gather_patches_matches_a_per_window_loop():
                     assert torch.allclose(got, torch.tensor(ref, dtype=got.dtype).reshape(-1, 4))
                     assert not pb.y_train[p, L:].any()
                     p += 1
+
+
+def test_window_clamp_against_the_plain_gp():
+    """The clamp keeps each patch's mean within its window's data range, leaves in-range means
+    unchanged, and adds the squared shift to the variance; KITTI-like overshoot gives no negative depth."""
+    from fusionnet.densify.patches import gather_patches, untile
+
+    grey, sparse, _ = _frame(37, 53, density=0.1)
+    sparse = torch.where(sparse > 0, sparse + 3 * torch.rand_like(sparse) * (torch.rand_like(sparse) < 0.2), sparse)
+    plain = GPDensifier(SpatialGreyKernel(k_p=60.0, k_i=1.0, outputscale=2.0), noise_std=0.03, clamp_to_window=False)
+    clamped = GPDensifier(SpatialGreyKernel(k_p=60.0, k_i=1.0, outputscale=2.0), noise_std=0.03)
+    with torch.no_grad():
+        d0, v0 = (t.double() for t in plain(grey, sparse))
+        d1, v1 = (t.double() for t in clamped(grey, sparse))
+    pb = gather_patches(grey, sparse, 16, 8)
+    real = torch.arange(pb.y_train.shape[1])[None] < pb.lengths[:, None]
+    lo = untile(torch.where(real, pb.y_train, 1e9).amin(1)[:, None].expand(-1, 256), pb).double()
+    hi = untile(torch.where(real, pb.y_train, -1e9).amax(1)[:, None].expand(-1, 256), pb).double()
+    ref = torch.minimum(torch.maximum(d0, lo), hi)
+    assert ((d0 < lo) | (d0 > hi)).any()  # the case arises
+    torch.testing.assert_close(d1, ref, atol=1e-5, rtol=0)
+    torch.testing.assert_close(v1, v0 + (d0 - ref) ** 2, atol=1e-4, rtol=1e-4)
+    assert (d1 > 0).all()
