@@ -15,6 +15,8 @@ from fusionnet.densify.kernels import KERNELS, Kernel, SpatialGreyKernel, grid_c
 from fusionnet.densify.patches import (
     PatchBatch,
     check_inputs,
+    chunk_spans,
+    clamp_to_window_range,
     clean_sparse,
     fill_from_neighbours,
     gather_patches,
@@ -57,42 +59,6 @@ def _plane_fit(x: torch.Tensor, y: torch.Tensor, lengths: torch.Tensor, ridge: f
     few = lengths < 3
     coef = torch.where(few[:, None], torch.stack((const, torch.zeros_like(const), torch.zeros_like(const)), 1), coef)
     return coef
-
-
-def _clamp_to_window(mu, var, pb: PatchBatch, has) -> tuple[torch.Tensor, torch.Tensor]:
-    """Keep each patch's posterior mean within the range of its window's data (in the GP's space):
-    an interpolating GP far from data or across a depth edge can otherwise overshoot to negative or
-    far-away depths (KITTI 000000: down to -62 m). The shift moved enters the variance."""
-    real = torch.arange(pb.y_train.shape[1], device=mu.device)[None] < pb.lengths[:, None]
-    big = torch.finfo(mu.dtype).max
-    lo = torch.where(real, pb.y_train, big).amin(1, keepdim=True)
-    hi = torch.where(real, pb.y_train, -big).amax(1, keepdim=True)
-    lo = torch.where(has[:, None], lo, torch.full_like(lo, -big))
-    hi = torch.where(has[:, None], hi, torch.full_like(hi, big))
-    clamped = torch.minimum(torch.maximum(mu, lo), hi)
-    return clamped, var + (mu - clamped) ** 2
-
-
-CHUNK_BUDGET = 360_000
-"""Kernel-matrix entries (patches x N^2) per solved chunk: chunks of the small windows of a sparse
-frame hold up to ``chunk_size`` patches, those of dense windows fewer (KITTI, 2 threads: 16-beam
-input fastest with 128 patches, 64-beam with 16)."""
-
-
-def chunk_spans(lengths: list[int], chunk_size: int, budget: int = CHUNK_BUDGET) -> list[tuple[int, int]]:
-    """``(start, stop)`` chunks over patches sorted by ascending point count: at most
-    ``chunk_size`` patches and about ``budget`` kernel entries each (at least 8 patches).
-
-    >>> chunk_spans([2] * 20 + [100] * 20, 16, budget=100_000)
-    [(0, 16), (16, 26), (26, 36), (36, 40)]
-    """
-    spans, start, total = [], 0, len(lengths)
-    while start < total:
-        n_big = max(lengths[min(start + chunk_size, total) - 1], 1)
-        size = max(min(chunk_size, 8), min(chunk_size, budget // (n_big * n_big)))
-        spans.append((start, min(start + size, total)))
-        start += size
-    return spans
 
 
 class GPDensifier(nn.Module):
@@ -288,7 +254,7 @@ class GPDensifier(nn.Module):
         mu[order] = mu_s
         var[order] = var_s
         if self.clamp_to_window and has.any():
-            mu, var = _clamp_to_window(mu, var, pb, has)
+            mu, var = clamp_to_window_range(mu, var, pb, has)
         prior = ~has
         if prior.any() and self.mean != "fill":  # the fill mean is dense: nothing to borrow
             if not has.any():
