@@ -28,8 +28,7 @@ import cv2
 import numpy as np
 import yaml
 
-from fusionnet.data.cloud import camera_from_calib, json_matrix
-from fusionnet.data.dgp import quaternion_matrix
+from fusionnet.data.cloud import camera_from_calib, json_matrix, quaternion_matrix
 from fusionnet.data.kitti import read_kitti_calib
 
 

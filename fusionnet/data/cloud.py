@@ -1,6 +1,11 @@
-"""Helpers shared by the recording readers: point fields -> tensors, calib.json -> camera + extrinsics."""
+"""Helpers shared by the recording readers: JSON files and values checked (naming the file), point
+fields -> tensors, quaternions, calib.json -> camera + extrinsics."""
 
 from __future__ import annotations
+
+import json
+from contextlib import contextmanager
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -19,6 +24,44 @@ def cloud_from_fields(fields: dict[str, np.ndarray], where: str):
     ring = torch.from_numpy(fields["ring"].astype(np.int64)) if "ring" in fields else None
     inten = torch.from_numpy(fields["intensity"].astype(np.float32)) if "intensity" in fields else None
     return pts, ring, inten
+
+
+def read_json(path: Path, what: str = "JSON file"):
+    """The parsed JSON of ``path``; a missing file is a FileNotFoundError and bytes that are not
+    JSON (or not UTF-8) a ValueError, both naming the file."""
+    if not path.is_file():
+        raise FileNotFoundError(f"{what} not found: {path}")
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise ValueError(f"{path}: not valid JSON ({e})") from None
+
+
+@contextmanager
+def malformed(where: str):
+    """Turn the errors that malformed JSON values raise deep inside numpy / torch (wrong types,
+    ragged lists) into one ValueError naming ``where``."""
+    try:
+        yield
+    except (TypeError, ValueError, KeyError, IndexError, AttributeError, OverflowError, RuntimeError) as e:
+        msg = str(e)
+        raise ValueError(msg if msg.startswith(where) else f"{where}: {type(e).__name__}: {msg}") from None
+
+
+def quaternion_matrix(qw: float, qx: float, qy: float, qz: float) -> np.ndarray:
+    """Rotation matrix of a (normalised) quaternion."""
+    q = np.array([qw, qx, qy, qz], dtype=np.float64)
+    norm = np.linalg.norm(q)
+    if not np.isfinite(norm) or norm < 1e-9:
+        raise ValueError(f"rotation quaternion {q.tolist()} has no direction")
+    w, x, y, z = q / norm
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 CALIB_KEYS = ("K", "width", "height", "lidar_to_camera")

@@ -11,33 +11,15 @@ intrinsics (``fx fy cx cy skew``, optional ``k1 k2 p1 p2 k3``) and the extrinsic
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from fusionnet.data.cloud import json_matrix
+from fusionnet.data.cloud import cloud_from_fields, json_matrix, malformed, quaternion_matrix, read_json
 from fusionnet.data.frame import Frame, read_image_rgb
-from fusionnet.data.sequence import malformed
 from fusionnet.geometry.extrinsics import Extrinsics
 from fusionnet.geometry.pinhole import PinholeCamera
-
-
-def quaternion_matrix(qw: float, qx: float, qy: float, qz: float) -> np.ndarray:
-    """Rotation matrix of a (normalised) quaternion."""
-    q = np.array([qw, qx, qy, qz], dtype=np.float64)
-    norm = np.linalg.norm(q)
-    if not np.isfinite(norm) or norm < 1e-9:
-        raise ValueError(f"rotation quaternion {q.tolist()} has no direction")
-    w, x, y, z = q / norm
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
 
 
 def pose_matrix(pose: dict, where: str) -> np.ndarray:
@@ -57,15 +39,6 @@ def _relative_file(root: Path, value, where: str) -> Path:
     if not isinstance(value, str) or not value or len(value) > 1024 or "\0" in value:
         raise ValueError(f"{where}: expected a file name, got {value!r:.80}")
     return root / value
-
-
-def _load_json(path: Path):
-    if not path.is_file():
-        raise FileNotFoundError(f"DGP file not found: {path}")
-    try:
-        return json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise ValueError(f"{path}: not valid JSON ({e})") from None
 
 
 def _scene_file(src: Path) -> Path:
@@ -95,7 +68,7 @@ def read_dgp_scene(src: str | Path, camera: str | None = None, lidar: str | None
     """``(name, loader)`` pairs, one per sample of a DGP scene (folder or ``scene_*.json``);
     ``camera`` / ``lidar``: sensor names (default: the first of each kind in the first sample)."""
     path = _scene_file(Path(src))
-    samples, data = _datums(_load_json(path), str(path))
+    samples, data = _datums(read_json(path), str(path))
     if not samples:
         raise ValueError(f"{path}: the scene has no samples")
     out = []
@@ -125,7 +98,7 @@ def _read_sample(path: Path, sample: dict, data: dict, camera, lidar, i: int) ->
     with malformed(where):
         cam_d, lid_d = _pick(datums, "image", camera, where), _pick(datums, "point_cloud", lidar, where)
     cpath = _relative_file(root / "calibration", f"{calib_key}.json" if isinstance(calib_key, str) else None, where)
-    calib = _load_json(cpath)
+    calib = read_json(cpath)
     with malformed(str(cpath)):
         names = list(calib["names"])
         cam_name, lid_name = cam_d["id"]["name"], lid_d["id"]["name"]
@@ -163,11 +136,7 @@ def _read_cloud(root: Path, pc: dict, where: str):
         raise ValueError(f"{fpath}: not a DGP point-cloud npz with 'data' ({type(e).__name__}: {e})") from None
     if arr.dtype.names is None and (arr.ndim != 2 or arr.shape[1] != len(fmt) or arr.dtype.kind not in "fiu"):
         raise ValueError(f"{fpath}: 'data' is {arr.shape} {arr.dtype}, point_format has {len(fmt)} columns {fmt}")
-    col = {c: arr[:, k] for k, c in enumerate(fmt)} if arr.dtype.names is None else {c: arr[c] for c in arr.dtype.names}
-    for c in ("X", "Y", "Z"):
-        if c not in col:
-            raise ValueError(f"{fpath}: point_format {fmt} lacks {c}")
-    pts = torch.from_numpy(np.stack([col["X"], col["Y"], col["Z"]], 1).astype(np.float32))
-    inten = torch.from_numpy(col["INTENSITY"].astype(np.float32)) if "INTENSITY" in col else None
-    ring = torch.from_numpy(col["RING"].astype(np.int64)) if "RING" in col else None
+    cols = fmt if arr.dtype.names is None else list(arr.dtype.names)
+    fields = {c.lower(): (arr[:, k] if arr.dtype.names is None else arr[c]) for k, c in enumerate(cols)}
+    pts, ring, inten = cloud_from_fields(fields, f"{fpath} (point_format {fmt})")
     return pts, inten, ring

@@ -14,7 +14,6 @@ documented in README.md ("Importing recordings").
 from __future__ import annotations
 
 import inspect
-import json
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from fusionnet.data.cloud import camera_from_calib, cloud_from_fields
+from fusionnet.data.cloud import camera_from_calib, cloud_from_fields, read_json
 from fusionnet.data.dgp import read_dgp_scene
 from fusionnet.data.frame import Frame, read_image_rgb
 from fusionnet.data.kitti import (
@@ -198,12 +197,7 @@ def _pcd(src: Path, rings: int | str | None = None, calib: str | None = None):
 
 
 def _load_calib(cpath: Path) -> dict:
-    if not cpath.is_file():
-        raise FileNotFoundError(f"calibration not found: {cpath} (K, width, height, lidar_to_camera)")
-    try:
-        calib = json.loads(cpath.read_text())
-    except json.JSONDecodeError as e:
-        raise ValueError(f"{cpath}: not valid JSON ({e})") from None
+    calib = read_json(cpath, "calibration (calib.json: K, width, height, lidar_to_camera)")
     camera_from_calib(calib, str(cpath))  # checked once, before any frame is read
     return calib
 

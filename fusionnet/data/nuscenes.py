@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from fusionnet.data.cloud import json_matrix
+from fusionnet.data.cloud import json_matrix, read_json
 from fusionnet.data.frame import Frame, read_image_rgb
 from fusionnet.geometry.extrinsics import Extrinsics
 from fusionnet.geometry.pinhole import PinholeCamera
@@ -56,12 +55,7 @@ def nuscenes_cameras(info, jpath: Path) -> dict[str, dict]:
 
 def load_nuscenes_info(root: Path) -> tuple[dict, Path]:
     jpath = root / "derived" / "calib_and_boxes.json"
-    if not jpath.is_file():
-        raise FileNotFoundError(f"calibration JSON not found: {jpath}")
-    try:
-        info = json.loads(jpath.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise ValueError(f"{jpath}: not valid JSON ({e})") from None
+    info = read_json(jpath, "calibration JSON")
     nuscenes_cameras(info, jpath)
     return info, jpath
 

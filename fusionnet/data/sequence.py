@@ -18,15 +18,12 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import zipfile
-import zlib
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from fusionnet.data.cloud import json_matrix
+from fusionnet.data.cloud import json_matrix, malformed, read_json
 from fusionnet.data.frame import Frame, read_image_rgb
 from fusionnet.geometry.camera import CameraModel
 from fusionnet.geometry.equirectangular import EquirectangularCamera
@@ -79,17 +76,6 @@ def _camera_from_dict(d: dict, where: str) -> CameraModel:
     raise ValueError(f"{where}: unknown camera model {d['model']!r}")
 
 
-@contextmanager
-def malformed(where: str):
-    """Turn the errors that malformed JSON values raise deep inside numpy / torch (wrong types,
-    ragged lists) into one ValueError naming ``where``."""
-    try:
-        yield
-    except (TypeError, ValueError, KeyError, IndexError, AttributeError, OverflowError, RuntimeError) as e:
-        msg = str(e)
-        raise ValueError(msg if msg.startswith(where) else f"{where}: {type(e).__name__}: {msg}") from None
-
-
 def _need(d: dict, keys, where: str) -> None:
     if not isinstance(d, dict):
         raise ValueError(f"{where}: expected an object, got {type(d).__name__}")
@@ -110,10 +96,7 @@ class Sequence:
         mpath = self.root / "manifest.json"
         if not mpath.is_file():
             raise FileNotFoundError(f"not a sequence folder (no manifest.json): {self.root}")
-        try:
-            m = json.loads(mpath.read_text())
-        except json.JSONDecodeError as e:
-            raise ValueError(f"{mpath}: not valid JSON ({e})") from None
+        m = read_json(mpath, "manifest")
         _need(m, ("format", "camera", "extrinsics", "frames"), str(mpath))
         if m["format"] != FORMAT:
             raise ValueError(f"{mpath}: format is {m['format']!r}, expected {FORMAT!r}")
@@ -151,10 +134,6 @@ class Sequence:
     def load(self, i: int) -> Frame:
         if not -len(self) <= i < len(self):
             raise IndexError(f"frame {i} out of range for {len(self)} frames")
-        with malformed(f"{self.root}: frame {i % len(self)} ({self.manifest['frames'][i]['lidar']})"):
-            return self._load(i)
-
-    def _load(self, i: int) -> Frame:
         f = self.manifest["frames"][i]
         rgb = read_image_rgb(self.root / f["image"])
         cam = self.camera_of(i)
@@ -225,7 +204,7 @@ def _extrinsics(d, where: str) -> Extrinsics:
 def _check_frame_entry(f, where: str) -> None:
     _need(f, ("image", "lidar", "pose"), where)
     for key in ("image", "lidar", "gt"):
-        if key in f and f[key] is not None and (not isinstance(f[key], str) or not f[key]):
+        if (key != "gt" or f.get(key) is not None) and (not isinstance(f.get(key), str) or not f[key]):
             raise ValueError(f"{where}.{key} must be a file name, got {f[key]!r:.80}")
     for key in ("pose", "camera_pose"):
         if key in f:
@@ -268,7 +247,7 @@ def _load_npz(path: Path) -> dict[str, np.ndarray]:
     try:
         with np.load(path, allow_pickle=False) as z:
             return {k: z[k] for k in z.files}
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile, KeyError, zlib.error) as e:  # killed writer
+    except Exception as e:  # noqa: BLE001 - zipfile / zlib / numpy raise many kinds on damaged bytes
         raise ValueError(f"{path}: corrupt or not an .npz file ({type(e).__name__}: {e})") from None
 
 

@@ -10,7 +10,8 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-from fusionnet.data.dgp import quaternion_matrix, read_dgp_scene
+from fusionnet.data.cloud import quaternion_matrix
+from fusionnet.data.dgp import read_dgp_scene
 from fusionnet.data.importers import import_recording
 from fusionnet.data.kitti import read_kitti_object_frame
 from fusionnet.data.sequence import Sequence

@@ -92,7 +92,7 @@ def test_bag_round_trip(tmp_path):
 
 def test_bag_errors(tmp_path):
     _write_bag(tmp_path / "bag", n=1)
-    with pytest.raises(FileNotFoundError, match="calibration not found"):
+    with pytest.raises(FileNotFoundError, match=r"calibration \(calib.json.*\) not found"):
         import_recording("rosbag", tmp_path / "bag", tmp_path / "seq")
     calib = _calib(tmp_path / "calib.json")
     with pytest.raises(ValueError, match="no sensor_msgs/msg/PointCloud2 topic named"):
