@@ -116,7 +116,8 @@ def resolve_threads(value) -> int:
     wait on descheduled workers: beside one busy process, 2 threads on 2 cores made the GP 5.7x
     slower, 1 thread 1.4x (``scripts/bench_shared_cpu.py``)."""
     if value == "auto" or value is None:
-        return max(1, min(usable_cpus(), round(usable_cpus() - busy_cpus())))
+        n = usable_cpus()
+        return max(1, round(n - busy_cpus()))
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
         raise ValueError(f"threads must be a positive integer or 'auto', got {value!r}")
     return value

@@ -262,7 +262,11 @@ def _check_rings(elev: torch.Tensor, ring: torch.Tensor) -> None:
                 "but form one ring (merged sensors, or a cloud with no beam structure?): store a ring field"
             )
         return
-    med = torch.stack([elev[ring == r].median() if (ring == r).any() else elev.new_tensor(math.nan) for r in range(n)])
+    # per-ring (lower) median elevation in one sort: by ring, then elevation (spans < 1e4 degrees)
+    order = torch.argsort(ring.to(elev.dtype) * 1e4 + (elev - elev.min()))
+    counts = torch.bincount(ring, minlength=n)
+    mid = (torch.cumsum(counts, 0) - counts + (counts - 1).clamp_min(0) // 2).clamp_max(elev.numel() - 1)
+    med = torch.where(counts > 0, elev[order][mid], elev.new_tensor(math.nan))
     centres = med[torch.isfinite(med)].sort().values
     spacing = float((centres[1:] - centres[:-1]).median())
     off = float(((elev - med[ring]).abs() > 0.25 * spacing).double().mean())
