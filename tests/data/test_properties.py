@@ -324,3 +324,19 @@ def test_any_dgp_scene_or_calibration_reads_or_names_the_file(dgp_root, data, wh
             assert f.points.shape == (30, 3)
     except Exception as e:  # noqa: BLE001
         _check_error(e, str(root))
+
+
+def test_the_unmutated_inputs_load(sequence_root, nuscenes_root, dgp_root):
+    """The properties above are not vacuous: every fixture loads before it is damaged."""
+    from fusionnet.data.dgp import read_dgp_scene
+
+    seq = Sequence(sequence_root)
+    assert len(seq) == 2 and seq.load(1).points.shape == (30, 3)
+    assert read_nuscenes_sample(nuscenes_root[0]).points.shape == (40, 3)
+    cam, _ = camera_from_calib(CALIB, "calib.json")
+    assert (cam.width, cam.height) == (100, 50)
+    root, scene, calib = dgp_root
+    (root / "scene_x.json").write_text(json.dumps(scene))
+    (root / "calibration" / "cc.json").write_text(json.dumps(calib))
+    f = read_dgp_scene(root)[0][1]()
+    assert f.points.shape == (30, 3) and f.intensity.shape == (30,)
