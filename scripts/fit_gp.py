@@ -1,13 +1,21 @@
-"""Fit a GP densifier config per sensor, honestly: ML-II of its kernel and noise on the *input* rings
-of the beam hold-out, then a variance calibration from a second hold-out inside those input rings
-(every other input ring predicts the rest). The scored rings never reach the fit. Writes a config
-that ``fusionnet-eval densifier=<name>`` uses.
+"""Fit a GP densifier config per sensor, honestly, on the *input* rings of the beam hold-out only
+(the scored rings never reach the fit). Two objectives:
 
-    python scripts/fit_gp.py --data kitti_object --base gp_fill_log --out configs/densifier/gp_kitti.yaml
-    python scripts/fit_gp.py --data nuscenes --base gp_fill_log --out configs/densifier/gp_nuscenes.yaml
+* ``--objective ml2``: type-II ML of the kernel and noise on the input rings' pixels, then a variance
+  calibration on a hold-out inside them (every other input ring predicts the rest).
+* ``--objective holdout``: a grid search (``--grid``) scored by pooled RMSE on the *scale-matched*
+  inner hold-out (every other input ring predicts the rest at half the rows, so the gaps are as many
+  pixels as in the scored protocol: ``fusionnet.densify.calibration.scale_matched_split``), then the
+  variance calibrated on the same split (±1σ coverage 0.683).
 
-Prints the fitted values, the inner hold-out coverage before and after calibration, and writes JSON
-next to the YAML (``<out>.json``).
+    python scripts/fit_gp.py --data kitti_object --base gp_robust --objective holdout \
+        --out configs/densifier/gp_kitti.yaml
+    python scripts/fit_gp.py --data nuscenes --base gp_robust --objective holdout \
+        --out configs/densifier/gp_nuscenes.yaml
+    python scripts/fit_gp.py --data kitti_object --base gp_fill_log --out /tmp/gp_kitti_ml2.yaml
+
+Prints the fitted values (and for ``holdout`` the best grid rows), writes the YAML and a JSON report
+next to it (``<out>.json``).
 """
 
 from __future__ import annotations
@@ -21,9 +29,17 @@ from pathlib import Path
 import torch
 from hydra import compose
 from hydra.utils import instantiate
+from omegaconf import OmegaConf
 
 from fusionnet.config import compose_option, hydra_context
-from fusionnet.densify.calibration import fit_on_inputs, split_rings
+from fusionnet.densify.calibration import (
+    fit_on_inputs,
+    grid_search,
+    scale_matched_split,
+    score_splits,
+    split_rings,
+    variance_scale_for,
+)
 from fusionnet.eval.context import predictive_noise
 from fusionnet.eval.tasks.holdout import real_frames
 from fusionnet.geometry.projection import project_to_depth_map
@@ -60,18 +76,98 @@ def calibrate(gp, splits, level=0.6827, steps=14) -> tuple[float, float]:
     return gp.variance_scale, coverage1(gp, splits)
 
 
+# the holdout objective's default grid (config keys of the base densifier); --grid key=v1,v2 replaces one
+GRID = {
+    "prior.s": [30.0, 100.0, 300.0],
+    "kernel.k_p_rows": [100.0, 400.0],
+    "kernel.k_p": [16.0, 64.0],
+    "kernel.k_i": [0.01, 0.1],
+    "kernel.outputscale": [0.25, 1.0],
+    "noise_std": [0.3, 1.0],
+}
+
+
+def parse_grid(items: list[str]) -> dict:
+    grid = dict(GRID)
+    for item in items:
+        key, _, vals = item.partition("=")
+        if not vals:
+            raise SystemExit(f"--grid wants key=v1,v2,..., got {item!r}")
+        grid[key] = [float(v) for v in vals.split(",")]
+    return grid
+
+
+def holdout_fit(a, cfg, frames, k, t0) -> None:
+    """Grid search + calibration on the scale-matched inner split; writes the YAML and JSON."""
+    base = compose_option("densifier", a.base)
+    grid = parse_grid(a.grid)
+    for key in grid:
+        if OmegaConf.select(base, key) is None:
+            raise SystemExit(f"--grid key {key!r} is not a setting of densifier={a.base}")
+
+    def make(params):
+        c = base.copy()
+        for key, val in params.items():
+            OmegaConf.update(c, key, val)
+        return instantiate(c)
+
+    splits = [scale_matched_split(f, k) for f in frames]
+    best, rows = grid_search(make, grid, splits)
+    gp = make(best)
+    gp.variance_scale = 1.0
+    z = score_splits(gp, splits)["z"]
+    scale = variance_scale_for(z)
+    cov2 = float((z.abs() < 2 * math.sqrt(scale)).double().mean())
+    report = {"data": a.data, "base": a.base, "objective": "holdout", "keep_every": k,
+              "frames": [f.name for f in frames], "best": best, "variance_scale": scale,
+              "inner_cov2_after": cov2, "inner_rmse": rows[0]["rmse"], "grid_rows": rows,
+              "seconds": round(time.perf_counter() - t0, 1)}  # fmt: skip
+    lines = [
+        f"# Fitted by: python scripts/fit_gp.py --data {a.data} --base {a.base} --objective holdout --out {a.out}",
+        f"# Grid of {len(rows)} settings scored on the scale-matched hold-out inside the input rings (1 in {k})",
+        f"# of {len(frames)} frames (pooled RMSE {rows[0]['rmse']:.3f} m); variance calibrated there (±1σ 0.683,",
+        f"# ±2σ {cov2:.3f}). The scored rings were never used.",
+        "defaults:",
+        f"  - {a.base}",
+        "  - _self_",
+    ]
+    nested: dict = {}
+    for key, val in best.items():
+        head, _, leaf = key.rpartition(".")
+        nested.setdefault(head, {})[leaf] = val
+    for head, vals in nested.items():
+        if head:
+            lines.append(f"{head}:")
+            lines += [f"  {leaf}: {val:.6g}" for leaf, val in vals.items()]
+        else:
+            lines += [f"{leaf}: {val:.6g}" for leaf, val in vals.items()]
+    lines.append(f"variance_scale: {scale:.6g}")
+    a.out.write_text("\n".join(lines) + "\n")
+    a.out.with_suffix(".json").write_text(json.dumps(report, indent=1))
+    print("| " + " | ".join([*grid, "inner rmse"]) + " |\n|" + "---|" * (len(grid) + 1))
+    for r in rows[:10]:
+        print("| " + " | ".join([*(f"{r[key]:g}" for key in grid), f"{r['rmse']:.3f}"]) + " |")
+    print(json.dumps({key: val for key, val in report.items() if key != "grid_rows"}, indent=1))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", default="kitti_object")
     ap.add_argument("--base", default="gp_fill_log")
     ap.add_argument("--out", required=True, type=Path)
     ap.add_argument("--iters", type=int, default=120)
+    ap.add_argument("--objective", choices=("ml2", "holdout"), default="ml2")
+    ap.add_argument("--grid", action="append", default=[], help="key=v1,v2 (holdout objective), repeatable")
     a = ap.parse_args()
     t0 = time.perf_counter()
+    torch.set_num_threads(2)
     with hydra_context():
         cfg = compose("eval", overrides=[f"data={a.data}"])
     k = int(cfg.data.keep_every) if cfg.data.get("protocol", "every") == "every" else 2
     frames = real_frames(cfg.data)
+    if a.objective == "holdout":
+        holdout_fit(a, cfg, frames, k, t0)
+        return
     gp = instantiate(compose_option("densifier", a.base))
     greys = [f.grey[None, None].double() for f in frames]
     inputs = [project_to_depth_map(f.points[f.ring % k == 0], f.camera, f.extrinsics)[None, None] for f in frames]

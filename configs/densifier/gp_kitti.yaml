@@ -1,12 +1,16 @@
-# Fitted by: python scripts/fit_gp.py --data kitti_object --base gp_fill_log --out configs/densifier/gp_kitti.yaml
-# ML-II on the input rings (1 in 4) of 3 frames; variance calibrated on a hold-out
-# inside them (inner ±1σ coverage 0.378 -> 0.682). The scored rings were never used.
+# Fitted by: python scripts/fit_gp.py --data kitti_object --base gp_robust --objective holdout --out configs/densifier/gp_kitti.yaml
+# Grid of 96 settings scored on the scale-matched hold-out inside the input rings (1 in 4)
+# of 3 frames (pooled RMSE 2.938 m); variance calibrated there (±1σ 0.683,
+# ±2σ 0.831). The scored rings were never used.
 defaults:
-  - gp_fill_log
+  - gp_robust
   - _self_
+prior:
+  s: 300
 kernel:
-  k_p: 42.9181
-  outputscale: 0.012155
-  k_i: 0.188883
-noise_std: 0.00715381
-variance_scale: 2.8923
+  k_p_rows: 400
+  k_p: 64
+  k_i: 0.1
+  outputscale: 1
+noise_std: 1
+variance_scale: 0.42769

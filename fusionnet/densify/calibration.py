@@ -1,13 +1,26 @@
 """Fitting a GP densifier honestly on the *input* of a ring hold-out: type-II maximum likelihood on
-the kept rings' pixels, and the split *inside* the kept rings (half of them predict the other half)
-on which ``scripts/fit_gp.py`` calibrates the variance. The held-out (scored) rings reach neither."""
+the kept rings' pixels, and hold-out splits *inside* the kept rings (half of them predict the other
+half) on which ``scripts/fit_gp.py`` selects hyperparameters and calibrates the variance. The
+held-out (scored) rings reach neither.
+
+An inner split doubles the gap between input rings, so its errors are those of a sparser sensor.
+:func:`scale_matched_split` undoes that: it halves the image's rows as well, so that the input
+rings lie as many pixels apart (and the targets as far from them) as in the scored protocol, and
+pixel length scales chosen on it carry over."""
 
 from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
 
+from fusionnet.data.frame import Frame
 from fusionnet.densify.gp_densifier import GPDensifier
+from fusionnet.geometry.projection import project_to_depth_map
 
 
 def fit_on_inputs(
@@ -41,4 +54,92 @@ def split_rings(ring: torch.Tensor, keep_every: int) -> tuple[torch.Tensor, torc
     return inp & (k % 2 == 0), inp & (k % 2 == 1)
 
 
-__all__ = ["fit_on_inputs", "split_rings"]
+def halve_rows(depth: torch.Tensor) -> torch.Tensor:
+    """(H, W) depth map -> (H // 2, W): each pair of rows merged (the nearer return where both
+    have one, as a camera with half the vertical resolution would see)."""
+    H = depth.shape[0] - depth.shape[0] % 2
+    a, b = depth[0:H:2], depth[1:H:2]
+    return torch.where((a > 0) & (b > 0), torch.minimum(a, b), a + b)
+
+
+@dataclass
+class InnerSplit:
+    """A hold-out inside a frame's input rings: ``grey``, ``sparse`` (input) and ``target`` (H', W')."""
+
+    name: str
+    grey: torch.Tensor
+    sparse: torch.Tensor
+    target: torch.Tensor
+
+
+def scale_matched_split(frame: Frame, keep_every: int) -> InnerSplit:
+    """The inner split of :func:`split_rings` at half the rows: input rings ``2 k keep_every``,
+    targets ``(2 k + 1) keep_every`` (both among the input rings ``ring % keep_every == 0`` of the
+    scored protocol; no other ring is read), grey averaged over row pairs.
+
+    Raises:
+        ValueError: when the frame has no ring index.
+    """
+    if frame.ring is None:
+        raise ValueError(f"{frame.name}: no ring index (use fusionnet.geometry.estimate_rings first)")
+    a, b = split_rings(frame.ring, keep_every)
+    sa = halve_rows(project_to_depth_map(frame.points[a], frame.camera, frame.extrinsics))
+    tb = halve_rows(project_to_depth_map(frame.points[b], frame.camera, frame.extrinsics))
+    tb = torch.where(sa > 0, torch.zeros_like(tb), tb)
+    g = frame.grey[: 2 * sa.shape[0]]
+    return InnerSplit(frame.name, 0.5 * (g[0::2] + g[1::2]), sa, tb)
+
+
+def score_splits(module, splits: Iterable[InnerSplit]) -> dict:
+    """Pooled ``rmse`` of ``module`` over splits, the standardised errors ``z`` (when it has a
+    variance; the predictive one, ``predictive_noise_var`` added) and the per-split RMSEs."""
+    se, n, per, zs = 0.0, 0, [], []
+    with torch.inference_mode():
+        for s in splits:
+            d, v = module(s.grey[None, None], s.sparse[None, None])
+            m = s.target > 0
+            e = (d[0, 0][m] - s.target[m]).double()
+            se += float(e.square().sum())
+            n += int(m.sum())
+            per.append(float(e.square().mean().sqrt()) if m.any() else math.nan)
+            if v is not None:
+                var = v[0, 0][m].double() + float(getattr(module, "predictive_noise_var", 0.0))
+                zs.append(e / var.clamp_min(1e-12).sqrt())
+    if n == 0:
+        raise ValueError("the inner splits have no target pixel")
+    return {"rmse": math.sqrt(se / n), "per_split": per, "z": torch.cat(zs) if zs else None}
+
+
+def grid_search(make: Callable[[dict], torch.nn.Module], grid: dict[str, list], splits: list[InnerSplit]):
+    """Every combination of ``grid`` (name -> values) built by ``make(params)`` and scored on
+    ``splits`` (pooled RMSE). Returns ``(best params, rows)``, rows sorted best first."""
+    if not splits:
+        raise ValueError("no inner split to select on")
+    keys = list(grid)
+    rows = []
+    for values in itertools.product(*(grid[k] for k in keys)):
+        params = dict(zip(keys, values, strict=True))
+        rows.append({**params, "rmse": score_splits(make(params), splits)["rmse"]})
+    rows.sort(key=lambda r: r["rmse"])
+    return {k: rows[0][k] for k in keys}, rows
+
+
+def variance_scale_for(z: torch.Tensor, level: float = 0.6827) -> float:
+    """The factor on the variance that puts a fraction ``level`` of the standardised errors ``z``
+    inside ±1σ (the ``level`` quantile of ``|z|``, squared)."""
+    if z.numel() == 0:
+        raise ValueError("no standardised error to calibrate on")
+    q = float(torch.quantile(z.abs().double(), level))
+    return max(q * q, 1e-6)
+
+
+__all__ = [
+    "InnerSplit",
+    "fit_on_inputs",
+    "grid_search",
+    "halve_rows",
+    "scale_matched_split",
+    "score_splits",
+    "split_rings",
+    "variance_scale_for",
+]

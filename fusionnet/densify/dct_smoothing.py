@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from fusionnet.densify.dct import dct2, idct2
@@ -115,18 +116,53 @@ def smoothn(
     return z, float(s)
 
 
+def block_mean(sparse: torch.Tensor, factor: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Mean of the observed (> 0) pixels of every ``factor x factor`` block of an (H, W) map, and
+    the fraction of the block observed (the weight of that mean); the map is zero-padded to whole
+    blocks."""
+    H, W = sparse.shape
+    m = (sparse > 0).to(sparse.dtype)
+    pad = (0, (-W) % factor, 0, (-H) % factor)
+    num = F.avg_pool2d(F.pad(sparse * m, pad)[None, None], factor)[0, 0]
+    den = F.avg_pool2d(F.pad(m, pad)[None, None], factor)[0, 0]
+    return torch.where(den > 0, num / den.clamp_min(1e-12), torch.zeros_like(num)), den
+
+
 class DCTDensifier(nn.Module):
     """Baseline: robust DCT smoothing of the sparse depth map (no variance).
 
     Args:
-        s: fixed smoothing parameter (Garcia's convention); None = GCV (poor at LiDAR sparsity).
+        s: fixed smoothing parameter (Garcia's convention, at full resolution); None = GCV (poor at
+            LiDAR sparsity).
         robust: bisquare re-weighting.
         max_iter, tol: iteration control.
+        factor: smooth at ``1 / factor`` resolution (block means of the returns, weighted by the
+            fraction of the block observed, with ``s / factor^4``: the same penalty on the curvature
+            per pixel, since a second difference grows as ``factor^2`` and the sums shrink as
+            ``factor^2``), then bilinear upsampling. ``factor = 4`` is ~10x faster on KITTI frames;
+            the result is the smooth field, so little is lost (README "Densification").
     """
 
-    def __init__(self, s: float | None = 1.0, robust: bool = True, max_iter: int = 100, tol: float = 1e-3):
+    def __init__(
+        self, s: float | None = 1.0, robust: bool = True, max_iter: int = 100, tol: float = 1e-3, factor: int = 1
+    ):
         super().__init__()
+        if int(factor) != factor or factor < 1:
+            raise ValueError(f"factor must be a positive integer, got {factor}")
+        if s is not None and s <= 0:
+            raise ValueError(f"s must be positive (or None for GCV), got {s}")
         self.s, self.robust, self.max_iter, self.tol = s, robust, max_iter, tol
+        self.factor = int(factor)
+
+    def _smooth(self, d: torch.Tensor) -> torch.Tensor:
+        f = self.factor
+        if f == 1:
+            return smoothn(d, (d > 0).to(d.dtype), self.s, self.robust, self.max_iter, self.tol)[0]
+        y, w = block_mean(d, f)
+        s = None if self.s is None else self.s / f**4
+        z, _ = smoothn(y, w, s, self.robust, self.max_iter, self.tol)
+        up = F.interpolate(z[None, None], scale_factor=f, mode="bilinear", align_corners=False)[0, 0]
+        return up[: d.shape[0], : d.shape[1]]
 
     def forward(self, grey: torch.Tensor, sparse_depth: torch.Tensor):
         check_inputs(grey, sparse_depth)
@@ -136,5 +172,5 @@ class DCTDensifier(nn.Module):
             d = sparse_depth[b, 0]
             if not (d > 0).any():
                 continue
-            out[b, 0], _ = smoothn(d, (d > 0).to(d.dtype), self.s, self.robust, self.max_iter, self.tol)
+            out[b, 0] = self._smooth(d)
         return out, None

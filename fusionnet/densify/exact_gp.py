@@ -203,6 +203,47 @@ def solve_posterior(
     return dmu, var, stats
 
 
+def student_t_noise(
+    Kxx: torch.Tensor,
+    resid: torch.Tensor,
+    real: torch.Tensor,
+    noise_var: torch.Tensor,
+    nu: float,
+    iters: int,
+    scale: torch.Tensor | float,
+) -> torch.Tensor:
+    """Per-point noise variances (P, N) of a Student-t observation model, by iteratively reweighted
+    least squares on leave-one-out residuals.
+
+    A heavy-tailed likelihood is what real LiDAR needs: a return that passes through a gap to the
+    background (or a mixed-pixel return) is an outlier to its neighbours, and a Gaussian GP spreads
+    it over the whole window. Each iteration computes every point's leave-one-out residual
+    ``e_i = [K_y^-1 r]_i / [K_y^-1]_ii`` and its standardised square
+    ``z_i^2 = e_i^2 / (s_i + sigma_n^2)`` (``s_i`` the leave-one-out latent variance), and sets the
+    point's noise to the Student-t weight's ``sigma_n^2 (nu + z_i^2) / (nu + 1)`` (EM for the
+    scale-mixture form of the t). Consistent groups of points keep small residuals (they predict
+    each other); isolated disagreeing points get large noise. Padding entries keep ``sigma_n^2``.
+    """
+    P, N = resid.shape
+    dt, dev = Kxx.dtype, Kxx.device
+    realf = real.to(dt)
+    K0 = Kxx * (realf[:, :, None] * realf[:, None, :])
+    base = noise_var.to(dt).expand(P, N)
+    noise = base
+    r = torch.where(real, resid, torch.zeros((), dtype=dt, device=dev)).unsqueeze(-1)
+    eye = torch.eye(N, dtype=dt, device=dev).expand(P, N, N)
+    for _ in range(int(iters)):
+        K = K0 + torch.diag_embed(torch.where(real, noise, torch.ones((), dtype=dt, device=dev)))
+        L, _ = robust_cholesky(K, scale)
+        alpha = torch.cholesky_solve(r, L).squeeze(-1)
+        Linv = torch.linalg.solve_triangular(L, eye, upper=False)
+        dinv = (Linv * Linv).sum(-2).clamp_min(torch.finfo(dt).tiny)  # diag(K_y^-1)
+        loo_var = (1.0 / dinv - noise).clamp_min(0) + base  # latent LOO variance + sigma_n^2
+        z2 = (alpha / dinv).square() / loo_var
+        noise = torch.where(real, base * (nu + z2) / (nu + 1), base)
+    return noise
+
+
 def gp_log_marginal_likelihood(
     x_train: torch.Tensor,
     y_train: torch.Tensor,

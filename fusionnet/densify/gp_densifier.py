@@ -10,12 +10,13 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from fusionnet.densify.exact_gp import SolveStats, gp_log_marginal_likelihood, solve_posterior
+from fusionnet.densify.exact_gp import SolveStats, gp_log_marginal_likelihood, solve_posterior, student_t_noise
 from fusionnet.densify.kernels import KERNELS, Kernel, SpatialGreyKernel, grid_cross_covariance, inv_softplus
 from fusionnet.densify.patches import (
     PatchBatch,
     check_inputs,
     chunk_spans,
+    clamp_to_frame_range,
     clamp_to_window_range,
     clean_sparse,
     fill_from_neighbours,
@@ -26,6 +27,7 @@ from fusionnet.densify.patches import (
 from fusionnet.densify.threads import map_deterministic
 
 MEANS = ("constant", "zero", "plane", "fill")
+NOISE_MODELS = ("gaussian", "student_t")
 
 
 @dataclass
@@ -83,7 +85,13 @@ class GPDensifier(nn.Module):
         variance_scale: calibration factor of the predictive variance (log space when
             ``log_depth``), fitted on input-only ring hold-out (``scripts/fit_gp.py``).
         clamp_to_window: keep each patch's mean within its window's data range (no negative or
-            far-away depths from overshoot); the amount clamped is added to the variance.
+            far-away depths from overshoot); the amount clamped is added to the variance. With the
+            ``fill`` mean, within the frame's data range instead (the fill bridges gaps wider than a
+            window, where a window's range is too tight: KITTI 000001 RMSE 1.925 -> 1.605 m).
+        noise_model: ``gaussian`` (the paper's) or ``student_t``: heavy-tailed observation noise
+            with ``nu`` degrees of freedom, by ``irls_iters`` reweighting steps on leave-one-out
+            residuals (:func:`~fusionnet.densify.exact_gp.student_t_noise`): a return through a gap
+            or a mixed pixel no longer drags its window. Type-II ML (:meth:`fit`) stays Gaussian.
         chunk_size: patches solved together (bounds memory; patches are bucketed by their
             number of points so padding stays small).
         max_points: optional cap on training points per window (nearest the patch centre).
@@ -114,8 +122,16 @@ class GPDensifier(nn.Module):
         variance_scale: float = 1.0,
         log_estimate: str = "median",
         clamp_to_window: bool = True,
+        noise_model: str = "gaussian",
+        nu: float = 4.0,
+        irls_iters: int = 2,
     ):
         super().__init__()
+        if noise_model not in NOISE_MODELS:
+            raise ValueError(f"unknown noise_model {noise_model!r}; known: {NOISE_MODELS}")
+        if nu <= 0 or irls_iters < 0:
+            raise ValueError(f"need nu > 0 and irls_iters >= 0, got {nu}, {irls_iters}")
+        self.noise_model, self.nu, self.irls_iters = noise_model, float(nu), int(irls_iters)
         self.clamp_to_window = bool(clamp_to_window)
         if log_estimate not in ("median", "mean"):
             raise ValueError(f"log_estimate must be 'median' or 'mean', got {log_estimate!r}")
@@ -242,7 +258,11 @@ class GPDensifier(nn.Module):
             real = torch.arange(nmax, device=dev)[None] < lens_s[start:stop, None]
             Kxx = self.kernel(x, x)
             Kxq = self._cross(x, qg_s[start:stop], real)
-            dmu, v, st = solve_posterior(Kxx, Kxq, r_s[start:stop, :nmax], real, nv, sv, sv.detach(), cross_masked=True)
+            r = r_s[start:stop, :nmax]
+            noise = nv
+            if self.noise_model == "student_t" and self.irls_iters:
+                noise = student_t_noise(Kxx, r, real, nv, self.nu, self.irls_iters, sv.detach())
+            dmu, v, st = solve_posterior(Kxx, Kxq, r, real, noise, sv, sv.detach(), cross_masked=True)
             mu_s[start:stop] = mq_s[start:stop] + dmu
             var_s[start:stop] = v
             return st
@@ -253,8 +273,10 @@ class GPDensifier(nn.Module):
             stats += st
         mu[order] = mu_s
         var[order] = var_s
-        if self.clamp_to_window and has.any():
+        if self.clamp_to_window and has.any() and self.mean != "fill":
             mu, var = clamp_to_window_range(mu, var, pb, has)
+        elif self.clamp_to_window and has.any():
+            mu, var = clamp_to_frame_range(mu, var, pb, has)
         prior = ~has
         if prior.any() and self.mean != "fill":  # the fill mean is dense: nothing to borrow
             if not has.any():

@@ -220,6 +220,23 @@ def clamp_to_window_range(mu, var, pb: PatchBatch, has) -> tuple[torch.Tensor, t
     return clamped, var + (mu - clamped) ** 2
 
 
+def clamp_to_frame_range(mu, var, pb: PatchBatch, has) -> tuple[torch.Tensor, torch.Tensor]:
+    """Keep every patch's posterior mean within the range of its *frame's* data (for the fill mean,
+    which legitimately leaves a window's range where it bridges a gap, but must never go below the
+    nearest or past the farthest return: smoothing overshoot at depth edges). The shift enters the
+    variance. Frames without data are left as they are."""
+    B = pb.shape[0]
+    big = torch.finfo(mu.dtype).max
+    real = torch.arange(pb.y_train.shape[1], device=mu.device)[None] < pb.lengths[:, None]
+    lo = torch.where(real, pb.y_train, big).amin(1).view(B, -1).amin(1)
+    hi = torch.where(real, pb.y_train, -big).amax(1).view(B, -1).amax(1)
+    any_data = has.view(B, -1).any(1)
+    lo = torch.where(any_data, lo, torch.full_like(lo, -big)).repeat_interleave(mu.shape[0] // B)[:, None]
+    hi = torch.where(any_data, hi, torch.full_like(hi, big)).repeat_interleave(mu.shape[0] // B)[:, None]
+    clamped = torch.minimum(torch.maximum(mu, lo), hi)
+    return clamped, var + (mu - clamped) ** 2
+
+
 CHUNK_BUDGET = 360_000
 """Kernel-matrix entries (patches x N^2) per solved chunk: chunks of the small windows of a sparse
 frame hold up to ``chunk_size`` patches, those of dense windows fewer (KITTI, 2 threads: 16-beam

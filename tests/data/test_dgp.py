@@ -65,7 +65,7 @@ def test_quaternion_matches_scipy():
 
 def test_dgp_scene_projects_as_kitti(tmp_path):
     root, ref = _scene(tmp_path)
-    (name, load), = read_dgp_scene(root)
+    ((name, load),) = read_dgp_scene(root)
     f = load()
     assert torch.equal(f.points, ref.points) and torch.equal(f.intensity, ref.intensity)
     # KITTI's rotation is orthonormal to ~1e-8 only, a quaternion is exactly so
@@ -82,7 +82,7 @@ def test_dgp_scene_projects_as_kitti(tmp_path):
 
 def test_dgp_damage_names_the_file(tmp_path):
     root, _ = _scene(tmp_path)
-    (name, load), = read_dgp_scene(root, camera="CAMERA_09")
+    ((name, load),) = read_dgp_scene(root, camera="CAMERA_09")
     with pytest.raises(ValueError, match=r"scene_5ca1ab1e.json: samples\[0\]: no image datum named 'CAMERA_09'"):
         load()
     calib = json.loads((root / "calibration/c0ffee.json").read_text())

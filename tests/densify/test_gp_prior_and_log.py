@@ -32,9 +32,10 @@ def _gp(**kw):
 def test_residual_gp_with_a_constant_fill_equals_the_plain_gp():
     grey, sparse, _ = _scene()
     c = 2.5
-    fill = _gp(mean="fill", prior=ConstantFill(c))(grey, sparse)
+    # (the clamps differ by design: a fill mean is clamped to the frame's range, the others to the window's)
+    fill = _gp(mean="fill", prior=ConstantFill(c), clamp_to_window=False)(grey, sparse)
     shifted = torch.where(sparse > 0, sparse - c, sparse)
-    plain = _gp(mean="zero")(grey, shifted)
+    plain = _gp(mean="zero", clamp_to_window=False)(grey, shifted)
     assert torch.allclose(fill[0], plain[0] + c, atol=1e-9) and torch.allclose(fill[1], plain[1], atol=1e-9)
 
 

@@ -1,0 +1,146 @@
+"""Student-t observation noise (leave-one-out IRLS), the frame-range clamp of the fill mean, the
+coarse DCT fill, and the honest hyperparameter selection on a hold-out inside the input rings."""
+
+import math
+
+import pytest
+import torch
+
+from fusionnet.data.frame import Frame
+from fusionnet.densify import DCTDensifier, GPDensifier, SpatialGreyKernel
+from fusionnet.densify.calibration import grid_search, halve_rows, scale_matched_split, variance_scale_for
+from fusionnet.densify.exact_gp import student_t_noise
+from fusionnet.densify.kernels import rbf_ard
+from fusionnet.geometry.extrinsics import Extrinsics
+from fusionnet.geometry.pinhole import PinholeCamera
+
+
+def _points(seed, n=12, dtype=torch.float64):
+    g = torch.Generator().manual_seed(seed)
+    x = torch.rand(1, n, 2, generator=g, dtype=dtype) * 6
+    y = torch.sin(x[..., 0]) + 0.05 * torch.randn(1, n, generator=g, dtype=dtype)
+    return x, y
+
+
+def test_leave_one_out_residuals_match_refitting_without_the_point():
+    """One IRLS step from sigma_n^2 uses e_i = [K^-1 r]_i / [K^-1]_ii; check e_i (recovered from the
+    returned noise) against N brute-force GP fits that each leave point i out."""
+    x, y = _points(0)
+    ls, sv, nv, nu = torch.tensor([1.3, 1.3]), 1.0, torch.tensor(0.01, dtype=torch.float64), 4.0
+    K = rbf_ard(x, x, ls, sv)
+    real = torch.ones_like(y, dtype=torch.bool)
+    noise = student_t_noise(K, y, real, nv, nu, 1, sv)[0]
+    z2 = noise / nv * (nu + 1) - nu
+    n = y.shape[1]
+    for i in range(n):
+        keep = torch.arange(n) != i
+        Ki = K[0][keep][:, keep] + nv * torch.eye(n - 1, dtype=torch.float64)
+        ks = K[0][keep, i]
+        mean = ks @ torch.linalg.solve(Ki, y[0, keep])
+        var = sv - ks @ torch.linalg.solve(Ki, ks) + nv
+        assert float(z2[i]) == pytest.approx(float((y[0, i] - mean) ** 2 / var), rel=1e-6)
+
+
+def test_an_outlier_gets_the_noise_and_no_longer_drags_its_window():
+    H = W = 32
+    depth = torch.full((1, 1, H, W), 10.0, dtype=torch.float64)
+    sparse = torch.zeros_like(depth)
+    sparse[..., ::3, ::2] = 10.0
+    sparse[..., 15, 16] = 60.0  # a return through a gap to the background
+    grey = torch.full_like(depth, 0.5)
+    kw = dict(kernel=SpatialGreyKernel(k_p=16.0, k_i=0.1, outputscale=4.0), noise_std=0.1, context=8)
+    gauss = GPDensifier(**kw, clamp_to_window=False).double()(grey, sparse)[0]
+    robust = GPDensifier(**kw, noise_model="student_t", clamp_to_window=False).double()(grey, sparse)[0]
+    near = (slice(None), slice(None), slice(13, 18), slice(14, 19))
+    assert (gauss[near] - 10).abs().max() > 5  # the Gaussian GP reproduces the outlier and its halo
+    assert (robust[near] - 10).abs().max() < 1.0
+    # no outlier: the robust and the Gaussian GP agree closely
+    sparse[..., 15, 16] = 10.0
+    a = GPDensifier(**kw).double()(grey, sparse)[0]
+    b = GPDensifier(**kw, noise_model="student_t").double()(grey, sparse)[0]
+    assert torch.allclose(a, b, atol=1e-3)
+
+
+def test_student_t_works_in_float32_and_keeps_the_dtype():
+    g = torch.Generator().manual_seed(3)
+    grey = torch.rand(1, 1, 40, 56, generator=g)
+    sparse = torch.zeros(1, 1, 40, 56)
+    sparse[..., ::4, :] = 5 + 20 * torch.rand(1, 1, 10, 56, generator=g)
+    d, v = GPDensifier(noise_model="student_t")(grey, sparse)
+    assert d.dtype == v.dtype == torch.float32 and torch.isfinite(d).all() and (v >= 0).all()
+
+
+def test_fill_mean_is_clamped_to_the_frames_data_range():
+    class Overshoot(torch.nn.Module):
+        def forward(self, grey, sparse):
+            return torch.full_like(sparse, -50.0), None  # a fill far below any return
+
+    grey = torch.rand(1, 1, 32, 48, generator=torch.Generator().manual_seed(0))
+    sparse = torch.zeros_like(grey)
+    sparse[..., ::6, ::3] = 7.0 + 3.0 * torch.rand(1, 1, 6, 16, generator=torch.Generator().manual_seed(1))
+    obs = sparse[sparse > 0]
+    with torch.no_grad():
+        d, v = GPDensifier(mean="fill", prior=Overshoot())(grey, sparse)
+        raw, _ = GPDensifier(mean="fill", prior=Overshoot(), clamp_to_window=False)(grey, sparse)
+    assert float(d.min()) >= float(obs.min()) - 1e-4 and float(d.max()) <= float(obs.max()) + 1e-4
+    low = raw < 0
+    assert low.any()  # the clamp is what keeps it valid
+    assert bool((v[low] >= 0.99 * (float(obs.min()) - raw[low]) ** 2).all())  # the shift enters the variance
+
+
+def test_coarse_dct_matches_full_resolution_on_a_smooth_field():
+    H, W = 96, 160
+    lin = torch.linspace(0, 1, H, dtype=torch.float64), torch.linspace(0, 1, W, dtype=torch.float64)
+    r, c = torch.meshgrid(*lin, indexing="ij")
+    field = 10 + 5 * torch.sin(2 * r) + 3 * c**2
+    sparse = torch.zeros(1, 1, H, W, dtype=torch.float64)
+    sparse[..., ::4, ::2] = field[::4, ::2]
+    grey = torch.zeros_like(sparse)
+    full, _ = DCTDensifier(s=10.0)(grey, sparse)
+    coarse, _ = DCTDensifier(s=10.0, factor=4)(grey, sparse)
+    assert float((full[0, 0] - field).abs().mean()) < 0.05
+    assert float((coarse[0, 0] - field).abs().mean()) < 0.1
+    assert DCTDensifier(s=10.0, factor=1)(grey, sparse)[0].equal(full)
+    with pytest.raises(ValueError, match="factor"):
+        DCTDensifier(factor=0)
+    with pytest.raises(ValueError, match="s must be positive"):
+        DCTDensifier(s=-1.0)
+
+
+def test_halve_rows_keeps_the_nearer_return():
+    d = torch.tensor([[0.0, 5.0, 3.0], [4.0, 0.0, 2.0], [1.0, 1.0, 1.0]])
+    assert halve_rows(d).tolist() == [[4.0, 5.0, 2.0]]
+
+
+def _ring_frame(seed=0, n_rings=16):
+    """A synthetic 16-beam sweep in front of a 160 x 80 pinhole camera (rings 0.02 rad apart)."""
+    g = torch.Generator().manual_seed(seed)
+    cam = PinholeCamera([[200.0, 0, 80.0], [0, 200.0, 40.0], [0, 0, 1]], 160, 80)
+    m = torch.tensor([[0.0, -1, 0, 0], [0, 0, -1, 0], [1, 0, 0, 0], [0, 0, 0, 1]])  # LiDAR -> optical
+    ring = torch.arange(n_rings).repeat_interleave(300)
+    az = torch.rand(len(ring), generator=g) * 0.7 - 0.35
+    el = (ring.float() - n_rings / 2 + 0.5) * 0.02
+    rng = 5 + 10 * torch.rand(len(ring), generator=g)
+    pts = torch.stack((rng * torch.cos(az) * torch.cos(el), rng * torch.sin(az), rng * torch.sin(el)), 1)
+    rgb = (torch.rand(80, 160, 3, generator=g) * 255).to(torch.uint8).numpy()
+    return Frame(pts, rgb, cam, Extrinsics(m), ring=ring, name="f")
+
+
+def test_scale_matched_split_never_reads_the_scored_rings():
+    f = _ring_frame()
+    a = scale_matched_split(f, 4)
+    scored = f.ring % 4 != 0
+    f.points[scored] = f.points[scored] * 3 + 7  # anything the scored rings hold
+    b = scale_matched_split(f, 4)
+    assert a.sparse.equal(b.sparse) and a.target.equal(b.target)
+    assert a.sparse.shape == (40, 160) and (a.sparse > 0).any() and (a.target > 0).any()
+    assert not ((a.sparse > 0) & (a.target > 0)).any()
+
+
+def test_grid_search_and_variance_scale():
+    f = _ring_frame(1)
+    splits = [scale_matched_split(f, 2)]
+    best, rows = grid_search(lambda p: DCTDensifier(s=p["s"], factor=2), {"s": [1e-3, 10.0, 1e6]}, splits)
+    assert [r["rmse"] for r in rows] == sorted(r["rmse"] for r in rows) and best == {"s": rows[0]["s"]}
+    z = torch.randn(100_000, generator=torch.Generator().manual_seed(0), dtype=torch.float64) * 3
+    assert math.sqrt(variance_scale_for(z)) == pytest.approx(3.0, rel=0.02)
