@@ -33,6 +33,7 @@ from omegaconf import OmegaConf
 
 from fusionnet.config import compose_option, hydra_context
 from fusionnet.densify.calibration import (
+    calibrate_intervals,
     fit_on_inputs,
     grid_search,
     scale_matched_split,
@@ -78,7 +79,7 @@ def calibrate(gp, splits, level=0.6827, steps=14) -> tuple[float, float]:
 
 # the holdout objective's default grid (config keys of the base densifier); --grid key=v1,v2 replaces one
 GRID = {
-    "prior.s": [30.0, 100.0, 300.0],
+    "prior.s": [30.0, 100.0, 300.0, 1000.0],
     "kernel.k_p_rows": [100.0, 400.0],
     "kernel.k_p": [16.0, 64.0],
     "kernel.k_i": [0.01, 0.1],
@@ -111,22 +112,21 @@ def holdout_fit(a, cfg, frames, k, t0) -> None:
             OmegaConf.update(c, key, val)
         return instantiate(c)
 
-    splits = [scale_matched_split(f, k) for f in frames]
+    splits = [scale_matched_split(f, k, a.factor) for f in frames]
     best, rows = grid_search(make, grid, splits)
     gp = make(best)
-    gp.variance_scale = 1.0
-    z = score_splits(gp, splits)["z"]
-    scale = variance_scale_for(z)
-    cov2 = float((z.abs() < 2 * math.sqrt(scale)).double().mean())
+    cal = calibrate_intervals(gp, splits)
+    scale, spread, cov2 = cal["best"]["variance_scale"], cal["best"]["spread_variance"], cal["best"]["cov2"]
     report = {"data": a.data, "base": a.base, "objective": "holdout", "keep_every": k,
               "frames": [f.name for f in frames], "best": best, "variance_scale": scale,
-              "inner_cov2_after": cov2, "inner_rmse": rows[0]["rmse"], "grid_rows": rows,
+              "spread_variance": spread, "inner_cov2_after": cov2, "calibration": cal["rows"],
+              "inner_rmse": rows[0]["rmse"], "grid_rows": rows,
               "seconds": round(time.perf_counter() - t0, 1)}  # fmt: skip
     lines = [
         f"# Fitted by: python scripts/fit_gp.py --data {a.data} --base {a.base} --objective holdout --out {a.out}",
         f"# Grid of {len(rows)} settings scored on the scale-matched hold-out inside the input rings (1 in {k})",
-        f"# of {len(frames)} frames (pooled RMSE {rows[0]['rmse']:.3f} m); variance calibrated there (±1σ 0.683,",
-        f"# ±2σ {cov2:.3f}). The scored rings were never used.",
+        f"# of {len(frames)} frames (pooled RMSE {rows[0]['rmse']:.3f} m); intervals calibrated there (±1σ 0.683,",
+        f"# ±2σ {cov2:.3f}: spread_variance, variance_scale). The scored rings were never used.",
         "defaults:",
         f"  - {a.base}",
         "  - _self_",
@@ -141,6 +141,7 @@ def holdout_fit(a, cfg, frames, k, t0) -> None:
             lines += [f"  {leaf}: {val:.6g}" for leaf, val in vals.items()]
         else:
             lines += [f"{leaf}: {val:.6g}" for leaf, val in vals.items()]
+    lines.append(f"spread_variance: {spread:.6g}")
     lines.append(f"variance_scale: {scale:.6g}")
     a.out.write_text("\n".join(lines) + "\n")
     a.out.with_suffix(".json").write_text(json.dumps(report, indent=1))
@@ -157,6 +158,7 @@ def main() -> None:
     ap.add_argument("--out", required=True, type=Path)
     ap.add_argument("--iters", type=int, default=120)
     ap.add_argument("--objective", choices=("ml2", "holdout"), default="ml2")
+    ap.add_argument("--factor", type=int, default=2, help="holdout: row merge factor of the inner split")
     ap.add_argument("--grid", action="append", default=[], help="key=v1,v2 (holdout objective), repeatable")
     a = ap.parse_args()
     t0 = time.perf_counter()

@@ -10,3 +10,4 @@ reader:
 frames: ["000000", "000001", "000002"]
 rings: {method: scan, n: 64}     # KITTI .bin has no ring field: recovered from the firing order
 keep_every: 4
+sensor_gp: gp_kitti              # evaluated beside `densifiers`: the GP fitted for this sensor (scripts/fit_gp.py)

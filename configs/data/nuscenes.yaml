@@ -10,3 +10,4 @@ reader:
 frames: [null]
 rings: {method: field, n: 32}
 keep_every: 2
+sensor_gp: gp_nuscenes              # evaluated beside `densifiers`: the GP fitted for this sensor (scripts/fit_gp.py)

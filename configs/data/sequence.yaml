@@ -6,3 +6,4 @@ name: sequence
 path: ???
 rings: {method: field, n: 16}   # field: use the stored ring; elevation / scan: estimate it
 keep_every: 2
+sensor_gp: gp_robust   # evaluated beside `densifiers`; fit one for your sensor: scripts/fit_gp.py --data sequence ...

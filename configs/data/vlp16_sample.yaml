@@ -10,3 +10,4 @@ frames: [null]
 rings: {method: field, n: 16}
 keep_every: 2
 protocol: leave_one_out
+sensor_gp: gp_vlp16              # evaluated beside `densifiers`: the GP fitted for this sensor (scripts/fit_gp.py)

@@ -1,7 +1,7 @@
 # Fitted by: python scripts/fit_gp.py --data kitti_object --base gp_robust --objective holdout --out configs/densifier/gp_kitti.yaml
-# Grid of 96 settings scored on the scale-matched hold-out inside the input rings (1 in 4)
-# of 3 frames (pooled RMSE 2.938 m); variance calibrated there (±1σ 0.683,
-# ±2σ 0.831). The scored rings were never used.
+# Grid of 128 settings scored on the scale-matched hold-out inside the input rings (1 in 4)
+# of 3 frames (pooled RMSE 2.938 m); intervals calibrated there (±1σ 0.683,
+# ±2σ 0.922: spread_variance, variance_scale). The scored rings were never used.
 defaults:
   - gp_robust
   - _self_
@@ -13,4 +13,5 @@ kernel:
   k_i: 0.1
   outputscale: 1
 noise_std: 1
-variance_scale: 0.42769
+spread_variance: 10
+variance_scale: 0.149721

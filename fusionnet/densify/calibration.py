@@ -3,10 +3,10 @@ the kept rings' pixels, and hold-out splits *inside* the kept rings (half of the
 half) on which ``scripts/fit_gp.py`` selects hyperparameters and calibrates the variance. The
 held-out (scored) rings reach neither.
 
-An inner split doubles the gap between input rings, so its errors are those of a sparser sensor.
-:func:`scale_matched_split` undoes that: it halves the image's rows as well, so that the input
-rings lie as many pixels apart (and the targets as far from them) as in the scored protocol, and
-pixel length scales chosen on it carry over."""
+An inner split widens the gap between input rings, so its errors are those of a sparser sensor.
+:func:`scale_matched_split` undoes that: it merges the image's rows by the same factor, so that the
+input rings lie as many pixels apart (and the targets as far from them) as in the scored protocol,
+and pixel length scales chosen on it carry over."""
 
 from __future__ import annotations
 
@@ -54,12 +54,19 @@ def split_rings(ring: torch.Tensor, keep_every: int) -> tuple[torch.Tensor, torc
     return inp & (k % 2 == 0), inp & (k % 2 == 1)
 
 
+def merge_rows(depth: torch.Tensor, factor: int) -> torch.Tensor:
+    """(H, W) depth map -> (H // factor, W): each group of ``factor`` rows merged into one (the
+    nearest return of the group, as a camera with 1 / factor the vertical resolution would see)."""
+    H = depth.shape[0] - depth.shape[0] % factor
+    d = depth[:H].reshape(H // factor, factor, -1)
+    big = torch.finfo(d.dtype).max
+    near = torch.where(d > 0, d, big).amin(1)
+    return torch.where(near < big, near, torch.zeros_like(near))
+
+
 def halve_rows(depth: torch.Tensor) -> torch.Tensor:
-    """(H, W) depth map -> (H // 2, W): each pair of rows merged (the nearer return where both
-    have one, as a camera with half the vertical resolution would see)."""
-    H = depth.shape[0] - depth.shape[0] % 2
-    a, b = depth[0:H:2], depth[1:H:2]
-    return torch.where((a > 0) & (b > 0), torch.minimum(a, b), a + b)
+    """:func:`merge_rows` by 2."""
+    return merge_rows(depth, 2)
 
 
 @dataclass
@@ -72,22 +79,33 @@ class InnerSplit:
     target: torch.Tensor
 
 
-def scale_matched_split(frame: Frame, keep_every: int) -> InnerSplit:
-    """The inner split of :func:`split_rings` at half the rows: input rings ``2 k keep_every``,
-    targets ``(2 k + 1) keep_every`` (both among the input rings ``ring % keep_every == 0`` of the
-    scored protocol; no other ring is read), grey averaged over row pairs.
+def scale_matched_split(frame: Frame, keep_every: int, factor: int = 2) -> InnerSplit:
+    """A hold-out inside the scored protocol's input rings (``ring % keep_every == 0``; no other ring
+    is read) that looks like the scored protocol: input rings ``ring % (keep_every * factor) == 0``,
+    targets the other input rings, at ``1 / factor`` of the rows (grey averaged over the merged rows).
+    The input rings then lie as many pixels apart as in the scored protocol (the targets sit at the
+    middle of the gaps, where the scored returns of a 1-in-4 protocol sit at 1, 2 and 3 rings). A
+    larger factor squeezes the scene itself: on the KITTI frames factor 3 and 4 gave inner RMSEs of
+    3.9 and 5.2 m against 2.9 for 2, and factor 4 calibrated a variance scale of 19.9 against 0.15.
 
     Raises:
-        ValueError: when the frame has no ring index.
+        ValueError: when the frame has no ring index, or the split leaves no input or no target.
     """
     if frame.ring is None:
         raise ValueError(f"{frame.name}: no ring index (use fusionnet.geometry.estimate_rings first)")
-    a, b = split_rings(frame.ring, keep_every)
-    sa = halve_rows(project_to_depth_map(frame.points[a], frame.camera, frame.extrinsics))
-    tb = halve_rows(project_to_depth_map(frame.points[b], frame.camera, frame.extrinsics))
+    m = int(factor)
+    if m < 2 or keep_every < 1:
+        raise ValueError(f"need keep_every >= 1 and factor >= 2, got {keep_every}, {m}")
+    inp = frame.ring % keep_every == 0
+    a = inp & (frame.ring % (keep_every * m) == 0)
+    b = inp & ~a
+    sa = merge_rows(project_to_depth_map(frame.points[a], frame.camera, frame.extrinsics), m)
+    tb = merge_rows(project_to_depth_map(frame.points[b], frame.camera, frame.extrinsics), m)
     tb = torch.where(sa > 0, torch.zeros_like(tb), tb)
-    g = frame.grey[: 2 * sa.shape[0]]
-    return InnerSplit(frame.name, 0.5 * (g[0::2] + g[1::2]), sa, tb)
+    if not (sa > 0).any() or not (tb > 0).any():
+        raise ValueError(f"{frame.name}: the inner split (1 ring in {keep_every * m}) has no input or no target")
+    g = frame.grey[: m * sa.shape[0]]
+    return InnerSplit(frame.name, g.reshape(sa.shape[0], m, -1).mean(1), sa, tb)
 
 
 def score_splits(module, splits: Iterable[InnerSplit]) -> dict:
@@ -133,11 +151,35 @@ def variance_scale_for(z: torch.Tensor, level: float = 0.6827) -> float:
     return max(q * q, 1e-6)
 
 
+SPREADS = (0.0, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0)
+
+
+def calibrate_intervals(gp: GPDensifier, splits: list[InnerSplit], spreads=SPREADS) -> dict:
+    """Fit ``gp.spread_variance`` and ``gp.variance_scale`` on inner splits: for each spread weight
+    the scale that puts 68.3 % of the standardised errors inside ±1σ, keeping the weight whose ±2σ
+    coverage is nearest 95.4 % (one scale cannot fix both when errors are heavy-tailed; the spread
+    term makes the variance large where the errors are). Sets both on ``gp``; returns the table."""
+    rows = []
+    for b in spreads:
+        gp.spread_variance, gp.variance_scale = float(b), 1.0
+        z = score_splits(gp, splits)["z"]
+        if z is None:
+            raise ValueError("the densifier has no variance to calibrate")
+        a = variance_scale_for(z)
+        cov2 = float((z.abs() < 2 * math.sqrt(a)).double().mean())
+        rows.append({"spread_variance": float(b), "variance_scale": a, "cov2": cov2})
+    best = min(rows, key=lambda r: abs(r["cov2"] - 0.9545))
+    gp.spread_variance, gp.variance_scale = best["spread_variance"], best["variance_scale"]
+    return {"best": best, "rows": rows}
+
+
 __all__ = [
+    "calibrate_intervals",
     "InnerSplit",
     "fit_on_inputs",
     "grid_search",
     "halve_rows",
+    "merge_rows",
     "scale_matched_split",
     "score_splits",
     "split_rings",

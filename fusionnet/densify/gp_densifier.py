@@ -28,6 +28,9 @@ from fusionnet.densify.threads import map_deterministic
 
 MEANS = ("constant", "zero", "plane", "fill")
 NOISE_MODELS = ("gaussian", "student_t")
+SPREAD_PRIOR = 0.1
+"""Kernel weight of a pseudo-observation at the prediction in the local spread (so one far point
+does not make a pixel's spread its full squared residual)."""
 
 
 @dataclass
@@ -92,6 +95,11 @@ class GPDensifier(nn.Module):
             with ``nu`` degrees of freedom, by ``irls_iters`` reweighting steps on leave-one-out
             residuals (:func:`~fusionnet.densify.exact_gp.student_t_noise`): a return through a gap
             or a mixed pixel no longer drags its window. Type-II ML (:meth:`fit`) stays Gaussian.
+        spread_variance: adds this times the local spread of the window's data around the
+            prediction (kernel-weighted mean squared difference) to the variance: large where a
+            window straddles two surfaces, which is where real errors are large (the GP's own
+            variance depends on the data's positions only). Calibrated with ``variance_scale`` by
+            ``scripts/fit_gp.py --objective holdout``.
         chunk_size: patches solved together (bounds memory; patches are bucketed by their
             number of points so padding stays small).
         max_points: optional cap on training points per window (nearest the patch centre).
@@ -125,6 +133,7 @@ class GPDensifier(nn.Module):
         noise_model: str = "gaussian",
         nu: float = 4.0,
         irls_iters: int = 2,
+        spread_variance: float = 0.0,
     ):
         super().__init__()
         if noise_model not in NOISE_MODELS:
@@ -132,6 +141,9 @@ class GPDensifier(nn.Module):
         if nu <= 0 or irls_iters < 0:
             raise ValueError(f"need nu > 0 and irls_iters >= 0, got {nu}, {irls_iters}")
         self.noise_model, self.nu, self.irls_iters = noise_model, float(nu), int(irls_iters)
+        if spread_variance < 0:
+            raise ValueError(f"spread_variance must be >= 0, got {spread_variance}")
+        self.spread_variance = float(spread_variance)
         self.clamp_to_window = bool(clamp_to_window)
         if log_estimate not in ("median", "mean"):
             raise ValueError(f"log_estimate must be 'median' or 'mean', got {log_estimate!r}")
@@ -264,6 +276,13 @@ class GPDensifier(nn.Module):
                 noise = student_t_noise(Kxx, r, real, nv, self.nu, self.irls_iters, sv.detach())
             dmu, v, st = solve_posterior(Kxx, Kxq, r, real, noise, sv, sv.detach(), cross_masked=True)
             mu_s[start:stop] = mq_s[start:stop] + dmu
+            if self.spread_variance > 0:  # the window's disagreement with the prediction, kernel-weighted
+                w = Kxq / sv.detach()  # (P, N, M), padding rows already zero
+                rz = torch.where(real, r, torch.zeros((), dtype=dt, device=dev)).unsqueeze(1)
+                a2, a1 = (rz * rz) @ w, rz @ w
+                a0 = w.sum(1, keepdim=True)
+                sq = (a2 - 2 * dmu.unsqueeze(1) * a1 + dmu.unsqueeze(1).square() * a0) / (a0 + SPREAD_PRIOR)
+                v = v + self.spread_variance * sq.squeeze(1).clamp_min(0)
             var_s[start:stop] = v
             return st
 

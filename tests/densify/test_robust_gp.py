@@ -8,7 +8,14 @@ import torch
 
 from fusionnet.data.frame import Frame
 from fusionnet.densify import DCTDensifier, GPDensifier, SpatialGreyKernel
-from fusionnet.densify.calibration import grid_search, halve_rows, scale_matched_split, variance_scale_for
+from fusionnet.densify.calibration import (
+    calibrate_intervals,
+    grid_search,
+    halve_rows,
+    scale_matched_split,
+    score_splits,
+    variance_scale_for,
+)
 from fusionnet.densify.exact_gp import student_t_noise
 from fusionnet.densify.kernels import rbf_ard
 from fusionnet.geometry.extrinsics import Extrinsics
@@ -144,3 +151,32 @@ def test_grid_search_and_variance_scale():
     assert [r["rmse"] for r in rows] == sorted(r["rmse"] for r in rows) and best == {"s": rows[0]["s"]}
     z = torch.randn(100_000, generator=torch.Generator().manual_seed(0), dtype=torch.float64) * 3
     assert math.sqrt(variance_scale_for(z)) == pytest.approx(3.0, rel=0.02)
+
+
+def test_spread_variance_is_large_where_a_window_straddles_two_surfaces():
+    H, W = 32, 64
+    sparse = torch.zeros(1, 1, H, W, dtype=torch.float64)
+    sparse[..., ::4, :32] = 5.0
+    sparse[..., ::4, 32:] = 40.0  # a depth edge at column 32
+    grey = torch.full_like(sparse, 0.5)
+    kw = dict(kernel=SpatialGreyKernel(k_p=16.0, k_i=0.1, outputscale=4.0), noise_std=0.1, clamp_to_window=False)
+    with torch.no_grad():
+        _, v0 = GPDensifier(**kw).double()(grey, sparse)
+        _, v1 = GPDensifier(**kw, spread_variance=1.0).double()(grey, sparse)
+    extra = (v1 - v0)[0, 0]
+    assert (extra >= -1e-9).all()
+    assert float(extra[:, 30:34].mean()) > 10 * float(extra[:, :8].mean()) + 1.0  # at the edge, not on a plane
+    with pytest.raises(ValueError, match="spread_variance"):
+        GPDensifier(spread_variance=-1.0)
+
+
+def test_calibrate_intervals_reaches_the_nominal_inner_coverage():
+    f = _ring_frame(2)
+    splits = [scale_matched_split(f, 2)]
+    gp = GPDensifier(mean="fill", prior=DCTDensifier(s=10.0, factor=2), noise_model="student_t", noise_std=0.1).double()
+    for s in splits:
+        s.grey, s.sparse, s.target = s.grey.double(), s.sparse.double(), s.target.double()
+    cal = calibrate_intervals(gp, splits)
+    z = score_splits(gp, splits)["z"]
+    assert float((z.abs() < 1).double().mean()) == pytest.approx(0.683, abs=0.01)
+    assert cal["best"]["spread_variance"] == gp.spread_variance and len(cal["rows"]) > 1

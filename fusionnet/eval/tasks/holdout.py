@@ -13,10 +13,12 @@ from typing import Any
 
 import numpy as np
 import torch
+from hydra.utils import instantiate
 from omegaconf import DictConfig
 from torch import nn
 from tqdm import tqdm
 
+from fusionnet.config import compose_option
 from fusionnet.data.frame import Frame
 from fusionnet.data.holdout import ring_holdout, ring_leave_one_out
 from fusionnet.data.sources import real_frames
@@ -153,6 +155,9 @@ class HoldoutEvaluation:
             raise ValueError(f"{d.name}: no frames to evaluate")
         log(f"{d.name}: {len(frames)} frames read")
         densifiers = build_densifiers(cfg)
+        extra = d.get("sensor_gp")  # the GP fitted for this sensor (scripts/fit_gp.py), beside the list
+        if extra and cfg.get("densifier") is None and str(extra) not in densifiers:
+            densifiers[str(extra)] = instantiate(compose_option("densifier", str(extra)))
         protocol = d.get("protocol", "every")
         rows = evaluate_holdout(
             frames, densifiers, d.keep_every, 0, d.name, fit_iters=cfg.eval.fit_iters, protocol=protocol
