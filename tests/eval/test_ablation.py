@@ -43,12 +43,13 @@ def test_kernel_ablation_rows(tmp_path):
                 "ablation.datasets=[scenarios]",
                 "ablation.scenario_frames=1",
                 "ablation.kernels=[spatial_grey,matern52]",
+                "ablation.means=[dct]",
             ],
         )
     res = evaluate(cfg, tmp_path / "run")
     rows = json.loads((tmp_path / "run" / "results.json").read_text())
-    assert len(rows) == len(res["rows"]) == 2 * 2 * 2  # kernels x means x spaces
+    assert len(rows) == len(res["rows"]) == 2 * 1 * 2 * 2  # kernels x means x spaces x noise models
     for r in rows:
-        assert {"dataset", "kernel", "mean", "space", "mae", "rmse", "nll", "cov1", "cov2", "ause", "ms"} <= set(r)
+        assert {"dataset", "kernel", "mean", "space", "noise", "mae", "rmse", "nll", "cov1", "cov2"} <= set(r)
         assert r["dataset"] == "scenarios" and 0 < r["mae"] <= r["rmse"] and 0 <= r["cov1"] <= r["cov2"] <= 1
     assert (tmp_path / "run" / "figures" / "calibration.png").is_file()

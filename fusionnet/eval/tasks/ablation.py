@@ -22,23 +22,35 @@ from fusionnet.eval.tasks.common import Log, write_results
 from fusionnet.eval.tasks.holdout import evaluate_holdout
 from fusionnet.viz.images import save_rgb
 
-COLUMNS = ("dataset", "kernel", "mean", "space", "mae", "rmse", "nll", "cov1", "cov2", "ause", "ms", "n_points")
+COLUMNS = (
+    *("dataset", "kernel", "mean", "space", "noise"),
+    *("mae", "rmse", "nll", "cov1", "cov2", "ause", "ms", "n_points"),
+)
 LEVELS = np.linspace(0.05, 0.99, 40)
 
 
-def gp_variant(kernel: str, mean: str, space: str):
-    """The paper's GP with ``densifier/kernel=<kernel>``, prior ``mean`` (``constant`` or ``fill``:
-    the guided fill) in ``linear`` or ``log`` depth (log: noise and signal scales in log units)."""
+DCT_FILL = {"_target_": "fusionnet.densify.DCTDensifier", "s": 300.0, "factor": 4, "robust": True}
+
+
+def gp_variant(kernel: str, mean: str, space: str, noise: str = "gaussian"):
+    """The paper's GP with ``densifier/kernel=<kernel>``, prior ``mean`` (``constant``, ``fill``: the
+    guided fill, or ``dct``: robust DCT smoothing at 1/4 resolution, as ``gp_robust``) in ``linear`` or
+    ``log`` depth (log: noise and signal scales in log units), with ``gaussian`` or ``student_t`` noise."""
     with hydra_context():
         node = compose("eval", overrides=["densifier=gp", f"densifier/kernel={kernel}"]).densifier
     node = cast(dict[str, Any], OmegaConf.to_container(node, resolve=True))
     if mean == "fill":
         node.update(mean="fill", prior={"_target_": "fusionnet.densify.GuidedDensifier", "window": 31, "eps": 0.01})
+    elif mean == "dct":
+        node.update(mean="fill", prior=dict(DCT_FILL))
     else:
         node["mean"] = mean
     if space == "log":
         node.update(log_depth=True, noise_std=0.02, noise_floor=0.005)
         node["kernel"]["outputscale"] = 0.05
+    if noise not in ("gaussian", "student_t"):
+        raise ValueError(f"unknown noise model {noise!r}; use gaussian or student_t")
+    node["noise_model"] = noise
     return instantiate(node)
 
 
@@ -99,11 +111,18 @@ def calibration_plot(path: Path, curves: dict[str, np.ndarray], size: int = 480)
 
 
 class KernelAblation:
-    """Every (kernel, mean, space) of ``cfg.ablation`` on every dataset of ``cfg.ablation.datasets``."""
+    """Every (kernel, mean, space, noise) of ``cfg.ablation`` on every dataset of ``cfg.ablation.datasets``."""
 
     def run(self, cfg: DictConfig, out_dir: Path, log: Log) -> dict:
         a = cfg.ablation
-        variants = {f"{k}/{m}/{s}": gp_variant(k, m, s) for k in a.kernels for m in a.means for s in a.depth_spaces}
+        noises = list(a.get("noise_models", ["gaussian"]))
+        variants = {
+            f"{k}/{m}/{s}/{n}": gp_variant(k, m, s, n)
+            for k in a.kernels
+            for m in a.means
+            for s in a.depth_spaces
+            for n in noises
+        }
         rows: list[dict] = []
         curves: dict[str, list] = {}
         for name in a.datasets:
@@ -113,8 +132,8 @@ class KernelAblation:
             for v in variants:
                 mine = [r for r in per_frame if r["method"] == f"depth:{v}" and "error" not in r]
                 if mine:
-                    k, m, s = v.split("/")
-                    rows.append({"dataset": name, "kernel": k, "mean": m, "space": s, **pooled(mine)})
+                    k, m, s, n = v.split("/")
+                    rows.append({"dataset": name, "kernel": k, "mean": m, "space": s, "noise": n, **pooled(mine)})
                     curves.setdefault(v, []).extend(collect.get(f"depth:{v}", []))
             log(f"{name}: {len(frames)} frames, {len(variants)} variants scored")
         plot = calibration_plot(
