@@ -66,6 +66,22 @@ def _plane_fit(x: torch.Tensor, y: torch.Tensor, lengths: torch.Tensor, ridge: f
     return coef
 
 
+def values_at_training_points(image: torch.Tensor, pb: PatchBatch) -> torch.Tensor:
+    """(P, N) values of a (B, 1, H, W) image at every window's training pixels (0 in padding), from
+    the pixels' positions relative to their patch (no second gather)."""
+    B, H, W = pb.shape
+    gh, gw = pb.grid
+    n = pb.patch_size
+    P, N = pb.y_train.shape
+    p = torch.arange(P, device=image.device)
+    b, i, j = p // (gh * gw), (p // gw) % gh, p % gw
+    rows = (i[:, None] * n + pb.x_train[..., 0].round().long()).clamp(0, H - 1)
+    cols = (j[:, None] * n + pb.x_train[..., 1].round().long()).clamp(0, W - 1)
+    vals = image[:, 0][b[:, None].expand(P, N), rows, cols]
+    real = torch.arange(N, device=image.device)[None] < pb.lengths[:, None]
+    return torch.where(real, vals, torch.zeros((), dtype=vals.dtype, device=vals.device))
+
+
 class GPDensifier(nn.Module):
     """Patch-wise exact GP resolution matching (the paper's method, SPEC §3).
 
@@ -205,8 +221,7 @@ class GPDensifier(nn.Module):
         if self.log_depth:  # a fill never below the nearest data's scale (log of <= 0 is undefined)
             floor = sparse[obs].min() * 0.5 if obs.any() else torch.tensor(0.1, dtype=sparse.dtype)
             fill = torch.log(fill.clamp_min(float(floor)))
-        at_obs = gather_patches(grey, torch.where(obs, fill, torch.zeros_like(fill)), n, c, self.max_points, obs)
-        return pb, at_obs.y_train, tile(fill, n)
+        return pb, values_at_training_points(fill, pb), tile(fill, n)
 
     def _means(self, pb: PatchBatch) -> tuple[torch.Tensor, torch.Tensor]:
         """Prior mean at the training points (P, N) and at the patch pixels (P, n*n)."""

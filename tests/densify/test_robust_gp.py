@@ -180,3 +180,18 @@ def test_calibrate_intervals_reaches_the_nominal_inner_coverage():
     z = score_splits(gp, splits)["z"]
     assert float((z.abs() < 1).double().mean()) == pytest.approx(0.683, abs=0.01)
     assert cal["best"]["spread_variance"] == gp.spread_variance and len(cal["rows"]) > 1
+
+
+@pytest.mark.parametrize("max_points", [None, 5])
+def test_fill_at_training_points_equals_gathering_the_fill(max_points):
+    from fusionnet.densify.gp_densifier import values_at_training_points
+    from fusionnet.densify.patches import gather_patches
+
+    g = torch.Generator().manual_seed(4)
+    grey = torch.rand(2, 1, 37, 53, generator=g)
+    sparse = torch.where(torch.rand(2, 1, 37, 53, generator=g) < 0.1, 1 + torch.rand(2, 1, 37, 53, generator=g), 0)
+    fill = torch.rand(2, 1, 37, 53, generator=g)
+    obs = sparse > 0
+    pb = gather_patches(grey, sparse, 16, 8, max_points, obs)
+    ref = gather_patches(grey, torch.where(obs, fill, torch.zeros_like(fill)), 16, 8, max_points, obs).y_train
+    assert torch.equal(values_at_training_points(fill, pb), ref)
