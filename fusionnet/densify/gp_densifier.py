@@ -106,7 +106,7 @@ class GPDensifier(nn.Module):
         clamp_to_window: keep each patch's mean within its window's data range (no negative or
             far-away depths from overshoot); the amount clamped is added to the variance. With the
             ``fill`` mean, within the frame's data range instead (the fill bridges gaps wider than a
-            window, where a window's range is too tight: KITTI 000001 RMSE 1.925 -> 1.605 m).
+            window, where a window's range is too tight: KITTI 000001 RMSE 1.925 with it, 1.605 unclamped).
         noise_model: ``gaussian`` (the paper's) or ``student_t``: heavy-tailed observation noise
             with ``nu`` degrees of freedom, by ``irls_iters`` reweighting steps on leave-one-out
             residuals (:func:`~fusionnet.densify.exact_gp.student_t_noise`): a return through a gap
