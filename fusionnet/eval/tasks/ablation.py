@@ -90,23 +90,33 @@ def coverage_curve(z: torch.Tensor) -> np.ndarray:
 
 
 def calibration_plot(path: Path, curves: dict[str, np.ndarray], size: int = 480) -> Path:
-    """Empirical vs nominal coverage, one line per variant (the diagonal is perfect calibration)."""
-    img = np.full((size, size, 3), 255, np.uint8)
-    m = 40
+    """Empirical vs nominal coverage, one line per variant (the diagonal is perfect calibration);
+    the legend sits in columns to the right of the plot, however many variants there are."""
+    m, row_h, col_w = 40, 13, 250
+    per_col = max((size - 2 * m) // row_h, 1)
+    n_cols = max(-(-len(curves) // per_col), 1)
+    img = np.full((size, size + n_cols * col_w, 3), 255, np.uint8)
 
     def px(x, y):
         return int(m + x * (size - 2 * m)), int(size - m - y * (size - 2 * m))
 
     cv2.rectangle(img, px(0, 0), px(1, 1), (0, 0, 0), 1)
     cv2.line(img, px(0, 0), px(1, 1), (150, 150, 150), 1, cv2.LINE_AA)
+    for t in (0.0, 0.5, 1.0):  # ticks on both axes
+        x0, y0 = px(t, 0)
+        cv2.putText(img, f"{t:g}", (x0 - 6, y0 + 14), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (0, 0, 0), 1, cv2.LINE_AA)
+        x1, y1 = px(0, t)
+        cv2.putText(img, f"{t:g}", (x1 - 22, y1 + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (0, 0, 0), 1, cv2.LINE_AA)
     rng = np.random.default_rng(0)
     for i, (name, c) in enumerate(curves.items()):
         col = tuple(int(v) for v in rng.integers(0, 200, 3))
         pts = np.array([px(x, y) for x, y in zip(LEVELS, c, strict=True)], np.int32)
         cv2.polylines(img, [pts], False, col, 1, cv2.LINE_AA)
-        cv2.putText(img, name, (m + 5, m + 14 * (i + 1)), cv2.FONT_HERSHEY_SIMPLEX, 0.35, col, 1, cv2.LINE_AA)
+        lx, ly = size + (i // per_col) * col_w, m + row_h * (i % per_col) + 4
+        cv2.line(img, (lx, ly - 4), (lx + 18, ly - 4), col, 2, cv2.LINE_AA)
+        cv2.putText(img, name, (lx + 24, ly), cv2.FONT_HERSHEY_SIMPLEX, 0.35, col, 1, cv2.LINE_AA)
     cv2.putText(img, "nominal coverage", (size // 2 - 50, size - 10), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1)
-    cv2.putText(img, "empirical", (2, m - 10), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1)
+    cv2.putText(img, "empirical coverage", (2, m - 16), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1)
     return save_rgb(path, img)
 
 
