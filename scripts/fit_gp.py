@@ -37,9 +37,7 @@ from fusionnet.densify.calibration import (
     fit_on_inputs,
     grid_search,
     scale_matched_split,
-    score_splits,
     split_rings,
-    variance_scale_for,
 )
 from fusionnet.eval.context import predictive_noise
 from fusionnet.eval.tasks.holdout import real_frames
@@ -119,7 +117,8 @@ def holdout_fit(a, cfg, frames, k, t0) -> None:
     scale, spread, cov2 = cal["best"]["variance_scale"], cal["best"]["spread_variance"], cal["best"]["cov2"]
     report = {"data": a.data, "base": a.base, "objective": "holdout", "keep_every": k,
               "frames": [f.name for f in frames], "best": best, "variance_scale": scale,
-              "spread_variance": spread, "inner_cov2_after": cov2, "calibration": cal["rows"],
+              "spread_variance": spread, "prior_variance_scale": cal["best"]["prior_variance_scale"],
+              "n_prior_targets": cal["best"]["n_prior_targets"], "inner_cov2_after": cov2, "calibration": cal["rows"],
               "inner_rmse": rows[0]["rmse"], "grid_rows": rows,
               "seconds": round(time.perf_counter() - t0, 1)}  # fmt: skip
     lines = [
@@ -143,6 +142,7 @@ def holdout_fit(a, cfg, frames, k, t0) -> None:
             lines += [f"{leaf}: {val:.6g}" for leaf, val in vals.items()]
     lines.append(f"spread_variance: {spread:.6g}")
     lines.append(f"variance_scale: {scale:.6g}")
+    lines.append(f"prior_variance_scale: {cal['best']['prior_variance_scale']:.6g}")
     a.out.write_text("\n".join(lines) + "\n")
     a.out.with_suffix(".json").write_text(json.dumps(report, indent=1))
     print("| " + " | ".join([*grid, "inner rmse"]) + " |\n|" + "---|" * (len(grid) + 1))

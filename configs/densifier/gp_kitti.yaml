@@ -1,7 +1,7 @@
 # Fitted by: python scripts/fit_gp.py --data kitti_object --base gp_robust --objective holdout --out configs/densifier/gp_kitti.yaml
 # Grid of 128 settings scored on the scale-matched hold-out inside the input rings (1 in 4)
 # of 3 frames (pooled RMSE 2.938 m); intervals calibrated there (±1σ 0.683,
-# ±2σ 0.922: spread_variance, variance_scale). The scored rings were never used.
+# ±2σ 0.892: spread_variance, variance_scale). The scored rings were never used.
 defaults:
   - gp_robust
   - _self_
@@ -14,4 +14,5 @@ kernel:
   outputscale: 1
 noise_std: 1
 spread_variance: 10
-variance_scale: 0.149721
+variance_scale: 0.105502
+prior_variance_scale: 0.357355

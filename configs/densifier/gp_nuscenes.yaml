@@ -15,3 +15,4 @@ kernel:
 noise_std: 0.3
 spread_variance: 0
 variance_scale: 16.8192
+prior_variance_scale: 16.8192

@@ -110,11 +110,18 @@ def scale_matched_split(frame: Frame, keep_every: int, factor: int = 2) -> Inner
 
 def score_splits(module, splits: Iterable[InnerSplit]) -> dict:
     """Pooled ``rmse`` of ``module`` over splits, the standardised errors ``z`` (when it has a
-    variance; the predictive one, ``predictive_noise_var`` added) and the per-split RMSEs."""
-    se, n, per, zs = 0.0, 0, [], []
+    variance; the predictive one, ``predictive_noise_var`` added), ``prior`` (for a GP: which of
+    them lie in windows without data, else all False) and the per-split RMSEs."""
+    se, n, per, zs, priors = 0.0, 0, [], [], []
     with torch.inference_mode():
         for s in splits:
-            d, v = module(s.grey[None, None], s.sparse[None, None])
+            g, sp = s.grey[None, None], s.sparse[None, None]
+            if isinstance(module, GPDensifier):
+                out = module.densify(g, sp)
+                d, v, pm = out.depth, out.variance, out.prior_mask
+            else:
+                d, v = module(g, sp)
+                pm = None
             m = s.target > 0
             e = (d[0, 0][m] - s.target[m]).double()
             se += float(e.square().sum())
@@ -123,9 +130,11 @@ def score_splits(module, splits: Iterable[InnerSplit]) -> dict:
             if v is not None:
                 var = v[0, 0][m].double() + float(getattr(module, "predictive_noise_var", 0.0))
                 zs.append(e / var.clamp_min(1e-12).sqrt())
+                priors.append(pm[0, 0][m] if pm is not None else torch.zeros_like(e, dtype=torch.bool))
     if n == 0:
         raise ValueError("the inner splits have no target pixel")
-    return {"rmse": math.sqrt(se / n), "per_split": per, "z": torch.cat(zs) if zs else None}
+    z = torch.cat(zs) if zs else None
+    return {"rmse": math.sqrt(se / n), "per_split": per, "z": z, "prior": torch.cat(priors) if zs else None}
 
 
 def grid_search(make: Callable[[dict], torch.nn.Module], grid: dict[str, list], splits: list[InnerSplit]):
@@ -151,25 +160,39 @@ def variance_scale_for(z: torch.Tensor, level: float = 0.6827) -> float:
     return max(q * q, 1e-6)
 
 
+MIN_TARGETS = 100
 SPREADS = (0.0, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0)
 
 
 def calibrate_intervals(gp: GPDensifier, splits: list[InnerSplit], spreads=SPREADS) -> dict:
-    """Fit ``gp.spread_variance`` and ``gp.variance_scale`` on inner splits: for each spread weight
-    the scale that puts 68.3 % of the standardised errors inside ±1σ, keeping the weight whose ±2σ
-    coverage is nearest 95.4 % (one scale cannot fix both when errors are heavy-tailed; the spread
-    term makes the variance large where the errors are). Sets both on ``gp``; returns the table."""
+    """Fit ``gp.spread_variance`` and ``gp.variance_scale`` on inner splits, on the targets in windows
+    with data: for each spread weight the scale that puts 68.3 % of the standardised errors inside
+    ±1σ, keeping the weight whose ±2σ coverage is nearest 95.4 % (one scale cannot fix both when
+    errors are heavy-tailed; the spread term makes the variance large where the errors are). Then
+    ``gp.prior_variance_scale`` the same way on the targets in windows without data (kept equal to
+    ``variance_scale`` when there are fewer than ``MIN_TARGETS``; with fewer targets in windows with
+    data, all targets set the shared scale). Returns the table."""
     rows = []
     for b in spreads:
-        gp.spread_variance, gp.variance_scale = float(b), 1.0
-        z = score_splits(gp, splits)["z"]
-        if z is None:
+        gp.spread_variance, gp.variance_scale, gp.prior_variance_scale = float(b), 1.0, 1.0
+        res = score_splits(gp, splits)
+        if res["z"] is None:
             raise ValueError("the densifier has no variance to calibrate")
+        z = res["z"][~res["prior"]]
+        if z.numel() < MIN_TARGETS:  # too few targets near data: one scale from all of them
+            z = res["z"]
         a = variance_scale_for(z)
         cov2 = float((z.abs() < 2 * math.sqrt(a)).double().mean())
         rows.append({"spread_variance": float(b), "variance_scale": a, "cov2": cov2})
-    best = min(rows, key=lambda r: abs(r["cov2"] - 0.9545))
-    gp.spread_variance, gp.variance_scale = best["spread_variance"], best["variance_scale"]
+    best = dict(min(rows, key=lambda r: abs(r["cov2"] - 0.9545)))
+    gp.spread_variance, gp.variance_scale, gp.prior_variance_scale = best["spread_variance"], 1.0, 1.0
+    res = score_splits(gp, splits)
+    zp = res["z"][res["prior"]]
+    few_near = int((~res["prior"]).sum()) < MIN_TARGETS
+    enough = zp.numel() >= MIN_TARGETS and not few_near
+    best["prior_variance_scale"] = variance_scale_for(zp) if enough else best["variance_scale"]
+    best["n_prior_targets"] = int(zp.numel())
+    gp.variance_scale, gp.prior_variance_scale = best["variance_scale"], best["prior_variance_scale"]
     return {"best": best, "rows": rows}
 
 

@@ -42,7 +42,8 @@ class DensifyOutput:
         variance: (B, 1, H, W) posterior variance of the latent depth (m^2), or None for
             methods without one.
         prior_mask: (B, 1, H, W) bool, True where the context window had no LiDAR pixel and
-            the output is the prior (mean from neighbouring patches, variance ``sigma_f^2``).
+            the output is the prior (mean from neighbouring patches, variance ``sigma_f^2``; with the
+            ``fill`` mean: the fill, variance ``sigma_f^2`` times ``prior_variance_scale``).
         stats: numerical rescues (see :class:`fusionnet.densify.exact_gp.SolveStats`).
     """
 
@@ -116,6 +117,9 @@ class GPDensifier(nn.Module):
             window straddles two surfaces, which is where real errors are large (the GP's own
             variance depends on the data's positions only). Calibrated with ``variance_scale`` by
             ``scripts/fit_gp.py --objective holdout``.
+        prior_variance_scale: with the ``fill`` mean, the calibration factor of windows without
+            data (default ``variance_scale``): their variance ``sigma_f^2`` stands for the fill's own
+            error there, a different error from the GP's near data, so it is calibrated on its own.
         chunk_size: patches solved together (bounds memory; patches are bucketed by their
             number of points so padding stays small).
         max_points: optional cap on training points per window (nearest the patch centre).
@@ -150,6 +154,7 @@ class GPDensifier(nn.Module):
         nu: float = 4.0,
         irls_iters: int = 2,
         spread_variance: float = 0.0,
+        prior_variance_scale: float | None = None,
     ):
         super().__init__()
         if noise_model not in NOISE_MODELS:
@@ -160,6 +165,9 @@ class GPDensifier(nn.Module):
         if spread_variance < 0:
             raise ValueError(f"spread_variance must be >= 0, got {spread_variance}")
         self.spread_variance = float(spread_variance)
+        if prior_variance_scale is not None and prior_variance_scale <= 0:
+            raise ValueError(f"prior_variance_scale must be positive, got {prior_variance_scale}")
+        self.prior_variance_scale = float(variance_scale if prior_variance_scale is None else prior_variance_scale)
         self.clamp_to_window = bool(clamp_to_window)
         if log_estimate not in ("median", "mean"):
             raise ValueError(f"log_estimate must be 'median' or 'mean', got {log_estimate!r}")
@@ -324,12 +332,15 @@ class GPDensifier(nn.Module):
             mu[prior] = filled[prior][:, None].expand(-1, nn2)
         prior_img = untile(prior[:, None].expand(P, nn2).to(dt), pb) > 0.5
         depth, var_img = untile(mu, pb), untile(var, pb)
+        scale: torch.Tensor | float = self.variance_scale
+        if self.mean == "fill" and prior.any() and self.prior_variance_scale != self.variance_scale:
+            scale = torch.where(prior_img, self.prior_variance_scale, self.variance_scale).to(dt)
         if self.log_depth:  # log-normal measurement: mean exp(m + s/2), variance (e^s - 1) e^(2m + s)
-            s = (var_img + nv) * self.variance_scale
+            s = (var_img + nv) * scale
             var_img = torch.expm1(s) * torch.exp(2 * depth + s)
             depth = torch.exp(depth + 0.5 * s) if self.log_estimate == "mean" else torch.exp(depth)
         else:
-            var_img = var_img * self.variance_scale
+            var_img = var_img * scale
         return DensifyOutput(depth, var_img, prior_img, stats)
 
     def forward(self, grey: torch.Tensor, sparse_depth: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

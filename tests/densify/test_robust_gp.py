@@ -195,3 +195,18 @@ def test_fill_at_training_points_equals_gathering_the_fill(max_points):
     pb = gather_patches(grey, sparse, 16, 8, max_points, obs)
     ref = gather_patches(grey, torch.where(obs, fill, torch.zeros_like(fill)), 16, 8, max_points, obs).y_train
     assert torch.equal(values_at_training_points(fill, pb), ref)
+
+
+def test_fill_mean_windows_without_data_have_their_own_calibration():
+    grey = torch.rand(1, 1, 64, 64, generator=torch.Generator().manual_seed(5))
+    sparse = torch.zeros_like(grey)
+    sparse[..., 40:, ::2] = 5.0 + 10.0 * torch.rand(1, 1, 24, 32, generator=torch.Generator().manual_seed(6))
+    kw = dict(mean="fill", prior=DCTDensifier(s=10.0, factor=2), variance_scale=2.0)
+    with torch.no_grad():
+        a = GPDensifier(**kw).densify(grey, sparse)
+        b = GPDensifier(**kw, prior_variance_scale=50.0).densify(grey, sparse)
+    assert a.prior_mask[..., :8, :].all() and not a.prior_mask[..., 48:, :].any()
+    pm = a.prior_mask
+    assert torch.allclose(b.variance[pm], a.variance[pm] * 25.0) and torch.equal(b.variance[~pm], a.variance[~pm])
+    with pytest.raises(ValueError, match="prior_variance_scale"):
+        GPDensifier(prior_variance_scale=0.0)

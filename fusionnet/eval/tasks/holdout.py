@@ -163,7 +163,7 @@ class HoldoutEvaluation:
             frames, densifiers, d.keep_every, 0, d.name, fit_iters=cfg.eval.fit_iters, protocol=protocol
         )
         if cfg.eval.figures:
-            name = cfg.eval.figure_densifier or next(iter(densifiers))
+            name = cfg.eval.figure_densifier or (str(extra) if extra in densifiers else next(iter(densifiers)))
             for f in frames:
                 fig_real(out_dir / "figures" / f"real_{f.name}.png", f, densifiers[name], d.keep_every)
         runtime = log.elapsed
