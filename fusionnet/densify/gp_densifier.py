@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass, field
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
 from fusionnet.densify.exact_gp import SolveStats, gp_log_marginal_likelihood, solve_posterior, student_t_noise
+from fusionnet.densify.gp_terms import DensifyOutput, local_spread, plane_fit, values_at_training_points
 from fusionnet.densify.kernels import KERNELS, Kernel, SpatialGreyKernel, grid_cross_covariance, inv_softplus
 from fusionnet.densify.patches import (
     PatchBatch,
@@ -28,59 +28,6 @@ from fusionnet.densify.threads import map_deterministic
 
 MEANS = ("constant", "zero", "plane", "fill")
 NOISE_MODELS = ("gaussian", "student_t")
-SPREAD_PRIOR = 0.1
-"""Kernel weight of a pseudo-observation at the prediction in the local spread (so one far point
-does not make a pixel's spread its full squared residual)."""
-
-
-@dataclass
-class DensifyOutput:
-    """Dense result of a densifier.
-
-    Attributes:
-        depth: (B, 1, H, W) posterior mean (metres).
-        variance: (B, 1, H, W) posterior variance of the latent depth (m^2), or None for
-            methods without one.
-        prior_mask: (B, 1, H, W) bool, True where the context window had no LiDAR pixel and
-            the output is the prior (mean from neighbouring patches, variance ``sigma_f^2``; with the
-            ``fill`` mean: the fill, variance ``sigma_f^2`` times ``prior_variance_scale``).
-        stats: numerical rescues (see :class:`fusionnet.densify.exact_gp.SolveStats`).
-    """
-
-    depth: torch.Tensor
-    variance: torch.Tensor | None
-    prior_mask: torch.Tensor | None = None
-    stats: SolveStats = field(default_factory=SolveStats)
-
-
-def _plane_fit(x: torch.Tensor, y: torch.Tensor, lengths: torch.Tensor, ridge: float = 1e-3) -> torch.Tensor:
-    """Least-squares plane ``depth = a + b row + c col`` per patch, (P, 3); constant when N < 3."""
-    P, N, _ = x.shape
-    real = (torch.arange(N, device=x.device)[None] < lengths[:, None]).to(x.dtype)
-    A = torch.cat((torch.ones_like(x[..., :1]), x[..., :2] / 16.0), -1) * real[..., None]
-    AtA = A.transpose(1, 2) @ A + ridge * torch.eye(3, dtype=x.dtype, device=x.device)
-    Aty = A.transpose(1, 2) @ (y * real).unsqueeze(-1)
-    coef = torch.linalg.solve(AtA, Aty).squeeze(-1)
-    const = (y * real).sum(1) / lengths.clamp_min(1).to(x.dtype)
-    few = lengths < 3
-    coef = torch.where(few[:, None], torch.stack((const, torch.zeros_like(const), torch.zeros_like(const)), 1), coef)
-    return coef
-
-
-def values_at_training_points(image: torch.Tensor, pb: PatchBatch) -> torch.Tensor:
-    """(P, N) values of a (B, 1, H, W) image at every window's training pixels (0 in padding), from
-    the pixels' positions relative to their patch (no second gather)."""
-    B, H, W = pb.shape
-    gh, gw = pb.grid
-    n = pb.patch_size
-    P, N = pb.y_train.shape
-    p = torch.arange(P, device=image.device)
-    b, i, j = p // (gh * gw), (p // gw) % gh, p % gw
-    rows = (i[:, None] * n + pb.x_train[..., 0].round().long()).clamp(0, H - 1)
-    cols = (j[:, None] * n + pb.x_train[..., 1].round().long()).clamp(0, W - 1)
-    vals = image[:, 0][b[:, None].expand(P, N), rows, cols]
-    real = torch.arange(N, device=image.device)[None] < pb.lengths[:, None]
-    return torch.where(real, vals, torch.zeros((), dtype=vals.dtype, device=vals.device))
 
 
 class GPDensifier(nn.Module):
@@ -241,7 +188,7 @@ class GPDensifier(nn.Module):
         if self.mean == "constant":
             m = y.sum(1) / lengths.clamp_min(1).to(y.dtype)
             return m[:, None].expand(P, N), m[:, None].expand(P, n * n)
-        coef = _plane_fit(x, y, lengths)
+        coef = plane_fit(x, y, lengths)
         q = torch.arange(n, dtype=y.dtype, device=y.device) / 16.0
         qr = q[:, None].expand(n, n).reshape(-1)
         qc = q[None, :].expand(n, n).reshape(-1)
@@ -299,13 +246,8 @@ class GPDensifier(nn.Module):
                 noise = student_t_noise(Kxx, r, real, nv, self.nu, self.irls_iters, sv.detach())
             dmu, v, st = solve_posterior(Kxx, Kxq, r, real, noise, sv, sv.detach(), cross_masked=True)
             mu_s[start:stop] = mq_s[start:stop] + dmu
-            if self.spread_variance > 0:  # the window's disagreement with the prediction, kernel-weighted
-                w = Kxq / sv.detach()  # (P, N, M), padding rows already zero
-                rz = torch.where(real, r, torch.zeros((), dtype=dt, device=dev)).unsqueeze(1)
-                a2, a1 = (rz * rz) @ w, rz @ w
-                a0 = w.sum(1, keepdim=True)
-                sq = (a2 - 2 * dmu.unsqueeze(1) * a1 + dmu.unsqueeze(1).square() * a0) / (a0 + SPREAD_PRIOR)
-                v = v + self.spread_variance * sq.squeeze(1).clamp_min(0)
+            if self.spread_variance > 0:
+                v = v + self.spread_variance * local_spread(Kxq / sv.detach(), r, real, dmu)
             var_s[start:stop] = v
             return st
 

@@ -184,7 +184,7 @@ def test_calibrate_intervals_reaches_the_nominal_inner_coverage():
 
 @pytest.mark.parametrize("max_points", [None, 5])
 def test_fill_at_training_points_equals_gathering_the_fill(max_points):
-    from fusionnet.densify.gp_densifier import values_at_training_points
+    from fusionnet.densify.gp_terms import values_at_training_points
     from fusionnet.densify.patches import gather_patches
 
     g = torch.Generator().manual_seed(4)

@@ -1,0 +1,80 @@
+"""Pieces of the GP densifier kept apart from its module: the output record, the plane prior mean,
+reading a dense image at every window's training pixels, and the local spread of a window's data
+around the prediction (the ``spread_variance`` term)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import torch
+
+from fusionnet.densify.exact_gp import SolveStats
+from fusionnet.densify.patches import PatchBatch
+
+SPREAD_PRIOR = 0.1
+"""Kernel weight of a pseudo-observation at the prediction in the local spread (so one far point
+does not make a pixel's spread its full squared residual)."""
+
+
+@dataclass
+class DensifyOutput:
+    """Dense result of a densifier.
+
+    Attributes:
+        depth: (B, 1, H, W) posterior mean (metres).
+        variance: (B, 1, H, W) posterior variance of the latent depth (m^2), or None for
+            methods without one.
+        prior_mask: (B, 1, H, W) bool, True where the context window had no LiDAR pixel and
+            the output is the prior (mean from neighbouring patches, variance ``sigma_f^2``; with the
+            ``fill`` mean: the fill, variance ``sigma_f^2`` times ``prior_variance_scale``).
+        stats: numerical rescues (see :class:`fusionnet.densify.exact_gp.SolveStats`).
+    """
+
+    depth: torch.Tensor
+    variance: torch.Tensor | None
+    prior_mask: torch.Tensor | None = None
+    stats: SolveStats = field(default_factory=SolveStats)
+
+
+def plane_fit(x: torch.Tensor, y: torch.Tensor, lengths: torch.Tensor, ridge: float = 1e-3) -> torch.Tensor:
+    """Least-squares plane ``depth = a + b row + c col`` per patch, (P, 3); constant when N < 3."""
+    P, N, _ = x.shape
+    real = (torch.arange(N, device=x.device)[None] < lengths[:, None]).to(x.dtype)
+    A = torch.cat((torch.ones_like(x[..., :1]), x[..., :2] / 16.0), -1) * real[..., None]
+    AtA = A.transpose(1, 2) @ A + ridge * torch.eye(3, dtype=x.dtype, device=x.device)
+    Aty = A.transpose(1, 2) @ (y * real).unsqueeze(-1)
+    coef = torch.linalg.solve(AtA, Aty).squeeze(-1)
+    const = (y * real).sum(1) / lengths.clamp_min(1).to(x.dtype)
+    few = lengths < 3
+    coef = torch.where(few[:, None], torch.stack((const, torch.zeros_like(const), torch.zeros_like(const)), 1), coef)
+    return coef
+
+
+def values_at_training_points(image: torch.Tensor, pb: PatchBatch) -> torch.Tensor:
+    """(P, N) values of a (B, 1, H, W) image at every window's training pixels (0 in padding), from
+    the pixels' positions relative to their patch (no second gather)."""
+    B, H, W = pb.shape
+    gh, gw = pb.grid
+    n = pb.patch_size
+    P, N = pb.y_train.shape
+    p = torch.arange(P, device=image.device)
+    b, i, j = p // (gh * gw), (p // gw) % gh, p % gw
+    rows = (i[:, None] * n + pb.x_train[..., 0].round().long()).clamp(0, H - 1)
+    cols = (j[:, None] * n + pb.x_train[..., 1].round().long()).clamp(0, W - 1)
+    vals = image[:, 0][b[:, None].expand(P, N), rows, cols]
+    real = torch.arange(N, device=image.device)[None] < pb.lengths[:, None]
+    return torch.where(real, vals, torch.zeros((), dtype=vals.dtype, device=vals.device))
+
+
+def local_spread(w: torch.Tensor, r: torch.Tensor, real: torch.Tensor, mu: torch.Tensor) -> torch.Tensor:
+    """Kernel-weighted mean squared difference between a window's residual targets ``r`` (P, N) and
+    the prediction ``mu`` (P, M) at every query pixel: ``sum_i w_iq (r_i - mu_q)^2 / (sum_i w_iq +
+    SPREAD_PRIOR)`` with weights ``w`` (P, N, M) (zero in padding rows), by three batched products."""
+    rz = torch.where(real, r, torch.zeros((), dtype=r.dtype, device=r.device)).unsqueeze(1)
+    a2, a1 = (rz * rz) @ w, rz @ w
+    a0 = w.sum(1, keepdim=True)
+    m = mu.unsqueeze(1)
+    return ((a2 - 2 * m * a1 + m.square() * a0) / (a0 + SPREAD_PRIOR)).squeeze(1).clamp_min(0)
+
+
+__all__ = ["SPREAD_PRIOR", "DensifyOutput", "local_spread", "plane_fit", "values_at_training_points"]
