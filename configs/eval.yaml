@@ -29,7 +29,7 @@ eval:
   figure_methods: [depth, image, fusion_uncertainty, heads]   # Fig. 11 panels: first row of each
   motion: true             # LiDAR accumulation spread table (paper §4.4.1)
   motion_scenario: 4
-  cache_densified: [cp]    # densifiers whose outputs are kept across runs (keyed by code, settings and input)
+  cache_densified: [cp, dct]   # densifiers whose outputs are kept across runs (keyed by code, settings and input)
   cache_dir: ${paths.root_dir}/outputs/densified
   fit_iters: 0             # real data: >0 fits the GP per frame on its input rings (type-II ML) first
   detectors:               # the trained SVM and heads (fusionnet.train.detectors)

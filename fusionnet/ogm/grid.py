@@ -84,13 +84,16 @@ def trace_free(
     step = spec.resolution / 2
     max_t = float(reach.max()) if reach.numel() else 0.0
     max_t = min(max_t, spec.size * math.sqrt(2) / 2 + abs(origin[0]) + abs(origin[1]))
-    ts = torch.arange(0.0, max_t + step, step, dtype=targets.dtype, device=dev)
+    ts_all = torch.arange(0.0, max_t + step, step, dtype=targets.dtype, device=dev)
     if include_end is None:
         include_end = torch.zeros(targets.shape[0], dtype=torch.bool, device=dev)
-    for s in range(0, targets.shape[0], chunk):  # chunks of rays; samples along rays are vectorised
-        tg, rc, ie = targets[s : s + chunk], reach[s : s + chunk], include_end[s : s + chunk]
+    order = torch.argsort(reach)  # chunks of rays of similar reach: each samples only up to its own
+    for s in range(0, targets.shape[0], chunk):  # samples along rays are vectorised
+        idx = order[s : s + chunk]
+        tg, rc, ie = targets[idx], reach[idx], include_end[idx]
         d = tg - o
         dn = d / torch.linalg.vector_norm(d, dim=1, keepdim=True).clamp_min(1e-9)
+        ts = ts_all[: int(torch.searchsorted(ts_all, rc.max()))]  # samples at or past the reach count for nothing
         pts = o + dn[:, None, :] * ts[None, :, None]  # (n, K, 2)
         i, j, inside = spec.cell_of(pts)
         hit_block = blocked[i, j] & inside
@@ -213,28 +216,51 @@ def image_log_odds(
     return out.view(n, n)
 
 
-def visibility_cut(state: torch.Tensor, spec: GridSpec, origin: tuple[float, float] = (0.0, 0.0)) -> torch.Tensor:
-    """Free cells behind the first occupied cell on the line from ``origin`` become unknown (the
-    nearest obstacle on each ray wins; obstacles stay obstacles). Vectorised over all cells
-    (half-cell samples along each line)."""
+def _sight_lines(spec: GridSpec, origin: tuple[float, float], device) -> torch.Tensor:
+    """For every cell, the flat indices of the cells its line of sight from ``origin`` samples
+    (half-cell steps, strictly before the cell itself), padded with ``n * n`` (a sentinel): (n * n, K)
+    int32. It depends on the grid and the origin only, so :func:`visibility_cut` computes it once."""
+    key = (spec.resolution, spec.size, float(origin[0]), float(origin[1]), str(device))
+    hit = _SIGHT_LINES.get(key)
+    if hit is not None:
+        return hit
     n = spec.cells
-    centres = spec.centres(device=state.device).reshape(-1, 2)
-    o = torch.tensor(origin, dtype=centres.dtype, device=state.device)
+    centres = spec.centres(device=device).reshape(-1, 2)
+    o = torch.tensor(origin, dtype=centres.dtype, device=device)
     d = centres - o
     dist = torch.linalg.vector_norm(d, dim=1)
     step = spec.resolution / 2
-    ts = torch.arange(0.0, float(dist.max()) + step, step, dtype=centres.dtype, device=state.device)
-    occ = state == OCCUPIED
-    out = state.clone().reshape(-1)
+    ts = torch.arange(0.0, float(dist.max()) + step, step, dtype=centres.dtype, device=device)
+    lines = torch.full((centres.shape[0], ts.numel()), n * n, dtype=torch.int32, device=device)
     for s in range(0, centres.shape[0], 8192):  # chunks of cells
-        dd = d[s : s + 8192]
-        dl = dist[s : s + 8192]
+        dd, dl = d[s : s + 8192], dist[s : s + 8192]
         pts = o + dd[:, None, :] / dl.clamp_min(1e-9)[:, None, None] * ts[None, :, None]
         i, j, inside = spec.cell_of(pts)
         before = ts[None] < dl[:, None] - spec.resolution * 0.75  # strictly before the cell itself
-        hidden = (occ[i, j] & inside & before).any(1)
-        blk = out[s : s + 8192]
-        out[s : s + 8192] = torch.where(hidden & (blk == FREE), torch.zeros_like(blk), blk)
+        lines[s : s + 8192] = torch.where(inside & before, i * n + j, n * n).to(torch.int32)
+    keep = int((lines < n * n).any(0).nonzero().max()) + 1 if bool((lines < n * n).any()) else 1
+    lines = lines[:, :keep].contiguous()
+    if len(_SIGHT_LINES) >= 8:  # a handful of grids per process at most
+        _SIGHT_LINES.clear()
+    _SIGHT_LINES[key] = lines
+    return lines
+
+
+_SIGHT_LINES: dict[tuple, torch.Tensor] = {}
+
+
+def visibility_cut(state: torch.Tensor, spec: GridSpec, origin: tuple[float, float] = (0.0, 0.0)) -> torch.Tensor:
+    """Free cells behind the first occupied cell on the line from ``origin`` become unknown (the
+    nearest obstacle on each ray wins; obstacles stay obstacles). Vectorised over all cells
+    (half-cell samples along each line, precomputed per grid by :func:`_sight_lines`)."""
+    n = spec.cells
+    lines = _sight_lines(spec, origin, state.device)
+    occ = torch.cat(((state == OCCUPIED).reshape(-1), torch.zeros(1, dtype=torch.bool, device=state.device)))
+    flat = state.reshape(-1)
+    hidden = torch.zeros(n * n, dtype=torch.bool, device=state.device)
+    for s in range(0, n * n, 8192):
+        hidden[s : s + 8192] = occ[lines[s : s + 8192].long()].any(1)
+    out = torch.where(hidden & (flat == FREE), torch.zeros_like(flat), flat)
     return out.view(n, n)
 
 
