@@ -123,3 +123,37 @@ def test_accumulation_spread_with_and_without_compensation():
     comp = accumulate_sweeps(pts, poses, 4, compensate=True)
     assert spread(comp[:, 0]) < 1e-6
     assert abs(spread(raw[:, 0], 0.0, 1.0) - 1.4 * 0.8) < 1e-5
+
+
+def _visibility_reference(state, spec, origin):
+    """Per-cell loop in numpy: a free cell is hidden when a half-cell-step sample strictly before it
+    on the segment from ``origin`` lies in an occupied cell."""
+    n, res = spec.cells, spec.resolution
+    st = state.numpy()
+    out = st.copy()
+    for i in range(n):
+        for j in range(n):
+            if st[i, j] != FREE:
+                continue
+            c = np.array([(i + 0.5) * res - spec.size / 2, (j + 0.5) * res - spec.size / 2])
+            d = c - np.array(origin)
+            dist = np.linalg.norm(d)
+            for t in np.arange(0.0, dist - 0.75 * res, res / 2):
+                p = np.array(origin) + d / max(dist, 1e-9) * t
+                a, b = np.floor((p + spec.size / 2) / res).astype(int)
+                if 0 <= a < n and 0 <= b < n and st[a, b] == OCCUPIED:
+                    out[i, j] = UNKNOWN
+                    break
+    return out
+
+
+def test_visibility_cut_matches_a_per_cell_reference_for_any_origin():
+    from fusionnet.ogm.grid import visibility_cut
+
+    spec = GridSpec(0.5, 10.0)
+    g = torch.Generator().manual_seed(0)
+    r = torch.rand(spec.cells, spec.cells, generator=g)
+    state = torch.where(r < 0.05, OCCUPIED, torch.where(r < 0.8, FREE, UNKNOWN)).to(torch.int8)
+    for origin in ((0.0, 0.0), (1.3, -2.1), (0.0, 0.0)):  # the cached lines are keyed by origin
+        got = visibility_cut(state, spec, origin).numpy()
+        np.testing.assert_array_equal(got, _visibility_reference(state, spec, origin))
