@@ -1,7 +1,7 @@
 """Exploration for issue 13 (a GP that beats DCT on real LiDAR): RMSE and ±1σ / ±2σ coverage on the
 three KITTI frames (16 of 64 rings in, scored at the held-out rings) of GP variants that the
 shipped configs do not cover: inverse-depth GPs with a per-window constant or plane mean, and GPs on
-the residual of the DCT or guided fill (log and linear depth). Prints a table, writes
+the residual of the DCT or guided fill (log and linear depth; Gaussian and Student-t noise). Prints a table, writes
 outputs/explore_gp_real.json.
 
     python scripts/explore_gp_real.py
@@ -58,6 +58,10 @@ def _variants():
     for mean, ctx in (("constant", 16), ("plane", 8), ("plane", 16)):
         gp = GPDensifier(kernel=k(400, 64, 0.003, 0.05), noise_std=0.01, noise_floor=0.005, mean=mean, context=ctx)
         out[f"inverse depth, {mean} mean, context {ctx}"] = _inverse(gp)
+    for noise in ("gaussian", "student_t"):  # the README's "what made the difference"
+        gp = GPDensifier(kernel=k(400, 16, 0.01, 1.0), noise_std=0.1, noise_floor=0.03, mean="fill", prior=dct,
+                         clamp_to_window=False, noise_model=noise)  # fmt: skip
+        out[f"residual of dct, linear, sf2 1, {noise} noise, unclamped"] = gp
     for name, prior in (("dct", dct), ("guided", guided)):
         for log, sf, sn in ((True, 0.01, 0.02), (True, 0.05, 0.02), (False, 0.3, 0.06)):
             gp = GPDensifier(kernel=k(67.8, 22.8, 0.0003, sf), noise_std=sn, noise_floor=sn / 2, mean="fill",
