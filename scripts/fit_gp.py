@@ -92,11 +92,14 @@ def parse_grid(items: list[str]) -> dict:
         key, _, vals = item.partition("=")
         if not vals:
             raise SystemExit(f"--grid wants key=v1,v2,..., got {item!r}")
-        grid[key] = [float(v) for v in vals.split(",")]
+        try:
+            grid[key] = [float(v) for v in vals.split(",")]
+        except ValueError:
+            raise SystemExit(f"--grid {key}: values must be numbers, got {vals!r}") from None
     return grid
 
 
-def holdout_fit(a, cfg, frames, k, t0) -> None:
+def holdout_fit(a, frames, k, t0) -> None:
     """Grid search + calibration on the scale-matched inner split; writes the YAML and JSON."""
     base = compose_option("densifier", a.base)
     grid = parse_grid(a.grid)
@@ -168,7 +171,7 @@ def main() -> None:
     k = int(cfg.data.keep_every) if cfg.data.get("protocol", "every") == "every" else 2
     frames = real_frames(cfg.data)
     if a.objective == "holdout":
-        holdout_fit(a, cfg, frames, k, t0)
+        holdout_fit(a, frames, k, t0)
         return
     gp = instantiate(compose_option("densifier", a.base))
     greys = [f.grey[None, None].double() for f in frames]

@@ -64,11 +64,6 @@ def merge_rows(depth: torch.Tensor, factor: int) -> torch.Tensor:
     return torch.where(near < big, near, torch.zeros_like(near))
 
 
-def halve_rows(depth: torch.Tensor) -> torch.Tensor:
-    """:func:`merge_rows` by 2."""
-    return merge_rows(depth, 2)
-
-
 @dataclass
 class InnerSplit:
     """A hold-out inside a frame's input rings: ``grey``, ``sparse`` (input) and ``target`` (H', W')."""
@@ -172,7 +167,7 @@ def calibrate_intervals(gp: GPDensifier, splits: list[InnerSplit], spreads=SPREA
     ``gp.prior_variance_scale`` the same way on the targets in windows without data (kept equal to
     ``variance_scale`` when there are fewer than ``MIN_TARGETS``; with fewer targets in windows with
     data, all targets set the shared scale). Returns the table."""
-    rows = []
+    rows, runs = [], []
     for b in spreads:
         gp.spread_variance, gp.variance_scale, gp.prior_variance_scale = float(b), 1.0, 1.0
         res = score_splits(gp, splits)
@@ -184,14 +179,14 @@ def calibrate_intervals(gp: GPDensifier, splits: list[InnerSplit], spreads=SPREA
         a = variance_scale_for(z)
         cov2 = float((z.abs() < 2 * math.sqrt(a)).double().mean())
         rows.append({"spread_variance": float(b), "variance_scale": a, "cov2": cov2})
-    best = dict(min(rows, key=lambda r: abs(r["cov2"] - 0.9545)))
-    gp.spread_variance, gp.variance_scale, gp.prior_variance_scale = best["spread_variance"], 1.0, 1.0
-    res = score_splits(gp, splits)
+        runs.append(res)
+    k = min(range(len(rows)), key=lambda i: abs(rows[i]["cov2"] - 0.9545))
+    best, res = dict(rows[k]), runs[k]  # that run had both scales at 1: its z serve the prior windows too
     zp = res["z"][res["prior"]]
-    few_near = int((~res["prior"]).sum()) < MIN_TARGETS
-    enough = zp.numel() >= MIN_TARGETS and not few_near
+    enough = zp.numel() >= MIN_TARGETS and int((~res["prior"]).sum()) >= MIN_TARGETS
     best["prior_variance_scale"] = variance_scale_for(zp) if enough else best["variance_scale"]
     best["n_prior_targets"] = int(zp.numel())
+    gp.spread_variance = best["spread_variance"]
     gp.variance_scale, gp.prior_variance_scale = best["variance_scale"], best["prior_variance_scale"]
     return {"best": best, "rows": rows}
 
@@ -201,7 +196,6 @@ __all__ = [
     "InnerSplit",
     "fit_on_inputs",
     "grid_search",
-    "halve_rows",
     "merge_rows",
     "scale_matched_split",
     "score_splits",

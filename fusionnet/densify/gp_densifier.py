@@ -10,7 +10,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from fusionnet.densify.exact_gp import SolveStats, gp_log_marginal_likelihood, solve_posterior, student_t_noise
-from fusionnet.densify.gp_terms import DensifyOutput, local_spread, plane_fit, values_at_training_points
+from fusionnet.densify.gp_terms import SPREAD_PRIOR, DensifyOutput, local_spread, plane_fit, values_at_training_points
 from fusionnet.densify.kernels import KERNELS, Kernel, SpatialGreyKernel, grid_cross_covariance, inv_softplus
 from fusionnet.densify.patches import (
     PatchBatch,
@@ -247,7 +247,7 @@ class GPDensifier(nn.Module):
             dmu, v, st = solve_posterior(Kxx, Kxq, r, real, noise, sv, sv.detach(), cross_masked=True)
             mu_s[start:stop] = mq_s[start:stop] + dmu
             if self.spread_variance > 0:
-                v = v + self.spread_variance * local_spread(Kxq / sv.detach(), r, real, dmu)
+                v = v + self.spread_variance * local_spread(Kxq, r, real, dmu, SPREAD_PRIOR * sv.detach())
             var_s[start:stop] = v
             return st
 

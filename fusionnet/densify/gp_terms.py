@@ -66,15 +66,19 @@ def values_at_training_points(image: torch.Tensor, pb: PatchBatch) -> torch.Tens
     return torch.where(real, vals, torch.zeros((), dtype=vals.dtype, device=vals.device))
 
 
-def local_spread(w: torch.Tensor, r: torch.Tensor, real: torch.Tensor, mu: torch.Tensor) -> torch.Tensor:
+def local_spread(
+    w: torch.Tensor, r: torch.Tensor, real: torch.Tensor, mu: torch.Tensor, prior: float | torch.Tensor = SPREAD_PRIOR
+) -> torch.Tensor:
     """Kernel-weighted mean squared difference between a window's residual targets ``r`` (P, N) and
     the prediction ``mu`` (P, M) at every query pixel: ``sum_i w_iq (r_i - mu_q)^2 / (sum_i w_iq +
-    SPREAD_PRIOR)`` with weights ``w`` (P, N, M) (zero in padding rows), by three batched products."""
+    prior)`` with weights ``w`` (P, N, M) (zero in padding rows), by three batched products. Pass the
+    kernel itself as ``w`` and ``SPREAD_PRIOR * sigma_f^2`` as ``prior`` to weigh by the correlation
+    without a scaled copy of the kernel."""
     rz = torch.where(real, r, torch.zeros((), dtype=r.dtype, device=r.device)).unsqueeze(1)
     a2, a1 = (rz * rz) @ w, rz @ w
     a0 = w.sum(1, keepdim=True)
     m = mu.unsqueeze(1)
-    return ((a2 - 2 * m * a1 + m.square() * a0) / (a0 + SPREAD_PRIOR)).squeeze(1).clamp_min(0)
+    return ((a2 - 2 * m * a1 + m.square() * a0) / (a0 + prior)).squeeze(1).clamp_min(0)
 
 
 __all__ = ["SPREAD_PRIOR", "DensifyOutput", "local_spread", "plane_fit", "values_at_training_points"]

@@ -216,14 +216,15 @@ def image_log_odds(
     return out.view(n, n)
 
 
-def _sight_lines(spec: GridSpec, origin: tuple[float, float], device) -> torch.Tensor:
-    """For every cell, the flat indices of the cells its line of sight from ``origin`` samples
-    (half-cell steps, strictly before the cell itself), padded with ``n * n`` (a sentinel): (n * n, K)
-    int32. It depends on the grid and the origin only, so :func:`visibility_cut` computes it once."""
-    key = (spec.resolution, spec.size, float(origin[0]), float(origin[1]), str(device))
-    hit = _SIGHT_LINES.get(key)
-    if hit is not None:
-        return hit
+SIGHT_LINE_BYTES = 256 * 2**20
+"""Largest table of lines of sight kept per grid (the default 200 x 200 grid needs ~45 MB); finer
+grids compute theirs chunk by chunk on every call instead."""
+
+
+def _line_chunks(spec: GridSpec, origin: tuple[float, float], device, chunk: int = 8192):
+    """``(start, lines)`` per chunk of cells: the flat indices of the cells each cell's line of sight
+    from ``origin`` samples (half-cell steps, strictly before the cell itself), padded with the
+    sentinel ``n * n``; (chunk, K) int32."""
     n = spec.cells
     centres = spec.centres(device=device).reshape(-1, 2)
     o = torch.tensor(origin, dtype=centres.dtype, device=device)
@@ -231,15 +232,27 @@ def _sight_lines(spec: GridSpec, origin: tuple[float, float], device) -> torch.T
     dist = torch.linalg.vector_norm(d, dim=1)
     step = spec.resolution / 2
     ts = torch.arange(0.0, float(dist.max()) + step, step, dtype=centres.dtype, device=device)
-    lines = torch.full((centres.shape[0], ts.numel()), n * n, dtype=torch.int32, device=device)
-    for s in range(0, centres.shape[0], 8192):  # chunks of cells
-        dd, dl = d[s : s + 8192], dist[s : s + 8192]
+    for s in range(0, centres.shape[0], chunk):
+        dd, dl = d[s : s + chunk], dist[s : s + chunk]
         pts = o + dd[:, None, :] / dl.clamp_min(1e-9)[:, None, None] * ts[None, :, None]
         i, j, inside = spec.cell_of(pts)
         before = ts[None] < dl[:, None] - spec.resolution * 0.75  # strictly before the cell itself
-        lines[s : s + 8192] = torch.where(inside & before, i * n + j, n * n).to(torch.int32)
-    keep = int((lines < n * n).any(0).nonzero().max()) + 1 if bool((lines < n * n).any()) else 1
-    lines = lines[:, :keep].contiguous()
+        yield s, torch.where(inside & before, i * n + j, n * n).to(torch.int32)
+
+
+def _sight_lines(spec: GridSpec, origin: tuple[float, float], device) -> torch.Tensor | None:
+    """The whole (n * n, K) table of :func:`_line_chunks`, built once per grid, origin and device
+    and kept (it depends on nothing else), or None when it would exceed ``SIGHT_LINE_BYTES``."""
+    key = (spec.resolution, spec.size, float(origin[0]), float(origin[1]), str(device))
+    if key in _SIGHT_LINES:
+        return _SIGHT_LINES[key]
+    n = spec.cells
+    reach = math.hypot(spec.size / 2 + abs(origin[0]), spec.size / 2 + abs(origin[1]))
+    if n * n * (reach / (spec.resolution / 2) + 2) * 4 > SIGHT_LINE_BYTES:
+        return None
+    lines = torch.cat([c for _, c in _line_chunks(spec, origin, device)])
+    used = (lines < n * n).any(0).nonzero()
+    lines = lines[:, : int(used.max()) + 1 if used.numel() else 1].contiguous()
     if len(_SIGHT_LINES) >= 8:  # a handful of grids per process at most
         _SIGHT_LINES.clear()
     _SIGHT_LINES[key] = lines
@@ -252,14 +265,19 @@ _SIGHT_LINES: dict[tuple, torch.Tensor] = {}
 def visibility_cut(state: torch.Tensor, spec: GridSpec, origin: tuple[float, float] = (0.0, 0.0)) -> torch.Tensor:
     """Free cells behind the first occupied cell on the line from ``origin`` become unknown (the
     nearest obstacle on each ray wins; obstacles stay obstacles). Vectorised over all cells
-    (half-cell samples along each line, precomputed per grid by :func:`_sight_lines`)."""
+    (half-cell samples along each line; the lines are precomputed per grid by :func:`_sight_lines`,
+    so a call is one gather)."""
     n = spec.cells
-    lines = _sight_lines(spec, origin, state.device)
     occ = torch.cat(((state == OCCUPIED).reshape(-1), torch.zeros(1, dtype=torch.bool, device=state.device)))
     flat = state.reshape(-1)
     hidden = torch.zeros(n * n, dtype=torch.bool, device=state.device)
-    for s in range(0, n * n, 8192):
-        hidden[s : s + 8192] = occ[lines[s : s + 8192].long()].any(1)
+    table = _sight_lines(spec, origin, state.device)
+    if table is None:  # too fine a grid to keep the table: the same lines, computed per call
+        for s, lines in _line_chunks(spec, origin, state.device):
+            hidden[s : s + lines.shape[0]] = occ[lines.long()].any(1)
+    else:
+        for s in range(0, n * n, 8192):
+            hidden[s : s + 8192] = occ[table[s : s + 8192].long()].any(1)
     out = torch.where(hidden & (flat == FREE), torch.zeros_like(flat), flat)
     return out.view(n, n)
 

@@ -11,7 +11,7 @@ from fusionnet.densify import DCTDensifier, GPDensifier, SpatialGreyKernel
 from fusionnet.densify.calibration import (
     calibrate_intervals,
     grid_search,
-    halve_rows,
+    merge_rows,
     scale_matched_split,
     score_splits,
     variance_scale_for,
@@ -114,9 +114,10 @@ def test_coarse_dct_matches_full_resolution_on_a_smooth_field():
         DCTDensifier(s=-1.0)
 
 
-def test_halve_rows_keeps_the_nearer_return():
-    d = torch.tensor([[0.0, 5.0, 3.0], [4.0, 0.0, 2.0], [1.0, 1.0, 1.0]])
-    assert halve_rows(d).tolist() == [[4.0, 5.0, 2.0]]
+def test_merge_rows_keeps_the_nearer_return():
+    d = torch.tensor([[0.0, 5.0, 3.0], [4.0, 0.0, 2.0], [1.0, 1.0, 1.0], [0.0, 0.0, 7.0]])
+    assert merge_rows(d, 2).tolist() == [[4.0, 5.0, 2.0], [1.0, 1.0, 1.0]]
+    assert merge_rows(d, 3).tolist() == [[1.0, 1.0, 1.0]]  # the remainder row is dropped
 
 
 def _ring_frame(seed=0, n_rings=16):
@@ -210,3 +211,22 @@ def test_fill_mean_windows_without_data_have_their_own_calibration():
     assert torch.allclose(b.variance[pm], a.variance[pm] * 25.0) and torch.equal(b.variance[~pm], a.variance[~pm])
     with pytest.raises(ValueError, match="prior_variance_scale"):
         GPDensifier(prior_variance_scale=0.0)
+
+
+def test_coarse_dct_scales_the_smoothing_by_factor_to_the_fourth():
+    """At 1 / f resolution, ``s / f^4`` reproduces the full-resolution smoothing; ``s / f^2`` or
+    ``s / f^6`` (an exponent off by two either way) are further from it."""
+    H, W = 96, 160
+    lin = torch.linspace(0, 1, H, dtype=torch.float64), torch.linspace(0, 1, W, dtype=torch.float64)
+    r, c = torch.meshgrid(*lin, indexing="ij")
+    field = 10 + 5 * torch.sin(6 * r) + 3 * torch.cos(5 * c)
+    noisy = field + 0.5 * torch.randn(H, W, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
+    sparse = torch.zeros(1, 1, H, W, dtype=torch.float64)
+    sparse[..., ::2, ::2] = noisy[::2, ::2]
+    grey = torch.zeros_like(sparse)
+    full, _ = DCTDensifier(s=100.0)(grey, sparse)
+
+    def gap(s):
+        return float((DCTDensifier(s=s, factor=2)(grey, sparse)[0] - full).abs().mean())
+
+    assert gap(100.0) < 0.8 * min(gap(100.0 * 4), gap(100.0 / 4))

@@ -1,6 +1,7 @@
 import math
 
 import numpy as np
+import pytest
 import torch
 
 from fusionnet.geometry import VLP16, EquirectangularCamera, Extrinsics
@@ -147,8 +148,14 @@ def _visibility_reference(state, spec, origin):
     return out
 
 
-def test_visibility_cut_matches_a_per_cell_reference_for_any_origin():
+@pytest.mark.parametrize("keep_table", [True, False])
+def test_visibility_cut_matches_a_per_cell_reference_for_any_origin(keep_table, monkeypatch):
+    from fusionnet.ogm import grid
     from fusionnet.ogm.grid import visibility_cut
+
+    monkeypatch.setattr(grid, "_SIGHT_LINES", {})
+    if not keep_table:  # a grid too fine for the kept table computes the same lines per call
+        monkeypatch.setattr(grid, "SIGHT_LINE_BYTES", 0)
 
     spec = GridSpec(0.5, 10.0)
     g = torch.Generator().manual_seed(0)
@@ -157,3 +164,4 @@ def test_visibility_cut_matches_a_per_cell_reference_for_any_origin():
     for origin in ((0.0, 0.0), (1.3, -2.1), (0.0, 0.0)):  # the cached lines are keyed by origin
         got = visibility_cut(state, spec, origin).numpy()
         np.testing.assert_array_equal(got, _visibility_reference(state, spec, origin))
+    assert any(k[0] == 0.5 for k in grid._SIGHT_LINES) == keep_table
