@@ -1,7 +1,7 @@
 """On-disk cache of slow densifiers' outputs across evaluation runs.
 
-A cached output is keyed by the densifier (class, source code of its module, plain attributes,
-parameters and buffers) and the frame's grey image and sparse depth, so any change of code,
+A cached output is keyed by the densifier (classes, plain attributes of it and its submodules, the
+source of their packages, parameters and buffers) and the frame's grey image and sparse depth, so any change of code,
 configuration or input gives a new key. Results do not depend on the thread count (see
 ``fusionnet.densify.threads``), which is what makes reusing them sound. The stored time is the one
 measured when the output was computed, so the tables report the method's speed, not the load's.
@@ -21,14 +21,25 @@ from fusionnet.data.frame import Frame
 
 
 def densifier_fingerprint(module) -> str:
-    """A hash of what determines a densifier's output besides its input."""
-    h = hashlib.sha1(type(module).__qualname__.encode())
-    try:
-        h.update(Path(inspect.getfile(type(module))).read_bytes())
-    except (TypeError, OSError):
-        pass
-    plain = {k: v for k, v in sorted(vars(module).items()) if isinstance(v, int | float | str | bool | type(None))}
-    h.update(repr(plain).encode())
+    """A hash of what determines a densifier's output besides its input: for the module and every
+    submodule (a GP's fill prior, its kernel) the class and plain attributes, the parameters and
+    buffers, and the source of every file of the packages their classes live in (a change in a
+    helper module, such as ``densify/dct.py`` under ``DCTDensifier``, is a change too)."""
+    h = hashlib.sha1()
+    mods = dict(module.named_modules()) if isinstance(module, torch.nn.Module) else {"": module}
+    folders: set[Path] = set()
+    for name, m in mods.items():
+        h.update(f"{name}:{type(m).__module__}.{type(m).__qualname__}".encode())
+        plain = {k: v for k, v in sorted(vars(m).items()) if isinstance(v, int | float | str | bool | type(None))}
+        h.update(repr(plain).encode())
+        try:
+            folders.add(Path(inspect.getfile(type(m))).parent)
+        except (TypeError, OSError):
+            pass
+    for folder in sorted(folders):
+        for src in sorted(folder.glob("*.py")):
+            h.update(src.name.encode())
+            h.update(src.read_bytes())
     if isinstance(module, torch.nn.Module):
         for name, t in sorted(module.state_dict().items()):
             h.update(name.encode())

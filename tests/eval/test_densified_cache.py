@@ -47,3 +47,14 @@ def test_changes_miss_and_damage_is_recomputed(tmp_path):
     assert np.isfinite(out.depth.numpy()).all() and cache.get("cp", k) is not None  # rewritten
     assert densify(NearestDensifier(), _frame(), DensifiedCache(tmp_path, []), "nearest") is not None
     assert not (tmp_path / "nearest").exists()  # only the named densifiers are kept
+
+
+def test_a_submodule_setting_changes_the_key():
+    """A GP with a fill prior: the prior's plain attributes (DCT's s) are part of the fingerprint."""
+    from fusionnet.densify import DCTDensifier, GPDensifier
+
+    def gp(s):
+        return GPDensifier(mean="fill", prior=DCTDensifier(s=s, factor=2))
+
+    assert densifier_fingerprint(gp(10.0)) == densifier_fingerprint(gp(10.0))
+    assert densifier_fingerprint(gp(10.0)) != densifier_fingerprint(gp(30.0))
