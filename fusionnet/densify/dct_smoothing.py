@@ -69,7 +69,8 @@ def smoothn(
     if not (w > 0).any():
         raise ValueError("smoothn needs at least one observed value")
     H, W = y.shape
-    lam = _lambda(H, W, y.dtype, y.device)
+    lam2 = _lambda(H, W, y.dtype, y.device).square()
+    gam, gam_s = lam2, None
     weighted = bool((w != 1).any())
     if z0 is None:
         z0 = (
@@ -95,7 +96,7 @@ def smoothn(
             if auto and (it & (it - 1)) == 0:  # GCV at iterations 1, 2, 4, 8, ...
                 best = None
                 for ls in log_s:
-                    gam = 1 / (1 + 10**ls * lam**2)
+                    gam = 1 / (1 + 10**ls * lam2)
                     yhat = idct2(gam * dct_y)
                     rss = float((wtot * (y - yhat) ** 2).sum())
                     trh = float(gam.sum())
@@ -103,7 +104,8 @@ def smoothn(
                     if best is None or score < best[0]:
                         best = (score, 10**ls)
                 s = best[1]
-            gam = 1 / (1 + s * lam**2)
+            if gam_s != s:  # Gamma changes only with s
+                gam, gam_s = 1 / (1 + s * lam2), s
             z_new = rf * idct2(gam * dct_y) + (1 - rf) * z
             change = float(torch.linalg.vector_norm(z - z_new) / torch.linalg.vector_norm(z_new).clamp_min(1e-30))
             z = z_new

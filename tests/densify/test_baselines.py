@@ -1,3 +1,5 @@
+import importlib
+
 import numpy as np
 import pytest
 import scipy.fft as sfft
@@ -19,8 +21,11 @@ from fusionnet.densify import (
 )
 
 
+@pytest.mark.parametrize("matrix", [True, False])
 @pytest.mark.parametrize("n", [1, 2, 7, 16])
-def test_dct_matches_scipy_and_inverts(n):
+def test_dct_matches_scipy_and_inverts(n, matrix, monkeypatch):
+    dct_mod = importlib.import_module("fusionnet.densify.dct")  # the package exports a function `dct`
+    monkeypatch.setattr(dct_mod, "MATRIX_MAX", 10**9 if matrix else 0)  # both paths: GEMM and FFT
     x = torch.randn(3, n, dtype=torch.float64)
     np.testing.assert_allclose(dct(x).numpy(), sfft.dct(x.numpy(), norm="ortho"), atol=1e-12)
     assert torch.allclose(idct(dct(x)), x, atol=1e-12)
