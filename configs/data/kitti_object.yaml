@@ -10,4 +10,5 @@ reader:
 frames: ["000000", "000001", "000002"]
 rings: {method: scan, n: 64}     # KITTI .bin has no ring field: recovered from the firing order
 keep_every: 4
+ring_offset: 0                   # the input rings are ring % keep_every == ring_offset (another phase: 1..keep_every-1)
 sensor_gp: gp_kitti              # evaluated beside `densifiers`: the GP fitted for this sensor (scripts/fit_gp.py)

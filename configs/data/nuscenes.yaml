@@ -10,4 +10,5 @@ reader:
 frames: [null]
 rings: {method: field, n: 32}
 keep_every: 2
+ring_offset: 0                   # the input rings are ring % keep_every == ring_offset (another phase: 1..keep_every-1)
 sensor_gp: gp_nuscenes              # evaluated beside `densifiers`: the GP fitted for this sensor (scripts/fit_gp.py)

@@ -6,4 +6,5 @@ name: sequence
 path: ???
 rings: {method: field, n: 16}   # field: use the stored ring; elevation / scan: estimate it
 keep_every: 2
+ring_offset: 0                   # the input rings are ring % keep_every == ring_offset (another phase: 1..keep_every-1)
 sensor_gp: gp_robust   # evaluated beside `densifiers`; fit one for your sensor: scripts/fit_gp.py --data sequence ...

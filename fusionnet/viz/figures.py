@@ -78,18 +78,19 @@ def fig11(path: Path, rgb: np.ndarray, masks: dict[str, torch.Tensor]) -> Path:
     return save_rgb(path, np.concatenate(panels, 0))
 
 
-def fig_real(path: Path, frame, densifier, keep_every: int) -> Path:
+def fig_real(path: Path, frame, densifier, keep_every: int, offset: int = 0) -> Path:
     """A real frame under beam hold-out: kept returns on the image | densified depth | standard
     deviation | absolute error at the held-out returns (dots, 0..2 m)."""
 
-    split = ring_holdout(frame, keep_every)
+    split = ring_holdout(frame, keep_every, offset)
     grey = frame.grey[None, None]
     with torch.inference_mode():
         depth, var = densifier(grey, split.sparse[None, None])
     depth = depth[0, 0]
+    phase = f" (rings {offset} mod {keep_every})" if offset else ""
     far = float(torch.quantile(split.sparse[split.sparse > 0], 0.95)) if (split.sparse > 0).any() else 30.0
     panels = [
-        _label(overlay_depth(frame.image, split.sparse, far, 1), f"input: 1 ring in {keep_every}"),
+        _label(overlay_depth(frame.image, split.sparse, far, 1), f"input: 1 ring in {keep_every}{phase}"),
         _label(colorize(depth, 0.0, far), f"densified depth 0..{far:.0f} m"),
     ]
     if var is not None:

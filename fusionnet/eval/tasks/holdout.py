@@ -159,15 +159,20 @@ class HoldoutEvaluation:
         if extra and cfg.get("densifier") is None and str(extra) not in densifiers:
             densifiers[str(extra)] = instantiate(compose_option("densifier", str(extra)))
         protocol = d.get("protocol", "every")
+        offset = int(d.get("ring_offset", 0))
+        if protocol == "every" and not 0 <= offset < int(d.keep_every):
+            raise ValueError(f"data.ring_offset must lie in [0, keep_every = {d.keep_every}), got {offset}")
         rows = evaluate_holdout(
-            frames, densifiers, d.keep_every, 0, d.name, fit_iters=cfg.eval.fit_iters, protocol=protocol
+            frames, densifiers, d.keep_every, offset, d.name, fit_iters=cfg.eval.fit_iters, protocol=protocol
         )
         if cfg.eval.figures:
             name = cfg.eval.figure_densifier or (str(extra) if extra in densifiers else next(iter(densifiers)))
             for f in frames:
-                fig_real(out_dir / "figures" / f"real_{f.name}.png", f, densifiers[name], d.keep_every)
+                fig_real(out_dir / "figures" / f"real_{f.name}.png", f, densifiers[name], d.keep_every, offset)
         runtime = log.elapsed
         what = "each ring held out in turn" if protocol == "leave_one_out" else f"1 ring in {d.keep_every} as input"
+        if protocol != "leave_one_out" and offset:
+            what += f", rings {offset} mod {d.keep_every}"
         md = f"# fusionnet evaluation: {d.name}, beam hold-out ({what})\n\n" + markdown_table(rows, HOLDOUT_COLUMNS)
         md += "\n\n## RMSE (m) by range of the held-out return\n\n" + markdown_table(rows, RANGE_COLUMNS)
         failed = [r for r in rows if "error" in r]

@@ -1,0 +1,52 @@
+"""``data.ring_offset``: the beam hold-out with another phase of the kept rings (rings ``offset mod
+keep_every`` in), through the evaluation task, against ``ring_holdout`` itself."""
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+
+from fusionnet.config import CONFIG_DIR
+from fusionnet.data.holdout import ring_holdout
+from fusionnet.data.kitti import read_kitti_object_frame
+from fusionnet.eval.tasks.common import Log
+from fusionnet.eval.tasks.holdout import HoldoutEvaluation
+from fusionnet.geometry import estimate_rings
+from tests.conftest import KITTI_ROOT, need
+
+
+def _cfg(*extra):
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        return compose(
+            "eval",
+            overrides=[
+                "data=kitti_object",
+                "data.frames=[000001]",
+                "densifiers=[nearest]",
+                "data.sensor_gp=null",
+                "eval.figures=false",
+                *extra,
+            ],
+        )
+
+
+def test_ring_offset_scores_the_other_phase(tmp_path):
+    root = need(KITTI_ROOT)
+    f = read_kitti_object_frame(root, "000001")
+    f.ring = estimate_rings(f.points, 64, "scan")
+    counts = {}
+    for off in (0, 1):
+        res = HoldoutEvaluation().run(_cfg(f"data.ring_offset={off}"), tmp_path / str(off), Log())
+        (row,) = res["rows"]
+        split = ring_holdout(f, 4, off)
+        assert row["n_points"] == int((split.target > 0).sum())  # the split of that offset was scored
+        counts[off] = (row["n_points"], row["rmse"])
+    assert counts[0] != counts[1]
+    assert "rings 1 mod 4" in (tmp_path / "1" / "results.md").read_text()
+    assert torch.equal(ring_holdout(f, 4, 0).sparse, ring_holdout(f, 4).sparse)
+
+
+@pytest.mark.parametrize("off", [-1, 4])
+def test_ring_offset_out_of_range_is_a_clear_error(tmp_path, off):
+    need(KITTI_ROOT)
+    with pytest.raises(ValueError, match="ring_offset"):
+        HoldoutEvaluation().run(_cfg(f"data.ring_offset={off}"), tmp_path, Log())
