@@ -168,6 +168,20 @@ def gp_posterior(
     return mu, var
 
 
+def noisy_gram(K: torch.Tensor, real: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
+    """``K_y`` of padded systems: ``K`` (P, N, N) with padding rows and columns zeroed and the
+    per-point ``noise`` (P, N) on the diagonal (1 on padding entries: identity rows). In place on
+    ``K`` when autograd does not need it (the caller's ``K`` is then consumed)."""
+    dt = K.dtype
+    realf = real.to(dt)
+    diag = torch.where(real, noise, torch.ones((), dtype=dt, device=K.device))
+    if torch.is_grad_enabled() and (K.requires_grad or diag.requires_grad):
+        return K * (realf[:, :, None] * realf[:, None, :]) + torch.diag_embed(diag)
+    K = K.mul_(realf[:, :, None]).mul_(realf[:, None, :])
+    K.diagonal(dim1=-2, dim2=-1).add_(diag)
+    return K
+
+
 def solve_posterior(
     Kxx: torch.Tensor,
     Kxq: torch.Tensor,
@@ -185,10 +199,8 @@ def solve_posterior(
     ``prior_var`` may be a scalar tensor (stationary kernel)."""
     P, N = resid.shape
     dt, dev = Kxx.dtype, Kxx.device
+    Kxx = noisy_gram(Kxx, real, noise_var.to(dt).expand(P, N))
     realf = real.to(dt)
-    Kxx = Kxx * (realf[:, :, None] * realf[:, None, :])
-    diag = torch.where(real, noise_var.to(dt).expand(P, N), torch.ones((), dtype=dt, device=dev))
-    Kxx = Kxx + torch.diag_embed(diag)
     if not cross_masked:
         Kxq = Kxq * realf[:, :, None]
     r = torch.where(real, resid, torch.zeros((), dtype=dt, device=dev))
@@ -199,7 +211,11 @@ def solve_posterior(
     eye = torch.eye(N, dtype=dt, device=dev).expand(P, N, N)
     Linv = torch.linalg.solve_triangular(L, eye, upper=False)
     Vt = Kxq.transpose(1, 2) @ Linv.transpose(1, 2)  # (P, M, N) = (L^-1 K*)^T, rows contiguous
-    var = (prior_var - (Vt * Vt).sum(-1)).clamp_min(0)
+    if torch.is_grad_enabled() and Vt.requires_grad:
+        explained = (Vt * Vt).sum(-1)
+    else:  # one pass, no (P, M, N) temporary
+        explained = torch.linalg.vector_norm(Vt, dim=-1).square_()
+    var = (prior_var - explained).clamp_min(0)
     return dmu, var, stats
 
 
@@ -233,7 +249,8 @@ def student_t_noise(
     r = torch.where(real, resid, torch.zeros((), dtype=dt, device=dev)).unsqueeze(-1)
     eye = torch.eye(N, dtype=dt, device=dev).expand(P, N, N)
     for _ in range(int(iters)):
-        K = K0 + torch.diag_embed(torch.where(real, noise, torch.ones((), dtype=dt, device=dev)))
+        K = K0.clone()
+        K.diagonal(dim1=-2, dim2=-1).add_(torch.where(real, noise, torch.ones((), dtype=dt, device=dev)))
         L, _ = robust_cholesky(K, scale)
         alpha = torch.cholesky_solve(r, L).squeeze(-1)
         Linv = torch.linalg.solve_triangular(L, eye, upper=False)

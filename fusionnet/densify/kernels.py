@@ -66,9 +66,13 @@ def rbf_ard(x1: torch.Tensor, x2: torch.Tensor, lengthscale: torch.Tensor, signa
         >>> rbf_ard(x, x, torch.ones(3), 2.0)[0].tolist()
         [[2.0, 2.0], [2.0, 2.0]]
     """
-    arg = -0.5 * scaled_sqdist(x1, x2, lengthscale)
+    d = scaled_sqdist(x1, x2, lengthscale)
+    sv = torch.as_tensor(signal_var, dtype=d.dtype, device=d.device)
+    if not (torch.is_grad_enabled() and (d.requires_grad or sv.requires_grad)):  # in place: 3 passes fewer
+        return exp_no_subnormal_(d.mul_(-0.5)).mul_(sv)
+    arg = -0.5 * d
     # exact zeros instead of values whose products go subnormal (slow on CPUs, numerically irrelevant)
-    return signal_var * torch.exp(F.threshold(arg, log_sqrt_tiny(arg.dtype), -math.inf))
+    return sv * torch.exp(F.threshold(arg, log_sqrt_tiny(arg.dtype), -math.inf))
 
 
 def matern52_ard(x1: torch.Tensor, x2: torch.Tensor, lengthscale: torch.Tensor, signal_var) -> torch.Tensor:
