@@ -1,0 +1,120 @@
+"""Why a GP's ±1σ intervals come out too wide on a beam hold-out: a diagnostic, not a fit.
+
+For one real data config and one densifier config it compares the errors on the inner splits that
+``scripts/fit_gp.py`` calibrates on (``scale_matched_split`` at row factors 2 and 3: input rings only)
+with the errors on the scored returns, and asks what any Gaussian variance built from the GP's own
+terms could reach on the scored returns:
+
+1. ``|error|`` quantiles (50 / 68.3 / 95.4 %) on each inner split and on the scored returns;
+2. for spread weights b, the variance scale that puts 68.3 % inside ±1σ on each (a1) and the scale
+   that would put 95.4 % inside ±2σ (a2): a1 = a2 for Gaussian standardised errors;
+3. an *oracle*: the variance ``c0 v + c1 spread + c2`` (v the GP's predictive variance at unit
+   calibration) fitted for cov1 = 0.683 and cov2 = 0.954 *on the scored returns themselves*, and the
+   coverages it reaches. The scored returns are read here only to diagnose; nothing is written.
+
+    python scripts/explore_calibration.py [--data kitti_object] [--densifier gp_kitti]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import torch
+from hydra import compose
+from hydra.utils import instantiate
+
+from fusionnet.config import compose_option, hydra_context
+from fusionnet.data.holdout import ring_holdout
+from fusionnet.data.sources import real_frames
+from fusionnet.densify.calibration import scale_matched_split
+
+
+def terms(gp, grey: torch.Tensor, sparse: torch.Tensor, target: torch.Tensor):
+    """Errors, unit-calibration predictive variance and spread term at the target pixels."""
+    with torch.inference_mode():
+        gp.spread_variance = 0.0
+        o0 = gp.densify(grey[None, None], sparse[None, None])
+        gp.spread_variance = 1.0
+        o1 = gp.densify(grey[None, None], sparse[None, None])
+    m = target > 0
+    e = (o0.depth[0, 0][m] - target[m]).double()
+    pnv = gp.predictive_noise_var
+    v = o0.variance[0, 0][m].double() + float(pnv.detach() if torch.is_tensor(pnv) else pnv)
+    sp = (o1.variance[0, 0][m] - o0.variance[0, 0][m]).double().clamp_min(0)
+    return e, v, sp
+
+
+def pooled(parts):
+    return [torch.cat(t) for t in zip(*parts, strict=True)]
+
+
+def coverage(e, var):
+    z = (e / var.sqrt()).abs()
+    return float((z < 1).double().mean()), float((z < 2).double().mean())
+
+
+def oracle(e, v, sp, iters=800, tau=0.05):
+    """Non-negative (c0, c1, c2) of ``c0 v + c1 sp + c2`` matching both coverages (smoothed counts)."""
+    X = torch.stack((v, sp, torch.ones_like(v)), 1)
+    lc = torch.full((3,), -2.0, dtype=torch.float64, requires_grad=True)
+    opt = torch.optim.Adam([lc], lr=0.05)
+    la = e.abs().clamp_min(1e-9).log()
+    for _ in range(iters):
+        opt.zero_grad()
+        lz = la - 0.5 * (X @ lc.exp() + 1e-9).log()
+        c1 = torch.sigmoid(-lz / tau).mean()
+        c2 = torch.sigmoid(-(lz - math.log(2)) / tau).mean()
+        loss = (c1 - 0.6827) ** 2 + (c2 - 0.9545) ** 2
+        loss.backward()
+        opt.step()
+    c = lc.detach().exp()
+    return c.tolist(), coverage(e, X @ c + 1e-9)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", default="kitti_object")
+    ap.add_argument("--densifier", default="gp_kitti")
+    ap.add_argument("--factors", type=int, nargs="+", default=[2, 3])
+    a = ap.parse_args()
+    torch.set_num_threads(2)
+    with hydra_context():
+        cfg = compose("eval", overrides=[f"data={a.data}"])
+        gp = instantiate(compose_option("densifier", a.densifier))
+    if cfg.data.get("protocol", "every") != "every":
+        raise SystemExit(f"{a.data}: only the keep-every protocol is diagnosed here")
+    k = int(cfg.data.keep_every)
+    frames = real_frames(cfg.data)
+    gp.variance_scale = gp.prior_variance_scale = 1.0
+    sets = {}
+    for m in a.factors:
+        splits = [scale_matched_split(f, k, m) for f in frames]
+        sets[f"inner x{m}"] = pooled([terms(gp, s.grey, s.sparse, s.target) for s in splits])
+    sets["scored"] = pooled([terms(gp, f.grey, h.sparse, h.target) for f in frames for h in [ring_holdout(f, k)]])
+    report: dict = {"data": a.data, "densifier": a.densifier, "sets": {}}
+    print("| set | n | abs error q50 / q68.3 / q95.4 (m) | a1 / a2 at b = 0 | b = 1 | b = 10 |")
+    print("|---|---|---|---|---|---|")
+    for name, (e, v, sp) in sets.items():
+        q = [float(torch.quantile(e.abs(), p)) for p in (0.5, 0.6827, 0.9545)]
+        cells, row = [], {"n": e.numel(), "abs_error_quantiles": q}
+        for b in (0.0, 1.0, 10.0):
+            z = (e / (v + b * sp).sqrt()).abs()
+            a1 = float(torch.quantile(z, 0.6827)) ** 2
+            a2 = float(torch.quantile(z, 0.9545)) ** 2 / 4
+            cells.append(f"{a1:.3g} / {a2:.3g}")
+            row[f"b{b:g}"] = {"a1": a1, "a2": a2}
+        report["sets"][name] = row
+        print(f"| {name} | {e.numel()} | {q[0]:.3f} / {q[1]:.3f} / {q[2]:.3f} | " + " | ".join(cells) + " |")
+    c, (c1, c2) = oracle(*sets["scored"])
+    report["oracle"] = {"coef": c, "cov1": c1, "cov2": c2}
+    fit = f"var = {c[0]:.3g} v + {c[1]:.3g} spread + {c[2]:.3g}"
+    print(f"\noracle on the scored returns: {fit}: cov1 {c1:.3f}, cov2 {c2:.3f}")
+    Path("outputs").mkdir(exist_ok=True)
+    Path("outputs/explore_calibration.json").write_text(json.dumps(report, indent=1))
+
+
+if __name__ == "__main__":
+    main()
