@@ -196,27 +196,44 @@ def solve_posterior(
     targets (P, N) and the padding mask (P, N), return the posterior mean offset ``K*^T K_y^-1 r``,
     the variance ``prior_var - diag(K*^T K_y^-1 K*)`` (P, M) and the rescue counts.
     ``cross_masked``: the caller already zeroed the padding rows of ``Kxq`` (saves a pass).
-    ``prior_var`` may be a scalar tensor (stationary kernel)."""
+    ``prior_var`` may be a scalar tensor (stationary kernel). ``Kxx`` is consumed (see
+    :func:`noisy_gram`). :func:`factor_systems` + :func:`posterior_from_factors` are the same in two
+    steps, so that the cross-covariance can be built and used in cache-sized pieces."""
+    if not cross_masked:
+        Kxq = Kxq * real.to(Kxq.dtype)[:, :, None]
+    alpha, Linv, stats = factor_systems(Kxx, resid, real, noise_var, scale)
+    dmu, var = posterior_from_factors(Kxq, alpha, Linv, prior_var)
+    return dmu, var, stats
+
+
+def factor_systems(
+    Kxx: torch.Tensor, resid: torch.Tensor, real: torch.Tensor, noise_var: torch.Tensor, scale: torch.Tensor | float
+) -> tuple[torch.Tensor, torch.Tensor, SolveStats]:
+    """``(K_y^-1 r (P, N, 1), L^-1 (P, N, N), stats)`` of padded systems (``Kxx`` is consumed)."""
     P, N = resid.shape
     dt, dev = Kxx.dtype, Kxx.device
     Kxx = noisy_gram(Kxx, real, noise_var.to(dt).expand(P, N))
-    realf = real.to(dt)
-    if not cross_masked:
-        Kxq = Kxq * realf[:, :, None]
     r = torch.where(real, resid, torch.zeros((), dtype=dt, device=dev))
     L, stats = robust_cholesky(Kxx, scale)
     alpha = torch.cholesky_solve(r.unsqueeze(-1), L)  # (P, N, 1) = K_y^-1 r
-    dmu = (Kxq.transpose(1, 2) @ alpha).squeeze(-1)  # K*^T K_y^-1 r
-    # L^-1 once per system, then one batched matmul (much faster than a batched trsm over M columns)
+    # L^-1 once per system, then one batched matmul per query block (much faster than a batched
+    # trsm over M columns)
     eye = torch.eye(N, dtype=dt, device=dev).expand(P, N, N)
-    Linv = torch.linalg.solve_triangular(L, eye, upper=False)
+    return alpha, torch.linalg.solve_triangular(L, eye, upper=False), stats
+
+
+def posterior_from_factors(
+    Kxq: torch.Tensor, alpha: torch.Tensor, Linv: torch.Tensor, prior_var: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Mean offset (P, M) and variance (P, M) from the padding-masked ``K(X, X*)`` (P, N, M) and the
+    factors of :func:`factor_systems` (any subset of their systems, sliced alike)."""
+    dmu = (Kxq.transpose(1, 2) @ alpha).squeeze(-1)  # K*^T K_y^-1 r
     Vt = Kxq.transpose(1, 2) @ Linv.transpose(1, 2)  # (P, M, N) = (L^-1 K*)^T, rows contiguous
     if torch.is_grad_enabled() and Vt.requires_grad:
         explained = (Vt * Vt).sum(-1)
     else:  # one pass, no (P, M, N) temporary
         explained = torch.linalg.vector_norm(Vt, dim=-1).square_()
-    var = (prior_var - explained).clamp_min(0)
-    return dmu, var, stats
+    return dmu, (prior_var - explained).clamp_min(0)
 
 
 def student_t_noise(

@@ -9,7 +9,13 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from fusionnet.densify.exact_gp import SolveStats, gp_log_marginal_likelihood, solve_posterior, student_t_noise
+from fusionnet.densify.exact_gp import (
+    SolveStats,
+    factor_systems,
+    gp_log_marginal_likelihood,
+    posterior_from_factors,
+    student_t_noise,
+)
 from fusionnet.densify.gp_terms import SPREAD_PRIOR, DensifyOutput, local_spread, plane_fit, values_at_training_points
 from fusionnet.densify.kernels import KERNELS, Kernel, SpatialGreyKernel, grid_cross_covariance, inv_softplus
 from fusionnet.densify.patches import (
@@ -27,6 +33,7 @@ from fusionnet.densify.patches import (
 from fusionnet.densify.threads import map_deterministic
 
 MEANS = ("constant", "zero", "plane", "fill")
+CROSS_BLOCK = 1 << 18  # kernel entries per block of the cross-covariance (1 MiB in float32)
 NOISE_MODELS = ("gaussian", "student_t")
 
 
@@ -239,16 +246,23 @@ class GPDensifier(nn.Module):
             x = x_s[start:stop, :nmax]
             real = torch.arange(nmax, device=dev)[None] < lens_s[start:stop, None]
             Kxx = self.kernel(x, x)
-            Kxq = self._cross(x, qg_s[start:stop], real)
             r = r_s[start:stop, :nmax]
             noise = nv
             if self.noise_model == "student_t" and self.irls_iters:
                 noise = student_t_noise(Kxx, r, real, nv, self.nu, self.irls_iters, sv.detach())
-            dmu, v, st = solve_posterior(Kxx, Kxq, r, real, noise, sv, sv.detach(), cross_masked=True)
-            mu_s[start:stop] = mq_s[start:stop] + dmu
-            if self.spread_variance > 0:
-                v = v + self.spread_variance * local_spread(Kxq, r, real, dmu, SPREAD_PRIOR * sv.detach())
-            var_s[start:stop] = v
+            alpha, Linv, st = factor_systems(Kxx, r, real, noise, sv.detach())
+            # the (P, N, n*n) cross-covariance is the largest tensor: built and consumed in blocks
+            # that stay in the core's cache (the passes over it are memory-bound otherwise)
+            step = max(1, CROSS_BLOCK // (nmax * nn2))
+            for a in range(0, stop - start, step):
+                b = min(a + step, stop - start)
+                Kxq = self._cross(x[a:b], qg_s[start + a : start + b], real[a:b])
+                dmu, v = posterior_from_factors(Kxq, alpha[a:b], Linv[a:b], sv)
+                mu_s[start + a : start + b] = mq_s[start + a : start + b] + dmu
+                if self.spread_variance > 0:
+                    spread = local_spread(Kxq, r[a:b], real[a:b], dmu, SPREAD_PRIOR * sv.detach())
+                    v = v + self.spread_variance * spread
+                var_s[start + a : start + b] = v
             return st
 
         # cache-sized chunks, bucketed by size, each on one thread (side by side on a pool): the
