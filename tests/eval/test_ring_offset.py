@@ -50,3 +50,43 @@ def test_ring_offset_out_of_range_is_a_clear_error(tmp_path, off):
     need(KITTI_ROOT)
     with pytest.raises(ValueError, match="ring_offset"):
         HoldoutEvaluation().run(_cfg(f"data.ring_offset={off}"), tmp_path, Log())
+
+
+def test_holdout_progress_advances_per_method_and_split(monkeypatch):
+    """A leave-one-out frame is one split per ring and method: the bar counts them all."""
+    import fusionnet.eval.tasks.holdout as ho
+    from fusionnet.densify import MorphologicalDensifier, NearestDensifier
+
+    bars = []
+
+    class Bar:
+        def __init__(self, *a, total=None, **k):
+            self.total, self.n, self.closed = total, 0, False
+            bars.append(self)
+
+        def __iter__(self):  # the frame loop's bar wraps an iterable
+            return iter(self._it)
+
+        def update(self, k):
+            self.n += k
+
+        def set_postfix_str(self, s):
+            pass
+
+        def close(self):
+            self.closed = True
+
+    def fake_tqdm(it=None, **k):
+        b = Bar(**k)
+        b._it = it if it is not None else []
+        return b
+
+    monkeypatch.setattr(ho, "tqdm", fake_tqdm)
+    f = read_kitti_object_frame(need(KITTI_ROOT), "000001")
+    f.ring = estimate_rings(f.points, 64, "scan")
+    dens = {"nearest": NearestDensifier(), "ipb": MorphologicalDensifier()}
+    rows = ho.evaluate_holdout([f], dens, protocol="leave_one_out")
+    n_splits = len(ho._splits(f, "leave_one_out", 4, 0))
+    (split_bar,) = [b for b in bars if b.total is not None]
+    assert split_bar.total == split_bar.n == 2 * n_splits and split_bar.closed
+    assert n_splits > 30 and len(rows) == 2

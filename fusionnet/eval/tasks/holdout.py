@@ -59,8 +59,9 @@ def _splits(frame: Frame, protocol: str, keep_every: int, offset: int) -> list:
     raise ValueError(f"unknown hold-out protocol {protocol!r}; use 'every' or 'leave_one_out'")
 
 
-def _run_splits(module, grey, splits, dtype, noisy_variance: bool):
-    """Predictions, variances, targets at the target pixels of every split, and the times (ms)."""
+def _run_splits(module, grey, splits, dtype, noisy_variance: bool, bar=None):
+    """Predictions, variances, targets at the target pixels of every split, and the times (ms);
+    ``bar`` (a tqdm) advances by one per split."""
     preds, vars_, targets, times = [], [], [], []
     for k, split in enumerate(splits):
         sparse = split.sparse[None, None].to(dtype)
@@ -78,6 +79,8 @@ def _run_splits(module, grey, splits, dtype, noisy_variance: bool):
             if noisy_variance:
                 v = v + predictive_noise(module, v)
             vars_.append(v[m])
+        if bar is not None:
+            bar.update(1)
     return preds, vars_, targets, times
 
 
@@ -116,12 +119,15 @@ def evaluate_holdout(
         if not any(bool((s.target > 0).any()) for s in splits):
             raise ValueError(f"{frame.name}: no scored return (the held-out rings do not reach the image)")
         grey = frame.grey[None, None].to(dtype)
+        # one step per (method, split): a leave-one-out frame is 16+ splits per method
+        bar = tqdm(total=len(densifiers) * len(splits), desc=frame.name, unit="split", leave=False, disable=None)
         for name, module in densifiers.items():
+            bar.set_postfix_str(name)
             try:  # one failing method is reported in its row; the others still run
                 if fit_iters > 0 and isinstance(module, GPDensifier):
                     module = copy.deepcopy(module)
                     module.fit(grey, splits[0].sparse[None, None].to(dtype), iters=fit_iters, max_patches=512)
-                preds, vars_, targets, times = _run_splits(module, grey, splits, dtype, noisy_variance)
+                preds, vars_, targets, times = _run_splits(module, grey, splits, dtype, noisy_variance, bar)
             except Exception as e:
                 msg = f"{type(e).__name__}: {e}"
                 print(f"{frame.name}: depth:{name} failed ({msg})", flush=True)
@@ -142,6 +148,7 @@ def evaluate_holdout(
             else:
                 row.update(nll=math.nan, cov1=math.nan, cov2=math.nan, ause=math.nan)
             rows.append(row)
+        bar.close()
     return rows
 
 
