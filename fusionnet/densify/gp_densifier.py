@@ -16,10 +16,15 @@ from fusionnet.densify.exact_gp import (
     posterior_from_factors,
     student_t_noise,
 )
-from fusionnet.densify.gp_terms import SPREAD_PRIOR, DensifyOutput, local_spread, plane_fit, values_at_training_points
+from fusionnet.densify.gp_terms import (
+    SPREAD_PRIOR,
+    DensifyOutput,
+    local_spread,
+    values_at_training_points,
+    window_means,
+)
 from fusionnet.densify.kernels import KERNELS, Kernel, SpatialGreyKernel, grid_cross_covariance, inv_softplus
 from fusionnet.densify.patches import (
-    PatchBatch,
     check_inputs,
     chunk_spans,
     clamp_to_frame_range,
@@ -175,7 +180,7 @@ class GPDensifier(nn.Module):
         n, c = self.patch_size, self.context
         pb = gather_patches(grey, val, n, c, self.max_points, observed=obs if self.log_depth else None)
         if self.mean != "fill":
-            mt, mq = self._means(pb)
+            mt, mq = window_means(self.mean, pb)
             return pb, mt, mq
         with torch.no_grad():
             fill, _ = self.prior(grey, sparse)
@@ -184,24 +189,6 @@ class GPDensifier(nn.Module):
             floor = sparse[obs].min() * 0.5 if obs.any() else torch.tensor(0.1, dtype=sparse.dtype)
             fill = torch.log(fill.clamp_min(float(floor)))
         return pb, values_at_training_points(fill, pb), tile(fill, n)
-
-    def _means(self, pb: PatchBatch) -> tuple[torch.Tensor, torch.Tensor]:
-        """Prior mean at the training points (P, N) and at the patch pixels (P, n*n)."""
-        x, y, lengths = pb.x_train, pb.y_train, pb.lengths
-        P, N = y.shape
-        n = pb.patch_size
-        if self.mean == "zero":
-            return torch.zeros_like(y), y.new_zeros(P, n * n)
-        if self.mean == "constant":
-            m = y.sum(1) / lengths.clamp_min(1).to(y.dtype)
-            return m[:, None].expand(P, N), m[:, None].expand(P, n * n)
-        coef = plane_fit(x, y, lengths)
-        q = torch.arange(n, dtype=y.dtype, device=y.device) / 16.0
-        qr = q[:, None].expand(n, n).reshape(-1)
-        qc = q[None, :].expand(n, n).reshape(-1)
-        mt = coef[:, :1] + coef[:, 1:2] * x[..., 0] / 16.0 + coef[:, 2:3] * x[..., 1] / 16.0
-        mq = coef[:, :1] + coef[:, 1:2] * qr + coef[:, 2:3] * qc
-        return mt, mq
 
     def _cross(self, x: torch.Tensor, qg: torch.Tensor, real: torch.Tensor) -> torch.Tensor:
         """K(X, X*) with padding rows zeroed."""
@@ -287,17 +274,19 @@ class GPDensifier(nn.Module):
             filled = fill_from_neighbours(centre, has, pb.grid)
             mu[prior] = filled[prior][:, None].expand(-1, nn2)
         prior_img = untile(prior[:, None].expand(P, nn2).to(dt), pb) > 0.5
-        depth, var_img = untile(mu, pb), untile(var, pb)
-        scale: torch.Tensor | float = self.variance_scale
-        if self.mean == "fill" and prior.any() and self.prior_variance_scale != self.variance_scale:
-            scale = torch.where(prior_img, self.prior_variance_scale, self.variance_scale).to(dt)
-        if self.log_depth:  # log-normal measurement: mean exp(m + s/2), variance (e^s - 1) e^(2m + s)
-            s = (var_img + nv) * scale
-            var_img = torch.expm1(s) * torch.exp(2 * depth + s)
-            depth = torch.exp(depth + 0.5 * s) if self.log_estimate == "mean" else torch.exp(depth)
-        else:
-            var_img = var_img * scale
+        depth, var_img = self._to_output(untile(mu, pb), untile(var, pb), prior_img, bool(prior.any()))
         return DensifyOutput(depth, var_img, prior_img, stats)
+
+    def _to_output(self, depth, var_img, prior_img, any_prior: bool):
+        """The calibrated (B, 1, H, W) depth and variance from the GP's space."""
+        scale: torch.Tensor | float = self.variance_scale
+        if self.mean == "fill" and any_prior and self.prior_variance_scale != self.variance_scale:
+            scale = torch.where(prior_img, self.prior_variance_scale, self.variance_scale).to(depth.dtype)
+        if self.log_depth:  # log-normal measurement: mean exp(m + s/2), variance (e^s - 1) e^(2m + s)
+            s = (var_img + self.noise_var.to(depth.dtype)) * scale
+            var_img = torch.expm1(s) * torch.exp(2 * depth + s)
+            return (torch.exp(depth + 0.5 * s) if self.log_estimate == "mean" else torch.exp(depth)), var_img
+        return depth, var_img * scale
 
     def forward(self, grey: torch.Tensor, sparse_depth: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(depth (B, 1, H, W), variance (B, 1, H, W))``; see :meth:`densify`."""
