@@ -254,7 +254,9 @@ class GPDensifier(nn.Module):
 
         # cache-sized chunks, bucketed by size, each on one thread (side by side on a pool): the
         # result does not depend on the thread count (fusionnet.densify.threads)
-        for st in map_deterministic(solve_chunk, chunk_spans(lens_s.tolist(), self.chunk_size), dev):
+        # largest windows first: the pool's workers then finish together (each writes its own rows)
+        spans = chunk_spans(lens_s.tolist(), self.chunk_size)[::-1]
+        for st in map_deterministic(solve_chunk, spans, dev):
             stats += st
         mu[order] = mu_s
         var[order] = var_s

@@ -9,6 +9,8 @@ pool, so the result is the same whatever ``torch.get_num_threads()`` is.
 
 from __future__ import annotations
 
+import functools
+import os
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
@@ -49,5 +51,16 @@ def map_deterministic(fn: Callable[[A], T], items: Iterable[A], device: torch.de
             with torch.inference_mode(inference), torch.set_grad_enabled(grad):
                 return fn(i)
 
-        with ThreadPoolExecutor(workers) as pool:
-            yield from pool.map(run, items)
+        yield from _pool(workers).map(run, items)
+
+
+@functools.lru_cache(maxsize=4)
+def _pool(workers: int) -> ThreadPoolExecutor:
+    """One pool per worker count, kept for the process (a new pool per call paid the threads' start
+    on every frame: the second worker began its first chunk ~8 ms late on a 75 ms KITTI frame)."""
+    return ThreadPoolExecutor(workers, thread_name_prefix="fusionnet-gp")
+
+
+# a forked child (a DataLoader worker, a process pool) has no copy of the pool's threads: it must
+# build its own, or its first map would wait forever
+os.register_at_fork(after_in_child=_pool.cache_clear)

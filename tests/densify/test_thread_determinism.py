@@ -3,6 +3,9 @@ variance with 1 and 2 threads (CP gave KITTI 000002 RMSE 11.68 vs 13.92 m before
 
 from __future__ import annotations
 
+import os
+import signal
+
 import pytest
 import torch
 from hydra.utils import instantiate
@@ -74,3 +77,26 @@ def test_map_deterministic_keeps_order_grad_mode_and_thread_count():
     assert all(not g and n == 1 for _, g, n in seen)  # no_grad from the caller, one thread each
     after = _with_threads(2, lambda: (list(map_deterministic(abs, range(3), cpu)), torch.get_num_threads())[1])
     assert after == 2  # the caller's thread count is restored
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs fork")
+def test_pool_survives_fork():
+    """The GP's chunk pool is kept per process; a forked child builds its own instead of waiting
+    on threads it does not have."""
+    from fusionnet.densify.threads import map_deterministic
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    cpu = torch.device("cpu")
+    try:
+        assert list(map_deterministic(lambda i: i * 2, range(4), cpu)) == [0, 2, 4, 6]  # parent's pool
+        pid = os.fork()
+    finally:
+        torch.set_num_threads(before)
+    if pid == 0:  # child: exit 0 only if the map completes (an alarm kills a hang)
+        torch.set_num_threads(2)
+        signal.alarm(20)
+        ok = list(map_deterministic(lambda i: i + 1, range(4), cpu)) == [1, 2, 3, 4]
+        os._exit(0 if ok else 1)
+    _, status = os.waitpid(pid, 0)
+    assert os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0
