@@ -5,12 +5,14 @@ For one real data config and one densifier config it compares the errors on the 
 with the errors on the scored returns, and asks what any Gaussian variance built from the GP's own
 terms could reach on the scored returns:
 
-1. ``|error|`` quantiles (50 / 68.3 / 95.4 %) on each inner split and on the scored returns;
+1. ``|error|`` quantiles (50 / 68.3 / 95.4 %) on each inner split (and on one without the row merge:
+   every other input ring predicts the rest at full resolution) and on the scored returns;
 2. for spread weights b, the variance scale that puts 68.3 % inside ±1σ on each (a1) and the scale
    that would put 95.4 % inside ±2σ (a2): a1 = a2 for Gaussian standardised errors;
 3. an *oracle*: the variance ``c0 v + c1 spread + c2`` (v the GP's predictive variance at unit
    calibration) fitted for cov1 = 0.683 and cov2 = 0.954 *on the scored returns themselves*, and the
-   coverages it reaches. The scored returns are read here only to diagnose; nothing is written.
+   coverages it reaches; and how many of the worst scored errors lie where the spread term is high.
+   The scored returns are read here only to diagnose; nothing is written but the JSON report.
 
     python scripts/explore_calibration.py [--data kitti_object] [--densifier gp_kitti]
 """
@@ -30,6 +32,7 @@ from fusionnet.config import compose_option, hydra_context
 from fusionnet.data.holdout import ring_holdout
 from fusionnet.data.sources import real_frames
 from fusionnet.densify.calibration import scale_matched_split
+from fusionnet.geometry.projection import project_to_depth_map
 
 
 def terms(gp, grey: torch.Tensor, sparse: torch.Tensor, target: torch.Tensor):
@@ -93,6 +96,13 @@ def main() -> None:
     for m in a.factors:
         splits = [scale_matched_split(f, k, m) for f in frames]
         sets[f"inner x{m}"] = pooled([terms(gp, s.grey, s.sparse, s.target) for s in splits])
+    parts = []  # no row merge: input rings ring % 2k == 0, targets the other input rings
+    for f in frames:
+        inp, tgt = f.ring % (2 * k) == 0, (f.ring % k == 0) & (f.ring % (2 * k) != 0)
+        sa = project_to_depth_map(f.points[inp], f.camera, f.extrinsics)
+        tb = project_to_depth_map(f.points[tgt], f.camera, f.extrinsics)
+        parts.append(terms(gp, f.grey, sa, torch.where(sa > 0, torch.zeros_like(tb), tb)))
+    sets[f"inner 1-in-{2 * k} unmerged"] = pooled(parts)
     sets["scored"] = pooled([terms(gp, f.grey, h.sparse, h.target) for f in frames for h in [ring_holdout(f, k)]])
     report: dict = {"data": a.data, "densifier": a.densifier, "sets": {}}
     print("| set | n | abs error q50 / q68.3 / q95.4 (m) | a1 / a2 at b = 0 | b = 1 | b = 10 |")
@@ -108,10 +118,15 @@ def main() -> None:
             row[f"b{b:g}"] = {"a1": a1, "a2": a2}
         report["sets"][name] = row
         print(f"| {name} | {e.numel()} | {q[0]:.3f} / {q[1]:.3f} / {q[2]:.3f} | " + " | ".join(cells) + " |")
-    c, (c1, c2) = oracle(*sets["scored"])
+    e, v, sp = sets["scored"]
+    tail = e.abs() > torch.quantile(e.abs(), 0.9545)
+    high = float((sp[tail] > torch.quantile(sp, 0.8)).double().mean())
+    report["tail_high_spread"] = high
+    print(f"\nworst 4.55 % of scored errors: {100 * high:.0f} % of them have a spread above its 80th percentile")
+    c, (c1, c2) = oracle(e, v, sp)
     report["oracle"] = {"coef": c, "cov1": c1, "cov2": c2}
     fit = f"var = {c[0]:.3g} v + {c[1]:.3g} spread + {c[2]:.3g}"
-    print(f"\noracle on the scored returns: {fit}: cov1 {c1:.3f}, cov2 {c2:.3f}")
+    print(f"oracle on the scored returns: {fit}: cov1 {c1:.3f}, cov2 {c2:.3f}")
     Path("outputs").mkdir(exist_ok=True)
     Path("outputs/explore_calibration.json").write_text(json.dumps(report, indent=1))
 
