@@ -90,3 +90,13 @@ def test_holdout_progress_advances_per_method_and_split(monkeypatch):
     (split_bar,) = [b for b in bars if b.total is not None]
     assert split_bar.total == split_bar.n == 2 * n_splits and split_bar.closed
     assert n_splits > 30 and len(rows) == 2
+
+
+def test_ring_offset_with_leave_one_out_is_refused(tmp_path):
+    from tests.conftest import SHARED
+
+    need(SHARED / "vlp16_camera_1frame")
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose("eval", overrides=["data=vlp16_sample", "densifiers=[nearest]", "+data.ring_offset=1"])
+    with pytest.raises(ValueError, match="keep-every protocol"):
+        HoldoutEvaluation().run(cfg, tmp_path, Log())

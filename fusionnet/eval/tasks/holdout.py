@@ -169,6 +169,10 @@ class HoldoutEvaluation:
         offset = int(d.get("ring_offset", 0))
         if protocol == "every" and not 0 <= offset < int(d.keep_every):
             raise ValueError(f"data.ring_offset must lie in [0, keep_every = {d.keep_every}), got {offset}")
+        if protocol != "every" and offset:
+            raise ValueError(
+                f"data.ring_offset applies to the keep-every protocol, not {protocol!r} (every ring is held out)"
+            )
         rows = evaluate_holdout(
             frames, densifiers, d.keep_every, offset, d.name, fit_iters=cfg.eval.fit_iters, protocol=protocol
         )
