@@ -95,11 +95,8 @@ def fig_real(path: Path, frame, densifier, keep_every: int, offset: int = 0) -> 
     ]
     if var is not None:
         sd = var[0, 0].clamp_min(0).sqrt()
-        panels.append(
-            _label(
-                colorize(sd, 0.0, float(torch.quantile(sd.flatten(), 0.98)), cv2.COLORMAP_INFERNO), "standard deviation"
-            )
-        )
+        hi = float(torch.quantile(sd.flatten(), 0.98))
+        panels.append(_label(colorize(sd, 0.0, hi, cv2.COLORMAP_INFERNO), f"standard deviation 0..{hi:.2g} m"))
     err = torch.where(split.target > 0, (depth - split.target).abs(), torch.zeros_like(depth))
     hit = (split.target > 0).numpy().astype(np.uint8)
     k = np.ones((5, 5), np.uint8)
