@@ -125,7 +125,9 @@ def holdout_fit(a, frames, k, t0) -> None:
               "inner_rmse": rows[0]["rmse"], "grid_rows": rows,
               "seconds": round(time.perf_counter() - t0, 1)}  # fmt: skip
     lines = [
-        f"# Fitted by: python scripts/fit_gp.py --data {a.data} --base {a.base} --objective holdout --out {a.out}",
+        f"# Fitted by: python scripts/fit_gp.py --data {a.data} --base {a.base} --objective holdout"
+        + "".join(f" --grid {g}" for g in a.grid)
+        + f" --out {a.out}",
         f"# Grid of {len(rows)} settings scored on the scale-matched hold-out inside the input rings (1 in {k})",
         f"# of {len(frames)} frames (pooled RMSE {rows[0]['rmse']:.3f} m); intervals calibrated there (±1σ 0.683,",
         f"# ±2σ {cov2:.3f}: spread_variance, variance_scale). The scored rings were never used.",
