@@ -32,6 +32,7 @@ eval:
   cache_densified: [cp, dct]   # densifiers whose outputs are kept across runs (keyed by code, settings and input)
   cache_dir: ${paths.root_dir}/outputs/densified
   fit_iters: 0             # real data: >0 fits the GP per frame on its input rings (type-II ML) first
+  fill_rows: false         # real data: also score each fill-mean GP's fill alone (rows <name>:fill): what the GP adds to its mean
   detectors:               # the trained SVM and heads (fusionnet.train.detectors)
     cache_dir: ${paths.root_dir}/outputs/detectors
     reuse: true            # load a cached training with the same settings and data instead of retraining

@@ -100,3 +100,23 @@ def test_ring_offset_with_leave_one_out_is_refused(tmp_path):
         cfg = compose("eval", overrides=["data=vlp16_sample", "densifiers=[nearest]", "+data.ring_offset=1"])
     with pytest.raises(ValueError, match="keep-every protocol"):
         HoldoutEvaluation().run(cfg, tmp_path, Log())
+
+
+def test_fill_rows_score_the_gp_mean_alone(tmp_path):
+    """``eval.fill_rows``: a fill-mean GP's prior is scored on its own, as evaluating it directly."""
+    from hydra.utils import instantiate
+
+    from fusionnet.config import compose_option
+    from fusionnet.eval.tasks.holdout import evaluate_holdout
+
+    root = need(KITTI_ROOT)
+    rows = HoldoutEvaluation().run(_cfg("data.sensor_gp=gp_kitti", "eval.fill_rows=true"), tmp_path, Log())["rows"]
+    by = {r["method"]: r for r in rows}
+    assert set(by) == {"depth:nearest", "depth:gp_kitti", "depth:gp_kitti:fill"}
+    f = read_kitti_object_frame(root, "000001")
+    f.ring = estimate_rings(f.points, 64, "scan")
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        prior = instantiate(compose_option("densifier", "gp_kitti")).prior
+    (ref,) = evaluate_holdout([f], {"fill": prior}, keep_every=4, dataset="kitti")
+    assert by["depth:gp_kitti:fill"]["rmse"] == pytest.approx(ref["rmse"], rel=1e-6)
+    assert by["depth:gp_kitti"]["rmse"] < by["depth:gp_kitti:fill"]["rmse"]  # on KITTI the GP adds to its fill

@@ -165,6 +165,10 @@ class HoldoutEvaluation:
         extra = d.get("sensor_gp")  # the GP fitted for this sensor (scripts/fit_gp.py), beside the list
         if extra and cfg.get("densifier") is None and str(extra) not in densifiers:
             densifiers[str(extra)] = instantiate(compose_option("densifier", str(extra)))
+        if cfg.eval.get("fill_rows"):  # each fill-mean GP's mean alone: what the GP adds to it
+            for name, module in list(densifiers.items()):
+                if isinstance(module, GPDensifier) and module.mean == "fill":
+                    densifiers[f"{name}:fill"] = module.prior
         protocol = d.get("protocol", "every")
         offset = int(d.get("ring_offset", 0))
         if protocol == "every" and not 0 <= offset < int(d.keep_every):
