@@ -1,18 +1,19 @@
-# Fitted by: python scripts/fit_gp.py --data nuscenes --base gp_robust --objective holdout --out configs/densifier/gp_nuscenes.yaml
-# Grid of 128 settings scored on the scale-matched hold-out inside the input rings (1 in 2)
-# of 1 frames (pooled RMSE 6.148 m); intervals calibrated there (±1σ 0.683,
-# ±2σ 0.792: spread_variance, variance_scale). The scored rings were never used.
+# Fitted by: python scripts/fit_gp.py --data nuscenes --base gp_robust --objective holdout --grid context=8,24 --out configs/densifier/gp_nuscenes.yaml
+# Grid of 256 settings scored on the scale-matched hold-out inside the input rings (1 in 2)
+# of 1 frames (pooled RMSE 6.111 m); intervals calibrated there (±1σ 0.683,
+# ±2σ 0.834: spread_variance, variance_scale). The scored rings were never used.
 defaults:
   - gp_robust
   - _self_
 prior:
   s: 1000
 kernel:
-  k_p_rows: 100
+  k_p_rows: 400
   k_p: 16
   k_i: 0.01
-  outputscale: 0.25
+  outputscale: 1
 noise_std: 0.3
-spread_variance: 0
-variance_scale: 16.8192
-prior_variance_scale: 16.8192
+context: 24
+spread_variance: 30
+variance_scale: 0.807052
+prior_variance_scale: 5.00946

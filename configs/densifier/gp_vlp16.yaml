@@ -1,5 +1,5 @@
-# Fitted by: python scripts/fit_gp.py --data vlp16_sample --base gp_robust --objective holdout --out configs/densifier/gp_vlp16.yaml
-# Grid of 128 settings scored on the scale-matched hold-out inside the input rings (1 in 2)
+# Fitted by: python scripts/fit_gp.py --data vlp16_sample --base gp_robust --objective holdout --grid context=8,24 --out configs/densifier/gp_vlp16.yaml
+# Grid of 256 settings scored on the scale-matched hold-out inside the input rings (1 in 2)
 # of 1 frames (pooled RMSE 3.462 m); intervals calibrated there (±1σ 0.683,
 # ±2σ 0.766: spread_variance, variance_scale). The scored rings were never used.
 defaults:
@@ -13,6 +13,7 @@ kernel:
   k_i: 0.01
   outputscale: 0.25
 noise_std: 0.3
+context: 8
 spread_variance: 0
-variance_scale: 9.40277
-prior_variance_scale: 9.40277
+variance_scale: 9.40394
+prior_variance_scale: 9.40394
