@@ -126,3 +126,14 @@ def test_morphological_prefers_near_surfaces_at_edges():
     assert (depth[..., 25:45, 35:55] - 5.0).abs().max() < 0.5
     with pytest.raises(ValueError, match="max_depth"):
         MorphologicalDensifier(max_depth=10.0)(grey, sparse)
+
+
+@pytest.mark.parametrize("dtype", [torch.float16, torch.bfloat16, torch.float32, torch.float64])
+def test_dct_keeps_dtype_and_inverts(dtype):
+    """The matrix path serves half precisions too (the FFT path has no CPU half kernels)."""
+    x = torch.randn(8, 12, dtype=torch.float64)
+    y = dct2(x.to(dtype))
+    assert y.dtype == dtype
+    tol = {torch.float16: 5e-3, torch.bfloat16: 5e-2}.get(dtype, 1e-5)
+    np.testing.assert_allclose(y.double().numpy(), sfft.dctn(x.numpy(), norm="ortho"), atol=tol * 10)
+    assert float((idct2(y).double() - x).abs().max()) < tol * 10
