@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 import time
 from pathlib import Path
 
@@ -38,6 +39,7 @@ from fusionnet.densify.calibration import (
     grid_search,
     scale_matched_split,
     split_rings,
+    tied_with_best,
 )
 from fusionnet.eval.context import predictive_noise
 from fusionnet.eval.tasks.holdout import real_frames
@@ -115,6 +117,16 @@ def holdout_fit(a, frames, k, t0) -> None:
 
     splits = [scale_matched_split(f, k, a.factor) for f in frames]
     best, rows = grid_search(make, grid, splits)
+    ties = tied_with_best(rows)
+    if len(ties) > 1:
+        differ = sorted(key for key in grid if len({r[key] for r in ties}) > 1)
+        print(
+            f"warning: {len(ties)} settings tie at the best inner RMSE {rows[0]['rmse']:.4f} (they differ in "
+            f"{', '.join(differ)}): the inner split cannot select these; the first in grid order is taken. "
+            "A GP whose windows hold no data there returns its fill"
+            + ("" if "context" in grid else ": try --grid context=8,24"),
+            file=sys.stderr,
+        )
     gp = make(best)
     cal = calibrate_intervals(gp, splits)
     scale, spread, cov2 = cal["best"]["variance_scale"], cal["best"]["spread_variance"], cal["best"]["cov2"]
@@ -122,7 +134,7 @@ def holdout_fit(a, frames, k, t0) -> None:
               "frames": [f.name for f in frames], "best": best, "variance_scale": scale,
               "spread_variance": spread, "prior_variance_scale": cal["best"]["prior_variance_scale"],
               "n_prior_targets": cal["best"]["n_prior_targets"], "inner_cov2_after": cov2, "calibration": cal["rows"],
-              "inner_rmse": rows[0]["rmse"], "grid_rows": rows,
+              "inner_rmse": rows[0]["rmse"], "n_tied_best": len(ties), "grid_rows": rows,
               "seconds": round(time.perf_counter() - t0, 1)}  # fmt: skip
     lines = [
         f"# Fitted by: python scripts/fit_gp.py --data {a.data} --base {a.base} --objective holdout"

@@ -146,6 +146,16 @@ def grid_search(make: Callable[[dict], torch.nn.Module], grid: dict[str, list], 
     return {k: rows[0][k] for k in keys}, rows
 
 
+def tied_with_best(rows: list[dict], rtol: float = 1e-9) -> list[dict]:
+    """The rows of :func:`grid_search` (sorted) whose RMSE equals the best's (to ``rtol``): more than
+    one means the inner split could not tell those settings apart, and the first was taken by order
+    (a GP whose windows see no data there returns its fill whatever its kernel)."""
+    if not rows:
+        return []
+    best = rows[0]["rmse"]
+    return [r for r in rows if abs(r["rmse"] - best) <= rtol * max(abs(best), 1e-12)]
+
+
 def variance_scale_for(z: torch.Tensor, level: float = 0.6827) -> float:
     """The factor on the variance that puts a fraction ``level`` of the standardised errors ``z``
     inside ±1σ (the ``level`` quantile of ``|z|``, squared)."""
@@ -200,5 +210,6 @@ __all__ = [
     "scale_matched_split",
     "score_splits",
     "split_rings",
+    "tied_with_best",
     "variance_scale_for",
 ]

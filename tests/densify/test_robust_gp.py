@@ -14,6 +14,7 @@ from fusionnet.densify.calibration import (
     merge_rows,
     scale_matched_split,
     score_splits,
+    tied_with_best,
     variance_scale_for,
 )
 from fusionnet.densify.exact_gp import student_t_noise
@@ -230,3 +231,9 @@ def test_coarse_dct_scales_the_smoothing_by_factor_to_the_fourth():
         return float((DCTDensifier(s=s, factor=2)(grey, sparse)[0] - full).abs().mean())
 
     assert gap(100.0) < 0.8 * min(gap(100.0 * 4), gap(100.0 / 4))
+
+
+def test_tied_with_best_flags_settings_the_split_cannot_tell_apart():
+    rows = [{"a": 1, "rmse": 2.0}, {"a": 2, "rmse": 2.0 + 1e-12}, {"a": 3, "rmse": 2.5}]
+    assert [r["a"] for r in tied_with_best(rows)] == [1, 2]
+    assert tied_with_best(rows[2:]) == rows[2:] and tied_with_best([]) == []
