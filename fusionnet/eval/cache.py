@@ -53,10 +53,10 @@ class DensifiedCache:
     def __init__(self, root: str | Path, names):
         self.root = Path(root)
         self.names = set(names or ())
-        self._prints: dict[int, str] = {}
 
     def key(self, name: str, module, frame: Frame) -> str:
-        fp = self._prints.setdefault(id(module), densifier_fingerprint(module))
+        # computed per call (~0.3 ms): a memo keyed by id() could hand a new module a dead one's print
+        fp = densifier_fingerprint(module)
         h = hashlib.sha1(f"{name}:{fp}".encode())
         for t in (frame.grey, frame.sparse):
             h.update(str(tuple(t.shape)).encode())

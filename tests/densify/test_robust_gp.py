@@ -237,3 +237,23 @@ def test_tied_with_best_flags_settings_the_split_cannot_tell_apart():
     rows = [{"a": 1, "rmse": 2.0}, {"a": 2, "rmse": 2.0 + 1e-12}, {"a": 3, "rmse": 2.5}]
     assert [r["a"] for r in tied_with_best(rows)] == [1, 2]
     assert tied_with_best(rows[2:]) == rows[2:] and tied_with_best([]) == []
+
+
+def test_cross_covariance_blocks_give_the_chunk_result(monkeypatch):
+    """The cross-covariance is built and used in cache-sized blocks of a chunk: one patch per block
+    and the whole chunk at once give the same depth and variance (Student-t noise and the spread
+    term included, which slice the chunk's factors and residuals per block)."""
+    import fusionnet.densify.gp_densifier as gd
+
+    g = torch.Generator().manual_seed(3)
+    grey = torch.rand(1, 1, 48, 64, generator=g)
+    sparse = torch.zeros(1, 1, 48, 64)
+    sparse[..., ::3, :] = 5 + 3 * torch.rand(1, 1, 16, 64, generator=g)
+    sparse[..., 20:30, 30:40] = torch.where(sparse[..., 20:30, 30:40] > 0, 20.0, 0.0)  # an edge
+    gp = GPDensifier(noise_model="student_t", spread_variance=1.0, noise_std=0.3)
+    outs = []
+    for block in (1, 10**9):
+        monkeypatch.setattr(gd, "CROSS_BLOCK", block)
+        with torch.inference_mode():
+            outs.append(gp(grey, sparse))
+    assert torch.allclose(outs[0][0], outs[1][0], atol=1e-5) and torch.allclose(outs[0][1], outs[1][1], atol=1e-5)

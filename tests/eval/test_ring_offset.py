@@ -45,7 +45,7 @@ def test_ring_offset_scores_the_other_phase(tmp_path):
     assert torch.equal(ring_holdout(f, 4, 0).sparse, ring_holdout(f, 4).sparse)
 
 
-@pytest.mark.parametrize("off", [-1, 4])
+@pytest.mark.parametrize("off", ["-1", "4", "1.5", "abc"])  # out of range, not an integer
 def test_ring_offset_out_of_range_is_a_clear_error(tmp_path, off):
     need(KITTI_ROOT)
     with pytest.raises(ValueError, match="ring_offset"):

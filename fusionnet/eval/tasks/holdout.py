@@ -170,7 +170,9 @@ class HoldoutEvaluation:
                 if isinstance(module, GPDensifier) and module.mean == "fill":
                     densifiers[f"{name}:fill"] = module.prior
         protocol = d.get("protocol", "every")
-        offset = int(d.get("ring_offset", 0))
+        offset = d.get("ring_offset", 0)
+        if isinstance(offset, bool) or not isinstance(offset, int):
+            raise ValueError(f"data.ring_offset must be an integer, got {offset!r}")
         if protocol == "every" and not 0 <= offset < int(d.keep_every):
             raise ValueError(f"data.ring_offset must lie in [0, keep_every = {d.keep_every}), got {offset}")
         if protocol != "every" and offset:
