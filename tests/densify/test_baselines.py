@@ -81,6 +81,27 @@ def test_cp_wopt_recovers_low_rank_tensor_half_missing():
         cp_wopt(T, W, 0)
 
 
+def test_cp_hand_gradient_matches_autograd():
+    """The three-mode fast path's loss and gradient against autograd through einsum (non-binary
+    weights, regularised), and a four-mode tensor still fits through the autograd path."""
+    from fusionnet.densify.cp_completion import _three_mode_closure
+
+    g = torch.Generator().manual_seed(3)
+    T = torch.randn(7, 5, 3, generator=g, dtype=torch.float64)
+    W = torch.rand(T.shape, generator=g, dtype=torch.float64) * (torch.rand(T.shape, generator=g) < 0.7)
+    fs = [torch.randn(d, 4, generator=g, dtype=torch.float64, requires_grad=True) for d in T.shape]
+    loss = 0.5 * (W * (T - cp_reconstruct(fs))).square().sum() + 0.5 * 0.3 * sum((f * f).sum() for f in fs)
+    ref = torch.autograd.grad(loss, fs)
+    hand = [f.detach().clone() for f in fs]
+    got = _three_mode_closure(T, W, hand, 0.3)()
+    assert abs(float(got) - float(loss)) < 1e-10 * float(loss)
+    for f, r in zip(hand, ref, strict=True):
+        torch.testing.assert_close(f.grad, r, rtol=1e-10, atol=1e-12)
+    T4 = cp_reconstruct([torch.randn(d, 2, generator=g, dtype=torch.float64) for d in (6, 5, 4, 3)])
+    est = cp_reconstruct(cp_wopt(T4, torch.ones_like(T4), 2, iters=300, seed=1))
+    assert ((est - T4).norm() / T4.norm()).item() < 1e-3
+
+
 def test_nearest_matches_brute_force():
     g = torch.Generator().manual_seed(0)
     s = torch.zeros(1, 1, 15, 20, dtype=torch.float64)
