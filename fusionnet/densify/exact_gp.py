@@ -65,6 +65,31 @@ def padding_mask(lengths: torch.Tensor, n: int) -> torch.Tensor:
     return torch.arange(n, device=lengths.device)[None, :] < lengths[:, None]
 
 
+TRIL_BASE = 32
+
+
+def tril_inverse(L: torch.Tensor, base: int = TRIL_BASE) -> torch.Tensor:
+    """Inverse of lower-triangular matrices ``L`` (..., N, N) by recursive 2 x 2 blocking:
+    ``[[A, 0], [B, C]]^-1 = [[A^-1, 0], [-C^-1 B A^-1, C^-1]]``, the two off-diagonal products
+    batched matrix multiplications, blocks of at most ``base`` rows by a triangular solve. The same
+    result as ``solve_triangular(L, I)`` to rounding; for 128 systems of N = 64 / 128 / 200 (CPU,
+    one thread) 5.1 / 19.4 / 14.8 ms instead of 10.1 / 45.4 / 37.7 ms, where a batched triangular
+    solve against the identity spends its time on the zeros (the whole GP on a 64-beam KITTI frame:
+    261 instead of 297 ms, alternated runs; windows of <= 32 returns are unchanged)."""
+    N = L.shape[-1]
+    if N <= base:
+        eye = torch.eye(N, dtype=L.dtype, device=L.device).expand(L.shape)
+        return torch.linalg.solve_triangular(L, eye, upper=False)
+    h = N // 2
+    A = tril_inverse(L[..., :h, :h], base)
+    C = tril_inverse(L[..., h:, h:], base)
+    out = torch.zeros_like(L)
+    out[..., :h, :h] = A
+    out[..., h:, h:] = C
+    out[..., h:, :h] = -(C @ (L[..., h:, :h] @ A))
+    return out
+
+
 def robust_cholesky(K: torch.Tensor, scale: torch.Tensor | float) -> tuple[torch.Tensor, SolveStats]:
     """Cholesky of a batch of SPD matrices (P, N, N) with per-system rescue.
 
@@ -218,8 +243,7 @@ def factor_systems(
     alpha = torch.cholesky_solve(r.unsqueeze(-1), L)  # (P, N, 1) = K_y^-1 r
     # L^-1 once per system, then one batched matmul per query block (much faster than a batched
     # trsm over M columns)
-    eye = torch.eye(N, dtype=dt, device=dev).expand(P, N, N)
-    return alpha, torch.linalg.solve_triangular(L, eye, upper=False), stats
+    return alpha, tril_inverse(L), stats
 
 
 def posterior_from_factors(
@@ -264,13 +288,12 @@ def student_t_noise(
     base = noise_var.to(dt).expand(P, N)
     noise = base
     r = torch.where(real, resid, torch.zeros((), dtype=dt, device=dev)).unsqueeze(-1)
-    eye = torch.eye(N, dtype=dt, device=dev).expand(P, N, N)
     for _ in range(int(iters)):
         K = K0.clone()
         K.diagonal(dim1=-2, dim2=-1).add_(torch.where(real, noise, torch.ones((), dtype=dt, device=dev)))
         L, _ = robust_cholesky(K, scale)
         alpha = torch.cholesky_solve(r, L).squeeze(-1)
-        Linv = torch.linalg.solve_triangular(L, eye, upper=False)
+        Linv = tril_inverse(L)
         dinv = (Linv * Linv).sum(-2).clamp_min(torch.finfo(dt).tiny)  # diag(K_y^-1)
         loo_var = (1.0 / dinv - noise).clamp_min(0) + base  # latent LOO variance + sigma_n^2
         z2 = (alpha / dinv).square() / loo_var

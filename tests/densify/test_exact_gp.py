@@ -114,3 +114,22 @@ def test_bad_shapes():
         gp_posterior(x, y, q[:2], lengths, LS, SV, NV)
     with pytest.raises(ValueError, match="lengths must lie"):
         gp_posterior(x, y, q, lengths + 100, LS, SV, NV)
+
+
+@pytest.mark.parametrize("n", [1, 5, 32, 33, 64, 100, 137])
+def test_tril_inverse_matches_numpy_inverse(n):
+    """The recursive blocked inverse against numpy's general inverse (float64), batch dims kept,
+    and float32 keeps its dtype with float32-level accuracy."""
+    from fusionnet.densify.exact_gp import tril_inverse
+
+    g = torch.Generator().manual_seed(n)
+    A = torch.randn(2, 3, n, n, generator=g, dtype=torch.float64)
+    L = torch.linalg.cholesky(A @ A.transpose(-1, -2) + n * torch.eye(n, dtype=torch.float64))
+    ref = torch.from_numpy(np.linalg.inv(L.numpy()))
+    got = tril_inverse(L)
+    assert got.shape == L.shape
+    torch.testing.assert_close(got, ref, rtol=1e-10, atol=1e-12)
+    assert torch.equal(torch.triu(got, 1), torch.zeros_like(got))  # exactly lower triangular
+    got32 = tril_inverse(L.float())
+    assert got32.dtype == torch.float32
+    torch.testing.assert_close(got32.double(), ref, rtol=1e-4, atol=1e-6)
