@@ -47,7 +47,7 @@ class FSDHead(nn.Module):
         )
         # channels-last convolutions: 1.5x faster training steps and 2.4x faster full-frame
         # inference on the CPU (oneDNN's dilated kernels), the same layers and weights
-        self.to(memory_format=torch.channels_last)
+        self.to(memory_format=torch.channels_last)  # type: ignore[call-overload]  # (the stubs lack it)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if x.ndim != 4:
