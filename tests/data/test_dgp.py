@@ -16,6 +16,7 @@ from fusionnet.data.importers import import_recording
 from fusionnet.data.kitti import read_kitti_object_frame
 from fusionnet.data.sequence import Sequence
 from fusionnet.geometry import estimate_rings, project_to_depth_map
+from fusionnet.geometry.projection import project_points
 from tests.conftest import KITTI_ROOT, need
 
 
@@ -70,9 +71,16 @@ def test_dgp_scene_projects_as_kitti(tmp_path):
     assert torch.equal(f.points, ref.points) and torch.equal(f.intensity, ref.intensity)
     # KITTI's rotation is orthonormal to ~1e-8 only, a quaternion is exactly so
     torch.testing.assert_close(f.extrinsics.matrix, ref.extrinsics.matrix, atol=1e-6, rtol=0)
+    # the continuous projections agree; a depth map can differ in the odd pixel, where a return
+    # within 1e-8 of a pixel border lands on the other side (2 of 18,600 with scipy 1.17)
+    p, p_ref = project_points(f.points, f.camera, f.extrinsics), project_points(ref.points, ref.camera, ref.extrinsics)
+    assert torch.equal(p.valid, p_ref.valid) and int(p.valid.sum()) > 15000
+    torch.testing.assert_close(p.uv[p.valid], p_ref.uv[p.valid], atol=1e-3, rtol=0)  # float32 px (ulp 6e-5 at 1000)
+    torch.testing.assert_close(p.depth[p.valid], p_ref.depth[p.valid], atol=1e-5, rtol=1e-6)
     d = project_to_depth_map(f.points, f.camera, f.extrinsics)
     d_ref = project_to_depth_map(ref.points, ref.camera, ref.extrinsics)
-    assert (d > 0).sum() > 15000 and torch.allclose(d, d_ref, atol=1e-4)
+    same = (d - d_ref).abs() <= 1e-4
+    assert (d > 0).sum() > 15000 and int((~same).sum()) <= 5
     assert torch.equal(f.ring, estimate_rings(ref.points, 64, "scan"))
     rep = import_recording("dgp", root, tmp_path / "seq")
     assert rep.written == ["sample00000"]
