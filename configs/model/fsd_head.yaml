@@ -1,6 +1,8 @@
 # The learned free-space head (fusionnet.fsd.head.FSDModule).
 enabled: true
 densifier: gp                          # configs/densifier/<name> whose depth and variance the heads take
+cache_densified: true                  # keep that densifier's outputs on the training / validation frames across runs
+cache_dir: ${paths.root_dir}/outputs/densified   # (keyed by code, settings and input; shared with eval.cache_dir)
 inputs: [grey, depth, logvar]          # fusionnet-train: the input set of the one head trained
 ablation:                              # fusionnet-eval: one head per input set
   - [grey]

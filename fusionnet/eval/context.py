@@ -12,7 +12,7 @@ from typing import Any
 import torch
 
 from fusionnet.data.frame import Frame
-from fusionnet.eval.cache import DensifiedCache
+from fusionnet.densify.cache import DensifiedCache
 from fusionnet.train.detectors import Detectors
 
 

@@ -40,6 +40,13 @@ def _plain(node) -> Any:
     return OmegaConf.to_container(node, resolve=True) if isinstance(node, DictConfig) else node
 
 
+CACHE_KEYS = ("cache_densified", "cache_dir")  # where inputs are kept, not what is trained
+
+
+def _model_settings(model: DictConfig) -> dict:
+    return {k: v for k, v in _plain(model).items() if k not in CACHE_KEYS}
+
+
 def detector_key(cfg: DictConfig) -> str:
     """A hash of everything the trained detectors depend on: the training data (scenarios, size,
     seeds, rig), the SVM, head, trainer and heads' densifier settings, the seed and the version."""
@@ -50,7 +57,7 @@ def detector_key(cfg: DictConfig) -> str:
         "seed": cfg.seed,
         "datamodule": dm,
         "svm": _plain(cfg.fsd.svm),
-        "model": _plain(cfg.model) if cfg.model.enabled else None,
+        "model": _model_settings(cfg.model) if cfg.model.enabled else None,
         "trainer": _plain(cfg.trainer) if cfg.model.enabled else None,
         "head_densifier": _plain(compose_option("densifier", cfg.model.densifier)) if cfg.model.enabled else None,
     }

@@ -14,12 +14,17 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig
 
 from fusionnet.config import compose_option
+from fusionnet.densify.cache import CachedDensifier
 from fusionnet.fsd.head import FSDModule
 
 
 def head_densifier(cfg: DictConfig):
-    """The densifier module that feeds the heads: ``configs/densifier/<model.densifier>.yaml``."""
-    return instantiate(compose_option("densifier", cfg.model.densifier))
+    """The densifier module that feeds the heads: ``configs/densifier/<model.densifier>.yaml``, its
+    outputs kept across runs in ``model.cache_dir`` when ``model.cache_densified`` (the default)."""
+    module = instantiate(compose_option("densifier", cfg.model.densifier))
+    if not cfg.model.get("cache_densified", False):
+        return module
+    return CachedDensifier(module, cfg.model.cache_dir, str(cfg.model.densifier))
 
 
 def make_trainer(cfg: DictConfig, out_dir: Path, **overrides) -> L.Trainer:

@@ -40,6 +40,7 @@ def test_kernel_ablation_rows(tmp_path):
                 "data.width=128",
                 "data.height=64",
                 f"data.cache_dir={tmp_path / 'seq'}",
+                f"model.cache_dir={tmp_path / 'dens'}",
                 "ablation.datasets=[scenarios]",
                 "ablation.scenario_frames=1",
                 "ablation.kernels=[spatial_grey,matern52]",

@@ -7,9 +7,9 @@ import numpy as np
 import torch
 
 from fusionnet.data.frame import Frame
+from fusionnet.densify.cache import DensifiedCache, densifier_fingerprint
 from fusionnet.densify.cp_completion import CPDensifier
 from fusionnet.densify.nearest import NearestDensifier
-from fusionnet.eval.cache import DensifiedCache, densifier_fingerprint
 from fusionnet.eval.context import densify
 from fusionnet.geometry import EquirectangularCamera, Extrinsics
 
@@ -58,3 +58,43 @@ def test_a_submodule_setting_changes_the_key():
 
     assert densifier_fingerprint(gp(10.0)) == densifier_fingerprint(gp(10.0))
     assert densifier_fingerprint(gp(10.0)) != densifier_fingerprint(gp(30.0))
+
+
+def test_cached_densifier_for_the_heads(tmp_path, monkeypatch):
+    """The heads' inputs: a batch is cached frame by frame, a hit is bit-identical to the module's
+    output and never calls the module, another setting misses, and the
+    heads' densifier is wrapped by default without changing the detectors' key."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from fusionnet.config import CONFIG_DIR
+    from fusionnet.densify import GPDensifier
+    from fusionnet.densify.cache import CachedDensifier
+    from fusionnet.train.detectors import detector_key
+    from fusionnet.train.heads import head_densifier
+
+    f0, f1 = _frame(), _frame(shift=0.5)
+    grey = torch.stack((f0.grey, f1.grey))[:, None]
+    sparse = torch.stack((f0.sparse, f1.sparse))[:, None]
+    gp = GPDensifier()
+    # frame by frame (a batch pads windows of both frames alike: the same up to rounding only)
+    refs = [gp(grey[b : b + 1], sparse[b : b + 1]) for b in range(2)]
+    ref_d, ref_v = torch.cat([r[0] for r in refs]), torch.cat([r[1] for r in refs])
+    cached = CachedDensifier(gp, tmp_path, "gp")
+    d, v = cached(grey, sparse)
+    assert torch.equal(d, ref_d) and torch.equal(v, ref_v)
+    assert len(list((tmp_path / "gp").glob("*.npz"))) == 2
+    calls = []
+    monkeypatch.setattr(gp, "forward", lambda *a: calls.append(1) or (None, None))
+    d2, v2 = cached(grey, sparse)
+    assert not calls and torch.equal(d2, ref_d) and torch.equal(v2, ref_v)
+    monkeypatch.undo()
+    other = CachedDensifier(GPDensifier(noise_std=0.2), tmp_path, "gp")
+    other(grey[:1], sparse[:1])
+    assert len(list((tmp_path / "gp").glob("*.npz"))) == 3
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose("eval", overrides=[f"model.cache_dir={tmp_path}"])
+        off = compose("eval", overrides=["model.cache_densified=false", "model.cache_dir=/elsewhere"])
+    assert isinstance(head_densifier(cfg), CachedDensifier) and isinstance(head_densifier(off), GPDensifier)
+    assert detector_key(cfg) == detector_key(off)  # where inputs are kept is not what is trained
+    assert OmegaConf.select(cfg, "model.cache_dir") == str(tmp_path)

@@ -33,6 +33,7 @@ def test_quick_evaluation(tmp_path):
             overrides=[
                 "experiment=quick",
                 f"data.cache_dir={tmp_path / 'seq'}",
+                f"model.cache_dir={tmp_path / 'dens'}",
                 f"eval.detectors.cache_dir={tmp_path / 'det'}",
             ],
         )
@@ -155,6 +156,7 @@ def _quick(tmp_path, *extra):
                 "data=scenario4",
                 "eval.figures=false",
                 f"data.cache_dir={tmp_path / 'seq'}",
+                f"model.cache_dir={tmp_path / 'dens'}",
                 f"eval.detectors.cache_dir={tmp_path / 'det'}",
                 *extra,
             ],

@@ -15,7 +15,8 @@ SMALL = ["data.scenarios=[4]", "data.frames=2", "data.width=128", "data.height=6
 
 def _cfg(tmp_path, extra=()):
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
-        return compose("train", overrides=[*SMALL, f"data.cache_dir={tmp_path / 'seq'}", *extra])
+        overrides = [*SMALL, f"data.cache_dir={tmp_path / 'seq'}", f"model.cache_dir={tmp_path / 'dens'}", *extra]
+        return compose("train", overrides=overrides)
 
 
 def test_head_shapes_inputs_and_errors():
@@ -55,6 +56,7 @@ def test_ddp_two_cpu_processes(tmp_path):
         "trainer.max_epochs=1",
         *SMALL,
         f"data.cache_dir={tmp_path / 'seq'}",
+        f"model.cache_dir={tmp_path / 'dens'}",
         f"hydra.run.dir={run}",
     ]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)

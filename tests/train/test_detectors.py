@@ -32,6 +32,7 @@ def _cfg(tmp_path, extra=()):
             overrides=[
                 *SMALL,
                 f"data.cache_dir={tmp_path / 'seq'}",
+                f"model.cache_dir={tmp_path / 'dens'}",
                 f"eval.detectors.cache_dir={tmp_path / 'det'}",
                 *extra,
             ],

@@ -11,7 +11,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from fusionnet.eval.cache import DensifiedCache
+from fusionnet.densify.cache import DensifiedCache
 from fusionnet.eval.context import FrameContext
 from fusionnet.eval.regions import region_masks
 from fusionnet.eval.report import scenario_markdown

@@ -1,4 +1,5 @@
-"""On-disk cache of slow densifiers' outputs across evaluation runs.
+"""On-disk cache of slow densifiers' outputs across runs (the evaluation's ``eval.cache_densified``
+and the learned heads' inputs, :class:`CachedDensifier`).
 
 A cached output is keyed by the densifier (classes, plain attributes of it and its submodules, the
 source of their packages, parameters and buffers) and the frame's grey image and sparse depth, so any change of code,
@@ -12,10 +13,12 @@ from __future__ import annotations
 import hashlib
 import inspect
 import os
+import time
 from pathlib import Path
 
 import numpy as np
 import torch
+from torch import nn
 
 from fusionnet.data.frame import Frame
 
@@ -55,10 +58,14 @@ class DensifiedCache:
         self.names = set(names or ())
 
     def key(self, name: str, module, frame: Frame) -> str:
+        return self.key_of(name, module, frame.grey, frame.sparse)
+
+    def key_of(self, name: str, module, grey: torch.Tensor, sparse: torch.Tensor) -> str:
+        """The key of ``module``'s output on one (H, W) grey image and sparse depth map."""
         # computed per call (~0.3 ms): a memo keyed by id() could hand a new module a dead one's print
         fp = densifier_fingerprint(module)
         h = hashlib.sha1(f"{name}:{fp}".encode())
-        for t in (frame.grey, frame.sparse):
+        for t in (grey, sparse):
             h.update(str(tuple(t.shape)).encode())
             h.update(t.detach().cpu().contiguous().numpy().tobytes())
         return h.hexdigest()[:24]
@@ -84,7 +91,40 @@ class DensifiedCache:
         p = self.path(name, key)
         p.parent.mkdir(parents=True, exist_ok=True)
         tmp = p.with_name(f".{p.stem}.partial-{os.getpid()}.npz")
-        var = np.zeros(0, np.float32) if variance is None else variance.cpu().numpy()
-        np.savez(tmp, depth=depth.cpu().numpy(), variance=var, has_variance=variance is not None,
+        var = np.zeros(0, np.float32) if variance is None else variance.detach().cpu().numpy()
+        np.savez(tmp, depth=depth.detach().cpu().numpy(), variance=var, has_variance=variance is not None,
                  noise_var=noise_var, ms=ms)  # fmt: skip
         tmp.replace(p)
+
+
+class CachedDensifier(nn.Module):
+    """``module`` (``forward(grey, sparse) -> (depth, variance | None)``) whose outputs are kept in
+    ``root/<name>/`` across runs, frame by frame, under the keys of :class:`DensifiedCache` (code,
+    settings and input): the learned heads' training and validation frames are densified once, not
+    at every ``fusionnet-train``. Outputs are bit-identical to the module's called frame by frame
+    (densifiers do not depend on the thread count), on the input's device."""
+
+    def __init__(self, module, root: str | Path, name: str):
+        super().__init__()
+        self.module, self.name = module, name
+        self.cache = DensifiedCache(root, [name])
+
+    def forward(self, grey: torch.Tensor, sparse: torch.Tensor):
+        outs = [self._one(grey[b : b + 1], sparse[b : b + 1]) for b in range(grey.shape[0])]
+        depth = torch.cat([d for d, _ in outs])
+        if any(v is None for _, v in outs):
+            return depth, None
+        return depth, torch.cat([v for _, v in outs])
+
+    def _one(self, grey: torch.Tensor, sparse: torch.Tensor):
+        key = self.cache.key_of(self.name, self.module, grey[0, 0], sparse[0, 0])
+        hit = self.cache.get(self.name, key)
+        if hit is not None and tuple(hit[0].shape) == tuple(grey.shape[-2:]):
+            d, v = hit[0][None, None].to(grey), None if hit[1] is None else hit[1][None, None].to(grey)
+            return d, v
+        t0 = time.perf_counter()
+        d, v = self.module(grey, sparse)
+        nv = getattr(self.module, "predictive_noise_var", 0.0)
+        nv = float(nv.detach() if isinstance(nv, torch.Tensor) else nv)
+        self.cache.put(self.name, key, d[0, 0], None if v is None else v[0, 0], nv, (time.perf_counter() - t0) * 1e3)
+        return d, v
