@@ -110,6 +110,8 @@ class CachedDensifier(nn.Module):
         self.cache = DensifiedCache(root, [name])
 
     def forward(self, grey: torch.Tensor, sparse: torch.Tensor):
+        if grey.ndim != 4 or grey.shape[0] == 0:  # the module's own checks and errors
+            return self.module(grey, sparse)
         outs = [self._one(grey[b : b + 1], sparse[b : b + 1]) for b in range(grey.shape[0])]
         depth = torch.cat([d for d, _ in outs])
         if any(v is None for _, v in outs):
