@@ -94,7 +94,7 @@ def test_cp_hand_gradient_matches_autograd():
     ref = torch.autograd.grad(loss, fs)
     hand = [f.detach().clone() for f in fs]
     got = _three_mode_closure(T, W, hand, 0.3)()
-    assert abs(float(got) - float(loss)) < 1e-10 * float(loss)
+    assert abs(float(got) - loss.item()) < 1e-10 * loss.item()
     for f, r in zip(hand, ref, strict=True):
         torch.testing.assert_close(f.grad, r, rtol=1e-10, atol=1e-12)
     T4 = cp_reconstruct([torch.randn(d, 2, generator=g, dtype=torch.float64) for d in (6, 5, 4, 3)])
