@@ -13,6 +13,7 @@ import lightning as L
 import torch
 import torch.nn.functional as F
 from torch.utils.data import DataLoader, Dataset
+from tqdm import tqdm
 
 from fusionnet.data.frame import Frame
 from fusionnet.data.sequence import Sequence
@@ -85,7 +86,8 @@ class DensifiedFrames(Dataset):
         self.crop = crop
         self.gen = torch.Generator().manual_seed(seed)
         self.items = []
-        for f in frames:
+        # a bar on a terminal (quiet otherwise): the heads' 168 frames take about a minute uncached
+        for f in tqdm(frames, desc="densify head inputs", unit="frame", leave=False, disable=None):
             if not f.has_ground_truth:
                 raise ValueError(f"{f.name}: no ground truth to train on")
             with torch.inference_mode():

@@ -98,3 +98,30 @@ def test_cached_densifier_for_the_heads(tmp_path, monkeypatch):
     assert isinstance(head_densifier(cfg), CachedDensifier) and isinstance(head_densifier(off), GPDensifier)
     assert detector_key(cfg) == detector_key(off)  # where inputs are kept is not what is trained
     assert OmegaConf.select(cfg, "model.cache_dir") == str(tmp_path)
+
+
+def test_head_inputs_show_progress_and_use_the_cache(tmp_path, monkeypatch):
+    """DensifiedFrames (the heads' training set) wraps its frames in a progress bar and, given a
+    CachedDensifier, densifies each frame once across datasets."""
+    import fusionnet.data.datamodule as dm
+    from fusionnet.densify.cache import CachedDensifier
+
+    seen = []
+
+    def recording_tqdm(it, **kw):
+        seen.append(kw.get("desc"))
+        return it
+
+    monkeypatch.setattr(dm, "tqdm", recording_tqdm)
+    frames = [_frame(), _frame(shift=0.5)]
+    for f in frames:
+        f.gt_range = torch.ones(32, 64)
+        f.gt_free = torch.zeros(32, 64, dtype=torch.bool)
+    near = NearestDensifier()
+    cached = CachedDensifier(near, tmp_path, "nearest")
+    a = dm.DensifiedFrames(frames, cached)
+    b = dm.DensifiedFrames(frames, cached)
+    assert seen == ["densify head inputs"] * 2 and len(list((tmp_path / "nearest").glob("*.npz"))) == 2
+    for x, y in zip(a.items, b.items, strict=True):
+        assert torch.equal(x["depth"], y["depth"])
+    assert torch.equal(a.items[0]["depth"][0], near(frames[0].grey[None, None], frames[0].sparse[None, None])[0][0, 0])
