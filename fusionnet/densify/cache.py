@@ -20,8 +20,6 @@ import numpy as np
 import torch
 from torch import nn
 
-from fusionnet.data.frame import Frame
-
 
 def densifier_fingerprint(module) -> str:
     """A hash of what determines a densifier's output besides its input: for the module and every
@@ -56,9 +54,6 @@ class DensifiedCache:
     def __init__(self, root: str | Path, names):
         self.root = Path(root)
         self.names = set(names or ())
-
-    def key(self, name: str, module, frame: Frame) -> str:
-        return self.key_of(name, module, frame.grey, frame.sparse)
 
     def key_of(self, name: str, module, grey: torch.Tensor, sparse: torch.Tensor) -> str:
         """The key of ``module``'s output on one (H, W) grey image and sparse depth map."""
@@ -97,12 +92,38 @@ class DensifiedCache:
         tmp.replace(p)
 
 
+def predictive_noise(module, like: torch.Tensor) -> torch.Tensor:
+    """The variance a densifier says to add to its output variance for a measurement's predictive
+    variance (``predictive_noise_var``; 0 for methods that do not say)."""
+    nv = getattr(module, "predictive_noise_var", 0.0)
+    return torch.as_tensor(nv.detach() if isinstance(nv, torch.Tensor) else nv, dtype=like.dtype, device=like.device)
+
+
+def run_densifier(
+    module, grey: torch.Tensor, sparse: torch.Tensor, cache: DensifiedCache | None = None, name: str = ""
+) -> tuple[torch.Tensor, torch.Tensor | None, float, float]:
+    """``(depth, variance | None, noise_var, ms)`` (H, W) of ``module`` on one (H, W) grey image and
+    sparse map: loaded from ``cache`` when it keeps ``name`` and holds the output, else computed
+    (inference mode, timed) and kept there."""
+    key = cache.key_of(name, module, grey, sparse) if cache is not None and name in cache.names else None
+    if key is not None and (hit := cache.get(name, key)) is not None:
+        return hit
+    t0 = time.perf_counter()
+    with torch.inference_mode():
+        d, v = module(grey[None, None], sparse[None, None])
+    ms = (time.perf_counter() - t0) * 1e3
+    out = (d[0, 0], None if v is None else v[0, 0], float(predictive_noise(module, d)), ms)
+    if key is not None:
+        cache.put(name, key, *out)
+    return out
+
+
 class CachedDensifier(nn.Module):
     """``module`` (``forward(grey, sparse) -> (depth, variance | None)``) whose outputs are kept in
     ``root/<name>/`` across runs, frame by frame, under the keys of :class:`DensifiedCache` (code,
     settings and input): the learned heads' training and validation frames are densified once, not
-    at every ``fusionnet-train``. Outputs are bit-identical to the module's called frame by frame
-    (densifiers do not depend on the thread count), on the input's device."""
+    at every ``fusionnet-train``. Outputs are bit-identical to the module's called frame by frame in
+    inference mode (densifiers do not depend on the thread count), on the input's device."""
 
     def __init__(self, module, root: str | Path, name: str):
         super().__init__()
@@ -119,14 +140,5 @@ class CachedDensifier(nn.Module):
         return depth, torch.cat([v for _, v in outs])
 
     def _one(self, grey: torch.Tensor, sparse: torch.Tensor):
-        key = self.cache.key_of(self.name, self.module, grey[0, 0], sparse[0, 0])
-        hit = self.cache.get(self.name, key)
-        if hit is not None and tuple(hit[0].shape) == tuple(grey.shape[-2:]):
-            d, v = hit[0][None, None].to(grey), None if hit[1] is None else hit[1][None, None].to(grey)
-            return d, v
-        t0 = time.perf_counter()
-        d, v = self.module(grey, sparse)
-        nv = getattr(self.module, "predictive_noise_var", 0.0)
-        nv = float(nv.detach() if isinstance(nv, torch.Tensor) else nv)
-        self.cache.put(self.name, key, d[0, 0], None if v is None else v[0, 0], nv, (time.perf_counter() - t0) * 1e3)
-        return d, v
+        d, v, _, _ = run_densifier(self.module, grey[0, 0], sparse[0, 0], self.cache, self.name)
+        return d[None, None].to(grey), None if v is None else v[None, None].to(grey)

@@ -4,7 +4,6 @@ image detector's probability map)."""
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -12,7 +11,7 @@ from typing import Any
 import torch
 
 from fusionnet.data.frame import Frame
-from fusionnet.densify.cache import DensifiedCache
+from fusionnet.densify.cache import DensifiedCache, run_densifier
 from fusionnet.train.detectors import Detectors
 
 
@@ -27,28 +26,10 @@ class Densified:
     ms: float
 
 
-def predictive_noise(module, like: torch.Tensor) -> torch.Tensor:
-    """The variance a densifier says to add to its output variance for a measurement's predictive
-    variance (``predictive_noise_var``; 0 for methods that do not say)."""
-    nv = getattr(module, "predictive_noise_var", 0.0)
-    return torch.as_tensor(nv.detach() if isinstance(nv, torch.Tensor) else nv, dtype=like.dtype, device=like.device)
-
-
 def densify(module, frame: Frame, cache: DensifiedCache | None = None, name: str = "") -> Densified:
     """Run a densifier ``forward(grey (B,1,H,W), sparse (B,1,H,W)) -> (depth, variance | None)`` on a
     frame, or load its output from ``cache`` when the densifier is one ``cache`` keeps."""
-    key = cache.key(name, module, frame) if cache is not None and name in cache.names else None
-    if key is not None and (hit := cache.get(name, key)) is not None:
-        return Densified(*hit)
-    t0 = time.perf_counter()
-    with torch.inference_mode():
-        d, v = module(frame.grey[None, None], frame.sparse[None, None])
-    ms = (time.perf_counter() - t0) * 1e3
-    noise = float(predictive_noise(module, d))
-    out = Densified(d[0, 0], None if v is None else v[0, 0], noise, ms)
-    if key is not None:
-        cache.put(name, key, out.depth, out.variance, noise, ms)
-    return out
+    return Densified(*run_densifier(module, frame.grey, frame.sparse, cache, name))
 
 
 @dataclass

@@ -4,6 +4,7 @@ time; any change of settings, code fingerprint or input misses; a damaged entry 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from fusionnet.data.frame import Frame
@@ -35,10 +36,10 @@ def test_hit_equals_fresh_and_keeps_the_measured_time(tmp_path):
 def test_changes_miss_and_damage_is_recomputed(tmp_path):
     cache = DensifiedCache(tmp_path, ["cp", "nearest"])
     cp = CPDensifier(rank=4, iters=20)
-    k = cache.key("cp", cp, _frame())
-    assert cache.key("cp", CPDensifier(rank=5, iters=20), _frame()) != k  # settings
-    assert cache.key("cp", cp, _frame(shift=0.5)) != k  # input
-    assert cache.key("nearest", cp, _frame()) != k  # name
+    k = cache.key_of("cp", cp, _frame().grey, _frame().sparse)
+    assert cache.key_of("cp", CPDensifier(rank=5, iters=20), _frame().grey, _frame().sparse) != k  # settings
+    assert cache.key_of("cp", cp, _frame(shift=0.5).grey, _frame(shift=0.5).sparse) != k  # input
+    assert cache.key_of("nearest", cp, _frame().grey, _frame().sparse) != k  # name
     assert densifier_fingerprint(NearestDensifier()) != densifier_fingerprint(cp)  # class and source
     densify(cp, _frame(), cache, "cp")
     path = cache.path("cp", k)
@@ -77,8 +78,10 @@ def test_cached_densifier_for_the_heads(tmp_path, monkeypatch):
     grey = torch.stack((f0.grey, f1.grey))[:, None]
     sparse = torch.stack((f0.sparse, f1.sparse))[:, None]
     gp = GPDensifier()
-    # frame by frame (a batch pads windows of both frames alike: the same up to rounding only)
-    refs = [gp(grey[b : b + 1], sparse[b : b + 1]) for b in range(2)]
+    # frame by frame (a batch pads windows of both frames alike: the same up to rounding only), in
+    # inference mode as the cache computes them (the GP's in-place no-grad kernel rounds differently)
+    with torch.inference_mode():
+        refs = [gp(grey[b : b + 1], sparse[b : b + 1]) for b in range(2)]
     ref_d, ref_v = torch.cat([r[0] for r in refs]), torch.cat([r[1] for r in refs])
     cached = CachedDensifier(gp, tmp_path, "gp")
     d, v = cached(grey, sparse)
@@ -89,6 +92,10 @@ def test_cached_densifier_for_the_heads(tmp_path, monkeypatch):
     d2, v2 = cached(grey, sparse)
     assert not calls and torch.equal(d2, ref_d) and torch.equal(v2, ref_v)
     monkeypatch.undo()
+    with pytest.raises(ValueError, match="differ in shape"):  # the module's own checks, before any write
+        cached(grey[:1], sparse[:1, :, :, :-1])
+    with pytest.raises(ValueError, match="shape"):
+        cached(grey[0], sparse[0])
     other = CachedDensifier(GPDensifier(noise_std=0.2), tmp_path, "gp")
     other(grey[:1], sparse[:1])
     assert len(list((tmp_path / "gp").glob("*.npz"))) == 3
@@ -119,9 +126,12 @@ def test_head_inputs_show_progress_and_use_the_cache(tmp_path, monkeypatch):
         f.gt_free = torch.zeros(32, 64, dtype=torch.bool)
     near = NearestDensifier()
     cached = CachedDensifier(near, tmp_path, "nearest")
+    ref = near(frames[0].grey[None, None], frames[0].sparse[None, None])[0][0, 0]
     a = dm.DensifiedFrames(frames, cached)
+    assert len(list((tmp_path / "nearest").glob("*.npz"))) == 2
+    monkeypatch.setattr(near, "forward", lambda *_: pytest.fail("a cached frame was densified again"))
     b = dm.DensifiedFrames(frames, cached)
-    assert seen == ["densify head inputs"] * 2 and len(list((tmp_path / "nearest").glob("*.npz"))) == 2
+    assert seen == ["densify head inputs"] * 2
     for x, y in zip(a.items, b.items, strict=True):
         assert torch.equal(x["depth"], y["depth"])
-    assert torch.equal(a.items[0]["depth"][0], near(frames[0].grey[None, None], frames[0].sparse[None, None])[0][0, 0])
+    assert torch.equal(a.items[0]["depth"][0], ref)

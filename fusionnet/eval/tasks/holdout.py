@@ -22,8 +22,8 @@ from fusionnet.config import compose_option
 from fusionnet.data.frame import Frame
 from fusionnet.data.holdout import ring_holdout, ring_leave_one_out
 from fusionnet.data.sources import real_frames
+from fusionnet.densify.cache import predictive_noise
 from fusionnet.densify.gp_densifier import GPDensifier
-from fusionnet.eval.context import predictive_noise
 from fusionnet.eval.tables import markdown_table
 from fusionnet.eval.tasks.common import Log, build_densifiers, write_results
 from fusionnet.metrics.depth import depth_errors, uncertainty_metrics
