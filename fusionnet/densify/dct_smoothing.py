@@ -18,7 +18,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from fusionnet.densify.dct import dct2, idct2
+from fusionnet.densify.dct import BLOCKED_MIN, block_order, dct2, dct2_blocked, idct2, idct2_blocked
 from fusionnet.densify.nearest import nearest_fill
 from fusionnet.densify.patches import check_inputs, clean_sparse
 
@@ -70,6 +70,10 @@ def smoothn(
         raise ValueError("smoothn needs at least one observed value")
     H, W = y.shape
     lam2 = _lambda(H, W, y.dtype, y.device).square()
+    fwd, inv = dct2, idct2
+    if H * W >= BLOCKED_MIN:  # the same iteration with coefficients (and Lambda) in block order
+        fwd, inv = dct2_blocked, idct2_blocked
+        lam2 = lam2[block_order(H, y.device)][:, block_order(W, y.device)]
     gam, gam_s = lam2, None
     weighted = bool((w != 1).any())
     if z0 is None:
@@ -92,12 +96,12 @@ def smoothn(
         change = math.inf
         while change > tol and it < max_iter:
             it += 1
-            dct_y = dct2(wtot * (y - z) + z)
+            dct_y = fwd(wtot * (y - z) + z)
             if auto and (it & (it - 1)) == 0:  # GCV at iterations 1, 2, 4, 8, ...
                 best = None
                 for ls in log_s:
                     gam = 1 / (1 + 10**ls * lam2)
-                    yhat = idct2(gam * dct_y)
+                    yhat = inv(gam * dct_y)
                     rss = float((wtot * (y - yhat) ** 2).sum())
                     trh = float(gam.sum())
                     score = rss / n_obs / (1 - trh / n) ** 2
@@ -106,7 +110,7 @@ def smoothn(
                 s = best[1]
             if gam_s != s:  # Gamma changes only with s
                 gam, gam_s = 1 / (1 + s * lam2), s
-            z_new = rf * idct2(gam * dct_y) + (1 - rf) * z
+            z_new = rf * inv(gam * dct_y) + (1 - rf) * z
             change = float(torch.linalg.vector_norm(z - z_new) / torch.linalg.vector_norm(z_new).clamp_min(1e-30))
             z = z_new
             if not weighted:

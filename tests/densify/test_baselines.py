@@ -34,6 +34,35 @@ def test_dct_matches_scipy_and_inverts(n, matrix, monkeypatch):
     assert torch.allclose(idct2(dct2(y)), y, atol=1e-12)
 
 
+@pytest.mark.parametrize("shape", [(1, 1), (2, 3), (7, 8), (9, 16), (12, 5)])
+def test_blocked_dct_matches_scipy_in_block_order(shape):
+    """The folded transforms equal scipy's 2-D DCT with even frequencies first (odd and even sizes,
+    a batch dimension) and invert."""
+    from fusionnet.densify.dct import block_order, dct2_blocked, idct2_blocked
+
+    H, W = shape
+    x = torch.randn(2, H, W, dtype=torch.float64)
+    ref = sfft.dctn(x.numpy(), axes=(-2, -1), norm="ortho")[:, block_order(H).numpy()][:, :, block_order(W).numpy()]
+    np.testing.assert_allclose(dct2_blocked(x).numpy(), ref, atol=1e-12)
+    assert torch.allclose(idct2_blocked(dct2_blocked(x)), x, atol=1e-12)
+    y = dct2_blocked(x.float())
+    assert y.dtype == torch.float32 and float((y.double() - torch.from_numpy(ref)).abs().max()) < 1e-4
+
+
+def test_smoothn_blocked_equals_plain(monkeypatch):
+    """smoothn gives the same field whichever transform it iterates with (robust, weighted, GCV)."""
+    ds = importlib.import_module("fusionnet.densify.dct_smoothing")
+    g = torch.Generator().manual_seed(3)
+    y = torch.randn(33, 40, generator=g, dtype=torch.float64).cumsum(0).cumsum(1) / 10
+    w = (torch.rand(33, 40, generator=g) < 0.2).double()
+    out = {}
+    for lim in (1, 10**9):
+        monkeypatch.setattr(ds, "BLOCKED_MIN", lim)
+        out[lim] = [ds.smoothn(y, w, s, robust=True)[0] for s in (3.0, None)]
+    for a, b in zip(out[1], out[10**9], strict=True):
+        assert float((a - b).abs().max()) < 1e-9
+
+
 def _smooth_field(H=40, W=50, missing=0.8, seed=0):
     g = torch.Generator().manual_seed(seed)
     r = torch.arange(H, dtype=torch.float64)[:, None]
