@@ -12,7 +12,13 @@ terms could reach on the scored returns:
 3. an *oracle*: the variance ``c0 v + c1 spread + c2`` (v the GP's predictive variance at unit
    calibration) fitted for cov1 = 0.683 and cov2 = 0.954 *on the scored returns themselves*, and the
    coverages it reaches; and how many of the worst scored errors lie where the spread term is high.
-   The scored returns are read here only to diagnose; nothing is written but the JSON report.
+   The scored returns are read here only to diagnose; nothing is written but the JSON report;
+4. a gap scan: unmerged inner splits with input rings ``1 in g`` (g = 2k, 3k, 4k; targets the other
+   input rings) beside the scored protocol (g = k), and the ±1σ scale each needs at spread weight 10:
+   whether the scored scale could be extrapolated from splits the input allows;
+5. per frame, the scale that gives ±1σ 0.683 on its own scored returns and the ±2σ coverage it then
+   gives, for several spread weights: how far apart frames are (a scale calibrated on other frames'
+   rings would miss by as much) and the best ±2σ any Gaussian scale reaches with ±1σ at nominal.
 
     python scripts/explore_calibration.py [--data kitti_object] [--densifier gp_kitti]
 """
@@ -127,6 +133,34 @@ def main() -> None:
     report["oracle"] = {"coef": c, "cov1": c1, "cov2": c2}
     fit = f"var = {c[0]:.3g} v + {c[1]:.3g} spread + {c[2]:.3g}"
     print(f"oracle on the scored returns: {fit}: cov1 {c1:.3f}, cov2 {c2:.3f}")
+    gaps = {k: sets["scored"]}
+    for g in (2 * k, 3 * k, 4 * k):
+        parts = []
+        for f in frames:
+            inp, tgt = f.ring % g == 0, (f.ring % k == 0) & (f.ring % g != 0)
+            sa = project_to_depth_map(f.points[inp], f.camera, f.extrinsics)
+            tb = project_to_depth_map(f.points[tgt], f.camera, f.extrinsics)
+            parts.append(terms(gp, f.grey, sa, torch.where(sa > 0, torch.zeros_like(tb), tb)))
+        gaps[g] = pooled(parts)
+    print("\n| input rings 1 in | n | abs error q50 (m) | ±1σ scale at b = 10 |\n|---|---|---|---|")
+    report["gap_scan"] = []
+    for g, (e, v, sp) in gaps.items():
+        a1 = float(torch.quantile((e / (v + 10 * sp).sqrt()).abs(), 0.6827)) ** 2
+        q50 = float(torch.quantile(e.abs(), 0.5))
+        report["gap_scan"].append({"keep_every": g, "scored": g == k, "n": e.numel(), "q50": q50, "a1_b10": a1})
+        print(f"| {g}{' (scored)' if g == k else ''} | {e.numel()} | {q50:.3f} | {a1:.4g} |")
+    per_frame = [terms(gp, f.grey, h.sparse, h.target) for f in frames for h in [ring_holdout(f, k)]]
+    print("\n| spread weight b | per frame: ±1σ scale / ±2σ coverage at that scale |\n|---|---|")
+    report["per_frame"] = []
+    for b in (0.0, 1.0, 10.0, 100.0, 1000.0):
+        cells = []
+        for f, (e, v, sp) in zip(frames, per_frame, strict=True):
+            z = (e / (v + b * sp).sqrt()).abs()
+            a1 = float(torch.quantile(z, 0.6827)) ** 2
+            c2 = float((z < 2 * math.sqrt(a1)).double().mean())
+            cells.append(f"{a1:.3g} / {c2:.3f}")
+            report["per_frame"].append({"frame": f.name, "b": b, "a1": a1, "cov2_at_a1": c2})
+        print(f"| {b:g} | " + " ; ".join(cells) + " |")
     Path("outputs").mkdir(exist_ok=True)
     Path("outputs/explore_calibration.json").write_text(json.dumps(report, indent=1))
 
