@@ -29,6 +29,15 @@ def _lambda(h: int, w: int, dtype, device) -> torch.Tensor:
     return lr[:, None] + lc[None, :]
 
 
+def _transforms(lam2: torch.Tensor):
+    """The 2-D DCT pair smoothn iterates with and ``Lambda^2`` in its coefficient order: the
+    blocked transforms (``Lambda`` permuted alike) on maps of at least ``BLOCKED_MIN`` pixels."""
+    H, W = lam2.shape
+    if H * W < BLOCKED_MIN:
+        return dct2, idct2, lam2
+    return dct2_blocked, idct2_blocked, lam2[block_order(H, lam2.device)][:, block_order(W, lam2.device)]
+
+
 def _bisquare(r: torch.Tensor, w: torch.Tensor, h: float) -> torch.Tensor:
     obs = w > 0
     rr = r[obs]
@@ -69,11 +78,7 @@ def smoothn(
     if not (w > 0).any():
         raise ValueError("smoothn needs at least one observed value")
     H, W = y.shape
-    lam2 = _lambda(H, W, y.dtype, y.device).square()
-    fwd, inv = dct2, idct2
-    if H * W >= BLOCKED_MIN:  # the same iteration with coefficients (and Lambda) in block order
-        fwd, inv = dct2_blocked, idct2_blocked
-        lam2 = lam2[block_order(H, y.device)][:, block_order(W, y.device)]
+    fwd, inv, lam2 = _transforms(_lambda(H, W, y.dtype, y.device).square())
     gam, gam_s = lam2, None
     weighted = bool((w != 1).any())
     if z0 is None:
