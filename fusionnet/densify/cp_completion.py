@@ -6,8 +6,9 @@ model ``T ~ sum_r a_r o b_r o c_r`` is fitted by minimising the weighted least s
 ``0.5 ||Wt * (T - [[A, B, C]])||^2 + 0.5 lambda (||A||^2 + ||B||^2 + ||C||^2)`` with L-BFGS,
 in torch (any device). Each slice is standardised first (depth by its observed mean and
 standard deviation, grey likewise) so both count equally. For three-mode tensors (the densifier's)
-the loss's gradient is written out as batched matrix products instead of autograd through
-``einsum``: 4.6x faster on a 512 x 256 scenario frame (~0.6 s instead of ~2.8 s, 150 iterations).
+the loss's gradient is written out by hand instead of autograd through ``einsum``: the fully
+known grey slice by dense products, the sparse depth slice on its returns only
+(:func:`_three_mode_closure`).
 """
 
 from __future__ import annotations
@@ -94,27 +95,59 @@ def cp_wopt(
 
 def _three_mode_closure(t: torch.Tensor, weights: torch.Tensor, factors: list[torch.Tensor], reg: float):
     """The CP-WOPT loss of an (I, J, K) tensor with its gradient by hand (an L-BFGS closure that
-    sets ``.grad``): every term is a batched (K, I, J) x (J, R) product, ~10x faster than autograd
-    through ``einsum``, the same loss and gradient up to rounding. Slices are kept mode-3 first."""
-    tk = t.permute(2, 0, 1).contiguous()  # (K, I, J)
-    w2 = weights.permute(2, 0, 1).square().contiguous()  # d/dX of 0.5 ||W (T - X)||^2 is W^2 (X - T)
+    sets ``.grad``), slice by slice along the third mode, instead of autograd through ``einsum``:
+
+    * a slice whose weights are one constant ``w`` (the densifier's grey image) densely, by three
+      (I, J) x (J, R) products: ``X_k = A D_k B^T`` with ``D_k = diag(c_k)``, ``G = w^2 (X_k - T_k)``,
+      ``dA = G B D_k``, ``dB = G^T A D_k``, ``dc_k = diag(A^T G B)``;
+    * the other slices (the sparse depth) on their weighted entries only, ``O(nnz R)``.
+
+    The same loss and gradient as autograd up to rounding (tested)."""
     A, B, C = factors
+    dense, sparse = [], []
+    for k in range(t.shape[2]):
+        w = weights[..., k]
+        w0 = w.reshape(-1)[0]
+        if bool((w == w0).all()):
+            if float(w0) > 0:
+                dense.append((k, float(w0) ** 2, t[..., k].contiguous()))
+        else:
+            sparse.append((k, torch.nonzero(w > 0, as_tuple=True)))
+    if sparse:
+        ii = torch.cat([ij[0] for _, ij in sparse])
+        jj = torch.cat([ij[1] for _, ij in sparse])
+        kk = torch.cat([torch.full_like(ij[0], k) for k, ij in sparse])
+        w2 = weights[ii, jj, kk].square()
+        tv = t[ii, jj, kk]
 
     @torch.no_grad()
     def closure():
-        AC = A[None] * C[:, None, :]  # (K, I, R)
-        r = AC @ B.T - tk  # (K, I, J): X - T
-        G = w2 * r  # the loss's gradient w.r.t. X
-        loss = 0.5 * (G * r).sum()
-        GB = G @ B  # (K, I, R)
-        gA = (GB * C[:, None, :]).sum(0)
-        gB = (G.transpose(1, 2) @ A * C[:, None, :]).sum(0)
-        gC = (GB * A[None]).sum(1)
+        gA, gB, gC = torch.zeros_like(A), torch.zeros_like(B), torch.zeros_like(C)
+        loss = A.new_zeros(())
+        for k, w2k, tk in dense:
+            ck = C[k]
+            r = torch.addmm(tk, A * ck, B.T, alpha=1, beta=-1)  # X_k - T_k
+            g = r * w2k if w2k != 1.0 else r
+            loss = loss + 0.5 * (g * r).sum()
+            gb = g @ B  # (I, R)
+            gA += gb * ck
+            gB += (g.T @ A) * ck
+            gC[k] += (gb * A).sum(0)
+        if sparse:
+            ab = A.index_select(0, ii) * B.index_select(0, jj)  # (nnz, R)
+            cs = C.index_select(0, kk)
+            r = (ab * cs).sum(1) - tv
+            g = w2 * r
+            loss = loss + 0.5 * (g * r).sum()
+            gc = g[:, None] * cs
+            gA.index_add_(0, ii, gc * B.index_select(0, jj))
+            gB.index_add_(0, jj, gc * A.index_select(0, ii))
+            gC.index_add_(0, kk, g[:, None] * ab)
         if reg:
             loss = loss + 0.5 * reg * sum((f * f).sum() for f in factors)
             gA, gB, gC = gA + reg * A, gB + reg * B, gC + reg * C
-        for f, g in zip(factors, (gA, gB, gC), strict=True):
-            f.grad = g
+        for f, gr in zip(factors, (gA, gB, gC), strict=True):
+            f.grad = gr
         return loss
 
     return closure

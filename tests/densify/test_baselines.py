@@ -118,14 +118,23 @@ def test_cp_hand_gradient_matches_autograd():
     g = torch.Generator().manual_seed(3)
     T = torch.randn(7, 5, 3, generator=g, dtype=torch.float64)
     W = torch.rand(T.shape, generator=g, dtype=torch.float64) * (torch.rand(T.shape, generator=g) < 0.7)
-    fs = [torch.randn(d, 4, generator=g, dtype=torch.float64, requires_grad=True) for d in T.shape]
-    loss = 0.5 * (W * (T - cp_reconstruct(fs))).square().sum() + 0.5 * 0.3 * sum((f * f).sum() for f in fs)
-    ref = torch.autograd.grad(loss, fs)
-    hand = [f.detach().clone() for f in fs]
-    got = _three_mode_closure(T, W, hand, 0.3)()
-    assert abs(float(got) - loss.item()) < 1e-10 * loss.item()
-    for f, r in zip(hand, ref, strict=True):
-        torch.testing.assert_close(f.grad, r, rtol=1e-10, atol=1e-12)
+    for const in (None, 0.7, 0.0):  # slice 0 sparse, or one constant weight (Gram path), or absent
+        if const is not None:
+            W[..., 0] = const
+        for reg in (0.0, 0.3):
+            fs = [torch.randn(d, 4, generator=g, dtype=torch.float64, requires_grad=True) for d in T.shape]
+            loss = 0.5 * (W * (T - cp_reconstruct(fs))).square().sum() + 0.5 * reg * sum((f * f).sum() for f in fs)
+            ref = torch.autograd.grad(loss, fs)
+            hand = [f.detach().clone() for f in fs]
+            got = _three_mode_closure(T, W, hand, reg)()
+            assert abs(float(got) - loss.item()) < 1e-10 * loss.item()
+            for f, r in zip(hand, ref, strict=True):
+                torch.testing.assert_close(f.grad, r, rtol=1e-10, atol=1e-12)
+    # float32 factors get float32 gradients
+    hand = [f.detach().float() for f in fs]
+    _three_mode_closure(T.float(), W.float(), hand, 0.3)()
+    assert all(f.grad.dtype == torch.float32 for f in hand)
+    torch.testing.assert_close(hand[0].grad.double(), ref[0], rtol=1e-4, atol=1e-4)
     T4 = cp_reconstruct([torch.randn(d, 2, generator=g, dtype=torch.float64) for d in (6, 5, 4, 3)])
     est = cp_reconstruct(cp_wopt(T4, torch.ones_like(T4), 2, iters=300, seed=1))
     assert ((est - T4).norm() / T4.norm()).item() < 1e-3
