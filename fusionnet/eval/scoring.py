@@ -24,8 +24,8 @@ class ConfusionTable:
             raise ValueError(f"{key}: prediction {tuple(pred.shape)} and ground truth {tuple(gt.shape)} differ")
         if key not in self._metrics:
             self._metrics[key] = BinaryStatScores(validate_args=False)
-        if pred.numel():
-            self._metrics[key].update(pred.reshape(-1).long(), gt.reshape(-1).long())
+        if pred.numel():  # booleans as they are: the same counts as long tensors, without the copies
+            self._metrics[key].update(pred.reshape(-1), gt.reshape(-1))
 
     def keys(self) -> list[tuple]:
         return list(self._metrics)
@@ -67,6 +67,38 @@ def hazard_counts(
     return int(visible.sum()), int((visible & (blocked >= 0.5 * count)).sum())
 
 
+class FrameHazards:
+    """One frame's hazard pixels in each region, gathered once: :meth:`counts` then gives
+    :func:`hazard_counts` of any method's prediction from those pixels alone (a method and region
+    costs a bincount over the hazards' pixels instead of two scans of the image).
+
+    Args:
+        instance: (H, W) hazard instance ids (0 = none).
+        regions: name -> (H, W) bool region mask.
+    """
+
+    def __init__(self, instance: torch.Tensor, regions: dict[str, torch.Tensor], min_pixels: int = 10):
+        inst = instance.reshape(-1).long()
+        self.min_pixels = min_pixels
+        self._regions: dict[str, tuple] = {}
+        for name, reg in regions.items():
+            if reg.shape != instance.shape:
+                raise ValueError(f"region {name!r} {tuple(reg.shape)} and instances {tuple(instance.shape)} differ")
+            idx = torch.nonzero(reg.reshape(-1) & (inst > 0)).squeeze(1)
+            ids = inst[idx]
+            n = int(ids.max()) + 1 if ids.numel() else 0
+            self._regions[name] = (idx, ids, n, torch.bincount(ids, minlength=n)[1:])
+
+    def counts(self, region: str, pred_free: torch.Tensor) -> tuple[int, int]:
+        """``(visible, detected)`` of ``pred_free`` (H, W) in ``region``; see :func:`hazard_counts`."""
+        idx, ids, n, count = self._regions[region]
+        if n == 0:
+            return 0, 0
+        blocked = torch.bincount(ids, weights=(~pred_free.reshape(-1)[idx]).double(), minlength=n)[1:]
+        visible = count >= self.min_pixels
+        return int(visible.sum()), int((visible & (blocked >= 0.5 * count)).sum())
+
+
 class HazardTable:
     """Visible / detected hazard instances per key, summed over frames."""
 
@@ -74,10 +106,13 @@ class HazardTable:
         self._n: dict[tuple, list[int]] = {}
 
     def update(self, key: tuple, pred_free, instance, region, min_pixels: int = 10) -> None:
-        v, d = hazard_counts(pred_free, instance, region, min_pixels)
+        self.add(key, *hazard_counts(pred_free, instance, region, min_pixels))
+
+    def add(self, key: tuple, visible: int, detected: int) -> None:
+        """Add one frame's counts (e.g. from :meth:`FrameHazards.counts`)."""
         acc = self._n.setdefault(key, [0, 0])
-        acc[0] += v
-        acc[1] += d
+        acc[0] += visible
+        acc[1] += detected
 
     def scores(self, *keys: tuple) -> dict:
         """``hazards`` (visible instances, summed over frames) and ``hazard_recall`` (NaN if none)."""

@@ -79,14 +79,16 @@ def trace_free(
     """
     n = spec.cells
     dev = targets.device
-    free = torch.zeros(n, n, dtype=torch.int32, device=dev)
+    free = torch.zeros(n * n + 1, dtype=torch.int32, device=dev)  # the last bin collects what is not free
     o = torch.tensor(origin, dtype=targets.dtype, device=dev)
     step = spec.resolution / 2
+    half, res = spec.size / 2, spec.resolution
     max_t = float(reach.max()) if reach.numel() else 0.0
     max_t = min(max_t, spec.size * math.sqrt(2) / 2 + abs(origin[0]) + abs(origin[1]))
     ts_all = torch.arange(0.0, max_t + step, step, dtype=targets.dtype, device=dev)
     if include_end is None:
         include_end = torch.zeros(targets.shape[0], dtype=torch.bool, device=dev)
+    blocked_flat = torch.cat((blocked.reshape(-1), blocked.new_zeros(1)))
     order = torch.argsort(reach)  # chunks of rays of similar reach: each samples only up to its own
     for s in range(0, targets.shape[0], chunk):  # samples along rays are vectorised
         idx = order[s : s + chunk]
@@ -94,18 +96,27 @@ def trace_free(
         d = tg - o
         dn = d / torch.linalg.vector_norm(d, dim=1, keepdim=True).clamp_min(1e-9)
         ts = ts_all[: int(torch.searchsorted(ts_all, rc.max()))]  # samples at or past the reach count for nothing
-        pts = o + dn[:, None, :] * ts[None, :, None]  # (n, K, 2)
-        i, j, inside = spec.cell_of(pts)
-        hit_block = blocked[i, j] & inside
+        # the cells of the samples o + dn t (the arithmetic of GridSpec.cell_of, per axis; a
+        # non-finite sample fails the range tests), as flat indices, n * n outside the grid
+        ci = torch.floor((o[0] + dn[:, 0:1] * ts[None]).add_(half).div_(res))
+        cj = torch.floor((o[1] + dn[:, 1:2] * ts[None]).add_(half).div_(res))
+        inside = (ci >= 0) & (ci < n) & (cj >= 0) & (cj < n)
+        if n * n < 1 / torch.finfo(ci.dtype).eps:  # flat indices exact in the samples' dtype
+            cell = torch.where(inside, ci.mul_(n).add_(cj), float(n * n)).long()
+        else:
+            cell = torch.where(inside, ci.long() * n + cj.long(), n * n)
+        hit_block = blocked_flat[cell]
         end_cell = ts[None] >= rc[:, None] - step  # the last half cell before the return
         before = (ts[None] < rc[:, None]) & ~(end_cell & ~ie[:, None])
-        stop = torch.cumsum((hit_block & (ts[None] < rc[:, None] - step)).int(), 1) > 0
-        ok = inside & before & ~stop & ~hit_block
-        free += _count(i, j, ok, n, dev)
+        # a ray stops from its first blocked sample before the last half cell on (argmax: first True)
+        halt = hit_block & (ts[None] < rc[:, None] - step)
+        first = torch.where(halt.any(1), halt.to(torch.uint8).argmax(1), ts.numel())
+        ok = before & ~hit_block & (torch.arange(ts.numel(), device=dev)[None] < first[:, None])
+        free += torch.bincount(torch.where(ok, cell, n * n).reshape(-1), minlength=n * n + 1).to(torch.int32)
         # a floor return's own cell is free too (unless something blocks it)
         ei, ej, ein = spec.cell_of(tg)
-        free += _count(ei, ej, ein & ie & ~blocked[ei, ej], n, dev)
-    return free
+        free[:-1] += _count(ei, ej, ein & ie & ~blocked[ei, ej], n, dev).reshape(-1)
+    return free[:-1].view(n, n)
 
 
 def lidar_grid(

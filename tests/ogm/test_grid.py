@@ -165,3 +165,54 @@ def test_visibility_cut_matches_a_per_cell_reference_for_any_origin(keep_table, 
         got = visibility_cut(state, spec, origin).numpy()
         np.testing.assert_array_equal(got, _visibility_reference(state, spec, origin))
     assert any(k[0] == 0.5 for k in grid._SIGHT_LINES) == keep_table
+
+
+def _trace_free_reference(targets, reach, blocked, spec, origin, include_end):
+    """trace_free ray by ray and sample by sample (Python loops, the same float32 arithmetic)."""
+    from fusionnet.ogm.grid import trace_free  # noqa: F401  (the function under test, for its docstring)
+
+    n, step = spec.cells, spec.resolution / 2
+    o = torch.tensor(origin, dtype=targets.dtype)
+    max_t = min(float(reach.max()), spec.size * math.sqrt(2) / 2 + abs(origin[0]) + abs(origin[1]))
+    ts = torch.arange(0.0, max_t + step, step, dtype=targets.dtype)
+    free = torch.zeros(n, n, dtype=torch.int32)
+    for r in range(targets.shape[0]):
+        d = targets[r] - o
+        dn = d / torch.linalg.vector_norm(d).clamp_min(1e-9)
+        rc, ie = reach[r], bool(include_end[r])
+        for t in ts:
+            if not t < rc:
+                break
+            i = int(torch.floor((o[0] + dn[0] * t + spec.size / 2) / spec.resolution))
+            j = int(torch.floor((o[1] + dn[1] * t + spec.size / 2) / spec.resolution))
+            inside = 0 <= i < n and 0 <= j < n
+            if inside and blocked[i, j]:
+                if t < rc - step:
+                    break  # the ray stops here
+                continue
+            if inside and (t < rc - step or ie):
+                free[i, j] += 1
+        ei, ej, ein = spec.cell_of(targets[r])
+        if ie and ein and not blocked[ei, ej]:
+            free[ei, ej] += 1
+    return free
+
+
+@pytest.mark.parametrize("spec", [GridSpec(0.5, 12.0), GridSpec(0.004, 12.0)])  # float and int64 cell paths
+def test_trace_free_matches_ray_by_ray_reference(spec):
+    from fusionnet.ogm.grid import trace_free
+
+    g = torch.Generator().manual_seed(4)
+    ang = torch.rand(12, generator=g) * 2 * math.pi
+    rng = 1 + torch.rand(12, generator=g) * 7
+    targets = torch.stack((rng * torch.cos(ang), rng * torch.sin(ang)), 1)
+    include_end = torch.rand(12, generator=g) < 0.5
+    n = spec.cells
+    blocked = torch.zeros(n, n, dtype=torch.bool)
+    i, j, _ = spec.cell_of(torch.tensor([[2.5, 0.4], [-3.0, -2.0], [0.5, 4.5]]))
+    blocked[i, j] = True
+    for origin in ((0.0, 0.0), (0.3, -0.2)):
+        got = trace_free(targets, rng, blocked, spec, origin, include_end, chunk=5)
+        ref = _trace_free_reference(targets, rng, blocked, spec, origin, include_end)
+        assert got.sum() > 0
+        torch.testing.assert_close(got, ref, rtol=0, atol=0)

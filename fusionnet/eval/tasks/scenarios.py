@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
+import torch
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
@@ -15,7 +16,7 @@ from fusionnet.densify.cache import DensifiedCache
 from fusionnet.eval.context import FrameContext
 from fusionnet.eval.regions import region_masks
 from fusionnet.eval.report import scenario_markdown
-from fusionnet.eval.scoring import ConfusionTable, HazardTable
+from fusionnet.eval.scoring import ConfusionTable, FrameHazards, HazardTable
 from fusionnet.eval.tasks.common import Log, build_densifiers, build_methods, write_results
 from fusionnet.eval.tasks.motion import motion_spread
 from fusionnet.geometry.lidar import VLP16
@@ -97,6 +98,10 @@ def score_frame(ctx: FrameContext, methods: dict, tables, scenario, regions, fai
     f = ctx.frame
     table, hazards = tables
     region = region_masks(f, VLP16, regions)
+    # per region, once per frame: its pixels, their ground truth and the hazards' pixels
+    flat = {r: torch.nonzero(m.reshape(-1)).squeeze(1) for r, m in region.items()}
+    gt = {r: f.gt_free.reshape(-1)[idx] for r, idx in flat.items()}
+    haz = FrameHazards(f.gt_instance, region) if f.gt_instance is not None else None
     out = {}
     for mname, method in methods.items():
         try:
@@ -109,11 +114,12 @@ def score_frame(ctx: FrameContext, methods: dict, tables, scenario, regions, fai
             continue
         for row, mask in out[mname].items():
             table.owner[row] = mname
-            for rname, rmask in region.items():
+            mflat = mask.reshape(-1)
+            for rname, idx in flat.items():
                 key = (f"scenario{scenario}", row, rname)
-                table.update(key, mask[rmask], f.gt_free[rmask])
-                if f.gt_instance is not None:
-                    hazards.update(key, mask, f.gt_instance, rmask)
+                table.update(key, mflat[idx], gt[rname])
+                if haz is not None:
+                    hazards.add(key, *haz.counts(rname, mask))
     return out
 
 

@@ -1,0 +1,46 @@
+import pytest
+import torch
+
+from fusionnet.eval.scoring import ConfusionTable, FrameHazards, hazard_counts
+
+
+@pytest.mark.parametrize("min_pixels", [0, 1, 10])
+def test_frame_hazards_equal_hazard_counts(min_pixels):
+    """The per-frame precomputation gives hazard_counts' answer for every region and prediction
+    (regions without hazards, an empty region, instances outside a region, min_pixels 0)."""
+    g = torch.Generator().manual_seed(1)
+    inst = torch.zeros(40, 60, dtype=torch.uint8)
+    for k, (r, c, h, w) in enumerate([(2, 3, 8, 9), (20, 30, 3, 4), (30, 5, 6, 20), (10, 50, 2, 2)], start=1):
+        inst[r : r + h, c : c + w] = k
+    regions = {
+        "all": torch.ones(40, 60, dtype=torch.bool),
+        "left": torch.zeros(40, 60, dtype=torch.bool).index_fill_(1, torch.arange(25), True),
+        "none": torch.zeros(40, 60, dtype=torch.bool),
+        "no_hazard": torch.zeros(40, 60, dtype=torch.bool).index_fill_(0, torch.tensor([39]), True),
+        "random": torch.rand(40, 60, generator=g) < 0.5,
+    }
+    fh = FrameHazards(inst, regions, min_pixels)
+    seen = 0
+    for _ in range(5):
+        pred = torch.rand(40, 60, generator=g) < torch.rand((), generator=g)
+        for name, reg in regions.items():
+            ref = hazard_counts(pred, inst, reg, min_pixels)
+            assert fh.counts(name, pred) == ref
+            seen += ref[0]
+    assert seen > 0
+    with pytest.raises(ValueError, match="differ"):
+        FrameHazards(inst, {"bad": torch.ones(4, 4, dtype=torch.bool)})
+
+
+def test_confusion_table_counts_booleans():
+    g = torch.Generator().manual_seed(2)
+    pred, gt = torch.rand(500, generator=g) < 0.4, torch.rand(500, generator=g) < 0.6
+    t = ConfusionTable()
+    t.update(("a",), pred, gt)
+    tp, fp, tn, fn = t.counts(("a",))
+    assert (tp, fp, tn, fn) == (
+        int((pred & gt).sum()),
+        int((pred & ~gt).sum()),
+        int((~pred & ~gt).sum()),
+        int((~pred & gt).sum()),
+    )
