@@ -142,7 +142,7 @@ def holdout_fit(a, frames, k, t0) -> None:
         + f" --out {a.out}",
         f"# Grid of {len(rows)} settings scored on the scale-matched hold-out inside the input rings (1 in {k})",
         f"# of {len(frames)} frames (pooled RMSE {rows[0]['rmse']:.3f} m); intervals calibrated there (±1σ 0.683,",
-        f"# ±2σ {cov2:.3f}: spread_variance, variance_scale). The scored rings were never used.",
+        f"# ±2σ {cov2:.3f}: spread_variance, variance_scale). {honesty(a.data, k)}",
         "defaults:",
         f"  - {a.base}",
         "  - _self_",
@@ -166,6 +166,21 @@ def holdout_fit(a, frames, k, t0) -> None:
     for r in rows[:10]:
         print("| " + " | ".join([*(f"{r[key]:g}" for key in grid), f"{r['rmse']:.3f}"]) + " |")
     print(json.dumps({key: val for key, val in report.items() if key != "grid_rows"}, indent=1))
+
+
+def honesty(data: str, k: int) -> str:
+    """What the fit read, for the config's header: only rings ``ring % k == 0``. Under the keep-every
+    protocol those are the input and the scored rings never reach the fit; under leave-one-out
+    every ring is scored in turn, so only the others are a clean hold-out."""
+    with hydra_context():
+        protocol = compose("eval", overrides=[f"data={data}"]).data.get("protocol", "every")
+    if protocol == "leave_one_out":
+        clean = f"rings with ring % {k} != 0"
+        return (
+            f"Only rings ring % {k} == 0 were read; leave-one-out scores every ring, so the clean hold-out "
+            f"is the {clean} (data.loo_rings)."
+        )
+    return "The scored rings were never used."
 
 
 def main() -> None:
@@ -208,7 +223,7 @@ def main() -> None:
     lines = [
         f"# Fitted by: python scripts/fit_gp.py --data {a.data} --base {a.base} --out {a.out}",
         f"# ML-II on the input rings (1 in {k}) of {len(frames)} frames; variance calibrated on a hold-out",
-        f"# inside them (inner ±1σ coverage {before:.3f} -> {after:.3f}). The scored rings were never used.",
+        f"# inside them (inner ±1σ coverage {before:.3f} -> {after:.3f}). {honesty(a.data, k)}",
         "defaults:",
         f"  - {a.base}",
         "  - _self_",

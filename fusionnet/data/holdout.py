@@ -6,6 +6,7 @@ held-out rings (and not by the kept ones). The held-out returns are never part o
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import torch
@@ -48,14 +49,27 @@ def ring_holdout(frame: Frame, keep_every: int = 4, offset: int = 0) -> HoldoutS
     return HoldoutSplit(sparse, target, rings)
 
 
-def ring_leave_one_out(frame: Frame):
+def ring_leave_one_out(frame: Frame, rings: Iterable[int] | None = None):
     """Yield one split per ring: every other ring is the input, that ring is the target (the VLP-16
-    protocol: with 16 beams, dropping 3 of 4 would leave too little)."""
+    protocol: with 16 beams, dropping 3 of 4 would leave too little). ``rings``: hold out only these
+    (e.g. the rings a fitted config never read), in the order given.
+
+    Raises:
+        ValueError: when the frame has no ring index, or ``rings`` is empty or names a ring the
+            frame does not have.
+    """
     if frame.ring is None:
         raise ValueError(f"{frame.name}: no ring index (use fusionnet.geometry.estimate_rings first)")
-    for r in sorted(int(x) for x in torch.unique(frame.ring)):
+    have = sorted(int(x) for x in torch.unique(frame.ring))
+    order = have if rings is None else [int(r) for r in rings]
+    if not order:
+        raise ValueError(f"{frame.name}: no ring to hold out")
+    missing = sorted(set(order) - set(have))
+    if missing:
+        raise ValueError(f"{frame.name}: rings {missing} to hold out are not in the frame (it has {have})")
+    for r in order:
         held = frame.ring == r
         sparse = project_to_depth_map(frame.points[~held], frame.camera, frame.extrinsics)
         target = project_to_depth_map(frame.points[held], frame.camera, frame.extrinsics)
         target = torch.where(sparse > 0, torch.zeros_like(target), target)
-        yield HoldoutSplit(sparse, target, [x for x in sorted(int(v) for v in torch.unique(frame.ring)) if x != r])
+        yield HoldoutSplit(sparse, target, [x for x in have if x != r])

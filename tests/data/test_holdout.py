@@ -23,3 +23,20 @@ def test_held_out_returns_never_reach_the_input():
         assert r not in sp.kept_rings
         assert torch.equal(sp.sparse, project_to_depth_map(f.points[f.ring != r], f.camera, f.extrinsics))
         assert not ((sp.sparse > 0) & (sp.target > 0)).any()
+
+
+def test_leave_one_out_on_chosen_rings():
+    """``rings`` holds out only those (the same splits as the full protocol's), and bad lists raise."""
+    import pytest
+
+    f = read_vlp16_sample(need(VLP16_ROOT))
+    full = list(ring_leave_one_out(f))
+    odd = list(ring_leave_one_out(f, [1, 3, 5, 7, 9, 11, 13, 15]))
+    assert len(odd) == 8
+    for r, sp in zip(range(1, 16, 2), odd, strict=True):
+        assert torch.equal(sp.target, full[r].target) and torch.equal(sp.sparse, full[r].sparse)
+        assert sp.kept_rings == [x for x in range(16) if x != r]
+    with pytest.raises(ValueError, match="not in the frame"):
+        list(ring_leave_one_out(f, [3, 16]))
+    with pytest.raises(ValueError, match="no ring"):
+        list(ring_leave_one_out(f, []))

@@ -120,3 +120,21 @@ def test_fill_rows_score_the_gp_mean_alone(tmp_path):
     (ref,) = evaluate_holdout([f], {"fill": prior}, keep_every=4, dataset="kitti")
     assert by["depth:gp_kitti:fill"]["rmse"] == pytest.approx(ref["rmse"], rel=1e-6)
     assert by["depth:gp_kitti"]["rmse"] < by["depth:gp_kitti:fill"]["rmse"]  # on KITTI the GP adds to its fill
+
+
+def test_loo_rings_score_only_those_rings(tmp_path):
+    """``data.loo_rings`` through the task: the scored returns are those of the listed rings' splits;
+    on the keep-every protocol it is a clear error."""
+    from fusionnet.data.holdout import ring_leave_one_out
+    from fusionnet.data.vlp16_sample import read_vlp16_sample
+    from tests.conftest import VLP16_ROOT
+
+    f = read_vlp16_sample(need(VLP16_ROOT))
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        over = ["data=vlp16_sample", "densifiers=[nearest]", "data.sensor_gp=null", "eval.figures=false"]
+        cfg = compose("eval", overrides=[*over, "data.loo_rings=[1,3]"])
+    (row,) = HoldoutEvaluation().run(cfg, tmp_path, Log())["rows"]
+    assert row["n_points"] == sum(int((s.target > 0).sum()) for s in ring_leave_one_out(f, [1, 3]))
+    assert "rings [1, 3] held out in turn" in (tmp_path / "results.md").read_text()
+    with pytest.raises(ValueError, match="loo_rings"):
+        HoldoutEvaluation().run(_cfg("+data.loo_rings=[1]"), tmp_path / "k", Log())

@@ -51,9 +51,9 @@ def range_bin_errors(pred: torch.Tensor, target: torch.Tensor, bins=RANGE_BINS) 
     return out
 
 
-def _splits(frame: Frame, protocol: str, keep_every: int, offset: int) -> list:
+def _splits(frame: Frame, protocol: str, keep_every: int, offset: int, rings=None) -> list:
     if protocol == "leave_one_out":
-        return list(ring_leave_one_out(frame))
+        return list(ring_leave_one_out(frame, rings))
     if protocol == "every":
         return [ring_holdout(frame, keep_every, offset)]
     raise ValueError(f"unknown hold-out protocol {protocol!r}; use 'every' or 'leave_one_out'")
@@ -95,6 +95,7 @@ def evaluate_holdout(
     fit_iters: int = 0,
     protocol: str = "every",
     collect: dict | None = None,
+    loo_rings: list[int] | None = None,
 ) -> list[dict]:
     """One row per (frame, method): ``dataset, frame, method, mae, rmse, nll, cov1, cov2, ause, ms, n_points``.
 
@@ -110,10 +111,11 @@ def evaluate_holdout(
             frame's *input* rings first (the held-out rings are never seen); a copy is fitted.
         collect: if given, ``collect[method]`` gathers the standardised errors ``(pred - target) / sd``
             of every scored return (for calibration curves).
+        loo_rings: with ``leave_one_out``, hold out only these rings (None: all).
     """
     rows = []
     for frame in tqdm(frames, desc=dataset, unit="frame", leave=False, disable=None):
-        splits = _splits(frame, protocol, keep_every, offset)
+        splits = _splits(frame, protocol, keep_every, offset, loo_rings)
         if not any(bool((s.sparse > 0).any()) for s in splits):
             raise ValueError(f"{frame.name}: no input pixel (no LiDAR return lands in the image)")
         if not any(bool((s.target > 0).any()) for s in splits):
@@ -179,15 +181,23 @@ class HoldoutEvaluation:
             raise ValueError(
                 f"data.ring_offset applies to the keep-every protocol, not {protocol!r} (every ring is held out)"
             )
+        loo_rings = d.get("loo_rings")
+        if loo_rings is not None:
+            if protocol != "leave_one_out":
+                raise ValueError(f"data.loo_rings applies to the leave_one_out protocol, not {protocol!r}")
+            loo_rings = [int(r) for r in loo_rings]
         rows = evaluate_holdout(
-            frames, densifiers, d.keep_every, offset, d.name, fit_iters=cfg.eval.fit_iters, protocol=protocol
-        )
+            frames, densifiers, d.keep_every, offset, d.name, fit_iters=cfg.eval.fit_iters, protocol=protocol,
+            loo_rings=loo_rings,
+        )  # fmt: skip
         if cfg.eval.figures:
             name = cfg.eval.figure_densifier or (str(extra) if extra in densifiers else next(iter(densifiers)))
             for f in frames:
                 fig_real(out_dir / "figures" / f"real_{f.name}.png", f, densifiers[name], d.keep_every, offset)
         runtime = log.elapsed
         what = "each ring held out in turn" if protocol == "leave_one_out" else f"1 ring in {d.keep_every} as input"
+        if protocol == "leave_one_out" and loo_rings is not None:
+            what = f"rings {loo_rings} held out in turn"
         if protocol != "leave_one_out" and offset:
             what += f", rings {offset} mod {d.keep_every}"
         md = f"# fusionnet evaluation: {d.name}, beam hold-out ({what})\n\n" + markdown_table(rows, HOLDOUT_COLUMNS)
