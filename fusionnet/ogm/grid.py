@@ -251,9 +251,21 @@ def _line_chunks(spec: GridSpec, origin: tuple[float, float], device, chunk: int
         yield s, torch.where(inside & before, i * n + j, n * n).to(torch.int32)
 
 
-def _sight_lines(spec: GridSpec, origin: tuple[float, float], device) -> torch.Tensor | None:
-    """The whole (n * n, K) table of :func:`_line_chunks`, built once per grid, origin and device
-    and kept (it depends on nothing else), or None when it would exceed ``SIGHT_LINE_BYTES``."""
+@dataclass(frozen=True)
+class SightLines:
+    """The lines of sight of every cell (:func:`_line_chunks`), rows sorted by their length:
+    ``table`` (n * n, K) int32 with ``table[r]`` the line of cell ``order[r]``, and ``chunks``
+    ``(start, stop, width)``: rows ``start:stop`` have no entry past column ``width`` (only the
+    sentinel), so a chunk gathers ``width`` columns, not K."""
+
+    table: torch.Tensor
+    order: torch.Tensor
+    chunks: tuple[tuple[int, int, int], ...]
+
+
+def _sight_lines(spec: GridSpec, origin: tuple[float, float], device, chunk: int = 8192) -> SightLines | None:
+    """The :class:`SightLines` of a grid, built once per grid, origin and device and kept (they
+    depend on nothing else), or None when the table would exceed ``SIGHT_LINE_BYTES``."""
     key = (spec.resolution, spec.size, float(origin[0]), float(origin[1]), str(device))
     if key in _SIGHT_LINES:
         return _SIGHT_LINES[key]
@@ -262,33 +274,38 @@ def _sight_lines(spec: GridSpec, origin: tuple[float, float], device) -> torch.T
     if n * n * (reach / (spec.resolution / 2) + 2) * 4 > SIGHT_LINE_BYTES:
         return None
     lines = torch.cat([c for _, c in _line_chunks(spec, origin, device)])
-    used = (lines < n * n).any(0).nonzero()
-    lines = lines[:, : int(used.max()) + 1 if used.numel() else 1].contiguous()
+    real = lines < n * n
+    cols = torch.arange(lines.shape[1], device=device)
+    width = torch.where(real, cols + 1, 0).amax(1)  # one past each row's last real entry
+    width, order = torch.sort(width, stable=True)
+    table = lines[order, : max(int(width[-1]), 1)].contiguous()
+    bounds = [(s, min(s + chunk, n * n)) for s in range(0, n * n, chunk)]
+    sl = SightLines(table, order, tuple((a, b, int(width[b - 1])) for a, b in bounds))
     if len(_SIGHT_LINES) >= 8:  # a handful of grids per process at most
         _SIGHT_LINES.clear()
-    _SIGHT_LINES[key] = lines
-    return lines
+    _SIGHT_LINES[key] = sl
+    return sl
 
 
-_SIGHT_LINES: dict[tuple, torch.Tensor] = {}
+_SIGHT_LINES: dict[tuple, SightLines] = {}
 
 
 def visibility_cut(state: torch.Tensor, spec: GridSpec, origin: tuple[float, float] = (0.0, 0.0)) -> torch.Tensor:
     """Free cells behind the first occupied cell on the line from ``origin`` become unknown (the
     nearest obstacle on each ray wins; obstacles stay obstacles). Vectorised over all cells
     (half-cell samples along each line; the lines are precomputed per grid by :func:`_sight_lines`,
-    so a call is one gather)."""
+    sorted by length, so a call is a gather of each chunk's longest line only)."""
     n = spec.cells
     occ = torch.cat(((state == OCCUPIED).reshape(-1), torch.zeros(1, dtype=torch.bool, device=state.device)))
     flat = state.reshape(-1)
     hidden = torch.zeros(n * n, dtype=torch.bool, device=state.device)
-    table = _sight_lines(spec, origin, state.device)
-    if table is None:  # too fine a grid to keep the table: the same lines, computed per call
+    sl = _sight_lines(spec, origin, state.device)
+    if sl is None:  # too fine a grid to keep the table: the same lines, computed per call
         for s, lines in _line_chunks(spec, origin, state.device):
             hidden[s : s + lines.shape[0]] = occ[lines.long()].any(1)
     else:
-        for s in range(0, n * n, 8192):
-            hidden[s : s + 8192] = occ[table[s : s + 8192].long()].any(1)
+        for a, b, w in sl.chunks:
+            hidden[sl.order[a:b]] = occ[sl.table[a:b, :w]].any(1)
     out = torch.where(hidden & (flat == FREE), torch.zeros_like(flat), flat)
     return out.view(n, n)
 

@@ -148,14 +148,18 @@ def _visibility_reference(state, spec, origin):
     return out
 
 
-@pytest.mark.parametrize("keep_table", [True, False])
+@pytest.mark.parametrize("keep_table", [True, False, "chunks"])
 def test_visibility_cut_matches_a_per_cell_reference_for_any_origin(keep_table, monkeypatch):
+    import functools
+
     from fusionnet.ogm import grid
     from fusionnet.ogm.grid import visibility_cut
 
     monkeypatch.setattr(grid, "_SIGHT_LINES", {})
     if not keep_table:  # a grid too fine for the kept table computes the same lines per call
         monkeypatch.setattr(grid, "SIGHT_LINE_BYTES", 0)
+    if keep_table == "chunks":  # the length-sorted table gathered in many chunks of their own widths
+        monkeypatch.setattr(grid, "_sight_lines", functools.partial(grid._sight_lines, chunk=37))
 
     spec = GridSpec(0.5, 10.0)
     g = torch.Generator().manual_seed(0)
@@ -164,7 +168,7 @@ def test_visibility_cut_matches_a_per_cell_reference_for_any_origin(keep_table, 
     for origin in ((0.0, 0.0), (1.3, -2.1), (0.0, 0.0)):  # the cached lines are keyed by origin
         got = visibility_cut(state, spec, origin).numpy()
         np.testing.assert_array_equal(got, _visibility_reference(state, spec, origin))
-    assert any(k[0] == 0.5 for k in grid._SIGHT_LINES) == keep_table
+    assert any(k[0] == 0.5 for k in grid._SIGHT_LINES) == bool(keep_table)
 
 
 def _trace_free_reference(targets, reach, blocked, spec, origin, include_end):
