@@ -10,8 +10,12 @@ patches (batched per point count, its most favourable batching), and scikit-lear
 Peak memory is the increase of the process' peak RSS while running the method, measured in a
 fresh subprocess per (frame, method).
 
+On ``--device cuda`` (or ``auto`` with a GPU) every method but scikit-learn runs on the GPU, timed
+between ``torch.cuda.synchronize()`` calls, peak memory from ``torch.cuda.max_memory_allocated``; the
+table's header names the device and a frames-per-second column is added.
+
 Usage: python scripts/bench_densify.py [--frames kitti vlp16] [--methods ...] [--repeats 5]
-       [--out outputs/bench_densify.json] [--threads 2]
+       [--out outputs/bench_densify.json] [--threads 2] [--device cpu|cuda|auto]
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import platform
 import resource
 import statistics
 import subprocess
@@ -68,8 +73,34 @@ def make_frame(name: str) -> tuple[torch.Tensor, torch.Tensor]:
     raise ValueError(f"unknown frame {name!r}")
 
 
-def build(method: str):
-    """A callable (grey, sparse) -> anything, for the given method."""
+def device_name(device: torch.device) -> str:
+    """The GPU's name, or the CPU's model (from /proc/cpuinfo when there is one)."""
+    if device.type == "cuda":
+        return torch.cuda.get_device_name(device)
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "cpu"
+
+
+def resolve_device(arg: str) -> torch.device:
+    if arg == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if arg == "cuda" and not torch.cuda.is_available():
+        raise SystemExit("--device cuda: no CUDA device is available")
+    return torch.device(arg)
+
+
+def build(method: str, device: torch.device | str = "cpu"):
+    """A callable (grey, sparse) -> anything, for the given method, its modules on ``device``."""
+    fn = _build(method)
+    return fn.to(device) if isinstance(fn, torch.nn.Module) else fn
+
+
+def _build(method: str):
     from hydra import compose, initialize_config_dir
     from hydra.utils import instantiate
 
@@ -81,10 +112,7 @@ def build(method: str):
 
     if method in ("gp_fp32", "gp_fp64"):
         gp = cfg("gp")
-        if method == "gp_fp64":
-            gp = gp.double()
-            return lambda g, s: gp(g.double(), s.double())
-        return gp
+        return gp.double() if method == "gp_fp64" else gp
     if method in ("dct", "cp", "guided", "morphological", "nearest"):
         return cfg(method)
     if method == "plain_torch":
@@ -104,7 +132,7 @@ def _patches(gp, grey, sparse):
 
 def _query(gp, pb, idx):
     n = gp.patch_size
-    q = torch.arange(n, dtype=pb.x_train.dtype)
+    q = torch.arange(n, dtype=pb.x_train.dtype, device=pb.x_train.device)
     qr, qc = q[:, None].expand(n, n).reshape(-1), q[None, :].expand(n, n).reshape(-1)
     base = torch.stack((qr, qc), -1).expand(idx.numel(), -1, -1)
     return torch.cat((base, pb.query_grey[idx][..., None]), -1)
@@ -118,7 +146,7 @@ def plain_torch_runner(gp):
         pb = _patches(gp, grey, sparse)
         idx = torch.nonzero(pb.lengths > 0).squeeze(1)
         x, y, lens = pb.x_train[idx], pb.y_train[idx], pb.lengths[idx]
-        real = torch.arange(x.shape[1])[None] < lens[:, None]
+        real = torch.arange(x.shape[1], device=x.device)[None] < lens[:, None]
         m = (y * real).sum(1, keepdim=True) / lens[:, None]
         xq = _query(gp, pb, idx)
         K = gp.kernel(x, x) * (real[:, :, None] & real[:, None, :])
@@ -167,7 +195,7 @@ def gpytorch_runner(gp):
                 batch = torch.Size([idx.numel()])
                 lik = gpytorch.likelihoods.GaussianLikelihood(batch_shape=batch)
                 lik.noise = torch.full((idx.numel(), 1), nv)
-                model = Model(x, y - m, lik, batch)
+                model = Model(x, y - m, lik, batch).to(x.device)
                 model.eval()
                 pred = model(_query(gp, pb, idx))
                 out.append((pred.mean + m, pred.variance))
@@ -197,19 +225,29 @@ def sklearn_runner(gp):
     return run
 
 
-def time_method(method: str, frame: str, repeats: int) -> dict:
+def time_method(method: str, frame: str, repeats: int, device: torch.device | str = "cpu") -> dict:
+    device = torch.device(device)
     grey, sparse = make_frame(frame)
-    fn = build(method)
+    dtype = torch.float64 if method == "gp_fp64" else grey.dtype
+    grey, sparse = grey.to(device=device, dtype=dtype), sparse.to(device=device, dtype=dtype)
+    fn = build(method, device)
+    cuda = device.type == "cuda"
+    sync = torch.cuda.synchronize if cuda else (lambda: None)
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     with torch.inference_mode():
         fn(grey, sparse)  # warm-up
+        if cuda:
+            torch.cuda.reset_peak_memory_stats(device)
         reps = 1 if method in ("sklearn", "cp", "gpytorch") else repeats
         ts = []
         for _ in range(reps):
+            sync()
             t0 = time.perf_counter()
             fn(grey, sparse)
+            sync()
             ts.append((time.perf_counter() - t0) * 1e3)
     rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    peak = torch.cuda.max_memory_allocated(device) / 2**20 if cuda else (rss1 - rss0) / 1024.0
     return {
         "frame": frame,
         "method": method,
@@ -217,8 +255,9 @@ def time_method(method: str, frame: str, repeats: int) -> dict:
         "ms_min": min(ts),
         "repeats": reps,
         "density": float((sparse > 0).float().mean()),
-        "peak_mem_mib": (rss1 - rss0) / 1024.0,
+        "peak_mem_mib": peak,
         "size": f"{grey.shape[-1]}x{grey.shape[-2]}",
+        "device": str(device),
     }
 
 
@@ -229,15 +268,22 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--out", default=str(ROOT / "outputs" / "bench_densify.json"))
+    ap.add_argument("--device", default="cpu", choices=("cpu", "cuda", "auto"))
     ap.add_argument("--one", nargs=2, metavar=("METHOD", "FRAME"), help=argparse.SUPPRESS)
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
+    device = resolve_device(a.device)
     if a.one:
-        print(json.dumps(time_method(a.one[0], a.one[1], a.repeats)))
+        print(json.dumps(time_method(a.one[0], a.one[1], a.repeats, device)))
         return
+    name = device_name(device)
+    print(f"device: {device} ({name}), {a.threads} CPU threads, torch {torch.__version__}", flush=True)
     rows = []
     for frame in a.frames:
         for m in a.methods:
+            if m == "sklearn" and device.type != "cpu":
+                print(f"  {frame:6s} {m:14s} skipped (CPU only)", flush=True)
+                continue
             cmd = [
                 sys.executable,
                 __file__,
@@ -248,6 +294,8 @@ def main() -> None:
                 str(a.repeats),
                 "--threads",
                 str(a.threads),
+                "--device",
+                str(device),
             ]
             res = subprocess.run(cmd, capture_output=True, text=True)
             if res.returncode != 0:
@@ -261,19 +309,23 @@ def main() -> None:
         for r in rows:
             if r["frame"] == frame and "gpytorch" in ref:
                 r["speedup_vs_gpytorch"] = ref["gpytorch"] / r["ms"]
-    print(
-        "\n| frame | size | density | method | ms/frame | peak MiB | x faster than GPyTorch |\n"
-        "|---|---|---|---|---|---|---|"
-    )
+    fps = device.type != "cpu"  # frames per second on a GPU (issue 10)
+    mem = "peak MiB (GPU)" if fps else "peak MiB"
+    print(f"\n{device} ({name}), {a.threads} CPU threads\n")
+    cols = ["frame", "size", "density", "method", "ms/frame", *(["frames/s"] if fps else []), mem]
+    cols.append("x faster than GPyTorch")
+    print("| " + " | ".join(cols) + " |\n" + "|---" * len(cols) + "|")
     for r in rows:
         sp = r.get("speedup_vs_gpytorch")
         print(
             f"| {r['frame']} | {r['size']} | {r['density'] * 100:.2f} % | {r['method']} | {r['ms']:.1f} | "
-            f"{r['peak_mem_mib']:.0f} | {'' if sp is None else f'{sp:.1f}'} |"
+            + (f"{1e3 / r['ms']:.1f} | " if fps else "")
+            + f"{r['peak_mem_mib']:.0f} | {'' if sp is None else f'{sp:.1f}'} |"
         )
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"threads": a.threads, "torch": torch.__version__, "rows": rows}, indent=2))
+    meta = {"threads": a.threads, "torch": torch.__version__, "device": str(device), "device_name": name}
+    out.write_text(json.dumps({**meta, "rows": rows}, indent=2))
     print(f"\nwrote {out}")
 
 
