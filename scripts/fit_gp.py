@@ -38,6 +38,7 @@ from fusionnet.densify.calibration import (
     calibrate_intervals,
     fit_on_inputs,
     grid_search,
+    leave_one_out_splits,
     scale_matched_split,
     split_rings,
     tied_with_best,
@@ -115,7 +116,10 @@ def holdout_fit(a, frames, k, t0) -> None:
             OmegaConf.update(c, key, val)
         return instantiate(c)
 
-    splits = [scale_matched_split(f, k, a.factor) for f in frames]
+    if inner_kind(a) == "leave_one_out":
+        splits = [s for f in frames for s in leave_one_out_splits(f, k, a.factor)]
+    else:
+        splits = [scale_matched_split(f, k, a.factor) for f in frames]
     best, rows = grid_search(make, grid, splits)
     ties = tied_with_best(rows)
     if len(ties) > 1:
@@ -140,7 +144,7 @@ def holdout_fit(a, frames, k, t0) -> None:
         f"# Fitted by: python scripts/fit_gp.py --data {a.data} --base {a.base} --objective holdout"
         + "".join(f" --grid {g}" for g in a.grid)
         + f" --out {a.out}",
-        f"# Grid of {len(rows)} settings scored on the scale-matched hold-out inside the input rings (1 in {k})",
+        f"# Grid of {len(rows)} settings scored on the {split_name(a, k)}",
         f"# of {len(frames)} frames (pooled RMSE {rows[0]['rmse']:.3f} m); intervals calibrated there (±1σ 0.683,",
         f"# ±2σ {cov2:.3f}: spread_variance, variance_scale). {honesty(a.data, k)}",
         "defaults:",
@@ -168,13 +172,30 @@ def holdout_fit(a, frames, k, t0) -> None:
     print(json.dumps({key: val for key, val in report.items() if key != "grid_rows"}, indent=1))
 
 
+def data_protocol(data: str) -> str:
+    with hydra_context():
+        return str(compose("eval", overrides=[f"data={data}"]).data.get("protocol", "every"))
+
+
+def inner_kind(a) -> str:
+    """``--inner auto``: leave-one-out splits within the read rings for a leave-one-out data set,
+    else the scale-matched split."""
+    if a.inner != "auto":
+        return a.inner
+    return "leave_one_out" if data_protocol(a.data) == "leave_one_out" else "scale_matched"
+
+
+def split_name(a, k: int) -> str:
+    if inner_kind(a) == "leave_one_out":
+        return f"leave-one-out inside the rings ring % {k} == 0 (rows merged x{a.factor})"
+    return f"scale-matched hold-out inside the input rings (1 in {k})"
+
+
 def honesty(data: str, k: int) -> str:
     """What the fit read, for the config's header: only rings ``ring % k == 0``. Under the keep-every
     protocol those are the input and the scored rings never reach the fit; under leave-one-out
     every ring is scored in turn, so only the others are a clean hold-out."""
-    with hydra_context():
-        protocol = compose("eval", overrides=[f"data={data}"]).data.get("protocol", "every")
-    if protocol == "leave_one_out":
+    if data_protocol(data) == "leave_one_out":
         clean = f"rings with ring % {k} != 0"
         return (
             f"Only rings ring % {k} == 0 were read; leave-one-out scores every ring, so the clean hold-out "
@@ -191,6 +212,12 @@ def main() -> None:
     ap.add_argument("--iters", type=int, default=120)
     ap.add_argument("--objective", choices=("ml2", "holdout"), default="ml2")
     ap.add_argument("--factor", type=int, default=2, help="holdout: row merge factor of the inner split")
+    ap.add_argument(
+        "--inner",
+        choices=("auto", "scale_matched", "leave_one_out"),
+        default="auto",
+        help="holdout: the inner split (auto: leave_one_out for leave-one-out data, else scale_matched)",
+    )
     ap.add_argument("--grid", action="append", default=[], help="key=v1,v2 (holdout objective), repeatable")
     a = ap.parse_args()
     t0 = time.perf_counter()

@@ -1,6 +1,7 @@
 """Student-t observation noise (leave-one-out IRLS), the frame-range clamp of the fill mean, the
 coarse DCT fill, and the honest hyperparameter selection on a hold-out inside the input rings."""
 
+import copy
 import math
 
 import pytest
@@ -257,3 +258,28 @@ def test_cross_covariance_blocks_give_the_chunk_result(monkeypatch):
         with torch.inference_mode():
             outs.append(gp(grey, sparse))
     assert torch.allclose(outs[0][0], outs[1][0], atol=1e-5) and torch.allclose(outs[0][1], outs[1][1], atol=1e-5)
+
+
+def test_leave_one_out_splits_read_only_the_sub_sensor():
+    """Each inner split holds out one ring of ``ring % 2 == 0`` from the others of that sub-sensor
+    (rows merged x2); the other rings never reach a split (moving them changes nothing)."""
+    from fusionnet.data.vlp16_sample import read_vlp16_sample
+    from fusionnet.densify.calibration import leave_one_out_splits, merge_rows
+    from fusionnet.geometry.projection import project_to_depth_map
+    from tests.conftest import VLP16_ROOT, need
+
+    f = read_vlp16_sample(need(VLP16_ROOT))
+    splits = leave_one_out_splits(f, 2, 2)
+    rings = [int(s.name.split(":ring")[1]) for s in splits]  # rings outside the image are left out
+    assert len(rings) >= 3 and rings == sorted(rings) and all(r % 2 == 0 for r in rings) and 4 in rings
+    held = 4
+    s = next(s for s in splits if s.name.endswith(f":ring{held}"))
+    inp = (f.ring % 2 == 0) & (f.ring != held)
+    assert torch.equal(s.sparse, merge_rows(project_to_depth_map(f.points[inp], f.camera, f.extrinsics), 2))
+    assert s.sparse.shape[0] == f.grey.shape[0] // 2 and not ((s.sparse > 0) & (s.target > 0)).any()
+    moved = copy.copy(f)
+    moved.points = torch.where((f.ring % 2 == 1)[:, None], f.points * 0.5, f.points)  # odd rings changed
+    for a, b in zip(splits, leave_one_out_splits(moved, 2, 2), strict=True):
+        assert torch.equal(a.sparse, b.sparse) and torch.equal(a.target, b.target)
+    with pytest.raises(ValueError, match="need 3"):
+        leave_one_out_splits(f, 8, 2)
