@@ -37,8 +37,7 @@ from hydra.utils import instantiate
 from fusionnet.config import compose_option, hydra_context
 from fusionnet.data.holdout import ring_holdout
 from fusionnet.data.sources import real_frames
-from fusionnet.densify.calibration import scale_matched_split
-from fusionnet.geometry.projection import project_to_depth_map
+from fusionnet.densify.calibration import masked_split, scale_matched_split
 
 
 def terms(gp, grey: torch.Tensor, sparse: torch.Tensor, target: torch.Tensor):
@@ -54,6 +53,15 @@ def terms(gp, grey: torch.Tensor, sparse: torch.Tensor, target: torch.Tensor):
     v = o0.variance[0, 0][m].double() + float(pnv.detach() if torch.is_tensor(pnv) else pnv)
     sp = (o1.variance[0, 0][m] - o0.variance[0, 0][m]).double().clamp_min(0)
     return e, v, sp
+
+
+def unmerged_terms(gp, f, k: int, g: int):
+    """:func:`terms` on the inner split with input rings ``ring % g == 0`` and targets the other
+    rings ``ring % k == 0``, at full resolution."""
+    split = masked_split(f, f.ring % g == 0, (f.ring % k == 0) & (f.ring % g != 0))
+    if split is None:
+        raise SystemExit(f"{f.name}: the split 1 ring in {g} has no input or no target")
+    return terms(gp, split.grey, split.sparse, split.target)
 
 
 def pooled(parts):
@@ -102,13 +110,9 @@ def main() -> None:
     for m in a.factors:
         splits = [scale_matched_split(f, k, m) for f in frames]
         sets[f"inner x{m}"] = pooled([terms(gp, s.grey, s.sparse, s.target) for s in splits])
-    parts = []  # no row merge: input rings ring % 2k == 0, targets the other input rings
-    for f in frames:
-        inp, tgt = f.ring % (2 * k) == 0, (f.ring % k == 0) & (f.ring % (2 * k) != 0)
-        sa = project_to_depth_map(f.points[inp], f.camera, f.extrinsics)
-        tb = project_to_depth_map(f.points[tgt], f.camera, f.extrinsics)
-        parts.append(terms(gp, f.grey, sa, torch.where(sa > 0, torch.zeros_like(tb), tb)))
-    sets[f"inner 1-in-{2 * k} unmerged"] = pooled(parts)
+    # no row merge: input rings ring % g == 0, targets the other input rings (g = 2k here and in the gap scan)
+    unmerged = {g: pooled([unmerged_terms(gp, f, k, g) for f in frames]) for g in (2 * k, 3 * k, 4 * k)}
+    sets[f"inner 1-in-{2 * k} unmerged"] = unmerged[2 * k]
     sets["scored"] = pooled([terms(gp, f.grey, h.sparse, h.target) for f in frames for h in [ring_holdout(f, k)]])
     report: dict = {"data": a.data, "densifier": a.densifier, "sets": {}}
     print("| set | n | abs error q50 / q68.3 / q95.4 (m) | a1 / a2 at b = 0 | b = 1 | b = 10 |")
@@ -133,15 +137,7 @@ def main() -> None:
     report["oracle"] = {"coef": c, "cov1": c1, "cov2": c2}
     fit = f"var = {c[0]:.3g} v + {c[1]:.3g} spread + {c[2]:.3g}"
     print(f"oracle on the scored returns: {fit}: cov1 {c1:.3f}, cov2 {c2:.3f}")
-    gaps = {k: sets["scored"]}
-    for g in (2 * k, 3 * k, 4 * k):
-        parts = []
-        for f in frames:
-            inp, tgt = f.ring % g == 0, (f.ring % k == 0) & (f.ring % g != 0)
-            sa = project_to_depth_map(f.points[inp], f.camera, f.extrinsics)
-            tb = project_to_depth_map(f.points[tgt], f.camera, f.extrinsics)
-            parts.append(terms(gp, f.grey, sa, torch.where(sa > 0, torch.zeros_like(tb), tb)))
-        gaps[g] = pooled(parts)
+    gaps = {k: sets["scored"], **unmerged}
     print("\n| input rings 1 in | n | abs error q50 (m) | ±1σ scale at b = 10 |\n|---|---|---|---|")
     report["gap_scan"] = []
     for g, (e, v, sp) in gaps.items():

@@ -146,7 +146,7 @@ def holdout_fit(a, frames, k, t0) -> None:
         + f" --out {a.out}",
         f"# Grid of {len(rows)} settings scored on the {split_name(a, k)}",
         f"# of {len(frames)} frames (pooled RMSE {rows[0]['rmse']:.3f} m); intervals calibrated there (±1σ 0.683,",
-        f"# ±2σ {cov2:.3f}: spread_variance, variance_scale). {honesty(a.data, k)}",
+        f"# ±2σ {cov2:.3f}: spread_variance, variance_scale). {honesty(a.protocol, k)}",
         "defaults:",
         f"  - {a.base}",
         "  - _self_",
@@ -172,17 +172,12 @@ def holdout_fit(a, frames, k, t0) -> None:
     print(json.dumps({key: val for key, val in report.items() if key != "grid_rows"}, indent=1))
 
 
-def data_protocol(data: str) -> str:
-    with hydra_context():
-        return str(compose("eval", overrides=[f"data={data}"]).data.get("protocol", "every"))
-
-
 def inner_kind(a) -> str:
     """``--inner auto``: leave-one-out splits within the read rings for a leave-one-out data set,
     else the scale-matched split."""
     if a.inner != "auto":
         return a.inner
-    return "leave_one_out" if data_protocol(a.data) == "leave_one_out" else "scale_matched"
+    return "leave_one_out" if a.protocol == "leave_one_out" else "scale_matched"
 
 
 def split_name(a, k: int) -> str:
@@ -191,11 +186,11 @@ def split_name(a, k: int) -> str:
     return f"scale-matched hold-out inside the input rings (1 in {k})"
 
 
-def honesty(data: str, k: int) -> str:
+def honesty(protocol: str, k: int) -> str:
     """What the fit read, for the config's header: only rings ``ring % k == 0``. Under the keep-every
     protocol those are the input and the scored rings never reach the fit; under leave-one-out
     every ring is scored in turn, so only the others are a clean hold-out."""
-    if data_protocol(data) == "leave_one_out":
+    if protocol == "leave_one_out":
         clean = f"rings with ring % {k} != 0"
         return (
             f"Only rings ring % {k} == 0 were read; leave-one-out scores every ring, so the clean hold-out "
@@ -224,7 +219,8 @@ def main() -> None:
     torch.set_num_threads(2)
     with hydra_context():
         cfg = compose("eval", overrides=[f"data={a.data}"])
-    k = int(cfg.data.keep_every) if cfg.data.get("protocol", "every") == "every" else 2
+    a.protocol = str(cfg.data.get("protocol", "every"))
+    k = int(cfg.data.keep_every) if a.protocol == "every" else 2
     frames = real_frames(cfg.data)
     if a.objective == "holdout":
         holdout_fit(a, frames, k, t0)
@@ -250,7 +246,7 @@ def main() -> None:
     lines = [
         f"# Fitted by: python scripts/fit_gp.py --data {a.data} --base {a.base} --out {a.out}",
         f"# ML-II on the input rings (1 in {k}) of {len(frames)} frames; variance calibrated on a hold-out",
-        f"# inside them (inner ±1σ coverage {before:.3f} -> {after:.3f}). {honesty(a.data, k)}",
+        f"# inside them (inner ±1σ coverage {before:.3f} -> {after:.3f}). {honesty(a.protocol, k)}",
         "defaults:",
         f"  - {a.base}",
         "  - _self_",

@@ -55,8 +55,8 @@ def ring_leave_one_out(frame: Frame, rings: Iterable[int] | None = None):
     (e.g. the rings a fitted config never read), in the order given.
 
     Raises:
-        ValueError: when the frame has no ring index, or ``rings`` is empty or names a ring the
-            frame does not have.
+        ValueError: when the frame has no ring index, or ``rings`` is empty, repeats a ring or
+            names a ring the frame does not have.
     """
     if frame.ring is None:
         raise ValueError(f"{frame.name}: no ring index (use fusionnet.geometry.estimate_rings first)")
@@ -64,6 +64,8 @@ def ring_leave_one_out(frame: Frame, rings: Iterable[int] | None = None):
     order = have if rings is None else [int(r) for r in rings]
     if not order:
         raise ValueError(f"{frame.name}: no ring to hold out")
+    if len(set(order)) != len(order):
+        raise ValueError(f"{frame.name}: rings to hold out {order} repeat a ring (it would be scored twice)")
     missing = sorted(set(order) - set(have))
     if missing:
         raise ValueError(f"{frame.name}: rings {missing} to hold out are not in the frame (it has {have})")

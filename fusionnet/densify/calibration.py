@@ -74,6 +74,24 @@ class InnerSplit:
     target: torch.Tensor
 
 
+def masked_split(
+    frame: Frame, inputs: torch.Tensor, targets: torch.Tensor, factor: int = 1, name: str | None = None
+) -> InnerSplit | None:
+    """The split with the returns ``inputs`` (N,) bool as input and ``targets`` as targets (minus the
+    pixels an input hits), at ``1 / factor`` of the rows (:func:`merge_rows`, grey averaged over the
+    merged rows); None when it has no input or no target pixel."""
+    m = int(factor)
+    sa = project_to_depth_map(frame.points[inputs], frame.camera, frame.extrinsics)
+    tb = project_to_depth_map(frame.points[targets], frame.camera, frame.extrinsics)
+    if m > 1:
+        sa, tb = merge_rows(sa, m), merge_rows(tb, m)
+    tb = torch.where(sa > 0, torch.zeros_like(tb), tb)
+    if not (sa > 0).any() or not (tb > 0).any():
+        return None
+    g = frame.grey[: m * sa.shape[0]].reshape(sa.shape[0], m, -1).mean(1)
+    return InnerSplit(frame.name if name is None else name, g, sa, tb)
+
+
 def scale_matched_split(frame: Frame, keep_every: int, factor: int = 2) -> InnerSplit:
     """A hold-out inside the scored protocol's input rings (``ring % keep_every == 0``; no other ring
     is read) that looks like the scored protocol: input rings ``ring % (keep_every * factor) == 0``,
@@ -93,14 +111,10 @@ def scale_matched_split(frame: Frame, keep_every: int, factor: int = 2) -> Inner
         raise ValueError(f"need keep_every >= 1 and factor >= 2, got {keep_every}, {m}")
     inp = frame.ring % keep_every == 0
     a = inp & (frame.ring % (keep_every * m) == 0)
-    b = inp & ~a
-    sa = merge_rows(project_to_depth_map(frame.points[a], frame.camera, frame.extrinsics), m)
-    tb = merge_rows(project_to_depth_map(frame.points[b], frame.camera, frame.extrinsics), m)
-    tb = torch.where(sa > 0, torch.zeros_like(tb), tb)
-    if not (sa > 0).any() or not (tb > 0).any():
+    split = masked_split(frame, a, inp & ~a, m)
+    if split is None:
         raise ValueError(f"{frame.name}: the inner split (1 ring in {keep_every * m}) has no input or no target")
-    g = frame.grey[: m * sa.shape[0]]
-    return InnerSplit(frame.name, g.reshape(sa.shape[0], m, -1).mean(1), sa, tb)
+    return split
 
 
 def leave_one_out_splits(frame: Frame, keep_every: int = 2, factor: int = 2) -> list[InnerSplit]:
@@ -124,17 +138,11 @@ def leave_one_out_splits(frame: Frame, keep_every: int = 2, factor: int = 2) -> 
     if len(sub) < 3:
         raise ValueError(f"{frame.name}: the sub-sensor (rings % {keep_every} == 0) has {len(sub)} rings, need 3")
     out = []
-    for held in sub:
+    for held in sub:  # a ring outside the image gives no split
         inp = (frame.ring % keep_every == 0) & (frame.ring != held)
-        sa = project_to_depth_map(frame.points[inp], frame.camera, frame.extrinsics)
-        tb = project_to_depth_map(frame.points[frame.ring == held], frame.camera, frame.extrinsics)
-        if m > 1:
-            sa, tb = merge_rows(sa, m), merge_rows(tb, m)
-        tb = torch.where(sa > 0, torch.zeros_like(tb), tb)
-        if not (sa > 0).any() or not (tb > 0).any():
-            continue  # a ring outside the image
-        g = frame.grey[: m * sa.shape[0]].reshape(sa.shape[0], m, -1).mean(1)
-        out.append(InnerSplit(f"{frame.name}:ring{held}", g, sa, tb))
+        split = masked_split(frame, inp, frame.ring == held, m, f"{frame.name}:ring{held}")
+        if split is not None:
+            out.append(split)
     if not out:
         raise ValueError(f"{frame.name}: no ring of the sub-sensor reaches the image")
     return out
@@ -244,6 +252,7 @@ __all__ = [
     "fit_on_inputs",
     "leave_one_out_splits",
     "grid_search",
+    "masked_split",
     "merge_rows",
     "scale_matched_split",
     "score_splits",

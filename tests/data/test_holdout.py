@@ -40,3 +40,5 @@ def test_leave_one_out_on_chosen_rings():
         list(ring_leave_one_out(f, [3, 16]))
     with pytest.raises(ValueError, match="no ring"):
         list(ring_leave_one_out(f, []))
+    with pytest.raises(ValueError, match="repeat"):
+        list(ring_leave_one_out(f, [3, 5, 3]))

@@ -138,3 +138,8 @@ def test_loo_rings_score_only_those_rings(tmp_path):
     assert "rings [1, 3] held out in turn" in (tmp_path / "results.md").read_text()
     with pytest.raises(ValueError, match="loo_rings"):
         HoldoutEvaluation().run(_cfg("+data.loo_rings=[1]"), tmp_path / "k", Log())
+    for bad in ("3", "[1,x]", "[1.5]"):  # not a list of ring indices: a clear error before any densifier runs
+        with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+            cfg = compose("eval", overrides=[*over, f"data.loo_rings={bad}"])
+        with pytest.raises(ValueError, match="list of ring indices"):
+            HoldoutEvaluation().run(cfg, tmp_path / "b", Log())

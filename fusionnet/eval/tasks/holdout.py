@@ -7,7 +7,7 @@ from __future__ import annotations
 import copy
 import math
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -185,7 +185,13 @@ class HoldoutEvaluation:
         if loo_rings is not None:
             if protocol != "leave_one_out":
                 raise ValueError(f"data.loo_rings applies to the leave_one_out protocol, not {protocol!r}")
-            loo_rings = [int(r) for r in loo_rings]
+            if (
+                isinstance(loo_rings, str)
+                or not isinstance(loo_rings, Sequence)
+                or not all(isinstance(r, int) and not isinstance(r, bool) for r in loo_rings)
+            ):
+                raise ValueError(f"data.loo_rings must be a list of ring indices, e.g. [1,3,5], got {loo_rings!r}")
+            loo_rings = list(loo_rings)
         rows = evaluate_holdout(
             frames, densifiers, d.keep_every, offset, d.name, fit_iters=cfg.eval.fit_iters, protocol=protocol,
             loo_rings=loo_rings,
