@@ -8,9 +8,13 @@ from fusionnet.metrics.depth import (
     sparsification_curve,
     uncertainty_metrics,
 )
+from fusionnet.metrics.intervals import StudentTIntervals, leave_one_frame_out, leave_one_out_intervals
 from fusionnet.metrics.masks import mask_metrics, scores_from_counts
 
 __all__ = [
+    "StudentTIntervals",
+    "leave_one_frame_out",
+    "leave_one_out_intervals",
     "mask_metrics",
     "scores_from_counts",
     "ause",

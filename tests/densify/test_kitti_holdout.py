@@ -28,7 +28,7 @@ def rows():
         f.ring = estimate_rings(f.points, 64, "scan")
         frames.append(f)
     dens = {"gp": _densifier("gp"), "nearest": _densifier("nearest")}
-    return evaluate_holdout(frames, dens, keep_every=4, dataset="kitti")
+    return evaluate_holdout(frames, dens, keep_every=4, dataset="kitti", interval_calibration="frame")
 
 
 def test_gp_beats_nearest_and_is_calibrated(rows):
@@ -39,6 +39,40 @@ def test_gp_beats_nearest_and_is_calibrated(rows):
         assert gp["rmse"] < nn["rmse"]
         assert 0.85 <= gp["cov2"] <= 0.99
         assert math.isnan(nn["cov2"])
+
+
+def test_cross_frame_intervals(rows):
+    """Rows ``:xcal``: the GP's depth, Student-t intervals from the other two frames' errors; pooled
+    over the frames their coverages are near nominal where the uncalibrated ones are not."""
+    methods = [r["method"] for r in rows]
+    assert "depth:nearest:xcal" not in methods  # no variance, no calibrated row
+    assert methods.index("depth:gp:xcal") == methods.index("depth:gp") + 1
+    xs = [r for r in rows if r["method"] == "depth:gp:xcal"]
+    base = {r["frame"]: r for r in rows if r["method"] == "depth:gp"}
+    assert len(xs) == 3
+    for x in xs:
+        b = base[x["frame"]]
+        assert (x["rmse"], x["mae"], x["ause"], x["n_points"]) == (b["rmse"], b["mae"], b["ause"], b["n_points"])
+        assert 0.2 < x["dof"] < 30 and x["interval_scale"] > 0
+    from fusionnet.eval.tasks.calibrated import pooled_rows
+
+    pooled = {p["method"]: p for p in pooled_rows(rows)}
+    x, b = pooled["depth:gp:xcal"], pooled["depth:gp"]
+    assert x["frames"] == 3 and x["rmse"] == b["rmse"]
+    assert abs(x["cov1"] - 0.683) < abs(b["cov1"] - 0.683) and abs(x["cov1"] - 0.683) < 0.05
+    assert abs(x["cov2"] - 0.954) < 0.03 and x["nll"] < b["nll"]
+
+
+def test_sector_intervals_leave_out_column_blocks():
+    """Rows ``:scal`` on one frame: each eighth of the columns calibrated on the other seven."""
+    root = need(KITTI_ROOT)
+    f = read_kitti_object_frame(root, "000001")
+    f.ring = estimate_rings(f.points, 64, "scan")
+    rows = evaluate_holdout([f], {"gp": _densifier("gp")}, keep_every=4, interval_calibration="sector")
+    assert [r["method"] for r in rows] == ["depth:gp", "depth:gp:scal"]
+    assert abs(rows[1]["cov1"] - 0.683) < abs(rows[0]["cov1"] - 0.683)
+    with pytest.raises(ValueError, match="interval_calibration"):
+        evaluate_holdout([f], {"gp": _densifier("gp")}, interval_calibration="frames")
 
 
 def test_no_patch_fails_in_float32():

@@ -112,7 +112,8 @@ def test_fill_rows_score_the_gp_mean_alone(tmp_path):
     root = need(KITTI_ROOT)
     rows = HoldoutEvaluation().run(_cfg("data.sensor_gp=gp_kitti", "eval.fill_rows=true"), tmp_path, Log())["rows"]
     by = {r["method"]: r for r in rows}
-    assert set(by) == {"depth:nearest", "depth:gp_kitti", "depth:gp_kitti:fill"}
+    # one frame: eval.interval_calibration=auto gives the GP's sector-calibrated row too
+    assert set(by) == {"depth:nearest", "depth:gp_kitti", "depth:gp_kitti:scal", "depth:gp_kitti:fill"}
     f = read_kitti_object_frame(root, "000001")
     f.ring = estimate_rings(f.points, 64, "scan")
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
@@ -143,3 +144,13 @@ def test_loo_rings_score_only_those_rings(tmp_path):
             cfg = compose("eval", overrides=[*over, f"data.loo_rings={bad}"])
         with pytest.raises(ValueError, match="list of ring indices"):
             HoldoutEvaluation().run(cfg, tmp_path / "b", Log())
+
+
+@pytest.mark.parametrize(
+    "override,match",
+    [("eval.interval_calibration=frames", "interval_calibration"), ("eval.interval_sectors=1", "interval_sectors")],
+)
+def test_bad_interval_calibration_settings_are_clear_errors(tmp_path, override, match):
+    need(KITTI_ROOT)
+    with pytest.raises(ValueError, match=match):
+        HoldoutEvaluation().run(_cfg(override), tmp_path, Log())

@@ -25,11 +25,13 @@ from fusionnet.data.sources import real_frames
 from fusionnet.densify.cache import predictive_noise
 from fusionnet.densify.gp_densifier import GPDensifier
 from fusionnet.eval.tables import markdown_table
+from fusionnet.eval.tasks.calibrated import SCAL, XCAL, check_calibration, pooled_rows, with_calibrated_rows
 from fusionnet.eval.tasks.common import Log, build_densifiers, write_results
 from fusionnet.metrics.depth import depth_errors, uncertainty_metrics
 from fusionnet.viz.figures import fig_real
 
 HOLDOUT_COLUMNS = ("frame", "method", "mae", "rmse", "nll", "cov1", "cov2", "ause", "ms", "n_points")
+POOLED_COLUMNS = ("method", "frames", "mae", "rmse", "nll", "cov1", "cov2", "n_points")
 RANGE_COLUMNS = ("frame", "method", "rmse_0_20", "rmse_20_40", "rmse_40_inf", "n_0_20", "n_20_40", "n_40_inf")
 
 
@@ -60,9 +62,9 @@ def _splits(frame: Frame, protocol: str, keep_every: int, offset: int, rings=Non
 
 
 def _run_splits(module, grey, splits, dtype, noisy_variance: bool, bar=None):
-    """Predictions, variances, targets at the target pixels of every split, and the times (ms);
-    ``bar`` (a tqdm) advances by one per split."""
-    preds, vars_, targets, times = [], [], [], []
+    """Predictions, variances, targets and image columns at the target pixels of every split, and
+    the times (ms); ``bar`` (a tqdm) advances by one per split."""
+    preds, vars_, targets, cols, times = [], [], [], [], []
     for k, split in enumerate(splits):
         sparse = split.sparse[None, None].to(dtype)
         with torch.inference_mode():
@@ -74,6 +76,7 @@ def _run_splits(module, grey, splits, dtype, noisy_variance: bool, bar=None):
         m = split.target > 0
         preds.append(depth[0, 0][m])
         targets.append(split.target.to(dtype)[m])
+        cols.append(torch.nonzero(m)[:, 1])
         if var is not None:
             v = var[0, 0]
             if noisy_variance:
@@ -81,7 +84,7 @@ def _run_splits(module, grey, splits, dtype, noisy_variance: bool, bar=None):
             vars_.append(v[m])
         if bar is not None:
             bar.update(1)
-    return preds, vars_, targets, times
+    return preds, vars_, targets, cols, times
 
 
 def evaluate_holdout(
@@ -96,6 +99,8 @@ def evaluate_holdout(
     protocol: str = "every",
     collect: dict | None = None,
     loo_rings: list[int] | None = None,
+    interval_calibration: str = "none",
+    interval_sectors: int = 8,
 ) -> list[dict]:
     """One row per (frame, method): ``dataset, frame, method, mae, rmse, nll, cov1, cov2, ause, ms, n_points``.
 
@@ -112,8 +117,13 @@ def evaluate_holdout(
         collect: if given, ``collect[method]`` gathers the standardised errors ``(pred - target) / sd``
             of every scored return (for calibration curves).
         loo_rings: with ``leave_one_out``, hold out only these rings (None: all).
+        interval_calibration, interval_sectors: rows with Student-t intervals fitted on other
+            frames' or image sectors' scored returns (``frame`` / ``sector`` / ``none``), see
+            :func:`fusionnet.eval.tasks.calibrated.with_calibrated_rows`.
     """
+    check_calibration(interval_calibration, interval_sectors)
     rows = []
+    scored: dict[str, list[tuple]] = {}  # method -> (row, error, variance, sector of each return)
     for frame in tqdm(frames, desc=dataset, unit="frame", leave=False, disable=None):
         splits = _splits(frame, protocol, keep_every, offset, loo_rings)
         if not any(bool((s.sparse > 0).any()) for s in splits):
@@ -129,7 +139,7 @@ def evaluate_holdout(
                 if fit_iters > 0 and isinstance(module, GPDensifier):
                     module = copy.deepcopy(module)
                     module.fit(grey, splits[0].sparse[None, None].to(dtype), iters=fit_iters, max_patches=512)
-                preds, vars_, targets, times = _run_splits(module, grey, splits, dtype, noisy_variance, bar)
+                preds, vars_, targets, cols, times = _run_splits(module, grey, splits, dtype, noisy_variance, bar)
             except Exception as e:
                 msg = f"{type(e).__name__}: {e}"
                 print(f"{frame.name}: depth:{name} failed ({msg})", flush=True)
@@ -144,6 +154,8 @@ def evaluate_holdout(
             row.update(range_bin_errors(pred, target))
             if vars_:
                 row.update(uncertainty_metrics(pred, torch.cat(vars_), target))
+                sector = torch.cat(cols) * interval_sectors // frame.grey.shape[-1]
+                scored.setdefault(row["method"], []).append((row, (pred - target).double(), torch.cat(vars_), sector))
                 if collect is not None:
                     z = (pred - target) / torch.cat(vars_).clamp_min(1e-12).sqrt()
                     collect.setdefault(row["method"], []).append(z.detach().double())
@@ -151,6 +163,8 @@ def evaluate_holdout(
                 row.update(nll=math.nan, cov1=math.nan, cov2=math.nan, ause=math.nan)
             rows.append(row)
         bar.close()
+    if interval_calibration != "none":
+        rows = with_calibrated_rows(rows, scored, interval_calibration, interval_sectors)
     return rows
 
 
@@ -192,9 +206,15 @@ class HoldoutEvaluation:
             ):
                 raise ValueError(f"data.loo_rings must be a list of ring indices, e.g. [1,3,5], got {loo_rings!r}")
             loo_rings = list(loo_rings)
+        calibration = str(cfg.eval.get("interval_calibration", "none"))
+        if calibration == "auto":  # other frames where there are some, else other parts of the image
+            calibration = "frame" if len(frames) > 1 else "sector"
+        elif calibration == "frame" and len(frames) < 2:
+            log(f"{d.name}: one frame, no other frame to calibrate intervals on (eval.interval_calibration=sector)")
+            calibration = "none"
         rows = evaluate_holdout(
             frames, densifiers, d.keep_every, offset, d.name, fit_iters=cfg.eval.fit_iters, protocol=protocol,
-            loo_rings=loo_rings,
+            loo_rings=loo_rings, interval_calibration=calibration, interval_sectors=cfg.eval.get("interval_sectors", 8),
         )  # fmt: skip
         if cfg.eval.figures:
             name = cfg.eval.figure_densifier or (str(extra) if extra in densifiers else next(iter(densifiers)))
@@ -207,7 +227,19 @@ class HoldoutEvaluation:
         if protocol != "leave_one_out" and offset:
             what += f", rings {offset} mod {d.keep_every}"
         md = f"# fusionnet evaluation: {d.name}, beam hold-out ({what})\n\n" + markdown_table(rows, HOLDOUT_COLUMNS)
-        md += "\n\n## RMSE (m) by range of the held-out return\n\n" + markdown_table(rows, RANGE_COLUMNS)
+        if len(frames) > 1:
+            md += "\n\n## All frames pooled\n\n" + markdown_table(pooled_rows(rows), POOLED_COLUMNS)
+        if calibration != "none":
+            n_sec = cfg.eval.interval_sectors
+            unit = "frames'" if calibration == "frame" else f"image sectors' (1/{n_sec} of the columns)"
+            md += (
+                f"\n\nRows `{XCAL if calibration == 'frame' else SCAL}`: the same depth, its intervals a "
+                f"Student-t fitted on the other {unit} scored returns; cov1 / cov2 of its central 68.27 % / "
+                "95.45 % intervals."
+            )
+        md += "\n\n## RMSE (m) by range of the held-out return\n\n" + markdown_table(
+            [r for r in rows if not r.get("method", "").endswith((XCAL, SCAL))], RANGE_COLUMNS
+        )
         failed = [r for r in rows if "error" in r]
         if failed:
             md += "\n\n## Failed\n\n" + markdown_table(failed, ("frame", "method", "error"))

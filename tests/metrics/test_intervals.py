@@ -1,0 +1,107 @@
+"""Student-t predictive intervals: against scipy.stats, recovery of a known t, and the
+leave-one-unit-out fit that never reads the unit it calibrates."""
+
+import math
+
+import pytest
+import torch
+from scipy import stats
+
+from fusionnet.metrics.depth import coverage, gaussian_nll
+from fusionnet.metrics.intervals import (
+    LEVEL1,
+    LEVEL2,
+    StudentTIntervals,
+    leave_one_frame_out,
+    leave_one_out_intervals,
+)
+
+
+def _t_sample(n, dof, scale, seed=0):
+    return torch.from_numpy(stats.t.rvs(dof, scale=scale, size=n, random_state=seed))
+
+
+@pytest.mark.parametrize("dof", [1.0, 1.6, 4.0, 30.0])
+def test_half_width_and_nll_match_scipy(dof):
+    t = StudentTIntervals(scale=0.7, dof=dof)
+    for level in (LEVEL1, LEVEL2, 0.5):
+        lo, hi = stats.t.interval(level, dof, scale=0.7)
+        assert t.half_width(level) == pytest.approx(hi, rel=1e-9) and lo == pytest.approx(-hi)
+    e = torch.linspace(-5, 5, 101, dtype=torch.float64)
+    var = torch.full_like(e, 2.0)  # sd sqrt(2): the t's scale is 0.7 sqrt(2)
+    ref = -stats.t.logpdf(e.numpy(), dof, scale=0.7 * math.sqrt(2)).mean()
+    assert t.nll(e, var) == pytest.approx(ref, rel=1e-10)
+
+
+def test_gaussian_case_is_the_plain_metrics():
+    g = torch.Generator().manual_seed(1)
+    err = torch.randn(500, generator=g, dtype=torch.float64)
+    var = torch.rand(500, generator=g, dtype=torch.float64) + 0.2
+    t = StudentTIntervals()  # scale 1, dof inf
+    mean = torch.full_like(err, 10.0)  # targets must be positive depths there
+    assert t.coverage(err, var, LEVEL1) == pytest.approx(coverage(mean, var, mean + err, 1.0), abs=1e-12)
+    assert t.coverage(err, var, LEVEL2) == pytest.approx(coverage(mean, var, mean + err, 2.0), abs=1e-12)
+    assert t.nll(err, var) == pytest.approx(gaussian_nll(mean, var, mean + err), rel=1e-9)
+
+
+@pytest.mark.parametrize("dof,scale", [(1.5, 0.02), (3.0, 0.4), (8.0, 2.0)])
+def test_fit_recovers_a_known_t(dof, scale):
+    z = _t_sample(200_000, dof, scale)
+    t = StudentTIntervals.fit(z)
+    assert t.dof == pytest.approx(dof, rel=0.1)
+    assert t.scale == pytest.approx(scale, rel=0.03)
+
+
+def test_fit_holds_both_levels_in_sample_for_any_tail():
+    g = torch.Generator().manual_seed(2)
+    for z in (torch.randn(5000, generator=g) ** 3, torch.rand(5000, generator=g) - 0.5, _t_sample(5000, 1.2, 3.0)):
+        t = StudentTIntervals.fit(z)
+        one = torch.ones_like(z)
+        c1, c2 = t.coverage(z, one, LEVEL1), t.coverage(z, one, LEVEL2)
+        assert c1 == pytest.approx(LEVEL1, abs=2e-3)
+        if math.isinf(t.dof):  # lighter tails than a Gaussian (the uniform): 95.45 % is over-covered
+            assert c2 >= LEVEL2
+        else:
+            assert c2 == pytest.approx(LEVEL2, abs=2e-3)
+
+
+def test_gaussian_errors_give_a_gaussian_or_a_large_dof():
+    z = torch.randn(100_000, generator=torch.Generator().manual_seed(3), dtype=torch.float64) * 3.0
+    t = StudentTIntervals.fit(z)
+    assert t.dof > 15 and t.scale == pytest.approx(3.0, rel=0.03)
+
+
+def test_bad_input_is_a_clear_error():
+    with pytest.raises(ValueError, match="scale"):
+        StudentTIntervals(scale=0.0)
+    with pytest.raises(ValueError, match="scale"):
+        StudentTIntervals(scale=math.nan)
+    with pytest.raises(ValueError, match="dof"):
+        StudentTIntervals(dof=0.05)
+    with pytest.raises(ValueError, match="at least"):
+        StudentTIntervals.fit(torch.tensor([1.0, math.nan, math.inf] * 5))
+    with pytest.raises(ValueError, match="quantile is 0"):
+        StudentTIntervals.fit(torch.zeros(100))
+    with pytest.raises(ValueError, match="level"):
+        StudentTIntervals().half_width(1.0)
+    with pytest.raises(ValueError, match="2 units"):
+        leave_one_out_intervals(torch.ones(50), torch.zeros(50, dtype=torch.long))
+    with pytest.raises(ValueError, match="shapes"):
+        leave_one_out_intervals(torch.ones(50), torch.zeros(49, dtype=torch.long))
+    with pytest.raises(ValueError, match="2 frames"):
+        leave_one_frame_out([torch.ones(50)])
+
+
+def test_a_unit_never_reaches_its_own_intervals():
+    zs = [_t_sample(3000, 2.0, s, seed=k) for k, s in enumerate((0.5, 1.0, 2.0))]
+    base = leave_one_frame_out(zs)
+    changed = list(zs)
+    changed[1] = zs[1] * 50.0  # frame 1's errors much larger: only the others' intervals move
+    moved = leave_one_frame_out(changed)
+    assert moved[1] == base[1]
+    assert moved[0].scale > 2 * base[0].scale and moved[2].scale > 2 * base[2].scale
+    # the same through unit labels (e.g. image sectors)
+    z, lab = torch.cat(zs), torch.cat([torch.full((3000,), k) for k in range(3)])
+    fits = leave_one_out_intervals(z, lab)
+    assert [fits[k] for k in range(3)] == base
+    assert fits[0] == StudentTIntervals.fit(torch.cat(zs[1:]))
