@@ -24,9 +24,11 @@ Example:
 
 from __future__ import annotations
 
+import json
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import torch
 from scipy import optimize
@@ -102,6 +104,23 @@ class StudentTIntervals:
             dof = math.exp(optimize.brentq(gap, lo, hi, xtol=1e-10))
         return cls(q1 / _half(LEVEL1, dof), dof)
 
+    def interval(self, mean: torch.Tensor, var: torch.Tensor, level: float) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(lower, upper)`` of the central ``level`` predictive interval around ``mean`` (any
+        shape; ``var`` the densifier's predictive variance, broadcast alike)."""
+        w = self.half_width(level) * var.clamp_min(0).sqrt()
+        return mean - w, mean + w
+
+    def to_dict(self) -> dict:
+        return {"scale": self.scale, "dof": "inf" if math.isinf(self.dof) else self.dof}
+
+    @classmethod
+    def from_dict(cls, d: Mapping) -> StudentTIntervals:
+        """From :meth:`to_dict`'s form; a missing or non-numeric key is a ``ValueError``."""
+        try:
+            return cls(float(d["scale"]), float(d["dof"]))
+        except (KeyError, TypeError, ValueError) as e:
+            raise ValueError(f"bad interval calibration {dict(d) if isinstance(d, Mapping) else d!r}: {e}") from e
+
     def half_width(self, level: float) -> float:
         """Half-width of the central ``level`` interval in units of the predictive sd."""
         if not 0 < level < 1:
@@ -135,6 +154,35 @@ class StudentTIntervals:
         }
 
 
+def save_intervals(path: str | Path, fits: Mapping[str, StudentTIntervals], **meta) -> Path:
+    """Write ``fits`` (name -> intervals) and ``meta`` (what they were fitted on) as JSON."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    body = {"intervals": {k: t.to_dict() for k, t in fits.items()}, **meta}
+    path.write_text(json.dumps(body, indent=1))
+    return path
+
+
+def load_intervals(path: str | Path) -> dict[str, StudentTIntervals]:
+    """The ``name -> StudentTIntervals`` of a file of :func:`save_intervals`.
+
+    Raises:
+        FileNotFoundError: no such file. ValueError: not JSON, or no ``intervals`` mapping of
+            ``{"scale", "dof"}`` entries.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"interval calibration file {path} does not exist")
+    try:
+        body = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise ValueError(f"{path}: not an interval calibration file (not JSON: {e})") from e
+    fits = body.get("intervals") if isinstance(body, dict) else None
+    if not isinstance(fits, dict) or not fits:
+        raise ValueError(f"{path}: no 'intervals' mapping (name -> {{scale, dof}})")
+    return {str(k): StudentTIntervals.from_dict(v) for k, v in fits.items()}
+
+
 def leave_one_out_intervals(z: torch.Tensor, units: torch.Tensor) -> dict[int, StudentTIntervals]:
     """For each unit (a frame, an image sector) of the standardised errors ``z`` (N,) labelled by
     ``units`` (N,) ints, :meth:`StudentTIntervals.fit` on the errors of all *other* units: no unit's
@@ -162,4 +210,13 @@ def leave_one_frame_out(zs: Sequence[torch.Tensor]) -> list[StudentTIntervals]:
     return [fits[k] for k in range(len(flat))]
 
 
-__all__ = ["LEVEL1", "LEVEL2", "StudentTIntervals", "leave_one_frame_out", "leave_one_out_intervals", "t_quantile"]
+__all__ = [
+    "LEVEL1",
+    "LEVEL2",
+    "StudentTIntervals",
+    "leave_one_frame_out",
+    "leave_one_out_intervals",
+    "load_intervals",
+    "save_intervals",
+    "t_quantile",
+]

@@ -86,3 +86,35 @@ def test_no_patch_fails_in_float32():
         with torch.no_grad():
             out = gp.densify(f.grey[None, None], full[None, None])
         assert out.stats.failed == 0 and torch.isfinite(out.depth).all() and torch.isfinite(out.variance).all()
+
+
+def test_intervals_file_from_two_frames_is_the_third_frames_cross_frame_row(tmp_path):
+    """A run on frames 000000 / 000001 writes intervals.json; scoring 000002 with it (rows ``:tcal``)
+    gives what the three-frame run's leave-one-frame-out row for 000002 gives."""
+    need(KITTI_ROOT)
+    from fusionnet.eval.tasks.common import Log
+    from fusionnet.eval.tasks.holdout import HoldoutEvaluation
+
+    def run(frames, out, *extra):
+        with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+            cfg = compose(
+                "eval",
+                overrides=[
+                    "data=kitti_object",
+                    f"data.frames={frames}",
+                    "densifier=gp",
+                    "densifier_name=gp",
+                    "eval.figures=false",
+                    *extra,
+                ],
+            )
+        return {(r["frame"], r["method"]): r for r in HoldoutEvaluation().run(cfg, out, Log())["rows"]}
+
+    three = run("[000000,000001,000002]", tmp_path / "three")
+    run("[000000,000001]", tmp_path / "two")
+    file = tmp_path / "two" / "intervals.json"
+    one = run("[000002]", tmp_path / "one", f"eval.intervals_file={file}", "eval.interval_calibration=none")
+    t, x = one[("kitti_000002", "depth:gp:tcal")], three[("kitti_000002", "depth:gp:xcal")]
+    for k in ("cov1", "cov2", "nll", "dof", "interval_scale"):
+        assert t[k] == pytest.approx(x[k], rel=1e-9), k
+    assert "Rows `:tcal`" in (tmp_path / "one" / "results.md").read_text()

@@ -105,3 +105,29 @@ def test_a_unit_never_reaches_its_own_intervals():
     fits = leave_one_out_intervals(z, lab)
     assert [fits[k] for k in range(3)] == base
     assert fits[0] == StudentTIntervals.fit(torch.cat(zs[1:]))
+
+
+def test_save_load_round_trip_and_bad_files(tmp_path):
+    from fusionnet.metrics.intervals import load_intervals, save_intervals
+
+    fits = {"gp": StudentTIntervals(0.3, 1.7), "g": StudentTIntervals(2.0, math.inf)}
+    p = save_intervals(tmp_path / "a" / "intervals.json", fits, dataset="x")
+    assert load_intervals(p) == fits
+    lo, hi = fits["gp"].interval(torch.tensor([10.0]), torch.tensor([4.0]), LEVEL2)
+    assert float(hi - 10) == pytest.approx(0.3 * 2 * stats.t.ppf(0.5 + LEVEL2 / 2, 1.7), rel=1e-6)
+    assert float(10 - lo) == pytest.approx(float(hi - 10))
+    with pytest.raises(FileNotFoundError):
+        load_intervals(tmp_path / "none.json")
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    with pytest.raises(ValueError, match="not JSON"):
+        load_intervals(bad)
+    bad.write_text('{"intervals": {}}')
+    with pytest.raises(ValueError, match="no 'intervals'"):
+        load_intervals(bad)
+    bad.write_text('{"intervals": {"gp": {"scale": 1.0}}}')
+    with pytest.raises(ValueError, match="dof"):
+        load_intervals(bad)
+    bad.write_text('{"intervals": {"gp": {"scale": -1.0, "dof": 3}}}')
+    with pytest.raises(ValueError, match="scale"):
+        load_intervals(bad)

@@ -137,14 +137,15 @@ class KernelAblation:
         curves: dict[str, list] = {}
         for name in a.datasets:
             frames, keep, protocol = _frames(name, cfg, int(a.scenario_frames))
-            collect: dict = {}
-            per_frame = evaluate_holdout(frames, variants, keep, 0, name, protocol=protocol, collect=collect)
+            scored: dict = {}
+            per_frame = evaluate_holdout(frames, variants, keep, 0, name, protocol=protocol, scored=scored)
             for v in variants:
                 mine = [r for r in per_frame if r["method"] == f"depth:{v}" and "error" not in r]
                 if mine:
                     k, m, s, n = v.split("/")
                     rows.append({"dataset": name, "kernel": k, "mean": m, "space": s, "noise": n, **pooled(mine)})
-                    curves.setdefault(v, []).extend(collect.get(f"depth:{v}", []))
+                    z = [e / var.double().clamp_min(1e-12).sqrt() for _, e, var, _ in scored.get(f"depth:{v}", [])]
+                    curves.setdefault(v, []).extend(z)
             log(f"{name}: {len(frames)} frames, {len(variants)} variants scored")
         plot = calibration_plot(
             out_dir / "figures" / "calibration.png", {v: coverage_curve(torch.cat(z)) for v, z in curves.items() if z}

@@ -3,15 +3,19 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any
 
 import torch
 
-from fusionnet.metrics.intervals import leave_one_out_intervals
+from fusionnet.eval.tables import markdown_table
+from fusionnet.metrics.intervals import StudentTIntervals, leave_one_out_intervals, save_intervals
 
 XCAL = ":xcal"  # suffix of the rows with leave-one-frame-out Student-t intervals
 SCAL = ":scal"  # ... leave-one-image-sector-out
+TCAL = ":tcal"  # ... intervals loaded from a file (eval.intervals_file), fitted elsewhere
 INTERVAL_CALIBRATIONS = ("frame", "sector", "none")
+POOLED_COLUMNS = ("method", "frames", "mae", "rmse", "nll", "cov1", "cov2", "n_points")
 
 
 def check_calibration(unit: str, sectors: int) -> None:
@@ -62,6 +66,31 @@ def with_calibrated_rows(rows: list[dict], scored: dict, unit: str, sectors: int
     return out
 
 
+def with_fixed_rows(rows: list[dict], scored: dict, fits: dict[str, StudentTIntervals]) -> list[dict]:
+    """``rows`` with a row ``depth:<name>:tcal`` after each row of a method ``name`` in ``fits``:
+    its errors scored with those (given, e.g. loaded) intervals."""
+    extra: dict[int, dict] = {}
+    for method, runs in scored.items():
+        t = fits.get(method.removeprefix("depth:"))
+        if t is None:
+            continue
+        for row, e, v, _ in runs:
+            x = {**row, "method": row["method"] + TCAL, **t.metrics(e, v.double())}
+            extra[id(row)] = {**x, "dof": t.dof, "interval_scale": t.scale}
+    return [y for r in rows for y in ([r, extra[id(r)]] if id(r) in extra else [r])]
+
+
+def fit_all(scored: dict) -> dict[str, StudentTIntervals]:
+    """Per method (its name without ``depth:``), the intervals fitted on every frame's scored
+    returns: what a user deploys on new frames (methods with too few returns are left out)."""
+    out = {}
+    for method, runs in scored.items():
+        z = torch.cat([e / v.double().clamp_min(1e-12).sqrt() for _, e, v, _ in runs])
+        if z.numel() >= 20:
+            out[method.removeprefix("depth:")] = StudentTIntervals.fit(z)
+    return out
+
+
 def pooled_rows(rows: list[dict]) -> list[dict]:
     """Per method, its frames pooled: MAE / NLL / coverages weighted by each frame's scored returns,
     RMSE from the pooled squared errors (rows with an ``error`` are left out)."""
@@ -79,3 +108,29 @@ def pooled_rows(rows: list[dict]) -> list[dict]:
             p[k] = sum(r.get(k, math.nan) * r["n_points"] for r in rs) / n
         out.append(p)
     return out
+
+
+def save_fitted(path: Path, scored: dict, **meta) -> Path | None:
+    """:func:`fit_all` written by :func:`~fusionnet.metrics.intervals.save_intervals` (with ``meta``)
+    for new frames of the same sensor (``eval.intervals_file``); None when no method has a variance."""
+    fits = fit_all(scored)
+    if not fits:
+        return None
+    note = "every scored return of these frames (not a hold-out estimate: that is the :xcal / :scal rows)"
+    return save_intervals(path, fits, fitted_on=note, **meta)
+
+
+def interval_notes(rows: list[dict], calibration: str, sectors: int, fixed: bool) -> str:
+    """The results.md part on pooled frames and calibrated rows."""
+    md = ""
+    if len({r.get("frame") for r in rows}) > 1:
+        md += "\n\n## All frames pooled\n\n" + markdown_table(pooled_rows(rows), POOLED_COLUMNS)
+    if calibration != "none":
+        unit = "frames'" if calibration == "frame" else f"image sectors' (1/{sectors} of the columns)"
+        md += (
+            f"\n\nRows `{XCAL if calibration == 'frame' else SCAL}`: the same depth, its intervals a Student-t "
+            f"fitted on the other {unit} scored returns; cov1 / cov2 of its central 68.27 % / 95.45 % intervals."
+        )
+    if fixed:
+        md += f"\n\nRows `{TCAL}`: the same depth, its intervals the Student-t of `eval.intervals_file`."
+    return md

@@ -25,13 +25,22 @@ from fusionnet.data.sources import real_frames
 from fusionnet.densify.cache import predictive_noise
 from fusionnet.densify.gp_densifier import GPDensifier
 from fusionnet.eval.tables import markdown_table
-from fusionnet.eval.tasks.calibrated import SCAL, XCAL, check_calibration, pooled_rows, with_calibrated_rows
+from fusionnet.eval.tasks.calibrated import (
+    SCAL,
+    TCAL,
+    XCAL,
+    check_calibration,
+    interval_notes,
+    save_fitted,
+    with_calibrated_rows,
+    with_fixed_rows,
+)
 from fusionnet.eval.tasks.common import Log, build_densifiers, write_results
 from fusionnet.metrics.depth import depth_errors, uncertainty_metrics
+from fusionnet.metrics.intervals import load_intervals
 from fusionnet.viz.figures import fig_real
 
 HOLDOUT_COLUMNS = ("frame", "method", "mae", "rmse", "nll", "cov1", "cov2", "ause", "ms", "n_points")
-POOLED_COLUMNS = ("method", "frames", "mae", "rmse", "nll", "cov1", "cov2", "n_points")
 RANGE_COLUMNS = ("frame", "method", "rmse_0_20", "rmse_20_40", "rmse_40_inf", "n_0_20", "n_20_40", "n_40_inf")
 
 
@@ -97,10 +106,11 @@ def evaluate_holdout(
     noisy_variance: bool = True,
     fit_iters: int = 0,
     protocol: str = "every",
-    collect: dict | None = None,
     loo_rings: list[int] | None = None,
     interval_calibration: str = "none",
     interval_sectors: int = 8,
+    intervals: dict | None = None,
+    scored: dict | None = None,
 ) -> list[dict]:
     """One row per (frame, method): ``dataset, frame, method, mae, rmse, nll, cov1, cov2, ause, ms, n_points``.
 
@@ -114,16 +124,16 @@ def evaluate_holdout(
             plus ``sigma_n^2``), since the held-out returns are noisy measurements too.
         fit_iters: if > 0, fit each GP's hyperparameters by type-II maximum likelihood on the
             frame's *input* rings first (the held-out rings are never seen); a copy is fitted.
-        collect: if given, ``collect[method]`` gathers the standardised errors ``(pred - target) / sd``
-            of every scored return (for calibration curves).
         loo_rings: with ``leave_one_out``, hold out only these rings (None: all).
-        interval_calibration, interval_sectors: rows with Student-t intervals fitted on other
-            frames' or image sectors' scored returns (``frame`` / ``sector`` / ``none``), see
-            :func:`fusionnet.eval.tasks.calibrated.with_calibrated_rows`.
+        interval_calibration, interval_sectors, intervals: rows with Student-t intervals fitted on
+            other frames' or sectors' scored returns (``frame`` / ``sector`` / ``none``) or given
+            (name -> intervals), see :mod:`fusionnet.eval.tasks.calibrated`.
+        scored: if given, filled with ``method -> [(row, error, variance, sector), ...]`` (errors
+            and predictive variances of every scored return, per frame: calibration curves).
     """
     check_calibration(interval_calibration, interval_sectors)
     rows = []
-    scored: dict[str, list[tuple]] = {}  # method -> (row, error, variance, sector of each return)
+    scored = {} if scored is None else scored  # method -> (row, error, variance, sector of each return)
     for frame in tqdm(frames, desc=dataset, unit="frame", leave=False, disable=None):
         splits = _splits(frame, protocol, keep_every, offset, loo_rings)
         if not any(bool((s.sparse > 0).any()) for s in splits):
@@ -156,16 +166,13 @@ def evaluate_holdout(
                 row.update(uncertainty_metrics(pred, torch.cat(vars_), target))
                 sector = torch.cat(cols) * interval_sectors // frame.grey.shape[-1]
                 scored.setdefault(row["method"], []).append((row, (pred - target).double(), torch.cat(vars_), sector))
-                if collect is not None:
-                    z = (pred - target) / torch.cat(vars_).clamp_min(1e-12).sqrt()
-                    collect.setdefault(row["method"], []).append(z.detach().double())
             else:
                 row.update(nll=math.nan, cov1=math.nan, cov2=math.nan, ause=math.nan)
             rows.append(row)
         bar.close()
     if interval_calibration != "none":
         rows = with_calibrated_rows(rows, scored, interval_calibration, interval_sectors)
-    return rows
+    return with_fixed_rows(rows, scored, intervals) if intervals else rows
 
 
 class HoldoutEvaluation:
@@ -212,10 +219,15 @@ class HoldoutEvaluation:
         elif calibration == "frame" and len(frames) < 2:
             log(f"{d.name}: one frame, no other frame to calibrate intervals on (eval.interval_calibration=sector)")
             calibration = "none"
+        fixed = load_intervals(cfg.eval.intervals_file) if cfg.eval.get("intervals_file") else None
+        scored: dict = {}
         rows = evaluate_holdout(
             frames, densifiers, d.keep_every, offset, d.name, fit_iters=cfg.eval.fit_iters, protocol=protocol,
             loo_rings=loo_rings, interval_calibration=calibration, interval_sectors=cfg.eval.get("interval_sectors", 8),
+            intervals=fixed, scored=scored,
         )  # fmt: skip
+        meta = dict(dataset=d.name, protocol=protocol, keep_every=d.get("keep_every"), ring_offset=offset)
+        save_fitted(out_dir / "intervals.json", scored, **meta, loo_rings=loo_rings, frames=[f.name for f in frames])
         if cfg.eval.figures:
             name = cfg.eval.figure_densifier or (str(extra) if extra in densifiers else next(iter(densifiers)))
             for f in frames:
@@ -227,18 +239,9 @@ class HoldoutEvaluation:
         if protocol != "leave_one_out" and offset:
             what += f", rings {offset} mod {d.keep_every}"
         md = f"# fusionnet evaluation: {d.name}, beam hold-out ({what})\n\n" + markdown_table(rows, HOLDOUT_COLUMNS)
-        if len(frames) > 1:
-            md += "\n\n## All frames pooled\n\n" + markdown_table(pooled_rows(rows), POOLED_COLUMNS)
-        if calibration != "none":
-            n_sec = cfg.eval.interval_sectors
-            unit = "frames'" if calibration == "frame" else f"image sectors' (1/{n_sec} of the columns)"
-            md += (
-                f"\n\nRows `{XCAL if calibration == 'frame' else SCAL}`: the same depth, its intervals a "
-                f"Student-t fitted on the other {unit} scored returns; cov1 / cov2 of its central 68.27 % / "
-                "95.45 % intervals."
-            )
+        md += interval_notes(rows, calibration, cfg.eval.get("interval_sectors", 8), fixed is not None)
         md += "\n\n## RMSE (m) by range of the held-out return\n\n" + markdown_table(
-            [r for r in rows if not r.get("method", "").endswith((XCAL, SCAL))], RANGE_COLUMNS
+            [r for r in rows if not r.get("method", "").endswith((XCAL, SCAL, TCAL))], RANGE_COLUMNS
         )
         failed = [r for r in rows if "error" in r]
         if failed:
