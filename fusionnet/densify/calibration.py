@@ -92,7 +92,7 @@ def masked_split(
     return InnerSplit(frame.name if name is None else name, g, sa, tb)
 
 
-def scale_matched_split(frame: Frame, keep_every: int, factor: int = 2) -> InnerSplit:
+def scale_matched_split(frame: Frame, keep_every: int, factor: int = 2, offset: int = 0) -> InnerSplit:
     """A hold-out inside the scored protocol's input rings (``ring % keep_every == 0``; no other ring
     is read) that looks like the scored protocol: input rings ``ring % (keep_every * factor) == 0``,
     targets the other input rings, at ``1 / factor`` of the rows (grey averaged over the merged rows).
@@ -107,10 +107,12 @@ def scale_matched_split(frame: Frame, keep_every: int, factor: int = 2) -> Inner
     if frame.ring is None:
         raise ValueError(f"{frame.name}: no ring index (use fusionnet.geometry.estimate_rings first)")
     m = int(factor)
-    if m < 2 or keep_every < 1:
-        raise ValueError(f"need keep_every >= 1 and factor >= 2, got {keep_every}, {m}")
-    inp = frame.ring % keep_every == 0
-    a = inp & (frame.ring % (keep_every * m) == 0)
+    if m < 2 or keep_every < 1 or not 0 <= offset < keep_every:
+        raise ValueError(
+            f"need keep_every >= 1, factor >= 2 and 0 <= offset < keep_every, got {keep_every}, {m}, {offset}"
+        )
+    inp = frame.ring % keep_every == offset
+    a = inp & ((frame.ring - offset) % (keep_every * m) == 0)
     split = masked_split(frame, a, inp & ~a, m)
     if split is None:
         raise ValueError(f"{frame.name}: the inner split (1 ring in {keep_every * m}) has no input or no target")
@@ -175,6 +177,22 @@ def score_splits(module, splits: Iterable[InnerSplit]) -> dict:
         raise ValueError("the inner splits have no target pixel")
     z = torch.cat(zs) if zs else None
     return {"rmse": math.sqrt(se / n), "per_split": per, "z": z, "prior": torch.cat(priors) if zs else None}
+
+
+def input_reference_scale(module, frame: Frame, keep_every: int, offset: int = 0, factor: int = 2) -> float:
+    """How hard a frame is for ``module``, from its *input* rings alone: the 68.27 % quantile of
+    ``|error| / sd`` on the frame's :func:`scale_matched_split` (``sd`` the predictive one). Dividing
+    a frame's standardised errors by it before pooling frames lets interval calibrations carry over
+    between frames of different difficulty (KITTI: the scored quantile varies 2.4x between frames,
+    its ratio to this one 1.6x). Needs no held-out return, so it is available on new frames.
+
+    Raises:
+        ValueError: when the split has no target or ``module`` no variance.
+    """
+    z = score_splits(module, [scale_matched_split(frame, keep_every, factor, offset)])["z"]
+    if z is None:
+        raise ValueError("the densifier has no variance: no reference scale")
+    return variance_scale_for(z) ** 0.5
 
 
 def grid_search(make: Callable[[dict], torch.nn.Module], grid: dict[str, list], splits: list[InnerSplit]):
@@ -249,6 +267,7 @@ def calibrate_intervals(gp: GPDensifier, splits: list[InnerSplit], spreads=SPREA
 __all__ = [
     "calibrate_intervals",
     "InnerSplit",
+    "input_reference_scale",
     "fit_on_inputs",
     "leave_one_out_splits",
     "grid_search",

@@ -38,6 +38,7 @@ LEVEL1 = math.erf(1 / math.sqrt(2))  # 0.6827: the Gaussian ±1σ interval's pro
 LEVEL2 = math.erf(2 / math.sqrt(2))  # 0.9545: ±2σ
 MIN_DOF = 0.2  # heavier tails than this are clamped (the quantile ratio of dof 0.2 is ~1e5)
 MIN_POINTS = 20
+REFERENCES = ("none", "inner_q68")
 
 
 def t_quantile(p: float, dof: float) -> float:
@@ -58,19 +59,26 @@ class StudentTIntervals:
         scale: factor on the predictive standard deviation (> 0).
         dof: degrees of freedom (>= ``MIN_DOF``; ``math.inf`` is a Gaussian of standard deviation
             ``scale * sd``, so ``StudentTIntervals(1, inf)`` is the uncalibrated Gaussian).
+        reference: what ``sd`` is in units of: ``none`` (the densifier's predictive sd) or
+            ``inner_q68`` (that sd times the frame's own input-only reference scale,
+            :func:`fusionnet.densify.calibration.input_reference_scale`, which the caller applies:
+            the fit then transfers between frames of different difficulty).
     """
 
     scale: float = 1.0
     dof: float = math.inf
+    reference: str = "none"
 
     def __post_init__(self):
+        if self.reference not in REFERENCES:
+            raise ValueError(f"unknown reference {self.reference!r}; use one of {REFERENCES}")
         if not (math.isfinite(self.scale) and self.scale > 0):
             raise ValueError(f"scale must be finite and positive, got {self.scale}")
         if math.isnan(self.dof) or self.dof < MIN_DOF:
             raise ValueError(f"dof must be >= {MIN_DOF} (inf: Gaussian), got {self.dof}")
 
     @classmethod
-    def fit(cls, z: torch.Tensor) -> StudentTIntervals:
+    def fit(cls, z: torch.Tensor, reference: str = "none") -> StudentTIntervals:
         """The t whose central 68.27 % and 95.45 % intervals hold exactly those fractions of the
         standardised errors ``z`` (any shape; non-finite entries are dropped). The ratio of the two
         quantiles of ``|z|`` fixes ``dof`` (2 for a Gaussian, larger for heavier tails), the first
@@ -89,7 +97,7 @@ class StudentTIntervals:
             raise ValueError("the standardised errors' 68.27 % quantile is 0: nothing to calibrate on")
         ratio = q2 / q1
         if ratio <= 2.0 * (1 + 1e-12):
-            return cls(q1, math.inf)
+            return cls(q1, math.inf, reference)
 
         def gap(log_dof: float) -> float:
             d = math.exp(log_dof)
@@ -102,7 +110,7 @@ class StudentTIntervals:
             dof = math.inf
         else:
             dof = math.exp(optimize.brentq(gap, lo, hi, xtol=1e-10))
-        return cls(q1 / _half(LEVEL1, dof), dof)
+        return cls(q1 / _half(LEVEL1, dof), dof, reference)
 
     def interval(self, mean: torch.Tensor, var: torch.Tensor, level: float) -> tuple[torch.Tensor, torch.Tensor]:
         """``(lower, upper)`` of the central ``level`` predictive interval around ``mean`` (any
@@ -111,13 +119,13 @@ class StudentTIntervals:
         return mean - w, mean + w
 
     def to_dict(self) -> dict:
-        return {"scale": self.scale, "dof": "inf" if math.isinf(self.dof) else self.dof}
+        return {"scale": self.scale, "dof": "inf" if math.isinf(self.dof) else self.dof, "reference": self.reference}
 
     @classmethod
     def from_dict(cls, d: Mapping) -> StudentTIntervals:
         """From :meth:`to_dict`'s form; a missing or non-numeric key is a ``ValueError``."""
         try:
-            return cls(float(d["scale"]), float(d["dof"]))
+            return cls(float(d["scale"]), float(d["dof"]), str(d.get("reference", "none")))
         except (KeyError, TypeError, ValueError) as e:
             raise ValueError(f"bad interval calibration {dict(d) if isinstance(d, Mapping) else d!r}: {e}") from e
 
@@ -183,7 +191,9 @@ def load_intervals(path: str | Path) -> dict[str, StudentTIntervals]:
     return {str(k): StudentTIntervals.from_dict(v) for k, v in fits.items()}
 
 
-def leave_one_out_intervals(z: torch.Tensor, units: torch.Tensor) -> dict[int, StudentTIntervals]:
+def leave_one_out_intervals(
+    z: torch.Tensor, units: torch.Tensor, reference: str = "none"
+) -> dict[int, StudentTIntervals]:
     """For each unit (a frame, an image sector) of the standardised errors ``z`` (N,) labelled by
     ``units`` (N,) ints, :meth:`StudentTIntervals.fit` on the errors of all *other* units: no unit's
     own errors reach its intervals.
@@ -197,7 +207,7 @@ def leave_one_out_intervals(z: torch.Tensor, units: torch.Tensor) -> dict[int, S
     labels = torch.unique(units).tolist()
     if len(labels) < 2:
         raise ValueError(f"leave-one-out calibration needs at least 2 units, got {len(labels)}")
-    return {int(u): StudentTIntervals.fit(z[units != u]) for u in labels}
+    return {int(u): StudentTIntervals.fit(z[units != u], reference) for u in labels}
 
 
 def leave_one_frame_out(zs: Sequence[torch.Tensor]) -> list[StudentTIntervals]:

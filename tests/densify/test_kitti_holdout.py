@@ -20,13 +20,18 @@ def _densifier(name):
 
 
 @pytest.fixture(scope="module")
-def rows():
+def frames():
     root = need(KITTI_ROOT)
-    frames = []
+    out = []
     for fr in ("000000", "000001", "000002"):
         f = read_kitti_object_frame(root, fr)
         f.ring = estimate_rings(f.points, 64, "scan")
-        frames.append(f)
+        out.append(f)
+    return out
+
+
+@pytest.fixture(scope="module")
+def rows(frames):
     dens = {"gp": _densifier("gp"), "nearest": _densifier("nearest")}
     return evaluate_holdout(frames, dens, keep_every=4, dataset="kitti", interval_calibration="frame")
 
@@ -61,6 +66,37 @@ def test_cross_frame_intervals(rows):
     assert x["frames"] == 3 and x["rmse"] == b["rmse"]
     assert abs(x["cov1"] - 0.683) < abs(b["cov1"] - 0.683) and abs(x["cov1"] - 0.683) < 0.05
     assert abs(x["cov2"] - 0.954) < 0.03 and x["nll"] < b["nll"]
+
+
+def test_reference_scales_make_frames_alike(frames, rows):
+    """With each frame's input-only reference scale dividing its errors, the frames' coverages
+    lie closer together than without (pooled still near nominal)."""
+    adaptive = evaluate_holdout(
+        frames, {"gp": _densifier("gp")}, keep_every=4, interval_calibration="frame", interval_reference=True
+    )
+    plain = [r["cov1"] for r in rows if r["method"] == "depth:gp:xcal"]
+    xs = [r for r in adaptive if r["method"] == "depth:gp:xcal"]
+    assert all(r["interval_reference"] > 0 for r in xs)
+    assert max(r["cov1"] for r in xs) - min(r["cov1"] for r in xs) < max(plain) - min(plain)
+    n = sum(r["n_points"] for r in xs)
+    assert abs(sum(r["cov1"] * r["n_points"] for r in xs) / n - 0.683) < 0.05
+
+
+def test_reference_scale_reads_the_input_rings_only(frames):
+    """Moving every held-out return leaves a frame's reference scale unchanged; moving an input
+    ring's returns changes it."""
+    import copy
+
+    from fusionnet.densify.calibration import input_reference_scale
+
+    gp, f = _densifier("gp"), frames[1]
+    base = input_reference_scale(gp, f, 4)
+    g = copy.copy(f)
+    held = f.ring % 4 != 0
+    g.points = torch.where(held[:, None], f.points * 0.5, f.points)
+    assert input_reference_scale(gp, g, 4) == base
+    g.points = torch.where((f.ring % 8 == 4)[:, None], f.points * 0.7, f.points)  # the inner split's targets
+    assert input_reference_scale(gp, g, 4) != base
 
 
 def test_sector_intervals_leave_out_column_blocks():

@@ -131,3 +131,25 @@ def test_save_load_round_trip_and_bad_files(tmp_path):
     bad.write_text('{"intervals": {"gp": {"scale": -1.0, "dof": 3}}}')
     with pytest.raises(ValueError, match="scale"):
         load_intervals(bad)
+
+
+def test_reference_round_trip_and_a_missing_reference_is_a_clear_error(tmp_path):
+    from fusionnet.eval.tasks.calibrated import fit_all, with_fixed_rows
+    from fusionnet.metrics.intervals import load_intervals, save_intervals
+
+    with pytest.raises(ValueError, match="reference"):
+        StudentTIntervals(1.0, 3.0, "bogus")
+    t = StudentTIntervals(0.5, 2.0, "inner_q68")
+    assert load_intervals(save_intervals(tmp_path / "i.json", {"gp": t})) == {"gp": t}
+    e = _t_sample(400, 2.0, 1.0)
+    v = torch.ones_like(e)
+    row = {"method": "depth:gp", "n_points": 400}
+    with pytest.raises(ValueError, match="reference scale"):
+        with_fixed_rows([row], {"depth:gp": [(row, e, v, torch.zeros(400, dtype=torch.long), None)]}, {"gp": t})
+    # with a reference r the errors count in units of r * sd: the same as dividing them by r
+    out = with_fixed_rows([row], {"depth:gp": [(row, e, v, torch.zeros(400, dtype=torch.long), 2.0)]}, {"gp": t})
+    assert out[1]["cov1"] == StudentTIntervals(0.5, 2.0).metrics(e / 2.0, v)["cov1"]
+    # fit_all divides by the references when every frame has one, and says so
+    runs = [(row, e, v, None, 2.0), (row, 3 * e, v, None, 6.0)]
+    assert fit_all({"depth:gp": runs})["gp"] == StudentTIntervals.fit(torch.cat([e / 2, e / 2]), "inner_q68")
+    assert fit_all({"depth:gp": [runs[0], (row, e, v, None, None)]})["gp"].reference == "none"

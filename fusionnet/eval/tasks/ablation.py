@@ -144,7 +144,7 @@ class KernelAblation:
                 if mine:
                     k, m, s, n = v.split("/")
                     rows.append({"dataset": name, "kernel": k, "mean": m, "space": s, "noise": n, **pooled(mine)})
-                    z = [e / var.double().clamp_min(1e-12).sqrt() for _, e, var, _ in scored.get(f"depth:{v}", [])]
+                    z = [e / var.double().clamp_min(1e-12).sqrt() for _, e, var, *_ in scored.get(f"depth:{v}", [])]
                     curves.setdefault(v, []).extend(z)
             log(f"{name}: {len(frames)} frames, {len(variants)} variants scored")
         plot = calibration_plot(

@@ -26,37 +26,53 @@ def check_calibration(unit: str, sectors: int) -> None:
         raise ValueError(f"interval_sectors must be an integer >= 2, got {sectors!r}")
 
 
+def _divisors(runs: list) -> tuple[list[float], str]:
+    """Per frame the divisor of its standardised errors: its input-only reference scale when every
+    frame of the method has one (intervals ``reference="inner_q68"``), else 1."""
+    refs = [run[4] for run in runs]
+    if all(r is not None and r > 0 for r in refs):
+        return [float(r) for r in refs], "inner_q68"
+    return [1.0] * len(runs), "none"
+
+
 def with_calibrated_rows(rows: list[dict], scored: dict, unit: str, sectors: int) -> list[dict]:
     """``rows`` with a calibrated-interval row after each row with a variance; ``scored[method]``
-    lists ``(row, error, variance, sector of each return)`` per frame. ``unit`` ``frame``: rows
-    ``depth:<name>:xcal``, the same predictions scored with Student-t intervals fitted on the *other*
-    frames' scored returns (leave one frame out, :func:`leave_one_out_intervals`; columns ``dof`` and
-    ``interval_scale`` give the fit; errors and AUSE are the row's). ``sector``: rows ``:scal``,
-    the units left out being ``sectors`` equal column blocks of each frame (spatial cross-validation;
-    on one frame the same scene calibrates itself elsewhere, a weaker claim than other frames).
-    Methods with fewer than 2 units get no row."""
+    lists ``(row, error, variance, sector of each return, reference scale)`` per frame. ``unit``
+    ``frame``: rows ``depth:<name>:xcal``, the same predictions scored with Student-t intervals fitted
+    on the *other* frames' scored returns (leave one frame out, :func:`leave_one_out_intervals`;
+    columns ``dof`` and ``interval_scale`` give the fit; errors and AUSE are the row's). ``sector``:
+    rows ``:scal``, the units left out being ``sectors`` equal column blocks of each frame (spatial
+    cross-validation; on one frame the same scene calibrates itself elsewhere, a weaker claim than
+    other frames). When every frame has an input-only reference scale, each frame's standardised
+    errors are divided by its own before pooling (the fit's ``reference`` is ``inner_q68``): the
+    intervals then follow a frame's difficulty. Methods with fewer than 2 units get no row."""
     extra: dict[int, dict] = {}
     suffix = XCAL if unit == "frame" else SCAL
     for runs in scored.values():
+        div, reference = _divisors(runs)
         zs, labels = [], []
-        for k, (_, e, v, sec) in enumerate(runs):
-            zs.append(e / v.double().clamp_min(1e-12).sqrt())
+        for k, (_, e, v, sec, _) in enumerate(runs):
+            zs.append(e / v.double().clamp_min(1e-12).sqrt() / div[k])
             labels.append(torch.full_like(sec, k) if unit == "frame" else k * sectors + sec)
         z, lab = torch.cat(zs), torch.cat(labels)
         if int(torch.unique(lab).numel()) < 2:
             continue
-        fits = leave_one_out_intervals(z, lab)
-        for k, (row, e, v, _) in enumerate(runs):
-            own = lab[sum(t.numel() for t in zs[:k]) :][: zs[k].numel()]
+        fits = leave_one_out_intervals(z, lab, reference)
+        start = 0
+        for k, (row, e, v, _, _) in enumerate(runs):
+            own = lab[start : start + zs[k].numel()]
+            start += zs[k].numel()
             cols: dict[str, list] = {"nll": [], "cov1": [], "cov2": []}
             for u in torch.unique(own).tolist():  # each unit scored with its own intervals
                 m = own == u
-                for key, val in fits[u].metrics(e[m], v[m].double()).items():
+                for key, val in fits[u].metrics(e[m], v[m].double() * div[k] ** 2).items():
                     cols[key].append((val, int(m.sum())))
             x = {**row, "method": row["method"] + suffix}
             x.update({key: sum(a * n for a, n in vals) / zs[k].numel() for key, vals in cols.items()})
             if unit == "frame":
                 x.update(dof=fits[k].dof, interval_scale=fits[k].scale)
+            if reference != "none":
+                x["interval_reference"] = div[k]
             extra[id(row)] = x
     out = []
     for r in rows:
@@ -68,26 +84,43 @@ def with_calibrated_rows(rows: list[dict], scored: dict, unit: str, sectors: int
 
 def with_fixed_rows(rows: list[dict], scored: dict, fits: dict[str, StudentTIntervals]) -> list[dict]:
     """``rows`` with a row ``depth:<name>:tcal`` after each row of a method ``name`` in ``fits``:
-    its errors scored with those (given, e.g. loaded) intervals."""
+    its errors scored with those (given, e.g. loaded) intervals (with a ``reference="inner_q68"``
+    fit, the frame's own input-only reference scale applied first).
+
+    Raises:
+        ValueError: a fit needs a reference scale the run does not have (another protocol).
+    """
     extra: dict[int, dict] = {}
     for method, runs in scored.items():
         t = fits.get(method.removeprefix("depth:"))
         if t is None:
             continue
-        for row, e, v, _ in runs:
-            x = {**row, "method": row["method"] + TCAL, **t.metrics(e, v.double())}
-            extra[id(row)] = {**x, "dof": t.dof, "interval_scale": t.scale}
+        for row, e, v, _, ref in runs:
+            d = 1.0
+            if t.reference == "inner_q68":
+                if ref is None:
+                    raise ValueError(
+                        f"{method}: its intervals need the frame's input reference scale (reference inner_q68), "
+                        "which this protocol does not give (keep-every protocols only)"
+                    )
+                d = float(ref)
+            x = {**row, "method": row["method"] + TCAL, **t.metrics(e, v.double() * d**2)}
+            extra[id(row)] = {**x, "dof": t.dof, "interval_scale": t.scale, "interval_reference": d}
     return [y for r in rows for y in ([r, extra[id(r)]] if id(r) in extra else [r])]
 
 
 def fit_all(scored: dict) -> dict[str, StudentTIntervals]:
     """Per method (its name without ``depth:``), the intervals fitted on every frame's scored
-    returns: what a user deploys on new frames (methods with too few returns are left out)."""
+    returns (each frame's divided by its reference scale when all have one): what a user deploys on
+    new frames (methods with too few returns are left out)."""
     out = {}
     for method, runs in scored.items():
-        z = torch.cat([e / v.double().clamp_min(1e-12).sqrt() for _, e, v, _ in runs])
+        div, reference = _divisors(runs)
+        z = torch.cat(
+            [e / v.double().clamp_min(1e-12).sqrt() / d for (_, e, v, _, _), d in zip(runs, div, strict=True)]
+        )
         if z.numel() >= 20:
-            out[method.removeprefix("depth:")] = StudentTIntervals.fit(z)
+            out[method.removeprefix("depth:")] = StudentTIntervals.fit(z, reference)
     return out
 
 

@@ -9,7 +9,6 @@ import math
 import time
 from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import torch
@@ -23,6 +22,7 @@ from fusionnet.data.frame import Frame
 from fusionnet.data.holdout import ring_holdout, ring_leave_one_out
 from fusionnet.data.sources import real_frames
 from fusionnet.densify.cache import predictive_noise
+from fusionnet.densify.calibration import input_reference_scale
 from fusionnet.densify.gp_densifier import GPDensifier
 from fusionnet.eval.tables import markdown_table
 from fusionnet.eval.tasks.calibrated import (
@@ -96,6 +96,29 @@ def _run_splits(module, grey, splits, dtype, noisy_variance: bool, bar=None):
     return preds, vars_, targets, cols, times
 
 
+def _score(row: dict, preds, vars_, targets, times, sector: torch.Tensor):
+    """Fill ``row``'s metrics; ``(row, error, variance, sector)`` of its returns when it has a variance."""
+    pred, target = torch.cat(preds), torch.cat(targets)
+    row["ms"] = round(float(np.median(times)), 1)
+    err = depth_errors(pred, target)
+    row.update(mae=err["mae"], rmse=err["rmse"], n_points=err["n"])
+    row.update(range_bin_errors(pred, target))
+    if not vars_:
+        row.update(nll=math.nan, cov1=math.nan, cov2=math.nan, ause=math.nan)
+        return None
+    var = torch.cat(vars_)
+    row.update(uncertainty_metrics(pred, var, target))
+    return row, (pred - target).double(), var, sector
+
+
+def _reference(module, frame: Frame, keep_every: int, offset: int) -> float | None:
+    """:func:`input_reference_scale` of the frame (its input rings only), None where it has no split."""
+    try:
+        return input_reference_scale(module, frame, keep_every, offset)
+    except ValueError:
+        return None
+
+
 def evaluate_holdout(
     frames: Iterable[Frame],
     densifiers: dict[str, nn.Module],
@@ -111,6 +134,7 @@ def evaluate_holdout(
     interval_sectors: int = 8,
     intervals: dict | None = None,
     scored: dict | None = None,
+    interval_reference: bool = False,
 ) -> list[dict]:
     """One row per (frame, method): ``dataset, frame, method, mae, rmse, nll, cov1, cov2, ause, ms, n_points``.
 
@@ -128,12 +152,16 @@ def evaluate_holdout(
         interval_calibration, interval_sectors, intervals: rows with Student-t intervals fitted on
             other frames' or sectors' scored returns (``frame`` / ``sector`` / ``none``) or given
             (name -> intervals), see :mod:`fusionnet.eval.tasks.calibrated`.
-        scored: if given, filled with ``method -> [(row, error, variance, sector), ...]`` (errors
-            and predictive variances of every scored return, per frame: calibration curves).
+        scored: if given, filled with ``method -> [(row, error, variance, sector, reference), ...]``
+            (errors and predictive variances of every scored return, per frame: calibration curves).
+        interval_reference: under ``every``, each frame's input-only reference scale per method with a
+            variance (:func:`~fusionnet.densify.calibration.input_reference_scale`; row column
+            ``interval_reference``): the frame calibration then divides each frame's standardised
+            errors by it (intervals adapt to a frame's difficulty; None where it cannot be had).
     """
     check_calibration(interval_calibration, interval_sectors)
     rows = []
-    scored = {} if scored is None else scored  # method -> (row, error, variance, sector of each return)
+    scored = {} if scored is None else scored
     for frame in tqdm(frames, desc=dataset, unit="frame", leave=False, disable=None):
         splits = _splits(frame, protocol, keep_every, offset, loo_rings)
         if not any(bool((s.sparse > 0).any()) for s in splits):
@@ -155,19 +183,17 @@ def evaluate_holdout(
                 print(f"{frame.name}: depth:{name} failed ({msg})", flush=True)
                 rows.append({"dataset": dataset, "frame": frame.name, "method": f"depth:{name}", "error": msg})
                 continue
-            pred, target = torch.cat(preds), torch.cat(targets)
-            row: dict[str, Any] = {"dataset": dataset, "frame": frame.name, "method": f"depth:{name}"}
-            row["protocol"] = protocol
-            row["ms"] = round(float(np.median(times)), 1)
-            err = depth_errors(pred, target)
-            row.update(mae=err["mae"], rmse=err["rmse"], n_points=err["n"])
-            row.update(range_bin_errors(pred, target))
-            if vars_:
-                row.update(uncertainty_metrics(pred, torch.cat(vars_), target))
-                sector = torch.cat(cols) * interval_sectors // frame.grey.shape[-1]
-                scored.setdefault(row["method"], []).append((row, (pred - target).double(), torch.cat(vars_), sector))
-            else:
-                row.update(nll=math.nan, cov1=math.nan, cov2=math.nan, ause=math.nan)
+            row = {"dataset": dataset, "frame": frame.name, "method": f"depth:{name}", "protocol": protocol}
+            entry = _score(
+                row, preds, vars_, targets, times, torch.cat(cols) * interval_sectors // frame.grey.shape[-1]
+            )
+            if entry is not None:
+                ref = (
+                    _reference(module, frame, keep_every, offset)
+                    if interval_reference and protocol == "every"
+                    else None
+                )
+                scored.setdefault(row["method"], []).append((*entry, ref))
             rows.append(row)
         bar.close()
     if interval_calibration != "none":
@@ -224,7 +250,7 @@ class HoldoutEvaluation:
         rows = evaluate_holdout(
             frames, densifiers, d.keep_every, offset, d.name, fit_iters=cfg.eval.fit_iters, protocol=protocol,
             loo_rings=loo_rings, interval_calibration=calibration, interval_sectors=cfg.eval.get("interval_sectors", 8),
-            intervals=fixed, scored=scored,
+            intervals=fixed, scored=scored, interval_reference=bool(cfg.eval.get("interval_adaptive", True)),
         )  # fmt: skip
         meta = dict(dataset=d.name, protocol=protocol, keep_every=d.get("keep_every"), ring_offset=offset)
         save_fitted(out_dir / "intervals.json", scored, **meta, loo_rings=loo_rings, frames=[f.name for f in frames])
