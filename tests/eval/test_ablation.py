@@ -53,4 +53,6 @@ def test_kernel_ablation_rows(tmp_path):
     for r in rows:
         assert {"dataset", "kernel", "mean", "space", "noise", "mae", "rmse", "nll", "cov1", "cov2"} <= set(r)
         assert r["dataset"] == "scenarios" and 0 < r["mae"] <= r["rmse"] and 0 <= r["cov1"] <= r["cov2"] <= 1
+        # one frame: Student-t intervals from the other image sectors
+        assert r["calibration"] == "sector" and 0 <= r["cov1_cal"] <= r["cov2_cal"] <= 1 and math.isfinite(r["nll_cal"])
     assert (tmp_path / "run" / "figures" / "calibration.png").is_file()

@@ -1,6 +1,10 @@
 """Kernel ablation (``fusionnet-eval experiment=kernel_ablation``): GP kernels x prior mean x depth
 space, scored by the beam hold-out on the shipped real sets and on the built-in scenarios' test
-rendering; one row per (dataset, variant), a Markdown table and a calibration plot."""
+rendering; one row per (dataset, variant), a Markdown table and a calibration plot. Columns
+``nll_cal`` / ``cov1_cal`` / ``cov2_cal``: the same predictions with Student-t intervals fitted on
+the other frames' scored returns (``calibration = frame``; one-frame sets: the other image sectors',
+``sector``), without the frames' input reference scales (``eval.interval_adaptive``), so that each
+variant is densified once per frame: which variances calibrate, not only how they come out."""
 
 from __future__ import annotations
 
@@ -25,6 +29,7 @@ from fusionnet.viz.images import save_rgb
 COLUMNS = (
     *("dataset", "kernel", "mean", "space", "noise"),
     *("mae", "rmse", "nll", "cov1", "cov2", "ause", "ms", "n_points"),
+    *("calibration", "nll_cal", "cov1_cal", "cov2_cal"),
 )
 LEVELS = np.linspace(0.05, 0.99, 40)
 
@@ -138,12 +143,20 @@ class KernelAblation:
         for name in a.datasets:
             frames, keep, protocol = _frames(name, cfg, int(a.scenario_frames))
             scored: dict = {}
-            per_frame = evaluate_holdout(frames, variants, keep, 0, name, protocol=protocol, scored=scored)
+            unit = "frame" if len(frames) > 1 else "sector"  # Student-t intervals from the other frames / sectors
+            per_frame = evaluate_holdout(
+                frames, variants, keep, 0, name, protocol=protocol, scored=scored, interval_calibration=unit
+            )
             for v in variants:
                 mine = [r for r in per_frame if r["method"] == f"depth:{v}" and "error" not in r]
                 if mine:
                     k, m, s, n = v.split("/")
-                    rows.append({"dataset": name, "kernel": k, "mean": m, "space": s, "noise": n, **pooled(mine)})
+                    row = {"dataset": name, "kernel": k, "mean": m, "space": s, "noise": n, **pooled(mine)}
+                    cal = [r for r in per_frame if r["method"] in (f"depth:{v}:xcal", f"depth:{v}:scal")]
+                    if cal:
+                        p = pooled(cal)
+                        row.update(calibration=unit, nll_cal=p["nll"], cov1_cal=p["cov1"], cov2_cal=p["cov2"])
+                    rows.append(row)
                     z = [e / var.double().clamp_min(1e-12).sqrt() for _, e, var, *_ in scored.get(f"depth:{v}", [])]
                     curves.setdefault(v, []).extend(z)
             log(f"{name}: {len(frames)} frames, {len(variants)} variants scored")

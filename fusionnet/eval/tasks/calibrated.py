@@ -57,7 +57,10 @@ def with_calibrated_rows(rows: list[dict], scored: dict, unit: str, sectors: int
         z, lab = torch.cat(zs), torch.cat(labels)
         if int(torch.unique(lab).numel()) < 2:
             continue
-        fits = leave_one_out_intervals(z, lab, reference)
+        try:
+            fits = leave_one_out_intervals(z, lab, reference)
+        except ValueError:  # too few or all-zero errors somewhere: no calibrated row for this method
+            continue
         start = 0
         for k, (row, e, v, _, _) in enumerate(runs):
             own = lab[start : start + zs[k].numel()]
@@ -119,8 +122,10 @@ def fit_all(scored: dict) -> dict[str, StudentTIntervals]:
         z = torch.cat(
             [e / v.double().clamp_min(1e-12).sqrt() / d for (_, e, v, _, _), d in zip(runs, div, strict=True)]
         )
-        if z.numel() >= 20:
+        try:
             out[method.removeprefix("depth:")] = StudentTIntervals.fit(z, reference)
+        except ValueError:  # too few (or all-zero) errors to fit on
+            continue
     return out
 
 
