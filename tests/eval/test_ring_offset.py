@@ -154,3 +154,12 @@ def test_bad_interval_calibration_settings_are_clear_errors(tmp_path, override, 
     need(KITTI_ROOT)
     with pytest.raises(ValueError, match=match):
         HoldoutEvaluation().run(_cfg(override), tmp_path, Log())
+
+
+def test_an_intervals_file_for_other_densifiers_is_a_clear_error(tmp_path):
+    from fusionnet.metrics.intervals import StudentTIntervals, save_intervals
+
+    need(KITTI_ROOT)
+    f = save_intervals(tmp_path / "i.json", {"gp_kitti": StudentTIntervals(0.5, 2.0)})
+    with pytest.raises(ValueError, match="none of the densifiers"):
+        HoldoutEvaluation().run(_cfg(f"eval.intervals_file={f}"), tmp_path / "run", Log())

@@ -246,6 +246,11 @@ class HoldoutEvaluation:
             log(f"{d.name}: one frame, no other frame to calibrate intervals on (eval.interval_calibration=sector)")
             calibration = "none"
         fixed = load_intervals(cfg.eval.intervals_file) if cfg.eval.get("intervals_file") else None
+        if fixed is not None and not set(fixed) & set(densifiers):
+            raise ValueError(
+                f"eval.intervals_file={cfg.eval.intervals_file} has intervals for {sorted(fixed)}, none of the "
+                f"densifiers evaluated here ({sorted(densifiers)})"
+            )
         scored: dict = {}
         rows = evaluate_holdout(
             frames, densifiers, d.keep_every, offset, d.name, fit_iters=cfg.eval.fit_iters, protocol=protocol,
