@@ -179,20 +179,37 @@ def score_splits(module, splits: Iterable[InnerSplit]) -> dict:
     return {"rmse": math.sqrt(se / n), "per_split": per, "z": z, "prior": torch.cat(priors) if zs else None}
 
 
-def input_reference_scale(module, frame: Frame, keep_every: int, offset: int = 0, factor: int = 2) -> float:
+def range_scaled_sd(depth: torch.Tensor, var: torch.Tensor, range_power: float = 0.0) -> torch.Tensor:
+    """The standard deviation an interval calibration works in: ``sqrt(var) * max(depth, 1 m) ^
+    range_power`` (``range_power = 1``: errors proportional to range, as the metric gap between
+    rings grows with it; 0: the densifier's sd as it is)."""
+    sd = var.clamp_min(1e-12).sqrt()
+    return sd * depth.clamp_min(1.0) ** range_power if range_power else sd
+
+
+def input_reference_scale(
+    module, frame: Frame, keep_every: int, offset: int = 0, factor: int = 2, range_power: float = 0.0
+) -> float:
     """How hard a frame is for ``module``, from its *input* rings alone: the 68.27 % quantile of
-    ``|error| / sd`` on the frame's :func:`scale_matched_split` (``sd`` the predictive one). Dividing
-    a frame's standardised errors by it before pooling frames lets interval calibrations carry over
-    between frames of different difficulty (KITTI: the scored quantile varies 2.4x between frames,
-    its ratio to this one 1.6x). Needs no held-out return, so it is available on new frames.
+    ``|error| / sd`` on the frame's :func:`scale_matched_split` (``sd`` the predictive one, through
+    :func:`range_scaled_sd`). Dividing a frame's standardised errors by it before pooling frames
+    lets interval calibrations carry over between frames of different difficulty (KITTI: the scored
+    quantile varies 2.4x between frames, its ratio to this one 1.6x). Needs no held-out return, so
+    it is available on new frames.
 
     Raises:
         ValueError: when the split has no target or ``module`` no variance.
     """
-    z = score_splits(module, [scale_matched_split(frame, keep_every, factor, offset)])["z"]
-    if z is None:
+    s = scale_matched_split(frame, keep_every, factor, offset)
+    with torch.inference_mode():
+        d, v = module(s.grey[None, None], s.sparse[None, None])
+    if v is None:
         raise ValueError("the densifier has no variance: no reference scale")
-    return variance_scale_for(z) ** 0.5
+    m = s.target > 0
+    pnv = getattr(module, "predictive_noise_var", 0.0)
+    var = v[0, 0][m].double() + float(pnv.detach() if torch.is_tensor(pnv) else pnv)
+    z = (d[0, 0][m].double() - s.target[m].double()) / range_scaled_sd(d[0, 0][m].double(), var, range_power)
+    return math.sqrt(variance_scale_for(z))
 
 
 def grid_search(make: Callable[[dict], torch.nn.Module], grid: dict[str, list], splits: list[InnerSplit]):
@@ -268,6 +285,7 @@ __all__ = [
     "calibrate_intervals",
     "InnerSplit",
     "input_reference_scale",
+    "range_scaled_sd",
     "fit_on_inputs",
     "leave_one_out_splits",
     "grid_search",

@@ -63,13 +63,18 @@ class StudentTIntervals:
             ``inner_q68`` (that sd times the frame's own input-only reference scale,
             :func:`fusionnet.densify.calibration.input_reference_scale`, which the caller applies:
             the fit then transfers between frames of different difficulty).
+        range_power: ``sd`` is also multiplied by ``max(depth, 1 m) ^ range_power``
+            (:func:`fusionnet.densify.calibration.range_scaled_sd`; the caller applies it).
     """
 
     scale: float = 1.0
     dof: float = math.inf
     reference: str = "none"
+    range_power: float = 0.0
 
     def __post_init__(self):
+        if not math.isfinite(self.range_power) or self.range_power < 0:
+            raise ValueError(f"range_power must be finite and >= 0, got {self.range_power}")
         if self.reference not in REFERENCES:
             raise ValueError(f"unknown reference {self.reference!r}; use one of {REFERENCES}")
         if not (math.isfinite(self.scale) and self.scale > 0):
@@ -119,13 +124,16 @@ class StudentTIntervals:
         return mean - w, mean + w
 
     def to_dict(self) -> dict:
-        return {"scale": self.scale, "dof": "inf" if math.isinf(self.dof) else self.dof, "reference": self.reference}
+        dof = "inf" if math.isinf(self.dof) else self.dof
+        return {"scale": self.scale, "dof": dof, "reference": self.reference, "range_power": self.range_power}
 
     @classmethod
     def from_dict(cls, d: Mapping) -> StudentTIntervals:
         """From :meth:`to_dict`'s form; a missing or non-numeric key is a ``ValueError``."""
         try:
-            return cls(float(d["scale"]), float(d["dof"]), str(d.get("reference", "none")))
+            return cls(
+                float(d["scale"]), float(d["dof"]), str(d.get("reference", "none")), float(d.get("range_power", 0))
+            )
         except (KeyError, TypeError, ValueError) as e:
             raise ValueError(f"bad interval calibration {dict(d) if isinstance(d, Mapping) else d!r}: {e}") from e
 

@@ -163,3 +163,14 @@ def test_an_intervals_file_for_other_densifiers_is_a_clear_error(tmp_path):
     f = save_intervals(tmp_path / "i.json", {"gp_kitti": StudentTIntervals(0.5, 2.0)})
     with pytest.raises(ValueError, match="none of the densifiers"):
         HoldoutEvaluation().run(_cfg(f"eval.intervals_file={f}"), tmp_path / "run", Log())
+
+
+def test_an_intervals_file_of_another_range_power_is_a_clear_error(tmp_path):
+    from fusionnet.metrics.intervals import StudentTIntervals, save_intervals
+
+    need(KITTI_ROOT)
+    f = save_intervals(tmp_path / "i.json", {"nearest": StudentTIntervals(0.5, 2.0, "none", 0.0)})
+    with pytest.raises(ValueError, match="range power"):
+        HoldoutEvaluation().run(
+            _cfg(f"eval.intervals_file={f}", "eval.interval_range_power=1.0"), tmp_path / "r", Log()
+        )

@@ -134,22 +134,37 @@ def test_save_load_round_trip_and_bad_files(tmp_path):
 
 
 def test_reference_round_trip_and_a_missing_reference_is_a_clear_error(tmp_path):
-    from fusionnet.eval.tasks.calibrated import fit_all, with_fixed_rows
+    from fusionnet.eval.tasks.calibrated import Scored, fit_all, with_fixed_rows
     from fusionnet.metrics.intervals import load_intervals, save_intervals
 
     with pytest.raises(ValueError, match="reference"):
         StudentTIntervals(1.0, 3.0, "bogus")
     t = StudentTIntervals(0.5, 2.0, "inner_q68")
     assert load_intervals(save_intervals(tmp_path / "i.json", {"gp": t})) == {"gp": t}
+    r = StudentTIntervals(0.5, 2.0, "none", 1.0)
+    assert load_intervals(save_intervals(tmp_path / "r.json", {"gp": r})) == {"gp": r}
+    with pytest.raises(ValueError, match="range_power"):
+        StudentTIntervals(1.0, 3.0, "none", -1.0)
     e = _t_sample(400, 2.0, 1.0)
     v = torch.ones_like(e)
     row = {"method": "depth:gp", "n_points": 400}
+    sec = torch.zeros(400, dtype=torch.long)
     with pytest.raises(ValueError, match="reference scale"):
-        with_fixed_rows([row], {"depth:gp": [(row, e, v, torch.zeros(400, dtype=torch.long), None)]}, {"gp": t})
+        with_fixed_rows([row], {"depth:gp": [Scored(row, e, v, sec, None)]}, {"gp": t})
     # with a reference r the errors count in units of r * sd: the same as dividing them by r
-    out = with_fixed_rows([row], {"depth:gp": [(row, e, v, torch.zeros(400, dtype=torch.long), 2.0)]}, {"gp": t})
+    out = with_fixed_rows([row], {"depth:gp": [Scored(row, e, v, sec, 2.0)]}, {"gp": t})
     assert out[1]["cov1"] == StudentTIntervals(0.5, 2.0).metrics(e / 2.0, v)["cov1"]
     # fit_all divides by the references when every frame has one, and says so
-    runs = [(row, e, v, None, 2.0), (row, 3 * e, v, None, 6.0)]
+    runs = [Scored(row, e, v, sec, 2.0), Scored(row, 3 * e, v, sec, 6.0)]
     assert fit_all({"depth:gp": runs})["gp"] == StudentTIntervals.fit(torch.cat([e / 2, e / 2]), "inner_q68")
-    assert fit_all({"depth:gp": [runs[0], (row, e, v, None, None)]})["gp"].reference == "none"
+    assert fit_all({"depth:gp": [runs[0], Scored(row, e, v, sec, None)]})["gp"].reference == "none"
+
+
+def test_range_scaled_sd():
+    from fusionnet.densify.calibration import range_scaled_sd
+
+    d = torch.tensor([0.2, 1.0, 4.0, 50.0], dtype=torch.float64)
+    v = torch.tensor([4.0, 4.0, 1.0, 0.25], dtype=torch.float64)
+    assert torch.equal(range_scaled_sd(d, v, 0.0), v.sqrt())
+    assert torch.allclose(range_scaled_sd(d, v, 1.0), torch.tensor([2.0, 2.0, 4.0, 25.0], dtype=torch.float64))
+    assert torch.allclose(range_scaled_sd(d, v, 0.5), v.sqrt() * d.clamp_min(1) ** 0.5)

@@ -145,8 +145,9 @@ class KernelAblation:
             scored: dict = {}
             unit = "frame" if len(frames) > 1 else "sector"  # Student-t intervals from the other frames / sectors
             per_frame = evaluate_holdout(
-                frames, variants, keep, 0, name, protocol=protocol, scored=scored, interval_calibration=unit
-            )
+                frames, variants, keep, 0, name, protocol=protocol, scored=scored, interval_calibration=unit,
+                interval_range_power=float(cfg.eval.get("interval_range_power", 0.0)),
+            )  # fmt: skip
             for v in variants:
                 mine = [r for r in per_frame if r["method"] == f"depth:{v}" and "error" not in r]
                 if mine:
@@ -157,8 +158,7 @@ class KernelAblation:
                         p = pooled(cal)
                         row.update(calibration=unit, nll_cal=p["nll"], cov1_cal=p["cov1"], cov2_cal=p["cov2"])
                     rows.append(row)
-                    z = [e / var.double().clamp_min(1e-12).sqrt() for _, e, var, *_ in scored.get(f"depth:{v}", [])]
-                    curves.setdefault(v, []).extend(z)
+                    curves.setdefault(v, []).extend(sc.z() for sc in scored.get(f"depth:{v}", []))
             log(f"{name}: {len(frames)} frames, {len(variants)} variants scored")
         plot = calibration_plot(
             out_dir / "figures" / "calibration.png", {v: coverage_curve(torch.cat(z)) for v, z in curves.items() if z}

@@ -2,20 +2,37 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import torch
 
 from fusionnet.eval.tables import markdown_table
-from fusionnet.metrics.intervals import StudentTIntervals, leave_one_out_intervals, save_intervals
+from fusionnet.metrics.intervals import StudentTIntervals, leave_one_out_intervals, load_intervals, save_intervals
 
 XCAL = ":xcal"  # suffix of the rows with leave-one-frame-out Student-t intervals
 SCAL = ":scal"  # ... leave-one-image-sector-out
 TCAL = ":tcal"  # ... intervals loaded from a file (eval.intervals_file), fitted elsewhere
 INTERVAL_CALIBRATIONS = ("frame", "sector", "none")
 POOLED_COLUMNS = ("method", "frames", "mae", "rmse", "nll", "cov1", "cov2", "n_points")
+
+
+class Scored(NamedTuple):
+    """One frame's scored returns of one method with a variance."""
+
+    row: dict  # the frame's row
+    error: torch.Tensor  # prediction - target (float64)
+    variance: torch.Tensor  # in the calibration's units (range_scaled_sd squared)
+    sector: torch.Tensor  # image column sector of each return
+    reference: float | None = None  # the frame's input-only reference scale
+    predictive_variance: torch.Tensor | None = None  # the densifier's own (None: = variance)
+
+    def z(self) -> torch.Tensor:
+        """Standardised errors in the densifier's own predictive sd (calibration curves)."""
+        v = self.variance if self.predictive_variance is None else self.predictive_variance
+        return self.error / v.double().clamp_min(1e-12).sqrt()
 
 
 def check_calibration(unit: str, sectors: int) -> None:
@@ -29,7 +46,7 @@ def check_calibration(unit: str, sectors: int) -> None:
 def _divisors(runs: list) -> tuple[list[float], str]:
     """Per frame the divisor of its standardised errors: its input-only reference scale when every
     frame of the method has one (intervals ``reference="inner_q68"``), else 1."""
-    refs = [run[4] for run in runs]
+    refs = [run.reference for run in runs]
     if all(r is not None and r > 0 for r in refs):
         return [float(r) for r in refs], "inner_q68"
     return [1.0] * len(runs), "none"
@@ -37,7 +54,7 @@ def _divisors(runs: list) -> tuple[list[float], str]:
 
 def with_calibrated_rows(rows: list[dict], scored: dict, unit: str, sectors: int) -> list[dict]:
     """``rows`` with a calibrated-interval row after each row with a variance; ``scored[method]``
-    lists ``(row, error, variance, sector of each return, reference scale)`` per frame. ``unit``
+    lists a :class:`Scored` per frame. ``unit``
     ``frame``: rows ``depth:<name>:xcal``, the same predictions scored with Student-t intervals fitted
     on the *other* frames' scored returns (leave one frame out, :func:`leave_one_out_intervals`;
     columns ``dof`` and ``interval_scale`` give the fit; errors and AUSE are the row's). ``sector``:
@@ -51,7 +68,7 @@ def with_calibrated_rows(rows: list[dict], scored: dict, unit: str, sectors: int
     for runs in scored.values():
         div, reference = _divisors(runs)
         zs, labels = [], []
-        for k, (_, e, v, sec, _) in enumerate(runs):
+        for k, (_, e, v, sec, *_) in enumerate(runs):
             zs.append(e / v.double().clamp_min(1e-12).sqrt() / div[k])
             labels.append(torch.full_like(sec, k) if unit == "frame" else k * sectors + sec)
         z, lab = torch.cat(zs), torch.cat(labels)
@@ -62,7 +79,7 @@ def with_calibrated_rows(rows: list[dict], scored: dict, unit: str, sectors: int
         except ValueError:  # too few or all-zero errors somewhere: no calibrated row for this method
             continue
         start = 0
-        for k, (row, e, v, _, _) in enumerate(runs):
+        for k, (row, e, v, *_) in enumerate(runs):
             own = lab[start : start + zs[k].numel()]
             start += zs[k].numel()
             cols: dict[str, list] = {"nll": [], "cov1": [], "cov2": []}
@@ -98,7 +115,7 @@ def with_fixed_rows(rows: list[dict], scored: dict, fits: dict[str, StudentTInte
         t = fits.get(method.removeprefix("depth:"))
         if t is None:
             continue
-        for row, e, v, _, ref in runs:
+        for row, e, v, _, ref, _ in runs:
             d = 1.0
             if t.reference == "inner_q68":
                 if ref is None:
@@ -119,9 +136,7 @@ def fit_all(scored: dict) -> dict[str, StudentTIntervals]:
     out = {}
     for method, runs in scored.items():
         div, reference = _divisors(runs)
-        z = torch.cat(
-            [e / v.double().clamp_min(1e-12).sqrt() / d for (_, e, v, _, _), d in zip(runs, div, strict=True)]
-        )
+        z = torch.cat([e / v.double().clamp_min(1e-12).sqrt() / d for (_, e, v, *_), d in zip(runs, div, strict=True)])
         try:
             out[method.removeprefix("depth:")] = StudentTIntervals.fit(z, reference)
         except ValueError:  # too few (or all-zero) errors to fit on
@@ -148,10 +163,10 @@ def pooled_rows(rows: list[dict]) -> list[dict]:
     return out
 
 
-def save_fitted(path: Path, scored: dict, **meta) -> Path | None:
+def save_fitted(path: Path, scored: dict, range_power: float = 0.0, **meta) -> Path | None:
     """:func:`fit_all` written by :func:`~fusionnet.metrics.intervals.save_intervals` (with ``meta``)
     for new frames of the same sensor (``eval.intervals_file``); None when no method has a variance."""
-    fits = fit_all(scored)
+    fits = {k: dataclasses.replace(t, range_power=range_power) for k, t in fit_all(scored).items()}
     if not fits:
         return None
     note = "every scored return of these frames (not a hold-out estimate: that is the :xcal / :scal rows)"
@@ -172,3 +187,23 @@ def interval_notes(rows: list[dict], calibration: str, sectors: int, fixed: bool
     if fixed:
         md += f"\n\nRows `{TCAL}`: the same depth, its intervals the Student-t of `eval.intervals_file`."
     return md
+
+
+def fixed_intervals(ev, densifiers: dict) -> tuple[dict[str, StudentTIntervals] | None, float]:
+    """``(intervals of eval.intervals_file or None, eval.interval_range_power)`` for a run of
+    ``densifiers``; a file naming none of them, or fitted with another range power, is an error."""
+    power = float(ev.get("interval_range_power", 0.0))
+    if not ev.get("intervals_file"):
+        return None, power
+    fixed = load_intervals(ev.intervals_file)
+    if not set(fixed) & set(densifiers):
+        raise ValueError(
+            f"eval.intervals_file={ev.intervals_file} has intervals for {sorted(fixed)}, none of the "
+            f"densifiers evaluated here ({sorted(densifiers)})"
+        )
+    if any(t.range_power != power for t in fixed.values()):
+        raise ValueError(
+            f"eval.intervals_file was fitted with range powers {sorted({t.range_power for t in fixed.values()})}, "
+            f"this run uses eval.interval_range_power={power}: set it to the file's"
+        )
+    return fixed, power

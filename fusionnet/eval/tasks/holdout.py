@@ -22,14 +22,16 @@ from fusionnet.data.frame import Frame
 from fusionnet.data.holdout import ring_holdout, ring_leave_one_out
 from fusionnet.data.sources import real_frames
 from fusionnet.densify.cache import predictive_noise
-from fusionnet.densify.calibration import input_reference_scale
+from fusionnet.densify.calibration import input_reference_scale, range_scaled_sd
 from fusionnet.densify.gp_densifier import GPDensifier
 from fusionnet.eval.tables import markdown_table
 from fusionnet.eval.tasks.calibrated import (
     SCAL,
     TCAL,
     XCAL,
+    Scored,
     check_calibration,
+    fixed_intervals,
     interval_notes,
     save_fitted,
     with_calibrated_rows,
@@ -37,7 +39,6 @@ from fusionnet.eval.tasks.calibrated import (
 )
 from fusionnet.eval.tasks.common import Log, build_densifiers, write_results
 from fusionnet.metrics.depth import depth_errors, uncertainty_metrics
-from fusionnet.metrics.intervals import load_intervals
 from fusionnet.viz.figures import fig_real
 
 HOLDOUT_COLUMNS = ("frame", "method", "mae", "rmse", "nll", "cov1", "cov2", "ause", "ms", "n_points")
@@ -96,8 +97,9 @@ def _run_splits(module, grey, splits, dtype, noisy_variance: bool, bar=None):
     return preds, vars_, targets, cols, times
 
 
-def _score(row: dict, preds, vars_, targets, times, sector: torch.Tensor):
-    """Fill ``row``'s metrics; ``(row, error, variance, sector)`` of its returns when it has a variance."""
+def _score(row: dict, preds, vars_, targets, times, sector: torch.Tensor, range_power: float = 0.0):
+    """Fill ``row``'s metrics; the :class:`Scored` of its returns when it has a variance (the
+    variance there in the units of the interval calibration, :func:`range_scaled_sd`)."""
     pred, target = torch.cat(preds), torch.cat(targets)
     row["ms"] = round(float(np.median(times)), 1)
     err = depth_errors(pred, target)
@@ -108,13 +110,14 @@ def _score(row: dict, preds, vars_, targets, times, sector: torch.Tensor):
         return None
     var = torch.cat(vars_)
     row.update(uncertainty_metrics(pred, var, target))
-    return row, (pred - target).double(), var, sector
+    cal_var = range_scaled_sd(pred.double(), var.double(), range_power).square()
+    return Scored(row, (pred - target).double(), cal_var, sector, None, var)
 
 
-def _reference(module, frame: Frame, keep_every: int, offset: int) -> float | None:
+def _reference(module, frame: Frame, keep_every: int, offset: int, range_power: float) -> float | None:
     """:func:`input_reference_scale` of the frame (its input rings only), None where it has no split."""
     try:
-        return input_reference_scale(module, frame, keep_every, offset)
+        return input_reference_scale(module, frame, keep_every, offset, range_power=range_power)
     except ValueError:
         return None
 
@@ -135,6 +138,7 @@ def evaluate_holdout(
     intervals: dict | None = None,
     scored: dict | None = None,
     interval_reference: bool = False,
+    interval_range_power: float = 0.0,
 ) -> list[dict]:
     """One row per (frame, method): ``dataset, frame, method, mae, rmse, nll, cov1, cov2, ause, ms, n_points``.
 
@@ -152,12 +156,14 @@ def evaluate_holdout(
         interval_calibration, interval_sectors, intervals: rows with Student-t intervals fitted on
             other frames' or sectors' scored returns (``frame`` / ``sector`` / ``none``) or given
             (name -> intervals), see :mod:`fusionnet.eval.tasks.calibrated`.
-        scored: if given, filled with ``method -> [(row, error, variance, sector, reference), ...]``
-            (errors and predictive variances of every scored return, per frame: calibration curves).
+        scored: if given, filled with ``method -> [Scored, ...]`` (errors and variances of every
+            scored return, one per frame; :class:`~fusionnet.eval.tasks.calibrated.Scored`).
         interval_reference: under ``every``, each frame's input-only reference scale per method with a
             variance (:func:`~fusionnet.densify.calibration.input_reference_scale`; row column
             ``interval_reference``): the frame calibration then divides each frame's standardised
             errors by it (intervals adapt to a frame's difficulty; None where it cannot be had).
+        interval_range_power: the calibrated rows' sd is the predictive sd times
+            ``max(depth, 1 m) ^ power`` (:func:`~fusionnet.densify.calibration.range_scaled_sd`).
     """
     check_calibration(interval_calibration, interval_sectors)
     rows = []
@@ -184,16 +190,13 @@ def evaluate_holdout(
                 rows.append({"dataset": dataset, "frame": frame.name, "method": f"depth:{name}", "error": msg})
                 continue
             row = {"dataset": dataset, "frame": frame.name, "method": f"depth:{name}", "protocol": protocol}
-            entry = _score(
-                row, preds, vars_, targets, times, torch.cat(cols) * interval_sectors // frame.grey.shape[-1]
-            )
+            sector = torch.cat(cols) * interval_sectors // frame.grey.shape[-1]
+            entry = _score(row, preds, vars_, targets, times, sector, interval_range_power)
             if entry is not None:
-                ref = (
-                    _reference(module, frame, keep_every, offset)
-                    if interval_reference and protocol == "every"
-                    else None
-                )
-                scored.setdefault(row["method"], []).append((*entry, ref))
+                ref = None
+                if interval_reference and protocol == "every":
+                    ref = _reference(module, frame, keep_every, offset, interval_range_power)
+                scored.setdefault(row["method"], []).append(entry._replace(reference=ref))
             rows.append(row)
         bar.close()
     if interval_calibration != "none":
@@ -245,20 +248,18 @@ class HoldoutEvaluation:
         elif calibration == "frame" and len(frames) < 2:
             log(f"{d.name}: one frame, no other frame to calibrate intervals on (eval.interval_calibration=sector)")
             calibration = "none"
-        fixed = load_intervals(cfg.eval.intervals_file) if cfg.eval.get("intervals_file") else None
-        if fixed is not None and not set(fixed) & set(densifiers):
-            raise ValueError(
-                f"eval.intervals_file={cfg.eval.intervals_file} has intervals for {sorted(fixed)}, none of the "
-                f"densifiers evaluated here ({sorted(densifiers)})"
-            )
+        fixed, power = fixed_intervals(cfg.eval, densifiers)
         scored: dict = {}
         rows = evaluate_holdout(
             frames, densifiers, d.keep_every, offset, d.name, fit_iters=cfg.eval.fit_iters, protocol=protocol,
             loo_rings=loo_rings, interval_calibration=calibration, interval_sectors=cfg.eval.get("interval_sectors", 8),
             intervals=fixed, scored=scored, interval_reference=bool(cfg.eval.get("interval_adaptive", True)),
+            interval_range_power=power,
         )  # fmt: skip
         meta = dict(dataset=d.name, protocol=protocol, keep_every=d.get("keep_every"), ring_offset=offset)
-        save_fitted(out_dir / "intervals.json", scored, **meta, loo_rings=loo_rings, frames=[f.name for f in frames])
+        save_fitted(
+            out_dir / "intervals.json", scored, power, **meta, loo_rings=loo_rings, frames=[f.name for f in frames]
+        )
         if cfg.eval.figures:
             name = cfg.eval.figure_densifier or (str(extra) if extra in densifiers else next(iter(densifiers)))
             for f in frames:
