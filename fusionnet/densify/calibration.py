@@ -212,6 +212,37 @@ def input_reference_scale(
     return math.sqrt(variance_scale_for(z))
 
 
+def predictive_interval(
+    module, grey: torch.Tensor, sparse: torch.Tensor, intervals, level: float, reference: float | None = None
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``(depth, lower, upper)`` (B, 1, H, W): ``module``'s depth and the central ``level``
+    interval of a measurement under ``intervals`` (a
+    :class:`~fusionnet.metrics.intervals.StudentTIntervals`, e.g. from a run's ``intervals.json``
+    via ``load_intervals``), its sd built as the calibration built it: the predictive sd
+    (``predictive_noise_var`` added), :func:`range_scaled_sd` with the fit's ``range_power``, times
+    ``reference`` (the frame's :func:`input_reference_scale`) for a ``reference="inner_q68"`` fit.
+
+    Raises:
+        ValueError: ``module`` has no variance, or the fit needs a reference that is not given.
+    """
+    if intervals.reference == "inner_q68" and reference is None:
+        raise ValueError(
+            "these intervals were fitted in units of each frame's reference scale: pass "
+            "reference=input_reference_scale(module, frame, keep_every)"
+        )
+    with torch.inference_mode():
+        d, v = module(grey, sparse)
+    if v is None:
+        raise ValueError("the densifier has no variance: no interval")
+    pnv = getattr(module, "predictive_noise_var", 0.0)
+    var = v + float(pnv.detach() if torch.is_tensor(pnv) else pnv)
+    sd = range_scaled_sd(d, var, intervals.range_power)
+    if intervals.reference == "inner_q68":
+        sd = sd * float(reference)
+    lo, hi = intervals.interval(d, sd.square(), level)
+    return d, lo, hi
+
+
 def grid_search(make: Callable[[dict], torch.nn.Module], grid: dict[str, list], splits: list[InnerSplit]):
     """Every combination of ``grid`` (name -> values) built by ``make(params)`` and scored on
     ``splits`` (pooled RMSE). Returns ``(best params, rows)``, rows sorted best first."""
@@ -291,6 +322,7 @@ __all__ = [
     "grid_search",
     "masked_split",
     "merge_rows",
+    "predictive_interval",
     "scale_matched_split",
     "score_splits",
     "split_rings",

@@ -154,3 +154,23 @@ def test_intervals_file_from_two_frames_is_the_third_frames_cross_frame_row(tmp_
     for k in ("cov1", "cov2", "nll", "dof", "interval_scale"):
         assert t[k] == pytest.approx(x[k], rel=1e-9), k
     assert "Rows `:tcal`" in (tmp_path / "one" / "results.md").read_text()
+
+    # the same intervals as maps through the public API: the fraction of 000002's held-out returns
+    # inside them is the row's coverage
+    from fusionnet.data.holdout import ring_holdout
+    from fusionnet.densify.calibration import input_reference_scale, predictive_interval
+    from fusionnet.metrics.intervals import LEVEL1, LEVEL2, load_intervals
+
+    fit = load_intervals(file)["gp"]
+    assert fit.reference == "inner_q68" and fit.range_power == 1.0
+    f = read_kitti_object_frame(KITTI_ROOT, "000002")
+    f.ring = estimate_rings(f.points, 64, "scan")
+    gp, split = _densifier("gp"), ring_holdout(f, 4)
+    ref = input_reference_scale(gp, f, 4, range_power=1.0)
+    for level, key in ((LEVEL1, "cov1"), (LEVEL2, "cov2")):
+        _, lo, hi = predictive_interval(gp, f.grey[None, None], split.sparse[None, None], fit, level, ref)
+        m = split.target > 0
+        inside = ((split.target >= lo[0, 0]) & (split.target <= hi[0, 0]))[m].double().mean()
+        assert float(inside) == pytest.approx(t[key], abs=2e-3)
+    with pytest.raises(ValueError, match="reference"):
+        predictive_interval(gp, f.grey[None, None], split.sparse[None, None], fit, LEVEL1)
