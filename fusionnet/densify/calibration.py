@@ -150,6 +150,12 @@ def leave_one_out_splits(frame: Frame, keep_every: int = 2, factor: int = 2) -> 
     return out
 
 
+def _noise_var(module) -> float:
+    """What ``module`` says to add to its variance for a measurement (``predictive_noise_var``, 0 if none)."""
+    pnv = getattr(module, "predictive_noise_var", 0.0)
+    return float(pnv.detach() if torch.is_tensor(pnv) else pnv)
+
+
 def score_splits(module, splits: Iterable[InnerSplit]) -> dict:
     """Pooled ``rmse`` of ``module`` over splits, the standardised errors ``z`` (when it has a
     variance; the predictive one, ``predictive_noise_var`` added), ``prior`` (for a GP: which of
@@ -170,7 +176,7 @@ def score_splits(module, splits: Iterable[InnerSplit]) -> dict:
             n += int(m.sum())
             per.append(float(e.square().mean().sqrt()) if m.any() else math.nan)
             if v is not None:
-                var = v[0, 0][m].double() + float(getattr(module, "predictive_noise_var", 0.0))
+                var = v[0, 0][m].double() + _noise_var(module)
                 zs.append(e / var.clamp_min(1e-12).sqrt())
                 priors.append(pm[0, 0][m] if pm is not None else torch.zeros_like(e, dtype=torch.bool))
     if n == 0:
@@ -206,8 +212,7 @@ def input_reference_scale(
     if v is None:
         raise ValueError("the densifier has no variance: no reference scale")
     m = s.target > 0
-    pnv = getattr(module, "predictive_noise_var", 0.0)
-    var = v[0, 0][m].double() + float(pnv.detach() if torch.is_tensor(pnv) else pnv)
+    var = v[0, 0][m].double() + _noise_var(module)
     z = (d[0, 0][m].double() - s.target[m].double()) / range_scaled_sd(d[0, 0][m].double(), var, range_power)
     return math.sqrt(variance_scale_for(z))
 
@@ -234,8 +239,7 @@ def predictive_interval(
         d, v = module(grey, sparse)
     if v is None:
         raise ValueError("the densifier has no variance: no interval")
-    pnv = getattr(module, "predictive_noise_var", 0.0)
-    var = v + float(pnv.detach() if torch.is_tensor(pnv) else pnv)
+    var = v + _noise_var(module)
     sd = range_scaled_sd(d, var, intervals.range_power)
     if intervals.reference == "inner_q68":
         sd = sd * float(reference)
