@@ -113,3 +113,17 @@ def test_grids_on_device(device):
     cut = visibility_cut(cpu.to(device), spec)
     assert cut.device.type == device
     assert torch.equal(cut.cpu(), visibility_cut(cpu, spec))
+
+
+@pytest.mark.parametrize("device", DEVICES)
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_predictive_interval_keeps_dtype_and_device(dtype, device):
+    from fusionnet.densify.calibration import predictive_interval
+    from fusionnet.metrics.intervals import LEVEL2, StudentTIntervals
+
+    grey, sparse = _inputs(dtype, device)
+    fit = StudentTIntervals(0.05, 1.8, "inner_q68", 1.0)
+    depth, lo, hi = predictive_interval(_module("gp_kitti", dtype, device), grey, sparse, fit, LEVEL2, 1.3)
+    for t in (depth, lo, hi):
+        assert t.dtype == dtype and t.device.type == device and t.shape == grey.shape
+    assert bool((lo <= depth).all() and (depth <= hi).all())
