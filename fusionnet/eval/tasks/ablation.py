@@ -8,7 +8,6 @@ variant is densified once per frame: which variances calibrate, not only how the
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any, cast
 
@@ -22,6 +21,7 @@ from omegaconf import DictConfig, OmegaConf
 from fusionnet.config import compose_option, hydra_context
 from fusionnet.data.sources import real_frames
 from fusionnet.eval.tables import markdown_table
+from fusionnet.eval.tasks.calibrated import pooled
 from fusionnet.eval.tasks.common import Log, write_results
 from fusionnet.eval.tasks.holdout import evaluate_holdout
 from fusionnet.viz.images import save_rgb
@@ -72,19 +72,6 @@ def _frames(name: str, cfg: DictConfig, per_scenario: int):
     d = compose_option("data", name)
     # one split per frame everywhere (a leave-one-ring-out protocol would run every variant 16-32 times)
     return real_frames(d), int(d.keep_every), "every"
-
-
-def pooled(rows: list[dict]) -> dict:
-    """Per-point pooling of per-frame rows: MAE, NLL and coverages weighted by points, RMSE from
-    the pooled squared error, AUSE averaged, time median."""
-    n = np.array([r["n_points"] for r in rows], float)
-    w = n / max(n.sum(), 1)
-    out = {"n_points": int(n.sum()), "ms": float(np.median([r["ms"] for r in rows]))}
-    for k in ("mae", "nll", "cov1", "cov2"):
-        out[k] = float(np.sum(w * np.array([r[k] for r in rows], float)))
-    out["rmse"] = float(math.sqrt(np.sum(w * np.array([r["rmse"] for r in rows], float) ** 2)))
-    out["ause"] = float(np.nanmean([r["ause"] for r in rows]))
-    return out
 
 
 def coverage_curve(z: torch.Tensor) -> np.ndarray:

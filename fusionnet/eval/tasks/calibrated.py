@@ -5,8 +5,9 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
+import numpy as np
 import torch
 
 from fusionnet.eval.tables import markdown_table
@@ -144,23 +145,27 @@ def fit_all(scored: dict) -> dict[str, StudentTIntervals]:
     return out
 
 
+def pooled(rows: list[dict]) -> dict:
+    """Per-point pooling of per-frame rows: MAE, NLL and coverages weighted by points, RMSE from
+    the pooled squared error, AUSE averaged over the rows that have one, time median."""
+    n = np.array([r["n_points"] for r in rows], float)
+    w = n / max(n.sum(), 1)
+    out = {"n_points": int(n.sum()), "ms": float(np.median([r["ms"] for r in rows]))}
+    for k in ("mae", "nll", "cov1", "cov2"):
+        out[k] = float(np.sum(w * np.array([r.get(k, math.nan) for r in rows], float)))
+    out["rmse"] = float(math.sqrt(np.sum(w * np.array([r["rmse"] for r in rows], float) ** 2)))
+    a = np.array([r.get("ause", math.nan) for r in rows], float)
+    out["ause"] = float(a[np.isfinite(a)].mean()) if np.isfinite(a).any() else math.nan
+    return out
+
+
 def pooled_rows(rows: list[dict]) -> list[dict]:
-    """Per method, its frames pooled: MAE / NLL / coverages weighted by each frame's scored returns,
-    RMSE from the pooled squared errors (rows with an ``error`` are left out)."""
+    """:func:`pooled` per method, over its frames (rows with an ``error`` are left out)."""
     by: dict[str, list[dict]] = {}
     for r in rows:
         if "error" not in r and r.get("n_points"):
             by.setdefault(r["method"], []).append(r)
-    out = []
-    for method, rs in by.items():
-        n = sum(r["n_points"] for r in rs)
-        p: dict[str, Any] = {"method": method, "frames": len(rs), "n_points": n}
-        p["mae"] = sum(r["mae"] * r["n_points"] for r in rs) / n
-        p["rmse"] = math.sqrt(sum(r["rmse"] ** 2 * r["n_points"] for r in rs) / n)
-        for k in ("nll", "cov1", "cov2"):
-            p[k] = sum(r.get(k, math.nan) * r["n_points"] for r in rs) / n
-        out.append(p)
-    return out
+    return [{"method": m, "frames": len(rs), **pooled(rs)} for m, rs in by.items()]
 
 
 def save_fitted(path: Path, scored: dict, range_power: float = 0.0, **meta) -> Path | None:
