@@ -19,6 +19,7 @@ import torch
 import torch.nn.functional as F
 
 from fusionnet.data.frame import Frame
+from fusionnet.densify.cache import predictive_noise
 from fusionnet.densify.gp_densifier import GPDensifier
 from fusionnet.geometry.projection import project_to_depth_map
 
@@ -150,12 +151,6 @@ def leave_one_out_splits(frame: Frame, keep_every: int = 2, factor: int = 2) -> 
     return out
 
 
-def _noise_var(module) -> float:
-    """What ``module`` says to add to its variance for a measurement (``predictive_noise_var``, 0 if none)."""
-    pnv = getattr(module, "predictive_noise_var", 0.0)
-    return float(pnv.detach() if torch.is_tensor(pnv) else pnv)
-
-
 def score_splits(module, splits: Iterable[InnerSplit]) -> dict:
     """Pooled ``rmse`` of ``module`` over splits, the standardised errors ``z`` (when it has a
     variance; the predictive one, ``predictive_noise_var`` added), ``prior`` (for a GP: which of
@@ -176,7 +171,7 @@ def score_splits(module, splits: Iterable[InnerSplit]) -> dict:
             n += int(m.sum())
             per.append(float(e.square().mean().sqrt()) if m.any() else math.nan)
             if v is not None:
-                var = v[0, 0][m].double() + _noise_var(module)
+                var = v[0, 0][m].double() + float(predictive_noise(module, v))
                 zs.append(e / var.clamp_min(1e-12).sqrt())
                 priors.append(pm[0, 0][m] if pm is not None else torch.zeros_like(e, dtype=torch.bool))
     if n == 0:
@@ -212,7 +207,7 @@ def input_reference_scale(
     if v is None:
         raise ValueError("the densifier has no variance: no reference scale")
     m = s.target > 0
-    var = v[0, 0][m].double() + _noise_var(module)
+    var = v[0, 0][m].double() + float(predictive_noise(module, v))
     z = (d[0, 0][m].double() - s.target[m].double()) / range_scaled_sd(d[0, 0][m].double(), var, range_power)
     return math.sqrt(variance_scale_for(z))
 
@@ -239,7 +234,7 @@ def predictive_interval(
         d, v = module(grey, sparse)
     if v is None:
         raise ValueError("the densifier has no variance: no interval")
-    var = v + _noise_var(module)
+    var = v + predictive_noise(module, v)
     sd = range_scaled_sd(d, var, intervals.range_power)
     if intervals.reference == "inner_q68":
         sd = sd * float(reference)

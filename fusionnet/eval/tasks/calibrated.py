@@ -35,6 +35,10 @@ class Scored(NamedTuple):
         v = self.variance if self.predictive_variance is None else self.predictive_variance
         return self.error / v.double().clamp_min(1e-12).sqrt()
 
+    def cal_z(self, divisor: float = 1.0) -> torch.Tensor:
+        """Standardised errors in the calibration's sd, divided by ``divisor`` (a reference scale)."""
+        return self.error / self.variance.double().clamp_min(1e-12).sqrt() / divisor
+
 
 def check_calibration(unit: str, sectors: int) -> None:
     """Raise ``ValueError`` for an unknown ``unit`` or fewer than 2 ``sectors``."""
@@ -69,9 +73,9 @@ def with_calibrated_rows(rows: list[dict], scored: dict, unit: str, sectors: int
     for runs in scored.values():
         div, reference = _divisors(runs)
         zs, labels = [], []
-        for k, (_, e, v, sec, *_) in enumerate(runs):
-            zs.append(e / v.double().clamp_min(1e-12).sqrt() / div[k])
-            labels.append(torch.full_like(sec, k) if unit == "frame" else k * sectors + sec)
+        for k, run in enumerate(runs):
+            zs.append(run.cal_z(div[k]))
+            labels.append(torch.full_like(run.sector, k) if unit == "frame" else k * sectors + run.sector)
         z, lab = torch.cat(zs), torch.cat(labels)
         if int(torch.unique(lab).numel()) < 2:
             continue
@@ -137,7 +141,7 @@ def fit_all(scored: dict) -> dict[str, StudentTIntervals]:
     out = {}
     for method, runs in scored.items():
         div, reference = _divisors(runs)
-        z = torch.cat([e / v.double().clamp_min(1e-12).sqrt() / d for (_, e, v, *_), d in zip(runs, div, strict=True)])
+        z = torch.cat([run.cal_z(d) for run, d in zip(runs, div, strict=True)])
         try:
             out[method.removeprefix("depth:")] = StudentTIntervals.fit(z, reference)
         except ValueError:  # too few (or all-zero) errors to fit on
