@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import time
 from pathlib import Path
 
@@ -27,7 +26,7 @@ import torch
 from fusionnet.config import shared_data_dir
 from fusionnet.data.holdout import ring_holdout
 from fusionnet.data.kitti import read_kitti_object_frame
-from fusionnet.densify.dct_smoothing import _bisquare, _lambda, _transforms, smoothn
+from fusionnet.densify.dct_smoothing import _lambda, _transforms, robust_weights, smoothn
 from fusionnet.densify.nearest import nearest_fill
 from fusionnet.geometry import estimate_rings
 
@@ -64,8 +63,7 @@ def robust_pcg(y, w, s, tol, max_iter):
     for _ in range(3):
         z, it = pcg(y, wt, z, s, fwd, inv, lam2, tol, max_iter)
         its.append(it)
-        h = math.sqrt(1 + 16 * s)
-        wt = w * _bisquare(y - z, w, math.sqrt(1 + h) / math.sqrt(2) / h)
+        wt = robust_weights(y, z, w, s)
     return z, its, wt
 
 

@@ -46,6 +46,13 @@ def _bisquare(r: torch.Tensor, w: torch.Tensor, h: float) -> torch.Tensor:
     return torch.where(u < 4.685, (1 - (u / 4.685) ** 2) ** 2, torch.zeros_like(u)) * obs
 
 
+def robust_weights(y: torch.Tensor, z: torch.Tensor, w: torch.Tensor, s: float) -> torch.Tensor:
+    """``w`` times the bisquare weights of the residuals ``y - z`` (Garcia's robust step, with the
+    leverage ``h`` of smoothing ``s``)."""
+    h = math.sqrt(1 + 16 * s)
+    return w * _bisquare(y - z, w, math.sqrt(1 + h) / math.sqrt(2) / h)
+
+
 def smoothn(
     y: torch.Tensor,
     weights: torch.Tensor,
@@ -121,9 +128,7 @@ def smoothn(
             if not weighted:
                 break
         if robust:
-            h = math.sqrt(1 + 16 * s)
-            h = math.sqrt(1 + h) / math.sqrt(2) / h
-            wtot = w * _bisquare(y - z, w, h)
+            wtot = robust_weights(y, z, w, s)
     return z, float(s)
 
 
