@@ -148,7 +148,12 @@ def test_loo_rings_score_only_those_rings(tmp_path):
 
 @pytest.mark.parametrize(
     "override,match",
-    [("eval.interval_calibration=frames", "interval_calibration"), ("eval.interval_sectors=1", "interval_sectors")],
+    [
+        ("eval.interval_calibration=frames", "interval_calibration"),
+        ("eval.interval_sectors=1", "interval_sectors"),
+        ("eval.interval_range_power=-1", "interval_range_power"),
+        ("eval.interval_range_power=far", "interval_range_power"),
+    ],
 )
 def test_bad_interval_calibration_settings_are_clear_errors(tmp_path, override, match):
     need(KITTI_ROOT)

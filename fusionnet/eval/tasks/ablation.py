@@ -21,7 +21,7 @@ from omegaconf import DictConfig, OmegaConf
 from fusionnet.config import compose_option, hydra_context
 from fusionnet.data.sources import real_frames
 from fusionnet.eval.tables import markdown_table
-from fusionnet.eval.tasks.calibrated import pooled
+from fusionnet.eval.tasks.calibrated import pooled, range_power
 from fusionnet.eval.tasks.common import Log, write_results
 from fusionnet.eval.tasks.holdout import evaluate_holdout
 from fusionnet.viz.images import save_rgb
@@ -133,7 +133,7 @@ class KernelAblation:
             unit = "frame" if len(frames) > 1 else "sector"  # Student-t intervals from the other frames / sectors
             per_frame = evaluate_holdout(
                 frames, variants, keep, 0, name, protocol=protocol, scored=scored, interval_calibration=unit,
-                interval_range_power=float(cfg.eval.get("interval_range_power", 0.0)),
+                interval_range_power=range_power(cfg.eval),
             )  # fmt: skip
             for v in variants:
                 mine = [r for r in per_frame if r["method"] == f"depth:{v}" and "error" not in r]

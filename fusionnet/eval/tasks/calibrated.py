@@ -198,10 +198,21 @@ def interval_notes(rows: list[dict], calibration: str, sectors: int, fixed: bool
     return md
 
 
+def range_power(ev) -> float:
+    """``eval.interval_range_power``, checked (a number >= 0)."""
+    power = ev.get("interval_range_power", 0.0)
+    if isinstance(power, bool) or not isinstance(power, int | float) or not 0 <= power < math.inf:
+        raise ValueError(
+            f"eval.interval_range_power must be a number >= 0 (1: errors in proportion to range), got {power!r}"
+        )
+    return float(power)
+
+
 def fixed_intervals(ev, densifiers: dict) -> tuple[dict[str, StudentTIntervals] | None, float]:
     """``(intervals of eval.intervals_file or None, eval.interval_range_power)`` for a run of
-    ``densifiers``; a file naming none of them, or fitted with another range power, is an error."""
-    power = float(ev.get("interval_range_power", 0.0))
+    ``densifiers``; a negative or non-numeric power, a file naming none of them, or one fitted with
+    another range power, is an error (before anything is evaluated)."""
+    power = range_power(ev)
     if not ev.get("intervals_file"):
         return None, power
     fixed = load_intervals(ev.intervals_file)
