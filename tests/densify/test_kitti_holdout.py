@@ -97,6 +97,13 @@ def test_reference_scale_reads_the_input_rings_only(frames):
     assert input_reference_scale(gp, g, 4) == base
     g.points = torch.where((f.ring % 8 == 4)[:, None], f.points * 0.7, f.points)  # the inner split's targets
     assert input_reference_scale(gp, g, 4) != base
+    # another phase of the kept rings (data.ring_offset=1): only rings 1 mod 4 are read
+    base1 = input_reference_scale(gp, f, 4, offset=1)
+    assert base1 != base
+    g.points = torch.where((f.ring % 4 != 1)[:, None], f.points * 0.5, f.points)
+    assert input_reference_scale(gp, g, 4, offset=1) == base1
+    with pytest.raises(ValueError, match="offset"):
+        input_reference_scale(gp, f, 4, offset=4)
 
 
 def test_sector_intervals_leave_out_column_blocks():
