@@ -251,12 +251,16 @@ def posterior_from_factors(
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Mean offset (P, M) and variance (P, M) from the padding-masked ``K(X, X*)`` (P, N, M) and the
     factors of :func:`factor_systems` (any subset of their systems, sliced alike)."""
-    dmu = (Kxq.transpose(1, 2) @ alpha).squeeze(-1)  # K*^T K_y^-1 r
-    Vt = Kxq.transpose(1, 2) @ Linv.transpose(1, 2)  # (P, M, N) = (L^-1 K*)^T, rows contiguous
-    if torch.is_grad_enabled() and Vt.requires_grad:
-        explained = (Vt * Vt).sum(-1)
-    else:  # one pass, no (P, M, N) temporary
-        explained = torch.linalg.vector_norm(Vt, dim=-1).square_()
+    # both products keep K* (P, N, M) as the right-hand operand, so the long query axis M stays the
+    # contiguous one: alpha^T K* is one row per patch, and the column sums of (L^-1 K*)^2 reduce over
+    # the short axis N with vector loads along M (the transposed forms, K*^T alpha and row norms of
+    # K*^T L^-T, were 2-9x and 1.2-2.5x slower on KITTI-sized windows, one thread)
+    dmu = (alpha.transpose(1, 2) @ Kxq).squeeze(1)  # K*^T K_y^-1 r
+    V = Linv @ Kxq  # (P, N, M) = L^-1 K*
+    if torch.is_grad_enabled() and V.requires_grad:
+        explained = (V * V).sum(1)
+    else:  # in place: no second (P, N, M) temporary
+        explained = V.square_().sum(1)
     return dmu, (prior_var - explained).clamp_min(0)
 
 
@@ -293,8 +297,8 @@ def student_t_noise(
         K.diagonal(dim1=-2, dim2=-1).add_(torch.where(real, noise, torch.ones((), dtype=dt, device=dev)))
         L, _ = robust_cholesky(K, scale)
         alpha = torch.cholesky_solve(r, L).squeeze(-1)
-        Linv = tril_inverse(L)
-        dinv = (Linv * Linv).sum(-2).clamp_min(torch.finfo(dt).tiny)  # diag(K_y^-1)
+        # diag(K_y^-1) = column sums of (L^-1)^2; L^-1 is not needed after this (squared in place)
+        dinv = tril_inverse(L).square_().sum(-2).clamp_min(torch.finfo(dt).tiny)
         loo_var = (1.0 / dinv - noise).clamp_min(0) + base  # latent LOO variance + sigma_n^2
         z2 = (alpha / dinv).square() / loo_var
         noise = torch.where(real, base * (nu + z2) / (nu + 1), base)

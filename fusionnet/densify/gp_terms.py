@@ -71,11 +71,12 @@ def local_spread(
 ) -> torch.Tensor:
     """Kernel-weighted mean squared difference between a window's residual targets ``r`` (P, N) and
     the prediction ``mu`` (P, M) at every query pixel: ``sum_i w_iq (r_i - mu_q)^2 / (sum_i w_iq +
-    prior)`` with weights ``w`` (P, N, M) (zero in padding rows), by three batched products. Pass the
+    prior)`` with weights ``w`` (P, N, M) (zero in padding rows), by one batched product and a sum. Pass the
     kernel itself as ``w`` and ``SPREAD_PRIOR * sigma_f^2`` as ``prior`` to weigh by the correlation
     without a scaled copy of the kernel."""
     rz = torch.where(real, r, torch.zeros((), dtype=r.dtype, device=r.device)).unsqueeze(1)
-    a2, a1 = (rz * rz) @ w, rz @ w
+    a21 = torch.cat((rz * rz, rz), 1) @ w  # (P, 2, M): both weighted sums in one product
+    a2, a1 = a21[:, :1], a21[:, 1:]
     a0 = w.sum(1, keepdim=True)
     m = mu.unsqueeze(1)
     return ((a2 - 2 * m * a1 + m.square() * a0) / (a0 + prior)).squeeze(1).clamp_min(0)
