@@ -18,7 +18,16 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from fusionnet.densify.dct import BLOCKED_MIN, block_order, dct2, dct2_blocked, idct2, idct2_blocked
+from fusionnet.densify.dct import (
+    BLOCKED_MIN,
+    _use_matrix,
+    block_order,
+    dct2,
+    dct2_blocked,
+    dct_matrix,
+    idct2,
+    idct2_blocked,
+)
 from fusionnet.densify.nearest import nearest_fill
 from fusionnet.densify.patches import check_inputs, clean_sparse
 
@@ -95,8 +104,10 @@ def smoothn(
             else torch.zeros_like(y)
         )
         z0 = torch.where(w > 0, y, z0)
-    z = z0.clone()
     rf = 1.75 if weighted else 1.0  # relaxation factor (Garcia) speeds up convergence
+    if s is not None and weighted and fwd is dct2 and _use_matrix(y, H) and _use_matrix(y, W):
+        return _smoothn_spectral(y, w, z0, 1 / (1 + s * lam2), rf, robust, max_iter, tol, s), float(s)
+    z = z0.clone()
     n_obs = float((w > 0).sum())
     auto = s is None
     n = y.numel()
@@ -130,6 +141,51 @@ def smoothn(
         if robust:
             wtot = robust_weights(y, z, w, s)
     return z, float(s)
+
+
+def _smoothn_spectral(
+    y: torch.Tensor,
+    w: torch.Tensor,
+    z0: torch.Tensor,
+    gam: torch.Tensor,
+    rf: float,
+    robust: bool,
+    max_iter: int,
+    tol: float,
+    s: float,
+) -> torch.Tensor:
+    """:func:`smoothn`'s fixed-s iteration kept in the DCT domain, reading the field only on the
+    rows that hold data. With ``Z = DCT(z)`` the step ``z <- rf IDCT(Gamma DCT(W (y - z) + z)) + (1 -
+    rf) z`` is ``Z <- rf Gamma (DCT(W (y - z)) + Z) + (1 - rf) Z``; ``W (y - z)`` is zero off the rows
+    ``R`` with observed pixels, so its transform needs only those rows of the input, and the next
+    residual only those rows of ``z``: two products of ``|R| / H`` the full size each per iteration
+    (a 1/4-resolution KITTI fill has data on 59-65 of 93-94 rows). The change ``|z - z'| / |z'|`` is
+    measured on the coefficients (the transform is orthonormal: the same norms). Equal to the
+    spatial iteration up to rounding (tests/densify/test_baselines.py)."""
+    H, W = y.shape
+    ch = dct_matrix(H, y.dtype, y.device)
+    cw = dct_matrix(W, y.dtype, y.device)
+    rows = torch.nonzero((w > 0).any(1)).squeeze(1)
+    ch_r = ch[:, rows].contiguous()  # (H, R): DCT of a map that is zero off the rows R
+    ch_rt = ch_r.T.contiguous()  # (R, H): the rows R of an inverse DCT
+    cwt = cw.T.contiguous()
+    yr, wr = y[rows], w[rows]
+    Z = ch @ z0 @ cwt
+    zr = z0[rows]
+    wt = wr
+    gam_rf = rf * gam
+    steps = 3 if robust else 1
+    for step in range(steps):
+        it, change = 0, math.inf
+        while change > tol and it < max_iter:
+            it += 1
+            Z_new = torch.addcmul(Z * (1 - rf), gam_rf, ch_r @ ((wt * (yr - zr)) @ cwt) + Z)
+            change = float(torch.linalg.vector_norm(Z - Z_new) / torch.linalg.vector_norm(Z_new).clamp_min(1e-30))
+            Z = Z_new
+            zr = ch_rt @ Z @ cw
+        if robust and step < steps - 1:
+            wt = robust_weights(yr, zr, wr, s)
+    return ch.T @ Z @ cw
 
 
 def block_mean(sparse: torch.Tensor, factor: int) -> tuple[torch.Tensor, torch.Tensor]:

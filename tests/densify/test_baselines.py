@@ -63,6 +63,27 @@ def test_smoothn_blocked_equals_plain(monkeypatch):
         assert float((a - b).abs().max()) < 1e-9
 
 
+@pytest.mark.parametrize("robust", [False, True])
+def test_smoothn_spectral_iteration_equals_spatial(robust, monkeypatch):
+    """The fixed-s iteration kept in the DCT domain (reading only the rows with data) gives the
+    spatial iteration's field, with empty rows at the top and in the middle (as in a KITTI frame)
+    and in float32 to its rounding."""
+    ds = importlib.import_module("fusionnet.densify.dct_smoothing")
+    g = torch.Generator().manual_seed(5)
+    y = torch.randn(30, 44, generator=g, dtype=torch.float64).cumsum(0).cumsum(1) / 10 + 20
+    w = (torch.rand(30, 44, generator=g) < 0.3).double()
+    w[:9] = 0
+    w[15:18] = 0
+    y[2, 3] = 1e3  # an outlier on an empty row is ignored by both (weight 0)
+    w[20, 5:9] = 0.5  # fractional weights (block means)
+    spectral = {dt: ds.smoothn(y.to(dt), w.to(dt), 2.0, robust=robust)[0] for dt in (torch.float64, torch.float32)}
+    monkeypatch.setattr(ds, "_use_matrix", lambda x, n: False)  # the spatial loop (same transforms)
+    spatial = {dt: ds.smoothn(y.to(dt), w.to(dt), 2.0, robust=robust)[0] for dt in (torch.float64, torch.float32)}
+    assert float((spectral[torch.float64] - spatial[torch.float64]).abs().max()) < 1e-9
+    assert spectral[torch.float32].dtype == torch.float32
+    assert float((spectral[torch.float32].double() - spatial[torch.float64]).abs().max()) < 1e-3
+
+
 def _smooth_field(H=40, W=50, missing=0.8, seed=0):
     g = torch.Generator().manual_seed(seed)
     r = torch.arange(H, dtype=torch.float64)[:, None]
