@@ -13,6 +13,8 @@
     python scripts/fit_gp.py --data nuscenes --base gp_robust --objective holdout \
         --out configs/densifier/gp_nuscenes.yaml
     python scripts/fit_gp.py --data kitti_object --base gp_fill_log --out /tmp/gp_kitti_ml2.yaml
+    python scripts/fit_gp.py --data kitti_object --set data.keep_every=2 --base gp_robust --objective holdout \
+        --out configs/densifier/gp_kitti_32.yaml   # the 32-of-64 protocol
 
 Prints the fitted values (and for ``holdout`` the best grid rows), writes the YAML and a JSON report
 next to it (``<out>.json``).
@@ -134,7 +136,7 @@ def holdout_fit(a, frames, k, t0) -> None:
     gp = make(best)
     cal = calibrate_intervals(gp, splits)
     scale, spread, cov2 = cal["best"]["variance_scale"], cal["best"]["spread_variance"], cal["best"]["cov2"]
-    report = {"data": a.data, "base": a.base, "objective": "holdout", "keep_every": k,
+    report = {"data": a.data, "set": a.set, "base": a.base, "objective": "holdout", "keep_every": k,
               "frames": [f.name for f in frames], "best": best, "variance_scale": scale,
               "spread_variance": spread, "prior_variance_scale": cal["best"]["prior_variance_scale"],
               "n_prior_targets": cal["best"]["n_prior_targets"], "inner_cov2_after": cov2, "calibration": cal["rows"],
@@ -142,6 +144,7 @@ def holdout_fit(a, frames, k, t0) -> None:
               "seconds": round(time.perf_counter() - t0, 1)}  # fmt: skip
     lines = [
         f"# Fitted by: python scripts/fit_gp.py --data {a.data} --base {a.base} --objective holdout"
+        + "".join(f" --set {o}" for o in a.set)
         + "".join(f" --grid {g}" for g in a.grid)
         + f" --out {a.out}",
         f"# Grid of {len(rows)} settings scored on the {split_name(a, k)}",
@@ -214,11 +217,21 @@ def main() -> None:
         help="holdout: the inner split (auto: leave_one_out for leave-one-out data, else scale_matched)",
     )
     ap.add_argument("--grid", action="append", default=[], help="key=v1,v2 (holdout objective), repeatable")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a data override of the protocol to fit (e.g. data.keep_every=2), repeatable",
+    )
     a = ap.parse_args()
+    for item in a.set:
+        if not item.startswith("data.") or "=" not in item:
+            raise SystemExit(f"--set wants data.<key>=<value>, got {item!r}")
     t0 = time.perf_counter()
     torch.set_num_threads(2)
     with hydra_context():
-        cfg = compose("eval", overrides=[f"data={a.data}"])
+        cfg = compose("eval", overrides=[f"data={a.data}", *a.set])
     a.protocol = str(cfg.data.get("protocol", "every"))
     k = int(cfg.data.keep_every) if a.protocol == "every" else 2
     frames = real_frames(cfg.data)
@@ -240,11 +253,14 @@ def main() -> None:
     if getattr(gp.kernel, "ard", False):
         kern["k_p_rows"] = float(ls[0] ** 2)
     fitted = {"kernel": kern, "noise_std": math.sqrt(float(gp.noise_var)), "variance_scale": scale}
-    report = {"data": a.data, "base": a.base, "keep_every": k, "frames": [f.name for f in frames], **fitted}
+    report = {"data": a.data, "set": a.set, "base": a.base, "keep_every": k, "frames": [f.name for f in frames]}
+    report.update(fitted)
     report.update(lml_per_point=[hist[0], hist[-1]], inner_cov1_before=before, inner_cov1_after=after)
     report["seconds"] = round(time.perf_counter() - t0, 1)
     lines = [
-        f"# Fitted by: python scripts/fit_gp.py --data {a.data} --base {a.base} --out {a.out}",
+        f"# Fitted by: python scripts/fit_gp.py --data {a.data} --base {a.base}"
+        + "".join(f" --set {o}" for o in a.set)
+        + f" --out {a.out}",
         f"# ML-II on the input rings (1 in {k}) of {len(frames)} frames; variance calibrated on a hold-out",
         f"# inside them (inner ±1σ coverage {before:.3f} -> {after:.3f}). {honesty(a.protocol, k)}",
         "defaults:",

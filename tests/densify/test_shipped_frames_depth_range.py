@@ -13,7 +13,7 @@ from fusionnet.data.sources import real_frames
 from tests.conftest import KITTI_ROOT, NUSC_ROOT, VLP16_ROOT, need
 
 SETS = {"kitti_object": KITTI_ROOT, "nuscenes": NUSC_ROOT, "vlp16_sample": VLP16_ROOT}
-SENSOR_GP = {"kitti_object": "gp_kitti", "nuscenes": "gp_nuscenes", "vlp16_sample": "gp_vlp16"}
+SENSOR_GP = {"kitti_object": ("gp_kitti", "gp_kitti_32"), "nuscenes": ("gp_nuscenes",), "vlp16_sample": ("gp_vlp16",)}
 
 
 @pytest.mark.parametrize("data", sorted(SETS))
@@ -22,12 +22,14 @@ def test_gp_depths_are_positive_and_within_the_data(data):
     with hydra_context():
         cfg = compose("eval", overrides=[f"data={data}"])
     frames = real_frames(cfg.data)
-    for name in ("gp", SENSOR_GP[data]):  # the paper's and the sensor's
+    for name in ("gp", *SENSOR_GP[data]):  # the paper's and the sensor's (per protocol)
         module = instantiate(compose_option("densifier", name))
         for f in frames:
             inputs = [f.sparse]
             if cfg.data.get("protocol", "every") == "every":
                 inputs.append(ring_holdout(f, int(cfg.data.keep_every)).sparse)
+                if data == "kitti_object":  # the 1-in-2 protocol of gp_kitti_32
+                    inputs.append(ring_holdout(f, 2).sparse)
             for sparse in inputs:
                 with torch.inference_mode():
                     d, v = module(f.grey[None, None], sparse[None, None].float())
