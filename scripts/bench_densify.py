@@ -270,14 +270,23 @@ def main() -> None:
     ap.add_argument("--out", default=str(ROOT / "outputs" / "bench_densify.json"))
     ap.add_argument("--device", default="cpu", choices=("cpu", "cuda", "auto"))
     ap.add_argument("--one", nargs=2, metavar=("METHOD", "FRAME"), help=argparse.SUPPRESS)
+    ap.add_argument(
+        "--no-keep-freed-memory", action="store_true", help="leave glibc's malloc defaults (see keep_freed_memory)"
+    )
     a = ap.parse_args()
+    from fusionnet.densify.threads import keep_freed_memory
+
     torch.set_num_threads(a.threads)
+    kept = keep_freed_memory(not a.no_keep_freed_memory)  # as the command-line tools do
     device = resolve_device(a.device)
     if a.one:
         print(json.dumps(time_method(a.one[0], a.one[1], a.repeats, device)))
         return
     name = device_name(device)
-    print(f"device: {device} ({name}), {a.threads} CPU threads, torch {torch.__version__}", flush=True)
+    print(
+        f"device: {device} ({name}), {a.threads} CPU threads, torch {torch.__version__}, keep_freed_memory {kept}",
+        flush=True,
+    )
     rows = []
     for frame in a.frames:
         for m in a.methods:
@@ -296,6 +305,7 @@ def main() -> None:
                 str(a.threads),
                 "--device",
                 str(device),
+                *(["--no-keep-freed-memory"] if a.no_keep_freed_memory else []),
             ]
             res = subprocess.run(cmd, capture_output=True, text=True)
             if res.returncode != 0:

@@ -19,6 +19,7 @@ from hydra.utils import instantiate
 from fusionnet.config import compose_option, resolve_threads, shared_data_dir
 from fusionnet.data.holdout import ring_holdout
 from fusionnet.data.kitti import read_kitti_object_frame
+from fusionnet.densify.threads import keep_freed_memory
 from fusionnet.geometry import estimate_rings
 
 
@@ -37,7 +38,11 @@ def main() -> None:
     ap.add_argument("--densifiers", nargs="+", default=["gp", "gp_robust", "gp_kitti", "dct", "guided"])
     ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--threads", default="2")
+    ap.add_argument(
+        "--no-keep-freed-memory", action="store_true", help="leave glibc's malloc defaults (see keep_freed_memory)"
+    )
     a = ap.parse_args()
+    kept = keep_freed_memory(not a.no_keep_freed_memory)
     n = resolve_threads(a.threads if a.threads == "auto" else int(a.threads))
     torch.set_num_threads(n)
     root = shared_data_dir() / "kitti_object_3frames/data/object/training"
@@ -50,12 +55,13 @@ def main() -> None:
     with torch.inference_mode():
         for name in a.densifiers:
             mod = instantiate(compose_option("densifier", name))
-            row = {"densifier": name, "threads": n}
+            row = {"densifier": name, "threads": n, "keep_freed_memory": kept}
             for fid, g, s in inputs:
                 row[fid] = round(median_ms(lambda mod=mod, g=g, s=s: mod(g, s), a.repeats), 1)
                 if getattr(mod, "mean", None) == "fill":
                     row[f"{fid}_fill"] = round(median_ms(lambda mod=mod, g=g, s=s: mod.prior(g, s), a.repeats), 1)
             rows.append(row)
+    print(f"keep_freed_memory: {kept}")
     print(f"| densifier | ms 000000 / 000001 / 000002 ({n} threads) | of which the fill |\n|---|---|---|")
     for r in rows:
         fill = " / ".join(str(r[f"{k}_fill"]) for k in ("000000", "000001", "000002") if f"{k}_fill" in r)

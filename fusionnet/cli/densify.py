@@ -24,6 +24,7 @@ from fusionnet.cli.errors import run_reporting_user_errors
 from fusionnet.config import CONFIG_DIR, register_resolvers, resolve_threads
 from fusionnet.data.frame import Frame
 from fusionnet.data.sequence import Sequence
+from fusionnet.densify.threads import keep_freed_memory
 
 
 def safe_name(name: str) -> str:
@@ -129,6 +130,7 @@ def densify_dataset(cfg: DictConfig) -> dict:
 @hydra.main(version_base="1.3", config_path=str(CONFIG_DIR), config_name="densify")
 def main(cfg: DictConfig) -> None:
     torch.set_num_threads(resolve_threads(cfg.threads))
+    keep_freed_memory(bool(cfg.get("keep_freed_memory", True)))
     run_reporting_user_errors("fusionnet-densify", densify_dataset, cfg)
 
 

@@ -12,6 +12,7 @@ from omegaconf import DictConfig
 
 from fusionnet.cli.errors import run_reporting_user_errors
 from fusionnet.config import CONFIG_DIR, register_resolvers, resolve_threads
+from fusionnet.densify.threads import keep_freed_memory
 from fusionnet.train.heads import train
 
 
@@ -20,6 +21,7 @@ def main(cfg: DictConfig) -> None:
     from hydra.core.hydra_config import HydraConfig
 
     torch.set_num_threads(resolve_threads(cfg.threads))
+    keep_freed_memory(bool(cfg.get("keep_freed_memory", True)))
     run_reporting_user_errors("fusionnet-train", train, cfg, HydraConfig.get().runtime.output_dir)
 
 

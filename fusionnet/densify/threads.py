@@ -9,8 +9,11 @@ pool, so the result is the same whatever ``torch.get_num_threads()`` is.
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import functools
 import os
+import sys
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
@@ -59,6 +62,36 @@ def _pool(workers: int) -> ThreadPoolExecutor:
     """One pool per worker count, kept for the process (a new pool per call paid the threads' start
     on every frame: the second worker began its first chunk ~8 ms late on a 75 ms KITTI frame)."""
     return ThreadPoolExecutor(workers, thread_name_prefix="fusionnet-gp")
+
+
+M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3  # glibc's mallopt parameters (malloc.h)
+KEEP_MMAP_THRESHOLD = 32 << 20  # glibc's largest allowed value on 64-bit
+KEEP_TRIM_THRESHOLD = 256 << 20
+
+
+def keep_freed_memory(enable: bool = True) -> bool:
+    """Let glibc's malloc keep freed memory for reuse instead of handing it back to the kernel.
+
+    With its defaults glibc returns the top of the heap to the kernel once more than twice the
+    largest recently freed block is free there, and every large tensor allocated after that is
+    fresh memory the kernel must fault in page by page on first write: on a KITTI frame the GP's
+    temporaries took 1,000-4,400 minor page faults, and an element-wise pass over a 1.9 MB tensor
+    cost ~0.7 ms instead of ~0.1 ms (``clamp_to_frame_range``: 4.7 vs 0.55 ms a call). This sets the
+    mmap threshold to 32 MiB and the trim threshold to 256 MiB (``mallopt``), so temporaries reuse
+    the process's own pages; the cost is that the process keeps up to its peak heap size. Process
+    wide, so the command-line tools call it (config key ``keep_freed_memory``) and a library user
+    may. Returns whether it was applied: False where ``enable`` is false, the environment sets
+    ``FUSIONNET_KEEP_FREED_MEMORY=0``, or the C library is not glibc."""
+    if not enable or os.environ.get("FUSIONNET_KEEP_FREED_MEMORY", "1") == "0" or not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        libc.gnu_get_libc_version  # noqa: B018 - glibc only (musl has no mallopt thresholds)
+    except (OSError, AttributeError):
+        return False
+    return bool(libc.mallopt(M_MMAP_THRESHOLD, KEEP_MMAP_THRESHOLD)) and bool(
+        libc.mallopt(M_TRIM_THRESHOLD, KEEP_TRIM_THRESHOLD)
+    )
 
 
 # a forked child (a DataLoader worker, a process pool) has no copy of the pool's threads: it must
