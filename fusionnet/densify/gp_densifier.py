@@ -32,6 +32,7 @@ from fusionnet.densify.patches import (
     clean_sparse,
     fill_from_neighbours,
     gather_patches,
+    patch_flags_image,
     tile,
     untile,
 )
@@ -275,7 +276,7 @@ class GPDensifier(nn.Module):
             centre = mq.mean(1)
             filled = fill_from_neighbours(centre, has, pb.grid)
             mu[prior] = filled[prior][:, None].expand(-1, nn2)
-        prior_img = untile(prior[:, None].expand(P, nn2).to(dt), pb) > 0.5
+        prior_img = patch_flags_image(prior, pb)
         depth, var_img = self._to_output(untile(mu, pb), untile(var, pb), prior_img, bool(prior.any()))
         return DensifyOutput(depth, var_img, prior_img, stats)
 

@@ -186,6 +186,24 @@ def untile(values: torch.Tensor, batch: PatchBatch) -> torch.Tensor:
     return img[..., :H, :W]
 
 
+def patch_flags_image(flags: torch.Tensor, batch: PatchBatch) -> torch.Tensor:
+    """(P,) per-patch booleans -> (B, 1, H, W) image (each patch's flag on its n x n pixels): the
+    :func:`untile` of the flags repeated over each patch, without building that (P, n * n) tensor."""
+    B, H, W = batch.shape
+    gh, gw = batch.grid
+    n = batch.patch_size
+    img = flags.view(B, 1, gh, gw).repeat_interleave(n, 2).repeat_interleave(n, 3)
+    return img[..., :H, :W]
+
+
+def _clamp_with_shift(mu, var, lo, hi) -> tuple[torch.Tensor, torch.Tensor]:
+    """``mu`` clamped to ``[lo, hi]`` (broadcast) and ``var`` plus the squared shift (one product and
+    sum instead of a power and an add)."""
+    clamped = torch.minimum(torch.maximum(mu, lo), hi)
+    shift = mu - clamped
+    return clamped, torch.addcmul(var, shift, shift)
+
+
 def fill_from_neighbours(values: torch.Tensor, known: torch.Tensor, grid: tuple[int, int]) -> torch.Tensor:
     """Fill unknown entries of a per-patch scalar (P,) on the (B, Gh, Gw) patch grid with the mean of
     the nearest known patches (growing 3x3 neighbourhoods). Frames with no known patch get 0."""
@@ -216,8 +234,7 @@ def clamp_to_window_range(mu, var, pb: PatchBatch, has) -> tuple[torch.Tensor, t
     hi = torch.where(real, pb.y_train, -big).amax(1, keepdim=True)
     lo = torch.where(has[:, None], lo, torch.full_like(lo, -big))
     hi = torch.where(has[:, None], hi, torch.full_like(hi, big))
-    clamped = torch.minimum(torch.maximum(mu, lo), hi)
-    return clamped, var + (mu - clamped) ** 2
+    return _clamp_with_shift(mu, var, lo, hi)
 
 
 def clamp_to_frame_range(mu, var, pb: PatchBatch, has) -> tuple[torch.Tensor, torch.Tensor]:
@@ -233,8 +250,7 @@ def clamp_to_frame_range(mu, var, pb: PatchBatch, has) -> tuple[torch.Tensor, to
     any_data = has.view(B, -1).any(1)
     lo = torch.where(any_data, lo, torch.full_like(lo, -big)).repeat_interleave(mu.shape[0] // B)[:, None]
     hi = torch.where(any_data, hi, torch.full_like(hi, big)).repeat_interleave(mu.shape[0] // B)[:, None]
-    clamped = torch.minimum(torch.maximum(mu, lo), hi)
-    return clamped, var + (mu - clamped) ** 2
+    return _clamp_with_shift(mu, var, lo, hi)
 
 
 CHUNK_BUDGET = 360_000
