@@ -56,10 +56,22 @@ def coverage(
 
 
 def sparsification_curve(err: torch.Tensor, uncertainty: torch.Tensor, steps: int = 100) -> torch.Tensor:
-    """RMSE of the remaining pixels after removing the fraction ``i / steps`` most uncertain, i = 0..steps-1."""
-    order = torch.argsort(uncertainty, descending=True)
+    """RMSE of the remaining pixels after removing the fraction ``i / steps`` most uncertain, i = 0..steps-1.
+
+    Pixels of equal uncertainty are removed together in proportion: each counts its tie group's mean
+    squared error, which is the expected remaining squared error over every order of the ties (a sort
+    alone would rank tied pixels arbitrarily, and a densifier with a constant variance over a region,
+    such as the fill GPs' windows without data, would get an AUSE that depends on that order)."""
+    order = torch.argsort(uncertainty, descending=True, stable=True)
+    u = uncertainty[order]
     e2 = (err[order].double()) ** 2
     n = e2.numel()
+    if n > 1:
+        starts = torch.ones(n, dtype=torch.bool, device=u.device)
+        starts[1:] = u[1:] != u[:-1]
+        group = torch.cumsum(starts.long(), 0) - 1
+        total = torch.zeros(int(group[-1]) + 1, dtype=e2.dtype, device=e2.device).index_add_(0, group, e2)
+        e2 = (total / torch.bincount(group).to(e2.dtype))[group]
     # suffix sums give the RMSE of what remains after dropping the first k
     suffix = torch.flip(torch.cumsum(torch.flip(e2, [0]), 0), [0])
     ks = (torch.arange(steps, dtype=torch.float64) / steps * n).long().clamp(max=n - 1)
