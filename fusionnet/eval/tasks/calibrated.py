@@ -84,7 +84,8 @@ def with_calibrated_rows(rows: list[dict], scored: dict, unit: str, sectors: int
         except ValueError:  # too few or all-zero errors somewhere: no calibrated row for this method
             continue
         start = 0
-        for k, (row, e, v, *_) in enumerate(runs):
+        for k, run in enumerate(runs):
+            row, e, v = run.row, run.error, run.variance
             own = lab[start : start + zs[k].numel()]
             start += zs[k].numel()
             cols: dict[str, list] = {"nll": [], "cov1": [], "cov2": []}
@@ -120,7 +121,8 @@ def with_fixed_rows(rows: list[dict], scored: dict, fits: dict[str, StudentTInte
         t = fits.get(method.removeprefix("depth:"))
         if t is None:
             continue
-        for row, e, v, _, ref, _ in runs:
+        for run in runs:
+            row, e, v, ref = run.row, run.error, run.variance, run.reference
             d = 1.0
             if t.reference == "inner_q68":
                 if ref is None:
