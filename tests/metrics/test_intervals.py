@@ -119,18 +119,16 @@ def test_save_load_round_trip_and_bad_files(tmp_path):
     with pytest.raises(FileNotFoundError):
         load_intervals(tmp_path / "none.json")
     bad = tmp_path / "bad.json"
-    bad.write_text("{not json")
-    with pytest.raises(ValueError, match="not JSON"):
-        load_intervals(bad)
-    bad.write_text('{"intervals": {}}')
-    with pytest.raises(ValueError, match="no 'intervals'"):
-        load_intervals(bad)
-    bad.write_text('{"intervals": {"gp": {"scale": 1.0}}}')
-    with pytest.raises(ValueError, match="dof"):
-        load_intervals(bad)
-    bad.write_text('{"intervals": {"gp": {"scale": -1.0, "dof": 3}}}')
-    with pytest.raises(ValueError, match="scale"):
-        load_intervals(bad)
+    cases = {
+        "{not json": "not JSON",
+        '{"intervals": {}}': "no 'intervals'",
+        '{"intervals": {"gp": {"scale": 1.0}}}': "dof",
+        '{"intervals": {"gp": {"scale": -1.0, "dof": 3}}}': "scale",
+    }
+    for text, message in cases.items():
+        bad.write_text(text)
+        with pytest.raises(ValueError, match=message):
+            load_intervals(bad)
 
 
 def test_reference_round_trip_and_a_missing_reference_is_a_clear_error(tmp_path):
