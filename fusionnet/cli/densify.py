@@ -130,7 +130,7 @@ def densify_dataset(cfg: DictConfig) -> dict:
 @hydra.main(version_base="1.3", config_path=str(CONFIG_DIR), config_name="densify")
 def main(cfg: DictConfig) -> None:
     torch.set_num_threads(resolve_threads(cfg.threads))
-    keep_freed_memory(bool(cfg.get("keep_freed_memory", True)))
+    keep_freed_memory(cfg.get("keep_freed_memory", True))
     run_reporting_user_errors("fusionnet-densify", densify_dataset, cfg)
 
 

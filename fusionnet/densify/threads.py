@@ -81,7 +81,13 @@ def keep_freed_memory(enable: bool = True) -> bool:
     the process's own pages; the cost is that the process keeps up to its peak heap size. Process
     wide, so the command-line tools call it (config key ``keep_freed_memory``) and a library user
     may. Returns whether it was applied: False where ``enable`` is false, the environment sets
-    ``FUSIONNET_KEEP_FREED_MEMORY=0``, or the C library is not glibc."""
+    ``FUSIONNET_KEEP_FREED_MEMORY=0``, or the C library is not glibc.
+
+    Raises:
+        TypeError: ``enable`` is not a bool (a config value such as ``"no"`` would read as true).
+    """
+    if not isinstance(enable, bool):
+        raise TypeError(f"keep_freed_memory must be true or false, got {enable!r}")
     if not enable or os.environ.get("FUSIONNET_KEEP_FREED_MEMORY", "1") == "0" or not sys.platform.startswith("linux"):
         return False
     try:

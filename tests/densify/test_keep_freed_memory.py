@@ -62,5 +62,7 @@ def test_keep_freed_memory_can_be_declined(monkeypatch):
     from fusionnet.densify.threads import keep_freed_memory
 
     assert keep_freed_memory(False) is False
+    with pytest.raises(TypeError, match="true or false"):
+        keep_freed_memory("no")  # type: ignore[arg-type]
     monkeypatch.setenv("FUSIONNET_KEEP_FREED_MEMORY", "0")
     assert keep_freed_memory() is False
