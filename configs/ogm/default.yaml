@@ -10,3 +10,21 @@ spec:                   # the grid geometry as an object (the grid methods take 
   _target_: fusionnet.ogm.GridSpec
   resolution: ${ogm.resolution}
   size: ${ogm.size}
+online:                 # the methods that learn along a sequence (SPEC §4 items 8-10; fusionnet.eval.online_methods)
+  resolution: ${ogm.resolution}
+  size: ${ogm.size}
+  memory:               # fusionnet.ogm.memory.LidarMemory
+    window: 3.0         # seconds of sweeps kept
+    tau: 1.5            # evidence decays as exp(-age / tau)
+    obstacle_height: ${ogm.obstacle_height}
+    l_occ: 2.0          # log-odds of a return above obstacle_height
+    l_free: -1.0        # log-odds of a beam grazing the floor (scaled down to 0 at free_height)
+    free_height: 0.15   # m: a beam passing this high or higher above a cell says nothing about it
+  selfsup:              # fusionnet.fsd.selfsup.SelfSupervisedDetector
+    per_frame: 3000     # LiDAR-labelled pixels sampled per frame (half free, half occupied)
+    buffer_frames: 8    # the latest frames whose samples make the bank
+    bank: 2048          # samples that vote
+    k: 15               # neighbours per vote
+    stride: 2           # vote on every 2nd pixel each way (nearest upsampled)
+  label_free: -0.5      # memory log-odds below this: a free training pixel
+  label_occupied: 1.0   # above this: an occupied one

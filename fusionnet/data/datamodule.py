@@ -18,6 +18,7 @@ from tqdm import tqdm
 from fusionnet.data.frame import Frame
 from fusionnet.data.sequence import Sequence
 from fusionnet.data.simulate import SCENE_VERSION, simulate_sequence
+from fusionnet.data.sweeps import render_history, sequence_sweeps
 from fusionnet.geometry.extrinsics import PAPER_RIG
 
 RIG_KEYS = ("h_c", "h_l", "dx", "dy")
@@ -185,6 +186,13 @@ class ScenarioDataModule(L.LightningDataModule):
     def scenario_frames(self, scenario: int, seed: int) -> list[Frame]:
         return Sequence(self.sequence_dir(scenario, seed)).frames(require_ground_truth=True)
 
+    def sweeps(self, scenario: int, seed: int) -> list:
+        """Every sweep of a scenario rendering in time order (the frames' and the LiDAR-only ones
+        between them, rendered on first use: :func:`fusionnet.data.sweeps.render_history`)."""
+        d = self.sequence_dir(scenario, seed)
+        render_history(d, dropout=0.0)  # the frames are rendered without dropout (prepare_data)
+        return sequence_sweeps(Sequence(d))
+
     def prepare_data(self) -> None:
 
         seeds = [self.train_seed, self.test_seed, *self.extra_train_seeds]
@@ -194,7 +202,7 @@ class ScenarioDataModule(L.LightningDataModule):
                 d = self.sequence_dir(sid, seed)
                 if not (d / "manifest.json").is_file():  # a folder without a manifest is incomplete: replace it
                     simulate_sequence(
-                        sid, d, self.frames, seed, self.width, self.height, False, rig=self.rig or None, overwrite=True
+                        sid, d, self.frames, seed, self.width, self.height, 0.0, rig=self.rig or None, overwrite=True
                     )
 
     def setup(self, stage: str | None = None) -> None:

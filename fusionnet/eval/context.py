@@ -33,6 +33,21 @@ def densify(module, frame: Frame, cache: DensifiedCache | None = None, name: str
 
 
 @dataclass
+class SequenceState:
+    """What persists from frame to frame of one sequence: its sweeps (time order; the frames' own
+    and any LiDAR-only ones, :func:`fusionnet.data.sweeps.sequence_sweeps`) and the methods'
+    per-sequence objects (the LiDAR memory, the online detector), made on first use by key."""
+
+    sweeps: list = field(default_factory=list)
+    store: dict = field(default_factory=dict)
+
+    def get(self, key, factory: Callable):
+        if key not in self.store:
+            self.store[key] = factory()
+        return self.store[key]
+
+
+@dataclass
 class FrameContext:
     """What the methods see for one frame.
 
@@ -43,6 +58,9 @@ class FrameContext:
         extra_densifiers: densifiers needed as input (e.g. the heads') but not scored.
         cache: outputs of slow densifiers kept across runs (``eval.cache_densified``).
         grids: occupancy grids the grid methods built (for the figures), with their ``grid_spec``.
+        sequence: the sequence's state (methods that learn along it need it; frames in order).
+        timings: ms of the frame's shared stages (``lidar_memory``, ``image_selfsup``), for the tables.
+        probabilities: ``P(free)`` (H, W) of the rows that have one (PR curves, figures).
     """
 
     frame: Frame
@@ -52,6 +70,9 @@ class FrameContext:
     grids: dict = field(default_factory=dict)
     grid_spec: Any = None
     cache: DensifiedCache | None = None
+    sequence: SequenceState | None = None
+    timings: dict = field(default_factory=dict)
+    probabilities: dict = field(default_factory=dict)
     _memo: dict = field(default_factory=dict)
 
     def __post_init__(self):

@@ -83,6 +83,56 @@ def _hazard_table(rows) -> list[str]:
     ]
 
 
+def _misses(rows) -> list[str]:
+    """Pooled, per method: hazard recall and ``false_free`` (share of hazard pixels called free) per
+    region, and what a method gives up for them (whole-image F1 and accuracy)."""
+    regions = [r for r in ("image", "blind_spot", "lidar_band") if any(x.get("region") == r for x in rows)]
+    by: dict[str, dict] = {}
+    for r in rows:
+        if r["scenario"] == "all" and r.get("region") in regions:
+            by.setdefault(r["method"], {})[r["region"]] = r
+    out = []
+    for m, regs in by.items():
+        if not any(regs[g].get("hazards") for g in regs):
+            continue
+        cell = {
+            "method": m,
+            "f1": fmt(regs["image"]["f1"]) if "image" in regs else "",
+            "acc": fmt(regs["image"]["accuracy"]) if "image" in regs else "",
+        }
+        for g in regs:
+            cell[g] = f"{fmt(regs[g]['hazard_recall'])} / {fmt(regs[g].get('false_free'))}"
+        out.append(cell)
+    if not out:
+        return []
+    cols = ("method", "f1", "acc", *regions)
+    heads = ("method", "F1 (image)", "accuracy (image)", *(f"{g}: recall / false free" for g in regions))
+    return [
+        "## What each method misses (all scenarios pooled): hazard recall / share of hazard pixels called free",
+        "",
+        markdown_table(out, cols, heads),
+        "",
+    ]
+
+
+WINNER_POOL = ("lidar", "lidar_memory", "image", "image_selfsup", "fusion:conservative", "fusion:uncertainty",
+               "fusion:probabilistic", "fusion:probabilistic-safe")  # fmt: skip
+
+
+def _winners(rows) -> list[str]:
+    """Per scenario and pooled: whole-image F1 of the single-sensor and fusion rows, and the best."""
+    sel = [r for r in rows if r.get("region", "image") == "image" and r["method"] in WINNER_POOL]
+    if not sel:
+        return []
+    methods = [m for m in WINNER_POOL if any(r["method"] == m for r in sel)]
+    out = []
+    for sc in dict.fromkeys(r["scenario"] for r in sel):
+        f1 = {r["method"]: r["f1"] for r in sel if r["scenario"] == sc}
+        best = max(f1, key=lambda m: f1[m] if f1[m] == f1[m] else -1.0)
+        out.append({"scenario": sc, **{m: fmt(f1.get(m)) for m in methods}, "best": best})
+    return ["## Whole-image F1 per scenario: the best row", "", markdown_table(out, ("scenario", *methods, "best")), ""]
+
+
 def scenario_markdown(rows, depth_rows, motion, runtime: float, cfg: DictConfig) -> str:
     """Table 1 (depth-based FSD per densifier, pooled, paper alongside), every method within the
     LiDAR band and over the whole image, per scenario, depth / uncertainty and the motion table."""
@@ -96,12 +146,14 @@ def scenario_markdown(rows, depth_rows, motion, runtime: float, cfg: DictConfig)
         *_table1(rows),
     ]
     L += ["", "## All methods (all scenarios pooled), per region", ""]
-    cols = ("method", *SCORE_COLUMNS, "hazards", "hazard_recall")
-    heads = ("method", *SCORE_HEADERS, "hazards", "hazard recall")
+    cols = ("method", *SCORE_COLUMNS, "hazards", "hazard_recall", "false_free")
+    heads = ("method", *SCORE_HEADERS, "hazards", "hazard recall", "false free")
     for region, title in REGION_TITLES.items():
         sel = _select(rows, region=region)
         if sel:
             L += [f"### {title}", "", markdown_table(sel, cols, heads), ""]
+    L += _misses(rows)
+    L += _winners(rows)
     L += _hazard_table(rows)
     L += ["", "## Per scenario", ""]
     per = _select(rows, pooled=False)

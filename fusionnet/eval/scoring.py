@@ -98,12 +98,25 @@ class FrameHazards:
         visible = count >= self.min_pixels
         return int(visible.sum()), int((visible & (blocked >= 0.5 * count)).sum())
 
+    def free_pixels(self, region: str, pred_free: torch.Tensor) -> tuple[int, int]:
+        """``(hazard pixels, of them called free)`` of ``pred_free`` (H, W) in ``region`` (every
+        hazard pixel, whatever its instance's size: the ``false_free`` safety figure)."""
+        idx = self._regions[region][0]
+        return int(idx.numel()), int(pred_free.reshape(-1)[idx].sum()) if idx.numel() else 0
+
 
 class HazardTable:
-    """Visible / detected hazard instances per key, summed over frames."""
+    """Visible / detected hazard instances per key, summed over frames, and hazard pixels called free."""
 
     def __init__(self):
         self._n: dict[tuple, list[int]] = {}
+        self._px: dict[tuple, list[int]] = {}
+
+    def add_pixels(self, key: tuple, pixels: int, free: int) -> None:
+        """Add one frame's hazard pixels and how many of them a method called free."""
+        acc = self._px.setdefault(key, [0, 0])
+        acc[0] += pixels
+        acc[1] += free
 
     def update(self, key: tuple, pred_free, instance, region, min_pixels: int = 10) -> None:
         self.add(key, *hazard_counts(pred_free, instance, region, min_pixels))
@@ -115,7 +128,10 @@ class HazardTable:
         acc[1] += detected
 
     def scores(self, *keys: tuple) -> dict:
-        """``hazards`` (visible instances, summed over frames) and ``hazard_recall`` (NaN if none)."""
+        """``hazards`` (visible instances, summed over frames), ``hazard_recall`` (NaN if none) and
+        ``false_free``: the share of hazard pixels called free (NaN without hazard pixels)."""
         v = sum(self._n.get(k, [0, 0])[0] for k in keys)
         d = sum(self._n.get(k, [0, 0])[1] for k in keys)
-        return {"hazards": v, "hazard_recall": d / v if v else math.nan}
+        px = sum(self._px.get(k, [0, 0])[0] for k in keys)
+        ff = sum(self._px.get(k, [0, 0])[1] for k in keys)
+        return {"hazards": v, "hazard_recall": d / v if v else math.nan, "false_free": ff / px if px else math.nan}

@@ -12,8 +12,11 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from fusionnet.densify.cache import DensifiedCache
-from fusionnet.eval.context import FrameContext
+from fusionnet.config import compose_option
+from fusionnet.data.simulate import SCENE_VERSION
+from fusionnet.densify.cache import DensifiedCache, run_densifier
+from fusionnet.eval.context import FrameContext, SequenceState
+from fusionnet.eval.online_methods import OnlineMethod, ProbabilisticFusion
 from fusionnet.eval.regions import region_masks
 from fusionnet.eval.report import scenario_markdown
 from fusionnet.eval.scoring import ConfusionTable, FrameHazards, HazardTable
@@ -22,6 +25,7 @@ from fusionnet.eval.tasks.motion import motion_spread
 from fusionnet.geometry.lidar import VLP16
 from fusionnet.metrics.depth import depth_errors, uncertainty_metrics
 from fusionnet.train.detectors import Detectors, load_or_train_detectors
+from fusionnet.train.fusion import fit_fusion, load_or_fit_fusion
 from fusionnet.train.heads import head_densifier
 from fusionnet.viz.figures import fig9, fig10, fig11
 
@@ -60,26 +64,36 @@ class ScenarioEvaluation:
         extra = {}
         if detectors.heads and detectors.head_densifier not in densifiers:
             extra[detectors.head_densifier] = head_densifier(cfg)
+        online = [m for m in methods.values() if isinstance(m, OnlineMethod)]
+        for m in online:
+            if isinstance(m, ProbabilisticFusion):
+                if m.densifier not in densifiers and m.densifier not in extra:
+                    extra[m.densifier] = instantiate(compose_option("densifier", m.densifier))
+                m.models = fusion_model(cfg, dm, m, log)
         table, hazards, depth_acc = ConfusionTable(), HazardTable(), cast(dict[int, list[dict]], {})
         failures: dict[str, str] = {}
         keep = list(cfg.eval.get("cache_densified") or [])
         cache = DensifiedCache(cfg.eval.cache_dir, keep) if keep else None
         if cache is not None:
             log(f"outputs of {keep} reused from / kept in {cache.root} (keyed by code, settings and input)")
+        timings: dict[tuple[str, str], list[float]] = {}
         for s in d.scenarios:
             frames = dm.scenario_frames(s, d.test_seed)
+            seq = SequenceState(dm.sweeps(s, d.test_seed) if online else [])
             fig_k = figure_frame(frames) if cfg.eval.figures else -1
             for k, f in enumerate(tqdm(frames, desc=f"scenario {s}", unit="frame", leave=False, disable=None)):
-                ctx = FrameContext(f, densifiers, detectors, extra, cache=cache)
+                ctx = FrameContext(f, densifiers, detectors, extra, cache=cache, sequence=seq)
                 live = {n: m for n, m in methods.items() if n not in failures}
                 masks = score_frame(ctx, live, (table, hazards), s, list(cfg.eval.regions), failures, log)
                 depth_acc.setdefault(s, []).append(depth_scores(ctx, cfg.eval.max_depth))
+                for stage, ms in ctx.timings.items():
+                    timings.setdefault((f"scenario{s}", stage), []).append(ms)
                 if k == fig_k:
                     write_figures(out_dir / "figures", s, ctx, masks, cfg)
             log(f"scenario {s}: {len(frames)} test frames scored")
         rows = table_rows((table, hazards), [f"scenario{s}" for s in d.scenarios], list(cfg.eval.regions))
         rows = [r for r in rows if table.owner.get(r["method"]) not in failures]
-        depth_rows = depth_table(depth_acc)
+        depth_rows = depth_table(depth_acc) + stage_rows(timings)
         motion = motion_spread(cfg.eval.motion_scenario, d.test_seed) if cfg.eval.motion else []
         runtime = log.elapsed
         md = scenario_markdown(rows, depth_rows, motion, runtime, cfg)
@@ -120,7 +134,39 @@ def score_frame(ctx: FrameContext, methods: dict, tables, scenario, regions, fai
                 table.update(key, mflat[idx], gt[rname])
                 if haz is not None:
                     hazards.add(key, *haz.counts(rname, mask))
+                    hazards.add_pixels(key, *haz.free_pixels(rname, mask))
     return out
+
+
+def stage_rows(timings: dict) -> list[dict]:
+    """Per (scenario, online stage): the median ms per frame (the depth table's ms column)."""
+    return [{"scenario": sc, "method": stage, "ms": float(np.median(v))} for (sc, stage), v in timings.items()]
+
+
+def fusion_model(cfg: DictConfig, dm, method: ProbabilisticFusion, log: Log):
+    """The probabilistic fusion's weights, fitted on the training rendering (``data.train_seed``)
+    with the online pipeline and its depth densifier, cached under ``eval.detectors.cache_dir``."""
+    d = cfg.data
+    parts = {
+        "online": method.settings(),
+        "densifier": OmegaConf.to_container(compose_option("densifier", method.densifier), resolve=True),
+        "tau": method.tau,
+        "datamodule": {
+            k: v for k, v in cast(dict, OmegaConf.to_container(d.datamodule, resolve=True)).items() if k != "_target_"
+        },
+        "scenes": SCENE_VERSION,
+    }
+
+    def fit():
+        name = method.densifier
+        module = instantiate(compose_option("densifier", name))
+        cache = DensifiedCache(cfg.model.cache_dir, [name]) if cfg.model.get("cache_densified") else None
+        seqs = [(dm.scenario_frames(s, d.train_seed), dm.sweeps(s, d.train_seed)) for s in d.scenarios]
+        return fit_fusion(
+            seqs, method.make_online, lambda f: run_densifier(module, f.grey, f.sparse, cache, name)[:3], method.tau
+        )
+
+    return load_or_fit_fusion(cfg.eval.detectors.cache_dir, parts, fit, log)
 
 
 def figure_frame(frames) -> int:

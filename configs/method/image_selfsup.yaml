@@ -1,0 +1,10 @@
+# SPEC §4 item 9: the image detector trained online on LiDAR labels of earlier frames (no ground truth).
+# (keyed by the file name: the group is multi-select, method=[a,b] picks several)
+image_selfsup:
+  _target_: fusionnet.eval.online_methods.SelfSupervisedImage
+  resolution: ${ogm.online.resolution}
+  size: ${ogm.online.size}
+  memory: ${ogm.online.memory}
+  selfsup: ${ogm.online.selfsup}
+  label_free: ${ogm.online.label_free}
+  label_occupied: ${ogm.online.label_occupied}

@@ -1,0 +1,10 @@
+# SPEC §4 item 8: the LiDAR memory (last ogm.online.memory.window seconds of sweeps, ego-motion compensated, decaying).
+# (keyed by the file name: the group is multi-select, method=[a,b] picks several)
+lidar_memory:
+  _target_: fusionnet.eval.online_methods.LidarMemoryMethod
+  resolution: ${ogm.online.resolution}
+  size: ${ogm.online.size}
+  memory: ${ogm.online.memory}
+  selfsup: ${ogm.online.selfsup}
+  label_free: ${ogm.online.label_free}
+  label_occupied: ${ogm.online.label_occupied}

@@ -1,0 +1,134 @@
+"""The methods that learn along a sequence (SPEC §4 items 8-10): ``lidar_memory``,
+``image_selfsup`` and ``fusion:probabilistic``. They share one :class:`~fusionnet.fsd.online.
+OnlineFreeSpace` per sequence and settings (kept in the frame context's sequence state), so the
+memory and the detector are advanced once per frame whichever rows are asked for."""
+
+from __future__ import annotations
+
+import torch
+
+from fusionnet.densify.threads import one_thread
+from fusionnet.eval.context import FrameContext
+from fusionnet.eval.methods import FreeSpaceMethod
+from fusionnet.fsd.fusion_model import FusionModel, depth_logit
+from fusionnet.fsd.online import OnlineFreeSpace, OnlineSources
+from fusionnet.geometry.lidar import VLP16
+from fusionnet.ogm.grid import GridSpec
+from fusionnet.train.fusion import sweeps_between
+
+
+class OnlineMethod(FreeSpaceMethod):
+    """Shared settings: the grid, the memory and detector arguments, the label thresholds.
+
+    Args:
+        memory: :class:`fusionnet.ogm.memory.LidarMemory` keyword arguments.
+        selfsup: :class:`fusionnet.fsd.selfsup.SelfSupervisedDetector` keyword arguments.
+        blind_range: the blind-spot radius (m); default from the VLP-16 at the paper's height.
+    """
+
+    def __init__(
+        self,
+        resolution: float = 0.1,
+        size: float = 20.0,
+        memory: dict | None = None,
+        selfsup: dict | None = None,
+        label_free: float = -0.5,
+        label_occupied: float = 1.0,
+        blind_range: float | None = None,
+    ):
+        self.spec = GridSpec(resolution, size)
+        self.memory_args, self.selfsup_args = dict(memory or {}), dict(selfsup or {})
+        self.labels = (float(label_free), float(label_occupied))
+        self.blind_range = VLP16.blind_spot_range() if blind_range is None else float(blind_range)
+        self.make_online(0.61)  # settings checked now, not at the first frame
+
+    def settings(self) -> dict:
+        return {
+            "grid": [self.spec.resolution, self.spec.size],
+            "memory": self.memory_args,
+            "selfsup": self.selfsup_args,
+            "labels": list(self.labels),
+            "blind_range": self.blind_range,
+        }
+
+    def make_online(self, h_l: float) -> OnlineFreeSpace:
+        return OnlineFreeSpace(
+            self.spec, h_l, self.blind_range, self.memory_args, self.selfsup_args, self.labels[0], self.labels[1]
+        )
+
+    def sources(self, ctx: FrameContext) -> OnlineSources:
+        """This frame's online sources (the shared state advanced once per frame)."""
+        if ctx.sequence is None:
+            raise RuntimeError(f"{type(self).__name__} needs the frame's sequence state (frames in order)")
+        key = ("online", repr(sorted(self.settings().items())))
+
+        def advance():
+            state = ctx.sequence.get(key, lambda: self.make_online(ctx.frame.h_l))
+            f = ctx.frame
+            with one_thread(f.points.device):  # the same result on any number of threads
+                src = state.step(f, sweeps_between(ctx.sequence.sweeps, state.last_time, f.lidar_time))
+            ctx.timings["lidar_memory"] = src.ms_memory
+            ctx.timings["image_selfsup"] = src.ms_image
+            return src
+
+        return ctx.memo(key, advance)
+
+
+class LidarMemoryMethod(OnlineMethod):
+    """SPEC §4 item 8 (row ``lidar_memory``): free where the memory's log-odds at the pixel's floor
+    cell say free (< 0); cells it holds no evidence on are not free."""
+
+    def masks(self, ctx):
+        src = self.sources(ctx)
+        return {"lidar_memory": (src.zone >= 0) & (src.memory < 0)}
+
+
+class SelfSupervisedImage(OnlineMethod):
+    """SPEC §4 item 9 (row ``image_selfsup``): the online detector's ``P(free) > 0.5``."""
+
+    def masks(self, ctx):
+        return {"image_selfsup": self.sources(ctx).p_image > 0.5}
+
+
+class ProbabilisticFusion(OnlineMethod):
+    """SPEC §4 item 10 (row ``fusion:probabilistic``): the fused ``P(free) > threshold``.
+
+    Args:
+        densifier: the depth source (a name among the evaluated or extra densifiers; default ``gp``).
+        tau: the depth rule's floor tolerance (m). threshold: the decision probability.
+        Others: :class:`OnlineMethod`.
+
+    Two rows: ``fusion:probabilistic`` (the calibrated fit: ``P(free)`` as it is) and
+    ``fusion:probabilistic-safe`` (the fit that weighs hazard pixels up to a false-free budget on
+    the training rendering, :func:`fusionnet.train.fusion.fit_fusion`). The task fits both on the
+    training rendering before scoring and sets ``models``.
+    """
+
+    def __init__(self, densifier: str = "gp", tau: float = 0.05, threshold: float = 0.5, **kw):
+        super().__init__(**kw)
+        self.densifier, self.tau, self.threshold = str(densifier), float(tau), float(threshold)
+        if not 0.0 < self.threshold < 1.0:
+            raise ValueError(f"fusion threshold must lie in (0, 1), got {threshold!r}")
+        self.models: dict[str, FusionModel] = {}
+
+    def probability(self, ctx, model: str) -> torch.Tensor:
+        """The fused ``P(free)`` (H, W) of one fitted model (``calibrated`` or ``safe``)."""
+        if model not in self.models:
+            raise RuntimeError(f"the probabilistic fusion has no fitted {model!r} weights (the task fits them first)")
+        src = self.sources(ctx)
+        f, d = ctx.frame, ctx.densified(self.densifier)
+        sources = {
+            "memory": src.memory,
+            "image": src.image,
+            "depth": depth_logit(d.depth, d.variance, d.noise_var, f.camera, f.h_c, self.tau),
+        }
+        return self.models[model].probability(sources, src.zone)
+
+    def masks(self, ctx):
+        out = {}
+        for model, row in (("calibrated", "fusion:probabilistic"), ("safe", "fusion:probabilistic-safe")):
+            if model in self.models:
+                p = self.probability(ctx, model)
+                ctx.probabilities[row] = p
+                out[row] = p > self.threshold
+        return out

@@ -1,0 +1,135 @@
+"""What a robot knows at a frame from the current and earlier frames only (SPEC §4 items 8-10):
+the LiDAR memory, the self-supervised image detector, and the calibrated per-pixel sources the
+probabilistic fusion sums.
+
+:class:`OnlineFreeSpace` is stateful per sequence: :meth:`OnlineFreeSpace.step` takes the sweeps
+since the previous frame (LiDAR-only history sweeps and the frame's own), updates the memory,
+predicts the image detector's ``P(free)`` from what it learnt on earlier frames, then teaches it
+the current frame's LiDAR labels. Nothing reads ground truth.
+
+Per pixel the sources are looked up at the cell where the pixel's ray meets the floor:
+
+* ``memory``: the memory's summed occupancy log-odds (the current sweep is its newest member);
+* ``image``: the detector's calibrated ``logit P(free)`` (0 before it has learnt anything);
+* ``zone``: 0 blind spot (floor nearer than the lowest beam reaches), 1 beam band (up to 10 m),
+  2 farther; -1 where the ray never meets the floor inside the grid.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import torch
+
+from fusionnet.fsd.selfsup import SelfSupervisedDetector, pixel_features
+from fusionnet.geometry.camera import CameraModel
+from fusionnet.geometry.extrinsics import Extrinsics
+from fusionnet.ogm.grid import GridSpec, floor_points
+from fusionnet.ogm.memory import LidarMemory, MemoryGrid
+
+BAND_FAR = 10.0
+"""Floor distance (m) where the zone ``band`` ends (the grid's half size at the defaults)."""
+
+
+@dataclass
+class OnlineSources:
+    """One frame's per-pixel sources (all (H, W)); see the module doc."""
+
+    memory: torch.Tensor
+    image: torch.Tensor
+    p_image: torch.Tensor
+    zone: torch.Tensor
+    labels: torch.Tensor
+    grid: MemoryGrid
+    ms_memory: float
+    ms_image: float
+
+
+class PixelCells:
+    """The floor cell of every pixel of a camera (computed once): flat cell index (H, W) long,
+    ``floor`` (the ray meets the floor inside the grid), floor points (H, W, 2) and distances."""
+
+    def __init__(self, camera: CameraModel, extrinsics: Extrinsics, h_l: float, spec: GridSpec, device=None):
+        xy, down = floor_points(camera, extrinsics, h_l, device=device)
+        i, j, inside = spec.cell_of(xy)
+        self.xy, self.down = xy, down
+        self.floor = down & inside
+        self.flat = i * spec.cells + j
+        self.distance = torch.where(down, torch.linalg.vector_norm(xy, dim=-1), torch.full_like(xy[..., 0], math.inf))
+
+    def lookup(self, grid: torch.Tensor) -> torch.Tensor:
+        """A grid's value at each pixel's floor cell (H, W), 0 off the floor."""
+        v = grid.reshape(-1)[self.flat]
+        return torch.where(self.floor, v, torch.zeros_like(v))
+
+    def zones(self, blind_range: float, far: float = BAND_FAR) -> torch.Tensor:
+        z = torch.full(self.floor.shape, -1, dtype=torch.int8, device=self.floor.device)
+        z[self.floor & (self.distance >= far)] = 2
+        z[self.floor & (self.distance < far)] = 1
+        z[self.floor & (self.distance < blind_range)] = 0
+        return z
+
+
+class OnlineFreeSpace:
+    """The per-sequence state (module doc).
+
+    Args:
+        spec: the grid. h_l: LiDAR height. blind_range: the blind-spot radius (m).
+        memory: keyword arguments of :class:`fusionnet.ogm.memory.LidarMemory`.
+        selfsup: keyword arguments of :class:`fusionnet.fsd.selfsup.SelfSupervisedDetector`.
+        label_free, label_occupied: memory log-odds below / above which a pixel is a free /
+            occupied training label.
+    """
+
+    def __init__(
+        self,
+        spec: GridSpec,
+        h_l: float,
+        blind_range: float,
+        memory: dict | None = None,
+        selfsup: dict | None = None,
+        label_free: float = -0.5,
+        label_occupied: float = 1.0,
+    ):
+        if not (label_free < 0 < label_occupied):
+            raise ValueError(f"need label_free < 0 < label_occupied, got {label_free}, {label_occupied}")
+        self.spec, self.h_l, self.blind_range = spec, float(h_l), float(blind_range)
+        self.memory = LidarMemory(spec, h_l, **(memory or {}))
+        self.detector = SelfSupervisedDetector(**(selfsup or {}))
+        self.label_free, self.label_occupied = float(label_free), float(label_occupied)
+        self._cells: dict = {}
+        self.last_time = -math.inf
+
+    def cells(self, camera: CameraModel, extrinsics: Extrinsics, device=None) -> PixelCells:
+        key = (id(camera), id(extrinsics), str(device))
+        if key not in self._cells:
+            self._cells = {key: PixelCells(camera, extrinsics, self.h_l, self.spec, device)}
+        return self._cells[key]
+
+    def step(self, frame, sweeps) -> OnlineSources:
+        """Advance to ``frame`` (a :class:`fusionnet.data.frame.Frame` with ``pose``, ``lidar_time``)
+        given the sweeps (``time``, ``pose``, ``points``) since the previous step, in time order."""
+        if frame.lidar_time < self.last_time:
+            raise ValueError(f"{frame.name}: frames must come in time order ({frame.lidar_time} < {self.last_time})")
+        t0 = time.perf_counter()
+        for s in sweeps:
+            if s.time > frame.lidar_time + 1e-9:
+                raise ValueError(f"{frame.name}: a sweep at {s.time} s is after the frame ({frame.lidar_time} s)")
+            self.memory.add(s.points.to(frame.points.device), s.pose, s.time)
+        grid = self.memory.query(frame.pose, frame.lidar_time)
+        cells = self.cells(frame.camera, frame.extrinsics, frame.points.device)
+        mem = cells.lookup(grid.log_odds)
+        t1 = time.perf_counter()
+        feats = pixel_features(torch.from_numpy(frame.rgb).to(frame.points.device), cells.xy, cells.down)
+        p = self.detector.predict(feats, cells.down)
+        labels = torch.full(mem.shape, -1, dtype=torch.int8, device=mem.device)
+        labels[cells.floor & (mem < self.label_free)] = 1
+        labels[cells.floor & (mem > self.label_occupied)] = 0
+        self.detector.learn(feats, labels)
+        logit = torch.where(cells.down, torch.logit(p.clamp(1e-4, 1 - 1e-4)), torch.zeros_like(p))
+        t2 = time.perf_counter()
+        self.last_time = frame.lidar_time
+        zone = cells.zones(self.blind_range)
+        return OnlineSources(mem, logit, p, zone, labels, grid, (t1 - t0) * 1e3, (t2 - t1) * 1e3)

@@ -1,0 +1,220 @@
+"""Self-supervised image free-space detector (SPEC §4 item 9; after Sanberg et al. 2017 and
+Dahlkamp et al. 2006): trained online, per sequence, on labels the LiDAR gives.
+
+Per pixel, :func:`pixel_features`: colour, chromaticity, spread and gradient at a fine scale, and
+colour and spread over a window of fixed size on the floor (floor-distance aware: the same floor
+looks the same near the robot and far ahead), plus the log distance at which the pixel's ray meets
+the floor. The model is a k-nearest-neighbour vote among a bank of labelled pixels of the latest
+frames (standardised features): non-parametric, so a floor that changes along the drive (paving to
+grass) or one odd frame cannot pull a global decision surface astray (a quadratic logistic
+regression did: its held-out accuracy fell to 0.5 on some training-rendering frames). Training
+pixels come from earlier frames only: pixels whose floor cell the LiDAR memory
+(:mod:`fusionnet.ogm.memory`) is confident about at that frame, free or occupied. Before a frame's
+labels join the bank the current bank is scored on them: those held-out (score, label) pairs fit
+the Platt scaling that makes the output a calibrated ``P(free)`` and measure how reliable
+the detector is on this floor (the slope: 0 for a detector that knows nothing).
+"""
+
+from __future__ import annotations
+
+import math
+
+import kornia
+import torch
+import torch.nn.functional as F
+
+N_FEATURES = 12
+CLIP = 4.0
+"""Standardised features are clipped to +-CLIP before the products (no wild extrapolation)."""
+MIN_SPREAD = 0.02
+"""Floor of a feature's standardising spread (a feature constant on the first frames stays tame)."""
+
+
+SCALES = (3, 5, 9, 17, 33)
+"""Box sizes (pixels) of the metric-window statistics; each pixel takes the one nearest its window."""
+
+
+def floor_scale(floor_xy: torch.Tensor, floor: torch.Tensor) -> torch.Tensor:
+    """Metres of floor per pixel (H, W) from where each pixel's ray meets the floor (H, W, 2): the
+    geometric mean of the steps to the next row and column (``inf`` off the floor)."""
+    dr = torch.linalg.vector_norm(torch.diff(floor_xy, dim=0, append=floor_xy[-1:] * 2 - floor_xy[-2:-1]), dim=-1)
+    dc = torch.linalg.vector_norm(torch.diff(floor_xy, dim=1, append=floor_xy[:, -1:] * 2 - floor_xy[:, -2:-1]), dim=-1)
+    m = (dr * dc).clamp_min(0).sqrt()
+    return torch.where(floor & torch.isfinite(m), m, torch.full_like(m, math.inf))
+
+
+def pixel_features(
+    rgb: torch.Tensor, floor_xy: torch.Tensor, floor: torch.Tensor, window: float = 0.25
+) -> torch.Tensor:
+    """Per-pixel features (F, H, W) float32 of an RGB image, floor-distance aware: besides fine-scale
+    colour, chromaticity, spread and gradient, the colour and grey-level spread over a window of
+    ``window`` metres of floor (its size in pixels shrinks with distance), so the same floor looks
+    the same near the robot and far ahead, and the log distance to the floor point.
+
+    Args:
+        rgb: (H, W, 3) uint8 or float in [0, 1].
+        floor_xy: (H, W, 2) where each pixel's ray meets the floor (LiDAR frame, m).
+        floor: (H, W) bool, the ray meets the floor.
+
+    Example:
+        >>> xy = torch.stack(torch.meshgrid(torch.arange(8.0), torch.arange(8.0), indexing="ij"), -1)
+        >>> pixel_features(torch.zeros(8, 8, 3, dtype=torch.uint8), xy, torch.ones(8, 8, dtype=torch.bool)).shape
+        torch.Size([12, 8, 8])
+    """
+    if rgb.ndim != 3 or rgb.shape[-1] != 3:
+        raise ValueError(f"rgb must be (H, W, 3), got {tuple(rgb.shape)}")
+    if floor_xy.shape != (*rgb.shape[:2], 2) or floor.shape != rgb.shape[:2]:
+        raise ValueError(f"floor_xy {tuple(floor_xy.shape)} / floor {tuple(floor.shape)} do not match the image")
+    x = rgb.float() / 255.0 if rgb.dtype == torch.uint8 else rgb.float()
+    x = x.permute(2, 0, 1)[None]  # (1, 3, H, W)
+    x2 = torch.cat((x, x.mean(1, keepdim=True).square()), 1)  # RGB and grey^2
+    stats = torch.stack([kornia.filters.box_blur(x2, (k, k), border_type="replicate")[0] for k in SCALES])
+    fine = stats[0]
+    grey_f = fine[:3].mean(0)
+    spread_f = (fine[3] - grey_f.square()).clamp_min(0).sqrt()
+    # each pixel's window: the scale nearest (in log) to `window` metres of floor
+    px = (window / floor_scale(floor_xy, floor).to(x)).clamp(1, SCALES[-1])
+    pick = (px.log()[None] - torch.tensor(SCALES, dtype=x.dtype, device=x.device).log()[:, None, None]).abs().argmin(0)
+    win = stats.gather(0, pick[None, None].expand(1, 4, *pick.shape))[0]
+    grey_w = win[:3].mean(0)
+    spread_w = (win[3] - grey_w.square()).clamp_min(0).sqrt()
+    chroma = fine[:3] / fine[:3].sum(0, keepdim=True).clamp_min(1e-3)
+    grad = kornia.filters.sobel(grey_f[None, None])[0, 0]
+    d = torch.linalg.vector_norm(floor_xy.to(x), dim=-1)
+    logd = torch.where(floor & torch.isfinite(d), d.clamp_min(0.05).log(), torch.zeros_like(d))
+    return torch.cat((fine[:3], win[:3], chroma[:2], spread_f[None], spread_w[None], grad[None], logd[None]), 0)
+
+
+def newton_logistic(
+    x: torch.Tensor,
+    y: torch.Tensor,
+    w: torch.Tensor | None = None,
+    ridge: float = 1e-2,
+    steps: int = 4,
+    weight: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """Weights of an L2-regularised logistic regression ``P(y=1) = sigmoid(x @ w)`` by damped Newton
+    steps (float64; the constant column, column 0, is not regularised).
+
+    Args:
+        x: (N, D) design. y: (N,) labels in {0, 1}. w: (D,) start (zeros if None).
+        weight: (N,) sample weights (ones if None).
+    """
+    x, y = x.double(), y.double()
+    sw = torch.ones_like(y) if weight is None else weight.double()
+    w = torch.zeros(x.shape[1], dtype=torch.float64, device=x.device) if w is None else w.double().clone()
+    total = max(float(sw.sum()), 1.0)
+    reg = torch.full((x.shape[1],), ridge * total, dtype=torch.float64, device=x.device)
+    reg[0] = 1e-8 * total
+    for _ in range(steps):
+        z = x @ w
+        p = torch.sigmoid(z)
+        g = x.T @ (sw * (p - y)) + reg * w
+        h = (x * (sw * p * (1 - p)).clamp_min(1e-9)[:, None]).T @ x + torch.diag(reg)
+        delta = torch.linalg.solve(h, g)
+        w = w - delta.clamp(-10, 10)
+    return w
+
+
+class SelfSupervisedDetector:
+    """Online ``P(free)`` per pixel from LiDAR-labelled pixels of earlier frames (module doc).
+
+    Call :meth:`predict` on a frame first (it uses only what was learnt before), then
+    :meth:`learn` with that frame's LiDAR labels.
+
+    Args:
+        per_frame: labelled pixels sampled per frame (half free, half occupied where possible).
+        buffer_frames: the frames whose samples make the bank (the latest ones).
+        bank: samples drawn from those frames for the vote. k: neighbours that vote.
+        stride: the vote is taken on every ``stride``-th pixel in each direction (nearest upsampled).
+        seed: the sampling generator's seed (results repeat exactly).
+    """
+
+    def __init__(
+        self,
+        per_frame: int = 3000,
+        buffer_frames: int = 8,
+        bank: int = 2048,
+        k: int = 15,
+        stride: int = 2,
+        seed: int = 0,
+    ):
+        for name, v, lo in (("per_frame", per_frame, 10), ("buffer_frames", buffer_frames, 1), ("bank", bank, 1),
+                            ("k", k, 1), ("stride", stride, 1)):  # fmt: skip
+            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+                raise ValueError(f"selfsup.{name} must be an integer >= {lo}, got {v!r}")
+        if k > bank:
+            raise ValueError(f"selfsup.k ({k}) must not exceed selfsup.bank ({bank})")
+        self.per_frame, self.buffer_frames, self.bank, self.k, self.stride = per_frame, buffer_frames, bank, k, stride
+        self.seed = int(seed)
+        self.gen = torch.Generator().manual_seed(self.seed)
+        self._x: list[torch.Tensor] = []
+        self._y: list[torch.Tensor] = []
+        self._cal: list[tuple[torch.Tensor, torch.Tensor]] = []
+        self._bank: tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor] | None = None
+        self.platt = torch.tensor([1.0, 0.0], dtype=torch.float64)
+
+    @property
+    def trained(self) -> bool:
+        return self._bank is not None
+
+    def scores(self, feats: torch.Tensor) -> torch.Tensor:
+        """Vote logits ``log((n_free + 1/2) / (n_occupied + 1/2))`` (N,) of features (N, F)."""
+        assert self._bank is not None
+        xb, yb, mu, sd = (t.to(feats.device) for t in self._bank)
+        q = ((feats.float() - mu) / sd).clamp(-CLIP, CLIP)
+        out = []
+        for s in range(0, q.shape[0], 8192):
+            d = torch.cdist(q[s : s + 8192], xb)
+            nf = yb[d.topk(self.k, dim=1, largest=False).indices].sum(1)
+            out.append(torch.log((nf + 0.5) / (self.k - nf + 0.5)))
+        return torch.cat(out) if out else q.new_zeros(0)
+
+    def predict(self, feats: torch.Tensor, floor: torch.Tensor) -> torch.Tensor:
+        """Calibrated ``P(free)`` (H, W) from features (F, H, W); 0 where ``floor`` (H, W) is False
+        (the ray never meets the floor), 0.5 everywhere else before anything was learnt."""
+        out = torch.zeros(floor.shape, dtype=torch.float32, device=feats.device)
+        if not self.trained:
+            return torch.where(floor, torch.full_like(out, 0.5), out)
+        st = self.stride
+        sub = feats[:, ::st, ::st]
+        fsub = floor[::st, ::st] | F.max_pool2d(floor[None, None].float(), st, st, ceil_mode=True)[0, 0].bool()
+        p = torch.zeros(fsub.shape, dtype=torch.float32, device=feats.device)
+        s = self.scores(sub.reshape(sub.shape[0], -1).T[fsub.reshape(-1)]).double()
+        p.view(-1)[fsub.reshape(-1)] = torch.sigmoid(self.platt[0].to(s) * s + self.platt[1].to(s)).float()
+        up = p.repeat_interleave(st, 0).repeat_interleave(st, 1)[: floor.shape[0], : floor.shape[1]]
+        return torch.where(floor, up, out)
+
+    def learn(self, feats: torch.Tensor, labels: torch.Tensor) -> None:
+        """Add a frame's labelled pixels (labels (H, W) int8: 1 free, 0 occupied, -1 none): first
+        scored by the current bank (held out: the Platt scaling), then added to the bank."""
+        f = feats.reshape(feats.shape[0], -1).T
+        y = labels.reshape(-1)
+        idx = []
+        for cls in (1, 0):
+            cand = torch.nonzero(y == cls).squeeze(1)
+            if cand.numel():
+                take = torch.randperm(cand.numel(), generator=self.gen)[: self.per_frame // 2]
+                idx.append(cand[take.to(cand.device)])
+        if not idx:
+            return
+        sel = torch.cat(idx)
+        fx, fy = f[sel].float().cpu(), y[sel].double().cpu()
+        if self.trained and fy.min() != fy.max():  # held-out check of the bank on the new frame
+            self._cal = [*self._cal, (self.scores(fx).double(), fy)][-self.buffer_frames :]
+            s = torch.cat([c[0] for c in self._cal])
+            t = torch.cat([c[1] for c in self._cal])
+            self.platt = newton_logistic(torch.stack((torch.ones_like(s), s), 1), t, None, 1e-6, 8).flip(0)
+        self._x = [*self._x, fx][-self.buffer_frames :]
+        self._y = [*self._y, fy.float()][-self.buffer_frames :]
+        x, yy = torch.cat(self._x), torch.cat(self._y)
+        if yy.min() == yy.max() or len(yy) < self.k:  # one class only so far: nothing to tell apart
+            return
+        take = torch.randperm(len(yy), generator=self.gen)[: self.bank]
+        mu, sd = x.mean(0), x.std(0).clamp_min(MIN_SPREAD)
+        self._bank = (((x[take] - mu) / sd).clamp(-CLIP, CLIP), yy[take], mu, sd)
+
+    @property
+    def reliability(self) -> float:
+        """The Platt slope: how much of the vote survives the held-out check (0: none)."""
+        return float(self.platt[0])

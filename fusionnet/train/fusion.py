@@ -1,0 +1,122 @@
+"""Fitting the probabilistic fusion (:mod:`fusionnet.fsd.fusion_model`) on training renderings.
+
+The online pipeline (:class:`fusionnet.fsd.online.OnlineFreeSpace`: memory and self-supervised
+detector, which never read ground truth) runs causally over every sequence of a training rendering;
+per frame a sample of floor pixels gives its sources and the ground-truth free label; a logistic
+regression per zone fits the weights. The result is cached as JSON under a key of everything it
+depends on (the online settings, the rendering, the depth densifier, the code version), so later
+evaluations load it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import torch
+
+import fusionnet
+from fusionnet.fsd.fusion_model import FusionModel, depth_logit, design
+from fusionnet.fsd.online import OnlineFreeSpace
+
+HAZARD_WEIGHTS = (1.0, 3.0, 10.0, 30.0, 100.0)
+
+
+def sweeps_between(sweeps: list, after: float, until: float) -> list:
+    """The sweeps with ``after < time <= until`` (sorted input, sorted output)."""
+    return [s for s in sweeps if after < s.time <= until + 1e-9]
+
+
+def fit_fusion(
+    sequences: list[tuple[list, list]],
+    make_online: Callable[[float], OnlineFreeSpace],
+    depth_of: Callable,
+    tau: float,
+    per_frame: int = 20000,
+    seed: int = 0,
+    hazard_weights: tuple[float, ...] = HAZARD_WEIGHTS,
+    max_false_free: float = 0.05,
+) -> tuple[dict[str, FusionModel], int]:
+    """Fit the fusion on ``sequences`` (``(frames, sweeps)`` each, frames with ground truth).
+
+    Args:
+        make_online: ``h_l -> OnlineFreeSpace`` (a fresh state per sequence).
+        depth_of: ``frame -> (depth, variance | None, noise_var)``, the depth source.
+        tau: the floor tolerance of the depth rule (m).
+        per_frame: floor pixels sampled per frame.
+        hazard_weights, max_false_free: the safety operating point (model ``safe``). A missed hazard
+            costs more than a false obstacle: hazard pixels (ground-truth instances) weigh ``lambda``
+            in the fit, the smallest ``lambda`` of ``hazard_weights`` whose fit calls at most
+            ``max_false_free`` of the training hazard pixels free (the largest if none does).
+
+    Returns ``{"calibrated": unweighted fit (a calibrated P(free)), "safe": the weighted one}`` and
+    the number of pixels they were fitted on.
+    """
+    gen = torch.Generator().manual_seed(seed)
+    xs, ys, hs = [], [], []
+    for frames, sweeps in sequences:
+        if not frames:
+            continue
+        online = make_online(frames[0].h_l)
+        last = -float("inf")
+        for f in frames:
+            if f.gt_free is None:
+                raise ValueError(f"{f.name}: fitting the fusion needs ground truth")
+            src = online.step(f, sweeps_between(sweeps, last, f.lidar_time))
+            last = f.lidar_time
+            d, v, nv = depth_of(f)
+            sources = {"memory": src.memory, "image": src.image, "depth": depth_logit(d, v, nv, f.camera, f.h_c, tau)}
+            x, idx = design(sources, src.zone)
+            take = torch.randperm(idx.numel(), generator=gen)[:per_frame]
+            xs.append(x[take])
+            ys.append(f.gt_free.reshape(-1)[idx[take]].double())
+            inst = f.gt_instance if f.gt_instance is not None else torch.zeros_like(f.gt_free, dtype=torch.long)
+            hs.append(inst.reshape(-1)[idx[take]] > 0)
+    if not xs:
+        raise ValueError("no training frames to fit the fusion on")
+    x, y, haz = torch.cat(xs), torch.cat(ys), torch.cat(hs)
+    calibrated = FusionModel.fit(x, y)
+    calibrated.info = {"hazard_weight": 1.0}
+    model, info, tried = None, {}, []
+    for lam in hazard_weights:
+        model = FusionModel.fit(x, y, torch.where(haz, float(lam), 1.0).double())
+        p = torch.sigmoid(x.double() @ model.weights.reshape(-1)) > 0.5
+        ff = float(p[haz].double().mean()) if bool(haz.any()) else 0.0
+        info = {"hazard_weight": lam, "train_false_free": ff, "train_accuracy": float((p == (y > 0.5)).double().mean())}
+        tried.append(dict(info))
+        if ff <= max_false_free:
+            break
+    assert model is not None
+    model.info = {**info, "tried": tried}
+    return {"calibrated": calibrated, "safe": model}, int(len(y))
+
+
+def fusion_key(parts: dict) -> str:
+    """A hash of what the fitted fusion depends on (plus the code version)."""
+    blob = json.dumps({"version": fusionnet.__version__, **parts}, sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def load_or_fit_fusion(cache_dir: str | Path, parts: dict, fit: Callable[[], tuple[dict, int]], log=print):
+    """The fusion models (name -> :class:`FusionModel`) cached under ``cache_dir/fusion-<key>/``,
+    fitted by ``fit()`` when absent (written into a temporary folder renamed into place)."""
+    folder = Path(cache_dir) / f"fusion-{fusion_key(parts)}"
+    if folder.is_dir():
+        models = {p.stem: FusionModel.load(p) for p in sorted(folder.glob("*.json"))}
+        log(f"fusion weights reused from {folder}")
+        return models
+    t0 = time.perf_counter()
+    models, n = fit()
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = folder.with_name(f".{folder.name}.tmp{os.getpid()}")
+    tmp.mkdir(parents=True, exist_ok=True)
+    for name, m in models.items():
+        m.save(tmp / f"{name}.json")
+    os.replace(tmp, folder)
+    for name, m in models.items():
+        log(f"fusion ({name}) fitted on {n} training pixels ({time.perf_counter() - t0:.0f} s): {m.describe()}")
+    return models
