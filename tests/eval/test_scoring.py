@@ -44,3 +44,20 @@ def test_confusion_table_counts_booleans():
         int((~pred & ~gt).sum()),
         int((~pred & gt).sum()),
     )
+
+
+def test_false_free_counts_hazard_pixels_called_free():
+    import torch
+
+    from fusionnet.eval.scoring import FrameHazards, HazardTable
+
+    inst = torch.tensor([[1, 1, 0], [2, 0, 0]])
+    region = {"image": torch.ones(2, 3, dtype=torch.bool), "left": torch.tensor([[1, 0, 0], [1, 0, 0]]).bool()}
+    pred = torch.tensor([[True, False, True], [True, True, True]])
+    fh = FrameHazards(inst, region, min_pixels=1)
+    assert fh.free_pixels("image", pred) == (3, 2)
+    assert fh.free_pixels("left", pred) == (2, 2)
+    t = HazardTable()
+    t.add_pixels(("a",), *fh.free_pixels("image", pred))
+    assert t.scores(("a",))["false_free"] == 2 / 3
+    assert t.scores(("b",))["false_free"] != t.scores(("b",))["false_free"]  # NaN without hazard pixels

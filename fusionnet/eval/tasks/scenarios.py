@@ -145,14 +145,17 @@ def stage_rows(timings: dict) -> list[dict]:
 
 def fusion_model(cfg: DictConfig, dm, method: ProbabilisticFusion, log: Log):
     """The probabilistic fusion's weights, fitted on the training rendering (``data.train_seed``)
-    with the online pipeline and its depth densifier, cached under ``eval.detectors.cache_dir``."""
+    with the online pipeline and its depth densifier, cached under ``eval.detectors.cache_dir``
+    (keyed by what the fit reads: not the test rendering)."""
     d = cfg.data
     parts = {
         "online": method.settings(),
         "densifier": OmegaConf.to_container(compose_option("densifier", method.densifier), resolve=True),
         "tau": method.tau,
         "datamodule": {
-            k: v for k, v in cast(dict, OmegaConf.to_container(d.datamodule, resolve=True)).items() if k != "_target_"
+            k: v
+            for k, v in cast(dict, OmegaConf.to_container(d.datamodule, resolve=True)).items()
+            if k not in ("_target_", "test_seed", "val_seed", "extra_train_seeds", "batch_size", "crop", "val_stride")
         },
         "scenes": SCENE_VERSION,
     }

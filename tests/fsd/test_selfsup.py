@@ -1,0 +1,96 @@
+"""The self-supervised detector and the probabilistic fusion against scikit-learn references."""
+
+import numpy as np
+import pytest
+import torch
+from sklearn.linear_model import LogisticRegression
+from sklearn.neighbors import KNeighborsClassifier
+
+from fusionnet.fsd.fusion_model import TERMS, ZONES, FusionModel, design
+from fusionnet.fsd.selfsup import SelfSupervisedDetector, newton_logistic, pixel_features
+
+
+def test_knn_vote_matches_scikit_learn():
+    g = torch.Generator().manual_seed(0)
+    det = SelfSupervisedDetector(per_frame=400, bank=400, k=7, stride=1)
+    feats = torch.rand(12, 20, 20, generator=g)
+    labels = (feats[0] > 0.5).to(torch.int8)
+    det.learn(feats, labels)
+    xb, yb, mu, sd = det._bank
+    q = torch.rand(50, 12, generator=g)
+    got = det.scores(q)
+    ref = KNeighborsClassifier(7).fit(xb.numpy(), yb.numpy())
+    _, idx = ref.kneighbors(((q - mu) / sd).clamp(-4, 4).numpy())
+    nf = yb.numpy()[idx].sum(1)
+    np.testing.assert_allclose(got.numpy(), np.log((nf + 0.5) / (7 - nf + 0.5)), rtol=1e-6)
+
+
+def test_detector_learns_a_floor_colour_and_is_causal():
+    g = torch.Generator().manual_seed(1)
+    det = SelfSupervisedDetector(per_frame=600, bank=600, k=9, stride=2)
+    rgb = (torch.rand(32, 32, 3, generator=g) * 40 + 100).to(torch.uint8)
+    rgb[10:20, 10:20] = torch.tensor([200, 30, 30], dtype=torch.uint8)  # a red obstacle
+    xy = torch.stack(torch.meshgrid(torch.linspace(1, 5, 32), torch.linspace(-2, 2, 32), indexing="ij"), -1)
+    floor = torch.ones(32, 32, dtype=torch.bool)
+    feats = pixel_features(rgb, xy, floor)
+    first = det.predict(feats, floor)
+    assert torch.equal(first, torch.full_like(first, 0.5))  # nothing learnt yet
+    labels = torch.ones(32, 32, dtype=torch.int8)
+    labels[10:20, 10:20] = 0
+    det.learn(feats, labels)
+    p = det.predict(feats, floor)
+    assert float(p[14, 14]) < 0.2 and float(p[2, 2]) > 0.8
+    off = det.predict(feats, torch.zeros_like(floor))
+    assert float(off.abs().max()) == 0.0  # no floor ray: never free
+
+
+def test_detector_and_features_bad_input():
+    with pytest.raises(ValueError, match="k"):
+        SelfSupervisedDetector(bank=4, k=9)
+    with pytest.raises(ValueError, match="per_frame"):
+        SelfSupervisedDetector(per_frame=True)
+    with pytest.raises(ValueError, match="rgb"):
+        pixel_features(torch.zeros(4, 4), torch.zeros(4, 4, 2), torch.ones(4, 4, dtype=torch.bool))
+    with pytest.raises(ValueError, match="do not match"):
+        pixel_features(torch.zeros(4, 4, 3), torch.zeros(4, 5, 2), torch.ones(4, 4, dtype=torch.bool))
+
+
+def test_newton_logistic_matches_scikit_learn():
+    g = torch.Generator().manual_seed(2)
+    x = torch.randn(500, 3, generator=g, dtype=torch.float64)
+    y = (
+        x @ torch.tensor([1.5, -2.0, 0.5], dtype=torch.float64)
+        + 0.3
+        + torch.randn(500, generator=g, dtype=torch.float64)
+        > 0
+    ).double()
+    design_x = torch.cat((torch.ones(500, 1, dtype=torch.float64), x), 1)
+    w = newton_logistic(design_x, y, None, ridge=1e-3, steps=25)
+    ref = LogisticRegression(C=1 / (1e-3 * 500), tol=1e-10, max_iter=1000).fit(x.numpy(), y.numpy())
+    # sklearn minimises C sum(loss) + |w|^2 / 2; ours sum(loss) + ridge N |w|^2 / 2
+    np.testing.assert_allclose(w[1:].numpy(), ref.coef_[0], rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(float(w[0]), ref.intercept_[0], rtol=1e-4, atol=1e-5)
+
+
+def test_fusion_design_probability_and_round_trip(tmp_path):
+    zone = torch.tensor([[0, 1], [2, -1]], dtype=torch.int8)
+    src = {"memory": torch.tensor([[1.0, -2.0], [0.0, 0.0]]), "image": torch.ones(2, 2), "depth": torch.zeros(2, 2)}
+    x, idx = design(src, zone)
+    assert x.shape == (3, len(ZONES) * len(TERMS)) and idx.tolist() == [0, 1, 2]
+    w = torch.zeros(len(ZONES), len(TERMS), dtype=torch.float64)
+    w[:, 0] = torch.tensor([1.0, -1.0, 0.0], dtype=torch.float64)
+    m = FusionModel(w)
+    p = m.probability(src, zone)
+    assert p[1, 1] == 0.0  # off the floor
+    np.testing.assert_allclose(
+        p.reshape(-1)[:3].numpy(), torch.sigmoid(torch.tensor([1.0, -1.0, 0.0])).numpy(), rtol=1e-6
+    )
+    m.save(tmp_path / "f.json")
+    assert torch.equal(FusionModel.load(tmp_path / "f.json").weights, m.weights)
+    (tmp_path / "bad.json").write_text("{")
+    with pytest.raises(ValueError, match="not a fusion model"):
+        FusionModel.load(tmp_path / "bad.json")
+    with pytest.raises(ValueError, match="finite"):
+        FusionModel(torch.full((len(ZONES), len(TERMS)), float("nan")))
+    with pytest.raises(ValueError, match="missing"):
+        design({"memory": src["memory"]}, zone)

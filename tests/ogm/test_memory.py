@@ -1,0 +1,108 @@
+"""The LiDAR memory and beam coverage (SPEC §4 item 8) against plain references."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from fusionnet.ogm import GridSpec
+from fusionnet.ogm.coverage import pass_height
+from fusionnet.ogm.memory import LidarMemory, sweep_log_odds, warp_grid
+
+
+def naive_pass_height(points, h_l, spec, max_height):
+    """Per ray, sample every 1 mm and keep the lowest height below max_height per cell."""
+    n = spec.cells
+    out = np.full((n, n), np.inf)
+    for p in points.numpy().astype(np.float64):
+        r = math.hypot(p[0], p[1])
+        for t in np.arange(0.0, r + 1e-9, 0.001):
+            z = h_l + (p[2] + h_l - h_l) * t / r
+            if z >= max_height:
+                continue
+            x, y = p[0] * t / r, p[1] * t / r
+            i, j = math.floor((x + spec.size / 2) / spec.resolution), math.floor((y + spec.size / 2) / spec.resolution)
+            if 0 <= i < n and 0 <= j < n:
+                out[i, j] = min(out[i, j], max(z, 0.0))
+    return out
+
+
+def test_pass_height_matches_a_fine_ray_march():
+    g = torch.Generator().manual_seed(0)
+    spec = GridSpec(0.2, 8.0)
+    ang = torch.rand(40, generator=g) * 2 * math.pi
+    rng = 1.0 + 2.5 * torch.rand(40, generator=g)
+    z = -0.6 + 0.3 * torch.rand(40, generator=g)  # floor returns and low objects, LiDAR 0.6 m up
+    pts = torch.stack((rng * torch.cos(ang), rng * torch.sin(ang), z), 1)
+    got = pass_height(pts, 0.6, spec, max_height=0.2).numpy()
+    ref = naive_pass_height(pts, 0.6, spec, 0.2)
+    both = np.isfinite(got) & np.isfinite(ref)
+    # half-cell samples against 1 mm ones: the same cells, heights within the drop over half a cell
+    assert np.isfinite(got).sum() >= 0.8 * np.isfinite(ref).sum()
+    assert not (np.isfinite(got) & ~np.isfinite(ref)).any()
+    assert np.abs(got[both] - ref[both]).max() < 0.6 * 0.1 / 1.0 + 1e-6
+
+
+def test_pass_height_bad_input_and_empty():
+    spec = GridSpec()
+    with pytest.raises(ValueError, match="shape"):
+        pass_height(torch.zeros(5, 2), 0.6, spec)
+    assert torch.isinf(pass_height(torch.zeros(0, 3), 0.6, spec)).all()
+    nan = torch.tensor([[float("nan"), 0.0, -0.6], [float("inf"), 1.0, -0.6]])
+    assert torch.isinf(pass_height(nan, 0.6, spec)).all()
+
+
+def test_sweep_log_odds_occupied_free_and_unknown():
+    spec = GridSpec(0.1, 10.0)
+    pts = torch.tensor([[3.0, 0.0, -0.6], [0.0, 3.05, -0.3]])  # a floor return ahead, a box return left
+    lo = sweep_log_odds(pts, 0.6, spec)
+    i, j, _ = spec.cell_of(torch.tensor([[3.0, 0.0], [0.0, 3.05], [1.0, 0.0]]))
+    assert lo[i[0], j[0]] == pytest.approx(-1.0)  # the floor return's own cell: a grazing beam
+    assert lo[i[1], j[1]] == pytest.approx(2.0)  # occupied
+    assert lo[i[2], j[2]] == 0.0  # the beam passed 0.4 m up there: nothing known
+
+
+def test_warp_grid_follows_the_robot():
+    spec = GridSpec(0.1, 10.0)
+    grid = torch.zeros(spec.cells, spec.cells)
+    i, j, _ = spec.cell_of(torch.tensor([[3.05, 0.05]]))
+    grid[i, j] = 2.0
+    moved = np.eye(4)
+    moved[0, 3] = 1.0  # the robot drove 1 m forward: past_from_now shifts x by +1
+    out = warp_grid(grid, spec, moved, 0.6)
+    i2, j2, _ = spec.cell_of(torch.tensor([[2.05, 0.05]]))
+    assert out[i2, j2] == 2.0 and float(out.sum()) == 2.0
+
+
+def _pose(x):
+    m = np.eye(4)
+    m[0, 3] = x
+    return m
+
+
+def test_memory_keeps_a_static_box_and_forgets_with_age():
+    spec = GridSpec(0.1, 10.0)
+    mem = LidarMemory(spec, 0.6, window=3.0, tau=1.0)
+    box = torch.tensor([[3.05, 0.05, -0.4]])  # in the robot frame at x = 0: world x = 3.05
+    mem.add(box, _pose(0.0), 0.0)
+    mem.add(torch.zeros(0, 3), _pose(1.4), 1.0)
+    g = mem.query(_pose(1.4), 1.0)
+    i, j, _ = spec.cell_of(torch.tensor([[1.65, 0.05]]))  # the same world cell, 1.4 m nearer
+    assert float(g.log_odds[i, j]) == pytest.approx(2.0 * math.exp(-1.0), rel=1e-5)
+    assert float(g.age[i, j]) == pytest.approx(1.0)
+    mem.add(torch.zeros(0, 3), _pose(2.8), 4.5)  # past the window: forgotten
+    assert float(mem.query(_pose(2.8), 4.5).log_odds.abs().max()) == 0.0
+
+
+def test_memory_is_causal_and_checks_input():
+    spec = GridSpec(0.1, 10.0)
+    mem = LidarMemory(spec, 0.6)
+    mem.add(torch.tensor([[3.0, 0.0, -0.3]]), _pose(0.0), 1.0)
+    assert float(mem.query(_pose(0.0), 0.5).log_odds.abs().max()) == 0.0  # a later sweep is not seen
+    with pytest.raises(ValueError, match="older"):
+        mem.add(torch.zeros(0, 3), _pose(0.0), 0.5)
+    with pytest.raises(ValueError, match="4x4"):
+        mem.add(torch.zeros(0, 3), np.eye(3), 2.0)
+    with pytest.raises(ValueError, match="tau"):
+        LidarMemory(spec, 0.6, tau=float("nan"))
