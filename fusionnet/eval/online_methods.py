@@ -5,8 +5,6 @@ memory and the detector are advanced once per frame whichever rows are asked for
 
 from __future__ import annotations
 
-import torch
-
 from fusionnet.densify.threads import one_thread
 from fusionnet.eval.context import FrameContext
 from fusionnet.eval.methods import FreeSpaceMethod
@@ -87,7 +85,9 @@ class SelfSupervisedImage(OnlineMethod):
     """SPEC §4 item 9 (row ``image_selfsup``): the online detector's ``P(free) > 0.5``."""
 
     def masks(self, ctx):
-        return {"image_selfsup": self.sources(ctx).p_image > 0.5}
+        p = self.sources(ctx).p_image
+        ctx.probabilities["image_selfsup"] = p
+        return {"image_selfsup": p > 0.5}
 
 
 class ProbabilisticFusion(OnlineMethod):
@@ -111,10 +111,12 @@ class ProbabilisticFusion(OnlineMethod):
             raise ValueError(f"fusion threshold must lie in (0, 1), got {threshold!r}")
         self.models: dict[str, FusionModel] = {}
 
-    def probability(self, ctx, model: str) -> torch.Tensor:
-        """The fused ``P(free)`` (H, W) of one fitted model (``calibrated`` or ``safe``)."""
-        if model not in self.models:
-            raise RuntimeError(f"the probabilistic fusion has no fitted {model!r} weights (the task fits them first)")
+    def masks(self, ctx):
+        missing = {"calibrated", "safe"} - set(self.models)
+        if missing:
+            raise RuntimeError(
+                f"the probabilistic fusion has no fitted {sorted(missing)} weights (the task fits them first)"
+            )
         src = self.sources(ctx)
         f, d = ctx.frame, ctx.densified(self.densifier)
         sources = {
@@ -122,13 +124,9 @@ class ProbabilisticFusion(OnlineMethod):
             "image": src.image,
             "depth": depth_logit(d.depth, d.variance, d.noise_var, f.camera, f.h_c, self.tau),
         }
-        return self.models[model].probability(sources, src.zone)
-
-    def masks(self, ctx):
         out = {}
         for model, row in (("calibrated", "fusion:probabilistic"), ("safe", "fusion:probabilistic-safe")):
-            if model in self.models:
-                p = self.probability(ctx, model)
-                ctx.probabilities[row] = p
-                out[row] = p > self.threshold
+            p = self.models[model].probability(sources, src.zone)
+            ctx.probabilities[row] = p
+            out[row] = p > self.threshold
         return out

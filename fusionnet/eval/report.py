@@ -146,8 +146,8 @@ def scenario_markdown(rows, depth_rows, motion, runtime: float, cfg: DictConfig)
         *_table1(rows),
     ]
     L += ["", "## All methods (all scenarios pooled), per region", ""]
-    cols = ("method", *SCORE_COLUMNS, "hazards", "hazard_recall", "false_free")
-    heads = ("method", *SCORE_HEADERS, "hazards", "hazard recall", "false free")
+    cols = ("method", *SCORE_COLUMNS, "hazards", "hazard_recall", "false_free", "max_f")
+    heads = ("method", *SCORE_HEADERS, "hazards", "hazard recall", "false free", "MaxF")
     for region, title in REGION_TITLES.items():
         sel = _select(rows, region=region)
         if sel:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 
 import torch
-from torchmetrics.classification import BinaryStatScores
+from torchmetrics.classification import BinaryPrecisionRecallCurve, BinaryStatScores
 
 from fusionnet.metrics.masks import scores_from_counts
 
@@ -135,3 +135,36 @@ class HazardTable:
         px = sum(self._px.get(k, [0, 0])[0] for k in keys)
         ff = sum(self._px.get(k, [0, 0])[1] for k in keys)
         return {"hazards": v, "hazard_recall": d / v if v else math.nan, "false_free": ff / px if px else math.nan}
+
+
+def best_f1(curve: BinaryPrecisionRecallCurve) -> tuple[float, float]:
+    """MaxF (KITTI road's): the best F1 over a binned precision-recall curve's thresholds
+    (``p >= t``), and that threshold (the lowest one on ties)."""
+    precision, recall, thresholds = curve.compute()
+    p, r = precision[: len(thresholds)], recall[: len(thresholds)]
+    f1 = torch.where(p + r > 0, 2 * p * r / (p + r).clamp_min(1e-12), torch.zeros_like(p))
+    i = int(torch.argmax(f1))
+    return float(f1[i]), float(thresholds[i])
+
+
+class CurveTable:
+    """Binned precision-recall curves (101 thresholds) of the rows that give a ``P(free)``, per key
+    (e.g. ``(scenario, row)``), for MaxF beside the scores at 0.5."""
+
+    def __init__(self, steps: int = 101):
+        self.steps = steps
+        self._curves: dict[tuple, BinaryPrecisionRecallCurve] = {}
+
+    def update(self, key: tuple, prob: torch.Tensor, gt: torch.Tensor) -> None:
+        if prob.shape != gt.shape:
+            raise ValueError(f"{key}: probabilities {tuple(prob.shape)} and ground truth {tuple(gt.shape)} differ")
+        if key not in self._curves:
+            self._curves[key] = BinaryPrecisionRecallCurve(thresholds=self.steps)
+        self._curves[key].update(prob.reshape(-1).float().clamp(0, 1), gt.reshape(-1).long())
+
+    def max_f(self, key: tuple) -> dict:
+        """``{"max_f", "max_f_threshold"}`` of a key, empty when it has no curve."""
+        if key not in self._curves:
+            return {}
+        f, t = best_f1(self._curves[key])
+        return {"max_f": f, "max_f_threshold": t}

@@ -99,14 +99,21 @@ class OnlineFreeSpace:
         self.memory = LidarMemory(spec, h_l, **(memory or {}))
         self.detector = SelfSupervisedDetector(**(selfsup or {}))
         self.label_free, self.label_occupied = float(label_free), float(label_occupied)
-        self._cells: dict = {}
+        self._cells: tuple | None = None
         self.last_time = -math.inf
 
     def cells(self, camera: CameraModel, extrinsics: Extrinsics, device=None) -> PixelCells:
-        key = (id(camera), id(extrinsics), str(device))
-        if key not in self._cells:
-            self._cells = {key: PixelCells(camera, extrinsics, self.h_l, self.spec, device)}
-        return self._cells[key]
+        """The pixel -> floor cell map of a camera, kept while the frames share that camera and
+        extrinsics (the objects themselves are held, so the check by identity is sound)."""
+        c = self._cells
+        if c is None or c[0] is not camera or c[1] is not extrinsics or c[2] != str(device):
+            c = self._cells = (
+                camera,
+                extrinsics,
+                str(device),
+                PixelCells(camera, extrinsics, self.h_l, self.spec, device),
+            )
+        return c[3]
 
     def step(self, frame, sweeps) -> OnlineSources:
         """Advance to ``frame`` (a :class:`fusionnet.data.frame.Frame` with ``pose``, ``lidar_time``)

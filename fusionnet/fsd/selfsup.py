@@ -23,7 +23,6 @@ import kornia
 import torch
 import torch.nn.functional as F
 
-N_FEATURES = 12
 CLIP = 4.0
 """Standardised features are clipped to +-CLIP before the products (no wild extrapolation)."""
 MIN_SPREAD = 0.02

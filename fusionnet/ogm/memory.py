@@ -39,8 +39,7 @@ def sweep_log_odds(
     Occupied cells (a return higher than ``obstacle_height``) get ``l_occ``; the others get
     ``l_free * max(0, 1 - pass_height / free_height)``, 0 where no beam passed low enough.
     """
-    if l_occ < 0 or l_free > 0 or free_height <= 0:
-        raise ValueError(f"need l_occ >= 0, l_free <= 0, free_height > 0; got {l_occ}, {l_free}, {free_height}")
+    check_evidence(obstacle_height, l_occ, l_free, free_height)
     n = spec.cells
     pts = points[torch.isfinite(points).all(1)].float()
     high = pts[:, 2] + h_l > obstacle_height
@@ -50,6 +49,18 @@ def sweep_log_odds(
     ph = pass_height(pts, h_l, spec, max_height=free_height)
     free = l_free * (1 - ph / free_height).clamp(0, 1)
     return torch.where(occ.view(n, n), torch.full_like(free, l_occ), free)
+
+
+def check_evidence(obstacle_height: float, l_occ: float, l_free: float, free_height: float) -> None:
+    """A ValueError naming the setting unless each is a finite number of the right sign."""
+    for name, v, rule, ok in (
+        ("obstacle_height", obstacle_height, "> 0", lambda x: x > 0),
+        ("l_occ", l_occ, ">= 0", lambda x: x >= 0),
+        ("l_free", l_free, "<= 0", lambda x: x <= 0),
+        ("free_height", free_height, "> 0", lambda x: x > 0),
+    ):
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or not ok(v):
+            raise ValueError(f"memory {name} must be a finite number {rule}, got {v!r}")
 
 
 def warp_grid(grid: torch.Tensor, spec: GridSpec, past_from_now: np.ndarray, h_l: float) -> torch.Tensor:
@@ -96,6 +107,7 @@ class LidarMemory:
         for name, v in (("window", window), ("tau", tau), ("clamp", clamp)):
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ValueError(f"memory {name} must be a positive number, got {v!r}")
+        check_evidence(obstacle_height, l_occ, l_free, free_height)
         self.spec, self.h_l = spec, float(h_l)
         self.window, self.tau, self.clamp = float(window), float(tau), float(clamp)
         self.sweep_args = {"obstacle_height": obstacle_height, "l_occ": l_occ, "l_free": l_free}

@@ -61,3 +61,23 @@ def test_false_free_counts_hazard_pixels_called_free():
     t.add_pixels(("a",), *fh.free_pixels("image", pred))
     assert t.scores(("a",))["false_free"] == 2 / 3
     assert t.scores(("b",))["false_free"] != t.scores(("b",))["false_free"]  # NaN without hazard pixels
+
+
+def test_curve_table_max_f_matches_a_threshold_sweep():
+    import torch
+
+    from fusionnet.eval.scoring import CurveTable
+
+    g = torch.Generator().manual_seed(0)
+    gt = torch.rand(40, 40, generator=g) > 0.4
+    p = (gt.float() * 0.5 + torch.rand(40, 40, generator=g) * 0.5).clamp(0, 1)
+    t = CurveTable()
+    t.update(("all", "x"), p[:20], gt[:20])
+    t.update(("all", "x"), p[20:], gt[20:])
+    got = t.max_f(("all", "x"))
+    best = 0.0
+    for th in torch.linspace(0, 1, 101):
+        pred = p >= th
+        tp, fp, fn = (pred & gt).sum(), (pred & ~gt).sum(), (~pred & gt).sum()
+        best = max(best, float(2 * tp / (2 * tp + fp + fn)))
+    assert abs(got["max_f"] - best) < 1e-6 and t.max_f(("all", "none")) == {}

@@ -13,6 +13,7 @@ from omegaconf import DictConfig, OmegaConf
 from torchmetrics.classification import BinaryPrecisionRecallCurve
 
 from fusionnet.data.frame import read_image_rgb, rgb_to_grey
+from fusionnet.eval.scoring import best_f1
 from fusionnet.eval.tables import SCORE_COLUMNS, SCORE_HEADERS, markdown_table
 from fusionnet.eval.tasks.common import Log, write_results
 from fusionnet.metrics.masks import mask_metrics
@@ -36,11 +37,7 @@ def max_f(prob: torch.Tensor, gt: torch.Tensor, valid: torch.Tensor, steps: int 
     probability map within ``valid``, and that threshold (the lowest one on ties)."""
     curve = BinaryPrecisionRecallCurve(thresholds=steps)
     curve.update(prob[valid].float().clamp(0, 1), gt[valid].long())
-    precision, recall, thresholds = curve.compute()
-    p, r = precision[: len(thresholds)], recall[: len(thresholds)]
-    f1 = torch.where(p + r > 0, 2 * p * r / (p + r).clamp_min(1e-12), torch.zeros_like(p))
-    i = int(torch.argmax(f1))
-    return float(f1[i]), float(thresholds[i])
+    return best_f1(curve)
 
 
 class RoadTransferEvaluation:

@@ -19,7 +19,7 @@ from fusionnet.eval.context import FrameContext, SequenceState
 from fusionnet.eval.online_methods import OnlineMethod, ProbabilisticFusion
 from fusionnet.eval.regions import region_masks
 from fusionnet.eval.report import scenario_markdown
-from fusionnet.eval.scoring import ConfusionTable, FrameHazards, HazardTable
+from fusionnet.eval.scoring import ConfusionTable, CurveTable, FrameHazards, HazardTable
 from fusionnet.eval.tasks.common import Log, build_densifiers, build_methods, write_results
 from fusionnet.eval.tasks.motion import motion_spread
 from fusionnet.geometry.lidar import VLP16
@@ -71,6 +71,7 @@ class ScenarioEvaluation:
                     extra[m.densifier] = instantiate(compose_option("densifier", m.densifier))
                 m.models = fusion_model(cfg, dm, m, log)
         table, hazards, depth_acc = ConfusionTable(), HazardTable(), cast(dict[int, list[dict]], {})
+        curves = CurveTable()
         failures: dict[str, str] = {}
         keep = list(cfg.eval.get("cache_densified") or [])
         cache = DensifiedCache(cfg.eval.cache_dir, keep) if keep else None
@@ -85,6 +86,9 @@ class ScenarioEvaluation:
                 ctx = FrameContext(f, densifiers, detectors, extra, cache=cache, sequence=seq)
                 live = {n: m for n, m in methods.items() if n not in failures}
                 masks = score_frame(ctx, live, (table, hazards), s, list(cfg.eval.regions), failures, log)
+                for row, p in ctx.probabilities.items():
+                    for group in (f"scenario{s}", "all"):
+                        curves.update((group, row), p, f.gt_free)
                 depth_acc.setdefault(s, []).append(depth_scores(ctx, cfg.eval.max_depth))
                 for stage, ms in ctx.timings.items():
                     timings.setdefault((f"scenario{s}", stage), []).append(ms)
@@ -92,6 +96,9 @@ class ScenarioEvaluation:
                     write_figures(out_dir / "figures", s, ctx, masks, cfg)
             log(f"scenario {s}: {len(frames)} test frames scored")
         rows = table_rows((table, hazards), [f"scenario{s}" for s in d.scenarios], list(cfg.eval.regions))
+        for r in rows:
+            if r["region"] == "image":
+                r.update(curves.max_f((r["scenario"], r["method"])))
         rows = [r for r in rows if table.owner.get(r["method"]) not in failures]
         depth_rows = depth_table(depth_acc) + stage_rows(timings)
         motion = motion_spread(cfg.eval.motion_scenario, d.test_seed) if cfg.eval.motion else []
