@@ -4,8 +4,8 @@ when and where they were measured and the code's commit.
     python scripts/write_docs.py outputs/eval/<time> [--out docs/scenarios.md]
 
 The run folder must hold ``results.md`` and ``results_full.json`` (``fusionnet-eval`` writes both);
-the commit is the working tree's (``git rev-parse HEAD``, ``+dirty`` when it has changes), so run it
-from the checkout that produced the run.
+the commit is the working tree's (``git rev-parse HEAD``, ``+dirty`` when ``fusionnet/`` or
+``configs/`` has changes), so run it from the checkout that produced the run.
 """
 
 from __future__ import annotations
@@ -23,7 +23,11 @@ from pathlib import Path
 def commit() -> str:
     try:
         head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True)
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no", "--", "fusionnet", "configs"],
+            capture_output=True,
+            text=True,
+        )
     except (OSError, subprocess.CalledProcessError):
         return "unknown (not a git checkout)"
     return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
