@@ -20,6 +20,7 @@ from pathlib import Path
 import torch
 
 import fusionnet
+from fusionnet.densify.threads import one_thread
 from fusionnet.fsd.fusion_model import FusionModel, depth_logit, design
 from fusionnet.fsd.online import OnlineFreeSpace
 
@@ -66,7 +67,8 @@ def fit_fusion(
         for f in frames:
             if f.gt_free is None:
                 raise ValueError(f"{f.name}: fitting the fusion needs ground truth")
-            src = online.step(f, sweeps_between(sweeps, last, f.lidar_time))
+            with one_thread(f.points.device):  # as in the evaluation: the same on any number of threads
+                src = online.step(f, sweeps_between(sweeps, last, f.lidar_time))
             last = f.lidar_time
             d, v, nv = depth_of(f)
             sources = {"memory": src.memory, "image": src.image, "depth": depth_logit(d, v, nv, f.camera, f.h_c, tau)}
@@ -79,6 +81,12 @@ def fit_fusion(
     if not xs:
         raise ValueError("no training frames to fit the fusion on")
     x, y, haz = torch.cat(xs), torch.cat(ys), torch.cat(hs)
+    with one_thread(x.device):  # threaded reductions would move the weights' last bits with the load
+        return _fit_models(x, y, haz, hazard_weights, max_false_free), int(len(y))
+
+
+def _fit_models(x, y, haz, hazard_weights, max_false_free) -> dict[str, FusionModel]:
+    """The calibrated fit and the hazard-weighted one (see :func:`fit_fusion`)."""
     calibrated = FusionModel.fit(x, y)
     calibrated.info = {"hazard_weight": 1.0}
     model, info, tried = None, {}, []
@@ -92,7 +100,7 @@ def fit_fusion(
             break
     assert model is not None
     model.info = {**info, "tried": tried}
-    return {"calibrated": calibrated, "safe": model}, int(len(y))
+    return {"calibrated": calibrated, "safe": model}
 
 
 def fusion_key(parts: dict) -> str:
