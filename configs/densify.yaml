@@ -2,7 +2,7 @@
 #   fusionnet-densify data=kitti_object out=outputs/dense/kitti
 #   fusionnet-densify data=sequence data.path=<dir> densifier=dct out=<dir>
 #   fusionnet-densify data=all out=<dir> trainer.devices=2 trainer.strategy=ddp   # 2 processes
-# Resumable: frames already written are skipped.
+# Resumable: frames written by the same densifier from the same input are skipped, others recomputed.
 defaults:
   - _self_
   - paths: default

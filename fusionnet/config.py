@@ -3,6 +3,7 @@ option of a config group (inside or outside a Hydra app)."""
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from contextlib import contextmanager
@@ -121,3 +122,44 @@ def resolve_threads(value) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
         raise ValueError(f"threads must be a positive integer or 'auto', got {value!r}")
     return value
+
+
+def check_number(
+    name: str,
+    value,
+    low: float | None = None,
+    high: float | None = None,
+    integer: bool = False,
+    above: bool = False,
+    optional: bool = False,
+):
+    """``value`` as a finite number (an ``int`` with ``integer``) in ``[low, high]`` (``(low, high]``
+    with ``above``), else a ``ValueError`` naming the setting; None passes when ``optional``.
+
+    Example:
+        >>> check_number("chunk_size", 0, low=1, integer=True)
+        Traceback (most recent call last):
+        ...
+        ValueError: chunk_size must be an integer >= 1, got 0
+    """
+    if value is None and optional:
+        return None
+    kind = "an integer" if integer else "a number"
+    bounds = []
+    if low is not None:
+        bounds.append(f"{'>' if above else '>='} {low:g}")
+    if high is not None:
+        bounds.append(f"<= {high:g}")
+    want = f"{name} must be {kind}" + (f" {' and '.join(bounds)}" if bounds else "") + (" or null" if optional else "")
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        try:  # numpy / torch scalars
+            value = value.item()
+        except AttributeError:
+            raise ValueError(f"{want}, got {value!r:.60}") from None
+    if integer and (not float(value).is_integer() if isinstance(value, float) else False):
+        raise ValueError(f"{want}, got {value!r}")
+    if not math.isfinite(value):
+        raise ValueError(f"{want}, got {value!r}")
+    if (low is not None and (value <= low if above else value < low)) or (high is not None and value > high):
+        raise ValueError(f"{want}, got {value!r}")
+    return int(value) if integer else value

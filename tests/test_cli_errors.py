@@ -19,6 +19,9 @@ def _run(*args, env=None):
     [
         (("fusionnet-eval", "data=sequence", "data.path=/nonexistent/seq", "hydra.run.dir=/tmp/fn_err"), "manifest"),
         (("fusionnet-simulate", "scenario=1.9", "out=/tmp/fn_err_sim", "hydra.run.dir=/tmp/fn_err"), "scenario"),
+        (("fusionnet-eval", "threads=two", "hydra.run.dir=/tmp/fn_err"), "threads must be"),
+        (("fusionnet-densify", "data=sequence", "data.path=/nonexistent", "out=/tmp/fn_err_d", "threads=0",
+          "hydra.run.dir=/tmp/fn_err"), "threads must be"),  # fmt: skip
     ],
 )
 def test_user_error_is_one_line(cmd, needle):
@@ -28,3 +31,28 @@ def test_user_error_is_one_line(cmd, needle):
     assert len(lines) == 1 and lines[0].startswith(f"{cmd[0]}: error:") and needle in lines[0], res.stderr
     full = _run(*cmd, env={**os.environ, "HYDRA_FULL_ERROR": "1"})
     assert full.returncode != 0 and "Traceback" in full.stderr
+
+
+def test_machine_faults_and_interrupts_are_one_line(capsys):
+    import errno
+
+    from fusionnet.cli.errors import run_reporting_user_errors
+
+    def full_disk():
+        raise OSError(errno.ENOSPC, "No space left on device", "/data/out/x.npz")
+
+    def interrupted():
+        raise KeyboardInterrupt
+
+    for fn, status, line in ((full_disk, 1, "prog: error: /data/out/x.npz: No space left on device"),
+                             (interrupted, 130, "prog: interrupted")):  # fmt: skip
+        with pytest.raises(SystemExit) as e:
+            run_reporting_user_errors("prog", fn)
+        assert e.value.code == status
+        assert capsys.readouterr().err.strip() == line
+
+    def bug():
+        raise OSError(errno.EBADF, "Bad file descriptor")
+
+    with pytest.raises(OSError):  # not a machine fault: a bug keeps its traceback
+        run_reporting_user_errors("prog", bug)

@@ -1,12 +1,16 @@
 """``fusionnet-densify``: densify a whole dataset into ``<out>/<frame>.npz`` (float32 ``depth`` and
 ``variance``, image shape; ``variance`` is NaN for methods without one) through Lightning's
 ``predict``, so ``trainer.devices=N`` / ``trainer.num_nodes=M`` spread the frames over processes,
-GPUs and machines. Resumable: frames whose file exists are skipped; each file is written to a
-temporary name and renamed into place, so an interrupted run never leaves a partial file."""
+GPUs and machines. Each file records what wrote it (``densifier``: a hash of the densifier's
+resolved config and the fusionnet version; ``input``: a hash of the frame's grey image and sparse
+depth). Resumable: a frame whose file was written by the same densifier from the same input is
+skipped; one written by another densifier or from other input is recomputed. Each file is written to
+a temporary name and renamed into place, so an interrupted run never leaves a partial file."""
 
 from __future__ import annotations
 
 import functools
+import hashlib
 import os
 import re
 from collections.abc import Callable
@@ -20,8 +24,10 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from torch.utils.data import Dataset
 
+import fusionnet
 from fusionnet.cli.errors import run_reporting_user_errors
 from fusionnet.config import CONFIG_DIR, register_resolvers, resolve_threads
+from fusionnet.data.budget import load_npz
 from fusionnet.data.frame import Frame
 from fusionnet.data.sequence import Sequence
 from fusionnet.densify.threads import keep_freed_memory
@@ -59,28 +65,59 @@ def _single(items: list[dict]) -> dict:
 def write_npz_atomic(path: Path, **arrays: np.ndarray) -> Path:
     """``np.savez`` to ``path`` through a temporary file renamed into place."""
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "wb") as fh:
-        np.savez(fh, **arrays)  # type: ignore[arg-type]
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **arrays)  # type: ignore[arg-type]
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)  # a full disk or Ctrl-C leaves no temporary behind
+        raise
     return path
 
 
-class DensifyWriter(L.LightningModule):
-    """Wraps a densifier; ``predict_step`` densifies one frame and writes its file."""
+def densifier_hash(node: DictConfig) -> str:
+    """What wrote a file: the densifier's resolved config and the fusionnet version, hashed."""
+    text = OmegaConf.to_yaml(node, resolve=True, sort_keys=True) + fusionnet.__version__
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
-    def __init__(self, densifier, out_dir: str | Path):
+
+def input_hash(grey: torch.Tensor, sparse: torch.Tensor) -> str:
+    h = hashlib.sha256()
+    for t in (grey, sparse):
+        h.update(str(tuple(t.shape)).encode())
+        h.update(t.detach().float().cpu().contiguous().numpy().tobytes())
+    return h.hexdigest()[:16]
+
+
+def provenance(path: Path) -> tuple[str, str] | None:
+    """``(densifier, input)`` hashes a densified file records (None: absent, unreadable or older)."""
+    try:
+        z = load_npz(path, 1 << 16, ("densifier", "input"))
+        return str(z["densifier"]), str(z["input"])
+    except (ValueError, KeyError, OSError):
+        return None
+
+
+class DensifyWriter(L.LightningModule):
+    """Wraps a densifier; ``predict_step`` densifies one frame and writes its file, unless the file
+    there was written by the same densifier (``dhash``) from the same input."""
+
+    def __init__(self, densifier, out_dir: str | Path, dhash: str = ""):
         super().__init__()
-        self.densifier, self.out_dir = densifier, Path(out_dir)
+        self.densifier, self.out_dir, self.dhash = densifier, Path(out_dir), dhash
 
     def predict_step(self, batch, batch_idx):
-        if (self.out_dir / f"{batch['name']}.npz").is_file():  # named only once loaded: already done
+        path = self.out_dir / f"{batch['name']}.npz"
+        ihash = input_hash(batch["grey"], batch["sparse"])
+        if path.is_file() and provenance(path) == (self.dhash, ihash):
             return None
         grey, sparse = batch["grey"][None].to(self.device), batch["sparse"][None].to(self.device)
         with torch.inference_mode():
             d, v = self.densifier(grey, sparse)
         depth = d[0, 0].float().cpu().numpy()
         var = np.full_like(depth, np.nan) if v is None else v[0, 0].float().cpu().numpy()
-        write_npz_atomic(self.out_dir / f"{batch['name']}.npz", depth=depth, variance=var)
+        write_npz_atomic(path, depth=depth, variance=var, densifier=np.str_(self.dhash), input=np.str_(ihash),
+                         fusionnet=np.str_(fusionnet.__version__))  # fmt: skip
         return batch["name"]
 
 
@@ -115,23 +152,36 @@ def densify_dataset(cfg: DictConfig) -> dict:
     named = [n for n, _ in items if n is not None]
     if len(set(named)) != len(named):
         raise ValueError("frame names are not unique; cannot name one file per frame")
-    before = {p.name for p in out.glob("*.npz")}
-    todo = [(n, load) for n, load in items if n is None or f"{safe_name(n)}.npz" not in before]
-    if todo:
-        loader = torch.utils.data.DataLoader(FrameInputs(todo), batch_size=1, collate_fn=_single)
-        trainer = instantiate(cfg.trainer, logger=False, enable_checkpointing=False, default_root_dir=str(out))
-        trainer.predict(DensifyWriter(instantiate(cfg.densifier), out), loader, return_predictions=False)
-    written = sorted(p.name for p in out.glob("*.npz"))
-    new = len(set(written) - before)
-    print(f"fusionnet-densify: {new} frames densified, {len(items) - new} already there; {len(written)} files in {out}")
-    return {"densified": new, "skipped": len(items) - new, "files": written}
+    before = {p.name: (p.stat().st_mtime_ns, provenance(p)) for p in out.glob("*.npz")}
+    dhash = densifier_hash(cfg.densifier)
+    loader = torch.utils.data.DataLoader(FrameInputs(items), batch_size=1, collate_fn=_single)
+    trainer = instantiate(cfg.trainer, logger=False, enable_checkpointing=False, default_root_dir=str(out))
+    trainer.predict(DensifyWriter(instantiate(cfg.densifier), out, dhash), loader, return_predictions=False)
+    after = {p.name: (p.stat().st_mtime_ns, provenance(p)) for p in out.glob("*.npz")}
+    written = sorted(after)
+    changed = [n for n in written if before.get(n, (None,))[0] != after[n][0]]
+    replaced = [n for n in changed if n in before]
+    new = len(changed)
+    note = (
+        f" ({len(replaced)} of them replaced files written by another densifier or from other input)"
+        if replaced
+        else ""
+    )
+    print(
+        f"fusionnet-densify: {new} frames densified{note}, {len(items) - new} already there; "
+        f"{len(written)} files in {out}"
+    )
+    return {"densified": new, "replaced": len(replaced), "skipped": len(items) - new, "files": written}
 
 
 @hydra.main(version_base="1.3", config_path=str(CONFIG_DIR), config_name="densify")
 def main(cfg: DictConfig) -> None:
-    torch.set_num_threads(resolve_threads(cfg.threads))
-    keep_freed_memory(cfg.get("keep_freed_memory", True))
-    run_reporting_user_errors("fusionnet-densify", densify_dataset, cfg)
+    def job():
+        torch.set_num_threads(resolve_threads(cfg.threads))
+        keep_freed_memory(cfg.get("keep_freed_memory", True))
+        return densify_dataset(cfg)
+
+    run_reporting_user_errors("fusionnet-densify", job)
 
 
 register_resolvers()

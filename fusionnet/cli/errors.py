@@ -1,8 +1,11 @@
-"""User errors at the command line: one line on stderr and exit status 2, no traceback (set
-``HYDRA_FULL_ERROR=1`` for one). Genuine bugs (any other exception) keep their traceback."""
+"""Errors at the command line, one line on stderr and no traceback (set ``HYDRA_FULL_ERROR=1`` for
+one): a user error (bad value, missing file, bad config key) exits with status 2; a fault of the
+machine (disk full, read-only folder, permission denied) with status 1, naming the path; Ctrl-C
+with status 130. Genuine bugs (any other exception) keep their traceback."""
 
 from __future__ import annotations
 
+import errno
 import os
 import sys
 from collections.abc import Callable
@@ -20,14 +23,29 @@ USER_ERRORS = (
 )
 
 
+MACHINE_FAULTS = {errno.ENOSPC, errno.EROFS, errno.EACCES, errno.EPERM, errno.EDQUOT, errno.EIO}
+
+
 def run_reporting_user_errors(prog: str, fn: Callable, *args, **kwargs):
-    """``fn(*args, **kwargs)``; a user error (bad value, missing file, bad config key) prints
-    ``<prog>: error: <message>`` and exits with status 2."""
+    """``fn(*args, **kwargs)``; a user error prints ``<prog>: error: <message>`` and exits with
+    status 2, a machine fault (:data:`MACHINE_FAULTS`) ``<prog>: error: <path>: <reason>`` with
+    status 1, Ctrl-C ``<prog>: interrupted`` with status 130."""
+    full = os.environ.get("HYDRA_FULL_ERROR") == "1"
     try:
         return fn(*args, **kwargs)
-    except USER_ERRORS as e:
-        if os.environ.get("HYDRA_FULL_ERROR") == "1":
+    except KeyboardInterrupt:
+        if full:
             raise
-        msg = " ".join(str(e).split())
-        print(f"{prog}: error: {msg}", file=sys.stderr)
+        print(f"{prog}: interrupted", file=sys.stderr)
+        sys.exit(130)
+    except USER_ERRORS as e:
+        if full:
+            raise
+        print(f"{prog}: error: {' '.join(str(e).split())}", file=sys.stderr)
         sys.exit(2)
+    except OSError as e:
+        if full or e.errno not in MACHINE_FAULTS:
+            raise
+        where = e.filename or "(unknown path)"
+        print(f"{prog}: error: {where}: {e.strerror or os.strerror(e.errno)}", file=sys.stderr)
+        sys.exit(1)

@@ -29,10 +29,13 @@ def quiet_lightning() -> None:
 def main(cfg: DictConfig) -> None:
     from hydra.core.hydra_config import HydraConfig
 
-    torch.set_num_threads(resolve_threads(cfg.threads))
-    keep_freed_memory(cfg.get("keep_freed_memory", True))
-    quiet_lightning()
-    run_reporting_user_errors("fusionnet-eval", evaluate, cfg, HydraConfig.get().runtime.output_dir)
+    def job():
+        torch.set_num_threads(resolve_threads(cfg.threads))
+        keep_freed_memory(cfg.get("keep_freed_memory", True))
+        quiet_lightning()
+        return evaluate(cfg, HydraConfig.get().runtime.output_dir)
+
+    run_reporting_user_errors("fusionnet-eval", job)
 
 
 register_resolvers()

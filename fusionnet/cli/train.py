@@ -20,9 +20,12 @@ from fusionnet.train.heads import train
 def main(cfg: DictConfig) -> None:
     from hydra.core.hydra_config import HydraConfig
 
-    torch.set_num_threads(resolve_threads(cfg.threads))
-    keep_freed_memory(cfg.get("keep_freed_memory", True))
-    run_reporting_user_errors("fusionnet-train", train, cfg, HydraConfig.get().runtime.output_dir)
+    def job():
+        torch.set_num_threads(resolve_threads(cfg.threads))
+        keep_freed_memory(cfg.get("keep_freed_memory", True))
+        return train(cfg, HydraConfig.get().runtime.output_dir)
+
+    run_reporting_user_errors("fusionnet-train", job)
 
 
 register_resolvers()

@@ -26,14 +26,30 @@ def cloud_from_fields(fields: dict[str, np.ndarray], where: str):
     return pts, ring, inten
 
 
+MAX_TEXT_BYTES = 64 << 20  # manifests, calibration and metadata files are kilobytes
+
+
+def read_text(path: Path, what: str = "text file") -> str:
+    """The UTF-8 text of ``path``, size-bounded; a missing file is a FileNotFoundError, a file too
+    large or not UTF-8 a ValueError, each naming the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{what} not found: {path}")
+    if path.stat().st_size > MAX_TEXT_BYTES:
+        raise ValueError(f"{path}: {path.stat().st_size / 1e6:.0f} MB is too large for a {what}")
+    try:
+        return path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ValueError(f"{path}: not a UTF-8 {what} (byte {e.start}: {e.reason})") from None
+
+
 def read_json(path: Path, what: str = "JSON file"):
     """The parsed JSON of ``path``; a missing file is a FileNotFoundError and bytes that are not
     JSON (or not UTF-8) a ValueError, both naming the file."""
-    if not path.is_file():
-        raise FileNotFoundError(f"{what} not found: {path}")
+    text = read_text(path, what)
     try:
-        return json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        return json.loads(text)
+    except json.JSONDecodeError as e:
         raise ValueError(f"{path}: not valid JSON ({e})") from None
 
 

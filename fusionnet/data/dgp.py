@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from fusionnet.data.budget import cloud_bytes, load_npz, npz_headers
 from fusionnet.data.cloud import cloud_from_fields, json_matrix, malformed, quaternion_matrix, read_json
 from fusionnet.data.frame import Frame, read_image_rgb
 from fusionnet.geometry.extrinsics import Extrinsics
@@ -129,11 +130,10 @@ def _read_cloud(root: Path, pc: dict, where: str):
         fpath = _relative_file(root, pc["filename"], f"{where}: point_cloud")
     if not fpath.is_file():
         raise FileNotFoundError(f"DGP point cloud not found: {fpath}")
-    try:
-        with np.load(fpath, allow_pickle=False) as z:
-            arr = z["data"]
-    except Exception as e:  # noqa: BLE001 - any damage to the file is reported with its name
-        raise ValueError(f"{fpath}: not a DGP point-cloud npz with 'data' ({type(e).__name__}: {e})") from None
+    z = load_npz(fpath, cloud_bytes(), ("data",))
+    if "data" not in z:
+        raise ValueError(f"{fpath}: not a DGP point-cloud npz with 'data' (arrays: {sorted(npz_headers(fpath))})")
+    arr = z["data"]
     if arr.dtype.names is None and (arr.ndim != 2 or arr.shape[1] != len(fmt) or arr.dtype.kind not in "fiu"):
         raise ValueError(f"{fpath}: 'data' is {arr.shape} {arr.dtype}, point_format has {len(fmt)} columns {fmt}")
     cols = fmt if arr.dtype.names is None else list(arr.dtype.names)

@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 import torch
 
+from fusionnet.data.budget import check_image_bytes
 from fusionnet.geometry.camera import CameraModel
 from fusionnet.geometry.extrinsics import Extrinsics
 from fusionnet.geometry.projection import project_to_depth_map
@@ -104,6 +105,7 @@ def read_image_rgb(path: str | Path) -> np.ndarray:
     if not path.is_file():
         raise FileNotFoundError(f"image not found: {path}")
     data = np.fromfile(str(path), dtype=np.uint8)
+    check_image_bytes(data[: 1 << 20].tobytes(), path)
     img = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
     if img is None:
         raise ValueError(f"{path}: image does not decode (corrupt or not an image)")

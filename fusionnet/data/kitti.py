@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from fusionnet.data.cloud import read_text
 from fusionnet.data.frame import Frame, read_image_rgb
 from fusionnet.geometry.extrinsics import Extrinsics
 from fusionnet.geometry.pinhole import PinholeCamera
@@ -44,10 +45,8 @@ def read_kitti_calib(path: str | Path) -> dict[str, np.ndarray]:
     (``R:`` and ``T:``), and ``R_rect_00`` as ``R0_rect``.
     """
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"calibration file not found: {path}")
     out: dict[str, np.ndarray] = {}
-    for n, line in enumerate(path.read_text().splitlines(), 1):
+    for n, line in enumerate(read_text(path, "calibration file").splitlines(), 1):
         if not line.strip() or ":" not in line:
             continue
         key, _, vals = line.partition(":")

@@ -149,9 +149,25 @@ def _read_ascii(body: bytes, n: int, dtypes: list, counts: list[int], path: Path
                 v = np.array(cells[col::width] if c == 1 else [cells[col + k :: width] for k in range(c)], np.float64)
             except ValueError as e:
                 raise ValueError(f"{path}: ASCII data of field {f!r} is not numeric ({e})") from None
+            if np.dtype(t).kind in "iu":
+                _check_ascii_integers(v, np.dtype(t), f, path)
             out[f] = v.astype(t) if c == 1 else v.T.astype(t)
         col += c
     return out
+
+
+def _check_ascii_integers(v: np.ndarray, dtype: np.dtype, field: str, path: Path) -> None:
+    """Refuse ASCII values an integer field cannot hold (a cast would wrap them: ring 300 -> 44)."""
+    info = np.iinfo(dtype)
+    exact = 2.0**53  # beyond this float64 cannot tell neighbouring integers apart
+    lo, hi = max(float(info.min), -exact), min(float(info.max), exact)
+    bad = ~np.isfinite(v) | (v != np.round(v)) | (v < lo) | (v > hi)
+    if bad.any():
+        first = tuple(np.argwhere(bad)[0])  # (row,) or (component, row)
+        raise ValueError(
+            f"{path}: ASCII field {field!r} ({dtype}) cannot hold {v[first]:.10g} (data row {first[-1] + 1}; "
+            f"{int(bad.sum())} values out of range [{info.min}, {info.max}] or not integers)"
+        )
 
 
 def _decompress(data: bytes, size: int) -> bytes:
@@ -190,6 +206,14 @@ def _read_compressed(body: bytes, n: int, dt: np.dtype, dtypes: list, counts, pa
     return out
 
 
+def _looks_compressed(body: bytes, need: int) -> bool:
+    """A ``binary_compressed`` body (two uint32 sizes, then exactly that many bytes) labelled ``binary``."""
+    if len(body) < 8:
+        return False
+    csize, usize = (int(v) for v in np.frombuffer(body[:8], dtype="<u4"))
+    return usize == need and need > 0 and len(body[8 + csize :].strip(b"\0\r\n ")) == 0 and 8 + csize <= len(body)
+
+
 def _read_body(kind: str, body: bytes, n: int, dtypes: list, counts: list[int], path: Path) -> dict[str, np.ndarray]:
     dt = np.dtype(dtypes)
     if kind == "ascii":
@@ -198,6 +222,11 @@ def _read_body(kind: str, body: bytes, n: int, dtypes: list, counts: list[int], 
         need = n * dt.itemsize
         if len(body) < need:
             raise ValueError(f"{path}: header says {n} points ({need} bytes), binary data has {len(body)} bytes")
+        if _looks_compressed(body, need):
+            raise ValueError(
+                f"{path}: header says DATA binary but the data is a binary_compressed block "
+                f"(sizes {need} bytes uncompressed in its first 8 bytes): fix the DATA line"
+            )
         if len(body) - need >= max(dt.itemsize, 1) and body[need:].strip(b"\0\r\n "):
             raise ValueError(
                 f"{path}: header says {n} points ({need} bytes), binary data holds {len(body)} bytes "

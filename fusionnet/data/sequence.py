@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from fusionnet.data.budget import cloud_bytes, image_bytes, load_npz
 from fusionnet.data.cloud import json_matrix, malformed, read_json
 from fusionnet.data.frame import Frame, read_image_rgb
 from fusionnet.geometry.camera import CameraModel
@@ -143,11 +144,12 @@ class Sequence:
                 f"camera says {cam.width}x{cam.height}"
             )
         pts, opt = _lidar_from_npz(self.root / f["lidar"])
-        gt = _load_npz(self.root / f["gt"]) if f.get("gt") else {}
+        gt = _load_npz(self.root / f["gt"], image_bytes(cam.width * cam.height), GT_KEYS) if f.get("gt") else {}
         for key, arr in gt.items():
-            if key in ("range", "label", "free", "instance") and arr.shape != (cam.height, cam.width):
+            if arr.shape != (cam.height, cam.width) or arr.dtype.kind not in "fiub":
                 raise ValueError(
-                    f"{self.root / f['gt']}: ground truth {key!r} is {arr.shape}, camera is {(cam.height, cam.width)}"
+                    f"{self.root / f['gt']}: ground truth {key!r} is {arr.shape} {arr.dtype}, expected "
+                    f"{(cam.height, cam.width)} numbers (the camera's size)"
                 )
         h_l, h_c = self.rig_heights()
         return Frame(
@@ -215,9 +217,13 @@ def _check_frame_entry(f, where: str) -> None:
             raise ValueError(f"{where}.{key} must be a number of seconds, got {v!r:.80}")
 
 
+GT_KEYS = ("range", "label", "free", "instance")
+LIDAR_KEYS = ("xyz", "d", "beta", "gamma", "ring", "t", "intensity", "label", "instance")
+
+
 def _lidar_from_npz(path: Path) -> tuple[torch.Tensor, dict[str, torch.Tensor | None]]:
     """Points (N, 3) and the optional per-point arrays of a lidar/*.npz, schema-checked."""
-    lid = _load_npz(path)
+    lid = _load_npz(path, cloud_bytes(), LIDAR_KEYS)
     keys = ("xyz",) if "xyz" in lid else ("d", "beta", "gamma")
     for k in keys:
         if k not in lid:
@@ -241,14 +247,10 @@ def _lidar_from_npz(path: Path) -> tuple[torch.Tensor, dict[str, torch.Tensor | 
     return pts, opt
 
 
-def _load_npz(path: Path) -> dict[str, np.ndarray]:
+def _load_npz(path: Path, max_bytes: int, keys: tuple[str, ...]) -> dict[str, np.ndarray]:
     if not path.is_file():
         raise FileNotFoundError(f"missing file: {path}")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            return {k: z[k] for k in z.files}
-    except Exception as e:  # noqa: BLE001 - zipfile / zlib / numpy raise many kinds on damaged bytes
-        raise ValueError(f"{path}: corrupt or not an .npz file ({type(e).__name__}: {e})") from None
+    return load_npz(path, max_bytes, keys)
 
 
 class SequenceWriter:

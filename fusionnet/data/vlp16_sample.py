@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from fusionnet.data.cloud import read_text
 from fusionnet.data.frame import Frame, read_image_rgb
 from fusionnet.data.pcd import read_pcd
 from fusionnet.geometry.calibration import OPTICAL_FROM_BODY
@@ -18,14 +19,15 @@ from fusionnet.geometry.pinhole import PinholeCamera
 def read_matrix_text(path: str | Path, keys: dict[str, int]) -> dict[str, np.ndarray]:
     """Parse ``KEY: v1 v2 ...`` lines (comments with #) and check each key's value count."""
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"calibration file not found: {path}")
     found = {}
-    for line in path.read_text().splitlines():
+    for line in read_text(path, "calibration file").splitlines():
         line = line.split("#", 1)[0].strip()
         m = re.match(r"^(\w+)\s*:\s*(.*)$", line)
         if m:
-            found[m.group(1)] = np.array([float(v) for v in m.group(2).split()])
+            try:
+                found[m.group(1)] = np.array([float(v) for v in m.group(2).split()])
+            except ValueError:
+                raise ValueError(f"{path}: non-numeric value for {m.group(1)!r}") from None
     for k, size in keys.items():
         if k not in found:
             raise ValueError(f"{path}: calibration key {k!r} missing (have {sorted(found)})")

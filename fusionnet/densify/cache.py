@@ -20,6 +20,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from fusionnet.data.budget import image_bytes, load_npz
+
 
 def densifier_fingerprint(module) -> str:
     """A hash of what determines a densifier's output besides its input: for the module and every
@@ -74,9 +76,9 @@ class DensifiedCache:
         if name not in self.names or not p.is_file():
             return None
         try:
-            with np.load(p, allow_pickle=False) as z:
-                var = torch.from_numpy(z["variance"]) if bool(z["has_variance"]) else None
-                return torch.from_numpy(z["depth"]), var, float(z["noise_var"]), float(z["ms"])
+            z = load_npz(p, image_bytes(), ("depth", "variance", "has_variance", "noise_var", "ms"))
+            var = torch.from_numpy(z["variance"]) if bool(z["has_variance"]) else None
+            return torch.from_numpy(z["depth"]), var, float(z["noise_var"]), float(z["ms"])
         except Exception:  # noqa: BLE001 - a damaged cache entry is recomputed, never fatal
             return None
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from fusionnet.densify.patches import check_inputs, clean_sparse
+from fusionnet.densify.patches import check_inputs, clean_sparse, half_in_float32
 from fusionnet.densify.threads import one_thread
 
 
@@ -167,6 +167,7 @@ class CPDensifier(nn.Module):
         super().__init__()
         self.rank, self.iters, self.reg, self.seed = rank, iters, reg, seed
 
+    @half_in_float32
     def forward(self, grey: torch.Tensor, sparse_depth: torch.Tensor):
         check_inputs(grey, sparse_depth)
         with one_thread(sparse_depth.device):  # the standardisation too: its last bits steer L-BFGS

@@ -29,7 +29,7 @@ from fusionnet.densify.dct import (
     idct2_blocked,
 )
 from fusionnet.densify.nearest import nearest_fill
-from fusionnet.densify.patches import check_inputs, clean_sparse
+from fusionnet.densify.patches import check_inputs, clean_sparse, half_in_float32
 
 
 def _lambda(h: int, w: int, dtype, device) -> torch.Tensor:
@@ -236,6 +236,7 @@ class DCTDensifier(nn.Module):
         up = F.interpolate(z[None, None], scale_factor=f, mode="bilinear", align_corners=False)[0, 0]
         return up[: d.shape[0], : d.shape[1]]
 
+    @half_in_float32
     def forward(self, grey: torch.Tensor, sparse_depth: torch.Tensor):
         check_inputs(grey, sparse_depth)
         sparse_depth = clean_sparse(sparse_depth)

@@ -19,6 +19,7 @@ from fusionnet.densify.exact_gp import (
 from fusionnet.densify.gp_terms import (
     SPREAD_PRIOR,
     DensifyOutput,
+    check_gp_settings,
     local_spread,
     values_at_training_points,
     window_means,
@@ -32,6 +33,7 @@ from fusionnet.densify.patches import (
     clean_sparse,
     fill_from_neighbours,
     gather_patches,
+    half_in_float32,
     patch_flags_image,
     tile,
     untile,
@@ -117,6 +119,11 @@ class GPDensifier(nn.Module):
         prior_variance_scale: float | None = None,
     ):
         super().__init__()
+        check_gp_settings(
+            noise_std=noise_std, noise_floor=noise_floor, patch_size=patch_size, context=context,
+            chunk_size=chunk_size, max_points=max_points, variance_scale=variance_scale, nu=nu,
+            irls_iters=irls_iters, spread_variance=spread_variance, prior_variance_scale=prior_variance_scale,
+        )  # fmt: skip
         if noise_model not in NOISE_MODELS:
             raise ValueError(f"unknown noise_model {noise_model!r}; known: {NOISE_MODELS}")
         if nu <= 0 or irls_iters < 0:
@@ -201,6 +208,7 @@ class GPDensifier(nn.Module):
         xq = torch.cat((xq.expand(x.shape[0], -1, -1), qg[..., None]), -1)
         return self.kernel(x, xq) * real[..., None].to(x.dtype)
 
+    @half_in_float32
     def densify(self, grey: torch.Tensor, sparse_depth: torch.Tensor) -> DensifyOutput:
         """Dense depth, variance, prior flags and rescue counts for (B, 1, H, W) inputs.
 

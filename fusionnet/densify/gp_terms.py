@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 
 import torch
 
+from fusionnet.config import check_number
 from fusionnet.densify.exact_gp import SolveStats
 from fusionnet.densify.patches import PatchBatch
 
@@ -103,3 +104,27 @@ def window_means(mean: str, pb: PatchBatch) -> tuple[torch.Tensor, torch.Tensor]
 
 
 __all__ = ["SPREAD_PRIOR", "DensifyOutput", "local_spread", "plane_fit", "values_at_training_points", "window_means"]
+
+
+# (low, high, integer, low excluded, may be None) of each numeric GPDensifier setting
+GP_SETTINGS = {
+    "noise_std": (0, None, False, True, False),
+    "noise_floor": (0, None, False, True, False),
+    "patch_size": (2, 512, True, False, False),
+    "context": (0, 512, True, False, True),
+    "chunk_size": (1, None, True, False, False),
+    "max_points": (1, None, True, False, True),
+    "variance_scale": (0, None, False, True, False),
+    "nu": (0, None, False, True, False),
+    "irls_iters": (0, 100, True, False, False),
+    "spread_variance": (0, None, False, False, False),
+    "prior_variance_scale": (0, None, False, True, True),
+}
+
+
+def check_gp_settings(**values) -> None:
+    """Range, type and finiteness of the numeric GP settings (:data:`GP_SETTINGS`); the error names
+    the setting."""
+    for name, value in values.items():
+        low, high, integer, above, optional = GP_SETTINGS[name]
+        check_number(name, value, low=low, high=high, integer=integer, above=above, optional=optional)

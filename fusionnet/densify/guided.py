@@ -9,7 +9,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from fusionnet.densify.nearest import nearest_fill
-from fusionnet.densify.patches import check_inputs, clean_sparse
+from fusionnet.densify.patches import check_inputs, clean_sparse, half_in_float32
 
 
 def box_mean(x: torch.Tensor, radius: int) -> torch.Tensor:
@@ -88,5 +88,6 @@ class GuidedDensifier(nn.Module):
             raise ValueError(f"eps must be positive, got {eps}")
         self.radius, self.eps = window // 2, float(eps)
 
+    @half_in_float32
     def forward(self, grey: torch.Tensor, sparse_depth: torch.Tensor):
         return guided_fill(grey, sparse_depth, self.radius, self.eps), None

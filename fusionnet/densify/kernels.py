@@ -19,6 +19,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from fusionnet.config import check_number
+
 
 def inv_softplus(x: float) -> float:
     """Inverse of softplus, for initialising raw parameters."""
@@ -95,8 +97,9 @@ class Kernel(nn.Module):
     def __init__(self, lengthscale, outputscale: float, features: tuple[int, ...]):
         super().__init__()
         ls = torch.as_tensor(lengthscale, dtype=torch.float64).flatten()
-        if (ls <= 0).any() or outputscale <= 0:
-            raise ValueError("length scales and outputscale must be positive")
+        if not torch.isfinite(ls).all() or (ls <= 0).any():
+            raise ValueError(f"length scales must be finite and positive, got {ls.tolist()}")
+        check_number("outputscale", outputscale, low=0, above=True)
         self.features = tuple(features)
         self.raw_lengthscale = nn.Parameter(torch.tensor([inv_softplus(float(v)) for v in ls]))
         self.raw_outputscale = nn.Parameter(torch.tensor(inv_softplus(float(outputscale))))
@@ -137,6 +140,9 @@ class SpatialGreyKernel(Kernel):
     def __init__(self, k_p: float = 36.0, k_i: float = 0.01, outputscale: float = 1.0, k_p_rows: float | None = None):
         # isotropic (the paper): one spatial length scale; k_p_rows given: rows get their own
         # (LiDAR rings are far apart vertically and dense horizontally)
+        check_number("k_p", k_p, low=0, above=True)
+        check_number("k_i", k_i, low=0, above=True)
+        check_number("k_p_rows", k_p_rows, low=0, above=True, optional=True)
         self.ard = k_p_rows is not None
         init = [math.sqrt(k_p_rows), math.sqrt(k_p), math.sqrt(k_i)] if self.ard else [math.sqrt(k_p), math.sqrt(k_i)]
         super().__init__(init, outputscale, (0, 1, 2))
@@ -162,6 +168,7 @@ class SpatialKernel(Kernel):
     """Spatial closeness only (eq. 11): isotropic RBF over (row, col)."""
 
     def __init__(self, k_p: float = 36.0, outputscale: float = 1.0):
+        check_number("k_p", k_p, low=0, above=True)
         super().__init__([math.sqrt(k_p)], outputscale, (0, 1))
 
     @property

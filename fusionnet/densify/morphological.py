@@ -8,7 +8,7 @@ import torch
 from torch import nn
 
 from fusionnet.densify.nearest import nearest_fill
-from fusionnet.densify.patches import check_inputs, clean_sparse
+from fusionnet.densify.patches import check_inputs, clean_sparse, half_in_float32
 
 FULL_5 = np.ones((5, 5), np.uint8)
 FULL_7 = np.ones((7, 7), np.uint8)
@@ -73,6 +73,7 @@ class MorphologicalDensifier(nn.Module):
         self.max_depth = None if max_depth is None else float(max_depth)
         self.extrapolate = bool(extrapolate)
 
+    @half_in_float32
     def forward(self, grey: torch.Tensor, sparse_depth: torch.Tensor):
         check_inputs(grey, sparse_depth)
         sparse_depth = clean_sparse(sparse_depth)

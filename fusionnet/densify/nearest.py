@@ -7,7 +7,7 @@ import torch
 from scipy import ndimage
 from torch import nn
 
-from fusionnet.densify.patches import check_inputs, clean_sparse
+from fusionnet.densify.patches import check_inputs, clean_sparse, half_in_float32
 
 
 def nearest_fill(sparse_depth: torch.Tensor) -> torch.Tensor:
@@ -29,6 +29,7 @@ def nearest_fill(sparse_depth: torch.Tensor) -> torch.Tensor:
 class NearestDensifier(nn.Module):
     """Baseline: nearest-neighbour fill (no variance)."""
 
+    @half_in_float32
     def forward(self, grey: torch.Tensor, sparse_depth: torch.Tensor):
         check_inputs(grey, sparse_depth)
         return nearest_fill(clean_sparse(sparse_depth)), None

@@ -6,6 +6,8 @@ patches or pixels.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 from dataclasses import dataclass
 
 import torch
@@ -46,10 +48,47 @@ def check_inputs(grey: torch.Tensor, sparse: torch.Tensor) -> None:
             raise ValueError(f"{name} must be floating point, got {t.dtype}")
     if grey.shape != sparse.shape:
         raise ValueError(f"grey {tuple(grey.shape)} and sparse_depth {tuple(sparse.shape)} differ in shape")
+    if grey.numel() == 0:
+        raise ValueError(f"grey and sparse_depth are empty (shape {tuple(grey.shape)}): nothing to densify")
     if not _all_finite(grey):
         raise ValueError("grey contains NaN or inf")
     if (sparse < 0).any():
         raise ValueError("sparse_depth has negative values (0 marks missing, depths are positive)")
+    far = int((torch.isfinite(sparse) & (sparse > MAX_DEPTH)).sum())
+    if far:
+        raise ValueError(f"sparse_depth has {far} pixels beyond {MAX_DEPTH:g} m (no sensor measures that far)")
+
+
+MAX_DEPTH = 1e5
+HALF = (torch.float16, torch.bfloat16)
+
+
+def half_in_float32(method):
+    """Decorator for ``forward(self, grey, sparse_depth)`` of a densifier: float16 / bfloat16 inputs
+    are computed in float32 (the solvers and FFTs have no half kernels, and half overflows the
+    squared depths) and every tensor of the result is returned in the input dtype."""
+
+    @functools.wraps(method)
+    def wrapper(self, grey, sparse_depth, *args, **kwargs):
+        if not isinstance(grey, torch.Tensor) or grey.dtype not in HALF:
+            return method(self, grey, sparse_depth, *args, **kwargs)
+        dtype = grey.dtype
+        if isinstance(sparse_depth, torch.Tensor) and sparse_depth.dtype != dtype:
+            raise ValueError(f"grey is {dtype} but sparse_depth is {sparse_depth.dtype}")
+        out = method(self, grey.float(), sparse_depth.float(), *args, **kwargs)
+        return _cast(out, dtype)
+
+    return wrapper
+
+
+def _cast(out, dtype):
+    if isinstance(out, torch.Tensor):
+        return out.to(dtype) if out.is_floating_point() else out
+    if isinstance(out, tuple):
+        return tuple(_cast(o, dtype) for o in out)
+    if dataclasses.is_dataclass(out):
+        return dataclasses.replace(out, **{f.name: _cast(getattr(out, f.name), dtype) for f in dataclasses.fields(out)})
+    return out
 
 
 def _all_finite(t: torch.Tensor) -> bool:
@@ -266,6 +305,8 @@ def chunk_spans(lengths: list[int], chunk_size: int, budget: int = CHUNK_BUDGET)
     >>> chunk_spans([2] * 20 + [100] * 20, 16, budget=100_000)
     [(0, 16), (16, 26), (26, 36), (36, 40)]
     """
+    if isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1:
+        raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
     spans, start, total = [], 0, len(lengths)
     while start < total:
         n_big = max(lengths[min(start + chunk_size, total) - 1], 1)

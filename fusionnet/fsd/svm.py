@@ -11,7 +11,6 @@ file from someone else cannot run code.
 from __future__ import annotations
 
 import math
-import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +21,7 @@ from sklearn.calibration import CalibratedClassifierCV
 from sklearn.model_selection import GridSearchCV, StratifiedKFold
 from sklearn.svm import SVC
 
+from fusionnet.data.budget import load_npz
 from fusionnet.features.hog import extract_patches, hog_patches
 
 
@@ -117,15 +117,21 @@ class HOGSVMDetector:
         if not path.is_file():
             raise FileNotFoundError(f"SVM model not found: {path}")
         try:
-            with np.load(path, allow_pickle=False) as z:
-                if "format" not in z.files or str(z["format"]) != MODEL_FORMAT:
-                    raise ValueError(f"not a {MODEL_FORMAT} file")
-                meta = dict(zip((str(k) for k in z["meta_keys"]), (float(v) for v in z["meta"]), strict=True))
-                folds = [
-                    {k: z[f"fold{i}_{k}"].astype(np.float64) for k in CalibratedRBF.KEYS}
-                    for i in range(int(meta["n_folds"]))
-                ]
-        except (ValueError, KeyError, OSError, EOFError, zipfile.BadZipFile) as e:
+            z = load_npz(path, MODEL_BYTES)
+        except ValueError as e:
+            raise ValueError(f"{path}: not a saved HOGSVMDetector ({str(e).removeprefix(f'{path}: ')})") from None
+        try:
+            if "format" not in z or z["format"].dtype.kind != "U" or str(z["format"]) != MODEL_FORMAT:
+                raise ValueError(f"not a {MODEL_FORMAT} file")
+            meta = dict(zip((str(k) for k in z["meta_keys"]), (float(v) for v in z["meta"]), strict=True))
+            n_folds = meta["n_folds"]
+            if not (n_folds.is_integer() and 1 <= n_folds <= 100):
+                raise ValueError(f"n_folds {n_folds} is not a fold count")
+            folds = [{k: z[f"fold{i}_{k}"].astype(np.float64) for k in CalibratedRBF.KEYS} for i in range(int(n_folds))]
+            bad = [f"fold{i}_{k}" for i, f in enumerate(folds) for k, v in f.items() if not np.isfinite(v).all()]
+            if bad or not all(np.isfinite(v) for v in meta.values()):
+                raise ValueError(f"non-finite values in {bad or 'meta'}")
+        except (ValueError, KeyError, TypeError) as e:
             raise ValueError(f"{path}: not a saved HOGSVMDetector ({e})") from None
         det = cls(patch=int(meta["patch"]))
         det.model = CalibratedRBF(folds)
@@ -135,6 +141,7 @@ class HOGSVMDetector:
 
 
 MODEL_FORMAT = "fusionnet-hog-svm-v1"
+MODEL_BYTES = 64 << 20  # a trained detector's support vectors are a few MB
 
 
 class CalibratedRBF:

@@ -54,6 +54,7 @@ def detector_key(cfg: DictConfig) -> str:
     parts = {
         "version": fusionnet.__version__,
         "scenes": SCENE_VERSION,
+        "training": "heads on one thread",  # weights independent of threads (see train_head)
         "seed": cfg.seed,
         "datamodule": dm,
         "svm": _plain(cfg.fsd.svm),

@@ -15,6 +15,7 @@ from omegaconf import DictConfig
 
 from fusionnet.config import compose_option
 from fusionnet.densify.cache import CachedDensifier
+from fusionnet.densify.threads import one_thread
 from fusionnet.fsd.head import FSDModule
 
 
@@ -37,11 +38,17 @@ def make_trainer(cfg: DictConfig, out_dir: Path, **overrides) -> L.Trainer:
 
 
 def train_head(cfg: DictConfig, datamodule, inputs, out_dir: Path, ckpt_path=None, **trainer_overrides):
-    """Fit one head on ``datamodule`` (seeded by ``cfg.seed``); returns ``(module, trainer)``."""
+    """Fit one head on ``datamodule`` (seeded by ``cfg.seed``); returns ``(module, trainer)``.
+
+    On the CPU the fit runs on one intra-op thread, so the weights do not depend on ``threads`` or on
+    how busy the machine is (reductions split over threads round differently); the inputs are
+    densified before, on every thread."""
     L.seed_everything(cfg.seed, workers=True)
     module = instantiate(cfg.model.module, inputs=[str(i) for i in inputs])
     trainer = make_trainer(cfg, Path(out_dir), **trainer_overrides)
-    trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path)
+    datamodule.setup("fit")
+    with one_thread(trainer.strategy.root_device):
+        trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path)
     module.eval()
     return module, trainer
 

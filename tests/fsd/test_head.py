@@ -65,3 +65,19 @@ def test_ddp_two_cpu_processes(tmp_path):
     out = res.stdout + res.stderr
     assert "MEMBER: 2/2" in out and "distributed_backend=gloo" in out  # two ranks joined, over gloo
     assert (run / "train_ddp_process_1.log").is_file()
+
+
+def test_weights_do_not_depend_on_threads(tmp_path):
+    """Trained with 1 and with 2 torch threads: identical weights and metrics."""
+    outs = []
+    before = torch.get_num_threads()
+    try:
+        for n in (1, 2):
+            torch.set_num_threads(n)
+            cfg = _cfg(tmp_path, ["trainer.max_epochs=2", "trainer.enable_progress_bar=false"])
+            outs.append(train(cfg, tmp_path / f"run{n}"))
+    finally:
+        torch.set_num_threads(before)
+    a, b = (torch.load(o["last"], weights_only=True)["state_dict"] for o in outs)
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    assert outs[0]["metrics"] == outs[1]["metrics"]

@@ -1,0 +1,91 @@
+"""Every numeric densifier setting is range-checked where the object is built (the message names
+the setting), and half-precision or empty inputs are handled the documented way."""
+
+import math
+
+import pytest
+import torch
+
+from fusionnet.densify import (
+    CPDensifier,
+    DCTDensifier,
+    GPDensifier,
+    GuidedDensifier,
+    MorphologicalDensifier,
+    NearestDensifier,
+    SpatialGreyKernel,
+)
+from fusionnet.densify.gp_terms import GP_SETTINGS
+from fusionnet.densify.patches import chunk_spans
+
+ALL = (GPDensifier, CPDensifier, DCTDensifier, GuidedDensifier, MorphologicalDensifier, NearestDensifier)
+
+
+def _bad_values(low, high, integer, above):
+    yield math.nan
+    yield math.inf
+    yield "1"
+    yield True
+    if low is not None:
+        yield low if above else low - 1
+    if high is not None:
+        yield high + 1
+    if integer:
+        yield 2.5
+
+
+@pytest.mark.parametrize("name", sorted(GP_SETTINGS))
+def test_every_gp_setting_is_range_checked(name):
+    low, high, integer, above, _ = GP_SETTINGS[name]
+    for value in _bad_values(low, high, integer, above):
+        kwargs = {name: value}
+        if name == "noise_floor" and isinstance(value, float) and math.isfinite(value) and value > 0:
+            kwargs["noise_std"] = 10 * value
+        with pytest.raises(ValueError, match=rf"^{name} must be"):
+            GPDensifier(**kwargs)
+
+
+def test_chunk_size_zero_does_not_hang():
+    with pytest.raises(ValueError, match="chunk_size must be an integer >= 1"):
+        chunk_spans([3, 4, 5], 0)
+    with pytest.raises(ValueError, match="chunk_size must be an integer >= 1, got -1"):
+        GPDensifier(chunk_size=-1)
+
+
+@pytest.mark.parametrize("kw", [{"k_p": math.nan}, {"k_i": -1.0}, {"outputscale": math.inf}, {"k_p_rows": 0.0}])
+def test_kernel_widths_must_be_finite_and_positive(kw):
+    with pytest.raises(ValueError, match=f"{next(iter(kw))} must be a number > 0"):
+        SpatialGreyKernel(**kw)
+
+
+@pytest.mark.parametrize("cls", ALL, ids=lambda c: c.__name__)
+@pytest.mark.parametrize("dtype", [torch.float16, torch.bfloat16])
+def test_half_precision_is_computed_in_float32(cls, dtype):
+    torch.manual_seed(0)
+    grey = torch.rand(1, 1, 32, 48)
+    sparse = torch.zeros(1, 1, 32, 48)
+    sparse[..., ::4, ::4] = 5.0 + torch.rand(1, 1, 8, 12)
+    ref = cls()(grey, sparse)
+    out = cls()(grey.to(dtype), sparse.to(dtype))
+    for r, o in zip(ref, out, strict=True):
+        if r is None:
+            assert o is None
+            continue
+        assert o.dtype == dtype and torch.isfinite(o.float()).all()
+    # the half result is the float32 result of the rounded inputs, rounded once
+    exact = cls()(grey.to(dtype).float(), sparse.to(dtype).float())[0].to(dtype)
+    assert torch.equal(out[0], exact)
+
+
+@pytest.mark.parametrize("cls", ALL, ids=lambda c: c.__name__)
+@pytest.mark.parametrize("shape", [(1, 1, 0, 5), (1, 1, 4, 0), (0, 1, 4, 4)])
+def test_empty_images_are_refused(cls, shape):
+    with pytest.raises(ValueError, match="empty"):
+        cls()(torch.zeros(shape), torch.zeros(shape))
+
+
+def test_depths_beyond_any_sensor_are_refused():
+    grey, sparse = torch.rand(1, 1, 16, 16), torch.zeros(1, 1, 16, 16)
+    sparse[..., ::4, ::4] = 3e38
+    with pytest.raises(ValueError, match="16 pixels beyond 100000 m"):
+        GPDensifier()(grey, sparse)
