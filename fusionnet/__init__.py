@@ -1,7 +1,17 @@
 """fusionnet: LiDAR + wide-angle camera fusion with uncertainty (De Silva et al., Sensors 2018).
 
 Subpackages follow the data flow ``geometry -> densify -> fsd/ogm -> metrics``;
-``data`` holds readers and the scenario simulator.
+``data`` holds readers and the scenario simulator. ``fusionnet.Pipeline`` runs every step on one
+frame (imported on first use, so the command-line tools start fast).
 """
 
 __version__ = "0.1.0"
+__all__ = ["Pipeline", "PipelineOutput", "__version__"]
+
+
+def __getattr__(name: str):
+    if name in ("Pipeline", "PipelineOutput"):
+        from fusionnet import pipeline
+
+        return getattr(pipeline, name)
+    raise AttributeError(f"module 'fusionnet' has no attribute {name!r}")

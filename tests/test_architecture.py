@@ -19,6 +19,7 @@ LAYERS = {
     "ogm": 3,
     "viz": 4,
     "train": 5,
+    "pipeline": 5,
     "eval": 6,
     "cli": 7,
 }

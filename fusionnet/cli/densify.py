@@ -29,7 +29,7 @@ from fusionnet.cli.errors import run_reporting_user_errors
 from fusionnet.config import CONFIG_DIR, register_resolvers, resolve_threads
 from fusionnet.data.budget import load_npz
 from fusionnet.data.frame import Frame
-from fusionnet.data.sequence import Sequence
+from fusionnet.data.sequence import Sequence, remove_stale
 from fusionnet.densify.threads import keep_freed_memory
 
 
@@ -64,7 +64,7 @@ def _single(items: list[dict]) -> dict:
 
 def write_npz_atomic(path: Path, **arrays: np.ndarray) -> Path:
     """``np.savez`` to ``path`` through a temporary file renamed into place."""
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp = path.with_name(f".{path.stem}.partial-{os.getpid()}.npz")
     try:
         with open(tmp, "wb") as fh:
             np.savez(fh, **arrays)  # type: ignore[arg-type]
@@ -152,6 +152,7 @@ def densify_dataset(cfg: DictConfig) -> dict:
     named = [n for n, _ in items if n is not None]
     if len(set(named)) != len(named):
         raise ValueError("frame names are not unique; cannot name one file per frame")
+    remove_stale(out)  # temporaries of killed runs
     before = {p.name: (p.stat().st_mtime_ns, provenance(p)) for p in out.glob("*.npz")}
     dhash = densifier_hash(cfg.densifier)
     loader = torch.utils.data.DataLoader(FrameInputs(items), batch_size=1, collate_fn=_single)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 from pathlib import Path
 
@@ -253,6 +254,35 @@ def _load_npz(path: Path, max_bytes: int, keys: tuple[str, ...]) -> dict[str, np
     return load_npz(path, max_bytes, keys)
 
 
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    return True
+
+
+STALE = re.compile(r"^\.(?P<name>.+)\.(?:partial|old)-(?P<pid>\d+)(?:\.[A-Za-z0-9]+)?$")
+
+
+def remove_stale(folder: Path, name: str | None = None) -> list[Path]:
+    """Remove the hidden ``.<name>.partial-<pid>`` / ``.<name>.old-<pid>`` folders and files that
+    killed processes left in ``folder`` (any name when ``name`` is None; those of live processes
+    are kept); returns what was removed."""
+    gone = []
+    for p in Path(folder).glob(".*-*"):
+        m = STALE.match(p.name)
+        if m is None or (name is not None and m["name"] != name):
+            continue
+        pid = int(m["pid"])
+        if pid != os.getpid() and not _alive(pid):
+            shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink(missing_ok=True)
+            gone.append(p)
+    return gone
+
+
 class SequenceWriter:
     """Writes a sequence folder frame by frame, atomically: frames go to a hidden temporary folder
     beside ``root`` and :meth:`close` writes the manifest there and renames it into place, so a run
@@ -275,6 +305,7 @@ class SequenceWriter:
         if self.root.exists() and (not self.root.is_dir() or any(self.root.iterdir())) and not overwrite:
             raise FileExistsError(f"{self.root} exists and is not empty (pass overwrite=true to replace it)")
         self.root.parent.mkdir(parents=True, exist_ok=True)
+        remove_stale(self.root.parent, self.root.name)
         self.tmp = self.root.parent / f".{self.root.name}.partial-{os.getpid()}"
         if self.tmp.exists():
             shutil.rmtree(self.tmp)

@@ -24,7 +24,7 @@ import torch
 
 from fusionnet.data.cloud import json_matrix, read_json
 from fusionnet.data.scenarios import get_scenario
-from fusionnet.data.sequence import Sequence, _lidar_from_npz
+from fusionnet.data.sequence import Sequence, _lidar_from_npz, remove_stale
 from fusionnet.data.simulator import Rig, Simulator
 
 FORMAT = "fusionnet-sweeps"
@@ -86,6 +86,7 @@ def render_history(root: str | Path, dropout: float = 0.0, overwrite: bool = Fal
     frame_times = [float(f.get("lidar_time", 0.0)) for f in m["frames"]]
     times = [float(t) for t in sim.lidar_times() if t <= max(frame_times) + 1e-9]
     times = [t for t in times if min(abs(t - ft) for ft in frame_times) > 1e-6]
+    remove_stale(seq.root, "sweeps")
     tmp = seq.root / f".sweeps.partial-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()

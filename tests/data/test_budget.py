@@ -226,3 +226,23 @@ def test_budget_limits_are_overridable(tmp_path, monkeypatch):
     monkeypatch.delenv("FUSIONNET_MAX_POINTS")
     assert _lidar_from_npz(p)[0].shape == (1000, 3)
     assert os.environ.get("FUSIONNET_MAX_POINTS") is None
+
+
+def test_stale_temporaries_of_killed_runs_are_removed(tmp_path):
+    from fusionnet.data.sequence import SequenceWriter
+    from fusionnet.geometry.equirectangular import EquirectangularCamera
+    from fusionnet.geometry.extrinsics import Extrinsics
+
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        for pid in (dead.pid, live.pid):
+            (tmp_path / f".seq.partial-{pid}" / "images").mkdir(parents=True)
+        (tmp_path / f".other.partial-{dead.pid}").mkdir()
+        w = SequenceWriter(tmp_path / "seq", EquirectangularCamera(8, 4), Extrinsics(np.eye(4)))
+        w.abort()
+        left = sorted(p.name for p in tmp_path.iterdir())
+        assert left == sorted([f".seq.partial-{live.pid}", f".other.partial-{dead.pid}"])  # live and unrelated kept
+    finally:
+        live.kill()

@@ -1,0 +1,215 @@
+"""One call per frame: an image, its LiDAR sweep and the rig's calibration in, dense depth with its
+variance, the LiDAR memory, the online image detector and the fused free-space probability out.
+
+:class:`Pipeline` holds what a robot keeps between frames (the LiDAR memory and the image detector
+that the LiDAR teaches), so frames must come in time order; :meth:`Pipeline.reset` starts a new
+drive. The steps are the evaluation's (``fusion:probabilistic``): align (project the sweep),
+densify (the GP), the online sources (memory + self-supervised detector), the depth rule with the
+GP's variance, and the per-pixel logistic fusion with weights fitted on the built-in scenarios'
+training rendering (shipped in ``fusionnet/fsd/weights/``; refit them with
+``scripts/export_fusion_weights.py``).
+
+Example:
+    >>> import numpy as np, torch
+    >>> from fusionnet.geometry import EquirectangularCamera, Extrinsics
+    >>> pipe = Pipeline(EquirectangularCamera(128, 64), Extrinsics(torch.eye(4)), h_l=0.6)
+    >>> ring = torch.linspace(0, 6.28, 400)
+    >>> floor = torch.stack((3 * ring.cos(), 3 * ring.sin(), torch.full_like(ring, -0.6)), -1)
+    >>> out = pipe(np.full((64, 128, 3), 128, np.uint8), floor, time=0.0)
+    >>> out.p_free.shape, sorted(out.ms)
+    (torch.Size([64, 128]), ['align', 'densify', 'fusion', 'image', 'memory', 'total'])
+"""
+
+from __future__ import annotations
+
+import math
+import time as clock
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from fusionnet.data.frame import Frame
+from fusionnet.data.sweeps import Sweep
+from fusionnet.densify import GPDensifier, SpatialGreyKernel
+from fusionnet.densify.threads import one_thread
+from fusionnet.fsd.fusion_model import FusionModel, depth_logit
+from fusionnet.fsd.online import OnlineFreeSpace
+from fusionnet.geometry.camera import CameraModel
+from fusionnet.geometry.extrinsics import Extrinsics
+from fusionnet.geometry.lidar import VLP16, LidarModel
+from fusionnet.ogm.grid import GridSpec
+from fusionnet.ogm.memory import MemoryGrid
+
+WEIGHTS = Path(__file__).resolve().parent / "fsd" / "weights"
+FUSIONS = ("calibrated", "safe")
+MEMORY = {"window": 3.0, "tau": 1.5, "obstacle_height": 0.10, "l_occ": 2.0, "l_free": -1.0, "free_height": 0.15}
+SELFSUP = {"per_frame": 3000, "buffer_frames": 8, "bank": 2048, "k": 15, "stride": 2}
+"""The online settings of ``configs/ogm/default.yaml`` (a test checks they agree)."""
+
+
+def default_densifier() -> GPDensifier:
+    """The GP of ``configs/densifier/gp.yaml`` (spatial x grey kernel)."""
+    kernel = SpatialGreyKernel(k_p=22.4, k_i=0.00144, outputscale=3.06)
+    return GPDensifier(kernel, noise_std=0.06, noise_floor=0.03, patch_size=16, context=8, chunk_size=128)
+
+
+def shipped_fusion(name: str = "calibrated") -> FusionModel:
+    """The shipped fusion weights: ``calibrated`` (P(free) as fitted) or ``safe`` (hazard pixels
+    weighted up until at most 5 % of them were called free on the training rendering)."""
+    if name not in FUSIONS:
+        raise ValueError(f"unknown fusion {name!r}; shipped: {list(FUSIONS)}")
+    return FusionModel.load(WEIGHTS / f"fusion_{name}.json")
+
+
+@dataclass
+class PipelineOutput:
+    """One frame's results, all (H, W) on the pipeline's device.
+
+    Attributes:
+        sparse: LiDAR depth projected into the camera (0 = no return).
+        depth, variance: the densifier's depth and posterior variance (None without one).
+        memory: the LiDAR memory's occupancy log-odds at each pixel's floor cell.
+        p_image: the online image detector's P(free) (0.5 before it has learnt anything).
+        p_free: the fused P(free); ``free`` = ``p_free > threshold``.
+        zone: 0 blind spot, 1 beam band, 2 farther, -1 not floor (the ray misses the floor).
+        grid: the memory grid (X, Y) around the robot at this frame.
+        ms: milliseconds per stage (align, densify, memory, image, fusion) and total.
+    """
+
+    sparse: torch.Tensor
+    depth: torch.Tensor
+    variance: torch.Tensor | None
+    memory: torch.Tensor
+    p_image: torch.Tensor
+    p_free: torch.Tensor
+    free: torch.Tensor
+    zone: torch.Tensor
+    grid: MemoryGrid
+    ms: dict[str, float]
+
+
+class Pipeline:
+    """Free space per frame for one camera + LiDAR rig (module doc).
+
+    Args:
+        camera, extrinsics: the camera model and the LiDAR -> camera transform.
+        h_l: LiDAR height above the floor (m). h_c: camera height (default: h_l plus the camera
+            centre's height in the LiDAR frame).
+        lidar: the LiDAR model (its lowest beam sets the blind spot); default VLP-16 at ``h_l``.
+        densifier: ``forward(grey, sparse) -> (depth, variance | None)``; default the GP.
+        fusion: a :class:`FusionModel` or a shipped name (``calibrated``, ``safe``).
+        online: an :class:`OnlineFreeSpace` (default: the evaluation's settings on a 0.1 m, 20 m grid).
+        tau: the depth rule's floor tolerance (m). threshold: the decision probability.
+        device: where the tensors live (``cpu`` or ``cuda``).
+    """
+
+    def __init__(
+        self,
+        camera: CameraModel,
+        extrinsics: Extrinsics,
+        h_l: float,
+        h_c: float | None = None,
+        lidar: LidarModel | None = None,
+        densifier=None,
+        fusion: FusionModel | str = "calibrated",
+        online: OnlineFreeSpace | None = None,
+        tau: float = 0.05,
+        threshold: float = 0.5,
+        device: str | torch.device = "cpu",
+    ):
+        if not isinstance(camera, CameraModel) or not isinstance(extrinsics, Extrinsics):
+            raise TypeError("camera must be a CameraModel and extrinsics an Extrinsics")
+        if not (math.isfinite(h_l) and h_l > 0):
+            raise ValueError(f"h_l must be a positive height in metres, got {h_l!r}")
+        if not 0.0 < threshold < 1.0:
+            raise ValueError(f"threshold must lie in (0, 1), got {threshold!r}")
+        self.camera, self.extrinsics, self.h_l = camera, extrinsics, float(h_l)
+        self.h_c = float(h_l + float(extrinsics.camera_centre[2])) if h_c is None else float(h_c)
+        if not (math.isfinite(self.h_c) and self.h_c > 0):
+            raise ValueError(f"h_c must be a positive height in metres, got {self.h_c!r}")
+        self.lidar = replace(lidar or VLP16, mount_height=self.h_l)
+        self.device = torch.device(device)
+        self.densifier = (densifier if densifier is not None else default_densifier()).to(self.device)
+        self.fusion = shipped_fusion(fusion) if isinstance(fusion, str) else fusion
+        self._online = online
+        self.online = online or self._default_online()
+        self.tau, self.threshold = float(tau), float(threshold)
+        self.frames = 0
+
+    def _default_online(self) -> OnlineFreeSpace:
+        return OnlineFreeSpace(
+            GridSpec(0.1, 20.0), self.h_l, self.lidar.blind_spot_range(), dict(MEMORY), dict(SELFSUP)
+        )
+
+    def reset(self) -> None:
+        """Forget the memory and what the image detector learnt (a new drive)."""
+        if self._online is not None:
+            raise RuntimeError("reset() rebuilds the default online state; build a new Pipeline for a custom one")
+        self.online = self._default_online()
+        self.frames = 0
+
+    def __call__(
+        self,
+        image: np.ndarray,
+        points: torch.Tensor | np.ndarray,
+        time: float | None = None,
+        pose: np.ndarray | None = None,
+        sweeps: list[Sweep] | tuple = (),
+    ) -> PipelineOutput:
+        """One frame: ``image`` (H, W, 3) uint8 RGB, ``points`` (N, 3) in the LiDAR frame, its
+        ``time`` (s; default 0.1 s after the previous frame) and ``pose`` (4 x 4 world-from-LiDAR;
+        default identity: a robot that does not move), with the LiDAR-only ``sweeps`` since the
+        previous frame (optional, in time order)."""
+        pts = torch.as_tensor(points)
+        if pts.ndim != 2 or pts.shape[-1] != 3 or not pts.is_floating_point():
+            raise ValueError(f"points must be a float (N, 3) array, got {tuple(pts.shape)} {pts.dtype}")
+        img = np.asarray(image)
+        if img.shape != (self.camera.height, self.camera.width, 3) or img.dtype != np.uint8:
+            raise ValueError(
+                f"image must be ({self.camera.height}, {self.camera.width}, 3) uint8 RGB (the camera's size), "
+                f"got {img.shape} {img.dtype}"
+            )
+        t = (0.0 if self.frames == 0 else self.online.last_time + 0.1) if time is None else float(time)
+        if not math.isfinite(t):
+            raise ValueError(f"time must be a finite number of seconds, got {time!r}")
+        pose = np.eye(4) if pose is None else np.asarray(pose, dtype=np.float64)
+        if pose.shape != (4, 4) or not np.isfinite(pose).all():
+            raise ValueError(f"pose must be a finite 4 x 4 matrix, got shape {pose.shape}")
+        frame = Frame(pts.float().to(self.device), img, self.camera, self.extrinsics, pose=pose, camera_pose=pose,
+                      lidar_time=t, camera_time=t, h_l=self.h_l, h_c=self.h_c, name=f"frame{self.frames}")  # fmt: skip
+        return self.run(frame, sweeps)
+
+    def run(self, frame: Frame, sweeps: list[Sweep] | tuple = ()) -> PipelineOutput:
+        """One :class:`~fusionnet.data.frame.Frame` (its ``pose`` and ``lidar_time`` are used) with the
+        LiDAR-only sweeps since the previous frame; the frame's own sweep is added here."""
+        ms: dict[str, float] = {}
+        t0 = clock.perf_counter()
+        sparse = frame.sparse.to(self.device)
+        grey = frame.grey.to(self.device)
+        t1 = clock.perf_counter()
+        with torch.inference_mode():
+            depth, var = self.densifier(grey[None, None], sparse[None, None])
+        depth, var = depth[0, 0], None if var is None else var[0, 0]
+        t2 = clock.perf_counter()
+        own = Sweep(frame.lidar_time, frame.pose, frame.points)
+        history = [s for s in sweeps if s.time < frame.lidar_time - 1e-9]
+        with one_thread(self.device):  # the same result on any number of threads
+            src = self.online.step(frame, [*history, own])
+        t3 = clock.perf_counter()
+        noise = getattr(self.densifier, "predictive_noise_var", 0.0)
+        noise = float(noise) if not isinstance(noise, torch.Tensor) else float(noise.detach())
+        sources = {
+            "memory": src.memory,
+            "image": src.image,
+            "depth": depth_logit(depth, var, noise, frame.camera, self.h_c, self.tau),
+        }
+        p = self.fusion.probability(sources, src.zone)
+        t4 = clock.perf_counter()
+        ms.update(align=(t1 - t0) * 1e3, densify=(t2 - t1) * 1e3, memory=src.ms_memory, image=src.ms_image,
+                  fusion=(t4 - t3) * 1e3, total=(t4 - t0) * 1e3)  # fmt: skip
+        self.frames += 1
+        return PipelineOutput(
+            sparse, depth, var, src.memory, src.p_image, p, p > self.threshold, src.zone, src.grid, ms
+        )

@@ -1,0 +1,86 @@
+"""``fusionnet.Pipeline``: the evaluation's ``fusion:probabilistic`` as one call per frame."""
+
+import numpy as np
+import pytest
+import torch
+import yaml
+from hydra import compose, initialize_config_dir
+from hydra.utils import instantiate
+
+from fusionnet import Pipeline
+from fusionnet.config import CONFIG_DIR, PROJECT_ROOT
+from fusionnet.data.sequence import Sequence
+from fusionnet.data.simulate import simulate_sequence
+from fusionnet.data.sweeps import render_history, sequence_sweeps
+from fusionnet.eval.context import FrameContext, SequenceState
+from fusionnet.eval.online_methods import ProbabilisticFusion
+from fusionnet.pipeline import MEMORY, SELFSUP, default_densifier, shipped_fusion
+from fusionnet.train.detectors import Detectors
+from fusionnet.train.fusion import sweeps_between
+
+
+@pytest.fixture(scope="module")
+def seq(tmp_path_factory):
+    root = simulate_sequence(6, tmp_path_factory.mktemp("s") / "s6", frames=4, width=128, height=64, progress=False)
+    render_history(root)
+    return Sequence(root)
+
+
+def test_defaults_are_the_shipped_configs():
+    online = yaml.safe_load((PROJECT_ROOT / "configs" / "ogm" / "default.yaml").read_text())["online"]
+    assert {k: v for k, v in online["memory"].items() if k != "obstacle_height"} == {
+        k: v for k, v in MEMORY.items() if k != "obstacle_height"
+    }
+    assert MEMORY["obstacle_height"] == yaml.safe_load((PROJECT_ROOT / "configs/ogm/default.yaml").read_text())[
+        "obstacle_height"
+    ]
+    assert online["selfsup"] == SELFSUP
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        gp = instantiate(compose("eval", overrides=["densifier=gp"]).densifier)
+    ref = default_densifier()
+    assert str(gp) == str(ref) and all(torch.equal(a, b) for a, b in zip(gp.state_dict().values(), ref.state_dict().values()))
+
+
+def test_pipeline_equals_the_evaluation_path(seq):
+    """The same P(free) as the evaluation's rows, frame after frame (state carried across calls)."""
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose("eval", overrides=["method=[fusion_probabilistic]"])
+    method = instantiate(cfg.method.fusion_probabilistic)
+    assert isinstance(method, ProbabilisticFusion)
+    method.models = {"calibrated": shipped_fusion("calibrated"), "safe": shipped_fusion("safe")}
+    sweeps = sequence_sweeps(seq)
+    state = SequenceState(sweeps)
+    frames = seq.frames()
+    pipe = Pipeline(frames[0].camera, frames[0].extrinsics, h_l=frames[0].h_l, h_c=frames[0].h_c)
+    last = -np.inf
+    for f in frames:
+        ctx = FrameContext(f, {"gp": default_densifier()}, Detectors(), sequence=state)
+        ref = method.masks(ctx)
+        mine = pipe.run(f, [s for s in sweeps_between(sweeps, last, f.lidar_time) if s.frame is None])
+        last = f.lidar_time
+        assert torch.allclose(mine.p_free, ctx.probabilities["fusion:probabilistic"], atol=1e-6)
+        assert torch.equal(mine.free, ref["fusion:probabilistic"])
+        assert set(mine.ms) == {"align", "densify", "memory", "image", "fusion", "total"}
+    assert (mine.zone == 0).any() and mine.variance is not None and (mine.variance > 0).all()
+
+
+def test_plain_call_and_bad_input(seq):
+    f = seq.load(0)
+    pipe = Pipeline(f.camera, f.extrinsics, h_l=f.h_l, fusion="safe")
+    out = pipe(f.rgb, f.points.numpy(), time=0.0, pose=f.pose)
+    assert out.p_free.shape == f.grey.shape and out.free.dtype == torch.bool
+    assert 0 <= float(out.p_free.min()) and float(out.p_free.max()) <= 1
+    with pytest.raises(ValueError, match="image must be"):
+        pipe(f.rgb[:10], f.points, time=0.1)
+    with pytest.raises(ValueError, match=r"points must be a float \(N, 3\)"):
+        pipe(f.rgb, f.points[:, :2], time=0.1)
+    with pytest.raises(ValueError, match="time order"):
+        pipe(f.rgb, f.points, time=-1.0)
+    with pytest.raises(ValueError, match="pose must be"):
+        pipe(f.rgb, f.points, time=0.2, pose=np.eye(3))
+    with pytest.raises(ValueError, match="unknown fusion"):
+        Pipeline(f.camera, f.extrinsics, h_l=0.6, fusion="bold")
+    with pytest.raises(ValueError, match="h_l must be"):
+        Pipeline(f.camera, f.extrinsics, h_l=float("nan"))
+    pipe.reset()
+    assert pipe(f.rgb, f.points, time=-1.0).p_free.shape == f.grey.shape  # a new drive starts anywhere
