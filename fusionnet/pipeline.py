@@ -150,6 +150,19 @@ class Pipeline:
         self.online = self._default_online()
         self.frames = 0
 
+    def add_sweep(self, points: torch.Tensor | np.ndarray, time: float, pose: np.ndarray | None = None) -> float:
+        """Feed a LiDAR-only sweep (one without an image) into the memory as it arrives, so the
+        frame that follows does not pay for it; returns the milliseconds it took."""
+        pts = torch.as_tensor(points)
+        if pts.ndim != 2 or pts.shape[-1] != 3 or not pts.is_floating_point():
+            raise ValueError(f"points must be a float (N, 3) array, got {tuple(pts.shape)} {pts.dtype}")
+        if not math.isfinite(float(time)) or float(time) < self.online.last_time:
+            raise ValueError(f"sweeps must come in time order after the last frame, got time {time!r}")
+        t0 = clock.perf_counter()
+        with one_thread(self.device):
+            self.online.memory.add(pts.float().to(self.device), np.eye(4) if pose is None else pose, float(time))
+        return (clock.perf_counter() - t0) * 1e3
+
     def __call__(
         self,
         image: np.ndarray,

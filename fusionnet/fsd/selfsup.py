@@ -29,6 +29,10 @@ MIN_SPREAD = 0.02
 """Floor of a feature's standardising spread (a feature constant on the first frames stays tame)."""
 
 
+VOTE_CHUNK = 256
+"""Query pixels per distance block of the vote (a block of 256 x bank distances stays in cache:
+about 1.3x faster than 8192 on one core, the same neighbours)."""
+
 SCALES = (3, 5, 9, 17, 33)
 """Box sizes (pixels) of the metric-window statistics; each pixel takes the one nearest its window."""
 
@@ -163,8 +167,8 @@ class SelfSupervisedDetector:
         xb, yb, mu, sd = (t.to(feats.device) for t in self._bank)
         q = ((feats.float() - mu) / sd).clamp(-CLIP, CLIP)
         out = []
-        for s in range(0, q.shape[0], 8192):
-            d = torch.cdist(q[s : s + 8192], xb)
+        for s in range(0, q.shape[0], VOTE_CHUNK):
+            d = torch.cdist(q[s : s + VOTE_CHUNK], xb)
             nf = yb[d.topk(self.k, dim=1, largest=False).indices].sum(1)
             out.append(torch.log((nf + 0.5) / (self.k - nf + 0.5)))
         return torch.cat(out) if out else q.new_zeros(0)

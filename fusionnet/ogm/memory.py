@@ -63,16 +63,25 @@ def check_evidence(obstacle_height: float, l_occ: float, l_free: float, free_hei
             raise ValueError(f"memory {name} must be a finite number {rule}, got {v!r}")
 
 
-def warp_grid(grid: torch.Tensor, spec: GridSpec, past_from_now: np.ndarray, h_l: float) -> torch.Tensor:
+def warp_grid(
+    grid: torch.Tensor, spec: GridSpec, past_from_now: np.ndarray, h_l: float, floor: torch.Tensor | None = None
+) -> torch.Tensor:
     """A grid (X, Y) of an earlier sweep seen from now: each current cell centre (on the floor) is
     moved by the 4x4 ``past_from_now`` into the earlier LiDAR frame and takes that cell's value
-    (nearest cell; 0 outside the earlier grid)."""
-    c = spec.centres(dtype=torch.float64, device=grid.device).reshape(-1, 2)
-    m = torch.as_tensor(past_from_now, dtype=torch.float64, device=grid.device)
-    p = torch.cat((c, torch.full_like(c[:, :1], -h_l)), 1) @ m[:3, :3].T + m[:3, 3]
-    i, j, inside = spec.cell_of(p[:, :2])
+    (nearest cell; 0 outside the earlier grid). ``floor``: :func:`floor_centres` (computed if None)."""
+    if floor is None:
+        floor = floor_centres(spec, h_l, grid.device)
+    m = torch.as_tensor(np.asarray(past_from_now, dtype=np.float64)[:2], device=grid.device)
+    p = floor @ m[:, :3].T + m[:, 3]
+    i, j, inside = spec.cell_of(p)
     out = grid.reshape(-1)[i * spec.cells + j]
     return torch.where(inside, out, torch.zeros_like(out)).view_as(grid)
+
+
+def floor_centres(spec: GridSpec, h_l: float, device=None) -> torch.Tensor:
+    """The cell centres on the floor in the LiDAR frame (X * Y, 3) float64."""
+    c = spec.centres(dtype=torch.float64, device=device).reshape(-1, 2)
+    return torch.cat((c, torch.full_like(c[:, :1], -h_l)), 1)
 
 
 @dataclass
@@ -113,6 +122,7 @@ class LidarMemory:
         self.sweep_args = {"obstacle_height": obstacle_height, "l_occ": l_occ, "l_free": l_free}
         self.sweep_args["free_height"] = free_height
         self._sweeps: list[tuple[float, np.ndarray, torch.Tensor]] = []
+        self._floor: torch.Tensor | None = None
 
     def __len__(self) -> int:
         return len(self._sweeps)
@@ -137,11 +147,13 @@ class LidarMemory:
         lo = torch.zeros(n, n, dtype=torch.float32, device=dev)
         age = torch.full((n, n), math.inf, dtype=torch.float32, device=dev)
         now = np.asarray(pose, dtype=np.float64)
+        if self._floor is None or self._floor.device != lo.device:
+            self._floor = floor_centres(self.spec, self.h_l, lo.device)
         for t, p, grid in self._sweeps:
             a = time - t
             if a < -1e-9 or a > self.window + 1e-9:
                 continue
-            g = warp_grid(grid, self.spec, np.linalg.solve(p, now), self.h_l)
+            g = warp_grid(grid, self.spec, np.linalg.solve(p, now), self.h_l, self._floor)
             lo = lo + math.exp(-max(a, 0.0) / self.tau) * g
             age = torch.where(g != 0, torch.clamp(age, max=max(a, 0.0)), age)
         return MemoryGrid(lo.clamp(-self.clamp, self.clamp), age)

@@ -1,0 +1,151 @@
+#!/usr/bin/env python
+"""Benchmark :class:`fusionnet.Pipeline` per frame: ms per stage (align, densify, memory, image,
+fusion) and in total, median and p95 over the frames, printed as a table and written as JSON.
+
+Frames:
+  scenario  the built-in scenarios' 512 x 256 test rendering (seed 0), every frame in order with the
+            LiDAR-only sweeps between them (the first frame of each sequence is a warm-up, not counted)
+  kitti     KITTI object frame 000000 (1224 x 370, HDL-64E), run --repeats times as a static robot
+
+LiDAR-only sweeps between the frames are fed to ``Pipeline.add_sweep`` as they arrive (timed
+apart: a robot processes them before the next image). Beside each scenario frame the evaluation's
+path (``FrameContext`` + ``ProbabilisticFusion``, the ``fusion:probabilistic`` row of
+``fusionnet-eval``) runs on the same frame in the same process, so the ratio pipeline / evaluation
+is measured on one machine at one time.
+
+Usage: python scripts/bench_pipeline.py [--scenarios 1 2 3 4 5 6] [--repeats 10] [--threads 2]
+       [--out outputs/bench_pipeline.json] [--device cpu|cuda]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "scripts"))
+
+from write_docs import commit, machine  # noqa: E402
+
+STAGES = ("align", "densify", "memory", "image", "fusion", "total")
+
+
+def pct(values: list[float], q: float) -> float:
+    return float(np.percentile(np.asarray(values), q)) if values else float("nan")
+
+
+def scenario_runs(scenarios: list[int], device: str) -> tuple[dict[str, list[float]], list[float], list[float]]:
+    from hydra import compose, initialize_config_dir
+    from hydra.utils import instantiate
+
+    from fusionnet import Pipeline
+    from fusionnet.config import CONFIG_DIR
+    from fusionnet.eval.context import FrameContext, SequenceState
+    from fusionnet.pipeline import default_densifier, shipped_fusion
+    from fusionnet.train.detectors import Detectors
+    from fusionnet.train.fusion import sweeps_between
+
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose("eval", overrides=["method=[fusion_probabilistic]"])
+    dm = instantiate(cfg.data.datamodule)
+    dm.prepare_data()
+    stages: dict[str, list[float]] = {s: [] for s in STAGES}
+    evaluation: list[float] = []
+    sweep_ms: list[float] = []
+    for s in scenarios:
+        frames = dm.scenario_frames(s, cfg.data.test_seed)
+        sweeps = dm.sweeps(s, cfg.data.test_seed)
+        method = instantiate(cfg.method.fusion_probabilistic)
+        method.models = {"calibrated": shipped_fusion("calibrated"), "safe": shipped_fusion("safe")}
+        state, gp = SequenceState(sweeps), default_densifier()
+        f0 = frames[0]
+        pipe = Pipeline(f0.camera, f0.extrinsics, h_l=f0.h_l, h_c=f0.h_c, device=device)
+        last = -np.inf
+        for k, f in enumerate(frames):
+            history = [w for w in sweeps_between(sweeps, last, f.lidar_time) if w.frame is None]
+            last = f.lidar_time
+            between = [pipe.add_sweep(w.points, w.time, w.pose) for w in history]  # as they arrive
+            out = pipe.run(f)
+            t0 = time.perf_counter()
+            method.masks(FrameContext(f, {"gp": gp}, Detectors(), sequence=state))
+            t_eval = (time.perf_counter() - t0) * 1e3
+            if k == 0:
+                continue  # warm-up: first allocations, first kernel plans
+            for name in STAGES:
+                stages[name].append(out.ms[name])
+            evaluation.append(t_eval)
+            sweep_ms.extend(between)
+        print(f"scenario {s}: {len(frames)} frames", file=sys.stderr)
+    return stages, evaluation, sweep_ms
+
+
+def kitti_runs(repeats: int, device: str) -> dict[str, list[float]]:
+    from fusionnet import Pipeline
+    from fusionnet.config import shared_data_dir
+    from fusionnet.data.kitti import read_kitti_object_frame
+
+    f = read_kitti_object_frame(shared_data_dir() / "kitti_object_3frames/data/object/training", "000000")
+    pipe = Pipeline(f.camera, f.extrinsics, h_l=1.73, lidar=None, device=device)
+    stages: dict[str, list[float]] = {s: [] for s in STAGES}
+    for k in range(repeats + 1):
+        out = pipe(f.rgb, f.points, time=0.1 * k)
+        if k:
+            for name in STAGES:
+                stages[name].append(out.ms[name])
+    print(f"kitti: {f.rgb.shape[1]}x{f.rgb.shape[0]}, {len(f.points)} points", file=sys.stderr)
+    return stages
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenarios", type=int, nargs="*", default=[1, 2, 3, 4, 5, 6])
+    ap.add_argument("--repeats", type=int, default=10)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--out", type=Path, default=ROOT / "outputs" / "bench_pipeline.json")
+    a = ap.parse_args(argv)
+    torch.set_num_threads(a.threads)
+    scen, evaluation, sweep_ms = (
+        scenario_runs(a.scenarios, a.device) if a.scenarios else ({s: [] for s in STAGES}, [], [])
+    )
+    kitti = kitti_runs(a.repeats, a.device) if a.repeats else {s: [] for s in STAGES}
+    rows = {"scenario 512x256": scen, "kitti 1224x370": kitti}
+    print(f"| frames | n | {' | '.join(f'{s} median / p95 (ms)' for s in STAGES)} |")
+    print(f"|---|---|{'---|' * len(STAGES)}")
+    for name, st in rows.items():
+        cells = [f"{statistics.median(st[s]):.0f} / {pct(st[s], 95):.0f}" if st[s] else "-" for s in STAGES]
+        print(f"| {name} | {len(st['total'])} | {' | '.join(cells)} |")
+    if evaluation:
+        ratio = [p / e for p, e in zip(scen["total"], evaluation, strict=True)]
+        print(f"\nevaluation path (fusion:probabilistic row) on the same scenario frames: median "
+              f"{statistics.median(evaluation):.0f} ms, p95 {pct(evaluation, 95):.0f} ms; pipeline / evaluation "
+              f"median {statistics.median(ratio):.2f}")  # fmt: skip
+    if sweep_ms:
+        print(f"LiDAR-only sweeps between frames (Pipeline.add_sweep, off the frames' path): {len(sweep_ms)}, "
+              f"median {statistics.median(sweep_ms):.0f} ms, p95 {pct(sweep_ms, 95):.0f} ms each")  # fmt: skip
+    info = {
+        "date": datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"),
+        "machine": machine(),
+        "commit": commit(),
+        "threads": a.threads,
+        "device": a.device,
+        "stages_ms": rows,
+        "evaluation_ms": evaluation,
+        "sweep_ms": sweep_ms,
+    }
+    a.out.parent.mkdir(parents=True, exist_ok=True)
+    a.out.write_text(json.dumps(info, indent=1))
+    print(f"\nwrote {a.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
