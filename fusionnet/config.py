@@ -11,20 +11,33 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-PROJECT_ROOT = Path(__file__).resolve().parent.parent
-CONFIG_DIR = PROJECT_ROOT / "configs"
+SOURCE_ROOT = Path(__file__).resolve().parent.parent
+SOURCE_TREE = (SOURCE_ROOT / "pyproject.toml").is_file() and (SOURCE_ROOT / "configs").is_dir()
+"""True in a checkout (an editable install); False when installed from a wheel."""
+PROJECT_ROOT = SOURCE_ROOT
+CONFIG_DIR = SOURCE_ROOT / "configs" if SOURCE_TREE else Path(__file__).resolve().parent / "configs"
+"""The Hydra configs: the checkout's ``configs/``, or the copy inside an installed wheel."""
+
+
+def work_root() -> Path:
+    """Where ``outputs/`` goes: ``$FUSIONNET_HOME`` if set, else the checkout (a source tree), else
+    the current directory (an installed wheel)."""
+    env = os.environ.get("FUSIONNET_HOME")
+    if env:
+        return Path(env)
+    return SOURCE_ROOT if SOURCE_TREE else Path.cwd()
 
 
 def shared_data_dir() -> Path:
-    """``$FUSIONNET_DATA`` if set, else ``<project>/../shared/data``."""
+    """``$FUSIONNET_DATA`` if set, else ``<checkout>/../shared/data``."""
     env = os.environ.get("FUSIONNET_DATA")
-    return Path(env) if env else PROJECT_ROOT.parent / "shared" / "data"
+    return Path(env) if env else SOURCE_ROOT.parent / "shared" / "data"
 
 
 def register_resolvers() -> None:
-    """``${fusionnet.root:}`` and ``${fusionnet.data:}`` for the Hydra configs."""
+    """``${fusionnet.root:}`` (:func:`work_root`) and ``${fusionnet.data:}`` for the Hydra configs."""
     if not OmegaConf.has_resolver("fusionnet.root"):
-        OmegaConf.register_new_resolver("fusionnet.root", lambda: str(PROJECT_ROOT))
+        OmegaConf.register_new_resolver("fusionnet.root", lambda: str(work_root()))
     if not OmegaConf.has_resolver("fusionnet.data"):
         OmegaConf.register_new_resolver("fusionnet.data", lambda: str(shared_data_dir()))
 
@@ -151,7 +164,9 @@ def check_number(
     if high is not None:
         bounds.append(f"<= {high:g}")
     want = f"{name} must be {kind}" + (f" {' and '.join(bounds)}" if bounds else "") + (" or null" if optional else "")
-    if isinstance(value, bool) or not isinstance(value, int | float):
+    if isinstance(value, bool):
+        raise ValueError(f"{want}, got {value!r}")
+    if not isinstance(value, int | float):
         try:  # numpy / torch scalars
             value = value.item()
         except AttributeError:

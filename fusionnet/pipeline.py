@@ -194,6 +194,14 @@ class Pipeline:
                       lidar_time=t, camera_time=t, h_l=self.h_l, h_c=self.h_c, name=f"frame{self.frames}")  # fmt: skip
         return self.run(frame, sweeps)
 
+    def advance(self, frame: Frame, sweeps: list[Sweep] | tuple = ()) -> None:
+        """Step the memory and the image detector through ``frame`` without densifying or fusing (a
+        resumed run replays the frames it wrote before, so the state it continues from is the same)."""
+        own = Sweep(frame.lidar_time, frame.pose, frame.points)
+        with one_thread(self.device):
+            self.online.step(frame, [*[s for s in sweeps if s.time < frame.lidar_time - 1e-9], own])
+        self.frames += 1
+
     def run(self, frame: Frame, sweeps: list[Sweep] | tuple = ()) -> PipelineOutput:
         """One :class:`~fusionnet.data.frame.Frame` (its ``pose`` and ``lidar_time`` are used) with the
         LiDAR-only sweeps since the previous frame; the frame's own sweep is added here."""

@@ -20,8 +20,17 @@ def _run(*args, env=None):
         (("fusionnet-eval", "data=sequence", "data.path=/nonexistent/seq", "hydra.run.dir=/tmp/fn_err"), "manifest"),
         (("fusionnet-simulate", "scenario=1.9", "out=/tmp/fn_err_sim", "hydra.run.dir=/tmp/fn_err"), "scenario"),
         (("fusionnet-eval", "threads=two", "hydra.run.dir=/tmp/fn_err"), "threads must be"),
-        (("fusionnet-densify", "data=sequence", "data.path=/nonexistent", "out=/tmp/fn_err_d", "threads=0",
-          "hydra.run.dir=/tmp/fn_err"), "threads must be"),  # fmt: skip
+        (
+            (
+                "fusionnet-densify",
+                "data=sequence",
+                "data.path=/nonexistent",
+                "out=/tmp/fn_err_d",
+                "threads=0",
+                "hydra.run.dir=/tmp/fn_err",
+            ),
+            "threads must be",
+        ),  # fmt: skip
     ],
 )
 def test_user_error_is_one_line(cmd, needle):

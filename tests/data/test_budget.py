@@ -51,7 +51,9 @@ def zeros_npz(path, members: dict[str, int]):
 def png_header(width, height) -> bytes:
     ihdr = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
     chunk = lambda kind, data: struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))  # noqa: E731
-    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"\0" * 1000)) + chunk(b"IEND", b"")
+    return (
+        b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"\0" * 1000)) + chunk(b"IEND", b"")
+    )
 
 
 def test_headers_read_without_loading(tmp_path):
@@ -87,7 +89,8 @@ def test_image_headers(tmp_path):
 
 
 def test_ascii_pcd_integers_are_range_checked(tmp_path):
-    head = "VERSION .7\nFIELDS x y z ring\nSIZE 4 4 4 {s}\nTYPE F F F {t}\nCOUNT 1 1 1 1\nWIDTH 2\nHEIGHT 1\nPOINTS 2\nDATA ascii\n"
+    head = "VERSION .7\nFIELDS x y z ring\nSIZE 4 4 4 {s}\nTYPE F F F {t}\nCOUNT 1 1 1 1\n"
+    head += "WIDTH 2\nHEIGHT 1\nPOINTS 2\nDATA ascii\n"
     cases = [(1, "U", "300"), (1, "U", "-1"), (4, "U", "1e12"), (2, "I", "2.5"), (1, "I", "200")]
     for size, kind, value in cases:
         (tmp_path / "a.pcd").write_text(head.format(s=size, t=kind) + f"1 2 3 7\n1 2 3 {value}\n")
@@ -101,7 +104,9 @@ def test_compressed_body_labelled_binary_is_refused(tmp_path):
     n, raw = 3, bytes(3 * 16)
     comp = b"".join(bytes([len(raw[i : i + 32]) - 1]) + raw[i : i + 32] for i in range(0, len(raw), 32))  # LZF literals
     body = np.array([len(comp), len(raw)], "<u4").tobytes() + comp
-    head = f"VERSION .7\nFIELDS x y z ring\nSIZE 4 4 4 4\nTYPE F F F U\nCOUNT 1 1 1 1\nWIDTH {n}\nHEIGHT 1\nPOINTS {n}\n"
+    head = (
+        f"VERSION .7\nFIELDS x y z ring\nSIZE 4 4 4 4\nTYPE F F F U\nCOUNT 1 1 1 1\nWIDTH {n}\nHEIGHT 1\nPOINTS {n}\n"
+    )
     (tmp_path / "c.pcd").write_bytes((head + "DATA binary_compressed\n").encode() + body)
     assert read_pcd(tmp_path / "c.pcd")["x"].tolist() == [0, 0, 0]
     (tmp_path / "b.pcd").write_bytes((head + "DATA binary\n").encode() + body)
@@ -171,7 +176,9 @@ def test_hostile_files_stay_within_200_mb(tmp_path):
         (d / f"img{i}.jpg").write_bytes(b"\xff\xd8" + sof + bytes(rng.integers(0, 255, 100, dtype=np.uint8)))
     for i in range(8):
         head = f"VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH {10**9 + i}\nHEIGHT 1\n"
-        (d / f"cloud{i}.pcd").write_bytes(f"{head}POINTS {10**9 + i}\nDATA {['binary', 'binary_compressed'][i % 2]}\n".encode() + b"\0" * 64)
+        (d / f"cloud{i}.pcd").write_bytes(
+            f"{head}POINTS {10**9 + i}\nDATA {['binary', 'binary_compressed'][i % 2]}\n".encode() + b"\0" * 64
+        )
     files = list(d.iterdir())
     assert len(files) >= 50
     res = subprocess.run([sys.executable, "-c", HOSTILE, str(d)], capture_output=True, text=True, timeout=300)
@@ -192,8 +199,8 @@ def test_densify_records_what_wrote_each_file(tmp_path):
 
     def run(densifier):
         with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
-            cfg = compose("densify", overrides=["data=sequence", f"data.path={seq}", f"out={tmp_path / 'd'}",
-                                                f"densifier={densifier}", "trainer.enable_progress_bar=false"])  # fmt: skip
+            over = ["data=sequence", f"data.path={seq}", f"out={tmp_path / 'd'}", f"densifier={densifier}"]
+            cfg = compose("densify", overrides=[*over, "trainer.enable_progress_bar=false"])
         return densify_dataset(cfg)
 
     n = len(Sequence(seq))

@@ -31,14 +31,17 @@ def test_defaults_are_the_shipped_configs():
     assert {k: v for k, v in online["memory"].items() if k != "obstacle_height"} == {
         k: v for k, v in MEMORY.items() if k != "obstacle_height"
     }
-    assert MEMORY["obstacle_height"] == yaml.safe_load((PROJECT_ROOT / "configs/ogm/default.yaml").read_text())[
-        "obstacle_height"
-    ]
+    assert (
+        MEMORY["obstacle_height"]
+        == yaml.safe_load((PROJECT_ROOT / "configs/ogm/default.yaml").read_text())["obstacle_height"]
+    )
     assert online["selfsup"] == SELFSUP
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
         gp = instantiate(compose("eval", overrides=["densifier=gp"]).densifier)
     ref = default_densifier()
-    assert str(gp) == str(ref) and all(torch.equal(a, b) for a, b in zip(gp.state_dict().values(), ref.state_dict().values()))
+    assert str(gp) == str(ref) and all(
+        torch.equal(a, b) for a, b in zip(gp.state_dict().values(), ref.state_dict().values(), strict=False)
+    )
 
 
 def test_pipeline_equals_the_evaluation_path(seq):

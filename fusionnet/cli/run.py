@@ -1,0 +1,111 @@
+"""``fusionnet-run <sequence> --out <dir>``: stream a sequence folder (a built-in scenario or an
+imported recording) through :class:`fusionnet.Pipeline`, frame by frame in time order, with the
+LiDAR-only sweeps between frames where the folder has them (``sweeps/``).
+
+Writes ``<out>/<frame>.npz`` per frame (``p_free``, ``free``, ``depth``, ``variance``, ``memory``,
+``p_image``, ``zone``, ``ms_<stage>``; each file written to a temporary name and renamed into
+place) and ``<out>/run.json`` (what wrote them). Resumable: a rerun into the same folder with the
+same settings replays the frames already written through the memory and the image detector (no
+densifying) and computes the rest, so the files are those of one uninterrupted run; other settings
+are refused. Exits 2 on a user error, 130 on Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+PROG = "fusionnet-run"
+
+
+def parse(argv):
+    ap = argparse.ArgumentParser(prog=PROG, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("sequence", help="a sequence folder (manifest.json)")
+    ap.add_argument("--out", required=True, help="output folder")
+    ap.add_argument("--fusion", default="calibrated", choices=["calibrated", "safe"], help="shipped fusion weights")
+    ap.add_argument("--h-l", type=float, help="LiDAR height above the floor (m), when the manifest has no rig")
+    ap.add_argument("--h-c", type=float, help="camera height above the floor (m) (default from the extrinsics)")
+    ap.add_argument("--threads", default="auto", help="torch threads: a number or auto (results do not depend on it)")
+    ap.add_argument("--device", default="cpu", help="cpu or cuda")
+    ap.add_argument("--frames", type=int, help="only the first N frames")
+    return ap.parse_args(argv)
+
+
+def run(a) -> dict:
+    import numpy as np
+    import torch
+
+    import fusionnet
+    from fusionnet.config import resolve_threads
+    from fusionnet.data.sequence import Sequence, remove_stale
+    from fusionnet.data.sweeps import sequence_sweeps
+    from fusionnet.pipeline import Pipeline
+
+    torch.set_num_threads(resolve_threads(int(a.threads) if a.threads.isdigit() else a.threads))
+    seq = Sequence(a.sequence)
+    h_l, h_c = seq.rig_heights()
+    h_l = a.h_l if a.h_l is not None else h_l
+    h_c = a.h_c if a.h_c is not None else h_c
+    if h_l is None:
+        raise ValueError(f"{seq.root}: the manifest has no rig heights; pass --h-l <LiDAR height in m>")
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    remove_stale(out)
+    n = len(seq) if a.frames is None else min(len(seq), a.frames)
+    settings = {"format": "fusionnet-run", "fusionnet": fusionnet.__version__, "sequence": str(seq.root.resolve()),
+                "fusion": a.fusion, "h_l": h_l, "h_c": h_c}  # fmt: skip
+    meta = out / "run.json"
+    if meta.is_file():
+        old = json.loads(meta.read_text())
+        if {k: old.get(k) for k in settings} != settings:
+            raise ValueError(f"{out} holds a run with other settings ({meta}); choose another --out")
+    tmp = meta.with_name(f".{meta.stem}.partial-{os.getpid()}.json")
+    tmp.write_text(json.dumps(settings, indent=1))
+    tmp.replace(meta)
+    sweeps = [s for s in sequence_sweeps(seq) if s.frame is None]
+    f0 = seq.load(0)
+    pipe = Pipeline(f0.camera, f0.extrinsics, h_l=h_l, h_c=h_c, fusion=a.fusion, device=a.device)
+    last, written, replayed, t0 = -np.inf, 0, 0, time.perf_counter()
+    for i in range(n):
+        f = f0 if i == 0 else seq.load(i)
+        if f.camera is not pipe.camera and (f.camera.width, f.camera.height) != (pipe.camera.width, pipe.camera.height):
+            raise ValueError(f"{seq.root}: frame {i} has another camera size; one run takes one camera")
+        history = [s for s in sweeps if last < s.time <= f.lidar_time]
+        last = f.lidar_time
+        path = out / f"{seq.frame_name(i)}.npz"
+        if path.is_file():
+            pipe.advance(f, history)
+            replayed += 1
+            continue
+        r = pipe.run(f, history)
+        arrays = {"p_free": r.p_free, "free": r.free, "depth": r.depth, "memory": r.memory, "p_image": r.p_image,
+                  "zone": r.zone, **({"variance": r.variance} if r.variance is not None else {})}  # fmt: skip
+        tmp = path.with_name(f".{path.stem}.partial-{os.getpid()}.npz")
+        try:
+            payload = {k: v.cpu().numpy() for k, v in arrays.items()}
+            payload |= {f"ms_{k}": np.asarray(v, np.float64) for k, v in r.ms.items()}
+            np.savez_compressed(tmp, **payload)  # type: ignore[arg-type]
+            tmp.replace(path)
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
+        written += 1
+    dt = time.perf_counter() - t0
+    print(f"{PROG}: {written} frames written, {replayed} replayed from an earlier run, in {dt:.1f} s; files in {out}")
+    return {"written": written, "replayed": replayed, "out": str(out)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = parse(argv)
+    from fusionnet.cli.errors import run_reporting_user_errors
+
+    run_reporting_user_errors(PROG, run, a)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
