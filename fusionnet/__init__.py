@@ -5,7 +5,7 @@ Subpackages follow the data flow ``geometry -> densify -> fsd/ogm -> metrics``;
 frame (imported on first use, so the command-line tools start fast).
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 __all__ = ["Pipeline", "PipelineOutput", "__version__"]
 
 

@@ -24,6 +24,7 @@ LAYERS = {
     "cli": 7,
 }
 MODULES = sorted(p for p in PKG.rglob("*.py"))
+LAZY_ENTRY_POINTS = {"main", "run", "view"}
 
 
 def _part(mod: str) -> str | None:
@@ -74,4 +75,6 @@ def test_size_limits_and_no_hidden_package_imports(path):
             n = node.end_lineno - node.lineno + 1
             assert n <= 80, f"{node.name} is {n} lines (limit 80)"
             inner = [m for sub, m in _imports(node) if _part(m)]
+            if path.parent.name == "cli" and node.name in LAZY_ENTRY_POINTS:
+                continue  # argparse entry points import the package after parsing: --help in well under 2 s
             assert not inner, f"{node.name} imports {inner} inside the function: import at the top"

@@ -35,7 +35,7 @@ def test_files_well_formed_and_resumable(seq, tmp_path):
     assert res["densified"] == n and res["skipped"] == 0 and len(res["files"]) == n
     f0 = Sequence(seq).load(0)
     with np.load(out / f"{safe_name(f0.name)}.npz") as z:
-        assert set(z.files) == {"depth", "variance"}
+        assert set(z.files) == {"depth", "variance", "densifier", "input", "fusionnet"}
         assert z["depth"].dtype == np.float32 and z["depth"].shape == (64, 128) == z["variance"].shape
         assert np.isfinite(z["depth"]).all() and (z["variance"] >= 0).all()
     first = (out / res["files"][0]).stat().st_mtime_ns

@@ -88,6 +88,11 @@ def kitti_camera_and_extrinsics(
     R0 = _need(calib, "R0_rect", 9, path).reshape(3, 3)
     Tr = _need(calib, "Tr_velo_to_cam", 12, path).reshape(3, 4)
     K = P[:, :3]
+    if abs(np.linalg.det(K)) < 1e-9 * max(abs(K).max(), 1.0) ** 3 or K[2, 2] == 0:
+        raise ValueError(f"{path}: P{cam}'s left 3 x 3 block is singular (not a camera matrix)")
+    for name, R in (("R0_rect", R0), ("Tr_velo_to_cam", Tr[:, :3])):
+        if np.abs(R @ R.T - np.eye(3)).max() > 1e-3 or abs(np.linalg.det(R) - 1) > 1e-3:
+            raise ValueError(f"{path}: {name}'s rotation is not rigid (R R^T != I or det != 1)")
     b = np.linalg.solve(K, P[:, 3])
     m_b = np.eye(4)
     m_b[:3, 3] = b

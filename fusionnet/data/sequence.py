@@ -114,6 +114,11 @@ class Sequence:
             raise ValueError(f"{mpath}: 'rig' must be an object with h_l (and h_c)")
         with malformed(f"{mpath}: rig"):
             self.rig_heights()
+        for i, f in enumerate(m["frames"]):  # per-frame calibrations checked now, naming the file
+            if "camera" in f:
+                self.camera_of(i)
+            if "extrinsics" in f:
+                self.extrinsics_of(i)
 
     def __len__(self) -> int:
         return len(self.manifest["frames"])
@@ -122,7 +127,8 @@ class Sequence:
         """The frame's camera: a per-frame ``camera`` entry (recordings with several calibrations,
         e.g. KITTI object frames or the six nuScenes cameras) or the sequence's."""
         f = self.manifest["frames"][i]
-        return camera_from_dict(f["camera"], f"frames[{i}]") if "camera" in f else self.camera
+        where = f"{self.root / 'manifest.json'}: frames[{i}].camera"
+        return camera_from_dict(f["camera"], where) if "camera" in f else self.camera
 
     def extrinsics_of(self, i: int) -> Extrinsics:
         f = self.manifest["frames"][i]

@@ -66,7 +66,8 @@ HALF = (torch.float16, torch.bfloat16)
 def half_in_float32(method):
     """Decorator for ``forward(self, grey, sparse_depth)`` of a densifier: float16 / bfloat16 inputs
     are computed in float32 (the solvers and FFTs have no half kernels, and half overflows the
-    squared depths) and every tensor of the result is returned in the input dtype."""
+    squared depths) and every tensor of the result is returned in the input dtype (saturated at its
+    largest finite value: a float16 variance above 65504 m^2 reads 65504)."""
 
     @functools.wraps(method)
     def wrapper(self, grey, sparse_depth, *args, **kwargs):
@@ -83,7 +84,10 @@ def half_in_float32(method):
 
 def _cast(out, dtype):
     if isinstance(out, torch.Tensor):
-        return out.to(dtype) if out.is_floating_point() else out
+        if not out.is_floating_point():
+            return out
+        top = torch.finfo(dtype).max  # beyond the half range a value saturates, never becomes inf
+        return out.clamp(-top, top).to(dtype)
     if isinstance(out, tuple):
         return tuple(_cast(o, dtype) for o in out)
     if dataclasses.is_dataclass(out):

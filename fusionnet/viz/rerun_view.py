@@ -15,6 +15,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from fusionnet.geometry.projection import project_points
+
 DECISION = ((0, "occupied", (220, 60, 50)), (1, "free", (60, 200, 90)), (2, "not floor", (90, 90, 90)))
 
 
@@ -43,8 +45,6 @@ def log_setup(rec) -> None:
 def log_frame(rec, index: int, frame, out) -> None:
     """One frame (a :class:`fusionnet.data.frame.Frame`) and its :class:`fusionnet.PipelineOutput`."""
     import rerun as rr
-
-    from fusionnet.geometry.projection import project_points
 
     rec.set_time("frame", sequence=int(index))
     rec.set_time("time", duration=float(frame.lidar_time))

@@ -253,3 +253,35 @@ def test_stale_temporaries_of_killed_runs_are_removed(tmp_path):
         assert left == sorted([f".seq.partial-{live.pid}", f".other.partial-{dead.pid}"])  # live and unrelated kept
     finally:
         live.kill()
+
+
+@pytest.mark.parametrize(
+    "key, value, message",
+    [
+        ("R0_rect", "0 0 0 0 0 0 0 0 0", "R0_rect's rotation is not rigid"),
+        ("Tr_velo_to_cam", "2 0 0 0 0 2 0 0 0 0 2 0", "Tr_velo_to_cam's rotation is not rigid"),
+        ("P2", "0 0 0 0 0 0 0 0 0 0 0 0", "P2's left 3 x 3 block is singular"),
+    ],
+)
+def test_singular_or_non_rigid_kitti_calibration_names_the_file(tmp_path, key, value, message):
+    from fusionnet.config import shared_data_dir
+    from fusionnet.data.kitti import kitti_camera_and_extrinsics
+
+    src = shared_data_dir() / "kitti_object_3frames/data/object/training/calib/000000.txt"
+    if not src.is_file():
+        pytest.skip("shared KITTI calibration not available")
+    lines = [f"{key}: {value}" if ln.startswith(f"{key}:") else ln for ln in src.read_text().splitlines()]
+    (tmp_path / "c.txt").write_text("\n".join(lines))
+    with pytest.raises(ValueError, match=f"c.txt: {message}"):
+        kitti_camera_and_extrinsics(read_kitti_calib(tmp_path / "c.txt"), 1242, 375, path=str(tmp_path / "c.txt"))
+
+
+def test_per_frame_camera_errors_name_the_manifest(tmp_path):
+    from fusionnet.data.simulate import simulate_sequence
+
+    seq = simulate_sequence(1, tmp_path / "s", frames=1, width=32, height=16, progress=False)
+    m = json.loads((seq / "manifest.json").read_text())
+    m["frames"][0]["camera"] = {"model": "pinhole"}
+    (seq / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(ValueError, match=r"s/manifest.json: frames\[0\].camera"):
+        Sequence(seq)

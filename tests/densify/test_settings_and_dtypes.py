@@ -5,6 +5,8 @@ import math
 
 import pytest
 import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from fusionnet.densify import (
     CPDensifier,
@@ -89,3 +91,37 @@ def test_depths_beyond_any_sensor_are_refused():
     sparse[..., ::4, ::4] = 3e38
     with pytest.raises(ValueError, match="16 pixels beyond 100000 m"):
         GPDensifier()(grey, sparse)
+
+
+number = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True, width=64),
+    st.integers(-(10**6), 10**6),
+    st.sampled_from([0, 1, 2, 0.5, 1e-12, 1e12, -1]),
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    name=st.sampled_from(sorted(GP_SETTINGS)),
+    value=number,
+    dtype=st.sampled_from(["float32", "float64", "float16", "bfloat16"]),
+)
+def test_any_gp_setting_builds_a_finite_gp_or_names_itself(name, value, dtype):
+    """Any number for any setting: a GP whose output on a small frame is finite, or a ValueError
+    naming the setting. Never a hang, a crash deep in torch or a NaN."""
+    kwargs = {name: value}
+    if name == "noise_floor" and isinstance(value, int | float) and math.isfinite(value) and value > 0:
+        kwargs["noise_std"] = max(0.05, 2 * float(value))
+    if name in ("patch_size", "context") and isinstance(value, int | float) and math.isfinite(value) and value > 32:
+        kwargs[name] = 32 if float(value).is_integer() else value  # big windows: same checks, less work
+    try:
+        gp = GPDensifier(**kwargs)
+    except ValueError as e:
+        assert str(e).startswith(name) or str(e).startswith("noise_std"), e
+        return
+    g = torch.Generator().manual_seed(0)
+    grey = torch.rand(1, 1, 24, 24, generator=g).to(getattr(torch, dtype))
+    sparse = torch.zeros(1, 1, 24, 24)
+    sparse[..., ::3, ::3] = 2 + torch.rand(1, 1, 8, 8, generator=g)
+    depth, var = gp(grey, sparse.to(grey.dtype))
+    assert depth.dtype == grey.dtype and torch.isfinite(depth.float()).all() and torch.isfinite(var.float()).all()
