@@ -65,3 +65,21 @@ def test_machine_faults_and_interrupts_are_one_line(capsys):
 
     with pytest.raises(OSError):  # not a machine fault: a bug keeps its traceback
         run_reporting_user_errors("prog", bug)
+
+
+@pytest.mark.parametrize(
+    "cmd, needle",
+    [
+        (("fusionnet-eval", "densifer=gp"), "densifer: no such setting (did you mean 'densifier'?)"),
+        (("fusionnet-eval", "method=[lidar,imgae]"), "no option 'imgae'"),
+        (("fusionnet-eval", "eval.figures=maybe"), "eval.figures must be true or false"),
+        (("fusionnet-train", "trainer.max_epochs=abc"), "trainer.max_epochs must be a number"),
+        (("fusionnet-densify", "densifier=gpp", "out=/tmp/x"), "did you mean 'gp'?"),
+    ],
+)
+def test_overrides_are_checked_before_any_work(cmd, needle, tmp_path):
+    res = _run(*cmd, f"hydra.run.dir={tmp_path / 'h'}")
+    assert res.returncode == 2, res.stderr[-2000:]
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and needle in lines[0], res.stderr
+    assert not (tmp_path / "h").exists()  # nothing started, no output folder

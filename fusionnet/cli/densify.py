@@ -13,6 +13,7 @@ import functools
 import hashlib
 import os
 import re
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -25,7 +26,7 @@ from omegaconf import DictConfig, OmegaConf
 from torch.utils.data import Dataset
 
 import fusionnet
-from fusionnet.cli.errors import run_reporting_user_errors
+from fusionnet.cli.errors import check_command_line, run_reporting_user_errors
 from fusionnet.config import CONFIG_DIR, register_resolvers, resolve_threads
 from fusionnet.data.budget import load_npz
 from fusionnet.data.frame import Frame
@@ -176,13 +177,19 @@ def densify_dataset(cfg: DictConfig) -> dict:
 
 
 @hydra.main(version_base="1.3", config_path=str(CONFIG_DIR), config_name="densify")
-def main(cfg: DictConfig) -> None:
+def app(cfg: DictConfig) -> None:
     def job():
         torch.set_num_threads(resolve_threads(cfg.threads))
         keep_freed_memory(cfg.get("keep_freed_memory", True))
         return densify_dataset(cfg)
 
     run_reporting_user_errors("fusionnet-densify", job)
+
+
+def main() -> None:
+    """The console entry point: the command line's overrides checked (one line, exit 2), then the app."""
+    check_command_line("fusionnet-densify", "densify", sys.argv[1:])
+    app()
 
 
 register_resolvers()

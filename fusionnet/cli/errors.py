@@ -5,6 +5,7 @@ with status 130. Genuine bugs (any other exception) keep their traceback."""
 
 from __future__ import annotations
 
+import difflib
 import errno
 import os
 import sys
@@ -49,3 +50,68 @@ def run_reporting_user_errors(prog: str, fn: Callable, *args, **kwargs):
         where = e.filename or "(unknown path)"
         print(f"{prog}: error: {where}: {e.strerror or os.strerror(e.errno)}", file=sys.stderr)
         sys.exit(1)
+
+
+def _suggest(word: str, options) -> str:
+    close = difflib.get_close_matches(word, [str(o) for o in options], n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def override_error(config_name: str, overrides: list[str]) -> str | None:
+    """What is wrong with the command line's overrides of ``configs/<config_name>.yaml``, in one line
+    with a "did you mean" where a key or option is misspelt, or None when they compose: checked before
+    any work starts (a value of the wrong type for a number or flag is caught here, not 50 s later)."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from omegaconf import OmegaConf
+
+    from fusionnet.config import CONFIG_DIR, group_options
+
+    plain = [o for o in overrides if not o.startswith("hydra.") and not o.startswith("+hydra")]
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        base = compose(config_name)
+        try:
+            compose(config_name, overrides=plain)
+        except Exception as e:  # noqa: BLE001 - Hydra / OmegaConf raise many kinds; each becomes one line
+            msg = " ".join(str(e).split("\n")[0].split())
+            for o in plain:
+                key, _, value = o.lstrip("+~").partition("=")
+                group = key.split("@")[0]
+                if (CONFIG_DIR / group).is_dir() and value:
+                    known = group_options(group)
+                    for item in value.strip("[]").split(","):
+                        if item.strip() and item.strip() not in known:
+                            return f"{key}: no option {item.strip()!r}; known: {known}{_suggest(item.strip(), known)}"
+                parent, _, leaf = key.rpartition(".")
+                node = OmegaConf.select(base, parent) if parent else base
+                if OmegaConf.is_dict(node) and leaf not in node and not o.startswith("+"):
+                    near = _suggest(leaf, list(node.keys()) + [p.name for p in CONFIG_DIR.iterdir() if p.is_dir()])
+                    return f"{key}: no such setting{near}"
+            return msg
+        for o in plain:
+            key, _, value = o.partition("=")
+            if not value or key.startswith(("+", "~")) or (CONFIG_DIR / key).is_dir():
+                continue
+            old = OmegaConf.select(base, key, throw_on_missing=False)
+            if isinstance(old, bool) and value.lower() not in ("true", "false"):
+                return f"{key} must be true or false (default {old}), got {value!r}"
+            if isinstance(old, int | float) and not isinstance(old, bool) and value.lower() != "null":
+                try:
+                    float(value)
+                except ValueError:
+                    return f"{key} must be a number (default {old}), got {value!r}"
+    return None
+
+
+def check_command_line(prog: str, config_name: str, argv: list[str]) -> None:
+    """Exit 2 with one line when the overrides in ``argv`` do not compose (see :func:`override_error`);
+    multirun sweeps, Hydra's own flags and ``HYDRA_FULL_ERROR=1`` runs are left to Hydra."""
+    if os.environ.get("HYDRA_FULL_ERROR") == "1":
+        return
+    if any(a.startswith("-") for a in argv) or any("," in a.partition("=")[2] and "[" not in a for a in argv):
+        return
+    err = override_error(config_name, [a for a in argv if "=" in a])
+    if err:
+        print(f"{prog}: error: {err}", file=sys.stderr)
+        sys.exit(2)

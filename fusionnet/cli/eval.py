@@ -4,13 +4,14 @@ scenarios, paper Table 1 and more); writes ``results.json``, ``results.md`` and 
 from __future__ import annotations
 
 import logging
+import sys
 import warnings
 
 import hydra
 import torch
 from omegaconf import DictConfig
 
-from fusionnet.cli.errors import run_reporting_user_errors
+from fusionnet.cli.errors import check_command_line, run_reporting_user_errors
 from fusionnet.config import CONFIG_DIR, register_resolvers, resolve_threads
 from fusionnet.densify.threads import keep_freed_memory
 from fusionnet.eval.run import evaluate
@@ -26,7 +27,7 @@ def quiet_lightning() -> None:
 
 
 @hydra.main(version_base="1.3", config_path=str(CONFIG_DIR), config_name="eval")
-def main(cfg: DictConfig) -> None:
+def app(cfg: DictConfig) -> None:
     from hydra.core.hydra_config import HydraConfig
 
     def job():
@@ -36,6 +37,12 @@ def main(cfg: DictConfig) -> None:
         return evaluate(cfg, HydraConfig.get().runtime.output_dir)
 
     run_reporting_user_errors("fusionnet-eval", job)
+
+
+def main() -> None:
+    """The console entry point: the command line's overrides checked (one line, exit 2), then the app."""
+    check_command_line("fusionnet-eval", "eval", sys.argv[1:])
+    app()
 
 
 register_resolvers()

@@ -6,13 +6,14 @@ Usage: ``fusionnet-simulate scenario=<1-6> out=<dir> [frames=N] [seed=0] [width=
 
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 
 import hydra
 from omegaconf import DictConfig
 
-from fusionnet.cli.errors import run_reporting_user_errors
+from fusionnet.cli.errors import check_command_line, run_reporting_user_errors
 from fusionnet.config import CONFIG_DIR, register_resolvers
 from fusionnet.data.sequence import Sequence
 from fusionnet.data.simulate import simulate_sequence
@@ -55,8 +56,14 @@ def simulate(cfg: DictConfig) -> list[Path]:
 
 
 @hydra.main(version_base="1.3", config_path=str(CONFIG_DIR), config_name="simulate")
-def main(cfg: DictConfig) -> None:
+def app(cfg: DictConfig) -> None:
     run_reporting_user_errors("fusionnet-simulate", simulate, cfg)
+
+
+def main() -> None:
+    """The console entry point: the command line's overrides checked (one line, exit 2), then the app."""
+    check_command_line("fusionnet-simulate", "simulate", sys.argv[1:])
+    app()
 
 
 register_resolvers()

@@ -6,18 +6,20 @@ trainer=ddp``, ``fusionnet-train ckpt_path=<run>/checkpoints/last.ckpt`` (resume
 
 from __future__ import annotations
 
+import sys
+
 import hydra
 import torch
 from omegaconf import DictConfig
 
-from fusionnet.cli.errors import run_reporting_user_errors
+from fusionnet.cli.errors import check_command_line, run_reporting_user_errors
 from fusionnet.config import CONFIG_DIR, register_resolvers, resolve_threads
 from fusionnet.densify.threads import keep_freed_memory
 from fusionnet.train.heads import train
 
 
 @hydra.main(version_base="1.3", config_path=str(CONFIG_DIR), config_name="train")
-def main(cfg: DictConfig) -> None:
+def app(cfg: DictConfig) -> None:
     from hydra.core.hydra_config import HydraConfig
 
     def job():
@@ -26,6 +28,12 @@ def main(cfg: DictConfig) -> None:
         return train(cfg, HydraConfig.get().runtime.output_dir)
 
     run_reporting_user_errors("fusionnet-train", job)
+
+
+def main() -> None:
+    """The console entry point: the command line's overrides checked (one line, exit 2), then the app."""
+    check_command_line("fusionnet-train", "train", sys.argv[1:])
+    app()
 
 
 register_resolvers()
