@@ -35,6 +35,7 @@ from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
 from fusionnet.config import compose_option, hydra_context
+from fusionnet.data.sources import real_frames
 from fusionnet.densify.cache import predictive_noise
 from fusionnet.densify.calibration import (
     calibrate_intervals,
@@ -45,7 +46,6 @@ from fusionnet.densify.calibration import (
     split_rings,
     tied_with_best,
 )
-from fusionnet.eval.tasks.holdout import real_frames
 from fusionnet.geometry.projection import project_to_depth_map
 
 

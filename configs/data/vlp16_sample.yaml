@@ -8,6 +8,9 @@ reader:
   root: ${paths.data_dir}/vlp16_camera_1frame
 frames: [null]
 rings: {method: field, n: 16}
+holdout: auto                    # rings | elevation_bands (LiDARs without rings) | blocks (image tiles) | auto: rings where the points form rings
+bands: 16                        # elevation_bands: how many equal-count bands
+block: 32                        # blocks: tile size in pixels (1 in keep_every tiles is the input)
 keep_every: 2
 protocol: leave_one_out
 loo_rings: null                  # hold out only these rings, e.g. [1,3,5,7,9,11,13,15]: the ones gp_vlp16's fit never read

@@ -75,3 +75,52 @@ def ring_leave_one_out(frame: Frame, rings: Iterable[int] | None = None):
         target = project_to_depth_map(frame.points[held], frame.camera, frame.extrinsics)
         target = torch.where(sparse > 0, torch.zeros_like(target), target)
         yield HoldoutSplit(sparse, target, [x for x in have if x != r])
+
+
+HOLDOUTS = ("auto", "rings", "elevation_bands", "blocks")
+"""``data.holdout``: by the sensor's rings, by elevation bands of equal counts (LiDARs whose points
+form no rings: solid-state, merged), by blocks of the image, or ``auto`` (rings where the points form
+rings, else elevation bands)."""
+
+
+def elevation_bands(points: torch.Tensor, n_bands: int = 16) -> torch.Tensor:
+    """A band index per point (N,) long in ``[0, n_bands)``: the elevation angle's equal-count bands
+    (quantiles over the finite points; 0 = lowest), the stand-in for rings of a LiDAR without them.
+    Non-finite points get band 0 (they never project).
+
+    Example:
+        >>> pts = torch.tensor([[1.0, 0, z] for z in (-0.3, -0.1, 0.1, 0.3)])
+        >>> elevation_bands(pts, 2).tolist()
+        [0, 0, 1, 1]
+    """
+    if isinstance(n_bands, bool) or not isinstance(n_bands, int) or n_bands < 2:
+        raise ValueError(f"data.bands must be an integer >= 2, got {n_bands!r}")
+    finite = torch.isfinite(points).all(1)
+    elev = torch.atan2(points[:, 2], torch.hypot(points[:, 0], points[:, 1]))
+    band = torch.zeros(len(points), dtype=torch.long, device=points.device)
+    if int(finite.sum()) < n_bands:
+        raise ValueError(f"{int(finite.sum())} finite points cannot make {n_bands} elevation bands")
+    e = elev[finite].double()
+    edges = torch.quantile(e, torch.linspace(0, 1, n_bands + 1, dtype=torch.float64, device=e.device)[1:-1])
+    band[finite] = torch.bucketize(e, edges, right=True).clamp_(0, n_bands - 1)
+    return band
+
+
+def block_holdout(frame: Frame, block: int = 32, keep_every: int = 4, offset: int = 0) -> HoldoutSplit:
+    """Hold out by image blocks: the returns landing in the ``block`` x ``block`` pixel tiles with
+    ``(tile row + tile column) % keep_every == offset`` are the input, the others the target (diagonal
+    stripes: every row and column of tiles keeps some input). Needs no ring structure at all; the
+    gaps to fill are wider than a ring's, so its errors are not comparable with the ring protocol's.
+    """
+    if isinstance(block, bool) or not isinstance(block, int) or block < 2:
+        raise ValueError(f"data.block must be an integer >= 2 pixels, got {block!r}")
+    if keep_every < 2 or not 0 <= offset < keep_every:
+        raise ValueError(f"need keep_every >= 2 and 0 <= offset < keep_every, got {keep_every}, {offset}")
+    depth, index = project_to_depth_map(frame.points, frame.camera, frame.extrinsics, return_index=True)
+    H, W = depth.shape
+    rows = torch.arange(H, device=depth.device)[:, None] // block
+    cols = torch.arange(W, device=depth.device)[None, :] // block
+    keep = ((rows + cols) % keep_every) == offset
+    sparse = torch.where(keep, depth, torch.zeros_like(depth))
+    target = torch.where(keep, torch.zeros_like(depth), depth)
+    return HoldoutSplit(sparse, target, [])

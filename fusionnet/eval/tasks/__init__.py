@@ -1,6 +1,7 @@
 """Evaluation tasks, chosen by the data config's ``task._target_``: each has ``run(cfg, out_dir, log)``."""
 
-from fusionnet.eval.tasks.holdout import HoldoutEvaluation, evaluate_holdout, real_frames
+from fusionnet.data.sources import real_frames
+from fusionnet.eval.tasks.holdout import HoldoutEvaluation, evaluate_holdout
 from fusionnet.eval.tasks.road import RoadTransferEvaluation, max_f, read_road_mask
 from fusionnet.eval.tasks.scenarios import ScenarioEvaluation
 

@@ -19,8 +19,8 @@ from tqdm import tqdm
 
 from fusionnet.config import compose_option
 from fusionnet.data.frame import Frame
-from fusionnet.data.holdout import ring_holdout, ring_leave_one_out
-from fusionnet.data.sources import real_frames
+from fusionnet.data.holdout import block_holdout, ring_holdout, ring_leave_one_out
+from fusionnet.data.sources import holdout_frames
 from fusionnet.densify.cache import predictive_noise
 from fusionnet.densify.calibration import input_reference_scale, range_scaled_sd
 from fusionnet.densify.gp_densifier import GPDensifier
@@ -63,7 +63,9 @@ def range_bin_errors(pred: torch.Tensor, target: torch.Tensor, bins=RANGE_BINS) 
     return out
 
 
-def _splits(frame: Frame, protocol: str, keep_every: int, offset: int, rings=None) -> list:
+def _splits(frame: Frame, protocol: str, keep_every: int, offset: int, rings=None, block: int | None = None) -> list:
+    if block is not None:  # data.holdout=blocks
+        return [block_holdout(frame, block, keep_every, offset)]
     if protocol == "leave_one_out":
         return list(ring_leave_one_out(frame, rings))
     if protocol == "every":
@@ -139,6 +141,7 @@ def evaluate_holdout(
     scored: dict | None = None,
     interval_reference: bool = False,
     interval_range_power: float = 0.0,
+    block: int | None = None,
 ) -> list[dict]:
     """One row per (frame, method): ``dataset, frame, method, mae, rmse, nll, cov1, cov2, ause, ms, n_points``.
 
@@ -164,12 +167,14 @@ def evaluate_holdout(
             errors by it (intervals adapt to a frame's difficulty; None where it cannot be had).
         interval_range_power: the calibrated rows' sd is the predictive sd times
             ``max(depth, 1 m) ^ power`` (:func:`~fusionnet.densify.calibration.range_scaled_sd`).
+        block: hold out by image blocks of this many pixels instead of rings
+            (:func:`fusionnet.data.holdout.block_holdout`; ``every`` protocol only).
     """
     check_calibration(interval_calibration, interval_sectors)
     rows = []
     scored = {} if scored is None else scored
     for frame in tqdm(frames, desc=dataset, unit="frame", leave=False, disable=None):
-        splits = _splits(frame, protocol, keep_every, offset, loo_rings)
+        splits = _splits(frame, protocol, keep_every, offset, loo_rings, block)
         if not any(bool((s.sparse > 0).any()) for s in splits):
             raise ValueError(f"{frame.name}: no input pixel (no LiDAR return lands in the image)")
         if not any(bool((s.target > 0).any()) for s in splits):
@@ -209,10 +214,10 @@ class HoldoutEvaluation:
 
     def run(self, cfg: DictConfig, out_dir: Path, log: Log) -> dict:
         d = cfg.data
-        frames = real_frames(d)
+        frames, holdout = holdout_frames(d)
         if not frames:
             raise ValueError(f"{d.name}: no frames to evaluate")
-        log(f"{d.name}: {len(frames)} frames read")
+        log(f"{d.name}: {len(frames)} frames read; hold-out by {holdout} (data.holdout={d.get('holdout', 'auto')})")
         densifiers = build_densifiers(cfg)
         extra = d.get("sensor_gp")  # the GP fitted for this sensor (scripts/fit_gp.py), beside the list
         if extra and cfg.get("densifier") is None and str(extra) not in densifiers:
@@ -222,6 +227,9 @@ class HoldoutEvaluation:
                 if isinstance(module, GPDensifier) and module.mean == "fill":
                     densifiers[f"{name}:fill"] = module.prior
         protocol = d.get("protocol", "every")
+        block = int(d.get("block", 32)) if holdout == "blocks" else None
+        if block is not None and protocol != "every":
+            raise ValueError(f"data.holdout=blocks takes the keep-every protocol, not data.protocol={protocol!r}")
         offset = d.get("ring_offset", 0)
         if isinstance(offset, bool) or not isinstance(offset, int):
             raise ValueError(f"data.ring_offset must be an integer, got {offset!r}")
@@ -254,23 +262,29 @@ class HoldoutEvaluation:
             frames, densifiers, d.keep_every, offset, d.name, fit_iters=cfg.eval.fit_iters, protocol=protocol,
             loo_rings=loo_rings, interval_calibration=calibration, interval_sectors=cfg.eval.get("interval_sectors", 8),
             intervals=fixed, scored=scored, interval_reference=bool(cfg.eval.get("interval_adaptive", True)),
-            interval_range_power=power,
+            interval_range_power=power, block=block,
         )  # fmt: skip
-        meta = dict(dataset=d.name, protocol=protocol, keep_every=d.get("keep_every"), ring_offset=offset)
+        meta = dict(dataset=d.name, protocol=protocol, keep_every=d.get("keep_every"), ring_offset=offset,
+                    holdout=holdout)  # fmt: skip
         save_fitted(
             out_dir / "intervals.json", scored, power, **meta, loo_rings=loo_rings, frames=[f.name for f in frames]
         )
-        if cfg.eval.figures:
+        if cfg.eval.figures and holdout != "blocks":
             name = cfg.eval.figure_densifier or (str(extra) if extra in densifiers else next(iter(densifiers)))
             for f in frames:
                 fig_real(out_dir / "figures" / f"real_{f.name}.png", f, densifiers[name], d.keep_every, offset)
         runtime = log.elapsed
-        what = "each ring held out in turn" if protocol == "leave_one_out" else f"1 ring in {d.keep_every} as input"
+        unit = {"rings": "ring", "elevation_bands": "elevation band", "blocks": f"{block}-pixel block"}[holdout]
+        what = (
+            f"each {unit} held out in turn" if protocol == "leave_one_out" else f"1 {unit} in {d.keep_every} as input"
+        )
         if protocol == "leave_one_out" and loo_rings is not None:
             what = f"rings {loo_rings} held out in turn"
         if protocol != "leave_one_out" and offset:
             what += f", rings {offset} mod {d.keep_every}"
-        md = f"# fusionnet evaluation: {d.name}, beam hold-out ({what})\n\n" + markdown_table(rows, HOLDOUT_COLUMNS)
+        md = f"# fusionnet evaluation: {d.name}, hold-out by {holdout} ({what})\n\n" + markdown_table(
+            rows, HOLDOUT_COLUMNS
+        )
         md += interval_notes(rows, calibration, cfg.eval.get("interval_sectors", 8), fixed is not None)
         md += "\n\n## RMSE (m) by range of the held-out return\n\n" + markdown_table(
             [r for r in rows if not r.get("method", "").endswith((XCAL, SCAL, TCAL))], RANGE_COLUMNS
