@@ -32,7 +32,7 @@ def main(argv: list[str] | None = None) -> int:
     out = a.out.split("=", 1)[1] if a.out.startswith("out=") else a.out
     try:
         intr = read_intrinsics(a.intrinsics, a.width, a.height)
-        T = read_extrinsics(a.extrinsics, a.direction)
+        T = read_extrinsics(a.extrinsics, a.direction, companion=a.intrinsics)
         calib = write_calib_json(intr, T, out)
     except (OSError, ValueError) as e:
         print(f"fusionnet-calib: {e}", file=sys.stderr)

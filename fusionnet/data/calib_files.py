@@ -64,6 +64,36 @@ def _opencv_storage(path: Path) -> dict:
         fs.release()
 
 
+def find_key(m, names: tuple[str, ...], path: Path, what: str):
+    """``(key path, value)`` of the one entry named one of ``names`` anywhere in a nested mapping
+    (calibration tools nest them: ``{"<sensor>": {"param": {"cam_K": {"data": ...}}}}``), or None.
+
+    Raises:
+        ValueError: several entries with different values (the message lists where they are).
+    """
+    found: list[tuple[str, object]] = []
+
+    def walk(node, where):
+        if isinstance(node, dict):
+            for k, v in node.items():
+                here = f"{where}.{k}" if where else str(k)
+                if k in names and not (isinstance(v, dict) and "data" not in v):
+                    found.append((here, v))
+                else:
+                    walk(v, here)
+        elif isinstance(node, list) and len(node) < 64 and any(isinstance(x, dict) for x in node):
+            for i, v in enumerate(node):
+                walk(v, f"{where}[{i}]")
+
+    walk(m, "")
+    if not found:
+        return None
+    distinct = {json.dumps(v, sort_keys=True, default=str) for _, v in found}
+    if len(distinct) > 1:
+        raise ValueError(f"{path}: {what} is ambiguous: {len(found)} entries ({', '.join(w for w, _ in found)})")
+    return found[0]
+
+
 def _numbers(value, where: str) -> np.ndarray:
     if isinstance(value, dict) and "data" in value:  # ROS / OpenCV {rows, cols, data}
         value = value["data"]
@@ -82,18 +112,8 @@ def read_intrinsics(path: str | Path, width: int | None = None, height: int | No
     if not path.is_file():
         raise FileNotFoundError(f"intrinsics file not found: {path}")
     m = None if path.suffix.lower() == ".txt" else _load_mapping(path)
-    if m is None:  # KITTI text
-        kc = read_kitti_calib(path)
-        P = kc.get(f"P{cam}", kc.get(f"P_rect_{cam:02d}"))
-        if P is None or P.size != 12:
-            raise ValueError(f"{path}: no P{cam} / P_rect_{cam:02d} (3x4) in this KITTI calibration")
-        P = P.reshape(3, 4)
-        out = {"K": P[:, :3].tolist()}
-        if np.abs(P[:, 3]).max() > 1e-9:
-            raise ValueError(f"{path}: P{cam} has a baseline column: convert with fusionnet-import kitti_* instead")
-        size = kc.get(f"S_rect_{cam:02d}")
-        if size is not None and size.size == 2:
-            out["width"], out["height"] = int(size[0]), int(size[1])
+    if m is None:  # KEY: values text (KITTI, or K / D / width / height)
+        out = _intrinsics_from_text(read_kitti_calib(path), path, cam)
     else:
         out = _intrinsics_from_mapping(m, path)
     if width is not None:
@@ -105,61 +125,106 @@ def read_intrinsics(path: str | Path, width: int | None = None, height: int | No
     return out
 
 
-def _intrinsics_from_mapping(m: dict, path: Path) -> dict:
-    out: dict = {}
-    for k in ("camera_matrix", "K", "k", "intrinsic_matrix", "cameraMatrix"):
-        if k in m:
-            v = _numbers(m[k], f"{path}: {k}")
-            if v.size != 9:
-                raise ValueError(f"{path}: {k} has {v.size} numbers, expected a 3x3 matrix")
-            out["K"] = v.reshape(3, 3).tolist()
-            break
-    else:
-        if all(k in m for k in ("fx", "fy", "cx", "cy")):
-            fx, fy, cx, cy = (float(_numbers(m[k], f"{path}: {k}")[0]) for k in ("fx", "fy", "cx", "cy"))
-            skew = float(_numbers(m.get("skew", 0.0), f"{path}: skew")[0])
-            out["K"] = [[fx, skew, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]]
-    if out.get("K") is None:
-        raise ValueError(f"{path}: no camera matrix (camera_matrix, K, or fx fy cx cy)")
-    for k in ("distortion_coefficients", "dist", "D", "d", "distCoeffs", "dist_coeffs"):
-        if k in m and m[k] is not None:
-            d = _numbers(m[k], f"{path}: {k}")
-            if d.size and np.any(d):
-                if d.size not in (4, 5, 8) or (d.size == 8 and np.any(d[5:])):
-                    raise ValueError(f"{path}: {k} has {d.size} coefficients; only k1 k2 p1 p2 [k3] are supported")
-                out["dist"] = d[:5].tolist()
-            break
-    for key, names in (("width", ("image_width", "width")), ("height", ("image_height", "height"))):
-        for n in names:
-            if n in m:
-                out[key] = int(_numbers(m[n], f"{path}: {n}")[0])
-                break
+def _intrinsics_from_text(kc: dict, path: Path, cam: int) -> dict:
+    """``K:`` (9) [``D:``] [``width:`` ``height:``] text, or KITTI's ``P<cam>`` / ``P_rect_0<cam>``: the
+    left 3x3 block is the camera matrix (its 4th column, the offset from camera 0, goes into the
+    extrinsics read from the same file: :func:`read_extrinsics`)."""
+    if "K" in kc:
+        if kc["K"].size != 9:
+            raise ValueError(f"{path}: K has {kc['K'].size} numbers, expected a 3x3 matrix")
+        out: dict = {"K": kc["K"].reshape(3, 3).tolist()}
+        d = kc.get("D", np.zeros(0))
+        if d.size and np.any(d):
+            if d.size not in (4, 5):
+                raise ValueError(f"{path}: D has {d.size} coefficients; only k1 k2 p1 p2 [k3] are supported")
+            out["dist"] = d.tolist()
+        for key in ("width", "height"):
+            if key in kc and kc[key].size == 1:
+                out[key] = int(kc[key][0])
+        return out
+    P = kc.get(f"P{cam}", kc.get(f"P_rect_{cam:02d}"))
+    if P is None or P.size != 12:
+        raise ValueError(f"{path}: no K (3x3) nor P{cam} / P_rect_{cam:02d} (3x4) in this calibration text")
+    out = {"K": P.reshape(3, 4)[:, :3].tolist()}
+    size = kc.get(f"S_rect_{cam:02d}")
+    if size is not None and size.size == 2:
+        out["width"], out["height"] = int(size[0]), int(size[1])
     return out
 
 
-def read_extrinsics(path: str | Path, direction: str = "lidar_to_camera") -> np.ndarray:
-    """The 4x4 LiDAR -> camera transform from an extrinsics file (see the module doc)."""
+def _intrinsics_from_mapping(m: dict, path: Path) -> dict:
+    out: dict = {}
+    hit = find_key(m, ("camera_matrix", "K", "k", "intrinsic_matrix", "cameraMatrix", "cam_K", "intrinsic"), path,
+                   "the camera matrix")  # fmt: skip
+    if hit is not None:
+        where, value = hit
+        v = _numbers(value, f"{path}: {where}")
+        if v.size != 9:
+            raise ValueError(f"{path}: {where} has {v.size} numbers, expected a 3x3 matrix")
+        out["K"] = v.reshape(3, 3).tolist()
+    else:
+        parts = {k: find_key(m, (k,), path, k) for k in ("fx", "fy", "cx", "cy", "skew")}
+        if all(parts[k] is not None for k in ("fx", "fy", "cx", "cy")):
+            fx, fy, cx, cy = (float(_numbers(parts[k][1], f"{path}: {k}")[0]) for k in ("fx", "fy", "cx", "cy"))
+            skew = float(_numbers(parts["skew"][1], f"{path}: skew")[0]) if parts["skew"] else 0.0
+            out["K"] = [[fx, skew, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]]
+    if out.get("K") is None:
+        raise ValueError(f"{path}: no camera matrix (camera_matrix, K, cam_K, or fx fy cx cy) anywhere in the file")
+    hit = find_key(m, ("distortion_coefficients", "dist", "D", "d", "distCoeffs", "dist_coeffs", "cam_dist",
+                       "distortion"), path, "the distortion")  # fmt: skip
+    if hit is not None and hit[1] is not None:
+        where, value = hit
+        d = _numbers(value, f"{path}: {where}")
+        if d.size and np.any(d):
+            if d.size not in (4, 5, 8) or (d.size == 8 and np.any(d[5:])):
+                raise ValueError(f"{path}: {where} has {d.size} coefficients; only k1 k2 p1 p2 [k3] are supported")
+            out["dist"] = d[:5].tolist()
+    for key, names in (("width", ("image_width", "width", "img_dist_w", "img_w")),
+                       ("height", ("image_height", "height", "img_dist_h", "img_h"))):  # fmt: skip
+        hit = find_key(m, names, path, f"the image {key}")
+        if hit is not None:
+            out[key] = int(_numbers(hit[1], f"{path}: {hit[0]}")[0])
+    return out
+
+
+def read_extrinsics(
+    path: str | Path, direction: str = "lidar_to_camera", companion: str | Path | None = None
+) -> np.ndarray:
+    """The 4x4 LiDAR -> camera transform from an extrinsics file (see the module doc).
+
+    ``companion``: the intrinsics file, when it is KITTI text too: its ``R_rect_00`` / ``R0_rect`` and
+    the camera's offset in ``P_rect_02`` / ``P2`` join the chain (KITTI raw keeps them in
+    ``calib_cam_to_cam.txt``, apart from ``calib_velo_to_cam.txt``)."""
     if direction not in ("lidar_to_camera", "camera_to_lidar"):
         raise ValueError(f"direction must be lidar_to_camera or camera_to_lidar, got {direction!r}")
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"extrinsics file not found: {path}")
-    T = _extrinsics_matrix(path)
+    extra: dict = {}
+    if companion is not None and Path(companion).suffix.lower() == ".txt" and Path(companion) != path:
+        try:
+            extra = read_kitti_calib(companion)
+        except ValueError:
+            extra = {}
+    T = _extrinsics_matrix(path, extra)
     return np.linalg.inv(T) if direction == "camera_to_lidar" else T
 
 
-def _extrinsics_matrix(path: Path) -> np.ndarray:
+def _extrinsics_matrix(path: Path, extra: dict | None = None) -> np.ndarray:
     if path.suffix.lower() in (".json", ".yaml", ".yml", ".xml"):
         m = _load_mapping(path)
         if m is None:
             raise ValueError(f"{path}: expected an object with 'matrix' or 'translation' + 'rotation'")
         return _extrinsics_from_mapping(m, path)
     text = path.read_text(errors="replace")
-    if ":" in text:  # KITTI style KEY: values
-        kc = read_kitti_calib(path)
+    if ":" in text:  # KEY: values (KITTI, or T: 12 / 16 numbers)
+        kc = {**(extra or {}), **read_kitti_calib(path)}
+        if "T" in kc and kc["T"].size in (12, 16) and "Tr_velo_to_cam" not in kc:
+            return np.vstack([kc["T"].reshape(-1, 4)[:3], [0, 0, 0, 1]])
         if "Tr_velo_to_cam" not in kc or kc["Tr_velo_to_cam"].size != 12:
-            raise ValueError(f"{path}: no Tr_velo_to_cam (or R + T) in this KITTI calibration")
-        return np.vstack([kc["Tr_velo_to_cam"].reshape(3, 4), [0, 0, 0, 1]])
+            raise ValueError(f"{path}: no Tr_velo_to_cam (or R + T, or T: 3x4 / 4x4) in this calibration text")
+        T = np.vstack([kc["Tr_velo_to_cam"].reshape(3, 4), [0, 0, 0, 1]])
+        return _kitti_chain(kc, T, path)
     try:
         v = np.array(text.replace(",", " ").split(), dtype=np.float64)
     except ValueError:
@@ -171,6 +236,25 @@ def _extrinsics_matrix(path: Path) -> np.ndarray:
     raise ValueError(f"{path}: expected 7 (x y z qx qy qz qw), 12 or 16 numbers, found {v.size}")
 
 
+def _kitti_chain(kc: dict, T: np.ndarray, path: Path, cam: int = 2) -> np.ndarray:
+    """KITTI's full LiDAR -> camera-<cam> chain ``[I | K^-1 p4] R0_rect Tr_velo_to_cam`` when the file
+    has them (the object-benchmark and raw ``calib_cam_to_cam`` forms), else ``Tr_velo_to_cam``."""
+    R0 = kc.get("R0_rect", kc.get("R_rect_00"))
+    P = kc.get(f"P{cam}", kc.get(f"P_rect_{cam:02d}"))
+    if R0 is not None and R0.size == 9:
+        m = np.eye(4)
+        m[:3, :3] = R0.reshape(3, 3)
+        T = m @ T
+    if P is not None and P.size == 12:
+        P = P.reshape(3, 4)
+        if abs(np.linalg.det(P[:, :3])) < 1e-12:
+            raise ValueError(f"{path}: P{cam}'s left 3 x 3 block is singular")
+        m = np.eye(4)
+        m[:3, 3] = np.linalg.solve(P[:, :3], P[:, 3])
+        T = m @ T
+    return T
+
+
 def _rigid(t, R) -> np.ndarray:
     T = np.eye(4)
     T[:3, :3], T[:3, 3] = R, t
@@ -178,12 +262,14 @@ def _rigid(t, R) -> np.ndarray:
 
 
 def _extrinsics_from_mapping(m: dict, path: Path) -> np.ndarray:
-    for k in ("matrix", "lidar_to_camera", "T", "transform"):
-        if k in m and not isinstance(m[k], dict):
-            v = _numbers(m[k], f"{path}: {k}")
-            if v.size not in (12, 16):
-                raise ValueError(f"{path}: {k} has {v.size} numbers, expected 12 or 16")
-            return np.vstack([v.reshape(-1, 4)[:3], [0, 0, 0, 1]])
+    hit = find_key(m, ("matrix", "lidar_to_camera", "T", "transform", "sensor_calib", "extrinsic", "Tr_velo_to_cam"),
+                   path, "the extrinsic matrix")  # fmt: skip
+    if hit is not None and not (isinstance(hit[1], dict) and "data" not in hit[1]):
+        where, value = hit
+        v = _numbers(value, f"{path}: {where}")
+        if v.size not in (12, 16):
+            raise ValueError(f"{path}: {where} has {v.size} numbers, expected 12 or 16")
+        return np.vstack([v.reshape(-1, 4)[:3], [0, 0, 0, 1]])
     if "translation" not in m or "rotation" not in m:
         raise ValueError(f"{path}: expected 'matrix' (4x4) or 'translation' + 'rotation'")
     t, r = m["translation"], m["rotation"]

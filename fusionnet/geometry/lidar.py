@@ -222,7 +222,8 @@ def _scan_segments(points: torch.Tensor, n_rings: int | None, start_deg: float =
     if n_rings is not None and found != n_rings:
         raise ValueError(
             f"scan-order ring estimation found {found} rings, expected {n_rings} "
-            "(is the cloud in firing order? use rings=auto for a cloud cropped to the camera)"
+            "(is the cloud in firing order? for a cloud cropped to the camera, count the rings: "
+            "fusionnet-import --rings auto, or data.rings.n=auto)"
         )
     _, beta_all, _ = cartesian_to_polar(points.double())
     elev = -beta_all

@@ -32,7 +32,7 @@ def test_auto_rings_of_a_camera_cropped_kitti_cloud_match_the_full_scan(fid):
     pts, _, keep = _cropped(f)
     present = torch.unique(full[keep])
     assert 30 < len(present) < 64  # the upper beams miss the image
-    with pytest.raises(ValueError, match="found .* rings, expected 64 .*rings=auto"):
+    with pytest.raises(ValueError, match="found .* rings, expected 64 .*--rings auto"):
         estimate_rings(pts, 64, "scan")
     auto = estimate_rings(pts, "auto", "scan")
     # the same rings, numbered among those present: an independent reference is the full scan
@@ -71,7 +71,7 @@ def test_import_cropped_kitti_with_rings_auto_and_mismatched_calib_stems(tmp_pat
     write_velodyne_bin(src / "velodyne" / "0000000000.bin", pts, refl)  # 10-digit cloud stems
     shutil.copy(root / "image_2" / "000000.png", src / "image_2" / "000000.png")  # 6-digit others
     shutil.copy(root / "calib" / "000000.txt", src / "calib" / "000000.txt")
-    with pytest.raises(ValueError, match="no frame could be imported.*found 46 rings, expected 64.*rings=auto"):
+    with pytest.raises(ValueError, match="no frame could be imported.*found 46 rings, expected 64.*--rings auto"):
         import_recording("kitti_object", src, tmp_path / "fixed")  # the stems pair up; 46 of 64 rings present
     assert not (tmp_path / "fixed").exists()
     assert import_main(["kitti_object", str(src), f"out={tmp_path / 'auto'}", "--rings", "auto"]) == 0
