@@ -79,6 +79,39 @@ def compose_option(group: str, name: str, primary: str = "eval") -> DictConfig:
     return cfg[group]
 
 
+def user_config_dir() -> Path:
+    """Configs a user's tools write (``fusionnet-fit --name``): ``$FUSIONNET_HOME/configs`` if set,
+    else ``<work root>/user_configs``."""
+    env = os.environ.get("FUSIONNET_HOME")
+    return Path(env) / "configs" if env else work_root() / "user_configs"
+
+
+def densifier_config(name: str) -> DictConfig:
+    """A densifier node by name: a ``configs/densifier/`` option, a config ``fusionnet-fit --name``
+    wrote (:func:`user_config_dir`), or a path to such a YAML (its ``defaults`` base composed first).
+
+    Raises:
+        ValueError: none of these (the message lists the shipped options and where it looked).
+    """
+    name = str(name)
+    if name in group_options("densifier"):
+        return compose_option("densifier", name)
+    path = Path(name) if name.endswith((".yaml", ".yml")) else user_config_dir() / "densifier" / f"{name}.yaml"
+    if not path.is_file():
+        raise ValueError(
+            f"unknown densifier {name!r}: not in configs/densifier ({group_options('densifier')}) nor at {path}"
+        )
+    node = OmegaConf.load(path)
+    if not isinstance(node, DictConfig):
+        raise ValueError(f"{path}: not a densifier config (a YAML mapping)")
+    bases = [d for d in node.pop("defaults", []) if isinstance(d, str) and d != "_self_"]
+    base = compose_option("densifier", bases[0]) if bases else OmegaConf.create()
+    OmegaConf.set_struct(base, False)  # the fit may add settings its base leaves at their defaults
+    out = OmegaConf.merge(base, node)
+    assert isinstance(out, DictConfig)
+    return out
+
+
 def hydra_choice(cfg: DictConfig, group: str) -> str | None:
     """Which option of ``group`` a composed config used: from its ``hydra`` node (compose with
     ``return_hydra_config=True``) or from the running Hydra app; None when neither says."""

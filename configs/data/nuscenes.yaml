@@ -14,4 +14,4 @@ bands: 16                        # elevation_bands: how many equal-count bands
 block: 32                        # blocks: tile size in pixels (1 in keep_every tiles is the input)
 keep_every: 2
 ring_offset: 0                   # the input rings are ring % keep_every == ring_offset (another phase: 1..keep_every-1)
-sensor_gp: gp_nuscenes              # evaluated beside `densifiers`: the GP fitted for this sensor (scripts/fit_gp.py)
+sensor_gp: gp_nuscenes              # evaluated beside `densifiers`: the GP fitted for this sensor (fusionnet-fit)

@@ -14,4 +14,4 @@ block: 32                        # blocks: tile size in pixels (1 in keep_every 
 keep_every: 2
 protocol: leave_one_out
 loo_rings: null                  # hold out only these rings, e.g. [1,3,5,7,9,11,13,15]: the ones gp_vlp16's fit never read
-sensor_gp: gp_vlp16              # evaluated beside `densifiers`: the GP fitted for this sensor (scripts/fit_gp.py)
+sensor_gp: gp_vlp16              # evaluated beside `densifiers`: the GP fitted for this sensor (fusionnet-fit)

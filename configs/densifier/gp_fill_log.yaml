@@ -1,6 +1,6 @@
 # The GP on the residual of a global guided fill, in log-depth (positive by construction; far from
 # data it returns the fill, so no patch seams). Hyperparameters here are starting values: fit them
-# per sensor with scripts/fit_gp.py (ML-II and variance calibration on input rings only), which
+# per sensor with fusionnet-fit (ML-II and variance calibration on input rings only), which
 # writes e.g. gp_kitti.yaml. In log space sigma_n and sqrt(outputscale) are relative errors.
 defaults:
   - gp

@@ -8,15 +8,22 @@
 
 Intrinsics read from: a ROS ``camera_info`` YAML (``image_width``, ``camera_matrix.data``,
 ``distortion_coefficients.data``), an OpenCV ``FileStorage`` YAML / XML (``camera_matrix``,
-``distortion_coefficients``, ``image_width``, ``image_height``), a KITTI calibration text (``P2`` /
-``P_rect_02``; width and height given separately), or a JSON / YAML with ``K`` or ``fx fy cx cy``.
+``distortion_coefficients``, ``image_width``, ``image_height``), a JSON / YAML with ``K`` /
+``cam_K`` or ``fx fy cx cy`` at any depth (calibration toolboxes nest them under the sensor's name
+and ``param``; two different entries are an error naming both), a ``K:`` [``D:``] [``width:``
+``height:``] text, or a KITTI calibration text (``P2`` / ``P_rect_02``; size from ``S_rect_02`` or
+given separately).
 
 Extrinsics read from: a text file of 12 or 16 numbers (a 3x4 / 4x4 matrix, row-major), of 7 numbers
-``x y z qx qy qz qw`` (ROS ``static_transform_publisher`` order), a KITTI ``Tr_velo_to_cam`` /
-``R`` + ``T`` text, or a JSON / YAML with ``matrix`` (4x4) or ``translation`` + ``rotation``
-(a quaternion ``{x y z w}`` / ``{qx qy qz qw}`` or a 3x3 matrix). Tools differ in direction:
-say whether the file maps LiDAR points into the camera (``lidar_to_camera``, the default) or the
-camera's into the LiDAR frame (``camera_to_lidar``, e.g. a tf from LiDAR to camera frame).
+``x y z qx qy qz qw`` (ROS ``static_transform_publisher`` order), a ``T:`` text (12 or 16 numbers),
+a KITTI text (``Tr_velo_to_cam`` or ``R`` + ``T``; with the intrinsics file's ``R_rect_00`` /
+``R0_rect`` and the camera offset of ``P_rect_02`` / ``P2`` when it is KITTI text too, as the KITTI
+readers chain them: the object calibration serves as both files, KITTI raw is
+``calib_cam_to_cam.txt`` + ``calib_velo_to_cam.txt``), or a JSON / YAML with ``matrix`` /
+``sensor_calib`` (4x4, at any depth) or ``translation`` + ``rotation`` (a quaternion ``{x y z w}`` /
+``{qx qy qz qw}`` or a 3x3 matrix). Tools differ in direction: say whether the file maps LiDAR
+points into the camera (``lidar_to_camera``, the default) or the camera's into the LiDAR frame
+(``camera_to_lidar``, e.g. a tf from LiDAR to camera frame).
 """
 
 from __future__ import annotations

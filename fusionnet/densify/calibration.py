@@ -1,6 +1,6 @@
 """Fitting a GP densifier honestly on the *input* of a ring hold-out: type-II maximum likelihood on
 the kept rings' pixels, and hold-out splits *inside* the kept rings (half of them predict the other
-half) on which ``scripts/fit_gp.py`` selects hyperparameters and calibrates the variance. The
+half) on which ``fusionnet-fit`` selects hyperparameters and calibrates the variance. The
 held-out (scored) rings reach neither.
 
 An inner split widens the gap between input rings, so its errors are those of a sparser sensor.

@@ -65,7 +65,7 @@ class GPDensifier(nn.Module):
             from data) or mean ``exp(m + s/2)``, and its variance ``(e^s - 1) e^(2m + s)`` (which then
             includes the noise: :attr:`predictive_noise_var` is 0).
         variance_scale: calibration factor of the predictive variance (log space when
-            ``log_depth``), fitted on input-only ring hold-out (``scripts/fit_gp.py``).
+            ``log_depth``), fitted on input-only ring hold-out (``fusionnet-fit``).
         clamp_to_window: keep each patch's mean within its window's data range (no negative or
             far-away depths from overshoot); the amount clamped is added to the variance. With the
             ``fill`` mean, within the frame's data range instead (the fill bridges gaps wider than a
@@ -78,7 +78,7 @@ class GPDensifier(nn.Module):
             prediction (kernel-weighted mean squared difference) to the variance: large where a
             window straddles two surfaces, which is where real errors are large (the GP's own
             variance depends on the data's positions only). Calibrated with ``variance_scale`` by
-            ``scripts/fit_gp.py --objective holdout``.
+            ``fusionnet-fit --objective holdout``.
         prior_variance_scale: with the ``fill`` mean, the calibration factor of windows without
             data (default ``variance_scale``): their variance ``sigma_f^2`` stands for the fill's own
             error there, a different error from the GP's near data, so it is calibrated on its own.

@@ -17,7 +17,7 @@ from omegaconf import DictConfig
 from torch import nn
 from tqdm import tqdm
 
-from fusionnet.config import compose_option
+from fusionnet.config import densifier_config
 from fusionnet.data.frame import Frame
 from fusionnet.data.holdout import block_holdout, ring_holdout, ring_leave_one_out
 from fusionnet.data.sources import holdout_frames
@@ -219,9 +219,9 @@ class HoldoutEvaluation:
             raise ValueError(f"{d.name}: no frames to evaluate")
         log(f"{d.name}: {len(frames)} frames read; hold-out by {holdout} (data.holdout={d.get('holdout', 'auto')})")
         densifiers = build_densifiers(cfg)
-        extra = d.get("sensor_gp")  # the GP fitted for this sensor (scripts/fit_gp.py), beside the list
+        extra = d.get("sensor_gp")  # the GP fitted for this sensor (fusionnet-fit), beside the list
         if extra and cfg.get("densifier") is None and str(extra) not in densifiers:
-            densifiers[str(extra)] = instantiate(compose_option("densifier", str(extra)))
+            densifiers[str(extra)] = instantiate(densifier_config(str(extra)))
         if cfg.eval.get("fill_rows"):  # each fill-mean GP's mean alone: what the GP adds to it
             for name, module in list(densifiers.items()):
                 if isinstance(module, GPDensifier) and module.mean == "fill":
