@@ -5,13 +5,15 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
 import time
 from pathlib import Path
 
 from hydra.utils import instantiate
 from omegaconf import DictConfig
 
-from fusionnet.config import compose_option, hydra_choice
+import fusionnet
+from fusionnet.config import SOURCE_ROOT, SOURCE_TREE, compose_option, hydra_choice
 
 
 def densifier_configs(cfg: DictConfig) -> dict[str, DictConfig]:
@@ -62,9 +64,28 @@ def write_text_atomic(path: Path, text: str) -> Path:
     return path
 
 
+def provenance() -> dict:
+    """What produced a run: the fusionnet version and, in a checkout, its commit (``+dirty`` when
+    ``fusionnet/`` or ``configs/`` has uncommitted changes), read when the run writes its results."""
+    out = {"fusionnet": fusionnet.__version__, "commit": None}
+    if not SOURCE_TREE:
+        return out
+    try:
+        git = ["git", "-C", str(SOURCE_ROOT)]
+        head = subprocess.run([*git, "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=10)
+        dirty = subprocess.run([*git, "status", "--porcelain", "--untracked-files=no", "--", "fusionnet", "configs"],
+                               capture_output=True, text=True, timeout=10)  # fmt: skip
+    except (OSError, subprocess.SubprocessError):
+        return out
+    if head.returncode == 0:
+        out["commit"] = head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+    return out
+
+
 def write_results(out_dir: Path, rows: list[dict], md: str, full: dict | None = None) -> None:
     """``results.json`` (rows), ``results.md`` and optionally ``results_full.json``."""
     write_text_atomic(out_dir / "results.json", json.dumps(rows, indent=1))
     if full is not None:
+        full = {**full, "provenance": provenance()}
         write_text_atomic(out_dir / "results_full.json", json.dumps(full, indent=1, default=str))
     write_text_atomic(out_dir / "results.md", md)
