@@ -319,7 +319,7 @@ def main() -> None:
         for r in rows:
             if r["frame"] == frame and "gpytorch" in ref:
                 r["speedup_vs_gpytorch"] = ref["gpytorch"] / r["ms"]
-    fps = device.type != "cpu"  # frames per second on a GPU (issue 10)
+    fps = device.type != "cpu"  # frames per second on a GPU
     mem = "peak MiB (GPU)" if fps else "peak MiB"
     print(f"\n{device} ({name}), {a.threads} CPU threads\n")
     cols = ["frame", "size", "density", "method", "ms/frame", *(["frames/s"] if fps else []), mem]

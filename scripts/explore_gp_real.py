@@ -1,4 +1,4 @@
-"""Exploration for issue 13 (a GP that beats DCT on real LiDAR): RMSE and ±1σ / ±2σ coverage on the
+"""Exploration (a GP that beats DCT on real LiDAR): RMSE and ±1σ / ±2σ coverage on the
 three KITTI frames (16 of 64 rings in, scored at the held-out rings) of GP variants that the
 shipped configs do not cover: inverse-depth GPs with a per-window constant or plane mean, and GPs on
 the residual of the DCT or guided fill (log and linear depth; Gaussian and Student-t noise). Prints a table, writes

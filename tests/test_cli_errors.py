@@ -83,3 +83,10 @@ def test_overrides_are_checked_before_any_work(cmd, needle, tmp_path):
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and needle in lines[0], res.stderr
     assert not (tmp_path / "h").exists()  # nothing started, no output folder
+
+
+def test_a_run_that_fails_before_any_result_leaves_no_folder(tmp_path):
+    run_dir = tmp_path / "run"
+    res = _run("fusionnet-eval", "data=sequence", "data.path=/nonexistent/seq", f"hydra.run.dir={run_dir}")
+    assert res.returncode == 2 and "manifest" in res.stderr
+    assert not run_dir.exists()

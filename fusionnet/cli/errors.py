@@ -8,6 +8,7 @@ from __future__ import annotations
 import difflib
 import errno
 import os
+import shutil
 import sys
 from collections.abc import Callable
 
@@ -27,7 +28,19 @@ USER_ERRORS = (
 MACHINE_FAULTS = {errno.ENOSPC, errno.EROFS, errno.EACCES, errno.EPERM, errno.EDQUOT, errno.EIO}
 
 
-def run_reporting_user_errors(prog: str, fn: Callable, *args, **kwargs):
+def remove_if_unfinished(folder) -> None:
+    """Remove a run folder that holds nothing but logs and Hydra's ``.hydra/`` (a run that failed or
+    was interrupted before writing any result leaves no folder behind)."""
+    from pathlib import Path
+
+    folder = Path(folder)
+    if not folder.is_dir():
+        return
+    if all(p.name == ".hydra" or p.suffix == ".log" for p in folder.iterdir()):
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def run_reporting_user_errors(prog: str, fn: Callable, *args, cleanup: Callable | None = None, **kwargs):
     """``fn(*args, **kwargs)``; a user error prints ``<prog>: error: <message>`` and exits with
     status 2, a machine fault (:data:`MACHINE_FAULTS`) ``<prog>: error: <path>: <reason>`` with
     status 1, Ctrl-C ``<prog>: interrupted`` with status 130."""
@@ -37,19 +50,30 @@ def run_reporting_user_errors(prog: str, fn: Callable, *args, **kwargs):
     except KeyboardInterrupt:
         if full:
             raise
+        _tidy(cleanup)
         print(f"{prog}: interrupted", file=sys.stderr)
         sys.exit(130)
     except USER_ERRORS as e:
         if full:
             raise
+        _tidy(cleanup)
         print(f"{prog}: error: {' '.join(str(e).split())}", file=sys.stderr)
         sys.exit(2)
     except OSError as e:
         if full or e.errno not in MACHINE_FAULTS:
             raise
+        _tidy(cleanup)
         where = e.filename or "(unknown path)"
         print(f"{prog}: error: {where}: {e.strerror or os.strerror(e.errno)}", file=sys.stderr)
         sys.exit(1)
+
+
+def _tidy(cleanup: Callable | None) -> None:
+    if cleanup is not None:
+        try:
+            cleanup()
+        except OSError:
+            pass
 
 
 def _suggest(word: str, options) -> str:

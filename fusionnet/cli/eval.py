@@ -11,7 +11,7 @@ import hydra
 import torch
 from omegaconf import DictConfig
 
-from fusionnet.cli.errors import check_command_line, run_reporting_user_errors
+from fusionnet.cli.errors import check_command_line, remove_if_unfinished, run_reporting_user_errors
 from fusionnet.config import CONFIG_DIR, register_resolvers, resolve_threads
 from fusionnet.densify.threads import keep_freed_memory
 from fusionnet.eval.run import evaluate
@@ -36,7 +36,8 @@ def app(cfg: DictConfig) -> None:
         quiet_lightning()
         return evaluate(cfg, HydraConfig.get().runtime.output_dir)
 
-    run_reporting_user_errors("fusionnet-eval", job)
+    out_dir = HydraConfig.get().runtime.output_dir
+    run_reporting_user_errors("fusionnet-eval", job, cleanup=lambda: remove_if_unfinished(out_dir))
 
 
 def main() -> None:

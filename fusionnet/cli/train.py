@@ -12,7 +12,7 @@ import hydra
 import torch
 from omegaconf import DictConfig
 
-from fusionnet.cli.errors import check_command_line, run_reporting_user_errors
+from fusionnet.cli.errors import check_command_line, remove_if_unfinished, run_reporting_user_errors
 from fusionnet.config import CONFIG_DIR, register_resolvers, resolve_threads
 from fusionnet.densify.threads import keep_freed_memory
 from fusionnet.train.heads import train
@@ -27,7 +27,8 @@ def app(cfg: DictConfig) -> None:
         keep_freed_memory(cfg.get("keep_freed_memory", True))
         return train(cfg, HydraConfig.get().runtime.output_dir)
 
-    run_reporting_user_errors("fusionnet-train", job)
+    out_dir = HydraConfig.get().runtime.output_dir
+    run_reporting_user_errors("fusionnet-train", job, cleanup=lambda: remove_if_unfinished(out_dir))
 
 
 def main() -> None:

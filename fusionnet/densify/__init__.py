@@ -1,5 +1,11 @@
 """Resolution matching: the batched exact-GP densifier and baselines (SPEC §3)."""
 
+from fusionnet.densify.colorization import (
+    ColorizationDensifier,
+    JointBilateralDensifier,
+    colorization_fill,
+    joint_bilateral_fill,
+)
 from fusionnet.densify.cp_completion import CPDensifier, cp_reconstruct, cp_wopt
 from fusionnet.densify.dct import dct, dct2, idct, idct2
 from fusionnet.densify.dct_smoothing import DCTDensifier, smoothn
@@ -19,6 +25,10 @@ from fusionnet.densify.morphological import MorphologicalDensifier, ip_basic_fil
 from fusionnet.densify.nearest import NearestDensifier, nearest_fill
 
 __all__ = [
+    "ColorizationDensifier",
+    "JointBilateralDensifier",
+    "colorization_fill",
+    "joint_bilateral_fill",
     "CPDensifier",
     "DCTDensifier",
     "GuidedDensifier",

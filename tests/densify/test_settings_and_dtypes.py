@@ -9,10 +9,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fusionnet.densify import (
+    ColorizationDensifier,
     CPDensifier,
     DCTDensifier,
     GPDensifier,
     GuidedDensifier,
+    JointBilateralDensifier,
     MorphologicalDensifier,
     NearestDensifier,
     SpatialGreyKernel,
@@ -20,7 +22,8 @@ from fusionnet.densify import (
 from fusionnet.densify.gp_terms import GP_SETTINGS
 from fusionnet.densify.patches import chunk_spans
 
-ALL = (GPDensifier, CPDensifier, DCTDensifier, GuidedDensifier, MorphologicalDensifier, NearestDensifier)
+ALL = (GPDensifier, CPDensifier, DCTDensifier, GuidedDensifier, MorphologicalDensifier, NearestDensifier,
+       ColorizationDensifier, JointBilateralDensifier)  # fmt: skip
 
 
 def _bad_values(low, high, integer, above):

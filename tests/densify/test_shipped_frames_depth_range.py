@@ -1,4 +1,4 @@
-"""Issue 13's 'no negative depth on any shipped frame': the paper GP and the sensor's GP config, on
+"""'No negative depth on any shipped frame': the paper GP and the sensor's GP config, on
 every shipped real frame, with the hold-out's input and with all returns in, predict depths inside
 (0, the frame's largest return]."""
 

@@ -173,7 +173,7 @@ def test_single_densifier_run_feeds_the_heads_the_configured_depth(tmp_path):
 
 @pytest.mark.slow
 def test_any_densifier_with_a_variance_gets_the_uncertain_row(tmp_path):
-    """The bug of issue 9: ``densifier=gp_scenarios`` lost its uncertainty-aware row (keyed on "gp")."""
+    """A regression: ``densifier=gp_scenarios`` lost its uncertainty-aware row (keyed on "gp")."""
     res = evaluate(_quick(tmp_path, "densifier=gp_scenarios", "method=[depth,depth_uncertain]"), tmp_path / "run")
     methods = [r["method"] for r in res["rows"] if r["scenario"] == "all" and r["region"] == "image"]
     assert methods == ["depth:gp_scenarios", "depth:gp_scenarios-uncertain"]
