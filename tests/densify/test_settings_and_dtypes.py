@@ -45,7 +45,7 @@ def test_every_gp_setting_is_range_checked(name):
     for value in _bad_values(low, high, integer, above):
         kwargs = {name: value}
         if name == "noise_floor" and isinstance(value, float) and math.isfinite(value) and value > 0:
-            kwargs["noise_std"] = 10 * value
+            kwargs["noise_std"] = min(10 * value, 1e3)
         with pytest.raises(ValueError, match=rf"^{name} must be"):
             GPDensifier(**kwargs)
 
