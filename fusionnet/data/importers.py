@@ -13,12 +13,14 @@ documented in README.md ("Importing recordings").
 
 from __future__ import annotations
 
+import errno
 import inspect
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import torch
 from tqdm import tqdm
 
 from fusionnet.data.cloud import camera_from_calib, cloud_from_fields, read_json
@@ -33,9 +35,10 @@ from fusionnet.data.kitti import (
 from fusionnet.data.nuscenes import load_nuscenes_info, nuscenes_cameras, read_nuscenes_sample
 from fusionnet.data.pcd import read_pcd
 from fusionnet.data.rosbag import read_rosbag
-from fusionnet.data.sequence import SequenceWriter
+from fusionnet.data.sequence import SequenceWriter, camera_from_dict
 from fusionnet.data.sources import rings_of
 from fusionnet.data.vlp16_sample import read_vlp16_sample
+from fusionnet.geometry.extrinsics import Extrinsics
 
 
 @dataclass
@@ -45,9 +48,12 @@ class ImportReport:
     out: Path
     written: list[str] = field(default_factory=list)
     skipped: list[tuple[str, str]] = field(default_factory=list)
+    resumed: list[str] = field(default_factory=list)
 
     def summary(self) -> str:
         lines = [f"wrote {len(self.written)} frames to {self.out}"]
+        if self.resumed:
+            lines[0] += f" (and kept {len(self.resumed)} a killed import had written)"
         lines += [f"  skipped {name}: {why}" for name, why in self.skipped]
         return "\n".join(lines)
 
@@ -62,18 +68,35 @@ def write_frames(
     if out.exists() and (not out.is_dir() or any(out.iterdir())) and not overwrite:
         raise FileExistsError(f"{out} exists and is not empty (pass --overwrite to replace it)")
     writer = None
+    old = SequenceWriter.resumable(out)
+    done = {str(e.get("source")) for e in old[1]["frames"]} if old is not None else set()
     try:
         for name, load in tqdm(frames, desc="import", unit="frame", disable=None):
+            if name in done:  # written by a killed import of the same recording: resumed after it
+                report.resumed.append(name)
+                continue
             try:
                 f = load()
                 if writer is None:
-                    writer = SequenceWriter(out, f.camera, f.extrinsics, {"ground_truth": False, **meta}, overwrite)
+                    writer = SequenceWriter(out, f.camera, f.extrinsics, {"ground_truth": False, **meta}, overwrite,
+                                            resume=bool(done))  # fmt: skip
+                    if done and not writer.manifest["frames"]:  # another camera: the old frames are gone
+                        raise ValueError(f"{out}: cannot resume (another camera); run again to start over")
                 writer.add(f.image, _lidar_arrays(f), np.eye(4), camera=f.camera, extrinsics=f.extrinsics, source=name)
+            except OSError as e:
+                if e.errno in (errno.ENOSPC, errno.EROFS, errno.EDQUOT):  # the machine, not the frame
+                    raise
+                report.skipped.append((name, f"{type(e).__name__}: {e}"))
+                continue
             except Exception as e:  # any bad frame is skipped, whatever raised
                 report.skipped.append((name, f"{type(e).__name__}: {e}"))
                 continue
             report.written.append(name)
-        if writer is None or not report.written:
+        if writer is None and done and old is not None:  # every frame was written before the kill
+            cam = camera_from_dict(old[1]["camera"], "progress")
+            ext = Extrinsics(torch.tensor(old[1]["extrinsics"]["matrix"], dtype=torch.float64))
+            writer = SequenceWriter(out, cam, ext, {"ground_truth": False, **meta}, overwrite, resume=True)
+        if writer is None or not (report.written or report.resumed):
             raise ValueError(f"no frame could be imported; problems: {report.skipped}")
     except BaseException:
         if writer is not None:

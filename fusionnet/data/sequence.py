@@ -260,6 +260,9 @@ def _load_npz(path: Path, max_bytes: int, keys: tuple[str, ...]) -> dict[str, np
     return load_npz(path, max_bytes, keys)
 
 
+PROGRESS = "progress.json"
+
+
 def _alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
@@ -292,7 +295,10 @@ def remove_stale(folder: Path, name: str | None = None) -> list[Path]:
 class SequenceWriter:
     """Writes a sequence folder frame by frame, atomically: frames go to a hidden temporary folder
     beside ``root`` and :meth:`close` writes the manifest there and renames it into place, so a run
-    killed midway leaves either the old complete sequence or nothing (plus the hidden folder).
+    killed midway leaves either the old complete sequence or nothing (plus the hidden folder, with
+    the frames written so far in its ``progress.json``). With ``resume`` a writer continues the
+    hidden folder a killed writer of the same ``root``, camera and extrinsics left; otherwise such
+    folders are removed.
 
     Raises:
         FileExistsError: ``root`` exists and is not empty, unless ``overwrite`` (then :meth:`close`
@@ -306,17 +312,13 @@ class SequenceWriter:
         extrinsics: Extrinsics,
         meta: dict | None = None,
         overwrite: bool = False,
+        resume: bool = False,
     ):
         self.root = Path(root)
         if self.root.exists() and (not self.root.is_dir() or any(self.root.iterdir())) and not overwrite:
             raise FileExistsError(f"{self.root} exists and is not empty (pass overwrite=true to replace it)")
         self.root.parent.mkdir(parents=True, exist_ok=True)
-        remove_stale(self.root.parent, self.root.name)
         self.tmp = self.root.parent / f".{self.root.name}.partial-{os.getpid()}"
-        if self.tmp.exists():
-            shutil.rmtree(self.tmp)
-        for sub in ("images", "lidar", "gt"):
-            (self.tmp / sub).mkdir(parents=True, exist_ok=True)
         self.manifest = {
             "format": FORMAT,
             "version": VERSION,
@@ -325,6 +327,33 @@ class SequenceWriter:
             "frames": [],
             **(meta or {}),
         }
+        old = SequenceWriter.resumable(self.root) if resume else None
+        if old is not None and {k: old[1].get(k) for k in ("camera", "extrinsics")} == {
+            k: json.loads(json.dumps(self.manifest[k])) for k in ("camera", "extrinsics")
+        }:
+            old[0].rename(self.tmp)  # a killed run's frames: continue after them
+            self.manifest["frames"] = old[1]["frames"]
+        remove_stale(self.root.parent, self.root.name)
+        if self.tmp.exists() and not self.manifest["frames"]:
+            shutil.rmtree(self.tmp)
+        for sub in ("images", "lidar", "gt"):
+            (self.tmp / sub).mkdir(parents=True, exist_ok=True)
+
+    @staticmethod
+    def resumable(root: str | Path) -> tuple[Path, dict] | None:
+        """The hidden folder and progress manifest a killed writer of ``root`` left, if any."""
+        root = Path(root)
+        for p in sorted(root.parent.glob(f".{root.name}.partial-*")):
+            m = STALE.match(p.name)
+            if m is None or int(m["pid"]) == os.getpid() or _alive(int(m["pid"])):
+                continue
+            try:
+                progress = json.loads((p / PROGRESS).read_text())
+            except (OSError, ValueError):
+                continue
+            if isinstance(progress, dict) and isinstance(progress.get("frames"), list):
+                return p, progress
+        return None
 
     def add(
         self,
@@ -359,10 +388,14 @@ class SequenceWriter:
             np.savez_compressed(self.tmp / "gt" / f"{name}.npz", **gt)
             entry["gt"] = f"gt/{name}.npz"
         self.manifest["frames"].append(entry)
+        tmp = self.tmp / f".{PROGRESS}.partial"
+        tmp.write_text(json.dumps(self.manifest))
+        tmp.replace(self.tmp / PROGRESS)  # what a resumed run continues from
         return i
 
     def close(self) -> Path:
         """Write the manifest and move the sequence into place (replacing an old one whole)."""
+        (self.tmp / PROGRESS).unlink(missing_ok=True)
         (self.tmp / "manifest.json").write_text(json.dumps(self.manifest, indent=1))
         old = None
         if self.root.exists():
