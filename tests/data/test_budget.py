@@ -184,6 +184,7 @@ def test_hostile_files_stay_within_200_mb(tmp_path):
     res = subprocess.run([sys.executable, "-c", HOSTILE, str(d)], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr[-3000:]
     refused, peak_mb = res.stdout.split()
+    print(f"hostile files: {len(files)}, refused {refused}, peak RSS above the bare import {peak_mb} MB")
     assert int(refused) == len(files), res.stdout  # a clear ValueError each (a junk-only cloud has no points)
     assert float(peak_mb) <= 200, f"peak RSS {peak_mb} MB above the bare import"
 
