@@ -16,6 +16,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from fusionnet.config import check_number
 from fusionnet.densify.patches import check_inputs, clean_sparse, half_in_float32
 from fusionnet.densify.threads import one_thread
 
@@ -165,6 +166,10 @@ class CPDensifier(nn.Module):
 
     def __init__(self, rank: int = 16, iters: int = 300, reg: float = 1e-2, seed: int = 0):
         super().__init__()
+        rank = check_number("rank", rank, low=1, high=4096, integer=True)
+        iters = check_number("iters", iters, low=0, high=1_000_000, integer=True)
+        reg = check_number("reg", reg, low=0)
+        seed = check_number("seed", seed, low=0, integer=True)
         self.rank, self.iters, self.reg, self.seed = rank, iters, reg, seed
 
     @half_in_float32

@@ -18,6 +18,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from fusionnet.config import check_number
 from fusionnet.densify.dct import (
     BLOCKED_MIN,
     _use_matrix,
@@ -219,10 +220,10 @@ class DCTDensifier(nn.Module):
         self, s: float | None = 1.0, robust: bool = True, max_iter: int = 100, tol: float = 1e-3, factor: int = 1
     ):
         super().__init__()
-        if int(factor) != factor or factor < 1:
-            raise ValueError(f"factor must be a positive integer, got {factor}")
-        if s is not None and s <= 0:
-            raise ValueError(f"s must be positive (or None for GCV), got {s}")
+        factor = check_number("factor", factor, low=1, high=64, integer=True)
+        s = check_number("s", s, low=0, above=True, optional=True)  # None: chosen by GCV
+        max_iter = check_number("max_iter", max_iter, low=1, high=100_000, integer=True)
+        tol = check_number("tol", tol, low=0, above=True)
         self.s, self.robust, self.max_iter, self.tol = s, robust, max_iter, tol
         self.factor = int(factor)
 

@@ -8,6 +8,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from fusionnet.config import check_number
 from fusionnet.densify.nearest import nearest_fill
 from fusionnet.densify.patches import check_inputs, clean_sparse, half_in_float32
 
@@ -82,10 +83,10 @@ class GuidedDensifier(nn.Module):
 
     def __init__(self, window: int = 31, eps: float = 1e-2):
         super().__init__()
-        if window < 3 or window % 2 == 0:
+        window = check_number("window", window, low=3, high=1001, integer=True)
+        if window % 2 == 0:
             raise ValueError(f"window must be odd and >= 3, got {window}")
-        if eps <= 0:
-            raise ValueError(f"eps must be positive, got {eps}")
+        eps = check_number("eps", eps, low=0, above=True)
         self.radius, self.eps = window // 2, float(eps)
 
     @half_in_float32

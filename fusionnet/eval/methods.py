@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import torch
 
+from fusionnet.config import check_number
 from fusionnet.densify.threads import one_thread
 from fusionnet.eval.context import FrameContext
 from fusionnet.fsd.depth_rules import free_from_depth, free_probability
@@ -41,7 +42,7 @@ class FreeFromDepth(FreeSpaceMethod):
     for every evaluated densifier (rows ``depth:<densifier>``)."""
 
     def __init__(self, tau: float = 0.05):
-        self.tau = float(tau)
+        self.tau = float(check_number("tau", tau, low=0, above=True))
 
     def masks(self, ctx):
         f = ctx.frame
@@ -56,7 +57,8 @@ class FreeFromDepthUncertain(FreeSpaceMethod):
     (rows ``depth:<densifier>-uncertain``)."""
 
     def __init__(self, tau: float = 0.05, p_free: float = 0.5):
-        self.tau, self.p_free = float(tau), float(p_free)
+        self.tau = float(check_number("tau", tau, low=0, above=True))
+        self.p_free = float(check_number("p_free", p_free, low=0, above=True, high=1))
 
     def masks(self, ctx):
         f, out = ctx.frame, {}
@@ -101,7 +103,7 @@ class ImageDetector(FreeSpaceMethod):
     needs_detectors = True
 
     def __init__(self, threshold: float = 0.5):
-        self.threshold = float(threshold)
+        self.threshold = float(check_number("threshold", threshold, low=0, high=1))
 
     def masks(self, ctx):
         return {"image": svm_probability(ctx) > self.threshold}
@@ -118,7 +120,7 @@ class _GridMethod(FreeSpaceMethod):
         self, resolution: float = 0.1, size: float = 20.0, obstacle_height: float = 0.10, image_source: str = "svm"
     ):
         self.spec = GridSpec(resolution, size)
-        self.obstacle_height = float(obstacle_height)
+        self.obstacle_height = float(check_number("obstacle_height", obstacle_height, low=0, above=True))
         self.image_source = str(image_source)
         if self.image_source != "svm" and not self.image_source.startswith("head:"):
             raise ValueError(f"image_source must be 'svm' or a head row name like 'head:grey', got {image_source!r}")
@@ -207,7 +209,8 @@ class UncertaintyFusion(_GridMethod):
         image_source: str = "svm",
     ):
         super().__init__(resolution, size, obstacle_height, image_source)
-        self.image_weight, self.image_probabilities = float(image_weight), bool(image_probabilities)
+        self.image_weight = float(check_number("image_weight", image_weight, low=0, high=1))
+        self.image_probabilities = bool(image_probabilities)
         self.blind_range = VLP16.blind_spot_range() if blind_range is None else float(blind_range)
 
     def masks(self, ctx):

@@ -5,6 +5,7 @@ memory and the detector are advanced once per frame whichever rows are asked for
 
 from __future__ import annotations
 
+from fusionnet.config import check_number
 from fusionnet.densify.threads import one_thread
 from fusionnet.eval.context import FrameContext
 from fusionnet.eval.methods import FreeSpaceMethod
@@ -36,7 +37,8 @@ class OnlineMethod(FreeSpaceMethod):
     ):
         self.spec = GridSpec(resolution, size)
         self.memory_args, self.selfsup_args = dict(memory or {}), dict(selfsup or {})
-        self.labels = (float(label_free), float(label_occupied))
+        self.labels = (float(check_number("label_free", label_free, high=0)),
+                       float(check_number("label_occupied", label_occupied, low=0)))  # fmt: skip
         self.blind_range = VLP16.blind_spot_range() if blind_range is None else float(blind_range)
         self.make_online(0.61)  # settings checked now, not at the first frame
 
@@ -106,7 +108,8 @@ class ProbabilisticFusion(OnlineMethod):
 
     def __init__(self, densifier: str = "gp", tau: float = 0.05, threshold: float = 0.5, **kw):
         super().__init__(**kw)
-        self.densifier, self.tau, self.threshold = str(densifier), float(tau), float(threshold)
+        self.densifier, self.threshold = str(densifier), float(threshold)
+        self.tau = float(check_number("tau", tau, low=0, above=True))
         if not 0.0 < self.threshold < 1.0:
             raise ValueError(f"fusion threshold must lie in (0, 1), got {threshold!r}")
         self.models: dict[str, FusionModel] = {}

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import torch
 
+from fusionnet.config import check_number
 from fusionnet.geometry.camera import CameraModel
 from fusionnet.geometry.extrinsics import PAPER_RIG, Extrinsics
 from fusionnet.geometry.projection import project_points
@@ -28,8 +29,10 @@ class GridSpec:
     size: float = 20.0
 
     def __post_init__(self):
-        if self.resolution <= 0 or self.size <= 0 or self.size < self.resolution:
-            raise ValueError(f"invalid grid: resolution {self.resolution}, size {self.size}")
+        check_number("resolution", self.resolution, low=0, above=True)
+        check_number("size", self.size, low=0, above=True, high=1e4)
+        if self.size < self.resolution:
+            raise ValueError(f"invalid grid: resolution {self.resolution} must not exceed size {self.size}")
 
     @property
     def cells(self) -> int:
