@@ -8,13 +8,10 @@ import sys
 import warnings
 
 import hydra
-import torch
 from omegaconf import DictConfig
 
 from fusionnet.cli.errors import check_command_line, remove_if_unfinished, run_reporting_user_errors
 from fusionnet.config import CONFIG_DIR, register_resolvers, resolve_threads
-from fusionnet.densify.threads import keep_freed_memory
-from fusionnet.eval.run import evaluate
 
 
 def quiet_lightning() -> None:
@@ -30,7 +27,12 @@ def quiet_lightning() -> None:
 def app(cfg: DictConfig) -> None:
     from hydra.core.hydra_config import HydraConfig
 
-    def job():
+    def job():  # torch and the package are imported here: --help and a bad override need neither
+        import torch
+
+        from fusionnet.densify.threads import keep_freed_memory
+        from fusionnet.eval.run import evaluate
+
         torch.set_num_threads(resolve_threads(cfg.threads))
         keep_freed_memory(cfg.get("keep_freed_memory", True))
         quiet_lightning()
