@@ -24,7 +24,7 @@ LAYERS = {
     "cli": 7,
 }
 MODULES = sorted(p for p in PKG.rglob("*.py"))
-LAZY_ENTRY_POINTS = {"main", "run", "view", "job"}
+LAZY_ENTRY_POINTS = {"main", "run", "view", "app", "job"}
 
 
 def _part(mod: str) -> str | None:

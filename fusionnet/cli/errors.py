@@ -15,6 +15,8 @@ from collections.abc import Callable
 from hydra.errors import InstantiationException
 from omegaconf.errors import OmegaConfBaseException
 
+from fusionnet.config import CONFIG_DIR, group_options
+
 USER_ERRORS = (
     ValueError,
     FileNotFoundError,
@@ -88,8 +90,6 @@ def override_error(config_name: str, overrides: list[str]) -> str | None:
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
     from omegaconf import OmegaConf
-
-    from fusionnet.config import CONFIG_DIR, group_options
 
     plain = [o for o in overrides if not o.startswith("hydra.") and not o.startswith("+hydra")]
     GlobalHydra.instance().clear()

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import shutil
 from pathlib import Path
 
@@ -27,6 +26,7 @@ import torch
 from fusionnet.data.budget import cloud_bytes, image_bytes, load_npz
 from fusionnet.data.cloud import json_matrix, malformed, read_json
 from fusionnet.data.frame import Frame, read_image_rgb
+from fusionnet.data.partials import PROGRESS, STALE, _alive, remove_stale
 from fusionnet.geometry.camera import CameraModel
 from fusionnet.geometry.equirectangular import EquirectangularCamera
 from fusionnet.geometry.extrinsics import Extrinsics
@@ -258,38 +258,6 @@ def _load_npz(path: Path, max_bytes: int, keys: tuple[str, ...]) -> dict[str, np
     if not path.is_file():
         raise FileNotFoundError(f"missing file: {path}")
     return load_npz(path, max_bytes, keys)
-
-
-PROGRESS = "progress.json"
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # another user's live process
-        return True
-    return True
-
-
-STALE = re.compile(r"^\.(?P<name>.+)\.(?:partial|old)-(?P<pid>\d+)(?:\.[A-Za-z0-9]+)?$")
-
-
-def remove_stale(folder: Path, name: str | None = None) -> list[Path]:
-    """Remove the hidden ``.<name>.partial-<pid>`` / ``.<name>.old-<pid>`` folders and files that
-    killed processes left in ``folder`` (any name when ``name`` is None; those of live processes
-    are kept); returns what was removed."""
-    gone = []
-    for p in Path(folder).glob(".*-*"):
-        m = STALE.match(p.name)
-        if m is None or (name is not None and m["name"] != name):
-            continue
-        pid = int(m["pid"])
-        if pid != os.getpid() and not _alive(pid):
-            shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink(missing_ok=True)
-            gone.append(p)
-    return gone
 
 
 class SequenceWriter:

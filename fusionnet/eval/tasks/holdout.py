@@ -146,13 +146,11 @@ def evaluate_holdout(
     """One row per (frame, method): ``dataset, frame, method, mae, rmse, nll, cov1, cov2, ause, ms, n_points``.
 
     Args:
-        frames: frames with a ``ring`` index.
-        densifiers: name -> module with ``forward(grey, sparse) -> (depth, variance | None)``.
+        frames: frames with a ``ring`` index. densifiers: name -> ``forward(grey, sparse) -> (depth, var)``.
         keep_every, offset: ring split (see :func:`fusionnet.data.holdout.ring_holdout`).
         protocol: ``every`` (keep every ``keep_every``-th ring) or ``leave_one_out`` (each ring in
             turn is held out, the others are the input; errors pooled over the rings).
-        noisy_variance: score the GP's predictive variance of a *measurement* (latent variance
-            plus ``sigma_n^2``), since the held-out returns are noisy measurements too.
+        noisy_variance: score the predictive variance of a *measurement* (latent + ``sigma_n^2``).
         fit_iters: if > 0, fit each GP's hyperparameters by type-II maximum likelihood on the
             frame's *input* rings first (the held-out rings are never seen); a copy is fitted.
         loo_rings: with ``leave_one_out``, hold out only these rings (None: all).
@@ -167,8 +165,7 @@ def evaluate_holdout(
             errors by it (intervals adapt to a frame's difficulty; None where it cannot be had).
         interval_range_power: the calibrated rows' sd is the predictive sd times
             ``max(depth, 1 m) ^ power`` (:func:`~fusionnet.densify.calibration.range_scaled_sd`).
-        block: hold out by image blocks of this many pixels instead of rings
-            (:func:`fusionnet.data.holdout.block_holdout`; ``every`` protocol only).
+        block: hold out by image blocks of this many pixels instead of rings (``block_holdout``).
     """
     check_calibration(interval_calibration, interval_sectors)
     rows = []
