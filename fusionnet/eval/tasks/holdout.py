@@ -227,26 +227,7 @@ class HoldoutEvaluation:
         block = int(d.get("block", 32)) if holdout == "blocks" else None
         if block is not None and protocol != "every":
             raise ValueError(f"data.holdout=blocks takes the keep-every protocol, not data.protocol={protocol!r}")
-        offset = d.get("ring_offset", 0)
-        if isinstance(offset, bool) or not isinstance(offset, int):
-            raise ValueError(f"data.ring_offset must be an integer, got {offset!r}")
-        if protocol == "every" and not 0 <= offset < int(d.keep_every):
-            raise ValueError(f"data.ring_offset must lie in [0, keep_every = {d.keep_every}), got {offset}")
-        if protocol != "every" and offset:
-            raise ValueError(
-                f"data.ring_offset applies to the keep-every protocol, not {protocol!r} (every ring is held out)"
-            )
-        loo_rings = d.get("loo_rings")
-        if loo_rings is not None:
-            if protocol != "leave_one_out":
-                raise ValueError(f"data.loo_rings applies to the leave_one_out protocol, not {protocol!r}")
-            if (
-                isinstance(loo_rings, str)
-                or not isinstance(loo_rings, Sequence)
-                or not all(isinstance(r, int) and not isinstance(r, bool) for r in loo_rings)
-            ):
-                raise ValueError(f"data.loo_rings must be a list of ring indices, e.g. [1,3,5], got {loo_rings!r}")
-            loo_rings = list(loo_rings)
+        offset, loo_rings = _ring_settings(d, protocol)
         calibration = str(cfg.eval.get("interval_calibration", "none"))
         if calibration == "auto":  # other frames where there are some, else other parts of the image
             calibration = "frame" if len(frames) > 1 else "sector"
@@ -293,3 +274,28 @@ class HoldoutEvaluation:
         write_results(out_dir, rows, md)
         print(md)
         return {"rows": rows, "runtime_s": runtime, "out_dir": str(out_dir)}
+
+
+def _ring_settings(d: DictConfig, protocol: str) -> tuple[int, list[int] | None]:
+    """``data.ring_offset`` and ``data.loo_rings``, checked against the protocol."""
+    offset = d.get("ring_offset", 0)
+    if isinstance(offset, bool) or not isinstance(offset, int):
+        raise ValueError(f"data.ring_offset must be an integer, got {offset!r}")
+    if protocol == "every" and not 0 <= offset < int(d.keep_every):
+        raise ValueError(f"data.ring_offset must lie in [0, keep_every = {d.keep_every}), got {offset}")
+    if protocol != "every" and offset:
+        raise ValueError(
+            f"data.ring_offset applies to the keep-every protocol, not {protocol!r} (every ring is held out)"
+        )
+    loo_rings = d.get("loo_rings")
+    if loo_rings is not None:
+        if protocol != "leave_one_out":
+            raise ValueError(f"data.loo_rings applies to the leave_one_out protocol, not {protocol!r}")
+        if (
+            isinstance(loo_rings, str)
+            or not isinstance(loo_rings, Sequence)
+            or not all(isinstance(r, int) and not isinstance(r, bool) for r in loo_rings)
+        ):
+            raise ValueError(f"data.loo_rings must be a list of ring indices, e.g. [1,3,5], got {loo_rings!r}")
+        loo_rings = list(loo_rings)
+    return offset, loo_rings
