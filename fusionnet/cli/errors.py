@@ -31,14 +31,18 @@ MACHINE_FAULTS = {errno.ENOSPC, errno.EROFS, errno.EACCES, errno.EPERM, errno.ED
 
 
 def remove_if_unfinished(folder) -> None:
-    """Remove a run folder that holds nothing but logs and Hydra's ``.hydra/`` (a run that failed or
+    """Remove a run folder that holds nothing but logs, empty folders and Hydra's ``.hydra/`` (a run that failed or
     was interrupted before writing any result leaves no folder behind)."""
     from pathlib import Path
 
     folder = Path(folder)
     if not folder.is_dir():
         return
-    if all(p.name == ".hydra" or p.suffix == ".log" for p in folder.iterdir()):
+
+    def empty_dir(p):
+        return p.is_dir() and not any(p.iterdir())
+
+    if all(p.name == ".hydra" or p.suffix == ".log" or empty_dir(p) for p in folder.iterdir()):
         shutil.rmtree(folder, ignore_errors=True)
 
 
