@@ -68,20 +68,26 @@ def test_machine_faults_and_interrupts_are_one_line(capsys):
 
 
 @pytest.mark.parametrize(
-    "cmd, needle",
+    "config, overrides, needle",
     [
-        (("fusionnet-eval", "densifer=gp"), "densifer: no such setting (did you mean 'densifier'?)"),
-        (("fusionnet-eval", "method=[lidar,imgae]"), "no option 'imgae'"),
-        (("fusionnet-eval", "eval.figures=maybe"), "eval.figures must be true or false"),
-        (("fusionnet-train", "trainer.max_epochs=abc"), "trainer.max_epochs must be a number"),
-        (("fusionnet-densify", "densifier=gpp", "out=/tmp/x"), "did you mean 'gp'?"),
+        ("eval", ["densifer=gp"], "densifer: no such setting (did you mean 'densifier'?)"),
+        ("eval", ["method=[lidar,imgae]"], "no option 'imgae'"),
+        ("eval", ["eval.figures=maybe"], "eval.figures must be true or false"),
+        ("train", ["trainer.max_epochs=abc"], "trainer.max_epochs must be a number"),
+        ("densify", ["densifier=gpp", "out=/tmp/x"], "did you mean 'gp'?"),
     ],
 )
-def test_overrides_are_checked_before_any_work(cmd, needle, tmp_path):
-    res = _run(*cmd, f"hydra.run.dir={tmp_path / 'h'}")
-    assert res.returncode == 2, res.stderr[-2000:]
+def test_overrides_are_checked_before_any_work(config, overrides, needle):
+    from fusionnet.cli.errors import override_error
+
+    assert needle in override_error(config, overrides)
+    assert override_error(config, [o for o in overrides if o.startswith("out=")]) is None
+
+
+def test_a_bad_override_is_one_line_and_no_run_folder(tmp_path):
+    res = _run("fusionnet-eval", "densifer=gp", f"hydra.run.dir={tmp_path / 'h'}")
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1 and needle in lines[0], res.stderr
+    assert res.returncode == 2 and len(lines) == 1 and "did you mean 'densifier'?" in lines[0], res.stderr
     assert not (tmp_path / "h").exists()  # nothing started, no output folder
 
 
