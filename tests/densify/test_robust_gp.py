@@ -112,7 +112,7 @@ def test_coarse_dct_matches_full_resolution_on_a_smooth_field():
     assert DCTDensifier(s=10.0, factor=1)(grey, sparse)[0].equal(full)
     with pytest.raises(ValueError, match="factor"):
         DCTDensifier(factor=0)
-    with pytest.raises(ValueError, match="s must be positive"):
+    with pytest.raises(ValueError, match="s must be a number > 0"):
         DCTDensifier(s=-1.0)
 
 
