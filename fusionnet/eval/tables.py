@@ -47,3 +47,33 @@ def markdown_table(
 
 SCORE_COLUMNS = ("accuracy", "precision", "tpr", "f1", "iou")
 SCORE_HEADERS = ("accuracy", "precision", "TPR", "F1", "IoU")
+
+
+def coverage_spread(rows: Iterable[dict], band: tuple[float, float] = (0.90, 0.98)) -> list[dict]:
+    """Per method with intervals: how the per-frame ±1σ / ±2σ coverages spread (min, median, max
+    over the frames) and the share of frames whose ±2σ coverage lies in ``band``.
+
+    Example:
+        >>> rows = [{"method": "g", "frame": f, "cov1": c1, "cov2": c2}
+        ...         for f, c1, c2 in (("a", 0.6, 0.95), ("b", 0.7, 0.97), ("c", 0.5, 0.85))]
+        >>> coverage_spread(rows)[0]["in_band"]
+        0.6666666666666666
+    """
+    by: dict[str, list[tuple[float, float]]] = {}
+    for r in rows:
+        c1, c2 = r.get("cov1"), r.get("cov2")
+        if r.get("frame") and isinstance(c2, float) and c2 == c2 and isinstance(c1, float):
+            by.setdefault(str(r["method"]), []).append((c1, c2))
+    out = []
+    for method, vals in by.items():
+        c1 = sorted(v[0] for v in vals)
+        c2 = sorted(v[1] for v in vals)
+        mid = len(c2) // 2
+        out.append({"method": method, "frames": len(c2), "cov1_min": c1[0], "cov1_median": c1[mid],
+                    "cov1_max": c1[-1], "cov2_min": c2[0], "cov2_median": c2[mid], "cov2_max": c2[-1],
+                    "in_band": sum(band[0] <= c <= band[1] for c in c2) / len(c2)})  # fmt: skip
+    return out
+
+
+SPREAD_COLUMNS = ("method", "frames", "cov1_min", "cov1_median", "cov1_max", "cov2_min", "cov2_median", "cov2_max",
+                  "in_band")  # fmt: skip

@@ -24,7 +24,7 @@ from fusionnet.data.sources import holdout_frames
 from fusionnet.densify.cache import predictive_noise
 from fusionnet.densify.calibration import input_reference_scale, range_scaled_sd
 from fusionnet.densify.gp_densifier import GPDensifier
-from fusionnet.eval.tables import markdown_table
+from fusionnet.eval.tables import SPREAD_COLUMNS, coverage_spread, markdown_table
 from fusionnet.eval.tasks.calibrated import (
     SCAL,
     TCAL,
@@ -264,6 +264,10 @@ class HoldoutEvaluation:
             rows, HOLDOUT_COLUMNS
         )
         md += interval_notes(rows, calibration, cfg.eval.get("interval_sectors", 8), fixed is not None)
+        spread = coverage_spread(rows)
+        if spread:
+            md += "\n\n## Per-frame coverage (spread over frames; in_band: share of frames with ±2σ in 0.90-0.98)\n\n"
+            md += markdown_table(spread, SPREAD_COLUMNS)
         md += "\n\n## RMSE (m) by range of the held-out return\n\n" + markdown_table(
             [r for r in rows if not r.get("method", "").endswith((XCAL, SCAL, TCAL))], RANGE_COLUMNS
         )
