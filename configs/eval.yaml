@@ -36,6 +36,7 @@ eval:
   fill_rows: false         # real data: also score each fill-mean GP's fill alone (rows <name>:fill): what the GP adds to its mean
   interval_calibration: auto    # real data: Student-t intervals fitted on scored returns the row does not score: frame = rows <name>:xcal, each frame's from the other frames' (>= 2 frames); sector = rows <name>:scal, each image column sector's from the other sectors'; auto = frame with >= 2 frames, else sector; none
   interval_sectors: 8
+  interval_block: 1             # frame calibration: frames per left-out block (consecutive sweeps of a drive are near-duplicates: use e.g. 5)
   interval_range_power: 1.0   # calibrated rows: sd x max(depth, 1 m)^power before fitting (1: errors proportional to range; 0: the densifier's sd)
   interval_adaptive: true  # keep-every protocols: divide each frame's standardised errors by its input-only reference scale (calibration.input_reference_scale) before pooling frames
   intervals_file: null     # real data: a run's intervals.json (Student-t intervals fitted on all its frames): rows <name>:tcal scored with them

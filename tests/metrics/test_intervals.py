@@ -166,3 +166,30 @@ def test_range_scaled_sd():
     assert torch.equal(range_scaled_sd(d, v, 0.0), v.sqrt())
     assert torch.allclose(range_scaled_sd(d, v, 1.0), torch.tensor([2.0, 2.0, 4.0, 25.0], dtype=torch.float64))
     assert torch.allclose(range_scaled_sd(d, v, 0.5), v.sqrt() * d.clamp_min(1) ** 0.5)
+
+
+def test_frame_calibration_by_blocks_of_consecutive_frames():
+    """With ``block=2`` a frame's intervals come from the frames outside its pair: two near-duplicate
+    frames with large errors no longer calibrate each other."""
+    from fusionnet.eval.tasks.calibrated import Scored, with_calibrated_rows
+
+    g = torch.Generator().manual_seed(0)
+    runs, rows = [], []
+    for k, scale in enumerate((1.0, 1.0, 3.0, 3.0)):  # frames 2 and 3: a harder stretch of the drive
+        row = {"frame": f"f{k}", "method": "depth:gp"}
+        e = scale * torch.randn(400, generator=g, dtype=torch.float64)
+        runs.append(Scored(row, e, torch.ones(400, dtype=torch.float64), torch.zeros(400, dtype=torch.long)))
+        rows.append(row)
+    one = {
+        r["frame"]: r
+        for r in with_calibrated_rows(rows, {"depth:gp": runs}, "frame", 8)
+        if r["method"].endswith(":xcal")
+    }
+    two = {r["frame"]: r for r in with_calibrated_rows(rows, {"depth:gp": runs}, "frame", 8, block=2)
+           if r["method"].endswith(":xcal")}  # fmt: skip
+    # leave-one-out: frame 3's intervals include frame 2's errors (scale 3); by pairs they do not
+    assert two["f3"]["interval_scale"] < one["f3"]["interval_scale"]
+    assert two["f3"]["cov2"] < one["f3"]["cov2"]  # the honest (out-of-block) coverage is lower
+    assert two["f0"]["interval_scale"] == two["f1"]["interval_scale"]  # one fit per block
+    with pytest.raises(ValueError, match="interval_block must be an integer >= 1"):
+        with_calibrated_rows(rows, {"depth:gp": runs}, "frame", 8, block=0)

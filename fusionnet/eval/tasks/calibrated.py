@@ -57,7 +57,7 @@ def _divisors(runs: list) -> tuple[list[float], str]:
     return [1.0] * len(runs), "none"
 
 
-def with_calibrated_rows(rows: list[dict], scored: dict, unit: str, sectors: int) -> list[dict]:
+def with_calibrated_rows(rows: list[dict], scored: dict, unit: str, sectors: int, block: int = 1) -> list[dict]:
     """``rows`` with a calibrated-interval row after each row with a variance; ``scored[method]``
     lists a :class:`Scored` per frame. ``unit``
     ``frame``: rows ``depth:<name>:xcal``, the same predictions scored with Student-t intervals fitted
@@ -67,7 +67,11 @@ def with_calibrated_rows(rows: list[dict], scored: dict, unit: str, sectors: int
     cross-validation; on one frame the same scene calibrates itself elsewhere, a weaker claim than
     other frames). When every frame has an input-only reference scale, each frame's standardised
     errors are divided by its own before pooling (the fit's ``reference`` is ``inner_q68``): the
-    intervals then follow a frame's difficulty. Methods with fewer than 2 units get no row."""
+    intervals then follow a frame's difficulty. Methods with fewer than 2 units get no row. ``block``:
+    with ``frame``, the units are blocks of that many consecutive frames (consecutive sweeps are
+    near-duplicates: leaving one out alone is nearly in-sample)."""
+    if isinstance(block, bool) or not isinstance(block, int) or block < 1:
+        raise ValueError(f"interval_block must be an integer >= 1 (frames per left-out block), got {block!r}")
     extra: dict[int, dict] = {}
     suffix = XCAL if unit == "frame" else SCAL
     for runs in scored.values():
@@ -75,7 +79,7 @@ def with_calibrated_rows(rows: list[dict], scored: dict, unit: str, sectors: int
         zs, labels = [], []
         for k, run in enumerate(runs):
             zs.append(run.cal_z(div[k]))
-            labels.append(torch.full_like(run.sector, k) if unit == "frame" else k * sectors + run.sector)
+            labels.append(torch.full_like(run.sector, k // block) if unit == "frame" else k * sectors + run.sector)
         z, lab = torch.cat(zs), torch.cat(labels)
         if int(torch.unique(lab).numel()) < 2:
             continue
@@ -96,7 +100,7 @@ def with_calibrated_rows(rows: list[dict], scored: dict, unit: str, sectors: int
             x = {**row, "method": row["method"] + suffix}
             x.update({key: sum(a * n for a, n in vals) / zs[k].numel() for key, vals in cols.items()})
             if unit == "frame":
-                x.update(dof=fits[k].dof, interval_scale=fits[k].scale)
+                x.update(dof=fits[k // block].dof, interval_scale=fits[k // block].scale)
             if reference != "none":
                 x["interval_reference"] = div[k]
             extra[id(row)] = x

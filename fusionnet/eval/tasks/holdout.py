@@ -137,6 +137,7 @@ def evaluate_holdout(
     loo_rings: list[int] | None = None,
     interval_calibration: str = "none",
     interval_sectors: int = 8,
+    interval_block: int = 1,
     intervals: dict | None = None,
     scored: dict | None = None,
     interval_reference: bool = False,
@@ -151,10 +152,9 @@ def evaluate_holdout(
         protocol: ``every`` (keep every ``keep_every``-th ring) or ``leave_one_out`` (each ring in
             turn is held out, the others are the input; errors pooled over the rings).
         noisy_variance: score the predictive variance of a *measurement* (latent + ``sigma_n^2``).
-        fit_iters: if > 0, fit each GP's hyperparameters by type-II maximum likelihood on the
-            frame's *input* rings first (the held-out rings are never seen); a copy is fitted.
+        fit_iters: if > 0, fit a copy of each GP by type-II ML on the frame's *input* rings first.
         loo_rings: with ``leave_one_out``, hold out only these rings (None: all).
-        interval_calibration, interval_sectors, intervals: rows with Student-t intervals fitted on
+        interval_calibration, interval_sectors, interval_block, intervals: Student-t intervals fitted on
             other frames' or sectors' scored returns (``frame`` / ``sector`` / ``none``) or given
             (name -> intervals), see :mod:`fusionnet.eval.tasks.calibrated`.
         scored: if given, filled with ``method -> [Scored, ...]`` (errors and variances of every
@@ -202,7 +202,7 @@ def evaluate_holdout(
             rows.append(row)
         bar.close()
     if interval_calibration != "none":
-        rows = with_calibrated_rows(rows, scored, interval_calibration, interval_sectors)
+        rows = with_calibrated_rows(rows, scored, interval_calibration, interval_sectors, interval_block)
     return with_fixed_rows(rows, scored, intervals) if intervals else rows
 
 
@@ -239,6 +239,7 @@ class HoldoutEvaluation:
         rows = evaluate_holdout(
             frames, densifiers, d.keep_every, offset, d.name, fit_iters=cfg.eval.fit_iters, protocol=protocol,
             loo_rings=loo_rings, interval_calibration=calibration, interval_sectors=cfg.eval.get("interval_sectors", 8),
+            interval_block=cfg.eval.get("interval_block", 1),
             intervals=fixed, scored=scored, interval_reference=bool(cfg.eval.get("interval_adaptive", True)),
             interval_range_power=power, block=block,
         )  # fmt: skip
