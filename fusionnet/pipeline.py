@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import time as clock
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -31,7 +32,8 @@ import numpy as np
 import torch
 
 from fusionnet.data.frame import Frame
-from fusionnet.data.sweeps import Sweep
+from fusionnet.data.sequence import Sequence
+from fusionnet.data.sweeps import Sweep, sequence_sweeps
 from fusionnet.densify import GPDensifier, SpatialGreyKernel
 from fusionnet.densify.threads import one_thread
 from fusionnet.fsd.fusion_model import FusionModel, depth_logit
@@ -138,6 +140,17 @@ class Pipeline:
         self.tau, self.threshold = float(tau), float(threshold)
         self.frames = 0
 
+    @classmethod
+    def for_sequence(cls, seq: Sequence, h_l: float | None = None, h_c: float | None = None, **kwargs) -> Pipeline:
+        """A pipeline for a sequence folder's rig: its first frame's camera and extrinsics, the
+        manifest's rig heights unless ``h_l`` / ``h_c`` are given; other arguments as the constructor."""
+        rig_l, rig_c = seq.rig_heights()
+        h_l = rig_l if h_l is None else h_l
+        h_c = rig_c if h_c is None else h_c
+        if h_l is None:
+            raise ValueError(f"{seq.root}: the manifest has no rig heights; give the LiDAR height (--h-l <m>)")
+        return cls(seq.camera_of(0), seq.extrinsics_of(0), h_l, h_c, **kwargs)
+
     def _default_online(self) -> OnlineFreeSpace:
         return OnlineFreeSpace(
             GridSpec(0.1, 20.0), self.h_l, self.lidar.blind_spot_range(), dict(MEMORY), dict(SELFSUP)
@@ -205,6 +218,11 @@ class Pipeline:
     def run(self, frame: Frame, sweeps: list[Sweep] | tuple = ()) -> PipelineOutput:
         """One :class:`~fusionnet.data.frame.Frame` (its ``pose`` and ``lidar_time`` are used) with the
         LiDAR-only sweeps since the previous frame; the frame's own sweep is added here."""
+        if (frame.camera.width, frame.camera.height) != (self.camera.width, self.camera.height):
+            raise ValueError(
+                f"{frame.name}: camera {frame.camera.width}x{frame.camera.height}, the pipeline's is "
+                f"{self.camera.width}x{self.camera.height} (one pipeline per camera)"
+            )
         ms: dict[str, float] = {}
         t0 = clock.perf_counter()
         sparse = frame.sparse.to(self.device)
@@ -234,3 +252,18 @@ class Pipeline:
         return PipelineOutput(
             sparse, depth, var, src.memory, src.p_image, p, p > self.threshold, src.zone, src.grid, ms
         )
+
+
+def sequence_stream(seq: Sequence, frames: int | None = None) -> Iterator[tuple[int, Frame, list[Sweep]]]:
+    """``(index, frame, sweeps)`` for the first ``frames`` frames of a sequence folder (all when
+    None) in order, each with the LiDAR-only sweeps (``sweeps/``) since the previous frame: what
+    :meth:`Pipeline.run` takes."""
+    sweeps = [s for s in sequence_sweeps(seq) if s.frame is None]  # in time order
+    n = len(seq) if frames is None else min(len(seq), int(frames))
+    k = 0
+    for i in range(n):
+        f = seq.load(i)
+        start = k
+        while k < len(sweeps) and sweeps[k].time <= f.lidar_time + 1e-9:
+            k += 1
+        yield i, f, sweeps[start:k]

@@ -42,16 +42,12 @@ def run(a) -> dict:
     import fusionnet
     from fusionnet.config import resolve_threads
     from fusionnet.data.sequence import Sequence, remove_stale
-    from fusionnet.data.sweeps import sequence_sweeps
-    from fusionnet.pipeline import Pipeline
+    from fusionnet.pipeline import Pipeline, sequence_stream
 
     torch.set_num_threads(resolve_threads(int(a.threads) if a.threads.isdigit() else a.threads))
     seq = Sequence(a.sequence)
-    h_l, h_c = seq.rig_heights()
-    h_l = a.h_l if a.h_l is not None else h_l
-    h_c = a.h_c if a.h_c is not None else h_c
-    if h_l is None:
-        raise ValueError(f"{seq.root}: the manifest has no rig heights; pass --h-l <LiDAR height in m>")
+    pipe = Pipeline.for_sequence(seq, a.h_l, a.h_c, fusion=a.fusion, device=a.device)
+    h_l, h_c = pipe.h_l, pipe.h_c
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     remove_stale(out)
@@ -66,16 +62,8 @@ def run(a) -> dict:
     tmp = meta.with_name(f".{meta.stem}.partial-{os.getpid()}.json")
     tmp.write_text(json.dumps(settings, indent=1))
     tmp.replace(meta)
-    sweeps = [s for s in sequence_sweeps(seq) if s.frame is None]
-    f0 = seq.load(0)
-    pipe = Pipeline(f0.camera, f0.extrinsics, h_l=h_l, h_c=h_c, fusion=a.fusion, device=a.device)
-    last, written, replayed, t0 = -np.inf, 0, 0, time.perf_counter()
-    for i in range(n):
-        f = f0 if i == 0 else seq.load(i)
-        if f.camera is not pipe.camera and (f.camera.width, f.camera.height) != (pipe.camera.width, pipe.camera.height):
-            raise ValueError(f"{seq.root}: frame {i} has another camera size; one run takes one camera")
-        history = [s for s in sweeps if last < s.time <= f.lidar_time]
-        last = f.lidar_time
+    written, replayed, t0 = 0, 0, time.perf_counter()
+    for i, f, history in sequence_stream(seq, n):
         path = out / f"{seq.frame_name(i)}.npz"
         if path.is_file():
             pipe.advance(f, history)

@@ -34,32 +34,21 @@ def view(a) -> int:
     except ImportError:
         raise ValueError("the viewer needs rerun-sdk: pip install 'fusionnet[viewer]'") from None
     from fusionnet.data.sequence import Sequence
-    from fusionnet.data.sweeps import sequence_sweeps
-    from fusionnet.pipeline import Pipeline
+    from fusionnet.pipeline import Pipeline, sequence_stream
     from fusionnet.viz.rerun_view import log_frame, log_setup
 
     seq = Sequence(a.sequence)
-    h_l, h_c = seq.rig_heights()
-    h_l = a.h_l if a.h_l is not None else h_l
-    h_c = a.h_c if a.h_c is not None else h_c
-    if h_l is None:
-        raise ValueError(f"{seq.root}: the manifest has no rig heights; pass --h-l <LiDAR height in m>")
+    pipe = Pipeline.for_sequence(seq, a.h_l, a.h_c, fusion=a.fusion)
     rec = rr.RecordingStream("fusionnet", recording_id=seq.name)
     if a.save:
         rec.save(a.save)
     else:
         rec.spawn()
     log_setup(rec)
-    sweeps = [s for s in sequence_sweeps(seq) if s.frame is None]
-    f0 = seq.load(0)
-    pipe = Pipeline(f0.camera, f0.extrinsics, h_l=h_l, h_c=h_c, fusion=a.fusion)
-    n = len(seq) if a.frames is None else min(a.frames, len(seq))
-    last = float("-inf")
-    for i in range(n):
-        f = f0 if i == 0 else seq.load(i)
-        out = pipe.run(f, [s for s in sweeps if last < s.time <= f.lidar_time])
-        last = f.lidar_time
-        log_frame(rec, i, f, out)
+    n = 0
+    for i, f, history in sequence_stream(seq, a.frames):
+        log_frame(rec, i, f, pipe.run(f, history))
+        n += 1
     rec.flush()
     print(f"{PROG}: {n} frames of {seq.root} logged" + (f" to {a.save}" if a.save else " to the viewer"))
     return n

@@ -149,8 +149,7 @@ def _jpeg_size(data: bytes) -> tuple[int, int] | None:
     pos = 2
     while pos + 4 <= len(data):
         if data[pos] != 0xFF:
-            pos += 1
-            continue
+            return None  # not at a marker: a damaged stream, left to the decoder (no byte-by-byte scan)
         marker = data[pos + 1]
         if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7 or marker == 0xFF:
             pos += 1 if marker == 0xFF else 2

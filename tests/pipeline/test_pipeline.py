@@ -14,9 +14,8 @@ from fusionnet.data.simulate import simulate_sequence
 from fusionnet.data.sweeps import render_history, sequence_sweeps
 from fusionnet.eval.context import FrameContext, SequenceState
 from fusionnet.eval.online_methods import ProbabilisticFusion
-from fusionnet.pipeline import MEMORY, SELFSUP, default_densifier, shipped_fusion
+from fusionnet.pipeline import MEMORY, SELFSUP, default_densifier, sequence_stream, shipped_fusion
 from fusionnet.train.detectors import Detectors
-from fusionnet.train.fusion import sweeps_between
 
 
 @pytest.fixture(scope="module")
@@ -51,20 +50,18 @@ def test_pipeline_equals_the_evaluation_path(seq):
     method = instantiate(cfg.method.fusion_probabilistic)
     assert isinstance(method, ProbabilisticFusion)
     method.models = {"calibrated": shipped_fusion("calibrated"), "safe": shipped_fusion("safe")}
-    sweeps = sequence_sweeps(seq)
-    state = SequenceState(sweeps)
-    frames = seq.frames()
-    pipe = Pipeline(frames[0].camera, frames[0].extrinsics, h_l=frames[0].h_l, h_c=frames[0].h_c)
-    last = -np.inf
-    for f in frames:
+    state = SequenceState(sequence_sweeps(seq))  # the evaluation's sweeps, frames' own included
+    pipe = Pipeline.for_sequence(seq)
+    steps = 0
+    for _, f, history in sequence_stream(seq):
         ctx = FrameContext(f, {"gp": default_densifier()}, Detectors(), sequence=state)
         ref = method.masks(ctx)
-        mine = pipe.run(f, [s for s in sweeps_between(sweeps, last, f.lidar_time) if s.frame is None])
-        last = f.lidar_time
+        mine = pipe.run(f, history)
+        steps += 1
         assert torch.allclose(mine.p_free, ctx.probabilities["fusion:probabilistic"], atol=1e-6)
         assert torch.equal(mine.free, ref["fusion:probabilistic"])
         assert set(mine.ms) == {"align", "densify", "memory", "image", "fusion", "total"}
-    assert (mine.zone == 0).any() and mine.variance is not None and (mine.variance > 0).all()
+    assert steps == len(seq) and (mine.zone == 0).any() and mine.variance is not None and (mine.variance > 0).all()
 
 
 def test_plain_call_and_bad_input(seq):
@@ -81,6 +78,9 @@ def test_plain_call_and_bad_input(seq):
         pipe(f.rgb, f.points, time=-1.0)
     with pytest.raises(ValueError, match="pose must be"):
         pipe(f.rgb, f.points, time=0.2, pose=np.eye(3))
+    small = f.camera.resized(f.camera.width // 2, f.camera.height // 2)
+    with pytest.raises(ValueError, match="one pipeline per camera"):
+        Pipeline(small, f.extrinsics, h_l=f.h_l).run(f)
     with pytest.raises(ValueError, match="unknown fusion"):
         Pipeline(f.camera, f.extrinsics, h_l=0.6, fusion="bold")
     with pytest.raises(ValueError, match="h_l must be"):
