@@ -46,7 +46,16 @@ from fusionnet.ogm.memory import MemoryGrid
 
 WEIGHTS = Path(__file__).resolve().parent / "fsd" / "weights"
 FUSIONS = ("calibrated", "safe")
-MEMORY = {"window": 3.0, "tau": 1.5, "obstacle_height": 0.10, "l_occ": 2.0, "l_free": -1.0, "free_height": 0.15}
+MEMORY = {
+    "window": 3.0,
+    "tau": 1.5,
+    "obstacle_height": 0.10,
+    "l_occ": 2.0,
+    "l_free": -1.0,
+    "free_height": 0.15,
+    "l_raised": 2.0,
+    "raised_sigma": 3.0,
+}
 SELFSUP = {"per_frame": 3000, "buffer_frames": 8, "bank": 2048, "k": 15, "stride": 2}
 """The online settings of ``configs/ogm/default.yaml`` (a test checks they agree)."""
 
@@ -243,6 +252,7 @@ class Pipeline:
             "memory": src.memory,
             "image": src.image,
             "depth": depth_logit(depth, var, noise, frame.camera, self.h_c, self.tau),
+            "image_memory": src.image_memory,
         }
         p = self.fusion.probability(sources, src.zone)
         t4 = clock.perf_counter()

@@ -33,7 +33,7 @@ def main(overrides: list[str]) -> None:
         models = fusion_model(cfg, dm, method, print)
     WEIGHTS.mkdir(parents=True, exist_ok=True)
     for name, model in models.items():
-        model.info = {**model.info, "trained_on": f"scenarios {list(cfg.data.scenarios)}, seed {cfg.data.train_seed}"}
+        model.info = {**model.info, "trained_on": f"scenarios {list(dm.train_scenarios)}, seed {cfg.data.train_seed}"}
         model.save(WEIGHTS / f"fusion_{name}.json")
         print(f"wrote {WEIGHTS / f'fusion_{name}.json'}")
 

@@ -26,7 +26,8 @@ def test_wheel_installs_and_runs(tmp_path):
     work.mkdir()
     env = {**os.environ, "FUSIONNET_DATA": str(ROOT.parent / "shared" / "data")}
     env.pop("PYTHONPATH", None)
-    cmd = [str(venv / "bin" / "fusionnet-eval"), "experiment=quick", "data.scenarios=[4]", "model.enabled=false",
+    cmd = [str(venv / "bin" / "fusionnet-eval"), "experiment=quick", "data.scenarios=[4]",
+           "data.train_scenarios=[4]", "model.enabled=false",
            "method=[lidar,lidar_memory,image_selfsup]", "densifiers=[nearest]", "eval.figures=false"]  # fmt: skip
     res = subprocess.run(cmd, cwd=work, env=env, capture_output=True, text=True, timeout=900)
     assert res.returncode == 0, res.stderr[-3000:]

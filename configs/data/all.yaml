@@ -3,7 +3,9 @@
 # test_seed frames (different textures, noise, vibration, dropouts) are scored. Never mixed.
 task:
   _target_: fusionnet.eval.tasks.ScenarioEvaluation
-scenarios: [1, 2, 3, 4, 5, 6]
+scenarios: [1, 2, 3, 4, 5, 6]      # the scored ones (test rendering)
+train_scenarios: [1, 2, 3, 4, 5, 6]  # whose training renderings train the detectors and the fusion: every
+                                     # evaluation (whichever scenarios it scores) shares one trained set
 frames: 12           # LiDAR sweeps per scenario and rendering, evenly spaced over the drive (null = all 54)
 width: 512
 height: 256
@@ -15,6 +17,7 @@ cache_dir: ${paths.root_dir}/outputs/sequences
 datamodule:
   _target_: fusionnet.data.ScenarioDataModule
   scenarios: ${data.scenarios}
+  train_scenarios: ${data.train_scenarios}
   cache_dir: ${data.cache_dir}
   frames: ${data.frames}
   width: ${data.width}

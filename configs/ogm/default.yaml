@@ -20,6 +20,8 @@ online:                 # the methods that learn along a sequence (SPEC §4 item
     l_occ: 2.0          # log-odds of a return above obstacle_height
     l_free: -1.0        # log-odds of a beam grazing the floor (scaled down to 0 at free_height)
     free_height: 0.15   # m: a beam passing this high or higher above a cell says nothing about it
+    l_raised: 2.0       # log-odds of a cell with returns clearly above the floor but below obstacle_height
+    raised_sigma: 3.0   # "clearly": this many floor-noise sigmas (measured per sweep) above the sweep's floor plane
   selfsup:              # fusionnet.fsd.selfsup.SelfSupervisedDetector
     per_frame: 3000     # LiDAR-labelled pixels sampled per frame (half free, half occupied)
     buffer_frames: 8    # the latest frames whose samples make the bank

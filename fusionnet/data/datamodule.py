@@ -16,6 +16,7 @@ from torch.utils.data import DataLoader, Dataset
 from tqdm import tqdm
 
 from fusionnet.data.frame import Frame
+from fusionnet.data.scenarios import SCENARIOS
 from fusionnet.data.sequence import Sequence
 from fusionnet.data.simulate import SCENE_VERSION, simulate_sequence
 from fusionnet.data.sweeps import render_history, sequence_sweeps
@@ -122,7 +123,10 @@ class ScenarioDataModule(L.LightningDataModule):
     """The six built-in scenarios, simulated on first use into ``cache_dir``.
 
     Args:
-        scenarios: scenario ids.
+        scenarios: scenario ids scored (the test rendering).
+        train_scenarios: scenario ids whose training renderings train the detectors and the fusion
+            (default: all six, so that every evaluation, whichever scenarios it scores, shares one
+            set of trained detectors).
         cache_dir: where sequences are written (``<cache>/seed<k>/scenario<i>``).
         frames: sweeps per scenario (None: all).
         width, height: camera size.
@@ -155,9 +159,14 @@ class ScenarioDataModule(L.LightningDataModule):
         seed: int = 0,
         extra_train_seeds=(),
         val_seed: int | None = None,
+        train_scenarios=None,
     ):
         super().__init__()
         self.scenarios = list(scenarios)
+        self.train_scenarios = sorted(SCENARIOS) if train_scenarios is None else list(train_scenarios)
+        for sid in (*self.scenarios, *self.train_scenarios):
+            if sid not in SCENARIOS:
+                raise ValueError(f"unknown scenario {sid!r}: the built-in ones are {sorted(SCENARIOS)}")
         self.cache_dir = Path(cache_dir)
         self.frames, self.width, self.height = frames, width, height
         self.train_seed, self.test_seed = train_seed, test_seed
@@ -179,9 +188,14 @@ class ScenarioDataModule(L.LightningDataModule):
             tag += "_rig" + "_".join(f"{self.rig.get(k, PAPER_RIG[k]):g}" for k in RIG_KEYS)
         return self.cache_dir / tag / f"seed{seed}" / f"scenario{scenario}"
 
+    def scenarios_of(self, seed: int) -> list[int]:
+        """The scenarios rendered with ``seed``: the scored ones for the test rendering, the training
+        ones for every other."""
+        return self.scenarios if seed == self.test_seed else self.train_scenarios
+
     def frames_of(self, seed: int) -> list[Frame]:
         """Every frame (with ground truth) of the rendering ``seed``, scenario by scenario."""
-        return [f for s in self.scenarios for f in self.scenario_frames(s, seed)]
+        return [f for s in self.scenarios_of(seed) for f in self.scenario_frames(s, seed)]
 
     def scenario_frames(self, scenario: int, seed: int) -> list[Frame]:
         return Sequence(self.sequence_dir(scenario, seed)).frames(require_ground_truth=True)
@@ -198,7 +212,7 @@ class ScenarioDataModule(L.LightningDataModule):
         seeds = [self.train_seed, self.test_seed, *self.extra_train_seeds]
         seeds += [] if self.val_seed is None else [self.val_seed]
         for seed in seeds:
-            for sid in self.scenarios:
+            for sid in self.scenarios_of(seed):
                 d = self.sequence_dir(sid, seed)
                 if not (d / "manifest.json").is_file():  # a folder without a manifest is incomplete: replace it
                     simulate_sequence(
@@ -217,7 +231,7 @@ class ScenarioDataModule(L.LightningDataModule):
             self.test_set = DensifiedFrames(val[:: self.val_stride], self.densifier)
             return
         self.train_set = SequenceDataset(
-            [self.sequence_dir(s, self.train_seed) for s in self.scenarios], self.transform
+            [self.sequence_dir(s, self.train_seed) for s in self.train_scenarios], self.transform
         )
         self.test_set = SequenceDataset([self.sequence_dir(s, self.test_seed) for s in self.scenarios], self.transform)
 

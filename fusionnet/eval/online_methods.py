@@ -126,6 +126,7 @@ class ProbabilisticFusion(OnlineMethod):
             "memory": src.memory,
             "image": src.image,
             "depth": depth_logit(d.depth, d.variance, d.noise_var, f.camera, f.h_c, self.tau),
+            "image_memory": src.image_memory,
         }
         out = {}
         for model, row in (("calibrated", "fusion:probabilistic"), ("safe", "fusion:probabilistic-safe")):

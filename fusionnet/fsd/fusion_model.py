@@ -21,7 +21,7 @@ from fusionnet.fsd.depth_rules import free_probability
 from fusionnet.fsd.selfsup import newton_logistic
 from fusionnet.geometry.camera import CameraModel
 
-SOURCES = ("memory", "image", "depth")
+SOURCES = ("memory", "image", "depth", "image_memory")
 ZONES = ("blind_spot", "band", "beyond")
 LOGIT_CLAMP = 6.0
 

@@ -27,7 +27,7 @@ from fusionnet.fsd.selfsup import SelfSupervisedDetector, pixel_features
 from fusionnet.geometry.camera import CameraModel
 from fusionnet.geometry.extrinsics import Extrinsics
 from fusionnet.ogm.grid import GridSpec, floor_points
-from fusionnet.ogm.memory import LidarMemory, MemoryGrid
+from fusionnet.ogm.memory import EvidenceMemory, LidarMemory, MemoryGrid
 
 BAND_FAR = 10.0
 """Floor distance (m) where the zone ``band`` ends (the grid's half size at the defaults)."""
@@ -45,6 +45,7 @@ class OnlineSources:
     grid: MemoryGrid
     ms_memory: float
     ms_image: float
+    image_memory: torch.Tensor | None = None
 
 
 class PixelCells:
@@ -97,6 +98,8 @@ class OnlineFreeSpace:
             raise ValueError(f"need label_free < 0 < label_occupied, got {label_free}, {label_occupied}")
         self.spec, self.h_l, self.blind_range = spec, float(h_l), float(blind_range)
         self.memory = LidarMemory(spec, h_l, **(memory or {}))
+        m = memory or {}
+        self.image_memory = EvidenceMemory(spec, h_l, m.get("window", 3.0), m.get("tau", 1.5))
         self.detector = SelfSupervisedDetector(**(selfsup or {}))
         self.label_free, self.label_occupied = float(label_free), float(label_occupied)
         self._cells: tuple | None = None
@@ -136,7 +139,22 @@ class OnlineFreeSpace:
         labels[cells.floor & (mem > self.label_occupied)] = 0
         self.detector.learn(feats, labels)
         logit = torch.where(cells.down, torch.logit(p.clamp(1e-4, 1 - 1e-4)), torch.zeros_like(p))
+        image_memory = self.image_evidence(cells, logit, frame.pose, frame.lidar_time)
         t2 = time.perf_counter()
         self.last_time = frame.lidar_time
         zone = cells.zones(self.blind_range)
-        return OnlineSources(mem, logit, p, zone, labels, grid, (t1 - t0) * 1e3, (t2 - t1) * 1e3)
+        return OnlineSources(mem, logit, p, zone, labels, grid, (t1 - t0) * 1e3, (t2 - t1) * 1e3, image_memory)
+
+    def image_evidence(self, cells: PixelCells, logit: torch.Tensor, pose, time: float) -> torch.Tensor:
+        """The image logit averaged per floor cell, added to the image memory; the memory's
+        decayed mean at each pixel's cell (H, W)."""
+        n = self.spec.cells
+        idx = cells.flat[cells.floor]
+        total = torch.zeros(n * n, dtype=torch.float32, device=logit.device).index_add_(
+            0, idx, logit[cells.floor].float()
+        )
+        count = torch.zeros(n * n, dtype=torch.float32, device=logit.device).index_add_(
+            0, idx, torch.ones_like(total[idx])
+        )
+        self.image_memory.add(total, count, pose, time)
+        return cells.lookup(self.image_memory.query(pose, time)[0])

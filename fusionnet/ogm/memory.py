@@ -4,13 +4,16 @@ the current robot frame by the trajectory's poses, decaying with age.
 Each sweep gives per-cell occupancy log-odds (:func:`sweep_log_odds`): ``l_occ`` where a return
 stands higher than ``obstacle_height`` above the floor, and free evidence ``l_free`` scaled by the
 beam coverage (:func:`fusionnet.ogm.coverage.pass_height`: full where a beam grazed the floor,
-nothing where it passed ``free_height`` or more above it). :class:`LidarMemory` keeps the sweeps'
-grids with their poses and, asked at a time and pose, warps each into the current frame (nearest
-cell, no resampling drift: every sweep is warped from its own grid) and sums them weighted by
-``exp(-age / tau)``. A static box seen in the beam band stays known as the robot drives up to it
+nothing where it passed ``free_height`` or more above it). A cell holding returns that stand clearly
+above the floor but below ``obstacle_height`` (a cable, a flat toy: :func:`raised_cells`) is a hit on
+something, not a floor the beam grazed: it gets ``l_raised`` instead of free evidence.
+:class:`LidarMemory` keeps the sweeps' grids with their poses and, asked at a time and pose, warps
+each into the current frame (nearest cell, no resampling drift: every sweep is warped from its own
+grid) and sums them weighted by ``exp(-age / tau)``. A static box seen in the beam band stays known as the robot drives up to it
 and it enters the blind spot; a ball that rolled on leaves evidence that fades within a few
 ``tau`` (and is overwritten at once where the beams see the floor it left). Causal: a query sees
-only sweeps at or before its time.
+only sweeps at or before its time. :class:`EvidenceMemory` keeps a per-cell value of earlier frames
+the same way (the image detector's logit) as a decayed mean.
 """
 
 from __future__ import annotations
@@ -33,11 +36,14 @@ def sweep_log_odds(
     l_occ: float = 2.0,
     l_free: float = -1.0,
     free_height: float = 0.15,
+    l_raised: float = 0.0,
+    raised_sigma: float = 3.0,
 ) -> torch.Tensor:
     """One sweep's occupancy log-odds per cell (X, Y) float32 (positive: occupied).
 
-    Occupied cells (a return higher than ``obstacle_height``) get ``l_occ``; the others get
-    ``l_free * max(0, 1 - pass_height / free_height)``, 0 where no beam passed low enough.
+    Occupied cells (a return higher than ``obstacle_height``) get ``l_occ``; raised cells
+    (:func:`raised_cells`) ``l_raised``; the others ``l_free * max(0, 1 - pass_height /
+    free_height)``, 0 where no beam passed low enough.
     """
     check_evidence(obstacle_height, l_occ, l_free, free_height)
     n = spec.cells
@@ -48,7 +54,71 @@ def sweep_log_odds(
     occ[(i * n + j)[inside & high]] = True
     ph = pass_height(pts, h_l, spec, max_height=free_height)
     free = l_free * (1 - ph / free_height).clamp(0, 1)
+    if l_raised > 0:
+        raised = raised_cells(pts, h_l, spec, obstacle_height, raised_sigma).view(n, n)
+        free = torch.where(raised, torch.full_like(free, l_raised), free)
     return torch.where(occ.view(n, n), torch.full_like(free, l_occ), free)
+
+
+def raised_cells(
+    points: torch.Tensor,
+    h_l: float,
+    spec: GridSpec,
+    obstacle_height: float,
+    raised_sigma: float,
+    min_returns: int = 2,
+    max_range: float = 6.0,
+) -> torch.Tensor:
+    """Cells (X * Y,) bool with at least ``min_returns`` returns higher than ``raised_sigma`` times
+    the sweep's floor-height noise above its floor plane, and none above ``obstacle_height``.
+
+    The floor is the sweep's own: a plane ``h = a + b x + c y`` fitted (:func:`floor_plane`) to the
+    returns within ``obstacle_height`` of the nominal floor, which takes out the platform's roll and
+    pitch at the sweep. The noise is measured on the returns below that plane (only noise puts a
+    return there; those above it mix floor and objects): ``sigma = 1.4826 * median(|h|)`` (a
+    half-normal's median is 0.674 sigma). Two returns per cell keep a single noisy return from
+    raising a floor cell (3 sigma: 0.13 % of floor returns each). No cell is raised when fewer than
+    20 returns lie near the floor (no estimate). Only returns within ``max_range`` count: farther
+    out the platform's vibration during the sweep bends the floor more than a plane follows (at the
+    scenarios' outdoor vibration, 0.8 degrees, the plane's residuals grow from about 0.01 m at 3 m to
+    0.03 m at 8 m), and the memory needs the cells just ahead of the blind spot.
+    """
+    n = spec.cells
+    out = torch.zeros(n * n, dtype=torch.bool, device=points.device)
+    h = floor_plane(points, h_l, obstacle_height, max_range)
+    if h is None:
+        return out
+    below = h[(h < 0) & (h > -obstacle_height)]
+    if below.numel() < 20:
+        return out
+    sigma = 1.4826 * float(below.abs().median())
+    i, j, inside = spec.cell_of(points[:, :2])
+    near = points[:, :2].norm(dim=1) < max_range
+    up = inside & near & (h > raised_sigma * sigma) & (points[:, 2] + h_l <= obstacle_height)
+    count = torch.zeros(n * n, dtype=torch.int32, device=points.device)
+    count.scatter_add_(0, (i * n + j)[up], torch.ones(int(up.sum()), dtype=torch.int32, device=points.device))
+    return count >= min_returns
+
+
+def floor_plane(points: torch.Tensor, h_l: float, band: float, max_range: float = 10.0) -> torch.Tensor | None:
+    """Each return's height (N,) above the sweep's floor plane, or None with fewer than 20 returns
+    to fit it. The plane is a least-squares fit to the returns within ``band`` of the nominal floor
+    (``z = -h_l``) and ``max_range`` of the LiDAR, refitted once without those more than 2 noise
+    sigmas above it (objects)."""
+    z = points[:, 2].double() + h_l
+    xy = points[:, :2].double()
+    near = (z.abs() < band) & (xy.norm(dim=1) < max_range)
+    h = None
+    for _ in range(2):
+        if int(near.sum()) < 20:
+            return None
+        a = torch.cat((torch.ones_like(z[near, None]), xy[near]), 1)
+        coef = torch.linalg.lstsq(a, z[near, None]).solution[:, 0]
+        h = z - coef[0] - xy @ coef[1:]
+        neg = h[near & (h < 0)]
+        sigma = 1.4826 * float(neg.abs().median()) if neg.numel() else 0.0
+        near = near & (h < 2 * sigma)
+    return h.float()
 
 
 def check_evidence(obstacle_height: float, l_occ: float, l_free: float, free_height: float) -> None:
@@ -112,6 +182,8 @@ class LidarMemory:
         l_free: float = -1.0,
         free_height: float = 0.15,
         clamp: float = 8.0,
+        l_raised: float = 0.0,
+        raised_sigma: float = 3.0,
     ):
         for name, v in (("window", window), ("tau", tau), ("clamp", clamp)):
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
@@ -121,6 +193,10 @@ class LidarMemory:
         self.window, self.tau, self.clamp = float(window), float(tau), float(clamp)
         self.sweep_args = {"obstacle_height": obstacle_height, "l_occ": l_occ, "l_free": l_free}
         self.sweep_args["free_height"] = free_height
+        for name, v in (("l_raised", l_raised), ("raised_sigma", raised_sigma)):
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
+                raise ValueError(f"memory {name} must be a finite number >= 0, got {v!r}")
+        self.sweep_args.update(l_raised=float(l_raised), raised_sigma=float(raised_sigma))
         self._sweeps: list[tuple[float, np.ndarray, torch.Tensor]] = []
         self._floor: torch.Tensor | None = None
 
@@ -157,3 +233,50 @@ class LidarMemory:
             lo = lo + math.exp(-max(a, 0.0) / self.tau) * g
             age = torch.where(g != 0, torch.clamp(age, max=max(a, 0.0)), age)
         return MemoryGrid(lo.clamp(-self.clamp, self.clamp), age)
+
+
+class EvidenceMemory:
+    """The decayed mean of a per-cell value over the last ``window`` seconds of frames, moved into
+    the current robot frame like :class:`LidarMemory` (the image detector's per-cell logit: an
+    error tied to where a pixel lies in the image falls on a new floor cell every frame and
+    averages out, an obstacle standing still stays in its cell).
+
+    Args:
+        spec: the grid. h_l: LiDAR height (m). window: seconds kept. tau: decay time (s).
+    """
+
+    def __init__(self, spec: GridSpec, h_l: float, window: float = 3.0, tau: float = 1.5):
+        for name, v in (("window", window), ("tau", tau)):
+            if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+                raise ValueError(f"evidence memory {name} must be a positive number, got {v!r}")
+        self.spec, self.h_l, self.window, self.tau = spec, float(h_l), float(window), float(tau)
+        self._frames: list[tuple[float, np.ndarray, torch.Tensor, torch.Tensor]] = []
+        self._floor: torch.Tensor | None = None
+
+    def add(self, total: torch.Tensor, count: torch.Tensor, pose: np.ndarray, time: float) -> None:
+        """A frame's per-cell sums and counts (X, Y) of the value, at its 4x4 world-from-LiDAR pose."""
+        if self._frames and time < self._frames[-1][0]:
+            raise ValueError(f"frame at {time} s is older than the last one ({self._frames[-1][0]} s)")
+        n = self.spec.cells
+        self._frames.append((float(time), np.asarray(pose, dtype=np.float64), total.view(n, n), count.view(n, n)))
+        self._frames = [f for f in self._frames if f[0] >= time - self.window - 1e-9]
+
+    def query(self, pose: np.ndarray, time: float) -> tuple[torch.Tensor, torch.Tensor]:
+        """(mean, weight) (X, Y) at ``pose`` and ``time``: the decay-weighted mean value per cell
+        (0 where nothing was seen) and its weight (decayed count)."""
+        n = self.spec.cells
+        dev = self._frames[-1][2].device if self._frames else None
+        s = torch.zeros(n, n, dtype=torch.float32, device=dev)
+        w = torch.zeros(n, n, dtype=torch.float32, device=dev)
+        if self._floor is None or self._floor.device != s.device:
+            self._floor = floor_centres(self.spec, self.h_l, s.device)
+        now = np.asarray(pose, dtype=np.float64)
+        for t, p, total, count in self._frames:
+            a = time - t
+            if a < -1e-9 or a > self.window + 1e-9:
+                continue
+            m = np.linalg.solve(p, now)
+            k = math.exp(-max(a, 0.0) / self.tau)
+            s = s + k * warp_grid(total, self.spec, m, self.h_l, self._floor)
+            w = w + k * warp_grid(count, self.spec, m, self.h_l, self._floor)
+        return torch.where(w > 0, s / w.clamp_min(1e-12), torch.zeros_like(s)), w

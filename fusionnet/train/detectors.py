@@ -20,6 +20,7 @@ from omegaconf import DictConfig, OmegaConf
 
 import fusionnet
 from fusionnet.config import compose_option
+from fusionnet.data.scenarios import SCENARIOS
 from fusionnet.data.simulate import SCENE_VERSION
 from fusionnet.fsd.svm import HOGSVMDetector
 from fusionnet.train.heads import head_densifier, load_head, train_head
@@ -41,6 +42,9 @@ def _plain(node) -> Any:
 
 
 CACHE_KEYS = ("cache_densified", "cache_dir")  # where inputs are kept, not what is trained
+NOT_TRAINING = ("_target_", "scenarios", "test_seed", "cache_dir", "num_workers")
+"""Data settings the detectors do not depend on: a sweep over scored scenarios, test seeds or
+densifiers reuses one set (they train on ``train_scenarios``' training renderings)."""
 
 
 def _model_settings(model: DictConfig) -> dict:
@@ -50,7 +54,10 @@ def _model_settings(model: DictConfig) -> dict:
 def detector_key(cfg: DictConfig) -> str:
     """A hash of everything the trained detectors depend on: the training data (scenarios, size,
     seeds, rig), the SVM, head, trainer and heads' densifier settings, the seed and the version."""
-    dm = {k: v for k, v in _plain(cfg.data.datamodule).items() if k not in ("_target_",)}
+    dm = {k: v for k, v in _plain(cfg.data.datamodule).items() if k not in NOT_TRAINING}
+    if dm.get("val_seed") is None:  # the heads' model selection then uses the test rendering
+        dm["test_seed"] = cfg.data.datamodule.test_seed
+    dm["train_scenarios"] = dm.get("train_scenarios") or sorted(SCENARIOS)
     parts = {
         "version": fusionnet.__version__,
         "scenes": SCENE_VERSION,

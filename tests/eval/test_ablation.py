@@ -37,6 +37,7 @@ def test_kernel_ablation_rows(tmp_path):
             overrides=[
                 "experiment=kernel_ablation",
                 "data.scenarios=[4]",
+                "data.train_scenarios=[4]",
                 "data.frames=2",
                 "data.width=128",
                 "data.height=64",

@@ -10,7 +10,14 @@ from fusionnet.config import CONFIG_DIR
 from fusionnet.fsd import FSDHead, FSDModule, head_inputs
 from fusionnet.train import train
 
-SMALL = ["data.scenarios=[4]", "data.frames=2", "data.width=128", "data.height=64", "model.width=4"]
+SMALL = [
+    "data.scenarios=[4]",
+    "data.train_scenarios=[4]",
+    "data.frames=2",
+    "data.width=128",
+    "data.height=64",
+    "model.width=4",
+]
 
 
 def _cfg(tmp_path, extra=()):

@@ -74,7 +74,12 @@ def test_newton_logistic_matches_scikit_learn():
 
 def test_fusion_design_probability_and_round_trip(tmp_path):
     zone = torch.tensor([[0, 1], [2, -1]], dtype=torch.int8)
-    src = {"memory": torch.tensor([[1.0, -2.0], [0.0, 0.0]]), "image": torch.ones(2, 2), "depth": torch.zeros(2, 2)}
+    src = {
+        "memory": torch.tensor([[1.0, -2.0], [0.0, 0.0]]),
+        "image": torch.ones(2, 2),
+        "depth": torch.zeros(2, 2),
+        "image_memory": torch.zeros(2, 2),
+    }
     x, idx = design(src, zone)
     assert x.shape == (3, len(ZONES) * len(TERMS)) and idx.tolist() == [0, 1, 2]
     w = torch.zeros(len(ZONES), len(TERMS), dtype=torch.float64)

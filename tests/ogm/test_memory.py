@@ -106,3 +106,83 @@ def test_memory_is_causal_and_checks_input():
         mem.add(torch.zeros(0, 3), np.eye(3), 2.0)
     with pytest.raises(ValueError, match="tau"):
         LidarMemory(spec, 0.6, tau=float("nan"))
+
+
+def _tilted_sweep(seed=0, sigma=0.008, pitch_deg=0.6, cable_height=0.04):
+    """Floor returns on rings 2-5.5 m out, tilted by the platform's pitch, with Gaussian height noise,
+    and a cable strip 3.0-3.06 m ahead (0.04 m high) across the path; LiDAR 0.6 m up."""
+    g = np.random.default_rng(seed)
+    r = np.repeat(np.linspace(2.0, 5.5, 15), 1800)
+    az = np.tile(np.linspace(-np.pi, np.pi, 1800, endpoint=False), 15)
+    x, y = r * np.cos(az), r * np.sin(az)
+    z = -0.6 + x * math.tan(math.radians(pitch_deg)) + g.normal(0, sigma, x.size)
+    on = (x > 3.0) & (x < 3.06) & (np.abs(y) < 0.8)
+    z[on] += cable_height
+    cx = np.repeat(np.linspace(3.005, 3.055, 6), 120)  # returns on the cable's top
+    cy = np.tile(np.linspace(-0.75, 0.75, 120), 6)
+    cz = -0.6 + cx * math.tan(math.radians(pitch_deg)) + cable_height + g.normal(0, sigma, cx.size)
+    pts = np.concatenate((np.stack((x, y, z), 1), np.stack((cx, cy, cz), 1)))
+    return torch.tensor(pts, dtype=torch.float32)
+
+
+def test_raised_cells_find_a_cable_under_the_obstacle_height_and_no_floor():
+    from fusionnet.ogm.memory import floor_plane, raised_cells
+
+    spec = GridSpec(0.1, 12.0)
+    pts = _tilted_sweep()
+    # reference: the true plane (pitch known) and the true noise, 3 sigma, two returns a cell
+    x = pts[:, 0].double().numpy()
+    true_h = pts[:, 2].double().numpy() + 0.6 - x * math.tan(math.radians(0.6))
+    got_h = floor_plane(pts, 0.6, 0.10).double().numpy()
+    floor = true_h < 0.02
+    assert np.abs(got_h[floor] - true_h[floor]).max() < 0.004  # the fitted plane follows the tilt
+    i, j, _ = spec.cell_of(pts[:, :2])
+    ref = np.zeros(spec.cells**2, int)
+    np.add.at(ref, (i * spec.cells + j).numpy()[true_h > 3 * 0.008], 1)
+    ref_raised = ref >= 2
+    got = raised_cells(pts, 0.6, spec, 0.10, 3.0).numpy()
+    cable = np.zeros(spec.cells**2, bool)
+    cable[(i * spec.cells + j).numpy()[(x > 3.0) & (x < 3.06) & (np.abs(pts[:, 1].numpy()) < 0.75)]] = True
+    assert got[cable].mean() > 0.9 and ref_raised[cable].mean() > 0.9
+    assert (got & ~cable).sum() <= 3  # a floor cell raised by noise is rare (the reference: the same)
+    assert abs(int((got & ~cable).sum()) - int((ref_raised & ~cable).sum())) <= 3
+    lo = sweep_log_odds(pts, 0.6, spec, l_raised=2.0)
+    assert (lo.reshape(-1)[torch.from_numpy(cable)] == 2.0).float().mean() > 0.9
+    assert (sweep_log_odds(pts, 0.6, spec).reshape(-1)[torch.from_numpy(cable)] < 0).all()  # l_raised 0: old rule
+
+
+def test_raised_cells_need_a_floor_to_measure_noise():
+    from fusionnet.ogm.memory import raised_cells
+
+    spec = GridSpec(0.1, 10.0)
+    pts = torch.tensor([[3.0, 0.0, -0.55], [3.01, 0.0, -0.55], [3.02, 0.0, -0.55]])
+    assert not raised_cells(pts, 0.6, spec, 0.10, 3.0).any()
+    with pytest.raises(ValueError, match="raised_sigma"):
+        LidarMemory(spec, 0.6, raised_sigma=float("nan"))
+
+
+def test_evidence_memory_is_the_decayed_mean_of_each_cells_values():
+    from fusionnet.ogm.memory import EvidenceMemory
+
+    spec = GridSpec(0.5, 10.0)
+    n = spec.cells
+    mem = EvidenceMemory(spec, 0.6, window=3.0, tau=1.0)
+    # the same floor spot seen from three poses (the robot drives 0.5 m between frames)
+    values = [(0.0, 2.0, 4), (1.0, -1.0, 2), (2.0, 0.5, 1)]
+    for t, v, c in values:
+        total, count = torch.zeros(n * n), torch.zeros(n * n)
+        pos = torch.tensor([[3.1 - 0.5 * t, 0.1]])  # the spot in that frame's LiDAR frame
+        ii, jj, _ = spec.cell_of(pos)
+        total[ii * n + jj], count[ii * n + jj] = v * c, c
+        mem.add(total, count, _pose(0.5 * t), t)
+    mean, weight = mem.query(_pose(1.0), 2.0)
+    k = [math.exp(-(2.0 - t)) * c for t, _, c in values]
+    ref = sum(kk * v for kk, (_, v, _) in zip(k, values, strict=True)) / sum(k)
+    ii, jj, _ = spec.cell_of(torch.tensor([[3.1 - 1.0, 0.1]]))
+    assert float(mean[ii, jj]) == pytest.approx(ref, rel=1e-5)
+    assert float(weight[ii, jj]) == pytest.approx(sum(k), rel=1e-5)
+    assert float(weight.sum()) == pytest.approx(sum(k), rel=1e-5)  # nothing anywhere else
+    with pytest.raises(ValueError, match="older"):
+        mem.add(torch.zeros(n * n), torch.zeros(n * n), _pose(0.0), 1.0)
+    with pytest.raises(ValueError, match="tau"):
+        EvidenceMemory(spec, 0.6, tau=0)

@@ -14,6 +14,7 @@ from fusionnet.train.heads import load_head
 SMALL = [
     "experiment=quick",
     "data.scenarios=[4]",
+    "data.train_scenarios=[4]",
     "data.frames=2",
     "data.width=128",
     "data.height=64",
@@ -42,10 +43,19 @@ def _cfg(tmp_path, extra=()):
 def test_key_follows_what_the_detectors_depend_on(tmp_path):
     base = detector_key(_cfg(tmp_path))
     assert detector_key(_cfg(tmp_path)) == base
-    for change in ("data.train_seed=5", "fsd.svm.n_patches=80", "model.width=5", "model.densifier=nearest", "seed=3"):
+    for change in (
+        "data.train_seed=5",
+        "fsd.svm.n_patches=80",
+        "model.width=5",
+        "model.densifier=nearest",
+        "seed=3",
+        "data.train_scenarios=[3]",
+        "data.val_seed=null",
+    ):
         assert detector_key(_cfg(tmp_path, [change])) != base, change
-    # what only the scoring uses does not retrain
+    # what only the scoring uses does not retrain: a sweep over scored scenarios, test seeds, densifiers
     assert detector_key(_cfg(tmp_path, ["eval.figures=false", "densifier=dct"])) == base
+    assert detector_key(_cfg(tmp_path, ["data.scenarios=[3]", "data.test_seed=7"])) == base
 
 
 def test_train_once_then_reuse(tmp_path):

@@ -22,6 +22,7 @@ from fusionnet.eval.report import scenario_markdown
 from fusionnet.eval.scoring import ConfusionTable, CurveTable, FrameHazards, HazardTable
 from fusionnet.eval.tasks.common import Log, build_densifiers, build_methods, write_results
 from fusionnet.eval.tasks.motion import motion_spread
+from fusionnet.fsd.fusion_model import TERMS
 from fusionnet.geometry.lidar import VLP16
 from fusionnet.metrics.depth import depth_errors, uncertainty_metrics
 from fusionnet.train.detectors import Detectors, load_or_train_detectors
@@ -162,16 +163,30 @@ def fusion_model(cfg: DictConfig, dm, method: ProbabilisticFusion, log: Log):
         "datamodule": {
             k: v
             for k, v in cast(dict, OmegaConf.to_container(d.datamodule, resolve=True)).items()
-            if k not in ("_target_", "test_seed", "val_seed", "extra_train_seeds", "batch_size", "crop", "val_stride")
-        },
+            if k
+            not in (
+                "_target_",
+                "scenarios",
+                "test_seed",
+                "val_seed",
+                "extra_train_seeds",
+                "batch_size",
+                "crop",
+                "val_stride",
+                "cache_dir",
+                "num_workers",
+            )
+        }
+        | {"train_scenarios": list(dm.train_scenarios)},
         "scenes": SCENE_VERSION,
+        "terms": list(TERMS),
     }
 
     def fit():
         name = method.densifier
         module = instantiate(compose_option("densifier", name))
         cache = DensifiedCache(cfg.model.cache_dir, [name]) if cfg.model.get("cache_densified") else None
-        seqs = [(dm.scenario_frames(s, d.train_seed), dm.sweeps(s, d.train_seed)) for s in d.scenarios]
+        seqs = [(dm.scenario_frames(s, d.train_seed), dm.sweeps(s, d.train_seed)) for s in dm.train_scenarios]
         return fit_fusion(
             seqs, method.make_online, lambda f: run_densifier(module, f.grey, f.sparse, cache, name)[:3], method.tau
         )

@@ -1,0 +1,62 @@
+"""fusionnet-report: a sweep's jobs merged into one table, read back against the jobs' own files."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from fusionnet.cli.report import main
+from fusionnet.eval.multirun import collect, merged_tables
+
+
+def _job(root, name, overrides, f1, rows=True):
+    d = root / name
+    (d / ".hydra").mkdir(parents=True)
+    (d / ".hydra" / "overrides.yaml").write_text("".join(f"- {o}\n" for o in overrides))
+    (d / "eval.log").write_text("")
+    if rows:
+        r = [{"scenario": s, "method": m, "region": reg, "accuracy": 0.9, "f1": f1 + k / 100, "false_free": 0.1}
+             for s in ("scenario1", "scenario3", "all") for k, m in enumerate(("lidar", "fusion:probabilistic"))
+             for reg in ("image", "blind_spot")]  # fmt: skip
+        depth = [
+            {"scenario": s, "method": "depth:gp", "mae": m, "rmse": 2 * m}
+            for s, m in (("scenario1", 1.0), ("scenario3", 2.0))
+        ]
+        (d / "results_full.json").write_text(json.dumps({"rows": r, "depth_rows": depth, "config": {}}))
+
+
+def test_report_merges_jobs_and_names_the_unfinished(tmp_path, capsys):
+    _job(tmp_path, "0_data.test_seed=0", ["data.test_seed=0"], 0.5)
+    _job(tmp_path, "1_data.test_seed=20", ["data.test_seed=20"], 0.7)
+    _job(tmp_path, "2_data.test_seed=21", ["data.test_seed=21"], 0.0, rows=False)
+    jobs = collect(tmp_path)
+    assert [j.overrides for j in jobs] == [["data.test_seed=0"], ["data.test_seed=20"], ["data.test_seed=21"]]
+    scores, depth = merged_tables(jobs)
+    got = {(r["job"], r["method"]): r["f1"] for r in scores}
+    s0, s20 = "data.test_seed=0", "data.test_seed=20"
+    assert got == {(s0, "lidar"): 0.5, (s0, "fusion:probabilistic"): 0.51,
+                   (s20, "lidar"): 0.7, (s20, "fusion:probabilistic"): 0.71}  # fmt: skip
+    assert [(r["job"], r["mae"], r["rmse"]) for r in depth] == [
+        ("data.test_seed=0", 1.5, 3.0),
+        ("data.test_seed=20", 1.5, 3.0),
+    ]
+    assert main([str(tmp_path), "--region", "blind_spot"]) == 0
+    md = (tmp_path / "report.md").read_text()
+    assert "2 of 3 jobs finished" in md and "2_data.test_seed=21" in md and "region blind_spot" in md
+    assert json.loads((tmp_path / "report.json").read_text())["unfinished"] == ["2_data.test_seed=21"]
+
+
+@pytest.mark.parametrize("make", ["missing", "empty", "no_results", "corrupt"])
+def test_report_bad_folders_are_one_line_and_exit_2(tmp_path, make):
+    root = tmp_path / "sweep"
+    if make != "missing":
+        root.mkdir()
+    if make == "no_results":
+        _job(root, "0_x=1", ["x=1"], 0.5, rows=False)
+    if make == "corrupt":
+        _job(root, "0_x=1", ["x=1"], 0.5)
+        (root / "0_x=1" / "results_full.json").write_text("{not json")
+    p = subprocess.run([sys.executable, "-m", "fusionnet.cli.report", str(root)], capture_output=True, text=True)
+    assert p.returncode == 2, p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1 and p.stderr.startswith("fusionnet-report: error:")
