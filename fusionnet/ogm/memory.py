@@ -9,8 +9,8 @@ above the floor but below ``obstacle_height`` (a cable, a flat toy: :func:`raise
 something, not a floor the beam grazed: it gets ``l_raised`` instead of free evidence.
 :class:`LidarMemory` keeps the sweeps' grids with their poses and, asked at a time and pose, warps
 each into the current frame (nearest cell, no resampling drift: every sweep is warped from its own
-grid) and sums them weighted by ``exp(-age / tau)``. A static box seen in the beam band stays known as the robot drives up to it
-and it enters the blind spot; a ball that rolled on leaves evidence that fades within a few
+grid) and sums them weighted by ``exp(-age / tau)``. A static box seen in the beam band stays
+known as the robot drives up to it and it enters the blind spot; a ball that rolled on leaves evidence that fades within a few
 ``tau`` (and is overwritten at once where the beams see the floor it left). Causal: a query sees
 only sweeps at or before its time. :class:`EvidenceMemory` keeps a per-cell value of earlier frames
 the same way (the image detector's logit) as a decayed mean.
