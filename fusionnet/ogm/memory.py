@@ -1,19 +1,19 @@
-"""LiDAR memory (SPEC §4 item 8): the evidence of the last ``window`` seconds of sweeps, moved into
-the current robot frame by the trajectory's poses, decaying with age.
+"""LiDAR memory (SPEC §4 item 8): the evidence of the last ``window`` seconds of sweeps, moved into the
+current robot frame by the trajectory's poses, decaying with age.
 
 Each sweep gives per-cell occupancy log-odds (:func:`sweep_log_odds`): ``l_occ`` where a return
 stands higher than ``obstacle_height`` above the floor, and free evidence ``l_free`` scaled by the
 beam coverage (:func:`fusionnet.ogm.coverage.pass_height`: full where a beam grazed the floor,
 nothing where it passed ``free_height`` or more above it). A cell holding returns that stand clearly
-above the floor but below ``obstacle_height`` (a cable, a flat toy: :func:`raised_cells`) is a hit on
-something, not a floor the beam grazed: it gets ``l_raised`` instead of free evidence.
+above the floor but below ``obstacle_height`` (a cable, a flat toy: :func:`raised_cells`) is a hit
+on something, not a floor the beam grazed: it gets ``l_raised`` instead of free evidence.
 :class:`LidarMemory` keeps the sweeps' grids with their poses and, asked at a time and pose, warps
 each into the current frame (nearest cell, no resampling drift: every sweep is warped from its own
-grid) and sums them weighted by ``exp(-age / tau)``. A static box seen in the beam band stays
-known as the robot drives up to it and it enters the blind spot; a ball that rolled on leaves evidence that fades within a few
-``tau`` (and is overwritten at once where the beams see the floor it left). Causal: a query sees
-only sweeps at or before its time. :class:`EvidenceMemory` keeps a per-cell value of earlier frames
-the same way (the image detector's logit) as a decayed mean.
+grid) and sums them weighted by ``exp(-age / tau)``. A static box seen in the beam band stays known
+as the robot drives up to it and it enters the blind spot; a ball that rolled on leaves evidence
+that fades within a few ``tau`` (and is overwritten at once where the beams see the floor it left).
+Causal: a query sees only sweeps at or before its time. :class:`EvidenceMemory` keeps a per-cell
+value of earlier frames the same way (the image detector's logit) as a decayed mean.
 """
 
 from __future__ import annotations
