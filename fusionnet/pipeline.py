@@ -35,6 +35,7 @@ from fusionnet.data.frame import Frame
 from fusionnet.data.sequence import Sequence
 from fusionnet.data.sweeps import Sweep, sequence_sweeps
 from fusionnet.densify import GPDensifier, SpatialGreyKernel
+from fusionnet.densify.contract import noise_variance
 from fusionnet.densify.threads import one_thread
 from fusionnet.fsd.fusion_model import FusionModel, depth_logit
 from fusionnet.fsd.online import OnlineFreeSpace
@@ -246,8 +247,7 @@ class Pipeline:
         with one_thread(self.device):  # the same result on any number of threads
             src = self.online.step(frame, [*history, own])
         t3 = clock.perf_counter()
-        noise = getattr(self.densifier, "predictive_noise_var", 0.0)
-        noise = float(noise) if not isinstance(noise, torch.Tensor) else float(noise.detach())
+        noise = noise_variance(self.densifier)
         sources = {
             "memory": src.memory,
             "image": src.image,

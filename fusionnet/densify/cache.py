@@ -21,6 +21,7 @@ import torch
 from torch import nn
 
 from fusionnet.data.budget import image_bytes, load_npz
+from fusionnet.densify.contract import noise_variance
 
 
 def densifier_fingerprint(module) -> str:
@@ -97,8 +98,7 @@ class DensifiedCache:
 def predictive_noise(module, like: torch.Tensor) -> torch.Tensor:
     """The variance a densifier says to add to its output variance for a measurement's predictive
     variance (``predictive_noise_var``; 0 for methods that do not say)."""
-    nv = getattr(module, "predictive_noise_var", 0.0)
-    return torch.as_tensor(nv.detach() if isinstance(nv, torch.Tensor) else nv, dtype=like.dtype, device=like.device)
+    return torch.as_tensor(noise_variance(module), dtype=like.dtype, device=like.device)
 
 
 def run_densifier(

@@ -20,6 +20,7 @@ import torch.nn.functional as F
 
 from fusionnet.data.frame import Frame
 from fusionnet.densify.cache import predictive_noise
+from fusionnet.densify.contract import densified
 from fusionnet.densify.gp_densifier import GPDensifier
 from fusionnet.geometry.projection import project_to_depth_map
 
@@ -159,12 +160,8 @@ def score_splits(module, splits: Iterable[InnerSplit]) -> dict:
     with torch.inference_mode():
         for s in splits:
             g, sp = s.grey[None, None], s.sparse[None, None]
-            if isinstance(module, GPDensifier):
-                out = module.densify(g, sp)
-                d, v, pm = out.depth, out.variance, out.prior_mask
-            else:
-                d, v = module(g, sp)
-                pm = None
+            out = densified(module, g, sp)
+            d, v, pm = out.depth, out.variance, out.prior_mask
             m = s.target > 0
             e = (d[0, 0][m] - s.target[m]).double()
             se += float(e.square().sum())

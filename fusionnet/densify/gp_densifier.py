@@ -175,6 +175,11 @@ class GPDensifier(nn.Module):
         return F.softplus(self.raw_noise) + self.noise_floor**2
 
     @property
+    def fill_prior(self) -> nn.Module | None:
+        """The densifier whose output is this GP's mean (``mean='fill'``), else None."""
+        return self.prior if self.mean == "fill" else None
+
+    @property
     def predictive_noise_var(self) -> torch.Tensor | float:
         """What to add to the returned variance for a measurement's predictive variance: ``sigma_n^2``
         (times the calibration), or 0 in log-depth mode, whose variance already includes it."""

@@ -36,7 +36,7 @@ def sweep_log_odds(
     l_occ: float = 2.0,
     l_free: float = -1.0,
     free_height: float = 0.15,
-    l_raised: float = 0.0,
+    l_raised: float = 2.0,
     raised_sigma: float = 3.0,
 ) -> torch.Tensor:
     """One sweep's occupancy log-odds per cell (X, Y) float32 (positive: occupied).
@@ -182,7 +182,7 @@ class LidarMemory:
         l_free: float = -1.0,
         free_height: float = 0.15,
         clamp: float = 8.0,
-        l_raised: float = 0.0,
+        l_raised: float = 2.0,
         raised_sigma: float = 3.0,
     ):
         for name, v in (("window", window), ("tau", tau), ("clamp", clamp)):

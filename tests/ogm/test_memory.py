@@ -148,7 +148,7 @@ def test_raised_cells_find_a_cable_under_the_obstacle_height_and_no_floor():
     assert abs(int((got & ~cable).sum()) - int((ref_raised & ~cable).sum())) <= 3
     lo = sweep_log_odds(pts, 0.6, spec, l_raised=2.0)
     assert (lo.reshape(-1)[torch.from_numpy(cable)] == 2.0).float().mean() > 0.9
-    assert (sweep_log_odds(pts, 0.6, spec).reshape(-1)[torch.from_numpy(cable)] < 0).all()  # l_raised 0: old rule
+    assert (sweep_log_odds(pts, 0.6, spec, l_raised=0.0).reshape(-1)[torch.from_numpy(cable)] < 0).all()  # off
 
 
 def test_raised_cells_need_a_floor_to_measure_noise():

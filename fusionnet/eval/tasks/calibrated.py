@@ -206,7 +206,7 @@ def interval_notes(rows: list[dict], calibration: str, sectors: int, fixed: bool
 
 def range_power(ev) -> float:
     """``eval.interval_range_power``, checked (a number >= 0)."""
-    power = ev.get("interval_range_power", 0.0)
+    power = ev.interval_range_power
     if isinstance(power, bool) or not isinstance(power, int | float) or not 0 <= power < math.inf:
         raise ValueError(
             f"eval.interval_range_power must be a number >= 0 (1: errors in proportion to range), got {power!r}"

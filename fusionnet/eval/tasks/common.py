@@ -13,12 +13,14 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig
 
 import fusionnet
-from fusionnet.config import SOURCE_ROOT, SOURCE_TREE, compose_option, hydra_choice
+from fusionnet.config import SOURCE_ROOT, SOURCE_TREE, densifier_config, hydra_choice
 
 
 def densifier_configs(cfg: DictConfig) -> dict[str, DictConfig]:
     """Name -> config node of the densifiers to evaluate: the one chosen with ``densifier=<name>``
-    (named after its config file, or ``densifier_name``), else every name in ``densifiers``."""
+    (named after its config file, or ``densifier_name``), else every entry of ``densifiers``: a
+    ``configs/densifier/`` option, a config in the user config folder, or a YAML path (named by its
+    stem): :func:`fusionnet.config.densifier_config`."""
     if cfg.get("densifier") is not None:
         name = cfg.get("densifier_name") or hydra_choice(cfg, "densifier")
         if not name:
@@ -27,7 +29,8 @@ def densifier_configs(cfg: DictConfig) -> dict[str, DictConfig]:
                 "with return_hydra_config=True)"
             )
         return {str(name): cfg.densifier}
-    return {str(n): compose_option("densifier", str(n)) for n in cfg.densifiers}
+    return {Path(str(n)).stem if str(n).endswith((".yaml", ".yml")) else str(n): densifier_config(str(n))
+            for n in cfg.densifiers}  # fmt: skip
 
 
 def build_densifiers(cfg: DictConfig) -> dict:

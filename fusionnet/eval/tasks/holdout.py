@@ -23,7 +23,7 @@ from fusionnet.data.holdout import block_holdout, ring_holdout, ring_leave_one_o
 from fusionnet.data.sources import holdout_frames
 from fusionnet.densify.cache import predictive_noise
 from fusionnet.densify.calibration import input_reference_scale, range_scaled_sd
-from fusionnet.densify.gp_densifier import GPDensifier
+from fusionnet.densify.contract import Fittable, fill_prior
 from fusionnet.eval.tables import SPREAD_COLUMNS, coverage_spread, markdown_table
 from fusionnet.eval.tasks.calibrated import (
     SCAL,
@@ -141,7 +141,7 @@ def evaluate_holdout(
     intervals: dict | None = None,
     scored: dict | None = None,
     interval_reference: bool = False,
-    interval_range_power: float = 0.0,
+    interval_range_power: float = 1.0,
     block: int | None = None,
 ) -> list[dict]:
     """One row per (frame, method): ``dataset, frame, method, mae, rmse, nll, cov1, cov2, ause, ms, n_points``.
@@ -182,7 +182,7 @@ def evaluate_holdout(
         for name, module in densifiers.items():
             bar.set_postfix_str(name)
             try:  # one failing method is reported in its row; the others still run
-                if fit_iters > 0 and isinstance(module, GPDensifier):
+                if fit_iters > 0 and isinstance(module, Fittable):
                     module = copy.deepcopy(module)
                     module.fit(grey, splits[0].sparse[None, None].to(dtype), iters=fit_iters, max_patches=512)
                 preds, vars_, targets, cols, times = _run_splits(module, grey, splits, dtype, noisy_variance, bar)
@@ -221,14 +221,14 @@ class HoldoutEvaluation:
             densifiers[str(extra)] = instantiate(densifier_config(str(extra)))
         if cfg.eval.get("fill_rows"):  # each fill-mean GP's mean alone: what the GP adds to it
             for name, module in list(densifiers.items()):
-                if isinstance(module, GPDensifier) and module.mean == "fill":
-                    densifiers[f"{name}:fill"] = module.prior
+                if fill_prior(module) is not None:
+                    densifiers[f"{name}:fill"] = fill_prior(module)
         protocol = d.get("protocol", "every")
         block = int(d.get("block", 32)) if holdout == "blocks" else None
         if block is not None and protocol != "every":
             raise ValueError(f"data.holdout=blocks takes the keep-every protocol, not data.protocol={protocol!r}")
         offset, loo_rings = _ring_settings(d, protocol)
-        calibration = str(cfg.eval.get("interval_calibration", "none"))
+        calibration = str(cfg.eval.interval_calibration)
         if calibration == "auto":  # other frames where there are some, else other parts of the image
             calibration = "frame" if len(frames) > 1 else "sector"
         elif calibration == "frame" and len(frames) < 2:

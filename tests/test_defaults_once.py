@@ -1,0 +1,57 @@
+"""One default per setting: where a setting has a default both in code (a signature or a constant)
+and in the shipped YAML, the two agree. A change to one without the other fails here."""
+
+import inspect
+
+import pytest
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from fusionnet.config import CONFIG_DIR
+from fusionnet.eval.online_methods import OnlineMethod
+from fusionnet.eval.tasks.holdout import evaluate_holdout
+from fusionnet.fsd.online import OnlineFreeSpace
+from fusionnet.fsd.selfsup import SelfSupervisedDetector
+from fusionnet.ogm.grid import GridSpec
+from fusionnet.ogm.memory import LidarMemory, sweep_log_odds
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        c = compose("eval")
+        return {k: OmegaConf.to_container(c[k], resolve=True) for k in ("ogm", "eval")}
+
+
+def _defaults(fn, skip=()):
+    return {k: p.default for k, p in inspect.signature(fn).parameters.items()
+            if p.default is not inspect.Parameter.empty and k not in skip}  # fmt: skip
+
+
+def _agree(code: dict, yaml: dict, where: str):
+    both = sorted(set(code) & set(yaml))
+    assert both, f"{where}: no setting in common (the test has lost its subject)"
+    wrong = {k: (code[k], yaml[k]) for k in both if code[k] != yaml[k]}
+    assert not wrong, f"{where}: code default vs YAML: {wrong}"
+    return both
+
+
+def test_memory_and_detector_defaults_match_configs_ogm(cfg):
+    online = cfg["ogm"]["online"]
+    _agree(_defaults(LidarMemory), online["memory"], "LidarMemory vs ogm.online.memory")
+    _agree(_defaults(sweep_log_odds), online["memory"], "sweep_log_odds vs ogm.online.memory")
+    _agree(
+        _defaults(SelfSupervisedDetector, ("seed",)), online["selfsup"], "SelfSupervisedDetector vs ogm.online.selfsup"
+    )
+    nested = ("memory", "selfsup")  # None in code: the classes' own defaults, checked above
+    _agree(_defaults(OnlineFreeSpace, nested), online, "OnlineFreeSpace vs ogm.online")
+    _agree(_defaults(OnlineMethod, nested), online, "OnlineMethod vs ogm.online")
+    _agree(_defaults(GridSpec), cfg["ogm"], "GridSpec vs ogm")
+
+
+def test_holdout_defaults_match_configs_eval(cfg):
+    ev = {k.removeprefix("interval_"): v for k, v in cfg["eval"].items() if k.startswith("interval_")}
+    code = {k.removeprefix("interval_"): v for k, v in _defaults(evaluate_holdout).items() if k.startswith("interval_")}
+    code.pop("calibration")  # the function takes a resolved protocol; the YAML's auto is resolved by the task
+    both = _agree(code, ev, "evaluate_holdout vs eval.interval_*")
+    assert "range_power" in both
