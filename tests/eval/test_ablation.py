@@ -58,3 +58,29 @@ def test_kernel_ablation_rows(tmp_path):
         # one frame: Student-t intervals from the other image sectors
         assert r["calibration"] == "sector" and 0 <= r["cov1_cal"] <= r["cov2_cal"] <= 1 and math.isfinite(r["nll_cal"])
     assert (tmp_path / "run" / "figures" / "calibration.png").is_file()
+    assert "partial" not in (tmp_path / "run" / "results.md").read_text()
+
+
+def test_kernel_ablation_keeps_finished_datasets_when_a_later_one_fails(tmp_path, monkeypatch):
+    import fusionnet.eval.tasks.ablation as ablation
+
+    real = ablation._frames
+
+    def frames(name, cfg, per_scenario):
+        if name == "vlp16_sample":
+            raise RuntimeError("interrupted")
+        return real(name, cfg, per_scenario)
+
+    monkeypatch.setattr(ablation, "_frames", frames)
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose("eval", overrides=["experiment=kernel_ablation", "data.scenarios=[4]", "data.train_scenarios=[4]",
+                                         "data.frames=2", "data.width=128", "data.height=64",
+                                         f"data.cache_dir={tmp_path / 'seq'}",
+                                         "ablation.datasets=[scenarios,vlp16_sample]",
+                                         "ablation.scenario_frames=1", "ablation.kernels=[spatial_grey]",
+                                         "ablation.means=[dct]", "ablation.depth_spaces=[linear]"])  # fmt: skip
+    with pytest.raises(RuntimeError, match="interrupted"):
+        evaluate(cfg, tmp_path / "run")
+    rows = json.loads((tmp_path / "run" / "results.json").read_text())
+    assert {r["dataset"] for r in rows} == {"scenarios"} and len(rows) == 2  # spatial_grey/dct/linear x noise models
+    assert "1 of 2 datasets done (partial)" in (tmp_path / "run" / "results.md").read_text()

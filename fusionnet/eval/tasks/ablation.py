@@ -113,7 +113,8 @@ def calibration_plot(path: Path, curves: dict[str, np.ndarray], size: int = 480)
 
 
 class KernelAblation:
-    """Every (kernel, mean, space, noise) of ``cfg.ablation`` on every dataset of ``cfg.ablation.datasets``."""
+    """Every (kernel, mean, space, noise) of ``cfg.ablation`` on every dataset of ``cfg.ablation.datasets``;
+    ``results.json`` / ``results.md`` are rewritten after each dataset (marked partial until the last)."""
 
     def run(self, cfg: DictConfig, out_dir: Path, log: Log) -> dict:
         a = cfg.ablation
@@ -147,6 +148,10 @@ class KernelAblation:
                     rows.append(row)
                     curves.setdefault(v, []).extend(sc.z() for sc in scored.get(f"depth:{v}", []))
             log(f"{name}: {len(frames)} frames, {len(variants)} variants scored")
+            done = list(a.datasets).index(name) + 1
+            if done < len(a.datasets):  # what is finished is on disk: an interrupted ablation keeps it
+                partial = f"# Kernel ablation: {done} of {len(a.datasets)} datasets done (partial)\n\n"
+                write_results(out_dir, rows, partial + markdown_table(rows, COLUMNS) + "\n")
         plot = calibration_plot(
             out_dir / "figures" / "calibration.png", {v: coverage_curve(torch.cat(z)) for v, z in curves.items() if z}
         )
