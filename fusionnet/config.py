@@ -63,9 +63,10 @@ def group_options(group: str) -> list[str]:
     return sorted(p.stem for p in (CONFIG_DIR / group).glob("*.yaml"))
 
 
-def compose_option(group: str, name: str, primary: str = "eval") -> DictConfig:
+def compose_option(group: str, name: str, primary: str = "eval", overrides: tuple[str, ...] = ()) -> DictConfig:
     """The node ``configs/<group>/<name>.yaml`` composes to (nested groups and defaults lists applied
-    by Hydra itself), as selected in the ``primary`` config.
+    by Hydra itself), as selected in the ``primary`` config, with further ``overrides`` (e.g. a
+    nested group: ``densifier/kernel=matern52``).
 
     Raises:
         ValueError: unknown option (the message lists the known ones).
@@ -75,7 +76,7 @@ def compose_option(group: str, name: str, primary: str = "eval") -> DictConfig:
     if name not in group_options(group):
         raise ValueError(f"unknown {group} {name!r}; known: {group_options(group)}")
     with hydra_context():
-        cfg = compose(primary, overrides=[f"{group}={name}"])
+        cfg = compose(primary, overrides=[f"{group}={name}", *overrides])
     return cfg[group]
 
 

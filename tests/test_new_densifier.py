@@ -73,8 +73,12 @@ def test_a_new_densifier_is_one_class_and_one_yaml(tmp_path):
 
 def test_an_unknown_densifier_names_where_it_looked(tmp_path):
     env = {**os.environ, "FUSIONNET_HOME": str(tmp_path / "home")}
-    cmd = [os.path.join(BIN, "fusionnet-eval"), "data=vlp16_sample", "densifiers=[nearest,no_such_fill]",
-           f"hydra.run.dir={tmp_path / 'run'}"]
+    cmd = [
+        os.path.join(BIN, "fusionnet-eval"),
+        "data=vlp16_sample",
+        "densifiers=[nearest,no_such_fill]",
+        f"hydra.run.dir={tmp_path / 'run'}",
+    ]
     res = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
     assert res.returncode == 2
     assert "unknown densifier 'no_such_fill'" in res.stderr and len(res.stderr.strip().splitlines()) == 1

@@ -14,11 +14,10 @@ from typing import Any, cast
 import cv2
 import numpy as np
 import torch
-from hydra import compose
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
-from fusionnet.config import compose_option, hydra_context
+from fusionnet.config import compose_option
 from fusionnet.data.sources import real_frames
 from fusionnet.eval.tables import markdown_table
 from fusionnet.eval.tasks.calibrated import pooled, range_power
@@ -41,8 +40,7 @@ def gp_variant(kernel: str, mean: str, space: str, noise: str = "gaussian"):
     """The paper's GP with ``densifier/kernel=<kernel>``, prior ``mean`` (``constant``, ``fill``: the
     guided fill, or ``dct``: robust DCT smoothing at 1/4 resolution, as ``gp_robust``) in ``linear`` or
     ``log`` depth (log: noise and signal scales in log units), with ``gaussian`` or ``student_t`` noise."""
-    with hydra_context():
-        node = compose("eval", overrides=["densifier=gp", f"densifier/kernel={kernel}"]).densifier
+    node = compose_option("densifier", "gp", overrides=(f"densifier/kernel={kernel}",))
     node = cast(dict[str, Any], OmegaConf.to_container(node, resolve=True))
     if mean == "fill":
         node.update(mean="fill", prior={"_target_": "fusionnet.densify.GuidedDensifier", "window": 31, "eps": 0.01})
