@@ -1,7 +1,8 @@
 # KITTI object benchmark frames (HDL-64E + colour camera 2), shipped in shared/data.
 # fusionnet-eval data=kitti_object: beam hold-out (16 of 64 rings in, the others scored).
-task:
-  _target_: fusionnet.eval.tasks.HoldoutEvaluation
+defaults:
+  - /task/holdout@task
+  - _self_
 name: kitti_object
 reader:
   _target_: fusionnet.data.kitti.read_kitti_object_frame

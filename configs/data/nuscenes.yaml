@@ -1,7 +1,8 @@
 # One nuScenes keyframe (HDL-32E + six cameras), shipped in shared/data; CAM_FRONT by default.
 # fusionnet-eval data=nuscenes: 16 of 32 rings in, the others scored.
-task:
-  _target_: fusionnet.eval.tasks.HoldoutEvaluation
+defaults:
+  - /task/holdout@task
+  - _self_
 name: nuscenes
 reader:
   _target_: fusionnet.data.nuscenes.read_nuscenes_sample

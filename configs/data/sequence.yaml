@@ -1,7 +1,8 @@
 # A sequence folder written by fusionnet-import (or fusionnet-simulate): beam hold-out evaluation.
 #   fusionnet-eval data=sequence data.path=outputs/imported/kitti data.rings.n=64 data.keep_every=4
-task:
-  _target_: fusionnet.eval.tasks.HoldoutEvaluation
+defaults:
+  - /task/holdout@task
+  - _self_
 name: sequence
 path: ???
 rings: {method: field, n: 16}   # field: use the stored ring; elevation / scan: estimate it

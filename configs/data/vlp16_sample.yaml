@@ -1,7 +1,8 @@
 # One real VLP-16 sweep + 1280x720 pinhole camera, shipped in shared/data.
 # fusionnet-eval data=vlp16_sample: each of the 16 rings held out in turn (the other 15 are the input).
-task:
-  _target_: fusionnet.eval.tasks.HoldoutEvaluation
+defaults:
+  - /task/holdout@task
+  - _self_
 name: vlp16_sample
 reader:
   _target_: fusionnet.data.vlp16_sample.read_vlp16_sample

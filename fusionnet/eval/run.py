@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import torch
+from hydra.errors import InstantiationException
 from hydra.utils import instantiate
 from omegaconf import DictConfig
 
@@ -16,12 +17,7 @@ def evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict:
 
     Returns the task's result dict (``rows``, ``runtime_s``, ``out_dir``, task-specific extras).
     """
-    task_cfg = cfg.data.get("task")
-    if task_cfg is None or "_target_" not in task_cfg:
-        raise ValueError("the data config names no evaluation task (data.task._target_)")
-    task = instantiate(task_cfg)
-    if not callable(getattr(task, "run", None)):
-        raise ValueError(f"data.task {task_cfg._target_!r} has no run(cfg, out_dir, log) method")
+    task = build_task(cfg)
     torch.manual_seed(cfg.seed)
     out_dir = Path(out_dir or cfg.paths.output_dir)
     (out_dir / "figures").mkdir(parents=True, exist_ok=True)
@@ -30,3 +26,21 @@ def evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict:
     result = task.run(cfg, out_dir, log)
     print(f"wrote {out_dir / 'results.json'} and {out_dir / 'results.md'} (total {log.elapsed:.1f} s)")
     return result
+
+
+def build_task(cfg: DictConfig):
+    """The task object of ``cfg.data.task``, its settings checked as it is built: a bad setting is the
+    ValueError its constructor raised (not Hydra's wrapper of it)."""
+    task_cfg = cfg.data.get("task")
+    if task_cfg is None or "_target_" not in task_cfg:
+        raise ValueError("the data config names no evaluation task (data.task._target_)")
+    try:
+        task = instantiate(task_cfg)
+    except InstantiationException as e:
+        cause = e.__cause__
+        if isinstance(cause, ValueError):
+            raise ValueError(str(cause)) from None
+        raise
+    if not callable(getattr(task, "run", None)):
+        raise ValueError(f"data.task {task_cfg._target_!r} has no run(cfg, out_dir, log) method")
+    return task

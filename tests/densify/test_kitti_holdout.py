@@ -14,6 +14,13 @@ from fusionnet.geometry import estimate_rings
 from tests.conftest import KITTI_ROOT, need
 
 
+def _run_task(cfg, out, log):
+    """The task the data config builds (``configs/task/holdout.yaml``), run on its config."""
+    from fusionnet.eval.run import build_task
+
+    return build_task(cfg).run(cfg, out, log)
+
+
 def _densifier(name):
     with initialize_config_dir(str(CONFIG_DIR / "densifier"), version_base="1.3"):
         return instantiate(compose(name))
@@ -136,7 +143,6 @@ def test_intervals_file_from_two_frames_is_the_third_frames_cross_frame_row(tmp_
     gives what the three-frame run's leave-one-frame-out row for 000002 gives."""
     need(KITTI_ROOT)
     from fusionnet.eval.tasks.common import Log
-    from fusionnet.eval.tasks.holdout import HoldoutEvaluation
 
     def run(frames, out, *extra):
         with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
@@ -151,7 +157,7 @@ def test_intervals_file_from_two_frames_is_the_third_frames_cross_frame_row(tmp_
                     *extra,
                 ],
             )
-        return {(r["frame"], r["method"]): r for r in HoldoutEvaluation().run(cfg, out, Log())["rows"]}
+        return {(r["frame"], r["method"]): r for r in _run_task(cfg, out, Log())["rows"]}
 
     three = run("[000000,000001,000002]", tmp_path / "three")
     run("[000000,000001]", tmp_path / "two")

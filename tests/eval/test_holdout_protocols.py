@@ -12,9 +12,15 @@ from fusionnet.data.frame import Frame
 from fusionnet.data.holdout import block_holdout, elevation_bands
 from fusionnet.data.sequence import SequenceWriter
 from fusionnet.eval.tasks.common import Log
-from fusionnet.eval.tasks.holdout import HoldoutEvaluation
 from fusionnet.geometry.extrinsics import Extrinsics
 from fusionnet.geometry.pinhole import PinholeCamera
+
+
+def _run_task(cfg, out, log):
+    """The task the data config builds (``configs/task/holdout.yaml``), run on its config."""
+    from fusionnet.eval.run import build_task
+
+    return build_task(cfg).run(cfg, out, log)
 
 
 def ringless_sequence(root, frames=2, n=6000, seed=0):
@@ -72,15 +78,15 @@ def test_a_ringless_lidar_is_scored_by_elevation_bands(tmp_path):
         def __call__(self, msg: str) -> None:
             logs.append(msg)
 
-    res = HoldoutEvaluation().run(_cfg(seq), tmp_path / "auto", Recorder())
+    res = _run_task(_cfg(seq), tmp_path / "auto", Recorder())
     assert any("hold-out by elevation_bands" in m for m in logs), logs
     rows = [r for r in res["rows"] if "error" not in r]
     assert {r["method"] for r in rows} >= {"depth:nearest", "depth:dct"} and all(r["n_points"] > 100 for r in rows)
     assert all(np.isfinite(r["rmse"]) for r in rows)
     assert "hold-out by elevation_bands" in (tmp_path / "auto" / "results.md").read_text()
     with pytest.raises(ValueError, match="rings"):  # asking for rings where there are none: the error says so
-        HoldoutEvaluation().run(_cfg(seq, "data.holdout=rings", "data.rings.method=elevation"), tmp_path / "r", Log())
-    blocks = HoldoutEvaluation().run(_cfg(seq, "data.holdout=blocks", "data.block=16"), tmp_path / "b", Log())
+        _run_task(_cfg(seq, "data.holdout=rings", "data.rings.method=elevation"), tmp_path / "r", Log())
+    blocks = _run_task(_cfg(seq, "data.holdout=blocks", "data.block=16"), tmp_path / "b", Log())
     assert all(r["n_points"] > 100 for r in blocks["rows"] if "error" not in r)
     with pytest.raises(ValueError, match="data.holdout must be one of"):
-        HoldoutEvaluation().run(_cfg(seq, "data.holdout=beams"), tmp_path / "x", Log())
+        _run_task(_cfg(seq, "data.holdout=beams"), tmp_path / "x", Log())

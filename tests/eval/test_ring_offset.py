@@ -9,9 +9,15 @@ from fusionnet.config import CONFIG_DIR
 from fusionnet.data.holdout import ring_holdout
 from fusionnet.data.kitti import read_kitti_object_frame
 from fusionnet.eval.tasks.common import Log
-from fusionnet.eval.tasks.holdout import HoldoutEvaluation
 from fusionnet.geometry import estimate_rings
 from tests.conftest import KITTI_ROOT, need
+
+
+def _run_task(cfg, out, log):
+    """The task the data config builds (``configs/task/holdout.yaml``), run on its config."""
+    from fusionnet.eval.run import build_task
+
+    return build_task(cfg).run(cfg, out, log)
 
 
 def _cfg(*extra):
@@ -35,7 +41,7 @@ def test_ring_offset_scores_the_other_phase(tmp_path):
     f.ring = estimate_rings(f.points, 64, "scan")
     counts = {}
     for off in (0, 1):
-        res = HoldoutEvaluation().run(_cfg(f"data.ring_offset={off}"), tmp_path / str(off), Log())
+        res = _run_task(_cfg(f"data.ring_offset={off}"), tmp_path / str(off), Log())
         (row,) = res["rows"]
         split = ring_holdout(f, 4, off)
         assert row["n_points"] == int((split.target > 0).sum())  # the split of that offset was scored
@@ -49,7 +55,7 @@ def test_ring_offset_scores_the_other_phase(tmp_path):
 def test_ring_offset_out_of_range_is_a_clear_error(tmp_path, off):
     need(KITTI_ROOT)
     with pytest.raises(ValueError, match="ring_offset"):
-        HoldoutEvaluation().run(_cfg(f"data.ring_offset={off}"), tmp_path, Log())
+        _run_task(_cfg(f"data.ring_offset={off}"), tmp_path, Log())
 
 
 def test_holdout_progress_advances_per_method_and_split(monkeypatch):
@@ -99,7 +105,7 @@ def test_ring_offset_with_leave_one_out_is_refused(tmp_path):
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
         cfg = compose("eval", overrides=["data=vlp16_sample", "densifiers=[nearest]", "+data.ring_offset=1"])
     with pytest.raises(ValueError, match="keep-every protocol"):
-        HoldoutEvaluation().run(cfg, tmp_path, Log())
+        _run_task(cfg, tmp_path, Log())
 
 
 def test_fill_rows_score_the_gp_mean_alone(tmp_path):
@@ -110,7 +116,7 @@ def test_fill_rows_score_the_gp_mean_alone(tmp_path):
     from fusionnet.eval.tasks.holdout import evaluate_holdout
 
     root = need(KITTI_ROOT)
-    rows = HoldoutEvaluation().run(_cfg("data.sensor_gp=gp_kitti", "eval.fill_rows=true"), tmp_path, Log())["rows"]
+    rows = _run_task(_cfg("data.sensor_gp=gp_kitti", "eval.fill_rows=true"), tmp_path, Log())["rows"]
     by = {r["method"]: r for r in rows}
     # one frame: eval.interval_calibration=auto gives the GP's sector-calibrated row too
     assert set(by) == {"depth:nearest", "depth:gp_kitti", "depth:gp_kitti:scal", "depth:gp_kitti:fill"}
@@ -134,16 +140,16 @@ def test_loo_rings_score_only_those_rings(tmp_path):
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
         over = ["data=vlp16_sample", "densifiers=[nearest]", "data.sensor_gp=null", "eval.figures=false"]
         cfg = compose("eval", overrides=[*over, "data.loo_rings=[1,3]"])
-    (row,) = HoldoutEvaluation().run(cfg, tmp_path, Log())["rows"]
+    (row,) = _run_task(cfg, tmp_path, Log())["rows"]
     assert row["n_points"] == sum(int((s.target > 0).sum()) for s in ring_leave_one_out(f, [1, 3]))
     assert "rings [1, 3] held out in turn" in (tmp_path / "results.md").read_text()
     with pytest.raises(ValueError, match="loo_rings"):
-        HoldoutEvaluation().run(_cfg("+data.loo_rings=[1]"), tmp_path / "k", Log())
+        _run_task(_cfg("+data.loo_rings=[1]"), tmp_path / "k", Log())
     for bad in ("3", "[1,x]", "[1.5]"):  # not a list of ring indices: a clear error before any densifier runs
         with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
             cfg = compose("eval", overrides=[*over, f"data.loo_rings={bad}"])
         with pytest.raises(ValueError, match="list of ring indices"):
-            HoldoutEvaluation().run(cfg, tmp_path / "b", Log())
+            _run_task(cfg, tmp_path / "b", Log())
 
 
 @pytest.mark.parametrize(
@@ -158,7 +164,7 @@ def test_loo_rings_score_only_those_rings(tmp_path):
 def test_bad_interval_calibration_settings_are_clear_errors(tmp_path, override, match):
     need(KITTI_ROOT)
     with pytest.raises(ValueError, match=match):
-        HoldoutEvaluation().run(_cfg(override), tmp_path, Log())
+        _run_task(_cfg(override), tmp_path, Log())
 
 
 def test_an_intervals_file_for_other_densifiers_is_a_clear_error(tmp_path):
@@ -167,7 +173,7 @@ def test_an_intervals_file_for_other_densifiers_is_a_clear_error(tmp_path):
     need(KITTI_ROOT)
     f = save_intervals(tmp_path / "i.json", {"gp_kitti": StudentTIntervals(0.5, 2.0)})
     with pytest.raises(ValueError, match="none of the densifiers"):
-        HoldoutEvaluation().run(_cfg(f"eval.intervals_file={f}"), tmp_path / "run", Log())
+        _run_task(_cfg(f"eval.intervals_file={f}"), tmp_path / "run", Log())
 
 
 def test_an_intervals_file_of_another_range_power_is_a_clear_error(tmp_path):
@@ -176,6 +182,4 @@ def test_an_intervals_file_of_another_range_power_is_a_clear_error(tmp_path):
     need(KITTI_ROOT)
     f = save_intervals(tmp_path / "i.json", {"nearest": StudentTIntervals(0.5, 2.0, "none", 0.0)})
     with pytest.raises(ValueError, match="range power"):
-        HoldoutEvaluation().run(
-            _cfg(f"eval.intervals_file={f}", "eval.interval_range_power=1.0"), tmp_path / "r", Log()
-        )
+        _run_task(_cfg(f"eval.intervals_file={f}", "eval.interval_range_power=1.0"), tmp_path / "r", Log())

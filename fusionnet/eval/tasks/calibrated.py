@@ -205,8 +205,12 @@ def interval_notes(rows: list[dict], calibration: str, sectors: int, fixed: bool
 
 
 def range_power(ev) -> float:
-    """``eval.interval_range_power``, checked (a number >= 0)."""
-    power = ev.interval_range_power
+    """``eval.interval_range_power``, checked (:func:`check_range_power`)."""
+    return check_range_power(ev.interval_range_power)
+
+
+def check_range_power(power) -> float:
+    """A range power, checked (a number >= 0)."""
     if isinstance(power, bool) or not isinstance(power, int | float) or not 0 <= power < math.inf:
         raise ValueError(
             f"eval.interval_range_power must be a number >= 0 (1: errors in proportion to range), got {power!r}"
@@ -214,17 +218,19 @@ def range_power(ev) -> float:
     return float(power)
 
 
-def fixed_intervals(ev, densifiers: dict) -> tuple[dict[str, StudentTIntervals] | None, float]:
-    """``(intervals of eval.intervals_file or None, eval.interval_range_power)`` for a run of
-    ``densifiers``; a negative or non-numeric power, a file naming none of them, or one fitted with
-    another range power, is an error (before anything is evaluated)."""
-    power = range_power(ev)
-    if not ev.get("intervals_file"):
+def fixed_intervals(
+    intervals_file: str | None, power: float, densifiers: dict
+) -> tuple[dict[str, StudentTIntervals] | None, float]:
+    """``(intervals of eval.intervals_file or None, the range power)`` for a run of ``densifiers``;
+    a file naming none of them, or one fitted with another range power, is an error (before anything
+    is evaluated)."""
+    power = check_range_power(power)
+    if not intervals_file:
         return None, power
-    fixed = load_intervals(ev.intervals_file)
+    fixed = load_intervals(intervals_file)
     if not set(fixed) & set(densifiers):
         raise ValueError(
-            f"eval.intervals_file={ev.intervals_file} has intervals for {sorted(fixed)}, none of the "
+            f"eval.intervals_file={intervals_file} has intervals for {sorted(fixed)}, none of the "
             f"densifiers evaluated here ({sorted(densifiers)})"
         )
     if any(t.range_power != power for t in fixed.values()):

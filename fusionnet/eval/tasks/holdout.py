@@ -8,6 +8,7 @@ import copy
 import math
 import time
 from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -19,18 +20,20 @@ from tqdm import tqdm
 
 from fusionnet.config import densifier_config
 from fusionnet.data.frame import Frame
-from fusionnet.data.holdout import block_holdout, ring_holdout, ring_leave_one_out
+from fusionnet.data.holdout import HOLDOUTS, block_holdout, ring_holdout, ring_leave_one_out
 from fusionnet.data.sources import holdout_frames
 from fusionnet.densify.cache import predictive_noise
 from fusionnet.densify.calibration import input_reference_scale, range_scaled_sd
 from fusionnet.densify.contract import Fittable, fill_prior
 from fusionnet.eval.tables import SPREAD_COLUMNS, coverage_spread, markdown_table
 from fusionnet.eval.tasks.calibrated import (
+    INTERVAL_CALIBRATIONS,
     SCAL,
     TCAL,
     XCAL,
     Scored,
     check_calibration,
+    check_range_power,
     fixed_intervals,
     interval_notes,
     save_fitted,
@@ -206,65 +209,145 @@ def evaluate_holdout(
     return with_fixed_rows(rows, scored, intervals) if intervals else rows
 
 
-class HoldoutEvaluation:
-    """``fusionnet-eval data=<real set>``: the beam hold-out table (+ one figure per frame)."""
+@dataclass(frozen=True)
+class IntervalSettings:
+    """How the hold-out calibrates intervals (``eval.interval_*``, ``eval.intervals_file``): checked
+    when built. ``calibration``: frame | sector | none | auto (frame with 2 or more frames, else
+    sector); ``range_power``: sd x max(depth, 1 m)^power before fitting."""
 
-    def run(self, cfg: DictConfig, out_dir: Path, log: Log) -> dict:
-        d = cfg.data
-        frames, holdout = holdout_frames(d)
-        if not frames:
-            raise ValueError(f"{d.name}: no frames to evaluate")
-        log(f"{d.name}: {len(frames)} frames read; hold-out by {holdout} (data.holdout={d.get('holdout', 'auto')})")
+    calibration: str
+    sectors: int
+    block: int
+    range_power: float
+    adaptive: bool
+    file: str | None
+
+    def __post_init__(self):
+        if self.calibration not in ("auto", *INTERVAL_CALIBRATIONS):
+            raise ValueError(
+                f"eval.interval_calibration must be one of {['auto', *INTERVAL_CALIBRATIONS]}, got {self.calibration!r}"
+            )
+        for key, v, low in (("interval_sectors", self.sectors, 2), ("interval_block", self.block, 1)):
+            if isinstance(v, bool) or not isinstance(v, int) or v < low:
+                raise ValueError(f"eval.{key} must be an integer >= {low}, got {v!r}")
+        object.__setattr__(self, "range_power", check_range_power(self.range_power))
+        if not isinstance(self.adaptive, bool):
+            raise ValueError(f"eval.interval_adaptive must be true or false, got {self.adaptive!r}")
+
+    def resolved(self, n_frames: int, name: str, log: Log) -> str:
+        """The calibration for a set of ``n_frames`` frames (``auto`` and ``frame`` on one frame resolved)."""
+        if self.calibration == "auto":  # other frames where there are some, else other parts of the image
+            return "frame" if n_frames > 1 else "sector"
+        if self.calibration == "frame" and n_frames < 2:
+            log(f"{name}: one frame, no other frame to calibrate intervals on (eval.interval_calibration=sector)")
+            return "none"
+        return self.calibration
+
+
+class HoldoutEvaluation:
+    """``fusionnet-eval data=<real set>``: the beam hold-out table (+ one figure per frame).
+
+    Built from ``configs/task/holdout.yaml`` (every setting named there, from the data and eval
+    configs) and checked here, before a frame is read: ``name`` of the set, the protocol
+    (``keep_every``, ``protocol``, ``holdout``, ``ring_offset``, ``loo_rings``, ``block``), the
+    sensor's fitted GP run beside the densifiers (``sensor_gp``), ``fit_iters``, ``fill_rows``,
+    ``figures`` / ``figure_densifier`` and the :class:`IntervalSettings`. :meth:`run` reads only the
+    frames and the densifiers from the configuration.
+    """
+
+    def __init__(
+        self,
+        *,
+        name: str,
+        keep_every: int,
+        protocol: str,
+        holdout: str,
+        ring_offset: int,
+        loo_rings,
+        block: int,
+        sensor_gp: str | None,
+        fit_iters: int,
+        fill_rows: bool,
+        figures: bool,
+        figure_densifier: str | None,
+        intervals: IntervalSettings,
+    ):
+        if protocol not in ("every", "leave_one_out"):
+            raise ValueError(f"unknown hold-out protocol {protocol!r}; use 'every' or 'leave_one_out'")
+        if holdout not in HOLDOUTS:
+            raise ValueError(f"data.holdout must be one of {list(HOLDOUTS)}, got {holdout!r}")
+        if isinstance(keep_every, bool) or not isinstance(keep_every, int) or keep_every < 2:
+            raise ValueError(f"data.keep_every must be an integer >= 2, got {keep_every!r}")
+        if isinstance(block, bool) or not isinstance(block, int) or block < 1:
+            raise ValueError(f"data.block must be an integer >= 1, got {block!r}")
+        if holdout == "blocks" and protocol != "every":
+            raise ValueError(f"data.holdout=blocks takes the keep-every protocol, not data.protocol={protocol!r}")
+        if isinstance(fit_iters, bool) or not isinstance(fit_iters, int) or fit_iters < 0:
+            raise ValueError(f"eval.fit_iters must be an integer >= 0, got {fit_iters!r}")
+        if not isinstance(intervals, IntervalSettings):
+            raise ValueError(f"intervals must be IntervalSettings, got {type(intervals).__name__}")
+        self.name, self.keep_every, self.protocol, self.holdout = str(name), keep_every, protocol, holdout
+        self.offset, self.loo_rings = _ring_settings(ring_offset, loo_rings, protocol, keep_every)
+        self.block = block if holdout == "blocks" else None
+        self.sensor_gp = None if sensor_gp is None else str(sensor_gp)
+        self.fit_iters, self.fill_rows = fit_iters, bool(fill_rows)
+        self.figures, self.figure_densifier = bool(figures), figure_densifier
+        self.intervals = intervals
+
+    def densifiers(self, cfg: DictConfig) -> dict:
+        """The densifiers of the run: ``densifiers`` (or ``densifier``), the sensor's GP beside them,
+        each fill-mean GP's fill with ``fill_rows``."""
         densifiers = build_densifiers(cfg)
-        extra = d.get("sensor_gp")  # the GP fitted for this sensor (fusionnet-fit), beside the list
-        if extra and cfg.get("densifier") is None and str(extra) not in densifiers:
-            densifiers[str(extra)] = instantiate(densifier_config(str(extra)))
-        if cfg.eval.get("fill_rows"):  # each fill-mean GP's mean alone: what the GP adds to it
+        if self.sensor_gp and cfg.get("densifier") is None and self.sensor_gp not in densifiers:
+            densifiers[self.sensor_gp] = instantiate(densifier_config(self.sensor_gp))
+        if self.fill_rows:  # each fill-mean GP's mean alone: what the GP adds to it
             for name, module in list(densifiers.items()):
                 if fill_prior(module) is not None:
                     densifiers[f"{name}:fill"] = fill_prior(module)
-        protocol = d.get("protocol", "every")
-        block = int(d.get("block", 32)) if holdout == "blocks" else None
-        if block is not None and protocol != "every":
-            raise ValueError(f"data.holdout=blocks takes the keep-every protocol, not data.protocol={protocol!r}")
-        offset, loo_rings = _ring_settings(d, protocol)
-        calibration = str(cfg.eval.interval_calibration)
-        if calibration == "auto":  # other frames where there are some, else other parts of the image
-            calibration = "frame" if len(frames) > 1 else "sector"
-        elif calibration == "frame" and len(frames) < 2:
-            log(f"{d.name}: one frame, no other frame to calibrate intervals on (eval.interval_calibration=sector)")
-            calibration = "none"
-        fixed, power = fixed_intervals(cfg.eval, densifiers)
+        return densifiers
+
+    def run(self, cfg: DictConfig, out_dir: Path, log: Log) -> dict:
+        frames, holdout = holdout_frames(cfg.data)
+        if not frames:
+            raise ValueError(f"{self.name}: no frames to evaluate")
+        log(f"{self.name}: {len(frames)} frames read; hold-out by {holdout} (data.holdout={self.holdout})")
+        densifiers = self.densifiers(cfg)
+        block = self.block if holdout == "blocks" else None
+        iv = self.intervals
+        calibration = iv.resolved(len(frames), self.name, log)
+        fixed, power = fixed_intervals(iv.file, iv.range_power, densifiers)
         scored: dict = {}
         rows = evaluate_holdout(
-            frames, densifiers, d.keep_every, offset, d.name, fit_iters=cfg.eval.fit_iters, protocol=protocol,
-            loo_rings=loo_rings, interval_calibration=calibration, interval_sectors=cfg.eval.get("interval_sectors", 8),
-            interval_block=cfg.eval.get("interval_block", 1),
-            intervals=fixed, scored=scored, interval_reference=bool(cfg.eval.get("interval_adaptive", True)),
-            interval_range_power=power, block=block,
+            frames, densifiers, self.keep_every, self.offset, self.name, fit_iters=self.fit_iters,
+            protocol=self.protocol, loo_rings=self.loo_rings, interval_calibration=calibration,
+            interval_sectors=iv.sectors, interval_block=iv.block, intervals=fixed, scored=scored,
+            interval_reference=iv.adaptive, interval_range_power=power, block=block,
         )  # fmt: skip
-        meta = dict(dataset=d.name, protocol=protocol, keep_every=d.get("keep_every"), ring_offset=offset,
+        meta = dict(dataset=self.name, protocol=self.protocol, keep_every=self.keep_every, ring_offset=self.offset,
                     holdout=holdout)  # fmt: skip
-        save_fitted(
-            out_dir / "intervals.json", scored, power, **meta, loo_rings=loo_rings, frames=[f.name for f in frames]
-        )
-        if cfg.eval.figures and holdout != "blocks":
-            name = cfg.eval.figure_densifier or (str(extra) if extra in densifiers else next(iter(densifiers)))
+        frame_names = [f.name for f in frames]
+        save_fitted(out_dir / "intervals.json", scored, power, **meta, loo_rings=self.loo_rings, frames=frame_names)
+        if self.figures and holdout != "blocks":
+            gp = self.sensor_gp
+            name = self.figure_densifier or (gp if gp in densifiers else next(iter(densifiers)))
             for f in frames:
-                fig_real(out_dir / "figures" / f"real_{f.name}.png", f, densifiers[name], d.keep_every, offset)
-        runtime = log.elapsed
+                fig_real(out_dir / "figures" / f"real_{f.name}.png", f, densifiers[name], self.keep_every, self.offset)
+        md = self.markdown(rows, holdout, block, calibration, fixed is not None, log.elapsed)
+        write_results(out_dir, rows, md)
+        print(md)
+        return {"rows": rows, "runtime_s": log.elapsed, "out_dir": str(out_dir)}
+
+    def markdown(self, rows, holdout: str, block, calibration: str, fixed: bool, runtime: float) -> str:
         unit = {"rings": "ring", "elevation_bands": "elevation band", "blocks": f"{block}-pixel block"}[holdout]
-        what = (
-            f"each {unit} held out in turn" if protocol == "leave_one_out" else f"1 {unit} in {d.keep_every} as input"
-        )
-        if protocol == "leave_one_out" and loo_rings is not None:
-            what = f"rings {loo_rings} held out in turn"
-        if protocol != "leave_one_out" and offset:
-            what += f", rings {offset} mod {d.keep_every}"
-        md = f"# fusionnet evaluation: {d.name}, hold-out by {holdout} ({what})\n\n" + markdown_table(
-            rows, HOLDOUT_COLUMNS
-        )
-        md += interval_notes(rows, calibration, cfg.eval.get("interval_sectors", 8), fixed is not None)
+        k = self.keep_every
+        what = f"each {unit} held out in turn" if self.protocol == "leave_one_out" else f"1 {unit} in {k} as input"
+        if self.protocol == "leave_one_out" and self.loo_rings is not None:
+            what = f"rings {self.loo_rings} held out in turn"
+        if self.protocol != "leave_one_out" and self.offset:
+            what += f", rings {self.offset} mod {k}"
+        md = f"# fusionnet evaluation: {self.name}, hold-out by {holdout} ({what})\n\n"
+        md += markdown_table(rows, HOLDOUT_COLUMNS)
+        md += interval_notes(rows, calibration, self.intervals.sectors, fixed)
         spread = coverage_spread(rows)
         if spread:
             md += "\n\n## Per-frame coverage (spread over frames; in_band: share of frames with ±2σ in 0.90-0.98)\n\n"
@@ -275,24 +358,19 @@ class HoldoutEvaluation:
         failed = [r for r in rows if "error" in r]
         if failed:
             md += "\n\n## Failed\n\n" + markdown_table(failed, ("frame", "method", "error"))
-        md += f"\n\nRuntime {runtime:.0f} s.\n"
-        write_results(out_dir, rows, md)
-        print(md)
-        return {"rows": rows, "runtime_s": runtime, "out_dir": str(out_dir)}
+        return md + f"\n\nRuntime {runtime:.0f} s.\n"
 
 
-def _ring_settings(d: DictConfig, protocol: str) -> tuple[int, list[int] | None]:
+def _ring_settings(offset, loo_rings, protocol: str, keep_every: int) -> tuple[int, list[int] | None]:
     """``data.ring_offset`` and ``data.loo_rings``, checked against the protocol."""
-    offset = d.get("ring_offset", 0)
     if isinstance(offset, bool) or not isinstance(offset, int):
         raise ValueError(f"data.ring_offset must be an integer, got {offset!r}")
-    if protocol == "every" and not 0 <= offset < int(d.keep_every):
-        raise ValueError(f"data.ring_offset must lie in [0, keep_every = {d.keep_every}), got {offset}")
+    if protocol == "every" and not 0 <= offset < keep_every:
+        raise ValueError(f"data.ring_offset must lie in [0, keep_every = {keep_every}), got {offset}")
     if protocol != "every" and offset:
         raise ValueError(
             f"data.ring_offset applies to the keep-every protocol, not {protocol!r} (every ring is held out)"
         )
-    loo_rings = d.get("loo_rings")
     if loo_rings is not None:
         if protocol != "leave_one_out":
             raise ValueError(f"data.loo_rings applies to the leave_one_out protocol, not {protocol!r}")
