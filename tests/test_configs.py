@@ -50,11 +50,13 @@ def test_every_option_composes_and_instantiates(option: Path, tmp_path):
     overrides = [f"{group}={name}"]
     if group == "densifier/kernel":  # a nested group: chosen inside a GP densifier
         overrides.insert(0, "densifier=gp")
+    if group == "task":  # included by the data configs (data.task), not chosen on its own
+        overrides = ["data=kitti_object"]
     if group == "logger" and name == "tensorboard":
         pytest.importorskip("tensorboard", reason="tensorboard logger needs the tensorboard package")
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
         cfg = compose(_primary(group, name), overrides=overrides, return_hydra_config=True)
-    root = group.split("/")[0]
+    root = "data" if group == "task" else group.split("/")[0]
     node = cfg if root in ("experiment", "paths") else cfg[root]
     built = 0
     for path, obj in _object_nodes(node, "" if node is cfg else root):

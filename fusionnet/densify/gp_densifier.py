@@ -58,18 +58,15 @@ class GPDensifier(nn.Module):
         mean: prior mean: ``constant`` (window mean, the paper's), ``zero``, ``plane``, or ``fill``:
             the global dense fill of ``prior`` (the GP then models that fill's residual; far from
             data it falls back on the fill, and patch seams disappear).
-        prior: a densifier ``forward(grey, sparse) -> (depth, _)`` giving the ``fill`` mean
-            (e.g. :class:`~fusionnet.densify.GuidedDensifier`).
+        prior: a densifier giving the ``fill`` mean (e.g. :class:`~fusionnet.densify.GuidedDensifier`).
         log_depth: model log-depth: depths are positive by construction; the output is the
             log-normal measurement's median ``exp(m)`` (``log_estimate="median"``, never inflated far
             from data) or mean ``exp(m + s/2)``, and its variance ``(e^s - 1) e^(2m + s)`` (which then
             includes the noise: :attr:`predictive_noise_var` is 0).
         variance_scale: calibration factor of the predictive variance (log space when
             ``log_depth``), fitted on input-only ring hold-out (``fusionnet-fit``).
-        clamp_to_window: keep each patch's mean within its window's data range (no negative or
-            far-away depths from overshoot); the amount clamped is added to the variance. With the
-            ``fill`` mean, within the frame's data range instead (the fill bridges gaps wider than a
-            window, where a window's range is too tight: KITTI 000001 RMSE 1.925 with it, 1.605 unclamped).
+        clamp_to_window: keep each patch's mean within its window's data range (the clamped amount
+            added to the variance); with the ``fill`` mean, within the frame's data range.
         noise_model: ``gaussian`` (the paper's) or ``student_t``: heavy-tailed observation noise
             with ``nu`` degrees of freedom, by ``irls_iters`` reweighting steps on leave-one-out
             residuals (:func:`~fusionnet.densify.exact_gp.student_t_noise`): a return through a gap
@@ -82,8 +79,7 @@ class GPDensifier(nn.Module):
         prior_variance_scale: with the ``fill`` mean, the calibration factor of windows without
             data (default ``variance_scale``): their variance ``sigma_f^2`` stands for the fill's own
             error there, a different error from the GP's near data, so it is calibrated on its own.
-        chunk_size: patches solved together (bounds memory; patches are bucketed by their
-            number of points so padding stays small).
+        chunk_size: patches solved together (bounds memory; bucketed by their number of points).
         max_points: optional cap on training points per window (nearest the patch centre).
         kernel_kwargs: passed to the kernel class when ``kernel`` is a name.
 

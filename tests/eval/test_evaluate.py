@@ -154,6 +154,7 @@ def _quick(tmp_path, *extra):
             overrides=[
                 "experiment=quick",
                 "data=scenario4",
+                "data.train_scenarios=[4]",
                 "eval.figures=false",
                 f"data.cache_dir={tmp_path / 'seq'}",
                 f"model.cache_dir={tmp_path / 'dens'}",
