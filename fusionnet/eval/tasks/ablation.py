@@ -40,8 +40,8 @@ def gp_variant(kernel: str, mean: str, space: str, noise: str = "gaussian"):
     """The paper's GP with ``densifier/kernel=<kernel>``, prior ``mean`` (``constant``, ``fill``: the
     guided fill, or ``dct``: robust DCT smoothing at 1/4 resolution, as ``gp_robust``) in ``linear`` or
     ``log`` depth (log: noise and signal scales in log units), with ``gaussian`` or ``student_t`` noise."""
-    node = compose_option("densifier", "gp", overrides=(f"densifier/kernel={kernel}",))
-    node = cast(dict[str, Any], OmegaConf.to_container(node, resolve=True))
+    base = compose_option("densifier", "gp", overrides=(f"densifier/kernel={kernel}",))
+    node = cast(dict[str, Any], OmegaConf.to_container(base, resolve=True))
     if mean == "fill":
         node.update(mean="fill", prior={"_target_": "fusionnet.densify.GuidedDensifier", "window": 31, "eps": 0.01})
     elif mean == "dct":
