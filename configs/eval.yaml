@@ -27,7 +27,7 @@ eval:
   regions: [image, blind_spot, lidar_band, beyond]   # scores per region (fusionnet.eval.regions)
   figures: true
   figure_densifier: null   # the densifier of Fig. 9 / the real-data figures (null: the first evaluated; real data: its sensor_gp)
-  figure_methods: [depth, image, fusion_uncertainty, heads]   # Fig. 11 panels: first row of each
+  figure_methods: [depth, image, lidar, fusion_uncertainty, fusion_probabilistic, heads]   # Fig. 11 panels: first row of each
   motion: true             # LiDAR accumulation spread table (paper §4.4.1)
   motion_scenario: 4
   cache_densified: [cp, dct]   # densifiers whose outputs are kept across runs (keyed by code, settings and input)

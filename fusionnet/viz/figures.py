@@ -14,8 +14,11 @@ from fusionnet.viz.images import colorize, overlay_depth, save_rgb
 
 
 def _label(img: np.ndarray, text: str) -> np.ndarray:
+    """``img`` with ``text`` in white on a dark box at its top left (a thick outline drawn under thin
+    text misreads: OpenCV 5's glyphs advance by stroke width, so the two strings drift apart)."""
     img = img.copy()
-    cv2.putText(img, text, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 3, cv2.LINE_AA)
+    (w, h), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, 0.5, 1)
+    cv2.rectangle(img, (2, 2), (min(img.shape[1] - 1, 10 + w), 22 + base - 2), (0, 0, 0), -1)
     cv2.putText(img, text, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
     return img
 
