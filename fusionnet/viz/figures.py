@@ -23,20 +23,20 @@ def _label(img: np.ndarray, text: str) -> np.ndarray:
     return img
 
 
-def fig9(path: Path, frame, depth: torch.Tensor, var: torch.Tensor | None) -> Path:
-    """Aligned LiDAR points on the image | fused depth | standard deviation (stacked vertically)."""
+def fig9(path: Path, frame, depth: torch.Tensor, var: torch.Tensor | None, name: str = "gp") -> Path:
+    """Aligned LiDAR points on the image | ``name``'s fused depth | its standard deviation (stacked vertically)."""
     valid = frame.gt_range > 0
     far = float(torch.quantile(frame.gt_range[valid], 0.95)) if valid.any() else 10.0
     panels = [
         _label(overlay_depth(frame.rgb, frame.sparse, far, 1), "LiDAR returns aligned to the image"),
-        _label(colorize(depth, 0.0, far), f"fused depth (GP mean), 0..{far:.0f} m"),
+        _label(colorize(depth, 0.0, far), f"fused depth ({name}), 0..{far:.0f} m"),
     ]
     if var is not None:
         sd = var.clamp_min(0).sqrt()
         panels.append(
             _label(
                 colorize(sd, 0.0, float(torch.quantile(sd.flatten(), 0.98)), cv2.COLORMAP_INFERNO),
-                "GP standard deviation",
+                f"{name} standard deviation",
             )
         )
     return save_rgb(path, np.concatenate(panels, 0))

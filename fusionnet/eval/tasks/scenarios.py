@@ -255,7 +255,7 @@ def write_figures(folder: Path, scenario, ctx: FrameContext, masks: dict, cfg: D
     f = ctx.frame
     name = cfg.eval.figure_densifier or next(iter(ctx.densifiers))
     dn = ctx.densified(name)
-    fig9(folder / f"fig9_scenario{scenario}.png", f, dn.depth, dn.variance)
+    fig9(folder / f"fig9_scenario{scenario}.png", f, dn.depth, dn.variance, name)
     grids = {t: ctx.grids[k] for k, t in FIG10_GRIDS.items() if k in ctx.grids}
     if grids:
         fig10(folder / f"fig10_scenario{scenario}.png", grids, ctx.grid_spec, VLP16.blind_spot_range())
