@@ -21,7 +21,7 @@ import torch
 from torch import nn
 
 from fusionnet.data.budget import image_bytes, load_npz
-from fusionnet.densify.contract import noise_variance
+from fusionnet.densify.contract import checked_output, noise_variance
 
 
 def densifier_fingerprint(module) -> str:
@@ -112,8 +112,9 @@ def run_densifier(
         return hit
     t0 = time.perf_counter()
     with torch.inference_mode():
-        d, v = module(grey[None, None], sparse[None, None])
+        out = module(grey[None, None], sparse[None, None])
     ms = (time.perf_counter() - t0) * 1e3
+    d, v = checked_output(module, out, sparse[None, None])
     out = (d[0, 0], None if v is None else v[0, 0], float(predictive_noise(module, d)), ms)
     if key is not None:
         cache.put(name, key, *out)

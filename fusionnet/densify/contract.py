@@ -28,13 +28,15 @@ import torch
 
 @dataclass
 class Densified:
-    """One densifier output: depth (B, 1, H, W), variance (or None), the predictive noise variance
-    (float), and where the output is the prior (bool (B, 1, H, W), or None when not known)."""
+    """One densifier output: depth, variance (or None), the predictive noise variance (float), where
+    the output is the prior (bool, or None when not known) and the time it took (ms, 0 when not
+    timed). Shapes are those of the input: (B, 1, H, W), or (H, W) for one frame."""
 
     depth: torch.Tensor
     variance: torch.Tensor | None
     noise_var: float
     prior_mask: torch.Tensor | None = None
+    ms: float = 0.0
 
 
 @runtime_checkable
@@ -64,22 +66,32 @@ def fill_prior(module):
     return getattr(module, "fill_prior", None)
 
 
+def checked_output(module, out, sparse: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """``out`` of ``module(grey, sparse)`` as ``(depth, variance | None)``, or a ValueError naming the
+    densifier when it is not a pair of tensors of the input's shape or holds non-finite depths (a
+    new densifier's mistake is reported where it is made, not as a shape error deep in scoring)."""
+    who = type(module).__name__
+    if not (isinstance(out, tuple) and len(out) == 2 and isinstance(out[0], torch.Tensor)):
+        raise ValueError(f"densifier {who} must return (depth, variance | None), got {type(out).__name__}")
+    depth, var = out
+    if var is not None and not isinstance(var, torch.Tensor):
+        raise ValueError(f"densifier {who} returned a variance of type {type(var).__name__} (need a tensor or None)")
+    if depth.shape != sparse.shape or (var is not None and var.shape != sparse.shape):
+        raise ValueError(
+            f"densifier {who} returned depth {tuple(depth.shape)} / variance "
+            f"{None if var is None else tuple(var.shape)} for an input of {tuple(sparse.shape)}"
+        )
+    bad = int((~torch.isfinite(depth)).sum())
+    if bad:
+        raise ValueError(f"densifier {who} returned {bad} non-finite depths of {depth.numel()}")
+    return depth, var
+
+
 def densified(module, grey: torch.Tensor, sparse: torch.Tensor) -> Densified:
     """``module``'s output on (B, 1, H, W) inputs as :class:`Densified` (``densify`` where the module
-    is :class:`Detailed`, else its call). A ValueError when the call does not return a
-    ``(depth, variance | None)`` pair of the input's shape."""
+    is :class:`Detailed`, else its call, checked by :func:`checked_output`)."""
     if isinstance(module, Detailed):
         out = module.densify(grey, sparse)
         return Densified(out.depth, out.variance, noise_variance(module), out.prior_mask)
-    out = module(grey, sparse)
-    if not (isinstance(out, tuple) and len(out) == 2 and isinstance(out[0], torch.Tensor)):
-        raise ValueError(
-            f"densifier {type(module).__name__} must return (depth, variance | None), got {type(out).__name__}"
-        )
-    depth, var = out
-    if depth.shape != sparse.shape or (var is not None and var.shape != sparse.shape):
-        raise ValueError(
-            f"densifier {type(module).__name__} returned depth {tuple(depth.shape)} / variance "
-            f"{None if var is None else tuple(var.shape)} for an input of {tuple(sparse.shape)}"
-        )
+    depth, var = checked_output(module, module(grey, sparse), sparse)
     return Densified(depth, var, noise_variance(module))

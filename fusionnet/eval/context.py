@@ -8,28 +8,17 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-import torch
-
 from fusionnet.data.frame import Frame
 from fusionnet.densify.cache import DensifiedCache, run_densifier
+from fusionnet.densify.contract import Densified
 from fusionnet.train.detectors import Detectors
-
-
-@dataclass
-class Densified:
-    """One densifier's output on a frame: depth and variance (H, W), the measurement-noise variance
-    to add for a predictive variance (0 when the method has none), and the time it took (ms)."""
-
-    depth: torch.Tensor
-    variance: torch.Tensor | None
-    noise_var: float
-    ms: float
 
 
 def densify(module, frame: Frame, cache: DensifiedCache | None = None, name: str = "") -> Densified:
     """Run a densifier ``forward(grey (B,1,H,W), sparse (B,1,H,W)) -> (depth, variance | None)`` on a
     frame, or load its output from ``cache`` when the densifier is one ``cache`` keeps."""
-    return Densified(*run_densifier(module, frame.grey, frame.sparse, cache, name))
+    depth, var, noise_var, ms = run_densifier(module, frame.grey, frame.sparse, cache, name)
+    return Densified(depth, var, noise_var, ms=ms)
 
 
 @dataclass

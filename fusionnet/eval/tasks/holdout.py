@@ -24,7 +24,7 @@ from fusionnet.data.holdout import HOLDOUTS, block_holdout, ring_holdout, ring_l
 from fusionnet.data.sources import holdout_frames
 from fusionnet.densify.cache import predictive_noise
 from fusionnet.densify.calibration import input_reference_scale, range_scaled_sd
-from fusionnet.densify.contract import Fittable, fill_prior
+from fusionnet.densify.contract import Fittable, checked_output, fill_prior
 from fusionnet.eval.tables import SPREAD_COLUMNS, coverage_spread, markdown_table
 from fusionnet.eval.tasks.calibrated import (
     INTERVAL_CALIBRATIONS,
@@ -86,8 +86,9 @@ def _run_splits(module, grey, splits, dtype, noisy_variance: bool, bar=None):
             if k == 0:
                 module(grey, sparse)  # warm-up (allocations, thread pools), once per frame and method
             t0 = time.perf_counter()
-            depth, var = module(grey, sparse)
+            out = module(grey, sparse)
             times.append((time.perf_counter() - t0) * 1e3)
+        depth, var = checked_output(module, out, sparse)
         m = split.target > 0
         preds.append(depth[0, 0][m])
         targets.append(split.target.to(dtype)[m])
@@ -312,7 +313,7 @@ class HoldoutEvaluation:
             raise ValueError(f"{self.name}: no frames to evaluate")
         log(f"{self.name}: {len(frames)} frames read; hold-out by {holdout} (data.holdout={self.holdout})")
         densifiers = self.densifiers(cfg)
-        block = self.block if holdout == "blocks" else None
+        block = self.block  # set only with data.holdout=blocks
         iv = self.intervals
         calibration = iv.resolved(len(frames), self.name, log)
         fixed, power = fixed_intervals(iv.file, iv.range_power, densifiers)
