@@ -248,12 +248,7 @@ class Pipeline:
             src = self.online.step(frame, [*history, own])
         t3 = clock.perf_counter()
         noise = noise_variance(self.densifier)
-        sources = {
-            "memory": src.memory,
-            "image": src.image,
-            "depth": depth_logit(depth, var, noise, frame.camera, self.h_c, self.tau),
-            "image_memory": src.image_memory,
-        }
+        sources = src.fusion_sources(depth_logit(depth, var, noise, frame.camera, self.h_c, self.tau))
         p = self.fusion.probability(sources, src.zone)
         t4 = clock.perf_counter()
         ms.update(align=(t1 - t0) * 1e3, densify=(t2 - t1) * 1e3, memory=src.ms_memory, image=src.ms_image,

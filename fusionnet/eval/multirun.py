@@ -70,15 +70,11 @@ def collect(sweep: str | Path) -> list[Job]:
 
 def _pooled(rows: list[dict], region: str) -> dict[str, dict]:
     """method -> the pooled row of ``region`` (scenario ``all``, else the only scenario's)."""
-    here = [r for r in rows if r.get("region", "image") == region]
-    pooled = {r["method"]: r for r in here if r.get("scenario") == "all"}
-    for r in here:
-        if (
-            r["method"] not in pooled
-            and len({x.get("scenario", x.get("frame")) for x in here if x["method"] == r["method"]}) == 1
-        ):
-            pooled[r["method"]] = r
-    return pooled
+    by_method: dict[str, dict] = {}
+    for r in rows:
+        if r.get("region", "image") == region:
+            by_method.setdefault(r["method"], {})[r.get("scenario", r.get("frame"))] = r
+    return {m: rs.get("all", next(iter(rs.values()))) for m, rs in by_method.items() if "all" in rs or len(rs) == 1}
 
 
 def merged_tables(jobs: list[Job], region: str = "image") -> tuple[list[dict], list[dict]]:

@@ -122,12 +122,7 @@ class ProbabilisticFusion(OnlineMethod):
             )
         src = self.sources(ctx)
         f, d = ctx.frame, ctx.densified(self.densifier)
-        sources = {
-            "memory": src.memory,
-            "image": src.image,
-            "depth": depth_logit(d.depth, d.variance, d.noise_var, f.camera, f.h_c, self.tau),
-            "image_memory": src.image_memory,
-        }
+        sources = src.fusion_sources(depth_logit(d.depth, d.variance, d.noise_var, f.camera, f.h_c, self.tau))
         out = {}
         for model, row in (("calibrated", "fusion:probabilistic"), ("safe", "fusion:probabilistic-safe")):
             p = self.models[model].probability(sources, src.zone)

@@ -47,6 +47,12 @@ class OnlineSources:
     ms_image: float
     image_memory: torch.Tensor | None = None
 
+    def fusion_sources(self, depth: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The per-pixel sources the probabilistic fusion sums
+        (:data:`fusionnet.fsd.fusion_model.SOURCES`), ``depth`` the depth rule's logit."""
+        assert self.image_memory is not None
+        return {"memory": self.memory, "image": self.image, "depth": depth, "image_memory": self.image_memory}
+
 
 class PixelCells:
     """The floor cell of every pixel of a camera (computed once): flat cell index (H, W) long,
@@ -98,8 +104,8 @@ class OnlineFreeSpace:
             raise ValueError(f"need label_free < 0 < label_occupied, got {label_free}, {label_occupied}")
         self.spec, self.h_l, self.blind_range = spec, float(h_l), float(blind_range)
         self.memory = LidarMemory(spec, h_l, **(memory or {}))
-        m = memory or {}
-        self.image_memory = EvidenceMemory(spec, h_l, m.get("window", 3.0), m.get("tau", 1.5))
+        self.image_memory = EvidenceMemory(spec, h_l, self.memory.window, self.memory.tau)
+        self._counts: tuple[PixelCells, torch.Tensor] | None = None
         self.detector = SelfSupervisedDetector(**(selfsup or {}))
         self.label_free, self.label_occupied = float(label_free), float(label_occupied)
         self._cells: tuple | None = None
@@ -153,8 +159,7 @@ class OnlineFreeSpace:
         total = torch.zeros(n * n, dtype=torch.float32, device=logit.device).index_add_(
             0, idx, logit[cells.floor].float()
         )
-        count = torch.zeros(n * n, dtype=torch.float32, device=logit.device).index_add_(
-            0, idx, torch.ones_like(total[idx])
-        )
-        self.image_memory.add(total, count, pose, time)
+        if self._counts is None or self._counts[0] is not cells:  # pixels per cell: fixed for a camera
+            self._counts = (cells, torch.bincount(idx, minlength=n * n).float())
+        self.image_memory.add(total, self._counts[1], pose, time)
         return cells.lookup(self.image_memory.query(pose, time)[0])

@@ -19,6 +19,7 @@ value of earlier frames the same way (the image detector's logit) as a decayed m
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,7 +56,7 @@ def sweep_log_odds(
     ph = pass_height(pts, h_l, spec, max_height=free_height)
     free = l_free * (1 - ph / free_height).clamp(0, 1)
     if l_raised > 0:
-        raised = raised_cells(pts, h_l, spec, obstacle_height, raised_sigma).view(n, n)
+        raised = raised_cells(pts, h_l, spec, obstacle_height, raised_sigma, cells=(i * n + j, inside)).view(n, n)
         free = torch.where(raised, torch.full_like(free, l_raised), free)
     return torch.where(occ.view(n, n), torch.full_like(free, l_occ), free)
 
@@ -68,6 +69,7 @@ def raised_cells(
     raised_sigma: float,
     min_returns: int = 2,
     max_range: float = 6.0,
+    cells: tuple[torch.Tensor, torch.Tensor] | None = None,
 ) -> torch.Tensor:
     """Cells (X * Y,) bool with at least ``min_returns`` returns higher than ``raised_sigma`` times
     the sweep's floor-height noise above its floor plane, and none above ``obstacle_height``.
@@ -81,7 +83,8 @@ def raised_cells(
     20 returns lie near the floor (no estimate). Only returns within ``max_range`` count: farther
     out the platform's vibration during the sweep bends the floor more than a plane follows (at the
     scenarios' outdoor vibration, 0.8 degrees, the plane's residuals grow from about 0.01 m at 3 m to
-    0.03 m at 8 m), and the memory needs the cells just ahead of the blind spot.
+    0.03 m at 8 m), and the memory needs the cells just ahead of the blind spot. ``cells``: the
+    points' flat cell indices and inside mask when the caller has them (``spec.cell_of``).
     """
     n = spec.cells
     out = torch.zeros(n * n, dtype=torch.bool, device=points.device)
@@ -92,12 +95,13 @@ def raised_cells(
     if below.numel() < 20:
         return out
     sigma = 1.4826 * float(below.abs().median())
-    i, j, inside = spec.cell_of(points[:, :2])
+    if cells is None:
+        i, j, inside = spec.cell_of(points[:, :2])
+        cells = (i * n + j, inside)
+    flat, inside = cells
     near = points[:, :2].norm(dim=1) < max_range
     up = inside & near & (h > raised_sigma * sigma) & (points[:, 2] + h_l <= obstacle_height)
-    count = torch.zeros(n * n, dtype=torch.int32, device=points.device)
-    count.scatter_add_(0, (i * n + j)[up], torch.ones(int(up.sum()), dtype=torch.int32, device=points.device))
-    return count >= min_returns
+    return torch.bincount(flat[up], minlength=n * n) >= min_returns
 
 
 def floor_plane(points: torch.Tensor, h_l: float, band: float, max_range: float = 10.0) -> torch.Tensor | None:
@@ -163,7 +167,59 @@ class MemoryGrid:
     age: torch.Tensor
 
 
-class LidarMemory:
+class PosedGrids:
+    """Grids kept with their time and 4x4 world-from-LiDAR pose over the last ``window`` seconds, and
+    warped into the LiDAR frame of a later pose (each from its own grid: no resampling drift). The
+    window both memories share (:class:`LidarMemory`, :class:`EvidenceMemory`).
+
+    Args:
+        spec: the grid. h_l: LiDAR height (m). window: seconds kept. tau: decay time (s).
+    """
+
+    def __init__(self, spec: GridSpec, h_l: float, window: float, tau: float):
+        for name, v in (("window", window), ("tau", tau)):
+            if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+                raise ValueError(f"memory {name} must be a positive number, got {v!r}")
+        self.spec, self.h_l, self.window, self.tau = spec, float(h_l), float(window), float(tau)
+        self._items: list[tuple[float, np.ndarray, tuple[torch.Tensor, ...]]] = []
+        self._floor: torch.Tensor | None = None
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def push(self, time: float, pose: np.ndarray, *grids: torch.Tensor, what: str = "sweep") -> None:
+        """Keep ``grids`` (X, Y) seen at ``time`` from ``pose``; items must come in time order."""
+        if self._items and time < self._items[-1][0]:
+            raise ValueError(f"{what} at {time} s is older than the last one ({self._items[-1][0]} s)")
+        pose = np.asarray(pose, dtype=np.float64)
+        if pose.shape != (4, 4) or not np.isfinite(pose).all():
+            raise ValueError(f"pose must be a finite 4x4 matrix, got shape {pose.shape}")
+        self._items.append((float(time), pose, grids))
+        self._items = [it for it in self._items if it[0] >= time - self.window - 1e-9]
+
+    def warped(self, pose: np.ndarray, time: float) -> Iterator[tuple[float, float, tuple[torch.Tensor, ...]]]:
+        """``(age, exp(-age / tau), grids warped to pose)`` of every item at or before ``time`` and
+        within the window."""
+        if not self._items:
+            return
+        device = self._items[-1][2][0].device
+        if self._floor is None or self._floor.device != device:
+            self._floor = floor_centres(self.spec, self.h_l, device)
+        now = np.asarray(pose, dtype=np.float64)
+        for t, p, grids in self._items:
+            a = time - t
+            if a < -1e-9 or a > self.window + 1e-9:
+                continue
+            m = np.linalg.solve(p, now)
+            age = max(a, 0.0)
+            yield (
+                age,
+                math.exp(-age / self.tau),
+                tuple(warp_grid(g, self.spec, m, self.h_l, self._floor) for g in grids),
+            )
+
+
+class LidarMemory(PosedGrids):
     """Ego-motion-compensated, decaying occupancy evidence of the last ``window`` seconds of sweeps.
 
     Args:
@@ -185,57 +241,40 @@ class LidarMemory:
         l_raised: float = 2.0,
         raised_sigma: float = 3.0,
     ):
-        for name, v in (("window", window), ("tau", tau), ("clamp", clamp)):
-            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-                raise ValueError(f"memory {name} must be a positive number, got {v!r}")
+        super().__init__(spec, h_l, window, tau)
+        if isinstance(clamp, bool) or not (isinstance(clamp, int | float) and math.isfinite(clamp) and clamp > 0):
+            raise ValueError(f"memory clamp must be a positive number, got {clamp!r}")
         check_evidence(obstacle_height, l_occ, l_free, free_height)
-        self.spec, self.h_l = spec, float(h_l)
-        self.window, self.tau, self.clamp = float(window), float(tau), float(clamp)
+        self.clamp = float(clamp)
         self.sweep_args = {"obstacle_height": obstacle_height, "l_occ": l_occ, "l_free": l_free}
         self.sweep_args["free_height"] = free_height
         for name, v in (("l_raised", l_raised), ("raised_sigma", raised_sigma)):
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
                 raise ValueError(f"memory {name} must be a finite number >= 0, got {v!r}")
         self.sweep_args.update(l_raised=float(l_raised), raised_sigma=float(raised_sigma))
-        self._sweeps: list[tuple[float, np.ndarray, torch.Tensor]] = []
-        self._floor: torch.Tensor | None = None
-
-    def __len__(self) -> int:
-        return len(self._sweeps)
 
     def add(self, points: torch.Tensor, pose: np.ndarray, time: float) -> torch.Tensor:
         """Add a sweep (its points in its own LiDAR frame, its 4x4 world-from-LiDAR pose) and
         return its log-odds grid. Sweeps must come in time order."""
-        if self._sweeps and time < self._sweeps[-1][0]:
-            raise ValueError(f"sweep at {time} s is older than the last one ({self._sweeps[-1][0]} s)")
-        pose = np.asarray(pose, dtype=np.float64)
-        if pose.shape != (4, 4) or not np.isfinite(pose).all():
-            raise ValueError(f"pose must be a finite 4x4 matrix, got shape {pose.shape}")
+        if self._items and time < self._items[-1][0]:  # before the sweep's work
+            raise ValueError(f"sweep at {time} s is older than the last one ({self._items[-1][0]} s)")
         grid = sweep_log_odds(points, self.h_l, self.spec, **self.sweep_args)
-        self._sweeps.append((float(time), pose, grid))
-        self._sweeps = [s for s in self._sweeps if s[0] >= time - self.window - 1e-9]
+        self.push(time, pose, grid)
         return grid
 
     def query(self, pose: np.ndarray, time: float) -> MemoryGrid:
         """The memory in the LiDAR frame of ``pose`` at ``time``, from the sweeps at or before it."""
         n = self.spec.cells
-        dev = self._sweeps[-1][2].device if self._sweeps else None
+        dev = self._items[-1][2][0].device if self._items else None
         lo = torch.zeros(n, n, dtype=torch.float32, device=dev)
         age = torch.full((n, n), math.inf, dtype=torch.float32, device=dev)
-        now = np.asarray(pose, dtype=np.float64)
-        if self._floor is None or self._floor.device != lo.device:
-            self._floor = floor_centres(self.spec, self.h_l, lo.device)
-        for t, p, grid in self._sweeps:
-            a = time - t
-            if a < -1e-9 or a > self.window + 1e-9:
-                continue
-            g = warp_grid(grid, self.spec, np.linalg.solve(p, now), self.h_l, self._floor)
-            lo = lo + math.exp(-max(a, 0.0) / self.tau) * g
-            age = torch.where(g != 0, torch.clamp(age, max=max(a, 0.0)), age)
+        for a, k, (g,) in self.warped(pose, time):
+            lo = lo + k * g
+            age = torch.where(g != 0, torch.clamp(age, max=a), age)
         return MemoryGrid(lo.clamp(-self.clamp, self.clamp), age)
 
 
-class EvidenceMemory:
+class EvidenceMemory(PosedGrids):
     """The decayed mean of a per-cell value over the last ``window`` seconds of frames, moved into
     the current robot frame like :class:`LidarMemory` (the image detector's per-cell logit: an
     error tied to where a pixel lies in the image falls on a new floor cell every frame and
@@ -246,37 +285,21 @@ class EvidenceMemory:
     """
 
     def __init__(self, spec: GridSpec, h_l: float, window: float = 3.0, tau: float = 1.5):
-        for name, v in (("window", window), ("tau", tau)):
-            if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-                raise ValueError(f"evidence memory {name} must be a positive number, got {v!r}")
-        self.spec, self.h_l, self.window, self.tau = spec, float(h_l), float(window), float(tau)
-        self._frames: list[tuple[float, np.ndarray, torch.Tensor, torch.Tensor]] = []
-        self._floor: torch.Tensor | None = None
+        super().__init__(spec, h_l, window, tau)
 
     def add(self, total: torch.Tensor, count: torch.Tensor, pose: np.ndarray, time: float) -> None:
         """A frame's per-cell sums and counts (X, Y) of the value, at its 4x4 world-from-LiDAR pose."""
-        if self._frames and time < self._frames[-1][0]:
-            raise ValueError(f"frame at {time} s is older than the last one ({self._frames[-1][0]} s)")
         n = self.spec.cells
-        self._frames.append((float(time), np.asarray(pose, dtype=np.float64), total.view(n, n), count.view(n, n)))
-        self._frames = [f for f in self._frames if f[0] >= time - self.window - 1e-9]
+        self.push(time, pose, total.view(n, n), count.view(n, n), what="frame")
 
     def query(self, pose: np.ndarray, time: float) -> tuple[torch.Tensor, torch.Tensor]:
         """(mean, weight) (X, Y) at ``pose`` and ``time``: the decay-weighted mean value per cell
         (0 where nothing was seen) and its weight (decayed count)."""
         n = self.spec.cells
-        dev = self._frames[-1][2].device if self._frames else None
+        dev = self._items[-1][2][0].device if self._items else None
         s = torch.zeros(n, n, dtype=torch.float32, device=dev)
         w = torch.zeros(n, n, dtype=torch.float32, device=dev)
-        if self._floor is None or self._floor.device != s.device:
-            self._floor = floor_centres(self.spec, self.h_l, s.device)
-        now = np.asarray(pose, dtype=np.float64)
-        for t, p, total, count in self._frames:
-            a = time - t
-            if a < -1e-9 or a > self.window + 1e-9:
-                continue
-            m = np.linalg.solve(p, now)
-            k = math.exp(-max(a, 0.0) / self.tau)
-            s = s + k * warp_grid(total, self.spec, m, self.h_l, self._floor)
-            w = w + k * warp_grid(count, self.spec, m, self.h_l, self._floor)
+        for _, k, (total, count) in self.warped(pose, time):
+            s = s + k * total
+            w = w + k * count
         return torch.where(w > 0, s / w.clamp_min(1e-12), torch.zeros_like(s)), w

@@ -71,13 +71,7 @@ def fit_fusion(
                 src = online.step(f, sweeps_between(sweeps, last, f.lidar_time))
             last = f.lidar_time
             d, v, nv = depth_of(f)
-            sources = {
-                "memory": src.memory,
-                "image": src.image,
-                "depth": depth_logit(d, v, nv, f.camera, f.h_c, tau),
-                "image_memory": src.image_memory,
-            }
-            x, idx = design(sources, src.zone)
+            x, idx = design(src.fusion_sources(depth_logit(d, v, nv, f.camera, f.h_c, tau)), src.zone)
             take = torch.randperm(idx.numel(), generator=gen)[:per_frame]
             xs.append(x[take])
             ys.append(f.gt_free.reshape(-1)[idx[take]].double())

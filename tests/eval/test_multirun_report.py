@@ -60,3 +60,15 @@ def test_report_bad_folders_are_one_line_and_exit_2(tmp_path, make):
     p = subprocess.run([sys.executable, "-m", "fusionnet.cli.report", str(root)], capture_output=True, text=True)
     assert p.returncode == 2, p.stderr
     assert len(p.stderr.strip().splitlines()) == 1 and p.stderr.startswith("fusionnet-report: error:")
+
+
+def test_a_job_without_pooled_rows_uses_its_only_scenario_and_skips_mixed_ones(tmp_path):
+    d = tmp_path / "0_data=scenario4"
+    (d / ".hydra").mkdir(parents=True)
+    (d / ".hydra" / "overrides.yaml").write_text("- data=scenario4\n")
+    rows = [{"scenario": "scenario4", "method": "lidar", "region": "image", "f1": 0.8},
+            {"scenario": "scenario1", "method": "image", "region": "image", "f1": 0.1},
+            {"scenario": "scenario2", "method": "image", "region": "image", "f1": 0.2}]  # fmt: skip
+    (d / "results_full.json").write_text(json.dumps({"rows": rows}))
+    scores, depth = merged_tables(collect(tmp_path))
+    assert scores == [{"job": "data=scenario4", "method": "lidar", "f1": 0.8}] and depth == []

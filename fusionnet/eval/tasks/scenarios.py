@@ -25,7 +25,7 @@ from fusionnet.eval.tasks.motion import motion_spread
 from fusionnet.fsd.fusion_model import TERMS
 from fusionnet.geometry.lidar import VLP16
 from fusionnet.metrics.depth import depth_errors, uncertainty_metrics
-from fusionnet.train.detectors import Detectors, load_or_train_detectors
+from fusionnet.train.detectors import NOT_TRAINING, Detectors, load_or_train_detectors
 from fusionnet.train.fusion import fit_fusion, load_or_fit_fusion
 from fusionnet.train.heads import head_densifier
 from fusionnet.viz.figures import fig9, fig10, fig11
@@ -151,6 +151,10 @@ def stage_rows(timings: dict) -> list[dict]:
     return [{"scenario": sc, "method": stage, "ms": float(np.median(v))} for (sc, stage), v in timings.items()]
 
 
+HEADS_ONLY = ("val_seed", "extra_train_seeds", "batch_size", "crop", "val_stride")
+"""Data settings only the learned heads read (the fusion fit reads the training rendering alone)."""
+
+
 def fusion_model(cfg: DictConfig, dm, method: ProbabilisticFusion, log: Log):
     """The probabilistic fusion's weights, fitted on the training rendering (``data.train_seed``)
     with the online pipeline and its depth densifier, cached under ``eval.detectors.cache_dir``
@@ -163,19 +167,7 @@ def fusion_model(cfg: DictConfig, dm, method: ProbabilisticFusion, log: Log):
         "datamodule": {
             k: v
             for k, v in cast(dict, OmegaConf.to_container(d.datamodule, resolve=True)).items()
-            if k
-            not in (
-                "_target_",
-                "scenarios",
-                "test_seed",
-                "val_seed",
-                "extra_train_seeds",
-                "batch_size",
-                "crop",
-                "val_stride",
-                "cache_dir",
-                "num_workers",
-            )
+            if k not in (*NOT_TRAINING, *HEADS_ONLY)
         }
         | {"train_scenarios": list(dm.train_scenarios)},
         "scenes": SCENE_VERSION,
