@@ -1,0 +1,51 @@
+"""The hold-out task is built from ``configs/task/holdout.yaml`` and checks every setting when built,
+before any frame is read (the reader's folder need not exist)."""
+
+import pytest
+from hydra import compose, initialize_config_dir
+
+from fusionnet.config import CONFIG_DIR
+from fusionnet.eval.run import build_task
+from fusionnet.eval.tasks.holdout import HoldoutEvaluation, IntervalSettings
+
+
+def _task(*overrides):
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose("eval", overrides=["data=kitti_object", "paths.data_dir=/nonexistent", *overrides])
+    return build_task(cfg)
+
+
+def test_the_task_carries_the_configured_settings():
+    t = _task("data.keep_every=2", "data.ring_offset=1", "eval.interval_sectors=4", "eval.interval_range_power=0")
+    assert isinstance(t, HoldoutEvaluation) and isinstance(t.intervals, IntervalSettings)
+    assert (t.name, t.keep_every, t.offset, t.protocol, t.holdout, t.sensor_gp) == (
+        "kitti_object",
+        2,
+        1,
+        "every",
+        "auto",
+        "gp_kitti",
+    )
+    assert (t.intervals.calibration, t.intervals.sectors, t.intervals.range_power) == ("auto", 4, 0.0)  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "override, msg",
+    [
+        ("eval.interval_calibration=bogus", "eval.interval_calibration must be one of"),
+        ("eval.interval_sectors=1", "eval.interval_sectors must be an integer >= 2"),
+        ("eval.interval_block=0", "eval.interval_block must be an integer >= 1"),
+        ("eval.interval_range_power=-1", "eval.interval_range_power must be a number >= 0"),
+        ("eval.interval_adaptive=1", "eval.interval_adaptive must be true or false"),
+        ("data.keep_every=1", "data.keep_every must be an integer >= 2"),
+        ("data.ring_offset=4", "data.ring_offset must lie in \\[0, keep_every = 4\\)"),
+        ("+data.protocol=sideways", "unknown hold-out protocol 'sideways'"),
+        ("+data.protocol=leave_one_out data.ring_offset=1", "data.ring_offset applies to the keep-every protocol"),
+        ("+data.loo_rings=[1,3]", "data.loo_rings applies to the leave_one_out protocol"),
+        ("data.holdout=beams", "data.holdout must be one of"),
+        ("eval.fit_iters=-2", "eval.fit_iters must be an integer >= 0"),
+    ],
+)
+def test_bad_settings_fail_when_the_task_is_built(override, msg):
+    with pytest.raises(ValueError, match=msg):
+        _task(*override.split())
