@@ -13,6 +13,9 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 
 SHARED = Path(os.environ.get("FUSIONNET_DATA", Path(__file__).resolve().parents[1].parent / "shared" / "data"))
 KITTI_ROOT = SHARED / "kitti_object_3frames" / "data" / "object" / "training"
+SMALL_SCENARIO = ["data.scenarios=[4]", "data.train_scenarios=[4]", "data.frames=2", "data.width=128",
+                  "data.height=64", "model.width=4"]  # fmt: skip
+"""Overrides for a small scenario-4 run (one scenario scored and trained on, 2 frames, 128 x 64)."""
 VLP16_ROOT = SHARED / "vlp16_camera_1frame"
 NUSC_ROOT = SHARED / "nuscenes_1sample"
 

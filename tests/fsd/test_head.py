@@ -9,15 +9,9 @@ from hydra import compose, initialize_config_dir
 from fusionnet.config import CONFIG_DIR
 from fusionnet.fsd import FSDHead, FSDModule, head_inputs
 from fusionnet.train import train
+from tests.conftest import SMALL_SCENARIO
 
-SMALL = [
-    "data.scenarios=[4]",
-    "data.train_scenarios=[4]",
-    "data.frames=2",
-    "data.width=128",
-    "data.height=64",
-    "model.width=4",
-]
+SMALL = SMALL_SCENARIO
 
 
 def _cfg(tmp_path, extra=()):

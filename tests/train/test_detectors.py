@@ -10,15 +10,11 @@ from fusionnet.config import CONFIG_DIR
 from fusionnet.fsd.head import FSDModule
 from fusionnet.train.detectors import detector_key, load_or_train_detectors
 from fusionnet.train.heads import load_head
+from tests.conftest import SMALL_SCENARIO
 
 SMALL = [
     "experiment=quick",
-    "data.scenarios=[4]",
-    "data.train_scenarios=[4]",
-    "data.frames=2",
-    "data.width=128",
-    "data.height=64",
-    "model.width=4",
+    *SMALL_SCENARIO,
     "trainer.max_epochs=1",
     "fsd.svm.n_patches=60",
     "fsd.svm.train_frames=2",
