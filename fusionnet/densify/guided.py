@@ -11,6 +11,7 @@ from torch import nn
 from fusionnet.config import check_number
 from fusionnet.densify.nearest import nearest_fill
 from fusionnet.densify.patches import check_inputs, clean_sparse, half_in_float32
+from fusionnet.features.windows import integral_image
 
 
 def box_mean(x: torch.Tensor, radius: int) -> torch.Tensor:
@@ -26,8 +27,7 @@ def box_mean(x: torch.Tensor, radius: int) -> torch.Tensor:
     H, W = x.shape[-2:]
     if radius >= min(H, W):
         raise ValueError(f"radius {radius} needs an image larger than {radius} pixels, got {H}x{W}")
-    p = F.pad(x.double(), (radius, radius, radius, radius), mode="reflect")  # float64 sums: no drift
-    s = F.pad(p.cumsum(-1).cumsum(-2), (1, 0, 1, 0))
+    s = integral_image(x, radius, mode="reflect")
     k = 2 * radius + 1
     tot = s[..., k:, k:] - s[..., :-k, k:] - s[..., k:, :-k] + s[..., :-k, :-k]
     return (tot / (k * k)).to(x.dtype)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 
 import torch
-from torchmetrics.classification import BinaryPrecisionRecallCurve, BinaryStatScores
+from torchmetrics.classification import BinaryStatScores
 
 from fusionnet.metrics.masks import scores_from_counts
 
@@ -137,14 +137,47 @@ class HazardTable:
         return {"hazards": v, "hazard_recall": d / v if v else math.nan, "false_free": ff / px if px else math.nan}
 
 
-def best_f1(curve: BinaryPrecisionRecallCurve) -> tuple[float, float]:
-    """MaxF (KITTI road's): the best F1 over a binned precision-recall curve's thresholds
-    (``p >= t``), and that threshold (the lowest one on ties)."""
-    precision, recall, thresholds = curve.compute()
-    p, r = precision[: len(thresholds)], recall[: len(thresholds)]
-    f1 = torch.where(p + r > 0, 2 * p * r / (p + r).clamp_min(1e-12), torch.zeros_like(p))
-    i = int(torch.argmax(f1))
-    return float(f1[i]), float(thresholds[i])
+class BinnedCurve:
+    """A binned precision-recall curve (``steps`` evenly spaced thresholds in [0, 1], a pixel is
+    called free at threshold ``t`` when ``p >= t``, as torchmetrics' ``BinaryPrecisionRecallCurve``
+    with ``thresholds=steps``), kept as two histograms: an update is one ``bucketize`` and two
+    ``bincount`` instead of a comparison against every threshold.
+
+    Example:
+        >>> c = BinnedCurve(3)
+        >>> c.update(torch.tensor([0.2, 0.7, 0.9]), torch.tensor([False, True, True]))
+        >>> c.best_f1()
+        (1.0, 0.5)
+    """
+
+    def __init__(self, steps: int = 101):
+        if steps < 2:
+            raise ValueError(f"a curve needs at least 2 thresholds, got {steps}")
+        self.thresholds = torch.linspace(0, 1, steps)
+        self._pos = torch.zeros(steps + 1, dtype=torch.long)
+        self._neg = torch.zeros(steps + 1, dtype=torch.long)
+
+    def update(self, prob: torch.Tensor, gt: torch.Tensor) -> None:
+        """Add (N,) or (H, W) probabilities and their boolean ground truth."""
+        if prob.shape != gt.shape:
+            raise ValueError(f"probabilities {tuple(prob.shape)} and ground truth {tuple(gt.shape)} differ")
+        thr = self.thresholds.to(prob.device)
+        idx = torch.bucketize(prob.reshape(-1).float().clamp(0, 1), thr, right=True)  # thresholds <= p
+        g = gt.reshape(-1).bool()
+        n = len(self._pos)
+        self._pos += torch.bincount(idx[g], minlength=n).cpu()
+        self._neg += torch.bincount(idx[~g], minlength=n).cpu()
+
+    def best_f1(self) -> tuple[float, float]:
+        """MaxF (KITTI road's): the best F1 over the thresholds, and that threshold (the lowest one
+        on ties); 0 at every threshold without a true positive."""
+        tp = self._pos.flip(0).cumsum(0).flip(0)[1:].double()  # pixels with p >= t_j
+        fp = self._neg.flip(0).cumsum(0).flip(0)[1:].double()
+        fn = float(self._pos.sum()) - tp
+        den = 2 * tp + fp + fn
+        f1 = torch.where(den > 0, 2 * tp / den.clamp_min(1), torch.zeros_like(tp))
+        i = int(torch.argmax(f1))
+        return float(f1[i]), float(self.thresholds[i])
 
 
 class CurveTable:
@@ -153,18 +186,18 @@ class CurveTable:
 
     def __init__(self, steps: int = 101):
         self.steps = steps
-        self._curves: dict[tuple, BinaryPrecisionRecallCurve] = {}
+        self._curves: dict[tuple, BinnedCurve] = {}
 
     def update(self, key: tuple, prob: torch.Tensor, gt: torch.Tensor) -> None:
         if prob.shape != gt.shape:
             raise ValueError(f"{key}: probabilities {tuple(prob.shape)} and ground truth {tuple(gt.shape)} differ")
         if key not in self._curves:
-            self._curves[key] = BinaryPrecisionRecallCurve(thresholds=self.steps)
-        self._curves[key].update(prob.reshape(-1).float().clamp(0, 1), gt.reshape(-1).long())
+            self._curves[key] = BinnedCurve(self.steps)
+        self._curves[key].update(prob, gt)
 
     def max_f(self, key: tuple) -> dict:
         """``{"max_f", "max_f_threshold"}`` of a key, empty when it has no curve."""
         if key not in self._curves:
             return {}
-        f, t = best_f1(self._curves[key])
+        f, t = self._curves[key].best_f1()
         return {"max_f": f, "max_f_threshold": t}

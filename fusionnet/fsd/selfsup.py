@@ -23,6 +23,8 @@ import kornia
 import torch
 import torch.nn.functional as F
 
+from fusionnet.features.windows import integral_image, window_means
+
 CLIP = 4.0
 """Standardised features are clipped to +-CLIP before the products (no wild extrapolation)."""
 MIN_SPREAD = 0.02
@@ -32,6 +34,10 @@ MIN_SPREAD = 0.02
 VOTE_CHUNK = 256
 """Query pixels per distance block of the vote (a block of 256 x bank distances stays in cache:
 about 1.3x faster than 8192 on one core, the same neighbours)."""
+
+FEATURES_VERSION = 2
+"""Changes when :func:`pixel_features` gives other values (cached fusion fits are keyed by it);
+2: window means from integral images in float64 (1: kornia's float32 box filters)."""
 
 SCALES = (3, 5, 9, 17, 33)
 """Box sizes (pixels) of the metric-window statistics; each pixel takes the one nearest its window."""
@@ -69,16 +75,18 @@ def pixel_features(
     if floor_xy.shape != (*rgb.shape[:2], 2) or floor.shape != rgb.shape[:2]:
         raise ValueError(f"floor_xy {tuple(floor_xy.shape)} / floor {tuple(floor.shape)} do not match the image")
     x = rgb.float() / 255.0 if rgb.dtype == torch.uint8 else rgb.float()
-    x = x.permute(2, 0, 1)[None]  # (1, 3, H, W)
-    x2 = torch.cat((x, x.mean(1, keepdim=True).square()), 1)  # RGB and grey^2
-    stats = torch.stack([kornia.filters.box_blur(x2, (k, k), border_type="replicate")[0] for k in SCALES])
-    fine = stats[0]
-    grey_f = fine[:3].mean(0)
-    spread_f = (fine[3] - grey_f.square()).clamp_min(0).sqrt()
+    x = x.permute(2, 0, 1)  # (3, H, W)
+    x2 = torch.cat((x, x.mean(0, keepdim=True).square()), 0)  # RGB and grey^2
     # each pixel's window: the scale nearest (in log) to `window` metres of floor
     px = (window / floor_scale(floor_xy, floor).to(x)).clamp(1, SCALES[-1])
-    pick = (px.log()[None] - torch.tensor(SCALES, dtype=x.dtype, device=x.device).log()[:, None, None]).abs().argmin(0)
-    win = stats.gather(0, pick[None, None].expand(1, 4, *pick.shape))[0]
+    logs = torch.tensor(SCALES, dtype=x.dtype, device=x.device).log()
+    pick = torch.bucketize(px.log(), (logs[1:] + logs[:-1]) / 2)  # ties to the smaller window
+    radii = torch.tensor([k // 2 for k in SCALES], device=x.device)
+    table = integral_image(x2, SCALES[-1] // 2)  # replicate-padded, as kornia's box_blur(border_type="replicate")
+    fine = window_means(table, SCALES[-1] // 2, SCALES[0] // 2).to(x.dtype)
+    win = window_means(table, SCALES[-1] // 2, radii[pick]).to(x.dtype)
+    grey_f = fine[:3].mean(0)
+    spread_f = (fine[3] - grey_f.square()).clamp_min(0).sqrt()
     grey_w = win[:3].mean(0)
     spread_w = (win[3] - grey_w.square()).clamp_min(0).sqrt()
     chroma = fine[:3] / fine[:3].sum(0, keepdim=True).clamp_min(1e-3)

@@ -10,7 +10,7 @@ import torch
 
 from fusionnet.data.holdout import ring_holdout
 from fusionnet.ogm.grid import FREE, OCCUPIED, GridSpec
-from fusionnet.viz.images import colorize, overlay_depth, save_rgb
+from fusionnet.viz.images import colorize, legend, overlay_depth, save_rgb, with_colour_bar
 
 
 def _label(img: np.ndarray, text: str) -> np.ndarray:
@@ -28,15 +28,20 @@ def fig9(path: Path, frame, depth: torch.Tensor, var: torch.Tensor | None, name:
     valid = frame.gt_range > 0
     far = float(torch.quantile(frame.gt_range[valid], 0.95)) if valid.any() else 10.0
     panels = [
-        _label(overlay_depth(frame.rgb, frame.sparse, far, 1), "LiDAR returns aligned to the image"),
-        _label(colorize(depth, 0.0, far), f"fused depth ({name}), 0..{far:.0f} m"),
+        with_colour_bar(
+            _label(overlay_depth(frame.rgb, frame.sparse, far, 1), "LiDAR returns aligned to the image"), 0.0, far
+        ),
+        with_colour_bar(_label(colorize(depth, 0.0, far), f"fused depth ({name})"), 0.0, far),
     ]
     if var is not None:
         sd = var.clamp_min(0).sqrt()
+        hi = float(torch.quantile(sd.flatten(), 0.98))
         panels.append(
-            _label(
-                colorize(sd, 0.0, float(torch.quantile(sd.flatten(), 0.98)), cv2.COLORMAP_INFERNO),
-                f"{name} standard deviation",
+            with_colour_bar(
+                _label(colorize(sd, 0.0, hi, cv2.COLORMAP_INFERNO), f"{name} standard deviation"),
+                0.0,
+                hi,
+                cmap=cv2.COLORMAP_INFERNO,
             )
         )
     return save_rgb(path, np.concatenate(panels, 0))
@@ -67,7 +72,9 @@ def fig10(path: Path, grids: dict[str, torch.Tensor], spec: GridSpec, blind: flo
     out = panels[0]
     for p in panels[1:]:
         out = np.concatenate([out, sep, p], 1)
-    return save_rgb(path, out)
+    key = [("free", (255, 255, 255)), ("occupied", (0, 0, 0)), ("unknown", (128, 128, 128)),
+           ("blind spot", (220, 0, 0)), ("robot (up: forward)", (0, 120, 255))]  # fmt: skip
+    return save_rgb(path, np.concatenate([out, legend(out.shape[0], key, 150)], 1))
 
 
 def fig11(path: Path, rgb: np.ndarray, masks: dict[str, torch.Tensor]) -> Path:
@@ -78,7 +85,8 @@ def fig11(path: Path, rgb: np.ndarray, masks: dict[str, torch.Tensor]) -> Path:
         mm = m.cpu().numpy().astype(bool)
         img[mm] = 0.45 * img[mm] + 0.55 * np.array([0, 255, 0], np.float32)
         panels.append(_label(img.astype(np.uint8), name))
-    return save_rgb(path, np.concatenate(panels, 0))
+    out = np.concatenate(panels, 0)
+    return save_rgb(path, np.concatenate([out, legend(out.shape[0], [("called free", (115, 255, 115))], 100)], 1))
 
 
 def fig_real(path: Path, frame, densifier, keep_every: int, offset: int = 0) -> Path:
@@ -93,13 +101,22 @@ def fig_real(path: Path, frame, densifier, keep_every: int, offset: int = 0) -> 
     phase = f" (rings {offset} mod {keep_every})" if offset else ""
     far = float(torch.quantile(split.sparse[split.sparse > 0], 0.95)) if (split.sparse > 0).any() else 30.0
     panels = [
-        _label(overlay_depth(frame.image, split.sparse, far, 1), f"input: 1 ring in {keep_every}{phase}"),
-        _label(colorize(depth, 0.0, far), f"densified depth 0..{far:.0f} m"),
+        with_colour_bar(
+            _label(overlay_depth(frame.image, split.sparse, far, 1), f"input: 1 ring in {keep_every}{phase}"), 0.0, far
+        ),
+        with_colour_bar(_label(colorize(depth, 0.0, far), "densified depth"), 0.0, far),
     ]
     if var is not None:
         sd = var[0, 0].clamp_min(0).sqrt()
         hi = float(torch.quantile(sd.flatten(), 0.98))
-        panels.append(_label(colorize(sd, 0.0, hi, cv2.COLORMAP_INFERNO), f"standard deviation 0..{hi:.2g} m"))
+        panels.append(
+            with_colour_bar(
+                _label(colorize(sd, 0.0, hi, cv2.COLORMAP_INFERNO), "standard deviation"),
+                0.0,
+                hi,
+                cmap=cv2.COLORMAP_INFERNO,
+            )
+        )
     err = torch.where(split.target > 0, (depth - split.target).abs(), torch.zeros_like(depth))
     hit = (split.target > 0).numpy().astype(np.uint8)
     k = np.ones((5, 5), np.uint8)
@@ -107,7 +124,7 @@ def fig_real(path: Path, frame, densifier, keep_every: int, offset: int = 0) -> 
     err_img = cv2.dilate(err.numpy().astype(np.float32), k)  # max error in the neighbourhood
     dots = (frame.image.astype(np.float32) * 0.3).astype(np.uint8)
     dots[grown] = colorize(np.clip(err_img, 0, 2.0), 0.0, 2.0)[grown]
-    panels.append(_label(dots, "|error| at held-out returns, 0..2 m"))
+    panels.append(with_colour_bar(_label(dots, "|error| at held-out returns"), 0.0, 2.0))
     h, w = panels[0].shape[:2]
     small = [cv2.resize(p, (w // 2, h // 2), interpolation=cv2.INTER_AREA) for p in panels]
     while len(small) < 4:

@@ -71,3 +71,57 @@ def save_rgb(path: str | Path, rgb: np.ndarray) -> Path:
     if not cv2.imwrite(str(path), np.ascontiguousarray(rgb[..., ::-1])):
         raise OSError(f"could not write {path}")
     return path
+
+
+def colour_bar(
+    height: int, lo: float, hi: float, unit: str = "m", cmap: int = cv2.COLORMAP_TURBO, width: int = 64
+) -> np.ndarray:
+    """A vertical colour bar (height, width, 3) uint8 for :func:`colorize`'s ``lo .. hi`` with the
+    same colour map: ``hi`` at the top, ``lo`` at the bottom, three labelled ticks, dark background.
+
+    Example:
+        >>> colour_bar(100, 0.0, 10.0).shape
+        (100, 64, 3)
+    """
+    if height < 20:
+        raise ValueError(f"a colour bar needs at least 20 rows, got {height}")
+    out: np.ndarray = np.full((height, width, 3), 30, np.uint8)
+    top, bottom = 8, height - 8
+    ramp = np.linspace(1.0, 0.0, bottom - top)[:, None].repeat(12, 1)
+    out[top:bottom, 4:16] = cv2.applyColorMap((ramp * 255).astype(np.uint8), cmap)[..., ::-1]
+    for frac in (0.0, 0.5, 1.0):
+        y = int(round(bottom - 1 - frac * (bottom - top - 1)))
+        v = lo + frac * (hi - lo)
+        cv2.line(out, (16, y), (19, y), (255, 255, 255), 1)
+        text = f"{v:.2g} {unit}".strip()
+        cv2.putText(
+            out,
+            text,
+            (21, min(max(y + 4, 10), height - 2)),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.33,
+            (255, 255, 255),
+            1,
+            cv2.LINE_AA,
+        )
+    return out
+
+
+def with_colour_bar(
+    panel: np.ndarray, lo: float, hi: float, unit: str = "m", cmap: int = cv2.COLORMAP_TURBO
+) -> np.ndarray:
+    """``panel`` with :func:`colour_bar` of ``lo .. hi`` on its right."""
+    return np.concatenate([panel, colour_bar(panel.shape[0], lo, hi, unit, cmap)], 1)
+
+
+def legend(height: int, entries: list[tuple[str, tuple[int, int, int]]], width: int = 120) -> np.ndarray:
+    """A key (height, width, 3) uint8: one coloured swatch and its name per entry, dark background."""
+    out: np.ndarray = np.full((height, width, 3), 30, np.uint8)
+    for k, (name, colour) in enumerate(entries):
+        y = 10 + 18 * k
+        if y + 10 > height:
+            raise ValueError(f"{len(entries)} legend entries do not fit in {height} rows")
+        cv2.rectangle(out, (6, y), (18, y + 10), tuple(int(c) for c in colour), -1)
+        cv2.rectangle(out, (6, y), (18, y + 10), (160, 160, 160), 1)
+        cv2.putText(out, name, (24, y + 9), cv2.FONT_HERSHEY_SIMPLEX, 0.38, (255, 255, 255), 1, cv2.LINE_AA)
+    return out

@@ -81,3 +81,31 @@ def test_curve_table_max_f_matches_a_threshold_sweep():
         tp, fp, fn = (pred & gt).sum(), (pred & ~gt).sum(), (~pred & gt).sum()
         best = max(best, float(2 * tp / (2 * tp + fp + fn)))
     assert abs(got["max_f"] - best) < 1e-6 and t.max_f(("all", "none")) == {}
+
+
+def test_binned_curve_matches_torchmetrics_precision_recall_curve():
+    import torch
+    from torchmetrics.classification import BinaryPrecisionRecallCurve
+
+    from fusionnet.eval.scoring import BinnedCurve
+
+    g = torch.Generator().manual_seed(3)
+    for steps in (2, 11, 101):
+        ref, got = BinaryPrecisionRecallCurve(thresholds=steps), BinnedCurve(steps)
+        for _ in range(3):
+            gt = torch.rand(500, generator=g) > 0.3
+            p = (gt.float() * 0.3 + torch.rand(500, generator=g) * 0.7).clamp(0, 1)
+            p[:20] = torch.linspace(0, 1, steps)[torch.randint(0, steps, (20,), generator=g)]  # on thresholds
+            ref.update(p, gt.long())
+            got.update(p, gt)
+        precision, recall, thr = ref.compute()
+        pr, rc = precision[: len(thr)].double(), recall[: len(thr)].double()
+        f1 = torch.where(pr + rc > 0, 2 * pr * rc / (pr + rc), torch.zeros_like(pr))
+        f, t = got.best_f1()
+        assert abs(f - float(f1.max())) < 1e-6
+        assert t == float(thr[int(torch.argmax(f1))])
+    empty = BinnedCurve(5)
+    empty.update(torch.tensor([0.3]), torch.tensor([False]))
+    assert empty.best_f1() == (0.0, 0.0)
+    with pytest.raises(ValueError, match="differ"):
+        empty.update(torch.zeros(3), torch.zeros(4, dtype=torch.bool))

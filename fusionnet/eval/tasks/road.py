@@ -10,10 +10,9 @@ from typing import cast
 import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
-from torchmetrics.classification import BinaryPrecisionRecallCurve
 
 from fusionnet.data.frame import read_image_rgb, rgb_to_grey
-from fusionnet.eval.scoring import best_f1
+from fusionnet.eval.scoring import BinnedCurve
 from fusionnet.eval.tables import SCORE_COLUMNS, SCORE_HEADERS, markdown_table
 from fusionnet.eval.tasks.common import Log, write_results
 from fusionnet.metrics.masks import mask_metrics
@@ -35,9 +34,9 @@ def read_road_mask(path: str | Path) -> tuple[torch.Tensor, torch.Tensor]:
 def max_f(prob: torch.Tensor, gt: torch.Tensor, valid: torch.Tensor, steps: int = 101) -> tuple[float, float]:
     """KITTI road MaxF: the best F1 over ``steps`` evenly spaced thresholds (``p >= t``) of a
     probability map within ``valid``, and that threshold (the lowest one on ties)."""
-    curve = BinaryPrecisionRecallCurve(thresholds=steps)
-    curve.update(prob[valid].float().clamp(0, 1), gt[valid].long())
-    return best_f1(curve)
+    curve = BinnedCurve(steps)
+    curve.update(prob[valid], gt[valid])
+    return curve.best_f1()
 
 
 class RoadTransferEvaluation:

@@ -23,6 +23,7 @@ from fusionnet.eval.scoring import ConfusionTable, CurveTable, FrameHazards, Haz
 from fusionnet.eval.tasks.common import Log, build_densifiers, build_methods, write_results
 from fusionnet.eval.tasks.motion import motion_spread
 from fusionnet.fsd.fusion_model import TERMS
+from fusionnet.fsd.selfsup import FEATURES_VERSION
 from fusionnet.geometry.lidar import VLP16
 from fusionnet.metrics.depth import depth_errors, uncertainty_metrics
 from fusionnet.train.detectors import NOT_TRAINING, Detectors, load_or_train_detectors
@@ -172,6 +173,7 @@ def fusion_model(cfg: DictConfig, dm, method: ProbabilisticFusion, log: Log):
         | {"train_scenarios": list(dm.train_scenarios)},
         "scenes": SCENE_VERSION,
         "terms": list(TERMS),
+        "features": FEATURES_VERSION,
     }
 
     def fit():
