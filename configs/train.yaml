@@ -5,14 +5,17 @@
 #   fusionnet-train trainer=ddp                      # 2 CPU processes (gloo)
 #   fusionnet-train ckpt_path=outputs/train/<run>/checkpoints/last.ckpt   # resume
 defaults:
-  - _self_
   - paths: default
   - data: all
   - sensor: paper
   - model: fsd_head
   - trainer: default
   - logger: csv
+  - _self_
   - experiment: null
+
+data:
+  task: null   # training runs no evaluation task (data=all names the scenarios' one)
 
 seed: 0
 threads: auto  # torch threads: auto = the idle CPUs at start-up (at least 1), or a number; results do not depend on it

@@ -4,7 +4,7 @@ scenarios' training rendering and write them where :class:`fusionnet.Pipeline` f
 
     python scripts/export_fusion_weights.py [hydra overrides of configs/eval.yaml]
 
-The fit is the one ``fusionnet-eval`` runs (``fusionnet.eval.tasks.scenarios.fusion_model``): it
+The fit is the one ``fusionnet-eval`` runs (``fusionnet.eval.parts.fusion_model``): it
 reads the training rendering (``data.train_seed``) only, never a test rendering.
 """
 
@@ -18,8 +18,7 @@ from hydra.utils import instantiate
 
 from fusionnet.config import CONFIG_DIR
 from fusionnet.eval.online_methods import ProbabilisticFusion
-from fusionnet.eval.tasks.common import build_methods
-from fusionnet.eval.tasks.scenarios import fusion_model
+from fusionnet.eval.parts import build_methods, fusion_model
 from fusionnet.pipeline import WEIGHTS
 
 

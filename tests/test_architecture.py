@@ -78,3 +78,17 @@ def test_size_limits_and_no_hidden_package_imports(path):
             if path.parent.name == "cli" and node.name in LAZY_ENTRY_POINTS:
                 continue  # argparse entry points import the package after parsing: --help in well under 2 s
             assert not inner, f"{node.name} imports {inner} inside the function: import at the top"
+
+
+CONFIG_READERS = {"config.py", "eval/run.py", "eval/parts.py", "data/sources.py", "train/detectors.py",
+                  "train/heads.py", "train/svm.py"}  # fmt: skip
+"""Below the CLI only these modules take the composed configuration: the evaluation's assembly
+(``eval/run.py``, ``eval/parts.py``), training (built at the top, as lightning-hydra-template does),
+the real-data frame readers and the config helpers. Tasks, methods and everything else get objects."""
+
+
+def test_only_the_assembly_modules_receive_the_configuration():
+    readers = sorted(
+        str(p.relative_to(PKG)) for p in MODULES if p.parent.name != "cli" and "DictConfig" in p.read_text()
+    )
+    assert set(readers) <= CONFIG_READERS, set(readers) - CONFIG_READERS

@@ -1,8 +1,9 @@
 # The six built-in scenarios (SPEC §5), simulated on first use and cached.
 # Train/test: every scenario is rendered twice; train_seed frames train the SVM and the heads,
 # test_seed frames (different textures, noise, vibration, dropouts) are scored. Never mixed.
-task:
-  _target_: fusionnet.eval.tasks.ScenarioEvaluation
+defaults:
+  - /task/scenarios@task
+  - _self_
 scenarios: [1, 2, 3, 4, 5, 6]      # the scored ones (test rendering)
 train_scenarios: [1, 2, 3, 4, 5, 6]  # whose training renderings train the detectors and the fusion: every
                                      # evaluation (whichever scenarios it scores) shares one trained set

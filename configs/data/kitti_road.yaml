@@ -4,8 +4,8 @@
 defaults:
   - all
   - _self_
-task:
-  _target_: fusionnet.eval.tasks.RoadTransferEvaluation
+  - /task/road@task   # replaces the scenarios' task (nulled below), not merged into it
+task: null
 name: kitti_road
 road_root: ${paths.data_dir}/kitti_road_3frames_camera_only
 road_frames:

@@ -1,9 +1,11 @@
 # @package _global_
 # GP kernels x prior mean x depth space x noise model, beam hold-out on the shipped real sets and the scenarios.
 #   fusionnet-eval experiment=kernel_ablation ['ablation.kernels=[spatial_grey,matern52]']
+defaults:
+  - _self_
+  - /task/kernel_ablation@data.task   # replaces the data config's task (nulled below)
 data:
-  task:
-    _target_: fusionnet.eval.tasks.ablation.KernelAblation
+  task: null
 ablation:
   datasets: [kitti_object, vlp16_sample, nuscenes, scenarios]   # scenarios: the test rendering
   scenario_frames: 2                                          # frames per scenario

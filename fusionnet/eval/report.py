@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from omegaconf import DictConfig
-
 from fusionnet.eval.tables import SCORE_COLUMNS, SCORE_HEADERS, fmt, markdown_table
 
 PAPER_TABLE1 = {
@@ -133,15 +131,17 @@ def _winners(rows) -> list[str]:
     return ["## Whole-image F1 per scenario: the best row", "", markdown_table(out, ("scenario", *methods, "best")), ""]
 
 
-def scenario_markdown(rows, depth_rows, motion, runtime: float, cfg: DictConfig) -> str:
+def scenario_markdown(rows, depth_rows, motion, runtime: float, about: dict) -> str:
     """Table 1 (depth-based FSD per densifier, pooled, paper alongside), every method within the
-    LiDAR band and over the whole image, per scenario, depth / uncertainty and the motion table."""
-    d = cfg.data
+    LiDAR band and over the whole image, per scenario, depth / uncertainty and the motion table.
+    ``about``: the run's ``scenarios``, ``width``, ``height``, ``frames``, ``test_seed``,
+    ``train_seed`` and ``max_depth``."""
+    d = about
     L = [
         "# fusionnet evaluation",
         "",
-        f"Scenarios {list(d.scenarios)}, {d.width}x{d.height}, {d.frames} test frames each (test seed "
-        f"{d.test_seed}; training seed {d.train_seed}). Runtime {runtime:.0f} s.",
+        f"Scenarios {list(d['scenarios'])}, {d['width']}x{d['height']}, {d['frames']} test frames each (test seed "
+        f"{d['test_seed']}; training seed {d['train_seed']}). Runtime {runtime:.0f} s.",
         "",
         *_table1(rows),
     ]
@@ -159,7 +159,7 @@ def scenario_markdown(rows, depth_rows, motion, runtime: float, cfg: DictConfig)
     per = _select(rows, pooled=False)
     L.append(markdown_table(per, ("scenario", "method", *SCORE_COLUMNS), ("scenario", "method", *SCORE_HEADERS)))
     if depth_rows:
-        L += ["", *_depth(depth_rows, cfg.eval.max_depth)]
+        L += ["", *_depth(depth_rows, d["max_depth"])]
     if motion:
         L += ["", *_motion(motion)]
     return "\n".join(L) + "\n"

@@ -1,4 +1,5 @@
-"""``evaluate(cfg)``: instantiate the task the data config names and run it."""
+"""``evaluate(cfg)``: instantiate the task the data config names, build its parts from the
+configuration (:mod:`fusionnet.eval.parts`) and run it: below this, nothing receives ``cfg``."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from hydra.errors import InstantiationException
 from hydra.utils import instantiate
 from omegaconf import DictConfig
 
+from fusionnet.eval.parts import parts_from_config
 from fusionnet.eval.tasks.common import Log
 
 
@@ -23,7 +25,7 @@ def evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict:
     (out_dir / "figures").mkdir(parents=True, exist_ok=True)
     log = Log()
     log(f"torch threads: {torch.get_num_threads()} (threads={cfg.get('threads', 'auto')})")
-    result = task.run(cfg, out_dir, log)
+    result = task.run(parts_from_config(cfg), out_dir, log)
     print(f"wrote {out_dir / 'results.json'} and {out_dir / 'results.md'} (total {log.elapsed:.1f} s)")
     return result
 
@@ -40,7 +42,9 @@ def build_task(cfg: DictConfig):
         cause = e.__cause__
         if isinstance(cause, ValueError):
             raise ValueError(str(cause)) from None
+        if isinstance(cause, TypeError):  # a setting the task does not take, or one it needs missing
+            raise ValueError(f"data.task ({task_cfg._target_}): {cause}") from None
         raise
     if not callable(getattr(task, "run", None)):
-        raise ValueError(f"data.task {task_cfg._target_!r} has no run(cfg, out_dir, log) method")
+        raise ValueError(f"data.task {task_cfg._target_!r} has no run(parts, out_dir, log) method")
     return task

@@ -61,17 +61,14 @@ def test_kernel_ablation_rows(tmp_path):
     assert "partial" not in (tmp_path / "run" / "results.md").read_text()
 
 
-def test_kernel_ablation_keeps_finished_datasets_when_a_later_one_fails(tmp_path, monkeypatch):
-    import fusionnet.eval.tasks.ablation as ablation
+def test_kernel_ablation_keeps_finished_datasets_when_a_later_one_fails(tmp_path):
+    """The task is built from its config, then run on parts whose second dataset fails to read."""
+    import dataclasses
 
-    real = ablation._frames
+    from fusionnet.eval.parts import parts_from_config
+    from fusionnet.eval.run import build_task
+    from fusionnet.eval.tasks.common import Log
 
-    def frames(name, cfg, per_scenario):
-        if name == "vlp16_sample":
-            raise RuntimeError("interrupted")
-        return real(name, cfg, per_scenario)
-
-    monkeypatch.setattr(ablation, "_frames", frames)
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
         cfg = compose("eval", overrides=["experiment=kernel_ablation", "data.scenarios=[4]", "data.train_scenarios=[4]",
                                          "data.frames=2", "data.width=128", "data.height=64",
@@ -79,8 +76,18 @@ def test_kernel_ablation_keeps_finished_datasets_when_a_later_one_fails(tmp_path
                                          "ablation.datasets=[scenarios,vlp16_sample]",
                                          "ablation.scenario_frames=1", "ablation.kernels=[spatial_grey]",
                                          "ablation.means=[dct]", "ablation.depth_spaces=[linear]"])  # fmt: skip
+    parts = parts_from_config(cfg)
+    real = parts.dataset_frames
+    assert real is not None
+
+    def frames(name, per_scenario):
+        if name == "vlp16_sample":
+            raise RuntimeError("interrupted")
+        return real(name, per_scenario)
+
+    (tmp_path / "run" / "figures").mkdir(parents=True)
     with pytest.raises(RuntimeError, match="interrupted"):
-        evaluate(cfg, tmp_path / "run")
+        build_task(cfg).run(dataclasses.replace(parts, dataset_frames=frames), tmp_path / "run", Log())
     rows = json.loads((tmp_path / "run" / "results.json").read_text())
     assert {r["dataset"] for r in rows} == {"scenarios"} and len(rows) == 2  # spatial_grey/dct/linear x noise models
     assert "1 of 2 datasets done (partial)" in (tmp_path / "run" / "results.md").read_text()

@@ -89,17 +89,20 @@ def test_real_data_holdout_rows(tmp_path):
 def test_data_without_task_or_with_a_bad_task(tmp_path):
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
         cfg = compose("eval", overrides=["~data.task"])
-        bad = compose("eval", overrides=["data.task._target_=fusionnet.eval.tables.fmt", "+data.task.v=1"])
+        bad = compose("eval", overrides=["~data.task", "+data.task={_target_:fusionnet.eval.tables.fmt,v:1}"])
+        extra = compose("eval", overrides=["+data.task.colour=red"])
     with pytest.raises(ValueError, match="names no evaluation task"):
         evaluate(cfg, tmp_path / "run")
     with pytest.raises(ValueError, match="has no run"):
         evaluate(bad, tmp_path / "run")
+    with pytest.raises(ValueError, match="ScenarioEvaluation.*colour"):  # a setting the task does not take
+        evaluate(extra, tmp_path / "run")
 
 
 def test_a_densifier_node_without_a_name_is_a_clear_error(tmp_path):
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
         cfg = compose("eval", overrides=["densifier=nearest", "data=kitti_object"])
-    from fusionnet.eval.tasks.common import densifier_configs
+    from fusionnet.eval.parts import densifier_configs
 
     with pytest.raises(ValueError, match="densifier_name"):
         densifier_configs(cfg)

@@ -18,9 +18,10 @@ from fusionnet.geometry.pinhole import PinholeCamera
 
 def _run_task(cfg, out, log):
     """The task the data config builds (``configs/task/holdout.yaml``), run on its config."""
+    from fusionnet.eval.parts import parts_from_config
     from fusionnet.eval.run import build_task
 
-    return build_task(cfg).run(cfg, out, log)
+    return build_task(cfg).run(parts_from_config(cfg), out, log)
 
 
 def ringless_sequence(root, frames=2, n=6000, seed=0):

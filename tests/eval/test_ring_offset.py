@@ -15,9 +15,10 @@ from tests.conftest import KITTI_ROOT, need
 
 def _run_task(cfg, out, log):
     """The task the data config builds (``configs/task/holdout.yaml``), run on its config."""
+    from fusionnet.eval.parts import parts_from_config
     from fusionnet.eval.run import build_task
 
-    return build_task(cfg).run(cfg, out, log)
+    return build_task(cfg).run(parts_from_config(cfg), out, log)
 
 
 def _cfg(*extra):

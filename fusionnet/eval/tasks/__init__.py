@@ -1,4 +1,5 @@
-"""Evaluation tasks, chosen by the data config's ``task._target_``: each has ``run(cfg, out_dir, log)``."""
+"""Evaluation tasks, chosen by the data config's ``task._target_``: each is built with its settings
+and has ``run(parts, out_dir, log)`` (:class:`fusionnet.eval.parts.EvalParts`)."""
 
 from fusionnet.data.sources import real_frames
 from fusionnet.eval.tasks.holdout import HoldoutEvaluation, evaluate_holdout

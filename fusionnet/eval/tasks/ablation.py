@@ -8,22 +8,25 @@ variant is densified once per frame: which variances calibrate, not only how the
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import cv2
 import numpy as np
 import torch
 from hydra.utils import instantiate
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import OmegaConf
 
-from fusionnet.config import compose_option
-from fusionnet.data.sources import real_frames
+from fusionnet.config import check_number, compose_option
 from fusionnet.eval.tables import markdown_table
-from fusionnet.eval.tasks.calibrated import pooled, range_power
+from fusionnet.eval.tasks.calibrated import check_range_power, pooled
 from fusionnet.eval.tasks.common import Log, write_results
 from fusionnet.eval.tasks.holdout import evaluate_holdout
 from fusionnet.viz.images import save_rgb
+
+if TYPE_CHECKING:
+    from fusionnet.eval.parts import EvalParts
 
 COLUMNS = (
     *("dataset", "kernel", "mean", "space", "noise"),
@@ -55,21 +58,6 @@ def gp_variant(kernel: str, mean: str, space: str, noise: str = "gaussian"):
         raise ValueError(f"unknown noise model {noise!r}; use gaussian or student_t")
     node["noise_model"] = noise
     return instantiate(node)
-
-
-def _frames(name: str, cfg: DictConfig, per_scenario: int):
-    """Frames and hold-out settings of one dataset (``scenarios``: the test rendering)."""
-    if name == "scenarios":
-        dm = instantiate(cfg.data.datamodule)
-        dm.prepare_data()
-        frames = []
-        for s in cfg.data.scenarios:
-            fs = dm.scenario_frames(s, cfg.data.test_seed)
-            frames += [fs[i] for i in np.linspace(0, len(fs) - 1, per_scenario).round().astype(int)]
-        return frames, 2, "every"
-    d = compose_option("data", name)
-    # one split per frame everywhere (a leave-one-ring-out protocol would run every variant 16-32 times)
-    return real_frames(d), int(d.keep_every), "every"
 
 
 def coverage_curve(z: torch.Tensor) -> np.ndarray:
@@ -111,28 +99,50 @@ def calibration_plot(path: Path, curves: dict[str, np.ndarray], size: int = 480)
 
 
 class KernelAblation:
-    """Every (kernel, mean, space, noise) of ``cfg.ablation`` on every dataset of ``cfg.ablation.datasets``;
-    ``results.json`` / ``results.md`` are rewritten after each dataset (marked partial until the last)."""
+    """Every (kernel, mean, space, noise) of the grid on every dataset of ``datasets`` (data options,
+    or ``scenarios``: ``scenario_frames`` test frames per scenario); ``results.json`` / ``results.md``
+    are rewritten after each dataset (marked partial until the last). Built from
+    ``configs/task/kernel_ablation.yaml`` (``experiment=kernel_ablation``)."""
 
-    def run(self, cfg: DictConfig, out_dir: Path, log: Log) -> dict:
-        a = cfg.ablation
-        noises = list(a.get("noise_models", ["gaussian"]))
-        variants = {
-            f"{k}/{m}/{s}/{n}": gp_variant(k, m, s, n)
-            for k in a.kernels
-            for m in a.means
-            for s in a.depth_spaces
-            for n in noises
+    def __init__(
+        self,
+        *,
+        datasets: Sequence[str],
+        scenario_frames: int,
+        kernels: Sequence[str],
+        means: Sequence[str],
+        noise_models: Sequence[str],
+        depth_spaces: Sequence[str],
+        range_power: float,
+    ):
+        for name, v in (("datasets", datasets), ("kernels", kernels), ("means", means),
+                        ("noise_models", noise_models), ("depth_spaces", depth_spaces)):  # fmt: skip
+            if not v:
+                raise ValueError(f"ablation.{name} is empty")
+        self.datasets = [str(d) for d in datasets]
+        self.scenario_frames = check_number("ablation.scenario_frames", scenario_frames, 1, integer=True)
+        self.range_power = check_range_power(range_power)
+        self.variants = {
+            f"{k}/{m}/{s}/{n}": (str(k), str(m), str(s), str(n))
+            for k in kernels
+            for m in means
+            for s in depth_spaces
+            for n in noise_models
         }
+
+    def run(self, parts: EvalParts, out_dir: Path, log: Log) -> dict:
+        assert parts.dataset_frames is not None
+        variants = {name: gp_variant(*v) for name, v in self.variants.items()}
+        datasets = self.datasets
         rows: list[dict] = []
         curves: dict[str, list] = {}
-        for name in a.datasets:
-            frames, keep, protocol = _frames(name, cfg, int(a.scenario_frames))
+        for name in datasets:
+            frames, keep, protocol = parts.dataset_frames(name, self.scenario_frames)
             scored: dict = {}
             unit = "frame" if len(frames) > 1 else "sector"  # Student-t intervals from the other frames / sectors
             per_frame = evaluate_holdout(
                 frames, variants, keep, 0, name, protocol=protocol, scored=scored, interval_calibration=unit,
-                interval_range_power=range_power(cfg.eval),
+                interval_range_power=self.range_power,
             )  # fmt: skip
             for v in variants:
                 mine = [r for r in per_frame if r["method"] == f"depth:{v}" and "error" not in r]
@@ -146,9 +156,9 @@ class KernelAblation:
                     rows.append(row)
                     curves.setdefault(v, []).extend(sc.z() for sc in scored.get(f"depth:{v}", []))
             log(f"{name}: {len(frames)} frames, {len(variants)} variants scored")
-            done = list(a.datasets).index(name) + 1
-            if done < len(a.datasets):  # what is finished is on disk: an interrupted ablation keeps it
-                partial = f"# Kernel ablation: {done} of {len(a.datasets)} datasets done (partial)\n\n"
+            done = datasets.index(name) + 1
+            if done < len(datasets):  # what is finished is on disk: an interrupted ablation keeps it
+                partial = f"# Kernel ablation: {done} of {len(datasets)} datasets done (partial)\n\n"
                 write_results(out_dir, rows, partial + markdown_table(rows, COLUMNS) + "\n")
         plot = calibration_plot(
             out_dir / "figures" / "calibration.png", {v: coverage_curve(torch.cat(z)) for v, z in curves.items() if z}

@@ -1,5 +1,4 @@
-"""What every evaluation task shares: the densifiers and methods from the configs, logging with
-elapsed time, and writing results atomically."""
+"""What every evaluation task shares: logging with elapsed time and writing results atomically."""
 
 from __future__ import annotations
 
@@ -9,38 +8,8 @@ import subprocess
 import time
 from pathlib import Path
 
-from hydra.utils import instantiate
-from omegaconf import DictConfig
-
 import fusionnet
-from fusionnet.config import SOURCE_ROOT, SOURCE_TREE, densifier_config, hydra_choice
-
-
-def densifier_configs(cfg: DictConfig) -> dict[str, DictConfig]:
-    """Name -> config node of the densifiers to evaluate: the one chosen with ``densifier=<name>``
-    (named after its config file, or ``densifier_name``), else every entry of ``densifiers``: a
-    ``configs/densifier/`` option, a config in the user config folder, or a YAML path (named by its
-    stem): :func:`fusionnet.config.densifier_config`."""
-    if cfg.get("densifier") is not None:
-        name = cfg.get("densifier_name") or hydra_choice(cfg, "densifier")
-        if not name:
-            raise ValueError(
-                "cannot tell which densifier config was chosen: set densifier_name=<name> (or compose "
-                "with return_hydra_config=True)"
-            )
-        return {str(name): cfg.densifier}
-    return {Path(str(n)).stem if str(n).endswith((".yaml", ".yml")) else str(n): densifier_config(str(n))
-            for n in cfg.densifiers}  # fmt: skip
-
-
-def build_densifiers(cfg: DictConfig) -> dict:
-    """Name -> instantiated densifier module."""
-    return {n: instantiate(c) for n, c in densifier_configs(cfg).items()}
-
-
-def build_methods(cfg: DictConfig) -> dict:
-    """Name -> free-space method object, one per entry of the ``method`` config group."""
-    return {str(n): instantiate(node) for n, node in (cfg.get("method") or {}).items()}
+from fusionnet.config import SOURCE_ROOT, SOURCE_TREE
 
 
 class Log:

@@ -10,18 +10,15 @@ import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
-from hydra.utils import instantiate
-from omegaconf import DictConfig
 from torch import nn
 from tqdm import tqdm
 
-from fusionnet.config import densifier_config
 from fusionnet.data.frame import Frame
 from fusionnet.data.holdout import HOLDOUTS, block_holdout, ring_holdout, ring_leave_one_out
-from fusionnet.data.sources import holdout_frames
 from fusionnet.densify.cache import predictive_noise
 from fusionnet.densify.calibration import input_reference_scale, range_scaled_sd
 from fusionnet.densify.contract import Fittable, checked_output, fill_prior
@@ -40,12 +37,15 @@ from fusionnet.eval.tasks.calibrated import (
     with_calibrated_rows,
     with_fixed_rows,
 )
-from fusionnet.eval.tasks.common import Log, build_densifiers, write_results
+from fusionnet.eval.tasks.common import Log, write_results
 from fusionnet.metrics.depth import depth_errors, uncertainty_metrics
 from fusionnet.viz.figures import fig_real
 
 HOLDOUT_COLUMNS = ("frame", "method", "mae", "rmse", "nll", "cov1", "cov2", "ause", "ms", "n_points")
 RANGE_COLUMNS = ("frame", "method", "rmse_0_20", "rmse_20_40", "rmse_40_inf", "n_0_20", "n_20_40", "n_40_inf")
+
+if TYPE_CHECKING:
+    from fusionnet.eval.parts import EvalParts
 
 
 RANGE_BINS = ((0.0, 20.0), (20.0, 40.0), (40.0, math.inf))
@@ -295,24 +295,25 @@ class HoldoutEvaluation:
         self.figures, self.figure_densifier = bool(figures), figure_densifier
         self.intervals = intervals
 
-    def densifiers(self, cfg: DictConfig) -> dict:
+    def densifiers(self, parts: EvalParts) -> dict:
         """The densifiers of the run: ``densifiers`` (or ``densifier``), the sensor's GP beside them,
         each fill-mean GP's fill with ``fill_rows``."""
-        densifiers = build_densifiers(cfg)
-        if self.sensor_gp and cfg.get("densifier") is None and self.sensor_gp not in densifiers:
-            densifiers[self.sensor_gp] = instantiate(densifier_config(self.sensor_gp))
+        densifiers = parts.densifiers()
+        if self.sensor_gp and not parts.densifier_chosen and self.sensor_gp not in densifiers:
+            densifiers[self.sensor_gp] = parts.densifier(self.sensor_gp)
         if self.fill_rows:  # each fill-mean GP's mean alone: what the GP adds to it
             for name, module in list(densifiers.items()):
                 if fill_prior(module) is not None:
                     densifiers[f"{name}:fill"] = fill_prior(module)
         return densifiers
 
-    def run(self, cfg: DictConfig, out_dir: Path, log: Log) -> dict:
-        frames, holdout = holdout_frames(cfg.data)
+    def run(self, parts: EvalParts, out_dir: Path, log: Log) -> dict:
+        assert parts.holdout_frames is not None
+        frames, holdout = parts.holdout_frames()
         if not frames:
             raise ValueError(f"{self.name}: no frames to evaluate")
         log(f"{self.name}: {len(frames)} frames read; hold-out by {holdout} (data.holdout={self.holdout})")
-        densifiers = self.densifiers(cfg)
+        densifiers = self.densifiers(parts)
         block = self.block  # set only with data.holdout=blocks
         iv = self.intervals
         calibration = iv.resolved(len(frames), self.name, log)

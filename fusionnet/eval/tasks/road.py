@@ -4,20 +4,22 @@ precision, TPR, F1 and KITTI's MaxF)."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import cast
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
-from omegaconf import DictConfig, OmegaConf
 
 from fusionnet.data.frame import read_image_rgb, rgb_to_grey
 from fusionnet.eval.scoring import BinnedCurve
 from fusionnet.eval.tables import SCORE_COLUMNS, SCORE_HEADERS, markdown_table
 from fusionnet.eval.tasks.common import Log, write_results
 from fusionnet.metrics.masks import mask_metrics
-from fusionnet.train.detectors import load_or_train_detectors
 from fusionnet.viz.figures import fig11
+
+if TYPE_CHECKING:
+    from fusionnet.eval.parts import EvalParts
 
 
 def read_road_mask(path: str | Path) -> tuple[torch.Tensor, torch.Tensor]:
@@ -42,16 +44,23 @@ def max_f(prob: torch.Tensor, gt: torch.Tensor, valid: torch.Tensor, steps: int 
 class RoadTransferEvaluation:
     """Scores the image-only detectors, trained on the scenarios' training rendering, on KITTI road."""
 
-    def run(self, cfg: DictConfig, out_dir: Path, log: Log) -> dict:
-        d = cfg.data
-        head_cfg = cast(DictConfig, OmegaConf.merge(cfg, {"model": {"ablation": [["grey"]]}}))
-        det = load_or_train_detectors(head_cfg, log)
+    def __init__(self, *, name: str, road_root: str, road_frames: Sequence, figures: bool):
+        if not road_frames:
+            raise ValueError("data.road_frames is empty: list {image, gt} pairs under data.road_root")
+        for k, fr in enumerate(road_frames):
+            if not all(key in fr for key in ("image", "gt")):
+                raise ValueError(f"data.road_frames[{k}] needs the keys image and gt, got {dict(fr)}")
+        self.name, self.root, self.figures = str(name), Path(str(road_root)), bool(figures)
+        self.frames = [(str(fr["image"]), str(fr["gt"])) for fr in road_frames]
+
+    def run(self, parts: EvalParts, out_dir: Path, log: Log) -> dict:
+        det = parts.detectors(log, head_inputs=[["grey"]])
         rows = []
-        for fr in d.road_frames:
-            rgb = read_image_rgb(Path(d.road_root) / fr.image)
-            road, valid = read_road_mask(Path(d.road_root) / fr.gt)
+        for image, gt in self.frames:
+            rgb = read_image_rgb(self.root / image)
+            road, valid = read_road_mask(self.root / gt)
             if road.shape != rgb.shape[:2]:
-                raise ValueError(f"{fr.gt}: mask {tuple(road.shape)} does not match image {rgb.shape[:2]}")
+                raise ValueError(f"{gt}: mask {tuple(road.shape)} does not match image {rgb.shape[:2]}")
             grey = rgb_to_grey(rgb)
             probs = {"image": det.svm.predict_proba(grey)}
             for name, h in det.heads.items():
@@ -60,15 +69,15 @@ class RoadTransferEvaluation:
             masks = {"ground truth": road & valid}
             for name, p in probs.items():
                 mf, th = max_f(p, road, valid)
-                row = {"dataset": d.name, "frame": Path(fr.image).stem, "method": name}
+                row: dict = {"dataset": self.name, "frame": Path(image).stem, "method": name}
                 row.update(mask_metrics(p > 0.5, road, valid))
                 rows.append({**row, "max_f": mf, "max_f_threshold": th})
                 masks[name] = p > 0.5
-            if cfg.eval.figures:
-                fig11(out_dir / "figures" / f"road_{Path(fr.image).stem}.png", rgb, masks)
+            if self.figures:
+                fig11(out_dir / "figures" / f"road_{Path(image).stem}.png", rgb, masks)
         runtime = log.elapsed
         cols = ("frame", "method", *SCORE_COLUMNS[:4], "max_f")
-        md = f"# fusionnet evaluation: {d.name} (camera only; detectors trained on the scenarios)\n\n"
+        md = f"# fusionnet evaluation: {self.name} (camera only; detectors trained on the scenarios)\n\n"
         md += markdown_table(rows, cols, ("frame", "method", *SCORE_HEADERS[:4], "MaxF"))
         md += f"\n\nRuntime {runtime:.0f} s.\n"
         write_results(out_dir, rows, md)

@@ -3,33 +3,31 @@ scored per scenario and region, plus depth / uncertainty metrics of every densif
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 import torch
-from hydra.utils import instantiate
-from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from fusionnet.config import compose_option
-from fusionnet.data.simulate import SCENE_VERSION
-from fusionnet.densify.cache import DensifiedCache, run_densifier
+from fusionnet.config import check_number
+from fusionnet.data.scenarios import SCENARIOS
+from fusionnet.densify.cache import DensifiedCache
 from fusionnet.eval.context import FrameContext, SequenceState
 from fusionnet.eval.online_methods import OnlineMethod, ProbabilisticFusion
-from fusionnet.eval.regions import region_masks
+from fusionnet.eval.regions import REGIONS, region_masks
 from fusionnet.eval.report import scenario_markdown
 from fusionnet.eval.scoring import ConfusionTable, CurveTable, FrameHazards, HazardTable
-from fusionnet.eval.tasks.common import Log, build_densifiers, build_methods, write_results
+from fusionnet.eval.tasks.common import Log, write_results
 from fusionnet.eval.tasks.motion import motion_spread
-from fusionnet.fsd.fusion_model import TERMS
-from fusionnet.fsd.selfsup import FEATURES_VERSION
 from fusionnet.geometry.lidar import VLP16
 from fusionnet.metrics.depth import depth_errors, uncertainty_metrics
-from fusionnet.train.detectors import NOT_TRAINING, Detectors, load_or_train_detectors
-from fusionnet.train.fusion import fit_fusion, load_or_fit_fusion
-from fusionnet.train.heads import head_densifier
+from fusionnet.train.detectors import Detectors
 from fusionnet.viz.figures import fig9, fig10, fig11
+
+if TYPE_CHECKING:
+    from fusionnet.eval.parts import EvalParts
 
 
 def ordered(names: list[str]) -> list[str]:
@@ -49,67 +47,114 @@ def ordered(names: list[str]) -> list[str]:
 
 
 class ScenarioEvaluation:
-    """``fusionnet-eval`` on the built-in scenarios (``data=all`` or ``data=scenario<k>``)."""
+    """``fusionnet-eval`` on the built-in scenarios (``data=all`` or ``data=scenario<k>``): every
+    method on every test frame of ``scenarios``, scored per region, plus every densifier's depth and
+    uncertainty metrics. Built from ``configs/data/all.yaml``'s ``task`` node; the settings are
+    checked here, before anything is rendered or trained.
 
-    def run(self, cfg: DictConfig, out_dir: Path, log: Log) -> dict:
-        d = cfg.data
-        dm = instantiate(d.datamodule)
+    Args:
+        scenarios: the scored scenarios (1-6). test_seed: their test rendering.
+        regions: the regions scored (:func:`fusionnet.eval.regions.region_masks`).
+        max_depth: depth metrics on pixels with ground truth below this (m).
+        figures: write Figs. 9-11 per scenario. figure_densifier: Fig. 9's densifier (None: the first).
+        figure_methods: Fig. 11's panels (the first row of each method).
+        motion: the LiDAR accumulation spread table on ``motion_scenario``.
+        cache_densified: densifiers whose outputs are kept in ``cache_dir`` across runs.
+    """
+
+    def __init__(
+        self,
+        *,
+        scenarios: Sequence[int],
+        test_seed: int,
+        regions: Sequence[str],
+        max_depth: float,
+        figures: bool,
+        figure_densifier: str | None,
+        figure_methods: Sequence[str],
+        motion: bool,
+        motion_scenario: int,
+        cache_densified: Sequence[str],
+        cache_dir: str,
+    ):
+        top = max(SCENARIOS)
+        scenarios = [check_number(f"data.scenarios[{k}]", s, 1, top, integer=True) for k, s in enumerate(scenarios)]
+        if not scenarios:
+            raise ValueError("data.scenarios is empty: name at least one scenario (1-6)")
+        unknown = [r for r in regions if r not in REGIONS]
+        if unknown or not regions:
+            raise ValueError(f"eval.regions: unknown {unknown} (choose from {list(REGIONS)})")
+        self.scenarios, self.regions = scenarios, [str(r) for r in regions]
+        self.test_seed = check_number("data.test_seed", test_seed, 0, integer=True)
+        self.max_depth = check_number("eval.max_depth", max_depth, 0.0, above=True)
+        self.figures, self.motion = bool(figures), bool(motion)
+        self.figure_densifier = None if figure_densifier is None else str(figure_densifier)
+        self.figure_methods = [str(m) for m in figure_methods]
+        self.motion_scenario = check_number("eval.motion_scenario", motion_scenario, 1, max(SCENARIOS), integer=True)
+        self.cache_densified, self.cache_dir = [str(n) for n in cache_densified or []], str(cache_dir)
+
+    def run(self, parts: EvalParts, out_dir: Path, log: Log) -> dict:
+        assert parts.datamodule is not None and parts.fusion is not None
+        dm = parts.datamodule()
         dm.prepare_data()
         log(
-            f"scenarios {list(d.scenarios)} ready ({d.width}x{d.height}, {d.frames} frames each, "
-            f"train seed {d.train_seed}, test seed {d.test_seed})"
+            f"scenarios {self.scenarios} ready ({dm.width}x{dm.height}, {dm.frames} frames each, "
+            f"train seed {dm.train_seed}, test seed {self.test_seed})"
         )
-        methods = build_methods(cfg)
+        methods = parts.methods()
         needs = any(m.needs_detectors for m in methods.values())
-        detectors = load_or_train_detectors(cfg, log) if needs else Detectors()
-        densifiers = build_densifiers(cfg)
+        detectors = parts.detectors(log) if needs else Detectors()
+        densifiers = parts.densifiers()
         extra = {}
         if detectors.heads and detectors.head_densifier not in densifiers:
-            extra[detectors.head_densifier] = head_densifier(cfg)
+            assert parts.head_densifier is not None
+            extra[detectors.head_densifier] = parts.head_densifier()
         online = [m for m in methods.values() if isinstance(m, OnlineMethod)]
         for m in online:
             if isinstance(m, ProbabilisticFusion):
                 if m.densifier not in densifiers and m.densifier not in extra:
-                    extra[m.densifier] = instantiate(compose_option("densifier", m.densifier))
-                m.models = fusion_model(cfg, dm, m, log)
+                    extra[m.densifier] = parts.densifier(m.densifier)
+                m.models = parts.fusion(dm, m, log)
         table, hazards, depth_acc = ConfusionTable(), HazardTable(), cast(dict[int, list[dict]], {})
         curves = CurveTable()
         failures: dict[str, str] = {}
-        keep = list(cfg.eval.get("cache_densified") or [])
-        cache = DensifiedCache(cfg.eval.cache_dir, keep) if keep else None
+        cache = DensifiedCache(self.cache_dir, self.cache_densified) if self.cache_densified else None
         if cache is not None:
+            keep = self.cache_densified
             log(f"outputs of {keep} reused from / kept in {cache.root} (keyed by code, settings and input)")
         timings: dict[tuple[str, str], list[float]] = {}
-        for s in d.scenarios:
-            frames = dm.scenario_frames(s, d.test_seed)
-            seq = SequenceState(dm.sweeps(s, d.test_seed) if online else [])
-            fig_k = figure_frame(frames) if cfg.eval.figures else -1
+        for s in self.scenarios:
+            frames = dm.scenario_frames(s, self.test_seed)
+            seq = SequenceState(dm.sweeps(s, self.test_seed) if online else [])
+            fig_k = figure_frame(frames) if self.figures else -1
             for k, f in enumerate(tqdm(frames, desc=f"scenario {s}", unit="frame", leave=False, disable=None)):
                 ctx = FrameContext(f, densifiers, detectors, extra, cache=cache, sequence=seq)
                 live = {n: m for n, m in methods.items() if n not in failures}
-                masks = score_frame(ctx, live, (table, hazards), s, list(cfg.eval.regions), failures, log)
+                masks = score_frame(ctx, live, (table, hazards), s, self.regions, failures, log)
                 for row, p in ctx.probabilities.items():
                     for group in (f"scenario{s}", "all"):
                         curves.update((group, row), p, f.gt_free)
-                depth_acc.setdefault(s, []).append(depth_scores(ctx, cfg.eval.max_depth))
+                depth_acc.setdefault(s, []).append(depth_scores(ctx, self.max_depth))
                 for stage, ms in ctx.timings.items():
                     timings.setdefault((f"scenario{s}", stage), []).append(ms)
                 if k == fig_k:
-                    write_figures(out_dir / "figures", s, ctx, masks, cfg)
+                    write_figures(out_dir / "figures", s, ctx, masks, self.figure_densifier, self.figure_methods)
             log(f"scenario {s}: {len(frames)} test frames scored")
-        rows = table_rows((table, hazards), [f"scenario{s}" for s in d.scenarios], list(cfg.eval.regions))
+        rows = table_rows((table, hazards), [f"scenario{s}" for s in self.scenarios], self.regions)
         for r in rows:
             if r["region"] == "image":
                 r.update(curves.max_f((r["scenario"], r["method"])))
         rows = [r for r in rows if table.owner.get(r["method"]) not in failures]
         depth_rows = depth_table(depth_acc) + stage_rows(timings)
-        motion = motion_spread(cfg.eval.motion_scenario, d.test_seed) if cfg.eval.motion else []
+        motion = motion_spread(self.motion_scenario, self.test_seed) if self.motion else []
         runtime = log.elapsed
-        md = scenario_markdown(rows, depth_rows, motion, runtime, cfg)
+        about = {"scenarios": self.scenarios, "width": dm.width, "height": dm.height, "frames": dm.frames,
+                 "test_seed": self.test_seed, "train_seed": dm.train_seed, "max_depth": self.max_depth}  # fmt: skip
+        md = scenario_markdown(rows, depth_rows, motion, runtime, about)
         full = {"rows": rows, "depth_rows": depth_rows, "motion": motion, "runtime_s": runtime, "failures": failures}
         if failures:
             md += "\n## Failed methods (no rows)\n\n" + "\n".join(f"* {n}: {e}" for n, e in failures.items()) + "\n"
-        write_results(out_dir, rows, md, {**full, "config": OmegaConf.to_container(cfg, resolve=False)})
+        write_results(out_dir, rows, md, {**full, "config": parts.config})
         print(md)
         return {**full, "out_dir": str(out_dir)}
 
@@ -150,42 +195,6 @@ def score_frame(ctx: FrameContext, methods: dict, tables, scenario, regions, fai
 def stage_rows(timings: dict) -> list[dict]:
     """Per (scenario, online stage): the median ms per frame (the depth table's ms column)."""
     return [{"scenario": sc, "method": stage, "ms": float(np.median(v))} for (sc, stage), v in timings.items()]
-
-
-HEADS_ONLY = ("val_seed", "extra_train_seeds", "batch_size", "crop", "val_stride")
-"""Data settings only the learned heads read (the fusion fit reads the training rendering alone)."""
-
-
-def fusion_model(cfg: DictConfig, dm, method: ProbabilisticFusion, log: Log):
-    """The probabilistic fusion's weights, fitted on the training rendering (``data.train_seed``)
-    with the online pipeline and its depth densifier, cached under ``eval.detectors.cache_dir``
-    (keyed by what the fit reads: not the test rendering)."""
-    d = cfg.data
-    parts = {
-        "online": method.settings(),
-        "densifier": OmegaConf.to_container(compose_option("densifier", method.densifier), resolve=True),
-        "tau": method.tau,
-        "datamodule": {
-            k: v
-            for k, v in cast(dict, OmegaConf.to_container(d.datamodule, resolve=True)).items()
-            if k not in (*NOT_TRAINING, *HEADS_ONLY)
-        }
-        | {"train_scenarios": list(dm.train_scenarios)},
-        "scenes": SCENE_VERSION,
-        "terms": list(TERMS),
-        "features": FEATURES_VERSION,
-    }
-
-    def fit():
-        name = method.densifier
-        module = instantiate(compose_option("densifier", name))
-        cache = DensifiedCache(cfg.model.cache_dir, [name]) if cfg.model.get("cache_densified") else None
-        seqs = [(dm.scenario_frames(s, d.train_seed), dm.sweeps(s, d.train_seed)) for s in dm.train_scenarios]
-        return fit_fusion(
-            seqs, method.make_online, lambda f: run_densifier(module, f.grey, f.sparse, cache, name)[:3], method.tau
-        )
-
-    return load_or_fit_fusion(cfg.eval.detectors.cache_dir, parts, fit, log)
 
 
 def figure_frame(frames) -> int:
@@ -244,17 +253,20 @@ def depth_table(acc: dict) -> list[dict]:
     return rows
 
 
-def write_figures(folder: Path, scenario, ctx: FrameContext, masks: dict, cfg: DictConfig) -> None:
-    """Figs. 9-11 of the paper for one frame: LiDAR/depth/std, the grids, free space per method."""
+def write_figures(
+    folder: Path, scenario, ctx: FrameContext, masks: dict, densifier: str | None, methods: Sequence[str]
+) -> None:
+    """Figs. 9-11 of the paper for one frame: LiDAR/depth/std (of ``densifier``, else the first), the
+    grids, free space per method of ``methods``."""
     f = ctx.frame
-    name = cfg.eval.figure_densifier or next(iter(ctx.densifiers))
+    name = densifier or next(iter(ctx.densifiers))
     dn = ctx.densified(name)
     fig9(folder / f"fig9_scenario{scenario}.png", f, dn.depth, dn.variance, name)
     grids = {t: ctx.grids[k] for k, t in FIG10_GRIDS.items() if k in ctx.grids}
     if grids:
         fig10(folder / f"fig10_scenario{scenario}.png", grids, ctx.grid_spec, VLP16.blind_spot_range())
     panels = {"ground truth": f.gt_free}
-    for mname in cfg.eval.figure_methods:
+    for mname in methods:
         rows = masks.get(mname) or {}
         pick = f"depth:{name}" if f"depth:{name}" in rows else next(iter(rows), None)
         if pick is not None:

@@ -1,0 +1,64 @@
+"""The scenario, road and ablation tasks are objects built with their settings from
+``configs/task/*.yaml`` and checked when built (before any scene is rendered or detector trained);
+a task runs on :class:`fusionnet.eval.parts.EvalParts`, never on the configuration."""
+
+import inspect
+
+import pytest
+from hydra import compose, initialize_config_dir
+
+from fusionnet.config import CONFIG_DIR
+from fusionnet.eval.run import build_task
+from fusionnet.eval.tasks import HoldoutEvaluation, RoadTransferEvaluation, ScenarioEvaluation
+from fusionnet.eval.tasks.ablation import KernelAblation
+
+
+def _task(*overrides):
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        return build_task(compose("eval", overrides=list(overrides)))
+
+
+def test_scenario_task_carries_its_settings():
+    t = _task("data=scenario3", "data.test_seed=7", "eval.regions=[image,blind_spot]", "eval.figures=false")
+    assert isinstance(t, ScenarioEvaluation)
+    assert (t.scenarios, t.test_seed, t.regions, t.figures, t.cache_densified) == (
+        [3], 7, ["image", "blind_spot"], False, ["cp", "dct"]
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "override, msg",
+    [
+        ("data.scenarios=[7]", r"data.scenarios\[0\]"),
+        ("data.scenarios=[]", "data.scenarios is empty"),
+        ("data.test_seed=-1", "data.test_seed"),
+        ("eval.regions=[image,sky]", r"eval.regions: unknown \['sky'\]"),
+        ("eval.max_depth=0", "eval.max_depth"),
+        ("eval.motion_scenario=9", "eval.motion_scenario"),
+        ("+data.task.colour=red", "ScenarioEvaluation.*colour"),
+    ],
+)
+def test_scenario_task_bad_settings_fail_when_built(override, msg):
+    with pytest.raises(ValueError, match=msg):
+        _task(override)
+
+
+def test_road_and_ablation_tasks_replace_the_scenario_task():
+    road = _task("data=kitti_road")
+    assert isinstance(road, RoadTransferEvaluation) and len(road.frames) == 3 and road.name == "kitti_road"
+    ab = _task("experiment=kernel_ablation", "ablation.kernels=[spatial]", "ablation.means=[constant]")
+    assert isinstance(ab, KernelAblation) and list(ab.variants) == [
+        "spatial/constant/linear/gaussian", "spatial/constant/linear/student_t",
+        "spatial/constant/log/gaussian", "spatial/constant/log/student_t",
+    ]  # fmt: skip
+    with pytest.raises(ValueError, match="ablation.kernels is empty"):
+        _task("experiment=kernel_ablation", "ablation.kernels=[]")
+    with pytest.raises(ValueError, match="road_frames is empty"):
+        _task("data=kitti_road", "data.road_frames=[]")
+
+
+@pytest.mark.parametrize("task", [ScenarioEvaluation, HoldoutEvaluation, RoadTransferEvaluation, KernelAblation])
+def test_no_task_receives_the_configuration(task):
+    assert list(inspect.signature(task.run).parameters) == ["self", "parts", "out_dir", "log"]
+    src = inspect.getsource(inspect.getmodule(task))
+    assert "DictConfig" not in src and "cfg." not in src
