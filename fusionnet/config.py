@@ -80,6 +80,24 @@ def compose_option(group: str, name: str, primary: str = "eval", overrides: tupl
     return cfg[group]
 
 
+def build(node, what: str):
+    """``instantiate(node)`` with a setting's mistake as one ``ValueError`` naming ``what`` (the
+    constructor's own ValueError, or the TypeError of an argument it does not take), not Hydra's
+    wrapper of it; other failures pass through."""
+    from hydra.errors import InstantiationException
+    from hydra.utils import instantiate
+
+    try:
+        return instantiate(node)
+    except InstantiationException as e:
+        cause = e.__cause__
+        if isinstance(cause, ValueError):
+            raise ValueError(str(cause)) from None
+        if isinstance(cause, TypeError):
+            raise ValueError(f"{what} ({node.get('_target_')}): {cause}") from None
+        raise
+
+
 def user_config_dir() -> Path:
     """Configs a user's tools write (``fusionnet-fit --name``): ``$FUSIONNET_HOME/configs`` if set,
     else ``<work root>/user_configs``."""

@@ -25,7 +25,6 @@ def main(argv=None) -> int:
     from hydra.utils import instantiate
 
     from fusionnet.config import CONFIG_DIR, densifier_config
-    from fusionnet.data.sources import real_frames
     from fusionnet.eval.tasks.calibrated import pooled
     from fusionnet.eval.tasks.holdout import evaluate_holdout
 
@@ -37,7 +36,7 @@ def main(argv=None) -> int:
     torch.set_num_threads(1)
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
         cfg = compose("eval", overrides=[f"data={a.data}"])
-    frames = real_frames(cfg.data)
+    frames = instantiate(cfg.data.source).frames()
     if len(frames) < 2:
         raise SystemExit(f"{a.data}: {len(frames)} frame(s); the frame calibration needs 2 or more")
     keep = int(cfg.data.keep_every)

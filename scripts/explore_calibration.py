@@ -36,7 +36,6 @@ from hydra.utils import instantiate
 
 from fusionnet.config import compose_option, hydra_context
 from fusionnet.data.holdout import ring_holdout
-from fusionnet.data.sources import real_frames
 from fusionnet.densify.calibration import masked_split, scale_matched_split
 
 
@@ -104,7 +103,7 @@ def main() -> None:
     if cfg.data.get("protocol", "every") != "every":
         raise SystemExit(f"{a.data}: only the keep-every protocol is diagnosed here")
     k = int(cfg.data.keep_every)
-    frames = real_frames(cfg.data)
+    frames = instantiate(cfg.data.source).frames()
     gp.variance_scale = gp.prior_variance_scale = 1.0
     sets = {}
     for m in a.factors:

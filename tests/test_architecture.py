@@ -80,11 +80,11 @@ def test_size_limits_and_no_hidden_package_imports(path):
             assert not inner, f"{node.name} imports {inner} inside the function: import at the top"
 
 
-CONFIG_READERS = {"config.py", "eval/run.py", "eval/parts.py", "data/sources.py", "train/detectors.py",
-                  "train/heads.py", "train/svm.py"}  # fmt: skip
+CONFIG_READERS = {"config.py", "eval/run.py", "eval/parts.py", "train/detectors.py", "train/heads.py",
+                  "train/svm.py"}  # fmt: skip
 """Below the CLI only these modules take the composed configuration: the evaluation's assembly
-(``eval/run.py``, ``eval/parts.py``), training (built at the top, as lightning-hydra-template does),
-the real-data frame readers and the config helpers. Tasks, methods and everything else get objects."""
+(``eval/run.py``, ``eval/parts.py``), training (built at the top, as lightning-hydra-template does)
+and the config helpers. Tasks, methods and everything else get objects."""
 
 
 def test_only_the_assembly_modules_receive_the_configuration():

@@ -52,6 +52,8 @@ def test_every_option_composes_and_instantiates(option: Path, tmp_path):
         overrides.insert(0, "densifier=gp")
     if group == "task":  # included by the data configs (data.task), not chosen on its own
         overrides = ["data=kitti_object"]
+    if (group, name) == ("data", "sequence"):  # its folder is the user's to name (data.path=???)
+        overrides.append(f"data.path={tmp_path}")
     if group == "logger" and name == "tensorboard":
         pytest.importorskip("tensorboard", reason="tensorboard logger needs the tensorboard package")
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):

@@ -32,3 +32,8 @@ datamodule:
   seed: ${seed}
   extra_train_seeds: ${data.head_train_seeds}
   val_seed: ${data.val_seed}
+source:   # fusionnet.data.sources.ScenarioSource: every frame of the test rendering (fusionnet-densify)
+  _target_: fusionnet.data.sources.ScenarioSource
+  datamodule: ${data.datamodule}
+  scenarios: ${data.scenarios}
+  seed: ${data.test_seed}

@@ -16,3 +16,10 @@ block: 32                        # blocks: tile size in pixels (1 in keep_every 
 keep_every: 4
 ring_offset: 0                   # the input rings are ring % keep_every == ring_offset (another phase: 1..keep_every-1)
 sensor_gp: gp_kitti              # evaluated beside `densifiers`: the GP fitted for this sensor (fusionnet-fit)
+source:   # fusionnet.data.sources.RecordingSource: the frames above, read by the reader
+  _target_: fusionnet.data.sources.RecordingSource
+  _recursive_: false
+  _convert_: all
+  reader: ${data.reader}
+  frames: ${data.frames}
+  rings: ${data.rings}

@@ -16,3 +16,10 @@ keep_every: 2
 protocol: leave_one_out
 loo_rings: null                  # hold out only these rings, e.g. [1,3,5,7,9,11,13,15]: the ones gp_vlp16's fit never read
 sensor_gp: gp_vlp16              # evaluated beside `densifiers`: the GP fitted for this sensor (fusionnet-fit)
+source:   # fusionnet.data.sources.RecordingSource: the frames above, read by the reader
+  _target_: fusionnet.data.sources.RecordingSource
+  _recursive_: false
+  _convert_: all
+  reader: ${data.reader}
+  frames: ${data.frames}
+  rings: ${data.rings}

@@ -5,6 +5,7 @@ name: ${data.name}
 keep_every: ${data.keep_every}
 protocol: ${oc.select:data.protocol,every}        # every | leave_one_out
 holdout: ${oc.select:data.holdout,auto}           # rings | elevation_bands | blocks | auto
+bands: ${oc.select:data.bands,16}                 # elevation_bands: how many
 ring_offset: ${oc.select:data.ring_offset,0}
 loo_rings: ${oc.select:data.loo_rings,null}
 block: ${oc.select:data.block,32}

@@ -9,7 +9,6 @@ a temporary name and renamed into place, so an interrupted run never leaves a pa
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import os
 import re
@@ -27,10 +26,10 @@ from torch.utils.data import Dataset
 
 import fusionnet
 from fusionnet.cli.errors import check_command_line, run_reporting_user_errors
-from fusionnet.config import CONFIG_DIR, register_resolvers, resolve_threads
+from fusionnet.config import CONFIG_DIR, build, register_resolvers, resolve_threads
 from fusionnet.data.budget import load_npz
 from fusionnet.data.frame import Frame
-from fusionnet.data.sequence import Sequence, remove_stale
+from fusionnet.data.sequence import remove_stale
 from fusionnet.densify.threads import keep_freed_memory
 
 
@@ -122,24 +121,12 @@ class DensifyWriter(L.LightningModule):
         return batch["name"]
 
 
-def _sequence_items(seq: Sequence) -> list[tuple[str | None, Callable[[], Frame]]]:
-    return [(seq.frame_name(i), functools.partial(seq.load, i)) for i in range(len(seq))]
-
-
 def dataset_items(cfg: DictConfig) -> list[tuple[str | None, Callable[[], Frame]]]:
-    """``(name, loader)`` of every frame of ``cfg.data`` (nothing is loaded yet): a sequence folder, the
-    built-in scenarios (every frame of the test rendering), or a real dataset (reader + frames)."""
-    d = cfg.data
-    if d.get("datamodule") is not None:
-        dm = instantiate(d.datamodule)
-        dm.prepare_data()
-        return [it for s in d.scenarios for it in _sequence_items(Sequence(dm.sequence_dir(s, d.test_seed)))]
-    if d.get("path") is not None:
-        return _sequence_items(Sequence(d.path))
-    return [
-        (None, functools.partial(instantiate, OmegaConf.merge(d.reader, {} if fr is None else {"frame": fr})))
-        for fr in d.frames
-    ]
+    """``(name, loader)`` of every frame of ``cfg.data`` (nothing is loaded yet): its ``source``
+    (:mod:`fusionnet.data.sources`: a sequence folder, the scenarios' test rendering, a recording)."""
+    if cfg.data.get("source") is None:
+        raise ValueError(f"data={cfg.data.get('name', 'config')} names no frame source (data.source)")
+    return build(cfg.data.source, "data.source").items()
 
 
 def densify_dataset(cfg: DictConfig) -> dict:

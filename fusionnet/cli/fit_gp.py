@@ -33,8 +33,7 @@ from hydra import compose
 from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
-from fusionnet.config import compose_option, hydra_context, resolve_threads
-from fusionnet.data.sources import real_frames
+from fusionnet.config import build, compose_option, hydra_context, resolve_threads
 from fusionnet.densify.cache import predictive_noise
 from fusionnet.densify.calibration import (
     calibrate_intervals,
@@ -221,7 +220,7 @@ def fit(a) -> None:
         cfg = compose("eval", overrides=[f"data={a.data}", *a.set])
     a.protocol = str(cfg.data.get("protocol", "every"))
     k = int(cfg.data.keep_every) if a.protocol == "every" else 2
-    frames = real_frames(cfg.data)
+    frames = build(cfg.data.source, "data.source").frames()
     if a.objective == "holdout":
         holdout_fit(a, frames, k, t0)
         return

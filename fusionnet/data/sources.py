@@ -1,37 +1,140 @@
-"""Frames from a data config: a real dataset (``reader`` + ``frames``), a sequence folder (``path``),
-with ring indices estimated where the recording has none."""
+"""Where frames come from, as objects built from a data config's ``source`` node: a recording read
+by a reader function (:class:`RecordingSource`), a sequence folder (:class:`SequenceSource`) or the
+built-in scenarios' test rendering (:class:`ScenarioSource`). Each lists its frames without loading
+them (:meth:`items`) and loads them with ring indices (:meth:`frames`); ring indices are estimated
+where the recording has none."""
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable, Mapping
+from typing import Any, Protocol
+
 import torch
-from hydra.utils import instantiate
-from omegaconf import DictConfig, OmegaConf
+from hydra.utils import get_method
 
 from fusionnet.data.frame import Frame
 from fusionnet.data.holdout import HOLDOUTS, elevation_bands
 from fusionnet.data.sequence import Sequence
 from fusionnet.geometry.lidar import estimate_rings
 
-
-def load_frames(d: DictConfig) -> list[Frame]:
-    """The frames of a real dataset config (``reader`` + ``frames``) or of a sequence folder (``path``)."""
-    if d.get("path") is not None:
-        return Sequence(d.path).frames()
-    return [instantiate(OmegaConf.merge(d.reader, {} if fr is None else {"frame": fr})) for fr in d.frames]
+RING_METHODS = ("field", "scan", "elevation")
+Item = tuple[str | None, Callable[[], Frame]]
 
 
-def real_frames(d: DictConfig) -> list[Frame]:
-    """Frames (with ring indices) of a real dataset config or of a sequence folder."""
-    return with_rings(load_frames(d), d)
+class FrameSource(Protocol):
+    """Frames of a data set: ``items()`` names and loaders (nothing loaded), ``frames()`` loaded."""
+
+    def items(self) -> list[Item]: ...
+
+    def frames(self) -> list[Frame]: ...
 
 
-def with_rings(frames: list[Frame], d: DictConfig) -> list[Frame]:
-    """``frames`` with ring indices: stored ones, or estimated per ``d.rings`` (``method``, ``n``)."""
-    for f in frames:
-        if d.rings.method in ("scan", "elevation") or f.ring is None:
-            method = d.rings.method if d.rings.method in ("scan", "elevation") else "elevation"
-            f.ring = rings_of(f, d.rings.n, method)
-    return frames
+class Rings:
+    """How ring indices are found: ``field`` (the stored ring, else estimated from elevations),
+    ``scan`` (from the firing order) or ``elevation``; ``n`` beams or ``auto``."""
+
+    def __init__(self, method: str = "field", n: int | str = "auto"):
+        if method not in RING_METHODS:
+            raise ValueError(f"data.rings.method must be one of {list(RING_METHODS)}, got {method!r}")
+        if n != "auto" and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
+            raise ValueError(f"data.rings.n must be a positive integer or auto, got {n!r}")
+        self.method, self.n = method, n
+
+    @classmethod
+    def of(cls, rings: Rings | Mapping | None) -> Rings:
+        if isinstance(rings, Rings):
+            return rings
+        r = dict(rings or {})
+        unknown = set(r) - {"method", "n"}
+        if unknown:
+            raise ValueError(f"data.rings: unknown keys {sorted(unknown)} (method, n)")
+        return cls(**r)
+
+    def apply(self, frames: list[Frame]) -> list[Frame]:
+        """``frames`` with ring indices (stored ones kept with ``field``)."""
+        for f in frames:
+            if self.method != "field" or f.ring is None:
+                f.ring = rings_of(f, self.n, "elevation" if self.method == "field" else self.method)
+        return frames
+
+
+class _Source:
+    rings: Rings
+
+    def items(self) -> list[Item]:
+        raise NotImplementedError
+
+    def load(self) -> list[Frame]:
+        """The frames as stored (no ring estimation)."""
+        return [load() for _, load in self.items()]
+
+    def frames(self) -> list[Frame]:
+        """The frames with ring indices (:class:`Rings`)."""
+        return self.rings.apply(self.load())
+
+
+class RecordingSource(_Source):
+    """Frames read by ``reader`` (a config node ``{_target_: <function>, ...}`` or a callable),
+    called once per entry of ``frames`` as ``reader(frame=<entry>)`` (``None``: the reader's default).
+
+    Example:
+        >>> src = RecordingSource(reader={"_target_": "fusionnet.data.kitti.read_kitti_object_frame", "root": "x"},
+        ...                       frames=["000000"])
+        >>> [name for name, _ in src.items()]
+        [None]
+    """
+
+    def __init__(self, *, reader: Any, frames: list, rings: Mapping | Rings | None = None):
+        if callable(reader):
+            self.reader = reader
+        else:
+            node = dict(reader or {})
+            target = node.pop("_target_", None)
+            if not target:
+                raise ValueError("data.reader needs a _target_ (the reader function)")
+            try:
+                fn = get_method(str(target))
+            except Exception as e:
+                raise ValueError(f"data.reader._target_ {target!r} is not a function: {e}") from None
+            self.reader = functools.partial(fn, **node)
+        self.entries = list(frames or [])
+        if not self.entries:
+            raise ValueError("data.frames is empty: name the frames to read ([null] for the reader's default)")
+        self.rings = Rings.of(rings)
+
+    def items(self) -> list[Item]:
+        return [(None, functools.partial(self.reader, **({} if fr is None else {"frame": fr}))) for fr in self.entries]
+
+
+class SequenceSource(_Source):
+    """The frames of a sequence folder (``fusionnet-import`` / ``fusionnet-simulate``)."""
+
+    def __init__(self, *, path: str, rings: Mapping | Rings | None = None):
+        if path is None or str(path) in ("", "???"):
+            raise ValueError("data.path is not set: the sequence folder to read")
+        self.path, self.rings = str(path), Rings.of(rings)
+
+    def items(self) -> list[Item]:
+        return sequence_items(Sequence(self.path))
+
+
+class ScenarioSource(_Source):
+    """Every frame of the built-in scenarios' rendering ``seed`` (rendered on first use)."""
+
+    def __init__(self, *, datamodule: Any, scenarios: list[int], seed: int):
+        self.datamodule, self.scenarios, self.seed = datamodule, [int(s) for s in scenarios], int(seed)
+        self.rings = Rings("field")
+
+    def items(self) -> list[Item]:
+        self.datamodule.prepare_data()
+        return [
+            it for s in self.scenarios for it in sequence_items(Sequence(self.datamodule.sequence_dir(s, self.seed)))
+        ]
+
+
+def sequence_items(seq: Sequence) -> list[Item]:
+    return [(seq.frame_name(i), functools.partial(seq.load, i)) for i in range(len(seq))]
 
 
 def rings_of(f: Frame, n: int | str = "auto", method: str = "elevation") -> torch.Tensor:
@@ -46,24 +149,23 @@ def rings_of(f: Frame, n: int | str = "auto", method: str = "elevation") -> torc
     return ring
 
 
-def holdout_frames(d: DictConfig) -> tuple[list[Frame], str]:
-    """The frames of a hold-out evaluation and the hold-out used (``data.holdout``, see
-    :data:`fusionnet.data.holdout.HOLDOUTS`): ``auto`` is ``rings`` where every frame's points form
-    rings (a stored ring field, or rings found per ``data.rings``), else ``elevation_bands``."""
-    kind = str(d.get("holdout", "auto"))
+def holdout_frames(source: _Source, kind: str = "auto", bands: int = 16) -> tuple[list[Frame], str]:
+    """The frames of a hold-out evaluation and the hold-out used (:data:`fusionnet.data.holdout.HOLDOUTS`):
+    ``auto`` is ``rings`` where every frame's points form rings (a stored ring field, or rings found
+    per the source's :class:`Rings`), else ``elevation_bands`` (``bands`` equal-count bands)."""
     if kind not in HOLDOUTS:
         raise ValueError(f"data.holdout must be one of {list(HOLDOUTS)}, got {kind!r}")
     if kind == "rings":
-        return real_frames(d), kind
-    frames = load_frames(d)
+        return source.frames(), kind
+    frames = source.load()
     if kind == "auto":
         try:
-            return with_rings(frames, d), "rings"
+            return source.rings.apply(frames), "rings"
         except ValueError as e:
             if "rings" not in str(e):
                 raise
             kind = "elevation_bands"
     if kind == "elevation_bands":
         for f in frames:
-            f.ring = elevation_bands(f.points, int(d.get("bands", 16)))
+            f.ring = elevation_bands(f.points, int(bands))
     return frames, kind

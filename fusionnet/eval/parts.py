@@ -14,9 +14,8 @@ import numpy as np
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
-from fusionnet.config import compose_option, densifier_config, hydra_choice
+from fusionnet.config import build, compose_option, densifier_config, hydra_choice
 from fusionnet.data.simulate import SCENE_VERSION
-from fusionnet.data.sources import holdout_frames, real_frames
 from fusionnet.densify.cache import DensifiedCache, run_densifier
 from fusionnet.eval.online_methods import ProbabilisticFusion
 from fusionnet.eval.tasks.common import Log
@@ -46,7 +45,7 @@ class EvalParts:
         head_densifier: the densifier whose output the learned heads take.
         datamodule: the built-in scenarios' data module.
         fusion: ``fusion(datamodule, method, log)``: the probabilistic fusion's fitted models.
-        holdout_frames: the real-data frames and the hold-out kind they support.
+        source: the data config's frame source (:mod:`fusionnet.data.sources`).
         dataset_frames: ``dataset_frames(name, per_scenario)``: frames, ``keep_every`` and protocol of
             a data option (``scenarios``: that many test frames per scenario).
         config: the run's configuration as plain data (written beside the results).
@@ -60,7 +59,7 @@ class EvalParts:
     head_densifier: Callable[[], Any] | None = None
     datamodule: Callable[[], Any] | None = None
     fusion: Callable[..., dict] | None = None
-    holdout_frames: Callable[[], tuple[list, str]] | None = None
+    source: Callable[[], Any] | None = None
     dataset_frames: Callable[[str, int], tuple[list, int, str]] | None = None
     config: dict = field(default_factory=dict)
 
@@ -80,7 +79,7 @@ def parts_from_config(cfg: DictConfig) -> EvalParts:
         head_densifier=lambda: head_densifier(cfg),
         datamodule=lambda: instantiate(cfg.data.datamodule),
         fusion=lambda dm, method, log: fusion_model(cfg, dm, method, log),
-        holdout_frames=lambda: holdout_frames(cfg.data),
+        source=lambda: build(cfg.data.source, "data.source"),
         dataset_frames=lambda name, per_scenario: dataset_frames(cfg, name, per_scenario),
         config=cast(dict, OmegaConf.to_container(cfg, resolve=False)),
     )
@@ -158,4 +157,4 @@ def dataset_frames(cfg: DictConfig, name: str, per_scenario: int) -> tuple[list,
         return frames, 2, "every"
     d = compose_option("data", name)
     # one split per frame everywhere (a leave-one-ring-out protocol would run every variant 16-32 times)
-    return real_frames(d), int(d.keep_every), "every"
+    return build(d.source, "data.source").frames(), int(d.keep_every), "every"

@@ -6,10 +6,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import torch
-from hydra.errors import InstantiationException
-from hydra.utils import instantiate
 from omegaconf import DictConfig
 
+from fusionnet.config import build
 from fusionnet.eval.parts import parts_from_config
 from fusionnet.eval.tasks.common import Log
 
@@ -36,15 +35,7 @@ def build_task(cfg: DictConfig):
     task_cfg = cfg.data.get("task")
     if task_cfg is None or "_target_" not in task_cfg:
         raise ValueError("the data config names no evaluation task (data.task._target_)")
-    try:
-        task = instantiate(task_cfg)
-    except InstantiationException as e:
-        cause = e.__cause__
-        if isinstance(cause, ValueError):
-            raise ValueError(str(cause)) from None
-        if isinstance(cause, TypeError):  # a setting the task does not take, or one it needs missing
-            raise ValueError(f"data.task ({task_cfg._target_}): {cause}") from None
-        raise
+    task = build(task_cfg, "data.task")
     if not callable(getattr(task, "run", None)):
         raise ValueError(f"data.task {task_cfg._target_!r} has no run(parts, out_dir, log) method")
     return task

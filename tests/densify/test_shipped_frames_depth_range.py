@@ -9,7 +9,6 @@ from hydra.utils import instantiate
 
 from fusionnet.config import compose_option, hydra_context
 from fusionnet.data.holdout import ring_holdout
-from fusionnet.data.sources import real_frames
 from tests.conftest import KITTI_ROOT, NUSC_ROOT, VLP16_ROOT, need
 
 SETS = {"kitti_object": KITTI_ROOT, "nuscenes": NUSC_ROOT, "vlp16_sample": VLP16_ROOT}
@@ -21,7 +20,7 @@ def test_gp_depths_are_positive_and_within_the_data(data):
     need(SETS[data])
     with hydra_context():
         cfg = compose("eval", overrides=[f"data={data}"])
-    frames = real_frames(cfg.data)
+    frames = instantiate(cfg.data.source).frames()
     for name in ("gp", *SENSOR_GP[data]):  # the paper's and the sensor's (per protocol)
         module = instantiate(compose_option("densifier", name))
         for f in frames:

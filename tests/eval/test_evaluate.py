@@ -209,11 +209,12 @@ def test_a_failing_densifier_on_real_data_keeps_the_other_rows(tmp_path):
                 "eval.figures=false",
             ],  # fmt: skip
         )
-    from fusionnet.data.sources import real_frames
+    from hydra.utils import instantiate
+
     from fusionnet.densify import MorphologicalDensifier, NearestDensifier
     from fusionnet.eval.tasks.holdout import evaluate_holdout
 
-    frames = real_frames(cfg.data)
+    frames = instantiate(cfg.data.source).frames()
     rows = evaluate_holdout(frames, {"nearest": NearestDensifier(), "ipb": MorphologicalDensifier(max_depth=10.0)})
     by = {r["method"]: r for r in rows}
     assert by["depth:nearest"]["rmse"] > 0 and "max_depth" in by["depth:ipb"]["error"]

@@ -1,7 +1,6 @@
 """Evaluation tasks, chosen by the data config's ``task._target_``: each is built with its settings
 and has ``run(parts, out_dir, log)`` (:class:`fusionnet.eval.parts.EvalParts`)."""
 
-from fusionnet.data.sources import real_frames
 from fusionnet.eval.tasks.holdout import HoldoutEvaluation, evaluate_holdout
 from fusionnet.eval.tasks.road import RoadTransferEvaluation, max_f, read_road_mask
 from fusionnet.eval.tasks.scenarios import ScenarioEvaluation
@@ -13,5 +12,4 @@ __all__ = [
     "evaluate_holdout",
     "max_f",
     "read_road_mask",
-    "real_frames",
 ]

@@ -19,6 +19,7 @@ from tqdm import tqdm
 
 from fusionnet.data.frame import Frame
 from fusionnet.data.holdout import HOLDOUTS, block_holdout, ring_holdout, ring_leave_one_out
+from fusionnet.data.sources import holdout_frames
 from fusionnet.densify.cache import predictive_noise
 from fusionnet.densify.calibration import input_reference_scale, range_scaled_sd
 from fusionnet.densify.contract import Fittable, checked_output, fill_prior
@@ -266,6 +267,7 @@ class HoldoutEvaluation:
         ring_offset: int,
         loo_rings,
         block: int,
+        bands: int,
         sensor_gp: str | None,
         fit_iters: int,
         fill_rows: bool,
@@ -281,6 +283,8 @@ class HoldoutEvaluation:
             raise ValueError(f"data.keep_every must be an integer >= 2, got {keep_every!r}")
         if isinstance(block, bool) or not isinstance(block, int) or block < 1:
             raise ValueError(f"data.block must be an integer >= 1, got {block!r}")
+        if isinstance(bands, bool) or not isinstance(bands, int) or bands < 2:
+            raise ValueError(f"data.bands must be an integer >= 2, got {bands!r}")
         if holdout == "blocks" and protocol != "every":
             raise ValueError(f"data.holdout=blocks takes the keep-every protocol, not data.protocol={protocol!r}")
         if isinstance(fit_iters, bool) or not isinstance(fit_iters, int) or fit_iters < 0:
@@ -290,6 +294,7 @@ class HoldoutEvaluation:
         self.name, self.keep_every, self.protocol, self.holdout = str(name), keep_every, protocol, holdout
         self.offset, self.loo_rings = _ring_settings(ring_offset, loo_rings, protocol, keep_every)
         self.block = block if holdout == "blocks" else None
+        self.bands = bands
         self.sensor_gp = None if sensor_gp is None else str(sensor_gp)
         self.fit_iters, self.fill_rows = fit_iters, bool(fill_rows)
         self.figures, self.figure_densifier = bool(figures), figure_densifier
@@ -308,8 +313,8 @@ class HoldoutEvaluation:
         return densifiers
 
     def run(self, parts: EvalParts, out_dir: Path, log: Log) -> dict:
-        assert parts.holdout_frames is not None
-        frames, holdout = parts.holdout_frames()
+        assert parts.source is not None
+        frames, holdout = holdout_frames(parts.source(), self.holdout, self.bands)
         if not frames:
             raise ValueError(f"{self.name}: no frames to evaluate")
         log(f"{self.name}: {len(frames)} frames read; hold-out by {holdout} (data.holdout={self.holdout})")
