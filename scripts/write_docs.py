@@ -1,5 +1,6 @@
 """Write the measured scenario tables into ``docs/scenarios.md`` from an evaluation run, headed by
-when and where they were measured and the code's commit.
+when and where they were measured and the code's commit, the README's figures into
+``docs/figures/`` and, when its JSON is there, the pipeline benchmark into ``docs/benchmarks.md``.
 
     python scripts/write_docs.py outputs/eval/<time> [--out docs/scenarios.md]
 
@@ -14,6 +15,7 @@ import argparse
 import json
 import os
 import platform
+import shutil
 import subprocess
 import sys
 from datetime import UTC, datetime
@@ -75,7 +77,20 @@ def main(argv=None) -> int:
     body = md.read_text().replace("# fusionnet evaluation\n", "", 1)
     write_atomic(a.out, "\n".join(head) + body)
     print(f"wrote {a.out}")
+    for name in FIGURES:  # the README's pictures, from the same run
+        src = a.run / "figures" / name
+        if src.is_file():
+            dst = a.out.parent / "figures" / name
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            tmp = dst.with_name(f".{dst.name}.tmp{os.getpid()}")
+            shutil.copyfile(src, tmp)
+            os.replace(tmp, dst)
+            print(f"wrote {dst}")
     return 0
+
+
+FIGURES = ("fig9_scenario6.png", "fig11_scenario6.png")
+"""Figures of the run copied into ``docs/figures/`` (the README shows them)."""
 
 
 def write_atomic(path: Path, text: str) -> None:
