@@ -8,6 +8,7 @@ fusion_probabilistic:
   selfsup: ${ogm.online.selfsup}
   label_free: ${ogm.online.label_free}
   label_occupied: ${ogm.online.label_occupied}
+  label_confirm: ${ogm.online.label_confirm}
   densifier: gp         # the depth source (its predictive variance enters P(|h| < tau))
   tau: ${fsd.tau}
   threshold: 0.5

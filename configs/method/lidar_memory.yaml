@@ -8,3 +8,4 @@ lidar_memory:
   selfsup: ${ogm.online.selfsup}
   label_free: ${ogm.online.label_free}
   label_occupied: ${ogm.online.label_occupied}
+  label_confirm: ${ogm.online.label_confirm}

@@ -30,3 +30,4 @@ online:                 # the methods that learn along a sequence (SPEC §4 item
     stride: 2           # vote on every 2nd pixel each way (nearest upsampled)
   label_free: -0.5      # memory log-odds below this: a free training pixel
   label_occupied: 1.0   # above this: an occupied one
+  label_confirm: 0.9    # blind spot: a remembered obstacle is an occupied label only where the detector's P(free) is below this (a moved object's trail is not)

@@ -33,12 +33,14 @@ class OnlineMethod(FreeSpaceMethod):
         selfsup: dict | None = None,
         label_free: float = -0.5,
         label_occupied: float = 1.0,
+        label_confirm: float = 0.9,
         blind_range: float | None = None,
     ):
         self.spec = GridSpec(resolution, size)
         self.memory_args, self.selfsup_args = dict(memory or {}), dict(selfsup or {})
         self.labels = (float(check_number("label_free", label_free, high=0)),
-                       float(check_number("label_occupied", label_occupied, low=0)))  # fmt: skip
+                       float(check_number("label_occupied", label_occupied, low=0)),
+                       float(check_number("label_confirm", label_confirm, 0, 1, above=True)))  # fmt: skip
         self.blind_range = VLP16.blind_spot_range() if blind_range is None else float(blind_range)
         self.make_online(0.61)  # settings checked now, not at the first frame
 
@@ -52,9 +54,7 @@ class OnlineMethod(FreeSpaceMethod):
         }
 
     def make_online(self, h_l: float) -> OnlineFreeSpace:
-        return OnlineFreeSpace(
-            self.spec, h_l, self.blind_range, self.memory_args, self.selfsup_args, self.labels[0], self.labels[1]
-        )
+        return OnlineFreeSpace(self.spec, h_l, self.blind_range, self.memory_args, self.selfsup_args, *self.labels)
 
     def sources(self, ctx: FrameContext) -> OnlineSources:
         """This frame's online sources (the shared state advanced once per frame)."""

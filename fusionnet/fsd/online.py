@@ -79,6 +79,34 @@ class PixelCells:
         return z
 
 
+def training_labels(
+    memory: torch.Tensor,
+    floor: torch.Tensor,
+    blind: torch.Tensor,
+    p_free: torch.Tensor,
+    label_free: float,
+    label_occupied: float,
+    confirm: float,
+) -> torch.Tensor:
+    """The detector's training labels (H, W) int8 (1 free, 0 occupied, -1 none) from the memory's
+    log-odds at each pixel's floor cell: free below ``label_free``, occupied above ``label_occupied``
+    on the floor. In the blind spot no beam sees the cell now: a remembered obstacle that has moved
+    (a hand, a ball) leaves occupied cells over floor the camera shows empty, so there an occupied
+    label needs the detector's own ``p_free`` below ``confirm`` (a trail it is sure is floor is no
+    label; an obstacle it is unsure of still teaches it).
+
+    Example:
+        >>> m = torch.tensor([[2.0, 2.0, -1.0]]); on = torch.ones(1, 3, dtype=torch.bool)
+        >>> training_labels(m, on, torch.tensor([[True, False, True]]), torch.tensor([[0.95, 0.95, 0.1]]),
+        ...                 -0.5, 1.0, 0.9).tolist()
+        [[-1, 0, 1]]
+    """
+    labels = torch.full(memory.shape, -1, dtype=torch.int8, device=memory.device)
+    labels[floor & (memory < label_free)] = 1
+    labels[floor & (memory > label_occupied) & (~blind | (p_free < confirm))] = 0
+    return labels
+
+
 class OnlineFreeSpace:
     """The per-sequence state (module doc).
 
@@ -88,6 +116,8 @@ class OnlineFreeSpace:
         selfsup: keyword arguments of :class:`fusionnet.fsd.selfsup.SelfSupervisedDetector`.
         label_free, label_occupied: memory log-odds below / above which a pixel is a free /
             occupied training label.
+        label_confirm: in the blind spot a remembered obstacle is an occupied label only where the
+            detector's ``P(free)`` is below this (:func:`training_labels`; 1 keeps every one).
     """
 
     def __init__(
@@ -99,15 +129,19 @@ class OnlineFreeSpace:
         selfsup: dict | None = None,
         label_free: float = -0.5,
         label_occupied: float = 1.0,
+        label_confirm: float = 0.9,
     ):
         if not (label_free < 0 < label_occupied):
             raise ValueError(f"need label_free < 0 < label_occupied, got {label_free}, {label_occupied}")
+        if not (0.0 < float(label_confirm) <= 1.0):
+            raise ValueError(f"label_confirm must lie in (0, 1], got {label_confirm}")
         self.spec, self.h_l, self.blind_range = spec, float(h_l), float(blind_range)
         self.memory = LidarMemory(spec, h_l, **(memory or {}))
         self.image_memory = EvidenceMemory(spec, h_l, self.memory.window, self.memory.tau)
         self._counts: tuple[PixelCells, torch.Tensor] | None = None
         self.detector = SelfSupervisedDetector(**(selfsup or {}))
         self.label_free, self.label_occupied = float(label_free), float(label_occupied)
+        self.label_confirm = float(label_confirm)
         self._cells: tuple | None = None
         self.last_time = -math.inf
 
@@ -140,9 +174,8 @@ class OnlineFreeSpace:
         t1 = time.perf_counter()
         feats = pixel_features(torch.from_numpy(frame.rgb).to(frame.points.device), cells.xy, cells.down)
         p = self.detector.predict(feats, cells.down)
-        labels = torch.full(mem.shape, -1, dtype=torch.int8, device=mem.device)
-        labels[cells.floor & (mem < self.label_free)] = 1
-        labels[cells.floor & (mem > self.label_occupied)] = 0
+        blind = cells.distance < self.blind_range
+        labels = training_labels(mem, cells.floor, blind, p, self.label_free, self.label_occupied, self.label_confirm)
         self.detector.learn(feats, labels)
         logit = torch.where(cells.down, torch.logit(p.clamp(1e-4, 1 - 1e-4)), torch.zeros_like(p))
         image_memory = self.image_evidence(cells, logit, frame.pose, frame.lidar_time)

@@ -99,3 +99,20 @@ def test_fusion_design_probability_and_round_trip(tmp_path):
         FusionModel(torch.full((len(ZONES), len(TERMS)), float("nan")))
     with pytest.raises(ValueError, match="missing"):
         design({"memory": src["memory"]}, zone)
+
+
+def test_training_labels_drop_a_moved_objects_trail_in_the_blind_spot_only():
+    from fusionnet.fsd.online import OnlineFreeSpace, training_labels
+    from fusionnet.ogm.grid import GridSpec
+
+    mem = torch.tensor([[3.0, 3.0, 3.0, 3.0, -2.0, 0.0]])
+    floor = torch.tensor([[True, True, True, True, True, False]])
+    blind = torch.tensor([[True, True, False, False, True, True]])
+    p = torch.tensor([[0.95, 0.5, 0.95, 0.5, 0.99, 0.1]])
+    got = training_labels(mem, floor, blind, p, -0.5, 1.0, 0.9)
+    # blind spot: the trail the detector is sure is floor gives no label, the unsure obstacle does;
+    # in the beams every remembered obstacle is a label; free floor is free; off the floor nothing
+    assert got.tolist() == [[-1, 0, 0, 0, 1, -1]]
+    assert training_labels(mem, floor, blind, p, -0.5, 1.0, 1.0).tolist() == [[0, 0, 0, 0, 1, -1]]
+    with pytest.raises(ValueError, match="label_confirm"):
+        OnlineFreeSpace(GridSpec(), 0.6, 2.0, label_confirm=0.0)
