@@ -85,8 +85,8 @@ class DensifiedFrames(Dataset):
     """
 
     def __init__(self, frames: list[Frame], densifier, crop: int | None = None, seed: int = 0):
-        self.crop = crop
-        self.gen = torch.Generator().manual_seed(seed)
+        self.crop, self.seed = crop, int(seed)
+        self.gen = torch.Generator().manual_seed(self.seed)
         self.items = []
         # a bar on a terminal (quiet otherwise): the heads' 168 frames take about a minute uncached
         for f in tqdm(frames, desc="densify head inputs", unit="frame", leave=False, disable=None):
@@ -104,6 +104,11 @@ class DensifiedFrames(Dataset):
                     "gt_free": f.gt_free[None].float(),
                 }
             )
+
+    def restart(self) -> None:
+        """Start the crops' stream again from the seed (each fit draws the same crops, whatever was
+        trained before on this dataset)."""
+        self.gen.manual_seed(self.seed)
 
     def __len__(self):
         return len(self.items)

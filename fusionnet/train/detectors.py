@@ -6,10 +6,12 @@ from __future__ import annotations
 
 import hashlib
 import json
+import multiprocessing
 import shutil
 import sys
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -19,7 +21,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 import fusionnet
-from fusionnet.config import compose_option
+from fusionnet.config import compose_option, usable_cpus
 from fusionnet.data.scenarios import SCENARIOS
 from fusionnet.data.simulate import SCENE_VERSION
 from fusionnet.fsd.svm import HOGSVMDetector
@@ -61,7 +63,7 @@ def detector_key(cfg: DictConfig) -> str:
     parts = {
         "version": fusionnet.__version__,
         "scenes": SCENE_VERSION,
-        "training": "heads on one thread",  # weights independent of threads (see train_head)
+        "training": "heads on one thread, own crops",  # weights independent of threads and order (train_head)
         "seed": cfg.seed,
         "datamodule": dm,
         "svm": _plain(cfg.fsd.svm),
@@ -73,7 +75,9 @@ def detector_key(cfg: DictConfig) -> str:
 
 
 def _train_into(cfg: DictConfig, datamodule, folder: Path, log) -> None:
-    """Train the SVM and every head of ``cfg.model.ablation`` into ``folder``."""
+    """Train the SVM and every head of ``cfg.model.ablation`` into ``folder``: the heads two at a
+    time in their own processes where two CPUs are free (each head trains on one thread from its own
+    seed, so the weights are those of one after the other)."""
     t0 = time.perf_counter()
     svm = train_svm(cfg.fsd.svm, datamodule.frames_of(datamodule.train_seed), cfg.seed)
     svm.save(folder / "svm.npz")
@@ -84,27 +88,46 @@ def _train_into(cfg: DictConfig, datamodule, folder: Path, log) -> None:
     if not cfg.model.enabled:
         return
     datamodule.densifier = head_densifier(cfg)
-    for inputs in cfg.model.ablation:
-        t1 = time.perf_counter()
-        name = "+".join(inputs)
-        module, trainer = train_head(
-            cfg,
-            datamodule,
-            inputs,
-            folder / "runs" / name,
-            enable_progress_bar=sys.stderr.isatty(),
-            enable_model_summary=False,
-        )
-        best = trainer.checkpoint_callback.best_model_path
-        if best:  # model selection on the validation rendering: the epoch with the lowest val/loss
-            module.load_state_dict(torch.load(best, map_location="cpu", weights_only=True)["state_dict"])
-        (folder / "heads").mkdir(exist_ok=True)
-        trainer.save_checkpoint(folder / "heads" / f"{name}.ckpt", weights_only=True)
-        score = trainer.checkpoint_callback.best_model_score
-        log(
-            f"head:{name} trained ({trainer.current_epoch} epochs, best val/loss "
-            f"{float(score) if score is not None else float('nan'):.3f}, {time.perf_counter() - t1:.0f} s)"
-        )
+    jobs = [[str(i) for i in inputs] for inputs in cfg.model.ablation]
+    (folder / "heads").mkdir(exist_ok=True)
+    workers = min(len(jobs), usable_cpus(), 2)
+    if workers < 2 or not cfg.model.get("cache_densified", False):
+        for inputs in jobs:
+            log(_train_one(cfg, datamodule, inputs, folder))
+        return
+    datamodule.setup("fit")  # every training frame densified (and cached) once, before the processes start
+    plain = {k: _plain(cfg[k]) for k in ("seed", "model", "trainer", "logger")}
+    plain["data"] = {"datamodule": _plain(cfg.data.datamodule)}
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        for line in pool.map(_train_in_process, [plain] * len(jobs), jobs, [str(folder)] * len(jobs)):
+            log(line)
+
+
+def _train_in_process(plain: dict, inputs: list[str], folder: str) -> str:
+    """One head in a worker process, from the resolved settings (see :func:`_train_into`)."""
+    cfg = OmegaConf.create(plain)
+    dm = instantiate(cfg.data.datamodule)
+    dm.densifier = head_densifier(cfg)
+    return _train_one(cfg, dm, inputs, Path(folder))
+
+
+def _train_one(cfg: DictConfig, datamodule, inputs: list[str], folder: Path) -> str:
+    """Train one head, keep its best validation epoch in ``folder/heads/<inputs>.ckpt``; the log line."""
+    t1 = time.perf_counter()
+    name = "+".join(inputs)
+    module, trainer = train_head(
+        cfg, datamodule, inputs, folder / "runs" / name,
+        enable_progress_bar=sys.stderr.isatty(), enable_model_summary=False,
+    )  # fmt: skip
+    best = trainer.checkpoint_callback.best_model_path
+    if best:  # model selection on the validation rendering: the epoch with the lowest val/loss
+        module.load_state_dict(torch.load(best, map_location="cpu", weights_only=True)["state_dict"])
+    trainer.save_checkpoint(folder / "heads" / f"{name}.ckpt", weights_only=True)
+    score = trainer.checkpoint_callback.best_model_score
+    return (
+        f"head:{name} trained ({trainer.current_epoch} epochs, best val/loss "
+        f"{float(score) if score is not None else float('nan'):.3f}, {time.perf_counter() - t1:.0f} s)"
+    )
 
 
 def load_detectors(folder: str | Path, cfg: DictConfig) -> Detectors:

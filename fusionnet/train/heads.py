@@ -42,11 +42,14 @@ def train_head(cfg: DictConfig, datamodule, inputs, out_dir: Path, ckpt_path=Non
 
     On the CPU the fit runs on one intra-op thread, so the weights do not depend on ``threads`` or on
     how busy the machine is (reductions split over threads round differently); the inputs are
-    densified before, on every thread."""
+    densified before, on every thread. The crops restart from their seed, so a head's weights do not
+    depend on the heads trained before it (in this process or another)."""
     L.seed_everything(cfg.seed, workers=True)
     module = instantiate(cfg.model.module, inputs=[str(i) for i in inputs])
     trainer = make_trainer(cfg, Path(out_dir), **trainer_overrides)
     datamodule.setup("fit")
+    if hasattr(datamodule.train_set, "restart"):  # the same crops whichever heads trained before
+        datamodule.train_set.restart()
     with one_thread(trainer.strategy.root_device):
         trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path)
     module.eval()

@@ -54,23 +54,6 @@ def test_key_follows_what_the_detectors_depend_on(tmp_path):
     assert detector_key(_cfg(tmp_path, ["data.scenarios=[3]", "data.test_seed=7"])) == base
 
 
-def test_train_once_then_reuse(tmp_path):
-    cfg = _cfg(tmp_path)
-    logs = []
-    first = load_or_train_detectors(cfg, logs.append)
-    assert any("trained and cached" in m for m in logs)
-    logs.clear()
-    again = load_or_train_detectors(cfg, logs.append)
-    assert any("reused" in m for m in logs) and not any("trained" in m and "SVM" in m for m in logs)
-    assert set(first.heads) == set(again.heads) == {"head:grey", "head:grey+depth+logvar"}
-    grey = torch.rand(64, 128)
-    assert torch.equal(first.svm.predict_proba(grey), again.svm.predict_proba(grey))
-    b = {"grey": grey[None, None], "depth": torch.rand(1, 1, 64, 128), "var": torch.rand(1, 1, 64, 128)}
-    for name in first.heads:
-        assert torch.equal(first.heads[name](b), again.heads[name](b))
-    assert not list((tmp_path / "det").glob(".*"))  # no temporary folder left behind
-
-
 class _Payload:
     def __init__(self, marker):
         self.marker = marker
@@ -93,3 +76,30 @@ def test_hostile_checkpoint_is_refused(tmp_path):
     assert marker.exists()
     with pytest.raises(FileNotFoundError):
         load_head(tmp_path / "none.ckpt")
+
+
+def test_heads_trained_in_two_processes_equal_one_after_the_other_then_reused(tmp_path, monkeypatch):
+    """Two CPUs: the heads train in two processes; one CPU: in this one, in order. Same weights (each
+    head on one thread, its crops restarted from the seed). A second call reuses the cache."""
+    import fusionnet.train.detectors as det
+
+    monkeypatch.setattr(det, "usable_cpus", lambda: 1)
+    one = load_or_train_detectors(_cfg(tmp_path, [f"eval.detectors.cache_dir={tmp_path / 'a'}"]), print)
+    monkeypatch.setattr(det, "usable_cpus", lambda: 2)
+    cfg = _cfg(tmp_path, [f"eval.detectors.cache_dir={tmp_path / 'b'}"])
+    logs = []
+    two = load_or_train_detectors(cfg, logs.append)
+    assert sum("trained (" in m for m in logs) == 2 and any("trained and cached" in m for m in logs)
+    assert set(one.heads) == set(two.heads) == {"head:grey", "head:grey+depth+logvar"}
+    for name in one.heads:
+        a, b = one.heads[name].state_dict(), two.heads[name].state_dict()
+        assert all(torch.equal(a[k], b[k]) for k in a), name
+    logs.clear()
+    again = load_or_train_detectors(cfg, logs.append)
+    assert any("reused" in m for m in logs) and not any("trained" in m and "SVM" in m for m in logs)
+    grey = torch.rand(64, 128)
+    assert torch.equal(two.svm.predict_proba(grey), again.svm.predict_proba(grey))
+    b = {"grey": grey[None, None], "depth": torch.rand(1, 1, 64, 128), "var": torch.rand(1, 1, 64, 128)}
+    for name in two.heads:
+        assert torch.equal(two.heads[name](b), again.heads[name](b))
+    assert not list((tmp_path / "b").glob(".*"))  # no temporary folder left behind
