@@ -6,12 +6,10 @@ from __future__ import annotations
 
 import hashlib
 import json
-import multiprocessing
 import shutil
 import sys
 import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -21,7 +19,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 import fusionnet
-from fusionnet.config import compose_option, usable_cpus
+from fusionnet.config import compose_option
 from fusionnet.data.scenarios import SCENARIOS
 from fusionnet.data.simulate import SCENE_VERSION
 from fusionnet.fsd.svm import HOGSVMDetector
@@ -75,9 +73,8 @@ def detector_key(cfg: DictConfig) -> str:
 
 
 def _train_into(cfg: DictConfig, datamodule, folder: Path, log) -> None:
-    """Train the SVM and every head of ``cfg.model.ablation`` into ``folder``: the heads two at a
-    time in their own processes where two CPUs are free (each head trains on one thread from its own
-    seed, so the weights are those of one after the other)."""
+    """Train the SVM and every head of ``cfg.model.ablation`` into ``folder``, one after the other
+    (each head on one thread from its own seed and crops: its weights do not depend on the others)."""
     t0 = time.perf_counter()
     svm = train_svm(cfg.fsd.svm, datamodule.frames_of(datamodule.train_seed), cfg.seed)
     svm.save(folder / "svm.npz")
@@ -88,27 +85,9 @@ def _train_into(cfg: DictConfig, datamodule, folder: Path, log) -> None:
     if not cfg.model.enabled:
         return
     datamodule.densifier = head_densifier(cfg)
-    jobs = [[str(i) for i in inputs] for inputs in cfg.model.ablation]
     (folder / "heads").mkdir(exist_ok=True)
-    workers = min(len(jobs), usable_cpus(), 2)
-    if workers < 2 or not cfg.model.get("cache_densified", False):
-        for inputs in jobs:
-            log(_train_one(cfg, datamodule, inputs, folder))
-        return
-    datamodule.setup("fit")  # every training frame densified (and cached) once, before the processes start
-    plain = {k: _plain(cfg[k]) for k in ("seed", "model", "trainer", "logger")}
-    plain["data"] = {"datamodule": _plain(cfg.data.datamodule)}
-    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        for line in pool.map(_train_in_process, [plain] * len(jobs), jobs, [str(folder)] * len(jobs)):
-            log(line)
-
-
-def _train_in_process(plain: dict, inputs: list[str], folder: str) -> str:
-    """One head in a worker process, from the resolved settings (see :func:`_train_into`)."""
-    cfg = OmegaConf.create(plain)
-    dm = instantiate(cfg.data.datamodule)
-    dm.densifier = head_densifier(cfg)
-    return _train_one(cfg, dm, inputs, Path(folder))
+    for inputs in cfg.model.ablation:
+        log(_train_one(cfg, datamodule, [str(i) for i in inputs], folder))
 
 
 def _train_one(cfg: DictConfig, datamodule, inputs: list[str], folder: Path) -> str:

@@ -2,6 +2,7 @@
 
 import pickle
 
+import numpy as np
 import pytest
 import torch
 from hydra import compose, initialize_config_dir
@@ -78,28 +79,39 @@ def test_hostile_checkpoint_is_refused(tmp_path):
         load_head(tmp_path / "none.ckpt")
 
 
-def test_heads_trained_in_two_processes_equal_one_after_the_other_then_reused(tmp_path, monkeypatch):
-    """Two CPUs: the heads train in two processes; one CPU: in this one, in order. Same weights (each
-    head on one thread, its crops restarted from the seed). A second call reuses the cache."""
-    import fusionnet.train.detectors as det
-
-    monkeypatch.setattr(det, "usable_cpus", lambda: 1)
-    one = load_or_train_detectors(_cfg(tmp_path, [f"eval.detectors.cache_dir={tmp_path / 'a'}"]), print)
-    monkeypatch.setattr(det, "usable_cpus", lambda: 2)
-    cfg = _cfg(tmp_path, [f"eval.detectors.cache_dir={tmp_path / 'b'}"])
+def test_train_once_then_reuse(tmp_path):
+    cfg = _cfg(tmp_path)
     logs = []
-    two = load_or_train_detectors(cfg, logs.append)
-    assert sum("trained (" in m for m in logs) == 2 and any("trained and cached" in m for m in logs)
-    assert set(one.heads) == set(two.heads) == {"head:grey", "head:grey+depth+logvar"}
-    for name in one.heads:
-        a, b = one.heads[name].state_dict(), two.heads[name].state_dict()
-        assert all(torch.equal(a[k], b[k]) for k in a), name
+    first = load_or_train_detectors(cfg, logs.append)
+    assert any("trained and cached" in m for m in logs)
     logs.clear()
     again = load_or_train_detectors(cfg, logs.append)
     assert any("reused" in m for m in logs) and not any("trained" in m and "SVM" in m for m in logs)
+    assert set(first.heads) == set(again.heads) == {"head:grey", "head:grey+depth+logvar"}
     grey = torch.rand(64, 128)
-    assert torch.equal(two.svm.predict_proba(grey), again.svm.predict_proba(grey))
+    assert torch.equal(first.svm.predict_proba(grey), again.svm.predict_proba(grey))
     b = {"grey": grey[None, None], "depth": torch.rand(1, 1, 64, 128), "var": torch.rand(1, 1, 64, 128)}
-    for name in two.heads:
-        assert torch.equal(two.heads[name](b), again.heads[name](b))
-    assert not list((tmp_path / "b").glob(".*"))  # no temporary folder left behind
+    for name in first.heads:
+        assert torch.equal(first.heads[name](b), again.heads[name](b))
+    assert not list((tmp_path / "det").glob(".*"))  # no temporary folder left behind
+
+
+def test_head_crops_restart_from_the_seed():
+    """Each fit draws the same crops (train_head restarts them): a head's weights do not depend on
+    the heads trained before it on the same data module."""
+    from fusionnet.data.datamodule import DensifiedFrames
+    from fusionnet.data.frame import Frame
+
+    class Flat(torch.nn.Module):
+        def forward(self, grey, sparse):
+            return torch.ones_like(grey), None
+
+    f = Frame(points=torch.zeros(1, 3), rgb=np.zeros((40, 60, 3), np.uint8), camera=None, extrinsics=None,
+              gt_range=torch.ones(40, 60), gt_free=torch.ones(40, 60, dtype=torch.bool))  # fmt: skip
+    f.__dict__["grey"] = torch.rand(40, 60, generator=torch.Generator().manual_seed(0))
+    f.__dict__["sparse"] = torch.zeros(40, 60)
+    ds = DensifiedFrames([f], Flat(), crop=16, seed=5)
+    first = [ds[0]["grey"] for _ in range(3)]
+    assert not torch.equal(first[0], first[1])  # crops differ within a fit
+    ds.restart()
+    assert all(torch.equal(a, ds[0]["grey"]) for a in first)
