@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable, Mapping
-from typing import Any, Protocol
+from typing import Any
 
 import torch
 from hydra.utils import get_method
@@ -20,14 +20,6 @@ from fusionnet.geometry.lidar import estimate_rings
 
 RING_METHODS = ("field", "scan", "elevation")
 Item = tuple[str | None, Callable[[], Frame]]
-
-
-class FrameSource(Protocol):
-    """Frames of a data set: ``items()`` names and loaders (nothing loaded), ``frames()`` loaded."""
-
-    def items(self) -> list[Item]: ...
-
-    def frames(self) -> list[Frame]: ...
 
 
 class Rings:
@@ -59,7 +51,10 @@ class Rings:
         return frames
 
 
-class _Source:
+class FrameSource:
+    """Frames of a data set: :meth:`items` names and loaders (nothing loaded), :meth:`load` the
+    frames as stored, :meth:`frames` with ring indices (:class:`Rings`)."""
+
     rings: Rings
 
     def items(self) -> list[Item]:
@@ -74,7 +69,7 @@ class _Source:
         return self.rings.apply(self.load())
 
 
-class RecordingSource(_Source):
+class RecordingSource(FrameSource):
     """Frames read by ``reader`` (a config node ``{_target_: <function>, ...}`` or a callable),
     called once per entry of ``frames`` as ``reader(frame=<entry>)`` (``None``: the reader's default).
 
@@ -107,7 +102,7 @@ class RecordingSource(_Source):
         return [(None, functools.partial(self.reader, **({} if fr is None else {"frame": fr}))) for fr in self.entries]
 
 
-class SequenceSource(_Source):
+class SequenceSource(FrameSource):
     """The frames of a sequence folder (``fusionnet-import`` / ``fusionnet-simulate``)."""
 
     def __init__(self, *, path: str, rings: Mapping | Rings | None = None):
@@ -119,7 +114,7 @@ class SequenceSource(_Source):
         return sequence_items(Sequence(self.path))
 
 
-class ScenarioSource(_Source):
+class ScenarioSource(FrameSource):
     """Every frame of the built-in scenarios' rendering ``seed`` (rendered on first use)."""
 
     def __init__(self, *, datamodule: Any, scenarios: list[int], seed: int):
@@ -149,7 +144,7 @@ def rings_of(f: Frame, n: int | str = "auto", method: str = "elevation") -> torc
     return ring
 
 
-def holdout_frames(source: _Source, kind: str = "auto", bands: int = 16) -> tuple[list[Frame], str]:
+def holdout_frames(source: FrameSource, kind: str = "auto", bands: int = 16) -> tuple[list[Frame], str]:
     """The frames of a hold-out evaluation and the hold-out used (:data:`fusionnet.data.holdout.HOLDOUTS`):
     ``auto`` is ``rings`` where every frame's points form rings (a stored ring field, or rings found
     per the source's :class:`Rings`), else ``elevation_bands`` (``bands`` equal-count bands)."""

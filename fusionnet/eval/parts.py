@@ -63,6 +63,13 @@ class EvalParts:
     dataset_frames: Callable[[str, int], tuple[list, int, str]] | None = None
     config: dict = field(default_factory=dict)
 
+    def need(self, name: str) -> Callable:
+        """The member ``name``, or a ValueError saying this task needs it (a hand-built parts)."""
+        value = getattr(self, name)
+        if value is None:
+            raise ValueError(f"this task needs EvalParts.{name} (None here)")
+        return value
+
 
 def parts_from_config(cfg: DictConfig) -> EvalParts:
     """The :class:`EvalParts` of a composed ``configs/eval.yaml``."""

@@ -62,3 +62,23 @@ def test_no_task_receives_the_configuration(task):
     assert list(inspect.signature(task.run).parameters) == ["self", "parts", "out_dir", "log"]
     src = inspect.getsource(inspect.getmodule(task))
     assert "DictConfig" not in src and "cfg." not in src
+
+
+def test_a_hand_built_parts_without_what_the_task_needs_is_a_clear_error(tmp_path):
+    from fusionnet.eval.parts import EvalParts
+    from fusionnet.eval.tasks.common import Log
+
+    task = _task("data=kitti_object", "paths.data_dir=/nonexistent")
+    with pytest.raises(ValueError, match=r"needs EvalParts.source"):
+        task.run(EvalParts(), tmp_path, Log())
+
+
+def test_bad_sources_and_road_frames_are_the_constructors_message():
+    from fusionnet.eval.parts import parts_from_config
+
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose("eval", overrides=["data=kitti_object", "data.rings.method=bogus"])
+    with pytest.raises(ValueError, match=r"^data.rings.method must be one of"):
+        parts_from_config(cfg).need("source")()
+    with pytest.raises(ValueError, match=r"road_frames\[0\] must be"):
+        _task("data=kitti_road", "data.road_frames=[um_000000.png]")

@@ -79,10 +79,16 @@ def test_hostile_checkpoint_is_refused(tmp_path):
         load_head(tmp_path / "none.ckpt")
 
 
-def test_train_once_then_reuse(tmp_path):
+def test_train_once_then_reuse(tmp_path, monkeypatch):
+    from fusionnet.data.datamodule import DensifiedFrames
+
+    restarts = []
+    real = DensifiedFrames.restart
+    monkeypatch.setattr(DensifiedFrames, "restart", lambda self: (restarts.append(1), real(self)))
     cfg = _cfg(tmp_path)
     logs = []
     first = load_or_train_detectors(cfg, logs.append)
+    assert len(restarts) == 2  # each head's fit starts its crops from the seed
     assert any("trained and cached" in m for m in logs)
     logs.clear()
     again = load_or_train_detectors(cfg, logs.append)

@@ -131,13 +131,12 @@ class KernelAblation:
         }
 
     def run(self, parts: EvalParts, out_dir: Path, log: Log) -> dict:
-        assert parts.dataset_frames is not None
         variants = {name: gp_variant(*v) for name, v in self.variants.items()}
         datasets = self.datasets
         rows: list[dict] = []
         curves: dict[str, list] = {}
         for name in datasets:
-            frames, keep, protocol = parts.dataset_frames(name, self.scenario_frames)
+            frames, keep, protocol = parts.need("dataset_frames")(name, self.scenario_frames)
             scored: dict = {}
             unit = "frame" if len(frames) > 1 else "sector"  # Student-t intervals from the other frames / sectors
             per_frame = evaluate_holdout(

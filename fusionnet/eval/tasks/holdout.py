@@ -313,8 +313,7 @@ class HoldoutEvaluation:
         return densifiers
 
     def run(self, parts: EvalParts, out_dir: Path, log: Log) -> dict:
-        assert parts.source is not None
-        frames, holdout = holdout_frames(parts.source(), self.holdout, self.bands)
+        frames, holdout = holdout_frames(parts.need("source")(), self.holdout, self.bands)
         if not frames:
             raise ValueError(f"{self.name}: no frames to evaluate")
         log(f"{self.name}: {len(frames)} frames read; hold-out by {holdout} (data.holdout={self.holdout})")

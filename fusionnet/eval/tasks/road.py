@@ -4,7 +4,7 @@ precision, TPR, F1 and KITTI's MaxF)."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -48,8 +48,8 @@ class RoadTransferEvaluation:
         if not road_frames:
             raise ValueError("data.road_frames is empty: list {image, gt} pairs under data.road_root")
         for k, fr in enumerate(road_frames):
-            if not all(key in fr for key in ("image", "gt")):
-                raise ValueError(f"data.road_frames[{k}] needs the keys image and gt, got {dict(fr)}")
+            if not isinstance(fr, Mapping) or not all(key in fr for key in ("image", "gt")):
+                raise ValueError(f"data.road_frames[{k}] must be {{image: <png>, gt: <png>}}, got {fr!r}")
         self.name, self.root, self.figures = str(name), Path(str(road_root)), bool(figures)
         self.frames = [(str(fr["image"]), str(fr["gt"])) for fr in road_frames]
 

@@ -94,8 +94,7 @@ class ScenarioEvaluation:
         self.cache_densified, self.cache_dir = [str(n) for n in cache_densified or []], str(cache_dir)
 
     def run(self, parts: EvalParts, out_dir: Path, log: Log) -> dict:
-        assert parts.datamodule is not None and parts.fusion is not None
-        dm = parts.datamodule()
+        dm = parts.need("datamodule")()
         dm.prepare_data()
         log(
             f"scenarios {self.scenarios} ready ({dm.width}x{dm.height}, {dm.frames} frames each, "
@@ -107,14 +106,13 @@ class ScenarioEvaluation:
         densifiers = parts.densifiers()
         extra = {}
         if detectors.heads and detectors.head_densifier not in densifiers:
-            assert parts.head_densifier is not None
-            extra[detectors.head_densifier] = parts.head_densifier()
+            extra[detectors.head_densifier] = parts.need("head_densifier")()
         online = [m for m in methods.values() if isinstance(m, OnlineMethod)]
         for m in online:
             if isinstance(m, ProbabilisticFusion):
                 if m.densifier not in densifiers and m.densifier not in extra:
                     extra[m.densifier] = parts.densifier(m.densifier)
-                m.models = parts.fusion(dm, m, log)
+                m.models = parts.need("fusion")(dm, m, log)
         table, hazards, depth_acc = ConfusionTable(), HazardTable(), cast(dict[int, list[dict]], {})
         curves = CurveTable()
         failures: dict[str, str] = {}
