@@ -22,10 +22,10 @@ def evaluate(cfg: DictConfig, out_dir: str | Path | None = None) -> dict:
     torch.manual_seed(cfg.seed)
     out_dir = Path(out_dir or cfg.paths.output_dir)
     (out_dir / "figures").mkdir(parents=True, exist_ok=True)
-    log = Log()
+    log = Log(out_dir / "eval.log")
     log(f"torch threads: {torch.get_num_threads()} (threads={cfg.get('threads', 'auto')})")
     result = task.run(parts_from_config(cfg), out_dir, log)
-    print(f"wrote {out_dir / 'results.json'} and {out_dir / 'results.md'} (total {log.elapsed:.1f} s)")
+    log(f"wrote {out_dir / 'results.json'} and {out_dir / 'results.md'} (total {log.elapsed:.1f} s)")
     return result
 
 

@@ -4,6 +4,7 @@ import json
 import math
 
 import pytest
+import torch
 from hydra import compose, initialize_config_dir
 
 from fusionnet.config import CONFIG_DIR
@@ -65,6 +66,8 @@ def test_quick_evaluation(tmp_path):
     figs = sorted(p.name for p in (tmp_path / "run" / "figures").glob("*.png"))
     assert len(figs) == 18
     assert "Hazard recall" in md and "LiDAR blind spot" in md
+    logged = (tmp_path / "run" / "eval.log").read_text().splitlines()  # the progress lines, as printed
+    assert logged[0].endswith(f"torch threads: {torch.get_num_threads()} (threads=auto)") and "wrote " in logged[-1]
 
 
 def test_real_data_holdout_rows(tmp_path):

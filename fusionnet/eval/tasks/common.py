@@ -13,17 +13,23 @@ from fusionnet.config import SOURCE_ROOT, SOURCE_TREE
 
 
 class Log:
-    """Progress lines prefixed with the seconds since the run started."""
+    """Progress lines prefixed with the seconds since the run started, printed and, given ``path``,
+    appended to that file as well (the evaluation's ``eval.log`` beside its results)."""
 
-    def __init__(self):
+    def __init__(self, path: str | Path | None = None):
         self.t0 = time.perf_counter()
+        self.path = Path(path) if path is not None else None
 
     @property
     def elapsed(self) -> float:
         return time.perf_counter() - self.t0
 
     def __call__(self, msg: str) -> None:
-        print(f"[{self.elapsed:7.1f}s] {msg}", flush=True)
+        line = f"[{self.elapsed:7.1f}s] {msg}"
+        print(line, flush=True)
+        if self.path is not None:
+            with open(self.path, "a") as f:
+                f.write(line + "\n")
 
 
 def write_text_atomic(path: Path, text: str) -> Path:
