@@ -43,6 +43,7 @@ eval:
   detectors:               # the trained SVM and heads (fusionnet.train.detectors)
     cache_dir: ${paths.root_dir}/outputs/detectors
     reuse: true            # load a cached training with the same settings and data instead of retraining
+    pretrained: true       # use the package's detectors and fusion weights when they were trained with exactly these settings and data (same key); false trains them
     dir: null              # or load them from this folder (svm.npz, heads/<inputs>.ckpt)
 
 hydra:

@@ -3,6 +3,8 @@ option of a config group (inside or outside a Hydra app)."""
 
 from __future__ import annotations
 
+import copy
+import functools
 import math
 import os
 import time
@@ -71,13 +73,19 @@ def compose_option(group: str, name: str, primary: str = "eval", overrides: tupl
     Raises:
         ValueError: unknown option (the message lists the known ones).
     """
-    from hydra import compose
-
     if name not in group_options(group):
         raise ValueError(f"unknown {group} {name!r}; known: {group_options(group)}")
+    return copy.deepcopy(_composed(group, name, primary, tuple(overrides)))[group]
+
+
+@functools.lru_cache(maxsize=64)
+def _composed(group: str, name: str, primary: str, overrides: tuple[str, ...]) -> DictConfig:
+    """The whole ``primary`` config with ``group=name``, composed once per process (a composition
+    takes Hydra ~0.3-0.5 s; the shipped configs do not change while it runs). Callers get copies."""
+    from hydra import compose
+
     with hydra_context():
-        cfg = compose(primary, overrides=[f"{group}={name}", *overrides])
-    return cfg[group]
+        return compose(primary, overrides=[f"{group}={name}", *overrides])
 
 
 def build(node, what: str):

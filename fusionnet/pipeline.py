@@ -7,7 +7,7 @@ drive. The steps are the evaluation's (``fusion:probabilistic``): align (project
 densify (the GP), the online sources (memory + self-supervised detector), the depth rule with the
 GP's variance, and the per-pixel logistic fusion with weights fitted on the built-in scenarios'
 training rendering (shipped in ``fusionnet/fsd/weights/``; refit them with
-``scripts/export_fusion_weights.py``).
+``scripts/export_weights.py``).
 
 Example:
     >>> import numpy as np, torch
@@ -26,7 +26,6 @@ import math
 import time as clock
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -37,7 +36,7 @@ from fusionnet.data.sweeps import Sweep, sequence_sweeps
 from fusionnet.densify import GPDensifier, SpatialGreyKernel
 from fusionnet.densify.contract import noise_variance
 from fusionnet.densify.threads import one_thread
-from fusionnet.fsd.fusion_model import FusionModel, depth_logit
+from fusionnet.fsd.fusion_model import SHIPPED, FusionModel, depth_logit
 from fusionnet.fsd.online import OnlineFreeSpace
 from fusionnet.geometry.camera import CameraModel
 from fusionnet.geometry.extrinsics import Extrinsics
@@ -45,7 +44,7 @@ from fusionnet.geometry.lidar import VLP16, LidarModel
 from fusionnet.ogm.grid import GridSpec
 from fusionnet.ogm.memory import MemoryGrid
 
-WEIGHTS = Path(__file__).resolve().parent / "fsd" / "weights"
+WEIGHTS = SHIPPED
 FUSIONS = ("calibrated", "safe")
 MEMORY = {
     "window": 3.0,

@@ -19,7 +19,7 @@ from fusionnet.data.simulate import SCENE_VERSION
 from fusionnet.densify.cache import DensifiedCache, run_densifier
 from fusionnet.eval.online_methods import ProbabilisticFusion
 from fusionnet.eval.tasks.common import Log
-from fusionnet.fsd.fusion_model import TERMS
+from fusionnet.fsd.fusion_model import SHIPPED, TERMS
 from fusionnet.fsd.selfsup import FEATURES_VERSION
 from fusionnet.train.detectors import NOT_TRAINING, Detectors, load_or_train_detectors
 from fusionnet.train.fusion import fit_fusion, load_or_fit_fusion
@@ -119,18 +119,15 @@ def build_methods(cfg: DictConfig) -> dict:
     return {str(n): instantiate(node) for n, node in (cfg.get("method") or {}).items()}
 
 
-def fusion_model(cfg: DictConfig, dm, method: ProbabilisticFusion, log: Log) -> dict:
-    """The probabilistic fusion's weights, fitted on the training rendering (``data.train_seed``)
-    with the online pipeline and its depth densifier, cached under ``eval.detectors.cache_dir``
-    (keyed by what the fit reads: not the test rendering)."""
-    d = cfg.data
-    parts = {
+def fusion_parts(cfg: DictConfig, dm, method: ProbabilisticFusion) -> dict:
+    """What the probabilistic fusion's fit reads (hashed into its cache key)."""
+    return {
         "online": method.settings(),
         "densifier": OmegaConf.to_container(compose_option("densifier", method.densifier), resolve=True),
         "tau": method.tau,
         "datamodule": {
             k: v
-            for k, v in cast(dict, OmegaConf.to_container(d.datamodule, resolve=True)).items()
+            for k, v in cast(dict, OmegaConf.to_container(cfg.data.datamodule, resolve=True)).items()
             if k not in (*NOT_TRAINING, *HEADS_ONLY)
         }
         | {"train_scenarios": list(dm.train_scenarios)},
@@ -138,6 +135,15 @@ def fusion_model(cfg: DictConfig, dm, method: ProbabilisticFusion, log: Log) -> 
         "terms": list(TERMS),
         "features": FEATURES_VERSION,
     }
+
+
+def fusion_model(cfg: DictConfig, dm, method: ProbabilisticFusion, log: Log) -> dict:
+    """The probabilistic fusion's weights, fitted on the training rendering (``data.train_seed``)
+    with the online pipeline and its depth densifier, cached under ``eval.detectors.cache_dir``
+    (keyed by what the fit reads: not the test rendering); the package's weights when they were
+    fitted under the same key and ``eval.detectors.pretrained`` is on."""
+    d = cfg.data
+    parts = fusion_parts(cfg, dm, method)
 
     def fit():
         name = method.densifier
@@ -148,7 +154,8 @@ def fusion_model(cfg: DictConfig, dm, method: ProbabilisticFusion, log: Log) -> 
             seqs, method.make_online, lambda f: run_densifier(module, f.grey, f.sparse, cache, name)[:3], method.tau
         )
 
-    return load_or_fit_fusion(cfg.eval.detectors.cache_dir, parts, fit, log)
+    shipped = SHIPPED if cfg.eval.detectors.get("pretrained", True) else None
+    return load_or_fit_fusion(cfg.eval.detectors.cache_dir, parts, fit, log, shipped)
 
 
 def dataset_frames(cfg: DictConfig, name: str, per_scenario: int) -> tuple[list, int, str]:

@@ -24,6 +24,9 @@ from fusionnet.geometry.camera import CameraModel
 SOURCES = ("memory", "image", "depth", "image_memory")
 ZONES = ("blind_spot", "band", "beyond")
 LOGIT_CLAMP = 6.0
+SHIPPED = Path(__file__).resolve().parent / "weights"
+"""The fusion weights shipped in the package (``fusion_{calibrated,safe}.json``, fitted on the built-in
+scenarios' training rendering by ``scripts/export_weights.py``; each records the key of its fit)."""
 
 
 def depth_logit(

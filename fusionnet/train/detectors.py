@@ -41,6 +41,10 @@ def _plain(node) -> Any:
     return OmegaConf.to_container(node, resolve=True) if isinstance(node, DictConfig) else node
 
 
+SHIPPED_DETECTORS = Path(fusionnet.__file__).resolve().parent / "fsd" / "weights" / "detectors"
+"""The detectors shipped in the package (``svm.npz``, ``heads/*.ckpt``, ``config.json`` with their
+key): the default configuration's, trained on the built-in training rendering by
+``scripts/export_weights.py``."""
 CACHE_KEYS = ("cache_densified", "cache_dir")  # where inputs are kept, not what is trained
 NOT_TRAINING = ("_target_", "scenarios", "test_seed", "cache_dir", "num_workers")
 """Data settings the detectors do not depend on: a sweep over scored scenarios, test seeds or
@@ -121,11 +125,20 @@ def load_detectors(folder: str | Path, cfg: DictConfig) -> Detectors:
     return Detectors(svm, heads, cfg.model.densifier if heads else None)
 
 
+def saved_key(folder: str | Path) -> str | None:
+    """The key a detectors folder was trained under (its ``config.json``), None if it has none."""
+    try:
+        return json.loads((Path(folder) / "config.json").read_text()).get("key")
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
 def load_or_train_detectors(cfg: DictConfig, log=print) -> Detectors:
     """Load the detectors for ``cfg`` from ``eval.detectors.dir`` (a folder you trained before), or
-    from the cache ``eval.detectors.cache_dir/<key>``, training them there first when absent (or
-    when ``eval.detectors.reuse=false``). Training writes into a temporary folder renamed into place,
-    so an interrupted run never leaves a half-written cache entry."""
+    from the cache ``eval.detectors.cache_dir/<key>``, or the package's (:data:`SHIPPED_DETECTORS`)
+    when they were trained under the same key (``eval.detectors.pretrained``), training them into
+    the cache first otherwise (or when ``eval.detectors.reuse=false``). Training writes into a
+    temporary folder renamed into place, so an interrupted run never leaves a half-written entry."""
     d = cfg.eval.detectors
     if d.get("dir"):
         log(f"detectors loaded from {d.dir}")
@@ -134,6 +147,9 @@ def load_or_train_detectors(cfg: DictConfig, log=print) -> Detectors:
     if folder.is_dir() and d.reuse:
         log(f"detectors reused from {folder} (same configuration and training data)")
         return load_detectors(folder, cfg)
+    if d.reuse and d.get("pretrained", True) and saved_key(SHIPPED_DETECTORS) == folder.name:
+        log(f"detectors: the package's, trained with these settings on the same training data ({SHIPPED_DETECTORS})")
+        return load_detectors(SHIPPED_DETECTORS, cfg)
     folder.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}-", dir=folder.parent))
     try:

@@ -108,16 +108,38 @@ def fusion_key(parts: dict) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
-def load_or_fit_fusion(cache_dir: str | Path, parts: dict, fit: Callable[[], tuple[dict, int]], log=print):
-    """The fusion models (name -> :class:`FusionModel`) cached under ``cache_dir/fusion-<key>/``,
-    fitted by ``fit()`` when absent (written into a temporary folder renamed into place)."""
-    folder = Path(cache_dir) / f"fusion-{fusion_key(parts)}"
+def shipped_fusion_models(folder: str | Path, key: str) -> dict[str, FusionModel] | None:
+    """The fusion models ``folder/fusion_<name>.json`` (the package's :data:`SHIPPED`) if every one
+    of them was fitted under ``key`` (their ``fit.key``), else None."""
+    models = {p.stem.removeprefix("fusion_"): FusionModel.load(p) for p in sorted(Path(folder).glob("fusion_*.json"))}
+    if not models or any(m.info.get("key") != key for m in models.values()):
+        return None
+    return models
+
+
+def load_or_fit_fusion(
+    cache_dir: str | Path,
+    parts: dict,
+    fit: Callable[[], tuple[dict, int]],
+    log=print,
+    shipped: str | Path | None = None,
+):
+    """The fusion models (name -> :class:`FusionModel`) cached under ``cache_dir/fusion-<key>/``, or
+    the ones in ``shipped`` (the package's weights) when they were fitted under the same key, else
+    fitted by ``fit()`` (written into a temporary folder renamed into place)."""
+    key = fusion_key(parts)
+    folder = Path(cache_dir) / f"fusion-{key}"
     if folder.is_dir():
         models = {p.stem: FusionModel.load(p) for p in sorted(folder.glob("*.json"))}
         log(f"fusion weights reused from {folder}")
         return models
+    if shipped is not None and (models := shipped_fusion_models(shipped, key)) is not None:
+        log(f"fusion weights: the package's, fitted with these settings on the same training rendering ({shipped})")
+        return models
     t0 = time.perf_counter()
     models, n = fit()
+    for m in models.values():
+        m.info = {**m.info, "key": key}
     folder.parent.mkdir(parents=True, exist_ok=True)
     tmp = folder.with_name(f".{folder.name}.tmp{os.getpid()}")
     tmp.mkdir(parents=True, exist_ok=True)
