@@ -14,6 +14,7 @@ import ctypes.util
 import functools
 import os
 import sys
+import threading
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
@@ -25,6 +26,16 @@ T = TypeVar("T")
 A = TypeVar("A")
 
 
+_outer = threading.local()
+
+
+def thread_budget() -> int:
+    """The intra-op threads this thread had before the outermost enclosing :func:`one_thread` (the
+    current count outside one): what :func:`map_deterministic` may spread independent work over."""
+    n = getattr(_outer, "threads", None)
+    return n if n is not None else torch.get_num_threads()
+
+
 @contextmanager
 def one_thread(device: torch.device):
     """Run the block's CPU ops on one intra-op thread (no-op for other devices)."""
@@ -32,17 +43,23 @@ def one_thread(device: torch.device):
         yield
         return
     before = torch.get_num_threads()
+    outermost = getattr(_outer, "threads", None) is None
+    if outermost:
+        _outer.threads = before
     torch.set_num_threads(1)
     try:
         yield
     finally:
         torch.set_num_threads(before)
+        if outermost:
+            _outer.threads = None
 
 
 def map_deterministic(fn: Callable[[A], T], items: Iterable[A], device: torch.device) -> Iterator[T]:
     """``map(fn, items)`` with each call on one intra-op thread; on the CPU the calls run on a pool
-    of ``torch.get_num_threads()`` workers (torch ops release the GIL), in order of ``items``."""
-    workers = torch.get_num_threads() if device.type == "cpu" else 1
+    of :func:`thread_budget` workers (torch ops release the GIL), in order of ``items``. Inside a
+    :func:`one_thread` block the pool still has the threads the caller had before it."""
+    workers = thread_budget() if device.type == "cpu" else 1
     with one_thread(device):
         if workers <= 1:
             yield from map(fn, items)

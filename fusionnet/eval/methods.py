@@ -10,7 +10,7 @@ from __future__ import annotations
 import torch
 
 from fusionnet.config import check_number
-from fusionnet.densify.threads import one_thread
+from fusionnet.densify.threads import map_deterministic, one_thread
 from fusionnet.eval.context import FrameContext
 from fusionnet.fsd.depth_rules import free_from_depth, free_probability
 from fusionnet.geometry.lidar import VLP16
@@ -237,5 +237,8 @@ class LearnedHeads(FreeSpaceMethod):
         if not heads:
             return {}
         batch = head_batch(ctx)
-        with one_thread(ctx.frame.grey.device):  # threaded convolutions flip a few pixels otherwise
-            return {name: h.predict_free(batch)[0, 0] for name, h in heads.items()}
+        names = list(heads)
+        # each head on one thread (threaded convolutions flip a few pixels otherwise), side by side
+        with torch.no_grad():
+            free = map_deterministic(lambda n: heads[n].predict_free(batch)[0, 0], names, ctx.frame.grey.device)
+            return dict(zip(names, free, strict=True))

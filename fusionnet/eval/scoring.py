@@ -1,38 +1,52 @@
-"""Confusion counts per (group, method, region), accumulated with torchmetrics' ``BinaryStatScores``,
-and the scores derived from them."""
+"""Confusion counts per (group, method, region), accumulated frame by frame, and the scores derived
+from them."""
 
 from __future__ import annotations
 
 import math
 
 import torch
-from torchmetrics.classification import BinaryStatScores
 
 from fusionnet.metrics.masks import scores_from_counts
 
 
+def confusion_counts(pred: torch.Tensor, gt: torch.Tensor) -> tuple[int, int, int, int]:
+    """``(tp, fp, tn, fn)`` of boolean prediction against boolean ground truth (any equal shapes):
+    one pass, ``bincount`` of ``2 pred + gt``.
+
+    Example:
+        >>> confusion_counts(torch.tensor([True, True, False, False]), torch.tensor([True, False, False, True]))
+        (1, 1, 1, 1)
+    """
+    p, g = (t.reshape(-1) if t.dtype == torch.bool else t.reshape(-1) != 0 for t in (pred, gt))
+    c = torch.bincount(p.to(torch.uint8).mul_(2).add_(g.to(torch.uint8)).long(), minlength=4)
+    tn, fn, fp, tp = (int(v) for v in c.tolist())
+    return tp, fp, tn, fn
+
+
 class ConfusionTable:
-    """``BinaryStatScores`` per key (e.g. ``(scenario, method, region)``), updated frame by frame."""
+    """Confusion counts ``(tp, fp, tn, fn)`` per key (e.g. ``(scenario, method, region)``), updated
+    frame by frame."""
 
     def __init__(self):
-        self._metrics: dict[tuple, BinaryStatScores] = {}
+        self._counts: dict[tuple, list[int]] = {}
         self.owner: dict[str, str] = {}  # row name -> the method (config) that produced it
 
     def update(self, key: tuple, pred: torch.Tensor, gt: torch.Tensor) -> None:
         """Add a frame's (N,) or (H, W) boolean prediction against its ground truth."""
         if pred.shape != gt.shape:
             raise ValueError(f"{key}: prediction {tuple(pred.shape)} and ground truth {tuple(gt.shape)} differ")
-        if key not in self._metrics:
-            self._metrics[key] = BinaryStatScores(validate_args=False)
-        if pred.numel():  # booleans as they are: the same counts as long tensors, without the copies
-            self._metrics[key].update(pred.reshape(-1), gt.reshape(-1))
+        tot = self._counts.setdefault(key, [0, 0, 0, 0])
+        if pred.numel():
+            for i, v in enumerate(confusion_counts(pred, gt)):
+                tot[i] += v
 
     def keys(self) -> list[tuple]:
-        return list(self._metrics)
+        return list(self._counts)
 
     def counts(self, key: tuple) -> tuple[int, int, int, int]:
         """``(tp, fp, tn, fn)`` of one key."""
-        tp, fp, tn, fn, _ = (int(v) for v in self._metrics[key].compute())
+        tp, fp, tn, fn = self._counts[key]
         return tp, fp, tn, fn
 
     def scores(self, *keys: tuple) -> dict:

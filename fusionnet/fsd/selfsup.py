@@ -23,6 +23,7 @@ import kornia
 import torch
 import torch.nn.functional as F
 
+from fusionnet.densify.threads import map_deterministic
 from fusionnet.features.windows import integral_image, window_means
 
 CLIP = 4.0
@@ -34,6 +35,9 @@ MIN_SPREAD = 0.02
 VOTE_CHUNK = 256
 """Query pixels per distance block of the vote (a block of 256 x bank distances stays in cache:
 about 1.3x faster than 8192 on one core, the same neighbours)."""
+
+VOTE_BLOCK = 8 * VOTE_CHUNK
+"""Query pixels per piece of work handed to a CPU thread."""
 
 FEATURES_VERSION = 2
 """Changes when :func:`pixel_features` gives other values (cached fusion fits are keyed by it);
@@ -170,15 +174,22 @@ class SelfSupervisedDetector:
         return self._bank is not None
 
     def scores(self, feats: torch.Tensor) -> torch.Tensor:
-        """Vote logits ``log((n_free + 1/2) / (n_occupied + 1/2))`` (N,) of features (N, F)."""
+        """Vote logits ``log((n_free + 1/2) / (n_occupied + 1/2))`` (N,) of features (N, F). Blocks of
+        query rows run side by side on the CPU's threads, each on one thread (the same result on
+        any number of threads: :func:`~fusionnet.densify.threads.map_deterministic`)."""
         assert self._bank is not None
         xb, yb, mu, sd = (t.to(feats.device) for t in self._bank)
         q = ((feats.float() - mu) / sd).clamp(-CLIP, CLIP)
-        out = []
-        for s in range(0, q.shape[0], VOTE_CHUNK):
-            d = torch.cdist(q[s : s + VOTE_CHUNK], xb)
-            nf = yb[d.topk(self.k, dim=1, largest=False).indices].sum(1)
-            out.append(torch.log((nf + 0.5) / (self.k - nf + 0.5)))
+
+        def vote(start: int) -> torch.Tensor:
+            out = []
+            for s in range(start, min(start + VOTE_BLOCK, q.shape[0]), VOTE_CHUNK):
+                d = torch.cdist(q[s : s + VOTE_CHUNK], xb)
+                nf = yb[d.topk(self.k, dim=1, largest=False).indices].sum(1)
+                out.append(torch.log((nf + 0.5) / (self.k - nf + 0.5)))
+            return torch.cat(out)
+
+        out = list(map_deterministic(vote, range(0, q.shape[0], VOTE_BLOCK), q.device))
         return torch.cat(out) if out else q.new_zeros(0)
 
     def predict(self, feats: torch.Tensor, floor: torch.Tensor) -> torch.Tensor:

@@ -100,3 +100,39 @@ def test_pool_survives_fork():
         os._exit(0 if ok else 1)
     _, status = os.waitpid(pid, 0)
     assert os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0
+
+
+def test_work_inside_one_thread_still_spreads_over_the_callers_threads():
+    """Inside a one_thread block the pool keeps the caller's thread count (each piece on one thread):
+    the online detector's vote, on the pool, is bit-identical with 1 and 2 threads."""
+    import threading
+
+    from fusionnet.densify.threads import map_deterministic, one_thread, thread_budget
+    from fusionnet.fsd.selfsup import SelfSupervisedDetector
+
+    cpu = torch.device("cpu")
+
+    def inside(n):
+        with one_thread(cpu):
+            with one_thread(cpu):  # nested: still the outermost caller's count
+                names = set(map_deterministic(lambda i: threading.current_thread().name, range(8), cpu))
+                return thread_budget(), torch.get_num_threads(), names
+
+    budget, now, names = _with_threads(2, lambda: inside(2))
+    assert (budget, now) == (2, 1) and all(n.startswith("fusionnet-gp") for n in names)
+    assert _with_threads(1, lambda: inside(1))[0] == 1
+    assert _with_threads(2, thread_budget) == 2  # outside one_thread: the current count
+    g = torch.Generator().manual_seed(0)
+    det = SelfSupervisedDetector()
+    for scale in (1.0, 1.2):
+        det.learn(torch.randn(12, 96, 64, generator=g) * scale, (torch.rand(96, 64, generator=g) < 0.5).to(torch.int8))
+    q = torch.randn(5000, 12, generator=g)
+    one, two = (_with_threads(n, lambda: inside_vote(det, q, cpu)) for n in (1, 2))
+    assert torch.equal(one, two) and one.shape == (5000,)
+
+
+def inside_vote(det, q, cpu):
+    from fusionnet.densify.threads import one_thread
+
+    with one_thread(cpu):
+        return det.scores(q)

@@ -44,6 +44,17 @@ def test_confusion_table_counts_booleans():
         int((~pred & ~gt).sum()),
         int((~pred & gt).sum()),
     )
+    from sklearn.metrics import confusion_matrix  # an independent reference, pooled over two frames
+
+    pred2, gt2 = torch.rand(7, 9, generator=g) < 0.5, torch.rand(7, 9, generator=g) < 0.5
+    t.update(("a",), pred2, gt2)
+    t.update(("b",), pred2[:0], gt2[:0])  # an empty frame: a key with zero counts
+    (ref_tn, ref_fp), (ref_fn, ref_tp) = confusion_matrix(
+        torch.cat((gt, gt2.reshape(-1))).numpy(), torch.cat((pred, pred2.reshape(-1))).numpy(), labels=[False, True]
+    )
+    assert t.counts(("a",)) == (ref_tp, ref_fp, ref_tn, ref_fn) and t.counts(("b",)) == (0, 0, 0, 0)
+    with pytest.raises(ValueError, match="differ"):
+        t.update(("a",), pred2, gt2.T)
 
 
 def test_false_free_counts_hazard_pixels_called_free():
