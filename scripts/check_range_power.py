@@ -56,7 +56,7 @@ def main(argv=None) -> int:
         adaptive = bool(cfg.eval.interval_adaptive)
         rows = evaluate_holdout(inner, {"gp": gp}, 2, 0, a.data, interval_calibration="frame",
                                 interval_range_power=power, interval_reference=adaptive)  # fmt: skip
-        x = [r for r in rows if r["method"] == "depth:gp:xcal" and "error" not in r]
+        x = [r for r in rows if r["densifier"] == "gp" and r["intervals"] == "frame" and "error" not in r]
         p = pooled(x)
         per = [[round(r["cov1"], 3), round(r["cov2"], 3)] for r in x]
         out[str(power)] = {"nll": p["nll"], "cov1": p["cov1"], "cov2": p["cov2"], "per_frame": per}

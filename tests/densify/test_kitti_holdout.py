@@ -61,6 +61,7 @@ def test_cross_frame_intervals(rows):
     assert "depth:nearest:xcal" not in methods  # no variance, no calibrated row
     assert methods.index("depth:gp:xcal") == methods.index("depth:gp") + 1
     xs = [r for r in rows if r["method"] == "depth:gp:xcal"]
+    assert xs and all(r["densifier"] == "gp" and r["intervals"] == "frame" for r in xs)
     base = {r["frame"]: r for r in rows if r["method"] == "depth:gp"}
     assert len(xs) == 3
     for x in xs:

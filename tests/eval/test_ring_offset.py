@@ -121,6 +121,9 @@ def test_fill_rows_score_the_gp_mean_alone(tmp_path):
     by = {r["method"]: r for r in rows}
     # one frame: eval.interval_calibration=auto gives the GP's sector-calibrated row too
     assert set(by) == {"depth:nearest", "depth:gp_kitti", "depth:gp_kitti:scal", "depth:gp_kitti:fill"}
+    # what each row is, as fields (no suffix to parse): the densifier run and where its intervals come from
+    fields = {(r["densifier"], r["intervals"]) for r in rows}
+    assert fields == {("nearest", "model"), ("gp_kitti", "model"), ("gp_kitti", "sector"), ("gp_kitti:fill", "model")}
     f = read_kitti_object_frame(root, "000001")
     f.ring = estimate_rings(f.points, 64, "scan")
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):

@@ -144,11 +144,11 @@ class KernelAblation:
                 interval_range_power=self.range_power,
             )  # fmt: skip
             for v in variants:
-                mine = [r for r in per_frame if r["method"] == f"depth:{v}" and "error" not in r]
+                mine = [r for r in per_frame if r["densifier"] == v and r["intervals"] == "model" and "error" not in r]
                 if mine:
                     k, m, s, n = v.split("/")
                     row = {"dataset": name, "kernel": k, "mean": m, "space": s, "noise": n, **pooled(mine)}
-                    cal = [r for r in per_frame if r["method"] in (f"depth:{v}:xcal", f"depth:{v}:scal")]
+                    cal = [r for r in per_frame if r["densifier"] == v and r["intervals"] in ("frame", "sector")]
                     if cal:
                         p = pooled(cal)
                         row.update(calibration=unit, nll_cal=p["nll"], cov1_cal=p["cov1"], cov2_cal=p["cov2"])

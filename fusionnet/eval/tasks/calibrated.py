@@ -67,7 +67,9 @@ def with_calibrated_rows(rows: list[dict], scored: dict, unit: str, sectors: int
     cross-validation; on one frame the same scene calibrates itself elsewhere, a weaker claim than
     other frames). When every frame has an input-only reference scale, each frame's standardised
     errors are divided by its own before pooling (the fit's ``reference`` is ``inner_q68``): the
-    intervals then follow a frame's difficulty. Methods with fewer than 2 units get no row. ``block``:
+    intervals then follow a frame's difficulty. Each added row's ``intervals`` field says which
+    (``frame`` / ``sector``; the rows scored with the densifier's own variance have ``model``).
+    Methods with fewer than 2 units get no row. ``block``:
     with ``frame``, the units are blocks of that many consecutive frames (consecutive sweeps are
     near-duplicates: leaving one out alone is nearly in-sample)."""
     if isinstance(block, bool) or not isinstance(block, int) or block < 1:
@@ -97,7 +99,7 @@ def with_calibrated_rows(rows: list[dict], scored: dict, unit: str, sectors: int
                 m = own == u
                 for key, val in fits[u].metrics(e[m], v[m].double() * div[k] ** 2).items():
                     cols[key].append((val, int(m.sum())))
-            x = {**row, "method": row["method"] + suffix}
+            x = {**row, "method": row["method"] + suffix, "intervals": unit}
             x.update({key: sum(a * n for a, n in vals) / zs[k].numel() for key, vals in cols.items()})
             if unit == "frame":
                 x.update(dof=fits[k // block].dof, interval_scale=fits[k // block].scale)
@@ -135,7 +137,7 @@ def with_fixed_rows(rows: list[dict], scored: dict, fits: dict[str, StudentTInte
                         "which this protocol does not give (keep-every protocols only)"
                     )
                 d = float(ref)
-            x = {**row, "method": row["method"] + TCAL, **t.metrics(e, v.double() * d**2)}
+            x = {**row, "method": row["method"] + TCAL, "intervals": "file", **t.metrics(e, v.double() * d**2)}
             extra[id(row)] = {**x, "dof": t.dof, "interval_scale": t.scale, "interval_reference": d}
     return [y for r in rows for y in ([r, extra[id(r)]] if id(r) in extra else [r])]
 

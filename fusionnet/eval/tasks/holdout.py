@@ -26,9 +26,6 @@ from fusionnet.densify.contract import Fittable, checked_output, fill_prior
 from fusionnet.eval.tables import SPREAD_COLUMNS, coverage_spread, markdown_table
 from fusionnet.eval.tasks.calibrated import (
     INTERVAL_CALIBRATIONS,
-    SCAL,
-    TCAL,
-    XCAL,
     Scored,
     check_calibration,
     check_range_power,
@@ -194,9 +191,11 @@ def evaluate_holdout(
             except Exception as e:
                 msg = f"{type(e).__name__}: {e}"
                 print(f"{frame.name}: depth:{name} failed ({msg})", flush=True)
-                rows.append({"dataset": dataset, "frame": frame.name, "method": f"depth:{name}", "error": msg})
+                rows.append({"dataset": dataset, "frame": frame.name, "method": f"depth:{name}", "densifier": name,
+                             "intervals": "model", "error": msg})  # fmt: skip
                 continue
-            row = {"dataset": dataset, "frame": frame.name, "method": f"depth:{name}", "protocol": protocol}
+            row = {"dataset": dataset, "frame": frame.name, "method": f"depth:{name}", "densifier": name,
+                   "intervals": "model", "protocol": protocol}  # fmt: skip
             sector = torch.cat(cols) * interval_sectors // frame.grey.shape[-1]
             entry = _score(row, preds, vars_, targets, times, sector, interval_range_power)
             if entry is not None:
@@ -359,7 +358,7 @@ class HoldoutEvaluation:
             md += "\n\n## Per-frame coverage (spread over frames; in_band: share of frames with ±2σ in 0.90-0.98)\n\n"
             md += markdown_table(spread, SPREAD_COLUMNS)
         md += "\n\n## RMSE (m) by range of the held-out return\n\n" + markdown_table(
-            [r for r in rows if not r.get("method", "").endswith((XCAL, SCAL, TCAL))], RANGE_COLUMNS
+            [r for r in rows if r.get("intervals", "model") == "model"], RANGE_COLUMNS
         )
         failed = [r for r in rows if "error" in r]
         if failed:
