@@ -13,7 +13,7 @@ from fusionnet.config import check_number
 from fusionnet.densify.threads import map_deterministic, one_thread
 from fusionnet.eval.context import FrameContext
 from fusionnet.fsd.depth_rules import free_from_depth, free_probability
-from fusionnet.geometry.lidar import VLP16
+from fusionnet.geometry.lidar import blind_spot_range
 from fusionnet.ogm import (
     GridSpec,
     conservative_fusion,
@@ -193,7 +193,8 @@ class UncertaintyFusion(_GridMethod):
 
     Args:
         image_probabilities: use the SVM's calibrated probabilities as log-odds (else its hard grid).
-        blind_range: the LiDAR blind-spot radius (m); default from the VLP-16 at the paper's height.
+        blind_range: the LiDAR blind-spot radius (m); default (None): the VLP-16's at the frame's
+            LiDAR height (2.28 m at the paper's 0.61 m).
     """
 
     needs_detectors = True
@@ -211,7 +212,7 @@ class UncertaintyFusion(_GridMethod):
         super().__init__(resolution, size, obstacle_height, image_source)
         self.image_weight = float(check_number("image_weight", image_weight, low=0, high=1))
         self.image_probabilities = bool(image_probabilities)
-        self.blind_range = VLP16.blind_spot_range() if blind_range is None else float(blind_range)
+        self.blind_range = None if blind_range is None else float(check_number("blind_range", blind_range, low=0))
 
     def masks(self, ctx):
         if not self.has_image_source(ctx):
@@ -221,7 +222,8 @@ class UncertaintyFusion(_GridMethod):
             lo = image_log_odds(1 - self.image_probability(ctx), f.camera, f.extrinsics, f.h_l, self.spec)
         else:
             lo = self.image_grid(ctx)
-        unc = uncertainty_fusion(self.lidar_grid(ctx), lo, self.blind_range, self.spec, self.image_weight)
+        blind = blind_spot_range(f.h_l) if self.blind_range is None else self.blind_range
+        unc = uncertainty_fusion(self.lidar_grid(ctx), lo, blind, self.spec, self.image_weight)
         name = "fusion:uncertainty" + self.suffix
         return {name: self.to_mask(ctx, self.keep(ctx, name, unc.state))}
 

@@ -11,7 +11,8 @@ from fusionnet.eval.context import FrameContext
 from fusionnet.eval.methods import FreeSpaceMethod
 from fusionnet.fsd.fusion_model import FusionModel, depth_logit
 from fusionnet.fsd.online import OnlineFreeSpace, OnlineSources
-from fusionnet.geometry.lidar import VLP16
+from fusionnet.geometry.extrinsics import PAPER_RIG
+from fusionnet.geometry.lidar import blind_spot_range
 from fusionnet.ogm.grid import GridSpec
 from fusionnet.train.fusion import sweeps_between
 
@@ -22,7 +23,8 @@ class OnlineMethod(FreeSpaceMethod):
     Args:
         memory: :class:`fusionnet.ogm.memory.LidarMemory` keyword arguments.
         selfsup: :class:`fusionnet.fsd.selfsup.SelfSupervisedDetector` keyword arguments.
-        blind_range: the blind-spot radius (m); default from the VLP-16 at the paper's height.
+        blind_range: the blind-spot radius (m); default (None): the VLP-16's at the frames' LiDAR
+            height (2.28 m at the paper's 0.61 m).
     """
 
     def __init__(
@@ -41,8 +43,8 @@ class OnlineMethod(FreeSpaceMethod):
         self.labels = (float(check_number("label_free", label_free, high=0)),
                        float(check_number("label_occupied", label_occupied, low=0)),
                        float(check_number("label_confirm", label_confirm, 0, 1, above=True)))  # fmt: skip
-        self.blind_range = VLP16.blind_spot_range() if blind_range is None else float(blind_range)
-        self.make_online(0.61)  # settings checked now, not at the first frame
+        self.blind_range = None if blind_range is None else float(check_number("blind_range", blind_range, low=0))
+        self.make_online(PAPER_RIG["h_l"])  # settings checked now, not at the first frame
 
     def settings(self) -> dict:
         return {
@@ -53,8 +55,13 @@ class OnlineMethod(FreeSpaceMethod):
             "blind_range": self.blind_range,
         }
 
+    def blind_range_at(self, h_l: float) -> float:
+        """The blind-spot radius for a LiDAR ``h_l`` above the floor (``blind_range`` if given)."""
+        return blind_spot_range(h_l) if self.blind_range is None else self.blind_range
+
     def make_online(self, h_l: float) -> OnlineFreeSpace:
-        return OnlineFreeSpace(self.spec, h_l, self.blind_range, self.memory_args, self.selfsup_args, *self.labels)
+        blind = self.blind_range_at(h_l)
+        return OnlineFreeSpace(self.spec, h_l, blind, self.memory_args, self.selfsup_args, *self.labels)
 
     def sources(self, ctx: FrameContext) -> OnlineSources:
         """This frame's online sources (the shared state advanced once per frame)."""

@@ -9,7 +9,7 @@ longitude (positive to the left). In the LiDAR frame (x forward, y left, z up)::
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import torch
 
@@ -119,6 +119,19 @@ class LidarModel:
 VLP16 = LidarModel("VLP-16", tuple(float(e) for e in range(-15, 16, 2)))
 """Velodyne VLP-16: 16 beams, -15..+15 degrees in 2-degree steps (SPEC §1). Rings are ordered by
 elevation here; the sensor's own firing order interleaves them."""
+
+
+def blind_spot_range(h_l: float, lidar: LidarModel = VLP16) -> float:
+    """The floor radius (m) ``lidar``'s lowest beam misses when mounted ``h_l`` above the floor.
+
+    Example:
+        >>> round(blind_spot_range(0.61), 3), round(blind_spot_range(1.22), 3)  # the paper's rig, twice as high
+        (2.277, 4.553)
+    """
+    if not (math.isfinite(float(h_l)) and float(h_l) > 0):
+        raise ValueError(f"the LiDAR height must be a positive number of metres, got {h_l!r}")
+    return replace(lidar, mount_height=float(h_l)).blind_spot_range()
+
 
 HDL32E = LidarModel(
     "HDL-32E",

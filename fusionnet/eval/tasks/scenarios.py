@@ -21,7 +21,7 @@ from fusionnet.eval.report import scenario_markdown
 from fusionnet.eval.scoring import ConfusionTable, CurveTable, FrameHazards, HazardTable
 from fusionnet.eval.tasks.common import Log, write_results
 from fusionnet.eval.tasks.motion import motion_spread
-from fusionnet.geometry.lidar import VLP16
+from fusionnet.geometry.lidar import VLP16, blind_spot_range
 from fusionnet.metrics.depth import depth_errors, uncertainty_metrics
 from fusionnet.train.detectors import Detectors
 from fusionnet.viz.figures import fig9, fig10, fig11
@@ -262,7 +262,7 @@ def write_figures(
     fig9(folder / f"fig9_scenario{scenario}.png", f, dn.depth, dn.variance, name)
     grids = {t: ctx.grids[k] for k, t in FIG10_GRIDS.items() if k in ctx.grids}
     if grids:
-        fig10(folder / f"fig10_scenario{scenario}.png", grids, ctx.grid_spec, VLP16.blind_spot_range())
+        fig10(folder / f"fig10_scenario{scenario}.png", grids, ctx.grid_spec, blind_spot_range(f.h_l))
     panels = {"ground truth": f.gt_free}
     for mname in methods:
         rows = masks.get(mname) or {}
