@@ -48,7 +48,7 @@ def make_frame(name: str) -> tuple[torch.Tensor, torch.Tensor]:
 
     if name == "kitti":
         from fusionnet.config import shared_data_dir
-        from fusionnet.data.kitti import read_kitti_object_frame
+        from fusionnet.data.readers.kitti import read_kitti_object_frame
 
         f = read_kitti_object_frame(shared_data_dir() / "kitti_object_3frames/data/object/training", "000000")
         cam = f.camera.resized(1216, 352)

@@ -18,7 +18,7 @@ from hydra.utils import instantiate
 
 from fusionnet.config import compose_option, resolve_threads, shared_data_dir
 from fusionnet.data.holdout import ring_holdout
-from fusionnet.data.kitti import read_kitti_object_frame
+from fusionnet.data.readers.kitti import read_kitti_object_frame
 from fusionnet.densify.threads import keep_freed_memory
 from fusionnet.geometry import estimate_rings
 

@@ -90,7 +90,7 @@ def scenario_runs(scenarios: list[int], device: str) -> tuple[dict[str, list[flo
 def kitti_runs(repeats: int, device: str) -> dict[str, list[float]]:
     from fusionnet import Pipeline
     from fusionnet.config import shared_data_dir
-    from fusionnet.data.kitti import read_kitti_object_frame
+    from fusionnet.data.readers.kitti import read_kitti_object_frame
 
     f = read_kitti_object_frame(shared_data_dir() / "kitti_object_3frames/data/object/training", "000000")
     pipe = Pipeline(f.camera, f.extrinsics, h_l=1.73, lidar=None, device=device)

@@ -23,7 +23,7 @@ from fusionnet.config import resolve_threads
 n = resolve_threads(sys.argv[1] if sys.argv[1] == "auto" else int(sys.argv[1]))
 torch.set_num_threads(n)
 from fusionnet.config import shared_data_dir
-from fusionnet.data.kitti import read_kitti_object_frame
+from fusionnet.data.readers.kitti import read_kitti_object_frame
 from fusionnet.data.holdout import ring_holdout
 from fusionnet.geometry.lidar import estimate_rings
 from hydra.utils import instantiate

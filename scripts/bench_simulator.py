@@ -22,8 +22,8 @@ sys.path.insert(0, str(ROOT))
 
 
 def main() -> None:
-    from fusionnet.data.scenarios import get_scenario
-    from fusionnet.data.simulator import Rig, Simulator
+    from fusionnet.data.sim.scenarios import get_scenario
+    from fusionnet.data.sim.simulator import Rig, Simulator
     from fusionnet.geometry import EquirectangularCamera
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)

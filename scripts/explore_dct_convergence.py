@@ -25,7 +25,7 @@ import torch
 
 from fusionnet.config import shared_data_dir
 from fusionnet.data.holdout import ring_holdout
-from fusionnet.data.kitti import read_kitti_object_frame
+from fusionnet.data.readers.kitti import read_kitti_object_frame
 from fusionnet.densify.dct_smoothing import _lambda, _transforms, robust_weights, smoothn
 from fusionnet.densify.nearest import nearest_fill
 from fusionnet.geometry import estimate_rings

@@ -12,7 +12,7 @@ from hydra import compose, initialize_config_dir
 from fusionnet.cli.densify import densify_dataset, safe_name
 from fusionnet.config import CONFIG_DIR
 from fusionnet.data.sequence import Sequence
-from fusionnet.data.simulate import simulate_sequence
+from fusionnet.data.sim.simulate import simulate_sequence
 
 
 @pytest.fixture(scope="module")

@@ -5,7 +5,7 @@ defaults:
   - _self_
 name: kitti_object
 reader:
-  _target_: fusionnet.data.kitti.read_kitti_object_frame
+  _target_: fusionnet.data.readers.kitti.read_kitti_object_frame
   root: ${paths.data_dir}/kitti_object_3frames/data/object/training
   frame: "000000"
 frames: ["000000", "000001", "000002"]

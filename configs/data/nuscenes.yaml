@@ -5,7 +5,7 @@ defaults:
   - _self_
 name: nuscenes
 reader:
-  _target_: fusionnet.data.nuscenes.read_nuscenes_sample
+  _target_: fusionnet.data.readers.nuscenes.read_nuscenes_sample
   root: ${paths.data_dir}/nuscenes_1sample
   camera: CAM_FRONT
 frames: [null]

@@ -1,4 +1,4 @@
-# Built-in scenario 6 (SPEC §5), simulated on first use into cache_dir. See fusionnet/data/scenarios.py.
+# Built-in scenario 6 (SPEC §5), simulated on first use into cache_dir. See fusionnet/data/sim/scenarios.py.
 defaults:
   - all
   - _self_

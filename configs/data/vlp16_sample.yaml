@@ -5,7 +5,7 @@ defaults:
   - _self_
 name: vlp16_sample
 reader:
-  _target_: fusionnet.data.vlp16_sample.read_vlp16_sample
+  _target_: fusionnet.data.readers.vlp16_sample.read_vlp16_sample
   root: ${paths.data_dir}/vlp16_camera_1frame
 frames: [null]
 rings: {method: field, n: 16}

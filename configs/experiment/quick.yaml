@@ -1,7 +1,7 @@
 # @package _global_
 # A fast end-to-end run of everything (CI): all six scenarios, all methods, few small frames.
 data:
-  frames: 3            # plus one frame per hazard event (fusionnet.data.hazards)
+  frames: 3            # plus one frame per hazard event (fusionnet.data.sim.hazards)
   width: 256
   height: 128
   head_train_seeds: []

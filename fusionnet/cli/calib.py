@@ -3,7 +3,7 @@
     fusionnet-calib --intrinsics camera_info.yaml --extrinsics lidar_to_cam.txt out=calib.json
     fusionnet-calib --intrinsics ost.yaml --extrinsics tf.yaml --direction camera_to_lidar out=calib.json
 
-Formats: see fusionnet.data.calib_files (ROS camera_info / OpenCV FileStorage / KITTI / JSON
+Formats: see fusionnet.data.readers.calib_files (ROS camera_info / OpenCV FileStorage / KITTI / JSON
 intrinsics; 4x4, 3x4, x y z qx qy qz qw, KITTI or JSON / YAML extrinsics). Prints the camera and
 the camera centre in the LiDAR frame (a quick check of the direction); exits 2 on a bad file.
 """
@@ -15,7 +15,7 @@ import sys
 
 import numpy as np
 
-from fusionnet.data.calib_files import read_extrinsics, read_intrinsics, write_calib_json
+from fusionnet.data.readers.calib_files import read_extrinsics, read_intrinsics, write_calib_json
 
 
 def main(argv: list[str] | None = None) -> int:

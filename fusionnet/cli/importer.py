@@ -1,6 +1,6 @@
 """``fusionnet-import <format> <src> out=<dir>``: convert a recording into the sequence format.
 
-Formats: kitti_object, kitti_raw, nuscenes, vlp16_sample, pcd, rosbag, dgp (see fusionnet.data.importers).
+Formats: kitti_object, kitti_raw, nuscenes, vlp16_sample, pcd, rosbag, dgp (see fusionnet.data.readers.importers).
 Prints what was written and every skipped frame with its reason; exits 1 if nothing could be read.
 """
 
@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from fusionnet.data.importers import FORMATS, import_recording
+from fusionnet.data.readers.importers import FORMATS, import_recording
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -16,7 +16,7 @@ from omegaconf import DictConfig
 from fusionnet.cli.errors import check_command_line, run_reporting_user_errors
 from fusionnet.config import CONFIG_DIR, register_resolvers
 from fusionnet.data.sequence import Sequence
-from fusionnet.data.simulate import simulate_sequence
+from fusionnet.data.sim.simulate import simulate_sequence
 from fusionnet.viz.figures import write_preview
 
 

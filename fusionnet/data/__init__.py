@@ -1,17 +1,18 @@
-"""Data: readers (KITTI, PCD, nuScenes, VLP-16 sample, ROS bags), the scenario simulator, the
-sequence format, hold-out splits, and the Dataset / DataModule."""
+"""Data: the frame and sequence format, sweeps, hold-out splits, frame sources and the Dataset /
+DataModule here; readers of recordings in :mod:`fusionnet.data.readers`; the scenario simulator in
+:mod:`fusionnet.data.sim`."""
 
 from fusionnet.data.datamodule import DensifiedFrames, ScenarioDataModule, SequenceDataset
 from fusionnet.data.frame import Frame, read_image_rgb, rgb_to_grey
 from fusionnet.data.holdout import HoldoutSplit, ring_holdout, ring_leave_one_out
-from fusionnet.data.importers import FORMATS, ImportReport, import_recording, read_kitti_raw_frame
-from fusionnet.data.kitti import read_kitti_calib, read_kitti_object_frame, read_velodyne_bin
-from fusionnet.data.nuscenes import read_nuscenes_lidar, read_nuscenes_sample
-from fusionnet.data.pcd import read_pcd, write_pcd
-from fusionnet.data.scenarios import SCENARIOS, Scenario, get_scenario
+from fusionnet.data.readers.importers import FORMATS, ImportReport, import_recording, read_kitti_raw_frame
+from fusionnet.data.readers.kitti import read_kitti_calib, read_kitti_object_frame, read_velodyne_bin
+from fusionnet.data.readers.nuscenes import read_nuscenes_lidar, read_nuscenes_sample
+from fusionnet.data.readers.pcd import read_pcd, write_pcd
+from fusionnet.data.readers.vlp16_sample import read_vlp16_sample
 from fusionnet.data.sequence import Sequence, SequenceWriter
-from fusionnet.data.simulator import Rig, Simulator, compensate_motion
-from fusionnet.data.vlp16_sample import read_vlp16_sample
+from fusionnet.data.sim.scenarios import SCENARIOS, Scenario, get_scenario
+from fusionnet.data.sim.simulator import Rig, Simulator, compensate_motion
 
 __all__ = [
     "FORMATS",

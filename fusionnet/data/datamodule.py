@@ -16,9 +16,9 @@ from torch.utils.data import DataLoader, Dataset
 from tqdm import tqdm
 
 from fusionnet.data.frame import Frame
-from fusionnet.data.scenarios import SCENARIOS
 from fusionnet.data.sequence import Sequence
-from fusionnet.data.simulate import SCENE_VERSION, simulate_sequence
+from fusionnet.data.sim.scenarios import SCENARIOS
+from fusionnet.data.sim.simulate import SCENE_VERSION, simulate_sequence
 from fusionnet.data.sweeps import render_history, sequence_sweeps
 from fusionnet.geometry.extrinsics import PAPER_RIG
 

@@ -7,7 +7,7 @@ A sequence is a folder::
     lidar/000000.npz      the sweep: d, beta, gamma (LiDAR polar, SPEC §1), intensity, ring, t
                           (firing time), optionally label; or xyz for recordings without polar data
     gt/000000.npz         optional ground truth: range (camera range per pixel, 0 = none),
-                          label (semantic ids, fusionnet.data.scene.LABELS), free (bool)
+                          label (semantic ids, fusionnet.data.sim.scene.LABELS), free (bool)
 
 Poses are 4x4 world-from-LiDAR matrices at the sweep time (``pose``) and at the camera frame
 time (``camera_pose``).
@@ -24,9 +24,9 @@ import numpy as np
 import torch
 
 from fusionnet.data.budget import cloud_bytes, image_bytes, load_npz
-from fusionnet.data.cloud import json_matrix, malformed, read_json
 from fusionnet.data.frame import Frame, read_image_rgb
 from fusionnet.data.partials import PROGRESS, STALE, _alive, remove_stale
+from fusionnet.data.readers.cloud import json_matrix, malformed, read_json
 from fusionnet.geometry.camera import CameraModel
 from fusionnet.geometry.equirectangular import EquirectangularCamera
 from fusionnet.geometry.extrinsics import Extrinsics

@@ -74,8 +74,8 @@ class RecordingSource(FrameSource):
     called once per entry of ``frames`` as ``reader(frame=<entry>)`` (``None``: the reader's default).
 
     Example:
-        >>> src = RecordingSource(reader={"_target_": "fusionnet.data.kitti.read_kitti_object_frame", "root": "x"},
-        ...                       frames=["000000"])
+        >>> reader = {"_target_": "fusionnet.data.readers.kitti.read_kitti_object_frame", "root": "x"}
+        >>> src = RecordingSource(reader=reader, frames=["000000"])
         >>> [name for name, _ in src.items()]
         [None]
     """

@@ -22,10 +22,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from fusionnet.data.cloud import json_matrix, read_json
-from fusionnet.data.scenarios import get_scenario
+from fusionnet.data.readers.cloud import json_matrix, read_json
 from fusionnet.data.sequence import Sequence, _lidar_from_npz, remove_stale
-from fusionnet.data.simulator import Rig, Simulator
+from fusionnet.data.sim.scenarios import get_scenario
+from fusionnet.data.sim.simulator import Rig, Simulator
 
 FORMAT = "fusionnet-sweeps"
 

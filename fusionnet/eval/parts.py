@@ -15,7 +15,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from fusionnet.config import build, compose_option, densifier_config, hydra_choice
-from fusionnet.data.simulate import SCENE_VERSION
+from fusionnet.data.sim.simulate import SCENE_VERSION
 from fusionnet.densify.cache import DensifiedCache, run_densifier
 from fusionnet.eval.online_methods import ProbabilisticFusion
 from fusionnet.eval.tasks.common import Log

@@ -77,7 +77,7 @@ class PinholeCamera(CameraModel):
             if not torch.allclose(K[:, 3], torch.zeros(3, dtype=K.dtype)):
                 raise ValueError(
                     "a 3x4 projection matrix with a translation column is not an intrinsic "
-                    "matrix; split it with fusionnet.data.kitti (or K^-1 P[:, 3])"
+                    "matrix; split it with fusionnet.data.readers.kitti (or K^-1 P[:, 3])"
                 )
             K = K[:, :3]
         if K.shape != (3, 3):

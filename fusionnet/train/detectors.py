@@ -20,8 +20,8 @@ from omegaconf import DictConfig, OmegaConf
 
 import fusionnet
 from fusionnet.config import compose_option
-from fusionnet.data.scenarios import SCENARIOS
-from fusionnet.data.simulate import SCENE_VERSION
+from fusionnet.data.sim.scenarios import SCENARIOS
+from fusionnet.data.sim.simulate import SCENE_VERSION
 from fusionnet.fsd.svm import HOGSVMDetector
 from fusionnet.train.heads import head_densifier, load_head, train_head
 from fusionnet.train.svm import train_svm

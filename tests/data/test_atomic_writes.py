@@ -13,9 +13,9 @@ import pytest
 import torch
 
 from fusionnet.data.frame import Frame
-from fusionnet.data.importers import write_frames
+from fusionnet.data.readers.importers import write_frames
 from fusionnet.data.sequence import Sequence
-from fusionnet.data.simulate import simulate_sequence
+from fusionnet.data.sim.simulate import simulate_sequence
 from fusionnet.geometry import EquirectangularCamera, Extrinsics
 
 
@@ -83,7 +83,7 @@ def _kitti_links(src, root, n):
 
 @pytest.mark.parametrize("previous", [False, True])
 def test_sigkill_during_import_leaves_old_output_or_nothing(tmp_path, previous):
-    from fusionnet.data.importers import import_recording
+    from fusionnet.data.readers.importers import import_recording
     from tests.conftest import KITTI_ROOT, need
 
     root = need(KITTI_ROOT)

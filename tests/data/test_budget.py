@@ -16,8 +16,8 @@ import pytest
 
 from fusionnet.data.budget import check_image_bytes, image_size, load_npz, npz_headers
 from fusionnet.data.frame import read_image_rgb
-from fusionnet.data.kitti import read_kitti_calib
-from fusionnet.data.pcd import read_pcd
+from fusionnet.data.readers.kitti import read_kitti_calib
+from fusionnet.data.readers.pcd import read_pcd
 from fusionnet.data.sequence import Sequence
 from fusionnet.fsd.svm import HOGSVMDetector
 
@@ -130,7 +130,7 @@ def test_non_utf8_calibration_names_the_file(tmp_path):
 
 
 def test_ground_truth_of_strings_is_refused(tmp_path):
-    from fusionnet.data.simulate import simulate_sequence
+    from fusionnet.data.sim.simulate import simulate_sequence
 
     seq = simulate_sequence(1, tmp_path / "s", frames=1, width=32, height=16, progress=False)
     gt = seq / "gt" / "000000.npz"
@@ -145,7 +145,7 @@ HOSTILE = textwrap.dedent(
     import fusionnet.data, fusionnet.fsd.svm, fusionnet.densify  # the bare import
     from fusionnet.data.sequence import _lidar_from_npz
     from fusionnet.data.frame import read_image_rgb
-    from fusionnet.data.pcd import read_pcd
+    from fusionnet.data.readers.pcd import read_pcd
     from fusionnet.fsd.svm import HOGSVMDetector
     base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     readers = {".npz": _lidar_from_npz, ".png": read_image_rgb, ".jpg": read_image_rgb, ".pcd": read_pcd}
@@ -194,7 +194,7 @@ def test_densify_records_what_wrote_each_file(tmp_path):
 
     from fusionnet.cli.densify import densify_dataset, provenance
     from fusionnet.config import CONFIG_DIR
-    from fusionnet.data.simulate import simulate_sequence
+    from fusionnet.data.sim.simulate import simulate_sequence
 
     seq = simulate_sequence(4, tmp_path / "s", frames=2, width=64, height=32, progress=False)
 
@@ -266,7 +266,7 @@ def test_stale_temporaries_of_killed_runs_are_removed(tmp_path):
 )
 def test_singular_or_non_rigid_kitti_calibration_names_the_file(tmp_path, key, value, message):
     from fusionnet.config import shared_data_dir
-    from fusionnet.data.kitti import kitti_camera_and_extrinsics
+    from fusionnet.data.readers.kitti import kitti_camera_and_extrinsics
 
     src = shared_data_dir() / "kitti_object_3frames/data/object/training/calib/000000.txt"
     if not src.is_file():
@@ -278,7 +278,7 @@ def test_singular_or_non_rigid_kitti_calibration_names_the_file(tmp_path, key, v
 
 
 def test_per_frame_camera_errors_name_the_manifest(tmp_path):
-    from fusionnet.data.simulate import simulate_sequence
+    from fusionnet.data.sim.simulate import simulate_sequence
 
     seq = simulate_sequence(1, tmp_path / "s", frames=1, width=32, height=16, progress=False)
     m = json.loads((seq / "manifest.json").read_text())

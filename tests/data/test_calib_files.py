@@ -13,8 +13,8 @@ import yaml
 from scipy.spatial.transform import Rotation
 
 from fusionnet.cli.calib import main as calib_main
-from fusionnet.data.calib_files import read_extrinsics, read_intrinsics, write_calib_json
-from fusionnet.data.cloud import camera_from_calib
+from fusionnet.data.readers.calib_files import read_extrinsics, read_intrinsics, write_calib_json
+from fusionnet.data.readers.cloud import camera_from_calib
 
 K = np.array([[612.5, 0.0, 330.2], [0.0, 610.1, 241.7], [0.0, 0.0, 1.0]])
 D = np.array([-0.21, 0.05, 0.001, -0.0005, 0.0])

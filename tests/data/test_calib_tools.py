@@ -13,9 +13,9 @@ import torch
 
 from fusionnet.cli.calib import main as calib_main
 from fusionnet.config import shared_data_dir
-from fusionnet.data.calib_files import read_extrinsics, read_intrinsics
-from fusionnet.data.cloud import camera_from_calib
-from fusionnet.data.kitti import read_kitti_calib, read_kitti_object_frame
+from fusionnet.data.readers.calib_files import read_extrinsics, read_intrinsics
+from fusionnet.data.readers.cloud import camera_from_calib
+from fusionnet.data.readers.kitti import read_kitti_calib, read_kitti_object_frame
 
 K = np.array([[721.5, 0.0, 609.6], [0.0, 721.5, 172.9], [0.0, 0.0, 1.0]])
 DIST = [-0.12, 0.03, 0.001, -0.0005, 0.0]

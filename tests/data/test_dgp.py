@@ -10,10 +10,10 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-from fusionnet.data.cloud import quaternion_matrix
-from fusionnet.data.dgp import read_dgp_scene
-from fusionnet.data.importers import import_recording
-from fusionnet.data.kitti import read_kitti_object_frame
+from fusionnet.data.readers.cloud import quaternion_matrix
+from fusionnet.data.readers.dgp import read_dgp_scene
+from fusionnet.data.readers.importers import import_recording
+from fusionnet.data.readers.kitti import read_kitti_object_frame
 from fusionnet.data.sequence import Sequence
 from fusionnet.geometry import estimate_rings, project_to_depth_map
 from fusionnet.geometry.projection import project_points

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 import torch
 
-from fusionnet.data.hazards import LOW_KINDS
-from fusionnet.data.scenarios import get_scenario
-from fusionnet.data.scene import LABELS
-from fusionnet.data.simulate import select_sweeps
-from fusionnet.data.simulator import Rig, Simulator
+from fusionnet.data.sim.hazards import LOW_KINDS
+from fusionnet.data.sim.scenarios import get_scenario
+from fusionnet.data.sim.scene import LABELS
+from fusionnet.data.sim.simulate import select_sweeps
+from fusionnet.data.sim.simulator import Rig, Simulator
 from fusionnet.geometry import EquirectangularCamera
 
 

@@ -1,7 +1,7 @@
 import torch
 
 from fusionnet.data.holdout import ring_holdout, ring_leave_one_out
-from fusionnet.data.vlp16_sample import read_vlp16_sample
+from fusionnet.data.readers.vlp16_sample import read_vlp16_sample
 from fusionnet.geometry import project_to_depth_map
 from tests.conftest import VLP16_ROOT, need
 

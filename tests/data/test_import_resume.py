@@ -10,7 +10,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from fusionnet.data.importers import write_frames
+from fusionnet.data.readers.importers import write_frames
 from fusionnet.data.sequence import Sequence
 
 MAKE = textwrap.dedent(
@@ -32,7 +32,7 @@ MAKE = textwrap.dedent(
 KILLED = MAKE + textwrap.dedent(
     """
     import os, signal, sys
-    from fusionnet.data.importers import write_frames
+    from fusionnet.data.readers.importers import write_frames
 
     def load(name):
         if name == "3":

@@ -6,9 +6,9 @@ import pytest
 import torch
 
 from fusionnet.cli.importer import main as import_main
-from fusionnet.data.importers import import_recording, read_kitti_raw_frame
-from fusionnet.data.kitti import read_kitti_object_frame
-from fusionnet.data.pcd import write_pcd
+from fusionnet.data.readers.importers import import_recording, read_kitti_raw_frame
+from fusionnet.data.readers.kitti import read_kitti_object_frame
+from fusionnet.data.readers.pcd import write_pcd
 from fusionnet.data.sequence import Sequence
 from fusionnet.geometry import project_to_depth_map
 from tests.conftest import KITTI_ROOT, NUSC_ROOT, VLP16_ROOT, need
@@ -40,7 +40,7 @@ def test_nuscenes_and_vlp16_import(tmp_path):
     rep = import_recording("nuscenes", need(NUSC_ROOT), tmp_path / "n")
     assert len(rep.written) == 6 and not rep.skipped
     seq = Sequence(tmp_path / "n")
-    from fusionnet.data.nuscenes import read_nuscenes_sample
+    from fusionnet.data.readers.nuscenes import read_nuscenes_sample
 
     assert len(seq) == 6 and len({seq.camera_of(i).K[0, 0].item() for i in range(6)}) > 1
     for i, cam in enumerate(rep.written):  # each frame keeps its own camera's calibration

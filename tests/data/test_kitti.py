@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 import torch
 
-from fusionnet.data.kitti import read_kitti_calib, read_kitti_object_frame, read_velodyne_bin
+from fusionnet.data.readers.kitti import read_kitti_calib, read_kitti_object_frame, read_velodyne_bin
 from fusionnet.geometry import project_points, project_to_depth_map
 from tests.conftest import KITTI_ROOT, need
 

@@ -15,10 +15,10 @@ import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from fusionnet.data.cloud import camera_from_calib
-from fusionnet.data.kitti import kitti_camera_and_extrinsics, read_kitti_calib, read_velodyne_bin
-from fusionnet.data.nuscenes import read_nuscenes_sample
-from fusionnet.data.pcd import read_pcd, write_pcd
+from fusionnet.data.readers.cloud import camera_from_calib
+from fusionnet.data.readers.kitti import kitti_camera_and_extrinsics, read_kitti_calib, read_velodyne_bin
+from fusionnet.data.readers.nuscenes import read_nuscenes_sample
+from fusionnet.data.readers.pcd import read_pcd, write_pcd
 from fusionnet.data.sequence import Sequence, SequenceWriter
 from fusionnet.geometry.equirectangular import EquirectangularCamera
 from fusionnet.geometry.extrinsics import Extrinsics
@@ -272,7 +272,7 @@ def test_projection_properties(pts, q, t, pinhole):
 def test_any_ros_message_converts_or_is_refused(fields, step, w, h, nbytes, enc):
     from types import SimpleNamespace as NS
 
-    from fusionnet.data.rosbag import cloud_to_arrays, image_to_rgb
+    from fusionnet.data.readers.rosbag import cloud_to_arrays, image_to_rgb
 
     data = np.random.default_rng(nbytes).integers(0, 256, nbytes, dtype=np.uint8)
     pf = [NS(name=n, offset=o, datatype=t) for n, o, t in fields]
@@ -312,7 +312,7 @@ def dgp_root(tmp_path_factory):
 @CASES
 @given(data=st.data(), which=st.booleans())
 def test_any_dgp_scene_or_calibration_reads_or_names_the_file(dgp_root, data, which):
-    from fusionnet.data.dgp import read_dgp_scene
+    from fusionnet.data.readers.dgp import read_dgp_scene
 
     root, scene, calib = dgp_root
     s, c = (data.draw(mutated(scene)), calib) if which else (scene, data.draw(mutated(calib)))
@@ -328,7 +328,7 @@ def test_any_dgp_scene_or_calibration_reads_or_names_the_file(dgp_root, data, wh
 
 def test_the_unmutated_inputs_load(sequence_root, nuscenes_root, dgp_root):
     """The properties above are not vacuous: every fixture loads before it is damaged."""
-    from fusionnet.data.dgp import read_dgp_scene
+    from fusionnet.data.readers.dgp import read_dgp_scene
 
     seq = Sequence(sequence_root)
     assert len(seq) == 2 and seq.load(1).points.shape == (30, 3)

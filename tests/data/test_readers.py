@@ -3,9 +3,9 @@ import json
 import numpy as np
 import pytest
 
-from fusionnet.data.nuscenes import read_nuscenes_sample
-from fusionnet.data.pcd import lzf_decompress, read_pcd, write_pcd
-from fusionnet.data.vlp16_sample import read_vlp16_sample
+from fusionnet.data.readers.nuscenes import read_nuscenes_sample
+from fusionnet.data.readers.pcd import lzf_decompress, read_pcd, write_pcd
+from fusionnet.data.readers.vlp16_sample import read_vlp16_sample
 from fusionnet.geometry import project_points
 from tests.conftest import NUSC_ROOT, VLP16_ROOT, need
 
@@ -118,7 +118,7 @@ def test_pcd_lying_sizes_are_refused_before_allocating(tmp_path):
     import struct
     import time
 
-    from fusionnet.data.pcd import read_pcd
+    from fusionnet.data.readers.pcd import read_pcd
 
     head = b"VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1000\nHEIGHT 1\nPOINTS 1000\n"
     cases = {
@@ -138,7 +138,7 @@ def test_hostile_sequences_and_geometry_are_clear_errors(tmp_path):
     import torch
 
     from fusionnet.data.sequence import Sequence
-    from fusionnet.data.simulate import simulate_sequence
+    from fusionnet.data.sim.simulate import simulate_sequence
     from fusionnet.geometry import Extrinsics, estimate_rings
 
     mirror = torch.eye(4, dtype=torch.float64)

@@ -10,10 +10,10 @@ import pytest
 import torch
 
 from fusionnet.cli.importer import main as import_main
-from fusionnet.data.importers import import_recording
-from fusionnet.data.kitti import read_kitti_object_frame, write_velodyne_bin
+from fusionnet.data.readers.importers import import_recording
+from fusionnet.data.readers.kitti import read_kitti_object_frame, write_velodyne_bin
+from fusionnet.data.readers.vlp16_sample import read_vlp16_sample
 from fusionnet.data.sequence import Sequence
-from fusionnet.data.vlp16_sample import read_vlp16_sample
 from fusionnet.geometry import estimate_rings
 from fusionnet.geometry.projection import project_points
 from tests.conftest import KITTI_ROOT, VLP16_ROOT, need

@@ -6,7 +6,7 @@ import torch
 
 rosbags = pytest.importorskip("rosbags")
 
-from fusionnet.data.importers import import_recording  # noqa: E402
+from fusionnet.data.readers.importers import import_recording  # noqa: E402
 from fusionnet.data.sequence import Sequence  # noqa: E402
 
 

@@ -9,11 +9,11 @@ import torch.nn.functional as F
 
 from fusionnet.data.datamodule import SequenceDataset
 from fusionnet.data.frame import read_image_rgb
-from fusionnet.data.scenarios import get_scenario
-from fusionnet.data.scene import LABELS, Box, Material, Scene, Sphere, cast_rays
 from fusionnet.data.sequence import Sequence
-from fusionnet.data.simulate import simulate_sequence
-from fusionnet.data.simulator import Rig, Simulator
+from fusionnet.data.sim.scenarios import get_scenario
+from fusionnet.data.sim.scene import LABELS, Box, Material, Scene, Sphere, cast_rays
+from fusionnet.data.sim.simulate import simulate_sequence
+from fusionnet.data.sim.simulator import Rig, Simulator
 from fusionnet.geometry import VLP16, EquirectangularCamera, project_points
 from fusionnet.viz.figures import write_preview
 

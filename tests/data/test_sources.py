@@ -7,7 +7,7 @@ from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 
 from fusionnet.config import CONFIG_DIR
-from fusionnet.data.kitti import read_kitti_object_frame
+from fusionnet.data.readers.kitti import read_kitti_object_frame
 from fusionnet.data.sources import RecordingSource, Rings, ScenarioSource, SequenceSource, holdout_frames
 from tests.conftest import KITTI_ROOT, need
 
@@ -42,7 +42,10 @@ def test_every_data_config_names_a_source():
     [
         ({"reader": {"root": "x"}, "frames": ["a"]}, "needs a _target_"),
         ({"reader": {"_target_": "fusionnet.no_such.reader"}, "frames": ["a"]}, "is not a function"),
-        ({"reader": {"_target_": "fusionnet.data.kitti.read_kitti_object_frame"}, "frames": []}, "frames is empty"),
+        (
+            {"reader": {"_target_": "fusionnet.data.readers.kitti.read_kitti_object_frame"}, "frames": []},
+            "frames is empty",
+        ),
         ({"reader": print, "frames": [1], "rings": {"method": "guess"}}, "data.rings.method"),
         ({"reader": print, "frames": [1], "rings": {"n": 0}}, "data.rings.n"),
         ({"reader": print, "frames": [1], "rings": {"beams": 4}}, "unknown keys"),

@@ -8,7 +8,7 @@ from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 
 from fusionnet.config import CONFIG_DIR
-from fusionnet.data.kitti import read_kitti_object_frame
+from fusionnet.data.readers.kitti import read_kitti_object_frame
 from fusionnet.eval.tasks.holdout import evaluate_holdout
 from fusionnet.geometry import estimate_rings
 from tests.conftest import KITTI_ROOT, need

@@ -263,7 +263,7 @@ def test_cross_covariance_blocks_give_the_chunk_result(monkeypatch):
 def test_leave_one_out_splits_read_only_the_sub_sensor():
     """Each inner split holds out one ring of ``ring % 2 == 0`` from the others of that sub-sensor
     (rows merged x2); the other rings never reach a split (moving them changes nothing)."""
-    from fusionnet.data.vlp16_sample import read_vlp16_sample
+    from fusionnet.data.readers.vlp16_sample import read_vlp16_sample
     from fusionnet.densify.calibration import leave_one_out_splits, merge_rows
     from fusionnet.geometry.projection import project_to_depth_map
     from tests.conftest import VLP16_ROOT, need

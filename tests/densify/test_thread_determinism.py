@@ -12,7 +12,7 @@ from hydra.utils import instantiate
 
 from fusionnet.config import compose_option, group_options
 from fusionnet.data.holdout import ring_holdout
-from fusionnet.data.kitti import read_kitti_object_frame
+from fusionnet.data.readers.kitti import read_kitti_object_frame
 from fusionnet.densify.cp_completion import CPDensifier
 from fusionnet.geometry import estimate_rings
 from tests.conftest import KITTI_ROOT, need
@@ -56,7 +56,7 @@ def test_cp_on_the_frame_that_differed():
 def test_gp_on_a_dense_low_noise_scenario_frame(tmp_path, name):
     # the scenarios' dense returns make ill-conditioned patch solves: threaded products differed by 5 mm
     from fusionnet.data.sequence import Sequence
-    from fusionnet.data.simulate import simulate_sequence
+    from fusionnet.data.sim.simulate import simulate_sequence
 
     simulate_sequence(5, tmp_path / "s", frames=1, width=256, height=128, progress=False)
     f = Sequence(tmp_path / "s").load(0)

@@ -114,7 +114,7 @@ def test_a_densifier_node_without_a_name_is_a_clear_error(tmp_path):
 
 
 def test_imported_sequence_holdout_and_figure(tmp_path):
-    from fusionnet.data.importers import import_recording
+    from fusionnet.data.readers.importers import import_recording
     from tests.conftest import VLP16_ROOT, need
 
     import_recording("vlp16_sample", need(VLP16_ROOT), tmp_path / "seq")

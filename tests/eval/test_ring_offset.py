@@ -7,7 +7,7 @@ from hydra import compose, initialize_config_dir
 
 from fusionnet.config import CONFIG_DIR
 from fusionnet.data.holdout import ring_holdout
-from fusionnet.data.kitti import read_kitti_object_frame
+from fusionnet.data.readers.kitti import read_kitti_object_frame
 from fusionnet.eval.tasks.common import Log
 from fusionnet.geometry import estimate_rings
 from tests.conftest import KITTI_ROOT, need
@@ -137,7 +137,7 @@ def test_loo_rings_score_only_those_rings(tmp_path):
     """``data.loo_rings`` through the task: the scored returns are those of the listed rings' splits;
     on the keep-every protocol it is a clear error."""
     from fusionnet.data.holdout import ring_leave_one_out
-    from fusionnet.data.vlp16_sample import read_vlp16_sample
+    from fusionnet.data.readers.vlp16_sample import read_vlp16_sample
     from tests.conftest import VLP16_ROOT
 
     f = read_vlp16_sample(need(VLP16_ROOT))

@@ -48,7 +48,7 @@ def test_vlp16_table_and_blind_spot():
 
 
 def test_estimate_rings_matches_recorded_ring_field():
-    from fusionnet.data.vlp16_sample import read_vlp16_sample
+    from fusionnet.data.readers.vlp16_sample import read_vlp16_sample
 
     f = read_vlp16_sample(need(VLP16_ROOT))
     est = estimate_rings(f.points, 16)

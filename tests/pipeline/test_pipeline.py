@@ -10,7 +10,7 @@ from hydra.utils import instantiate
 from fusionnet import Pipeline
 from fusionnet.config import CONFIG_DIR, PROJECT_ROOT
 from fusionnet.data.sequence import Sequence
-from fusionnet.data.simulate import simulate_sequence
+from fusionnet.data.sim.simulate import simulate_sequence
 from fusionnet.data.sweeps import render_history, sequence_sweeps
 from fusionnet.eval.context import FrameContext, SequenceState
 from fusionnet.eval.online_methods import ProbabilisticFusion

@@ -6,7 +6,7 @@ import re
 import pytest
 
 from fusionnet.config import PROJECT_ROOT, shared_data_dir
-from fusionnet.data.simulate import simulate_sequence
+from fusionnet.data.sim.simulate import simulate_sequence
 from fusionnet.data.sweeps import render_history
 
 

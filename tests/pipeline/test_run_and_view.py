@@ -11,7 +11,7 @@ import pytest
 
 from fusionnet.cli.run import main as run_main
 from fusionnet.config import shared_data_dir
-from fusionnet.data.simulate import simulate_sequence
+from fusionnet.data.sim.simulate import simulate_sequence
 from fusionnet.data.sweeps import render_history
 
 BIN = os.path.dirname(sys.executable)

@@ -126,6 +126,12 @@ def _reference(module, frame: Frame, keep_every: int, offset: int, range_power: 
         return None
 
 
+def _row(dataset: str, frame: str, densifier: str, **extra) -> dict:
+    """A hold-out row: what it is as fields (its densifier, intervals from the model) and ``extra``."""
+    return {"dataset": dataset, "frame": frame, "method": f"depth:{densifier}", "densifier": densifier,
+            "intervals": "model", **extra}  # fmt: skip
+
+
 def evaluate_holdout(
     frames: Iterable[Frame],
     densifiers: dict[str, nn.Module],
@@ -191,11 +197,9 @@ def evaluate_holdout(
             except Exception as e:
                 msg = f"{type(e).__name__}: {e}"
                 print(f"{frame.name}: depth:{name} failed ({msg})", flush=True)
-                rows.append({"dataset": dataset, "frame": frame.name, "method": f"depth:{name}", "densifier": name,
-                             "intervals": "model", "error": msg})  # fmt: skip
+                rows.append(_row(dataset, frame.name, name, error=msg))
                 continue
-            row = {"dataset": dataset, "frame": frame.name, "method": f"depth:{name}", "densifier": name,
-                   "intervals": "model", "protocol": protocol}  # fmt: skip
+            row = _row(dataset, frame.name, name, protocol=protocol)
             sector = torch.cat(cols) * interval_sectors // frame.grey.shape[-1]
             entry = _score(row, preds, vars_, targets, times, sector, interval_range_power)
             if entry is not None:

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import torch
 
-from fusionnet.data.scenarios import get_scenario
-from fusionnet.data.scene import LABELS
-from fusionnet.data.simulator import LIDAR_HZ, Simulator
+from fusionnet.data.sim.scenarios import get_scenario
+from fusionnet.data.sim.scene import LABELS
+from fusionnet.data.sim.simulator import LIDAR_HZ, Simulator
 from fusionnet.ogm.accumulate import accumulate_sweeps, spread
 
 

@@ -12,7 +12,7 @@ import torch
 from tqdm import tqdm
 
 from fusionnet.config import check_number
-from fusionnet.data.scenarios import SCENARIOS
+from fusionnet.data.sim.scenarios import SCENARIOS
 from fusionnet.densify.cache import DensifiedCache
 from fusionnet.eval.context import FrameContext, SequenceState
 from fusionnet.eval.online_methods import OnlineMethod, ProbabilisticFusion

@@ -6,7 +6,7 @@ Formats: ``kitti_object`` (a split folder with image_2/, velodyne/, calib/), ``k
 a frame with its own calibration), ``vlp16_sample``, and ``pcd`` (a folder of ``<stem>.pcd`` +
 ``<stem>.png|jpg`` pairs with a ``calib.json``: ``K``, ``width``, ``height``, ``lidar_to_camera`` 4x4,
 optional ``dist``), ``rosbag`` (ROS 1 / ROS 2 bag with PointCloud2 + Image topics and a
-calib.json), ``dgp`` (a TRI DGP scene folder or its ``scene_*.json``; see fusionnet.data.dgp).
+calib.json), ``dgp`` (a TRI DGP scene folder or its ``scene_*.json``; see fusionnet.data.readers.dgp).
 Frames that fail to read are skipped and listed (file and reason), never silently. The layouts are
 documented in README.md ("Importing recordings").
 """
@@ -23,21 +23,21 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from fusionnet.data.cloud import camera_from_calib, cloud_from_fields, read_json
-from fusionnet.data.dgp import read_dgp_scene
 from fusionnet.data.frame import Frame, read_image_rgb
-from fusionnet.data.kitti import (
+from fusionnet.data.readers.cloud import camera_from_calib, cloud_from_fields, read_json
+from fusionnet.data.readers.dgp import read_dgp_scene
+from fusionnet.data.readers.kitti import (
     kitti_camera_and_extrinsics,
     read_kitti_calib,
     read_kitti_object_frame,
     read_velodyne_bin,
 )
-from fusionnet.data.nuscenes import load_nuscenes_info, nuscenes_cameras, read_nuscenes_sample
-from fusionnet.data.pcd import read_pcd
-from fusionnet.data.rosbag import read_rosbag
+from fusionnet.data.readers.nuscenes import load_nuscenes_info, nuscenes_cameras, read_nuscenes_sample
+from fusionnet.data.readers.pcd import read_pcd
+from fusionnet.data.readers.rosbag import read_rosbag
+from fusionnet.data.readers.vlp16_sample import read_vlp16_sample
 from fusionnet.data.sequence import SequenceWriter, camera_from_dict
 from fusionnet.data.sources import rings_of
-from fusionnet.data.vlp16_sample import read_vlp16_sample
 from fusionnet.geometry.extrinsics import Extrinsics
 
 

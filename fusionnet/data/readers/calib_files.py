@@ -35,8 +35,8 @@ import cv2
 import numpy as np
 import yaml
 
-from fusionnet.data.cloud import camera_from_calib, json_matrix, quaternion_matrix
-from fusionnet.data.kitti import read_kitti_calib
+from fusionnet.data.readers.cloud import camera_from_calib, json_matrix, quaternion_matrix
+from fusionnet.data.readers.kitti import read_kitti_calib
 
 
 def _load_mapping(path: Path) -> dict | None:

@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from fusionnet.data.scenarios import get_scenario
 from fusionnet.data.sequence import SequenceWriter
-from fusionnet.data.simulator import CAMERA_FPS, LIDAR_HZ, Rig, Simulator
+from fusionnet.data.sim.scenarios import get_scenario
+from fusionnet.data.sim.simulator import CAMERA_FPS, LIDAR_HZ, Rig, Simulator
 from fusionnet.geometry.equirectangular import EquirectangularCamera
 
 SCENE_VERSION = 2

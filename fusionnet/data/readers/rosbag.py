@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fusionnet.data.cloud import camera_from_calib, cloud_from_fields
 from fusionnet.data.frame import Frame
+from fusionnet.data.readers.cloud import camera_from_calib, cloud_from_fields
 
 # sensor_msgs/PointField datatypes
 _PF = {1: "i1", 2: "u1", 3: "<i2", 4: "<u2", 5: "<i4", 6: "<u4", 7: "<f4", 8: "<f8"}

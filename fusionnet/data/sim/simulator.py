@@ -17,9 +17,9 @@ import numpy as np
 import torch
 
 from fusionnet.data.frame import rgb_to_grey
-from fusionnet.data.scenarios import Scenario
-from fusionnet.data.scene import LABELS, TEXTURES, Scene, cast_rays, primitive_instances, primitive_tables
-from fusionnet.data.textures import hash01, texture_value
+from fusionnet.data.sim.scenarios import Scenario
+from fusionnet.data.sim.scene import LABELS, TEXTURES, Scene, cast_rays, primitive_instances, primitive_tables
+from fusionnet.data.sim.textures import hash01, texture_value
 from fusionnet.geometry.equirectangular import EquirectangularCamera
 from fusionnet.geometry.extrinsics import PAPER_RIG, Extrinsics, rotation_from_rpy
 from fusionnet.geometry.lidar import VLP16, LidarModel, polar_to_cartesian
@@ -221,7 +221,7 @@ class Simulator:
     """Renders a scenario with a rig.
 
     Args:
-        scenario: a :class:`~fusionnet.data.scenarios.Scenario`.
+        scenario: a :class:`~fusionnet.data.sim.scenarios.Scenario`.
         rig: sensors and their placement.
         seed: varies textures, noise, dropouts and vibration.
         dropout: probability that a LiDAR return is lost.

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from fusionnet.data.scene import TEXTURES
+from fusionnet.data.sim.scene import TEXTURES
 
 
 def hash01(i: torch.Tensor, j: torch.Tensor, seed: int = 0) -> torch.Tensor:

@@ -16,7 +16,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from fusionnet.data.scene import Box, Material, Sphere
+from fusionnet.data.sim.scene import Box, Material, Sphere
 
 LOW_KINDS = {1: ("low_box", "cable"), 2: ("toy", "kerb"), 3: ("cable", "low_box"), 4: ("low_box", "toy"),
              5: ("kerb", "toy"), 6: ("toy", "cable")}  # fmt: skip

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from fusionnet.data.cloud import read_text
 from fusionnet.data.frame import Frame, read_image_rgb
-from fusionnet.data.pcd import read_pcd
+from fusionnet.data.readers.cloud import read_text
+from fusionnet.data.readers.pcd import read_pcd
 from fusionnet.geometry.calibration import OPTICAL_FROM_BODY
 from fusionnet.geometry.extrinsics import Extrinsics
 from fusionnet.geometry.pinhole import PinholeCamera

@@ -17,8 +17,8 @@ import numpy as np
 import torch
 
 from fusionnet.data.budget import cloud_bytes, load_npz, npz_headers
-from fusionnet.data.cloud import cloud_from_fields, json_matrix, malformed, quaternion_matrix, read_json
 from fusionnet.data.frame import Frame, read_image_rgb
+from fusionnet.data.readers.cloud import cloud_from_fields, json_matrix, malformed, quaternion_matrix, read_json
 from fusionnet.geometry.extrinsics import Extrinsics
 from fusionnet.geometry.pinhole import PinholeCamera
 

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from fusionnet.data.cloud import json_matrix, read_json
 from fusionnet.data.frame import Frame, read_image_rgb
+from fusionnet.data.readers.cloud import json_matrix, read_json
 from fusionnet.geometry.extrinsics import Extrinsics
 from fusionnet.geometry.pinhole import PinholeCamera
 

@@ -2,7 +2,7 @@
 
 Each is a straight drive along +x at 1.4 m/s that stops 1.3 m before the obstacle blocking the
 way at ``x = 16 m`` (10.5 s of driving). Scene layouts are fixed; ``seed`` varies textures,
-noise and vibration phases, and places the hazards (:mod:`fusionnet.data.hazards`): in every
+noise and vibration phases, and places the hazards (:mod:`fusionnet.data.sim.hazards`): in every
 scenario two low obstacles on the path that end up inside the LiDAR blind spot and one dark box
 whose LiDAR returns mostly drop out.
 
@@ -21,8 +21,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from fusionnet.data.hazards import add_hazards
-from fusionnet.data.scene import Box, Cylinder, Glare, Light, Material, Scene, Sphere
+from fusionnet.data.sim.hazards import add_hazards
+from fusionnet.data.sim.scene import Box, Cylinder, Glare, Light, Material, Scene, Sphere
 
 SPEED = 1.4
 END_X = 16.0
@@ -43,7 +43,7 @@ class Scenario:
     vibration_z: float = 0.003
     extra: dict = field(default_factory=dict)
     hazards: list = field(default_factory=list)
-    """:class:`fusionnet.data.hazards.Hazard` list (empty for the seed-free base scene)."""
+    """:class:`fusionnet.data.sim.hazards.Hazard` list (empty for the seed-free base scene)."""
 
     @property
     def drive_time(self) -> float:
@@ -194,7 +194,7 @@ SCENARIOS = {i: f for i, f in enumerate((scenario_1, scenario_2, scenario_3, sce
 
 def get_scenario(scenario: int | str, seed: int | None = None, h_l: float = 0.61) -> Scenario:
     """Scenario by number 1-6 (or its name); with ``seed``, its hazards placed by that seed
-    (:mod:`fusionnet.data.hazards`; ``h_l``: LiDAR height, for the blind-spot times)."""
+    (:mod:`fusionnet.data.sim.hazards`; ``h_l``: LiDAR height, for the blind-spot times)."""
     if isinstance(scenario, bool) or isinstance(scenario, float):
         raise ValueError(f"scenario must be an integer 1-6 or a name, got {scenario!r}")
     for i, f in SCENARIOS.items():
