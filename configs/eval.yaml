@@ -21,7 +21,7 @@ densifiers: [gp, dct, cp, morphological, nearest, guided]
 densifier_name: null       # the row name of a densifier given as a node (default: its config file's name)
 seed: 0
 threads: auto  # torch threads: auto = the idle CPUs at start-up (at least 1), or a number; results do not depend on it
-keep_freed_memory: true  # glibc: freed memory stays in the process for reuse (no page faults on every large temporary; fusionnet.densify.threads.keep_freed_memory)
+keep_freed_memory: true  # glibc: freed memory stays in the process for reuse (no page faults on every large temporary; fusionnet.threads.keep_freed_memory)
 eval:
   max_depth: 30.0          # depth metrics on pixels with ground truth below this (m)
   regions: [image, blind_spot, lidar_band, beyond]   # scores per region (fusionnet.eval.regions)

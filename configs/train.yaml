@@ -19,7 +19,7 @@ data:
 
 seed: 0
 threads: auto  # torch threads: auto = the idle CPUs at start-up (at least 1), or a number; results do not depend on it
-keep_freed_memory: true  # glibc: freed memory stays in the process for reuse (no page faults on every large temporary; fusionnet.densify.threads.keep_freed_memory)
+keep_freed_memory: true  # glibc: freed memory stays in the process for reuse (no page faults on every large temporary; fusionnet.threads.keep_freed_memory)
 ckpt_path: null
 
 hydra:

@@ -35,7 +35,6 @@ from fusionnet.data.sequence import Sequence
 from fusionnet.data.sweeps import Sweep, sequence_sweeps
 from fusionnet.densify import GPDensifier, SpatialGreyKernel
 from fusionnet.densify.contract import noise_variance
-from fusionnet.densify.threads import one_thread
 from fusionnet.fsd.fusion_model import SHIPPED, FusionModel, depth_logit
 from fusionnet.fsd.online import OnlineFreeSpace
 from fusionnet.geometry.camera import CameraModel
@@ -43,6 +42,7 @@ from fusionnet.geometry.extrinsics import Extrinsics
 from fusionnet.geometry.lidar import VLP16, LidarModel
 from fusionnet.ogm.grid import GridSpec
 from fusionnet.ogm.memory import MemoryGrid
+from fusionnet.threads import one_thread
 
 WEIGHTS = SHIPPED
 FUSIONS = ("calibrated", "safe")

@@ -274,7 +274,7 @@ def main() -> None:
         "--no-keep-freed-memory", action="store_true", help="leave glibc's malloc defaults (see keep_freed_memory)"
     )
     a = ap.parse_args()
-    from fusionnet.densify.threads import keep_freed_memory
+    from fusionnet.threads import keep_freed_memory
 
     torch.set_num_threads(a.threads)
     kept = keep_freed_memory(not a.no_keep_freed_memory)  # as the command-line tools do

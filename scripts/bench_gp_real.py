@@ -19,8 +19,8 @@ from hydra.utils import instantiate
 from fusionnet.config import compose_option, resolve_threads, shared_data_dir
 from fusionnet.data.holdout import ring_holdout
 from fusionnet.data.readers.kitti import read_kitti_object_frame
-from fusionnet.densify.threads import keep_freed_memory
 from fusionnet.geometry import estimate_rings
+from fusionnet.threads import keep_freed_memory
 
 
 def median_ms(fn, repeats: int) -> float:

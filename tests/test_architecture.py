@@ -10,6 +10,7 @@ PKG = Path(__file__).resolve().parent.parent / "fusionnet"
 # Data flows one way: a module may import its own layer or lower ones only.
 LAYERS = {
     "config": 0,
+    "threads": 0,
     "geometry": 0,
     "metrics": 0,
     "data": 1,

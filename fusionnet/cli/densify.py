@@ -30,7 +30,7 @@ from fusionnet.config import CONFIG_DIR, build, register_resolvers, resolve_thre
 from fusionnet.data.budget import load_npz
 from fusionnet.data.frame import Frame
 from fusionnet.data.sequence import remove_stale
-from fusionnet.densify.threads import keep_freed_memory
+from fusionnet.threads import keep_freed_memory
 
 
 def safe_name(name: str) -> str:

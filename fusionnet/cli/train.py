@@ -14,7 +14,7 @@ from omegaconf import DictConfig
 
 from fusionnet.cli.errors import check_command_line, remove_if_unfinished, run_reporting_user_errors
 from fusionnet.config import CONFIG_DIR, register_resolvers, resolve_threads
-from fusionnet.densify.threads import keep_freed_memory
+from fusionnet.threads import keep_freed_memory
 from fusionnet.train.heads import train
 
 

@@ -4,7 +4,7 @@ and the learned heads' inputs, :class:`CachedDensifier`).
 A cached output is keyed by the densifier (classes, plain attributes of it and its submodules, the
 source of their packages, parameters and buffers) and the frame's grey image and sparse depth, so any change of code,
 configuration or input gives a new key. Results do not depend on the thread count (see
-``fusionnet.densify.threads``), which is what makes reusing them sound. The stored time is the one
+``fusionnet.threads``), which is what makes reusing them sound. The stored time is the one
 measured when the output was computed, so the tables report the method's speed, not the load's.
 """
 

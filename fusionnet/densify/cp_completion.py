@@ -18,7 +18,7 @@ from torch import nn
 
 from fusionnet.config import check_number
 from fusionnet.densify.patches import check_inputs, clean_sparse, half_in_float32
-from fusionnet.densify.threads import one_thread
+from fusionnet.threads import one_thread
 
 
 def cp_reconstruct(factors: list[torch.Tensor]) -> torch.Tensor:

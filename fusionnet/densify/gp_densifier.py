@@ -38,7 +38,7 @@ from fusionnet.densify.patches import (
     tile,
     untile,
 )
-from fusionnet.densify.threads import map_deterministic
+from fusionnet.threads import map_deterministic
 
 MEANS = ("constant", "zero", "plane", "fill")
 CROSS_BLOCK = 1 << 18  # kernel entries per block of the cross-covariance (1 MiB in float32)
@@ -263,7 +263,7 @@ class GPDensifier(nn.Module):
             return st
 
         # cache-sized chunks, bucketed by size, each on one thread (side by side on a pool): the
-        # result does not depend on the thread count (fusionnet.densify.threads)
+        # result does not depend on the thread count (fusionnet.threads)
         # largest windows first: the pool's workers then finish together (each writes its own rows)
         spans = chunk_spans(lens_s.tolist(), self.chunk_size)[::-1]
         for st in map_deterministic(solve_chunk, spans, dev):

@@ -10,7 +10,6 @@ from __future__ import annotations
 import torch
 
 from fusionnet.config import check_number
-from fusionnet.densify.threads import map_deterministic, one_thread
 from fusionnet.eval.context import FrameContext
 from fusionnet.fsd.depth_rules import free_from_depth, free_probability
 from fusionnet.geometry.lidar import blind_spot_range
@@ -23,6 +22,7 @@ from fusionnet.ogm import (
     lidar_grid,
     uncertainty_fusion,
 )
+from fusionnet.threads import map_deterministic, one_thread
 
 
 class FreeSpaceMethod:

@@ -6,7 +6,6 @@ memory and the detector are advanced once per frame whichever rows are asked for
 from __future__ import annotations
 
 from fusionnet.config import check_number
-from fusionnet.densify.threads import one_thread
 from fusionnet.eval.context import FrameContext
 from fusionnet.eval.methods import FreeSpaceMethod
 from fusionnet.fsd.fusion_model import FusionModel, depth_logit
@@ -14,6 +13,7 @@ from fusionnet.fsd.online import OnlineFreeSpace, OnlineSources
 from fusionnet.geometry.extrinsics import PAPER_RIG
 from fusionnet.geometry.lidar import blind_spot_range
 from fusionnet.ogm.grid import GridSpec
+from fusionnet.threads import one_thread
 from fusionnet.train.fusion import sweeps_between
 
 

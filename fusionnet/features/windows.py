@@ -7,6 +7,11 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
+from fusionnet.threads import map_deterministic
+
+ROW_BLOCK = 64
+"""Rows of a per-pixel window mean handed to one CPU thread."""
+
 
 def integral_image(x: torch.Tensor, pad: int, mode: str = "replicate") -> torch.Tensor:
     """Summed-area table (..., H + 2 pad + 1, W + 2 pad + 1) float64 of ``x`` (..., H, W) padded by
@@ -49,14 +54,20 @@ def window_means(s: torch.Tensor, pad: int, radius: torch.Tensor | int) -> torch
     r = radius.to(device=s.device, dtype=torch.long)
     if bool((r < 0).any()) or bool((r > pad).any()):
         raise ValueError(f"window radii must lie in [0, {pad}]")
-    rows = torch.arange(H, device=s.device)[:, None] + pad
-    cols = torch.arange(W, device=s.device)[None] + pad
-    top, bottom, left, right = rows - r, rows + r + 1, cols - r, cols + r + 1
     w = s.shape[-1]
     flat = s.reshape(s.shape[0], -1)
+    cols = torch.arange(W, device=s.device)[None] + pad
 
-    def at(i: torch.Tensor, j: torch.Tensor) -> torch.Tensor:
-        return flat[:, (i * w + j).reshape(-1)].reshape(-1, H, W)
+    def block(start: int) -> torch.Tensor:  # rows start .. start + ROW_BLOCK of the result
+        rb = r[start : start + ROW_BLOCK]
+        rows = torch.arange(start, start + rb.shape[0], device=s.device)[:, None] + pad
+        top, bottom, left, right = rows - rb, rows + rb + 1, cols - rb, cols + rb + 1
 
-    tot = at(bottom, right) - at(top, right) - at(bottom, left) + at(top, left)
-    return tot / (2 * r + 1).square().double()
+        def at(i: torch.Tensor, j: torch.Tensor) -> torch.Tensor:
+            return flat[:, (i * w + j).reshape(-1)].reshape(-1, *rb.shape)
+
+        tot = at(bottom, right) - at(top, right) - at(bottom, left) + at(top, left)
+        return tot / (2 * rb + 1).square().double()
+
+    # blocks of rows side by side on the CPU's threads, each on one (the same values on any number)
+    return torch.cat(list(map_deterministic(block, range(0, H, ROW_BLOCK), s.device)), dim=1)

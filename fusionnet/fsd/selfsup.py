@@ -23,8 +23,8 @@ import kornia
 import torch
 import torch.nn.functional as F
 
-from fusionnet.densify.threads import map_deterministic
 from fusionnet.features.windows import integral_image, window_means
+from fusionnet.threads import map_deterministic
 
 CLIP = 4.0
 """Standardised features are clipped to +-CLIP before the products (no wild extrapolation)."""
@@ -176,7 +176,7 @@ class SelfSupervisedDetector:
     def scores(self, feats: torch.Tensor) -> torch.Tensor:
         """Vote logits ``log((n_free + 1/2) / (n_occupied + 1/2))`` (N,) of features (N, F). Blocks of
         query rows run side by side on the CPU's threads, each on one thread (the same result on
-        any number of threads: :func:`~fusionnet.densify.threads.map_deterministic`)."""
+        any number of threads: :func:`~fusionnet.threads.map_deterministic`)."""
         assert self._bank is not None
         xb, yb, mu, sd = (t.to(feats.device) for t in self._bank)
         q = ((feats.float() - mu) / sd).clamp(-CLIP, CLIP)

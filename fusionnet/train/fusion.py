@@ -20,9 +20,9 @@ from pathlib import Path
 import torch
 
 import fusionnet
-from fusionnet.densify.threads import one_thread
 from fusionnet.fsd.fusion_model import FusionModel, depth_logit, design
 from fusionnet.fsd.online import OnlineFreeSpace
+from fusionnet.threads import one_thread
 
 HAZARD_WEIGHTS = (1.0, 3.0, 10.0, 30.0, 100.0)
 

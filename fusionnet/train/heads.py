@@ -15,8 +15,8 @@ from omegaconf import DictConfig
 
 from fusionnet.config import compose_option
 from fusionnet.densify.cache import CachedDensifier
-from fusionnet.densify.threads import one_thread
 from fusionnet.fsd.head import FSDModule
+from fusionnet.threads import one_thread
 
 
 def head_densifier(cfg: DictConfig):

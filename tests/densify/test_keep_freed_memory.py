@@ -14,7 +14,7 @@ import json, resource
 import torch
 from hydra.utils import instantiate
 from fusionnet.config import compose_option
-from fusionnet.densify.threads import keep_freed_memory
+from fusionnet.threads import keep_freed_memory
 kept = keep_freed_memory()
 torch.set_num_threads(2)
 g = torch.Generator().manual_seed(0)
@@ -70,7 +70,7 @@ def test_kept_memory_avoids_page_faults_and_changes_no_result():
 
 
 def test_keep_freed_memory_can_be_declined(monkeypatch):
-    from fusionnet.densify.threads import keep_freed_memory
+    from fusionnet.threads import keep_freed_memory
 
     assert keep_freed_memory(False) is False
     with pytest.raises(TypeError, match="true or false"):

@@ -66,7 +66,7 @@ def test_gp_on_a_dense_low_noise_scenario_frame(tmp_path, name):
 
 
 def test_map_deterministic_keeps_order_grad_mode_and_thread_count():
-    from fusionnet.densify.threads import map_deterministic
+    from fusionnet.threads import map_deterministic
 
     cpu = torch.device("cpu")
     seen = _with_threads(
@@ -83,7 +83,7 @@ def test_map_deterministic_keeps_order_grad_mode_and_thread_count():
 def test_pool_survives_fork():
     """The GP's chunk pool is kept per process; a forked child builds its own instead of waiting
     on threads it does not have."""
-    from fusionnet.densify.threads import map_deterministic
+    from fusionnet.threads import map_deterministic
 
     before = torch.get_num_threads()
     torch.set_num_threads(2)
@@ -107,8 +107,8 @@ def test_work_inside_one_thread_still_spreads_over_the_callers_threads():
     the online detector's vote, on the pool, is bit-identical with 1 and 2 threads."""
     import threading
 
-    from fusionnet.densify.threads import map_deterministic, one_thread, thread_budget
     from fusionnet.fsd.selfsup import SelfSupervisedDetector
+    from fusionnet.threads import map_deterministic, one_thread, thread_budget
 
     cpu = torch.device("cpu")
 
@@ -132,7 +132,7 @@ def test_work_inside_one_thread_still_spreads_over_the_callers_threads():
 
 
 def inside_vote(det, q, cpu):
-    from fusionnet.densify.threads import one_thread
+    from fusionnet.threads import one_thread
 
     with one_thread(cpu):
         return det.scores(q)
