@@ -25,8 +25,8 @@ def main(argv=None) -> int:
     from hydra.utils import instantiate
 
     from fusionnet.config import CONFIG_DIR, densifier_config
-    from fusionnet.eval.tasks.calibrated import pooled
-    from fusionnet.eval.tasks.holdout import evaluate_holdout
+    from fusionnet.eval.holdout.intervals import pooled
+    from fusionnet.eval.holdout.task import evaluate_holdout
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default="kitti_object", help="a real-data config with 2 or more frames")

@@ -36,7 +36,7 @@ from hydra.utils import instantiate
 
 from fusionnet.config import compose_option, hydra_context
 from fusionnet.data.holdout import ring_holdout
-from fusionnet.densify.calibration import masked_split, scale_matched_split
+from fusionnet.eval.holdout.calibration import masked_split, scale_matched_split
 
 
 def terms(gp, grey: torch.Tensor, sparse: torch.Tensor, target: torch.Tensor):

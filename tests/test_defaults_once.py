@@ -8,8 +8,8 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from fusionnet.config import CONFIG_DIR
+from fusionnet.eval.holdout.task import evaluate_holdout
 from fusionnet.eval.online_methods import OnlineMethod
-from fusionnet.eval.tasks.holdout import evaluate_holdout
 from fusionnet.fsd.online import OnlineFreeSpace
 from fusionnet.fsd.selfsup import SelfSupervisedDetector
 from fusionnet.ogm.grid import GridSpec

@@ -56,7 +56,7 @@ def test_a_new_densifier_is_one_class_and_one_yaml(tmp_path):
         from my_fills import MedianFill
 
         from fusionnet.data.sequence import Sequence
-        from fusionnet.eval.tasks.holdout import _splits
+        from fusionnet.eval.holdout.task import _splits
 
         frame = Sequence(seq).frames()[0]
         se, n = 0.0, 0

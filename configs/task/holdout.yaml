@@ -15,7 +15,7 @@ fill_rows: ${eval.fill_rows}
 figures: ${eval.figures}
 figure_densifier: ${eval.figure_densifier}
 intervals:
-  _target_: fusionnet.eval.tasks.holdout.IntervalSettings
+  _target_: fusionnet.eval.holdout.task.IntervalSettings
   calibration: ${eval.interval_calibration}
   sectors: ${eval.interval_sectors}
   block: ${eval.interval_block}

@@ -5,7 +5,7 @@
   calibration on a hold-out inside them (every other input ring predicts the rest).
 * ``--objective holdout``: a grid search (``--grid``) scored by pooled RMSE on the *scale-matched*
   inner hold-out (every other input ring predicts the rest at half the rows, so the gaps are as many
-  pixels as in the scored protocol: ``fusionnet.densify.calibration.scale_matched_split``), then the
+  pixels as in the scored protocol: ``fusionnet.eval.holdout.calibration.scale_matched_split``), then the
   variance calibrated on the same split (±1σ coverage 0.683).
 
     fusionnet-fit --data kitti_object --base gp_robust --objective holdout --out configs/densifier/gp_kitti.yaml
@@ -35,7 +35,7 @@ from omegaconf import OmegaConf
 
 from fusionnet.config import build, compose_option, hydra_context, resolve_threads
 from fusionnet.densify.cache import predictive_noise
-from fusionnet.densify.calibration import (
+from fusionnet.eval.holdout.calibration import (
     calibrate_intervals,
     fit_on_inputs,
     grid_search,

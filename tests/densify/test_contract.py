@@ -59,7 +59,7 @@ def test_good_outputs_pass_unchanged():
 
 def test_the_holdout_reports_a_bad_densifier_in_its_row_and_scores_the_others():
     from fusionnet.data.readers.kitti import read_kitti_object_frame
-    from fusionnet.eval.tasks.holdout import evaluate_holdout
+    from fusionnet.eval.holdout.task import evaluate_holdout
 
     f = read_kitti_object_frame(need(KITTI_ROOT), "000001")
     f.ring = estimate_rings(f.points, 64, "scan")

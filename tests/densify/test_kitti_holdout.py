@@ -9,7 +9,7 @@ from hydra.utils import instantiate
 
 from fusionnet.config import CONFIG_DIR
 from fusionnet.data.readers.kitti import read_kitti_object_frame
-from fusionnet.eval.tasks.holdout import evaluate_holdout
+from fusionnet.eval.holdout.task import evaluate_holdout
 from fusionnet.geometry import estimate_rings
 from tests.conftest import KITTI_ROOT, need
 
@@ -68,7 +68,7 @@ def test_cross_frame_intervals(rows):
         b = base[x["frame"]]
         assert (x["rmse"], x["mae"], x["ause"], x["n_points"]) == (b["rmse"], b["mae"], b["ause"], b["n_points"])
         assert 0.2 < x["dof"] < 30 and x["interval_scale"] > 0
-    from fusionnet.eval.tasks.calibrated import pooled_rows
+    from fusionnet.eval.holdout.intervals import pooled_rows
 
     pooled = {p["method"]: p for p in pooled_rows(rows)}
     x, b = pooled["depth:gp:xcal"], pooled["depth:gp"]
@@ -96,7 +96,7 @@ def test_reference_scale_reads_the_input_rings_only(frames):
     ring's returns changes it."""
     import copy
 
-    from fusionnet.densify.calibration import input_reference_scale
+    from fusionnet.eval.holdout.calibration import input_reference_scale
 
     gp, f = _densifier("gp"), frames[1]
     base = input_reference_scale(gp, f, 4)
@@ -173,7 +173,7 @@ def test_intervals_file_from_two_frames_is_the_third_frames_cross_frame_row(tmp_
     # the same intervals as maps through the public API: the fraction of 000002's held-out returns
     # inside them is the row's coverage
     from fusionnet.data.holdout import ring_holdout
-    from fusionnet.densify.calibration import input_reference_scale, predictive_interval
+    from fusionnet.eval.holdout.calibration import input_reference_scale, predictive_interval
     from fusionnet.metrics.intervals import LEVEL1, LEVEL2, load_intervals
 
     fit = load_intervals(file)["gp"]

@@ -9,7 +9,9 @@ import torch
 
 from fusionnet.data.frame import Frame
 from fusionnet.densify import DCTDensifier, GPDensifier, SpatialGreyKernel
-from fusionnet.densify.calibration import (
+from fusionnet.densify.exact_gp import student_t_noise
+from fusionnet.densify.kernels import rbf_ard
+from fusionnet.eval.holdout.calibration import (
     calibrate_intervals,
     grid_search,
     merge_rows,
@@ -18,8 +20,6 @@ from fusionnet.densify.calibration import (
     tied_with_best,
     variance_scale_for,
 )
-from fusionnet.densify.exact_gp import student_t_noise
-from fusionnet.densify.kernels import rbf_ard
 from fusionnet.geometry.extrinsics import Extrinsics
 from fusionnet.geometry.pinhole import PinholeCamera
 
@@ -264,7 +264,7 @@ def test_leave_one_out_splits_read_only_the_sub_sensor():
     """Each inner split holds out one ring of ``ring % 2 == 0`` from the others of that sub-sensor
     (rows merged x2); the other rings never reach a split (moving them changes nothing)."""
     from fusionnet.data.readers.vlp16_sample import read_vlp16_sample
-    from fusionnet.densify.calibration import leave_one_out_splits, merge_rows
+    from fusionnet.eval.holdout.calibration import leave_one_out_splits, merge_rows
     from fusionnet.geometry.projection import project_to_depth_map
     from tests.conftest import VLP16_ROOT, need
 

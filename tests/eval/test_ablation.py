@@ -10,8 +10,8 @@ from hydra import compose, initialize_config_dir
 
 from fusionnet.config import CONFIG_DIR
 from fusionnet.eval import evaluate
+from fusionnet.eval.holdout.intervals import pooled
 from fusionnet.eval.tasks.ablation import coverage_curve
-from fusionnet.eval.tasks.calibrated import pooled
 
 
 def test_pooling_and_coverage_curve():

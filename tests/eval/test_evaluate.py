@@ -215,7 +215,7 @@ def test_a_failing_densifier_on_real_data_keeps_the_other_rows(tmp_path):
     from hydra.utils import instantiate
 
     from fusionnet.densify import MorphologicalDensifier, NearestDensifier
-    from fusionnet.eval.tasks.holdout import evaluate_holdout
+    from fusionnet.eval.holdout.task import evaluate_holdout
 
     frames = instantiate(cfg.data.source).frames()
     rows = evaluate_holdout(frames, {"nearest": NearestDensifier(), "ipb": MorphologicalDensifier(max_depth=10.0)})

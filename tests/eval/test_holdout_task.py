@@ -5,8 +5,8 @@ import pytest
 from hydra import compose, initialize_config_dir
 
 from fusionnet.config import CONFIG_DIR
+from fusionnet.eval.holdout.task import HoldoutEvaluation, IntervalSettings
 from fusionnet.eval.run import build_task
-from fusionnet.eval.tasks.holdout import HoldoutEvaluation, IntervalSettings
 
 
 def _task(*overrides):

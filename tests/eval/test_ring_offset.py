@@ -61,7 +61,7 @@ def test_ring_offset_out_of_range_is_a_clear_error(tmp_path, off):
 
 def test_holdout_progress_advances_per_method_and_split(monkeypatch):
     """A leave-one-out frame is one split per ring and method: the bar counts them all."""
-    import fusionnet.eval.tasks.holdout as ho
+    import fusionnet.eval.holdout.task as ho
     from fusionnet.densify import MorphologicalDensifier, NearestDensifier
 
     bars = []
@@ -114,7 +114,7 @@ def test_fill_rows_score_the_gp_mean_alone(tmp_path):
     from hydra.utils import instantiate
 
     from fusionnet.config import compose_option
-    from fusionnet.eval.tasks.holdout import evaluate_holdout
+    from fusionnet.eval.holdout.task import evaluate_holdout
 
     root = need(KITTI_ROOT)
     rows = _run_task(_cfg("data.sensor_gp=gp_kitti", "eval.fill_rows=true"), tmp_path, Log())["rows"]

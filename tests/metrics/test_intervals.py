@@ -132,7 +132,7 @@ def test_save_load_round_trip_and_bad_files(tmp_path):
 
 
 def test_reference_round_trip_and_a_missing_reference_is_a_clear_error(tmp_path):
-    from fusionnet.eval.tasks.calibrated import Scored, fit_all, with_fixed_rows
+    from fusionnet.eval.holdout.intervals import Scored, fit_all, with_fixed_rows
     from fusionnet.metrics.intervals import load_intervals, save_intervals
 
     with pytest.raises(ValueError, match="reference"):
@@ -159,7 +159,7 @@ def test_reference_round_trip_and_a_missing_reference_is_a_clear_error(tmp_path)
 
 
 def test_range_scaled_sd():
-    from fusionnet.densify.calibration import range_scaled_sd
+    from fusionnet.eval.holdout.calibration import range_scaled_sd
 
     d = torch.tensor([0.2, 1.0, 4.0, 50.0], dtype=torch.float64)
     v = torch.tensor([4.0, 4.0, 1.0, 0.25], dtype=torch.float64)
@@ -171,7 +171,7 @@ def test_range_scaled_sd():
 def test_frame_calibration_by_blocks_of_consecutive_frames():
     """With ``block=2`` a frame's intervals come from the frames outside its pair: two near-duplicate
     frames with large errors no longer calibrate each other."""
-    from fusionnet.eval.tasks.calibrated import Scored, with_calibrated_rows
+    from fusionnet.eval.holdout.intervals import Scored, with_calibrated_rows
 
     g = torch.Generator().manual_seed(0)
     runs, rows = [], []

@@ -19,10 +19,10 @@ from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
 from fusionnet.config import check_number, compose_option
+from fusionnet.eval.holdout.intervals import check_range_power, pooled
+from fusionnet.eval.holdout.task import evaluate_holdout
 from fusionnet.eval.tables import markdown_table
-from fusionnet.eval.tasks.calibrated import check_range_power, pooled
 from fusionnet.eval.tasks.common import Log, write_results
-from fusionnet.eval.tasks.holdout import evaluate_holdout
 from fusionnet.viz.images import save_rgb
 
 if TYPE_CHECKING:

@@ -21,10 +21,9 @@ from fusionnet.data.frame import Frame
 from fusionnet.data.holdout import HOLDOUTS, block_holdout, ring_holdout, ring_leave_one_out
 from fusionnet.data.sources import holdout_frames
 from fusionnet.densify.cache import predictive_noise
-from fusionnet.densify.calibration import input_reference_scale, range_scaled_sd
 from fusionnet.densify.contract import Fittable, checked_output, fill_prior
-from fusionnet.eval.tables import SPREAD_COLUMNS, coverage_spread, markdown_table
-from fusionnet.eval.tasks.calibrated import (
+from fusionnet.eval.holdout.calibration import input_reference_scale, range_scaled_sd
+from fusionnet.eval.holdout.intervals import (
     INTERVAL_CALIBRATIONS,
     Scored,
     check_calibration,
@@ -35,6 +34,7 @@ from fusionnet.eval.tasks.calibrated import (
     with_calibrated_rows,
     with_fixed_rows,
 )
+from fusionnet.eval.tables import SPREAD_COLUMNS, coverage_spread, markdown_table
 from fusionnet.eval.tasks.common import Log, write_results
 from fusionnet.metrics.depth import depth_errors, uncertainty_metrics
 from fusionnet.viz.figures import fig_real
@@ -164,15 +164,15 @@ def evaluate_holdout(
         loo_rings: with ``leave_one_out``, hold out only these rings (None: all).
         interval_calibration, interval_sectors, interval_block, intervals: Student-t intervals fitted on
             other frames' or sectors' scored returns (``frame`` / ``sector`` / ``none``) or given
-            (name -> intervals), see :mod:`fusionnet.eval.tasks.calibrated`.
+            (name -> intervals), see :mod:`fusionnet.eval.holdout.intervals`.
         scored: if given, filled with ``method -> [Scored, ...]`` (errors and variances of every
-            scored return, one per frame; :class:`~fusionnet.eval.tasks.calibrated.Scored`).
+            scored return, one per frame; :class:`~fusionnet.eval.holdout.intervals.Scored`).
         interval_reference: under ``every``, each frame's input-only reference scale per method with a
-            variance (:func:`~fusionnet.densify.calibration.input_reference_scale`; row column
+            variance (:func:`~fusionnet.eval.holdout.calibration.input_reference_scale`; row column
             ``interval_reference``): the frame calibration then divides each frame's standardised
             errors by it (intervals adapt to a frame's difficulty; None where it cannot be had).
         interval_range_power: the calibrated rows' sd is the predictive sd times
-            ``max(depth, 1 m) ^ power`` (:func:`~fusionnet.densify.calibration.range_scaled_sd`).
+            ``max(depth, 1 m) ^ power`` (:func:`~fusionnet.eval.holdout.calibration.range_scaled_sd`).
         block: hold out by image blocks of this many pixels instead of rings (``block_holdout``).
     """
     check_calibration(interval_calibration, interval_sectors)
