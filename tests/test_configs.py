@@ -44,6 +44,10 @@ def _primary(group: str, name: str) -> str:
     return "eval"
 
 
+SETTINGS_ONLY = {"paths", "ogm", "sensor"}
+"""Groups of plain settings, read by interpolation into the object nodes that use them."""
+
+
 @pytest.mark.parametrize("option", OPTIONS, ids=str)
 def test_every_option_composes_and_instantiates(option: Path, tmp_path):
     group, name = str(option.parent), option.stem
@@ -74,7 +78,7 @@ def test_every_option_composes_and_instantiates(option: Path, tmp_path):
         built += 1
     if group == "densifier/kernel":
         assert type(instantiate(cfg.densifier).kernel).__name__ == get_class(cfg.densifier.kernel._target_).__name__
-    if root != "paths":
+    if root not in SETTINGS_ONLY:
         assert built > 0, f"{option}: no object node to instantiate"
 
 
@@ -112,7 +116,7 @@ def test_rig_comes_from_the_sensor_group():
         cfg = compose("eval", overrides=["sensor.h_l=0.8"])
     dm = instantiate(cfg.data.datamodule)
     assert dm.rig["h_l"] == 0.8 and "rig" in str(dm.sequence_dir(1, 0))
-    assert float(instantiate(cfg.sensor.extrinsics).camera_centre[2]) == pytest.approx(0.55 - 0.8)
+    assert "extrinsics" not in cfg.sensor and "spec" not in cfg.ogm  # no node that nothing reads
 
 
 def test_unknown_option_is_a_clear_error():

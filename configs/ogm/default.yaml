@@ -6,10 +6,6 @@ image_weight: 0.3       # image confidence outside the blind spot where the LiDA
 image_probabilities: true  # uncertainty-aware fusion uses the image detector's probabilities (log-odds)
 image_source: svm       # the fusions' image evidence: svm (HOG + SVM, the paper) or a head (head:grey)
 image_source_alt: head:grey   # the *_head fusion rows (method=fusion_*_head): a second image source
-spec:                   # the grid geometry as an object (the grid methods take resolution/size directly)
-  _target_: fusionnet.ogm.GridSpec
-  resolution: ${ogm.resolution}
-  size: ${ogm.size}
 online:                 # the methods that learn along a sequence (SPEC §4 items 8-10; fusionnet.eval.online_methods)
   resolution: ${ogm.resolution}
   size: ${ogm.size}

@@ -1,13 +1,7 @@
 # The paper's rig (SPEC §1), metres: VLP-16 at h_l above the floor, 360Fly camera at h_c, offsets dx
 # forward and dy left of the LiDAR. Read by interpolation (${sensor.h_l}, ...) wherever a config needs
-# the rig: the simulated scenarios (data.datamodule.rig) and the extrinsics below.
+# the rig: the simulated scenarios (data.datamodule.rig) and fusionnet-simulate.
 h_c: 0.55
 h_l: 0.61
 dx: 0.50
 dy: 0.07
-extrinsics:
-  _target_: fusionnet.geometry.Extrinsics.paper
-  h_c: ${sensor.h_c}
-  h_l: ${sensor.h_l}
-  dx: ${sensor.dx}
-  dy: ${sensor.dy}
