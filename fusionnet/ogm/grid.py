@@ -15,7 +15,7 @@ import torch
 
 from fusionnet.config import check_number
 from fusionnet.geometry.camera import CameraModel
-from fusionnet.geometry.extrinsics import PAPER_RIG, Extrinsics
+from fusionnet.geometry.extrinsics import Extrinsics
 from fusionnet.geometry.projection import project_points
 
 UNKNOWN, FREE, OCCUPIED = 0, 1, 2
@@ -122,8 +122,25 @@ def trace_free(
     return free[:-1].view(n, n)
 
 
+def lidar_height(h_l) -> float:
+    """``h_l`` as a float, checked: the grids need the LiDAR's height above the floor (there is no
+    default: the paper's 0.61 m on another rig is a wrong grid, not an error).
+
+    Example:
+        >>> lidar_height(1.73)
+        1.73
+    """
+    try:
+        v = None if isinstance(h_l, bool | str | bytes) else float(h_l)
+    except (TypeError, ValueError):
+        v = None
+    if v is None or not math.isfinite(v):
+        raise ValueError(f"the LiDAR height h_l (m above the floor) must be a finite number, got {h_l!r}")
+    return v
+
+
 def lidar_grid(
-    points: torch.Tensor, h_l: float = PAPER_RIG["h_l"], spec: GridSpec | None = None, obstacle_height: float = 0.10
+    points: torch.Tensor, h_l: float, spec: GridSpec | None = None, obstacle_height: float = 0.10
 ) -> torch.Tensor:
     """LiDAR occupancy grid (SPEC §4 item 3).
 
@@ -140,6 +157,7 @@ def lidar_grid(
     spec = spec or GridSpec()
     if points.ndim != 2 or points.shape[-1] != 3:
         raise ValueError(f"points must have shape (N, 3), got {tuple(points.shape)}")
+    h_l = lidar_height(h_l)
     pts = points[torch.isfinite(points).all(1)].float()
     n = spec.cells
     state = torch.zeros(n, n, dtype=torch.int8, device=points.device)
@@ -160,6 +178,7 @@ def floor_points(
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Where each pixel's ray meets the floor, in the LiDAR frame: ``xy`` (H, W, 2) and a mask of
     pixels whose ray goes down to the floor (H, W)."""
+    h_l = lidar_height(h_l)
     inv = extrinsics.inverse().matrix.to(dtype=dtype, device=device)
     rays = camera.rays(dtype, device) @ inv[:3, :3].T  # directions in the LiDAR frame
     c = inv[:3, 3]  # camera centre in the LiDAR frame
@@ -173,7 +192,7 @@ def image_grid(
     not_free: torch.Tensor,
     camera: CameraModel,
     extrinsics: Extrinsics,
-    h_l: float = PAPER_RIG["h_l"],
+    h_l: float,
     spec: GridSpec | None = None,
 ) -> torch.Tensor:
     """Image occupancy grid (SPEC §4 item 4) by inverse perspective mapping.
@@ -208,7 +227,7 @@ def image_log_odds(
     prob_not_free: torch.Tensor,
     camera: CameraModel,
     extrinsics: Extrinsics,
-    h_l: float = PAPER_RIG["h_l"],
+    h_l: float,
     spec: GridSpec | None = None,
     clamp: float = 4.0,
 ) -> torch.Tensor:
@@ -317,7 +336,7 @@ def grid_to_mask(
     state: torch.Tensor,
     camera: CameraModel,
     extrinsics: Extrinsics,
-    h_l: float = PAPER_RIG["h_l"],
+    h_l: float,
     spec: GridSpec | None = None,
 ) -> torch.Tensor:
     """Free-space mask (H, W) of a grid: a pixel is free when its ray meets the floor in a FREE cell."""

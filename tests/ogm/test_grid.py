@@ -220,3 +220,22 @@ def test_trace_free_matches_ray_by_ray_reference(spec):
         ref = _trace_free_reference(targets, rng, blocked, spec, origin, include_end)
         assert got.sum() > 0
         torch.testing.assert_close(got, ref, rtol=0, atol=0)
+
+
+def test_the_grids_need_the_lidar_height():
+    """No default height (the paper's 0.61 m on a KITTI car, 1.73 m, is a wrong grid): a missing or
+    non-numeric one is one clear error; numpy and torch scalars are numbers."""
+
+    from fusionnet.ogm.grid import floor_points, lidar_height
+
+    pts = _wall(5.0)
+    for bad in (None, float("nan"), "0.61", True):
+        with pytest.raises(ValueError, match="LiDAR height"):
+            lidar_grid(pts, bad)
+    with pytest.raises(TypeError):
+        lidar_grid(pts)  # type: ignore[call-arg]
+    assert lidar_height(np.float32(0.5)) == pytest.approx(0.5) and lidar_height(torch.tensor(1.5)) == 1.5
+    cam = EquirectangularCamera(64, 32)
+    with pytest.raises(ValueError, match="LiDAR height"):
+        floor_points(cam, Extrinsics.paper(), None)
+    assert torch.equal(lidar_grid(pts, np.float64(H_L)), lidar_grid(pts, H_L))
