@@ -117,6 +117,10 @@ def test_rig_comes_from_the_sensor_group():
     dm = instantiate(cfg.data.datamodule)
     assert dm.rig["h_l"] == 0.8 and "rig" in str(dm.sequence_dir(1, 0))
     assert "extrinsics" not in cfg.sensor and "spec" not in cfg.ogm  # no node that nothing reads
+    from fusionnet.data.sim.simulator import Rig
+
+    # the source carries its sensor: the renderer's LiDAR at the rig's height (the regions' geometry)
+    assert dm.lidar.mount_height == 0.8 and dm.lidar.elevations_deg == Rig().lidar.elevations_deg
 
 
 def test_unknown_option_is_a_clear_error():

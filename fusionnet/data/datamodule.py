@@ -7,6 +7,7 @@ noise, vibration, dropouts differ) for training and ``test_seed`` for evaluation
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import lightning as L
@@ -19,8 +20,10 @@ from fusionnet.data.frame import Frame
 from fusionnet.data.sequence import Sequence
 from fusionnet.data.sim.scenarios import SCENARIOS
 from fusionnet.data.sim.simulate import SCENE_VERSION, simulate_sequence
+from fusionnet.data.sim.simulator import Rig
 from fusionnet.data.sweeps import render_history, sequence_sweeps
 from fusionnet.geometry.extrinsics import PAPER_RIG
+from fusionnet.geometry.lidar import LidarModel
 
 RIG_KEYS = ("h_c", "h_l", "dx", "dy")
 
@@ -186,6 +189,12 @@ class ScenarioDataModule(L.LightningDataModule):
             raise ValueError(f"the test rendering (seed {test_seed}) must not be trained on")
         self.train_set: Dataset | None = None
         self.test_set: Dataset | None = None
+
+    @property
+    def lidar(self) -> LidarModel:
+        """The simulated LiDAR (the renderer's, at the rig's height): what the scenario task splits
+        frames into blind spot and beam band by."""
+        return replace(Rig().lidar, mount_height=self.rig.get("h_l", PAPER_RIG["h_l"]))
 
     def sequence_dir(self, scenario: int, seed: int) -> Path:
         tag = f"{self.width}x{self.height}_f{self.frames}_v{SCENE_VERSION}"

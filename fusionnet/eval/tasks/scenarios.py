@@ -21,7 +21,7 @@ from fusionnet.eval.report import scenario_markdown
 from fusionnet.eval.scoring import ConfusionTable, CurveTable, FrameHazards, HazardTable
 from fusionnet.eval.tasks.common import Log, write_results
 from fusionnet.eval.tasks.motion import motion_spread
-from fusionnet.geometry.lidar import VLP16, blind_spot_range
+from fusionnet.geometry.lidar import VLP16, LidarModel, blind_spot_range
 from fusionnet.metrics.depth import depth_errors, uncertainty_metrics
 from fusionnet.train.detectors import Detectors
 from fusionnet.viz.figures import fig9, fig10, fig11
@@ -124,11 +124,11 @@ class ScenarioEvaluation:
         for s in self.scenarios:
             frames = dm.scenario_frames(s, self.test_seed)
             seq = SequenceState(dm.sweeps(s, self.test_seed) if online else [])
-            fig_k = figure_frame(frames) if self.figures else -1
+            fig_k = figure_frame(frames, dm.lidar) if self.figures else -1
             for k, f in enumerate(tqdm(frames, desc=f"scenario {s}", unit="frame", leave=False, disable=None)):
                 ctx = FrameContext(f, densifiers, detectors, extra, cache=cache, sequence=seq)
                 live = {n: m for n, m in methods.items() if n not in failures}
-                masks = score_frame(ctx, live, (table, hazards), s, self.regions, failures, log)
+                masks = score_frame(ctx, live, (table, hazards), s, self.regions, failures, log, dm.lidar)
                 for row, p in ctx.probabilities.items():
                     for group in (f"scenario{s}", "all"):
                         curves.update((group, row), p, f.gt_free)
@@ -157,13 +157,16 @@ class ScenarioEvaluation:
         return {**full, "out_dir": str(out_dir)}
 
 
-def score_frame(ctx: FrameContext, methods: dict, tables, scenario, regions, failures=None, log=print) -> dict:
+def score_frame(
+    ctx: FrameContext, methods: dict, tables, scenario, regions, failures=None, log=print, lidar: LidarModel = VLP16
+) -> dict:
     """Every method's masks on one frame, added to the confusion and hazard tables under
-    ``(scenario<k>, row, region)``; returns ``{method config name: {row: mask}}``. A method that
-    raises is recorded in ``failures`` (name -> message) and logged; the others go on."""
+    ``(scenario<k>, row, region)`` (regions of ``lidar``, the LiDAR that scanned the frame); returns
+    ``{method config name: {row: mask}}``. A method that raises is recorded in ``failures``
+    (name -> message) and logged; the others go on."""
     f = ctx.frame
     table, hazards = tables
-    region = region_masks(f, VLP16, regions)
+    region = region_masks(f, lidar, regions)
     # per region, once per frame: its pixels, their ground truth and the hazards' pixels
     flat = {r: torch.nonzero(m.reshape(-1)).squeeze(1) for r, m in region.items()}
     gt = {r: f.gt_free.reshape(-1)[idx] for r, idx in flat.items()}
@@ -195,11 +198,11 @@ def stage_rows(timings: dict) -> list[dict]:
     return [{"scenario": sc, "method": stage, "ms": float(np.median(v))} for (sc, stage), v in timings.items()]
 
 
-def figure_frame(frames) -> int:
-    """The frame of the figures: the first with a hazard inside the LiDAR blind spot (else the middle)."""
+def figure_frame(frames, lidar: LidarModel = VLP16) -> int:
+    """The frame of the figures: the first with a hazard inside ``lidar``'s blind spot (else the middle)."""
     for k, f in enumerate(frames):
         if f.gt_instance is not None and f.gt_instance.any():
-            blind = region_masks(f, VLP16, ("blind_spot",))["blind_spot"]
+            blind = region_masks(f, lidar, ("blind_spot",))["blind_spot"]
             if int((f.gt_instance[blind] > 0).sum()) >= 10:
                 return k
     return len(frames) // 2
