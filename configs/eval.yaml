@@ -30,7 +30,7 @@ eval:
   figure_methods: [depth, image, lidar, fusion_uncertainty, fusion_probabilistic, heads]   # Fig. 11 panels: first row of each
   motion: true             # LiDAR accumulation spread table (paper §4.4.1)
   motion_scenario: 4
-  cache_densified: [cp, dct]   # densifiers whose outputs are kept across runs (keyed by code, settings and input)
+  cache_densified: [cp, dct, gp]   # densifiers whose outputs are kept across runs (keyed by code, settings and input; ~1 MB a frame)
   cache_dir: ${paths.root_dir}/outputs/densified
   fit_iters: 0             # real data: >0 fits the GP per frame on its input rings (type-II ML) first
   fill_rows: false         # real data: also score each fill-mean GP's fill alone (rows <name>:fill): what the GP adds to its mean
