@@ -22,7 +22,7 @@ def test_scenario_task_carries_its_settings():
     t = _task("data=scenario3", "data.test_seed=7", "eval.regions=[image,blind_spot]", "eval.figures=false")
     assert isinstance(t, ScenarioEvaluation)
     assert (t.scenarios, t.test_seed, t.regions, t.figures, t.cache_densified) == (
-        [3], 7, ["image", "blind_spot"], False, ["cp", "dct"]
+        [3], 7, ["image", "blind_spot"], False, ["cp", "dct", "gp"]
     )  # fmt: skip
 
 
