@@ -44,7 +44,6 @@ from fusionnet.ogm.grid import GridSpec
 from fusionnet.ogm.memory import MemoryGrid
 from fusionnet.threads import one_thread
 
-WEIGHTS = SHIPPED
 FUSIONS = ("calibrated", "safe")
 MEMORY = {
     "window": 3.0,
@@ -71,7 +70,7 @@ def shipped_fusion(name: str = "calibrated") -> FusionModel:
     weighted up until at most 5 % of them were called free on the training rendering)."""
     if name not in FUSIONS:
         raise ValueError(f"unknown fusion {name!r}; shipped: {list(FUSIONS)}")
-    return FusionModel.load(WEIGHTS / f"fusion_{name}.json")
+    return FusionModel.load(SHIPPED / f"fusion_{name}.json")
 
 
 @dataclass

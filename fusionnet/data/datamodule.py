@@ -194,7 +194,7 @@ class ScenarioDataModule(L.LightningDataModule):
     def lidar(self) -> LidarModel:
         """The simulated LiDAR (the renderer's, at the rig's height): what the scenario task splits
         frames into blind spot and beam band by."""
-        return replace(Rig().lidar, mount_height=self.rig.get("h_l", PAPER_RIG["h_l"]))
+        return replace(Rig.lidar, mount_height=self.rig.get("h_l", PAPER_RIG["h_l"]))
 
     def sequence_dir(self, scenario: int, seed: int) -> Path:
         tag = f"{self.width}x{self.height}_f{self.frames}_v{SCENE_VERSION}"

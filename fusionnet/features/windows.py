@@ -25,6 +25,8 @@ def integral_image(x: torch.Tensor, pad: int, mode: str = "replicate") -> torch.
     if x.ndim < 2:
         raise ValueError(f"expected (..., H, W), got {tuple(x.shape)}")
     lead = x.shape[:-2]
+    if x.shape[-1] == 0 or x.shape[-2] == 0:
+        raise ValueError(f"integral image of an empty image {tuple(x.shape)}")
     p = x.double().reshape(1, -1, *x.shape[-2:])
     if pad:
         p = F.pad(p, (pad, pad, pad, pad), mode=mode)
@@ -57,9 +59,14 @@ def window_means(s: torch.Tensor, pad: int, radius: torch.Tensor | int) -> torch
     w = s.shape[-1]
     flat = s.reshape(s.shape[0], -1)
     cols = torch.arange(W, device=s.device)[None] + pad
+    if H == 0 or W == 0:
+        return s.new_zeros(s.shape[0], 0, W)
+    # on the CPU blocks of rows side by side on its threads, each on one (the same values on any
+    # number); elsewhere the whole frame at once
+    step = ROW_BLOCK if s.device.type == "cpu" else H
 
-    def block(start: int) -> torch.Tensor:  # rows start .. start + ROW_BLOCK of the result
-        rb = r[start : start + ROW_BLOCK]
+    def block(start: int) -> torch.Tensor:  # rows start .. start + step of the result
+        rb = r[start : start + step]
         rows = torch.arange(start, start + rb.shape[0], device=s.device)[:, None] + pad
         top, bottom, left, right = rows - rb, rows + rb + 1, cols - rb, cols + rb + 1
 
@@ -69,5 +76,4 @@ def window_means(s: torch.Tensor, pad: int, radius: torch.Tensor | int) -> torch
         tot = at(bottom, right) - at(top, right) - at(bottom, left) + at(top, left)
         return tot / (2 * rb + 1).square().double()
 
-    # blocks of rows side by side on the CPU's threads, each on one (the same values on any number)
-    return torch.cat(list(map_deterministic(block, range(0, H, ROW_BLOCK), s.device)), dim=1)
+    return torch.cat(list(map_deterministic(block, range(0, H, step), s.device)), dim=1)

@@ -121,6 +121,23 @@ VLP16 = LidarModel("VLP-16", tuple(float(e) for e in range(-15, 16, 2)))
 elevation here; the sensor's own firing order interleaves them."""
 
 
+def lidar_height(h_l) -> float:
+    """``h_l``, the LiDAR's height above the floor, as a float: checked, because nothing that needs
+    it has a default (the paper's 0.61 m on another rig is a wrong answer, not an error).
+
+    Example:
+        >>> lidar_height(1.73)
+        1.73
+    """
+    try:
+        v = None if isinstance(h_l, bool | str | bytes) else float(h_l)
+    except (TypeError, ValueError):
+        v = None
+    if v is None or not math.isfinite(v) or v <= 0:
+        raise ValueError(f"the LiDAR height h_l must be a positive number of metres above the floor, got {h_l!r}")
+    return v
+
+
 def blind_spot_range(h_l: float, lidar: LidarModel = VLP16) -> float:
     """The floor radius (m) ``lidar``'s lowest beam misses when mounted ``h_l`` above the floor.
 
@@ -128,9 +145,7 @@ def blind_spot_range(h_l: float, lidar: LidarModel = VLP16) -> float:
         >>> round(blind_spot_range(0.61), 3), round(blind_spot_range(1.22), 3)  # the paper's rig, twice as high
         (2.277, 4.553)
     """
-    if not (math.isfinite(float(h_l)) and float(h_l) > 0):
-        raise ValueError(f"the LiDAR height must be a positive number of metres, got {h_l!r}")
-    return replace(lidar, mount_height=float(h_l)).blind_spot_range()
+    return replace(lidar, mount_height=lidar_height(h_l)).blind_spot_range()
 
 
 HDL32E = LidarModel(

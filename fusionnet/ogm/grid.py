@@ -16,6 +16,7 @@ import torch
 from fusionnet.config import check_number
 from fusionnet.geometry.camera import CameraModel
 from fusionnet.geometry.extrinsics import Extrinsics
+from fusionnet.geometry.lidar import lidar_height
 from fusionnet.geometry.projection import project_points
 
 UNKNOWN, FREE, OCCUPIED = 0, 1, 2
@@ -120,23 +121,6 @@ def trace_free(
         ei, ej, ein = spec.cell_of(tg)
         free[:-1] += _count(ei, ej, ein & ie & ~blocked[ei, ej], n, dev).reshape(-1)
     return free[:-1].view(n, n)
-
-
-def lidar_height(h_l) -> float:
-    """``h_l`` as a float, checked: the grids need the LiDAR's height above the floor (there is no
-    default: the paper's 0.61 m on another rig is a wrong grid, not an error).
-
-    Example:
-        >>> lidar_height(1.73)
-        1.73
-    """
-    try:
-        v = None if isinstance(h_l, bool | str | bytes) else float(h_l)
-    except (TypeError, ValueError):
-        v = None
-    if v is None or not math.isfinite(v):
-        raise ValueError(f"the LiDAR height h_l (m above the floor) must be a finite number, got {h_l!r}")
-    return v
 
 
 def lidar_grid(

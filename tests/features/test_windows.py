@@ -17,16 +17,29 @@ def test_constant_radius_matches_kornia_box_blur(mode, kornia_mode):
         torch.testing.assert_close(window_means(table, 7, r), ref, rtol=1e-12, atol=1e-12)
 
 
-def test_per_pixel_radius_is_each_pixels_own_box():
+@pytest.mark.parametrize("threads", [1, 2])
+@pytest.mark.parametrize("height", [17, 150])  # one block of rows, and three (the last one partial)
+def test_per_pixel_radius_is_each_pixels_own_box(height, threads):
+    from fusionnet.threads import one_thread
+
     g = torch.Generator().manual_seed(1)
-    x = torch.rand(2, 17, 19, generator=g, dtype=torch.float64)
-    radius = torch.randint(0, 5, (17, 19), generator=g)
-    got = window_means(integral_image(x, 4), 4, radius)
+    x = torch.rand(2, height, 19, generator=g, dtype=torch.float64)
+    radius = torch.randint(0, 5, (height, 19), generator=g)
+    before = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        with one_thread(torch.device("cpu")):  # as the online detector calls it: blocks on the pool
+            got = window_means(integral_image(x, 4), 4, radius)
+    finally:
+        torch.set_num_threads(before)
     boxes = torch.stack(
         [kornia.filters.box_blur(x[None], (2 * r + 1,) * 2, border_type="replicate")[0] for r in range(5)]
     )
-    ref = boxes.gather(0, radius[None, None].expand(1, 2, 17, 19))[0]
+    ref = boxes.gather(0, radius[None, None].expand(1, 2, height, 19))[0]
     torch.testing.assert_close(got, ref, rtol=1e-12, atol=1e-12)
+    assert window_means(torch.zeros(2, 9, 28, dtype=torch.float64), 4, radius[:0]).shape == (2, 0, 19)
+    with pytest.raises(ValueError, match="empty image"):
+        integral_image(x[:, :0], 4)
 
 
 def test_window_means_bad_input():

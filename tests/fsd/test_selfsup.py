@@ -17,7 +17,7 @@ def test_knn_vote_matches_scikit_learn():
     labels = (feats[0] > 0.5).to(torch.int8)
     det.learn(feats, labels)
     xb, yb, mu, sd = det._bank
-    q = torch.rand(50, 12, generator=g)
+    q = torch.rand(5000, 12, generator=g)  # more than two blocks of the vote (VOTE_BLOCK), the last partial
     got = det.scores(q)
     ref = KNeighborsClassifier(7).fit(xb.numpy(), yb.numpy())
     _, idx = ref.kneighbors(((q - mu) / sd).clamp(-4, 4).numpy())

@@ -226,7 +226,8 @@ def test_the_grids_need_the_lidar_height():
     """No default height (the paper's 0.61 m on a KITTI car, 1.73 m, is a wrong grid): a missing or
     non-numeric one is one clear error; numpy and torch scalars are numbers."""
 
-    from fusionnet.ogm.grid import floor_points, lidar_height
+    from fusionnet.geometry.lidar import lidar_height
+    from fusionnet.ogm.grid import floor_points
 
     pts = _wall(5.0)
     for bad in (None, float("nan"), "0.61", True):

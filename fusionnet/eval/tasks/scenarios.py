@@ -21,7 +21,7 @@ from fusionnet.eval.report import scenario_markdown
 from fusionnet.eval.scoring import ConfusionTable, CurveTable, FrameHazards, HazardTable
 from fusionnet.eval.tasks.common import Log, write_results
 from fusionnet.eval.tasks.motion import motion_spread
-from fusionnet.geometry.lidar import VLP16, LidarModel, blind_spot_range
+from fusionnet.geometry.lidar import LidarModel, blind_spot_range
 from fusionnet.metrics.depth import depth_errors, uncertainty_metrics
 from fusionnet.train.detectors import Detectors
 from fusionnet.viz.figures import fig9, fig10, fig11
@@ -128,7 +128,7 @@ class ScenarioEvaluation:
             for k, f in enumerate(tqdm(frames, desc=f"scenario {s}", unit="frame", leave=False, disable=None)):
                 ctx = FrameContext(f, densifiers, detectors, extra, cache=cache, sequence=seq)
                 live = {n: m for n, m in methods.items() if n not in failures}
-                masks = score_frame(ctx, live, (table, hazards), s, self.regions, failures, log, dm.lidar)
+                masks = score_frame(ctx, live, (table, hazards), s, self.regions, dm.lidar, failures, log)
                 for row, p in ctx.probabilities.items():
                     for group in (f"scenario{s}", "all"):
                         curves.update((group, row), p, f.gt_free)
@@ -158,7 +158,7 @@ class ScenarioEvaluation:
 
 
 def score_frame(
-    ctx: FrameContext, methods: dict, tables, scenario, regions, failures=None, log=print, lidar: LidarModel = VLP16
+    ctx: FrameContext, methods: dict, tables, scenario, regions, lidar: LidarModel, failures=None, log=print
 ) -> dict:
     """Every method's masks on one frame, added to the confusion and hazard tables under
     ``(scenario<k>, row, region)`` (regions of ``lidar``, the LiDAR that scanned the frame); returns
@@ -198,7 +198,7 @@ def stage_rows(timings: dict) -> list[dict]:
     return [{"scenario": sc, "method": stage, "ms": float(np.median(v))} for (sc, stage), v in timings.items()]
 
 
-def figure_frame(frames, lidar: LidarModel = VLP16) -> int:
+def figure_frame(frames, lidar: LidarModel) -> int:
     """The frame of the figures: the first with a hazard inside ``lidar``'s blind spot (else the middle)."""
     for k, f in enumerate(frames):
         if f.gt_instance is not None and f.gt_instance.any():
