@@ -9,6 +9,7 @@ fusion_probabilistic:
   label_free: ${ogm.online.label_free}
   label_occupied: ${ogm.online.label_occupied}
   label_confirm: ${ogm.online.label_confirm}
+  blind_range: ${ogm.blind_range}
   densifier: gp         # the depth source (its predictive variance enters P(|h| < tau))
   tau: ${fsd.tau}
   threshold: 0.5

@@ -8,3 +8,4 @@ fusion_uncertainty:
   image_weight: ${ogm.image_weight}
   image_probabilities: ${ogm.image_probabilities}
   image_source: ${ogm.image_source}
+  blind_range: ${ogm.blind_range}

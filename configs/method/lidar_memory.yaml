@@ -9,3 +9,4 @@ lidar_memory:
   label_free: ${ogm.online.label_free}
   label_occupied: ${ogm.online.label_occupied}
   label_confirm: ${ogm.online.label_confirm}
+  blind_range: ${ogm.blind_range}

@@ -2,6 +2,7 @@
 resolution: 0.1
 size: 20.0
 obstacle_height: 0.10   # a LiDAR return higher than this above the floor occupies its cell
+blind_range: null       # the LiDAR blind-spot radius (m) of the fusions' zones; null: the VLP-16's at the frames' LiDAR height (2.28 m at 0.61 m)
 image_weight: 0.3       # image confidence outside the blind spot where the LiDAR saw something
 image_probabilities: true  # uncertainty-aware fusion uses the image detector's probabilities (log-odds)
 image_source: svm       # the fusions' image evidence: svm (HOG + SVM, the paper) or a head (head:grey)

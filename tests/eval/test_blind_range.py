@@ -31,3 +31,17 @@ def test_online_methods_and_uncertainty_fusion_take_the_frames_height():
     with pytest.raises(ValueError, match="blind_range"):
         UncertaintyFusion(blind_range=-1.0)
     assert UncertaintyFusion().blind_range is None and UncertaintyFusion(blind_range=2.0).blind_range == 2.0
+
+
+def test_one_setting_in_the_configs_reaches_every_method_that_takes_it():
+    from hydra import compose, initialize_config_dir
+
+    from fusionnet.config import CONFIG_DIR
+    from fusionnet.eval.parts import build_methods
+
+    names = ("lidar_memory", "image_selfsup", "fusion_probabilistic", "fusion_uncertainty", "fusion_uncertainty_head")
+    for value, want in (("null", None), ("3.0", 3.0)):
+        with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+            cfg = compose("eval", overrides=[f"ogm.blind_range={value}"])
+        methods = build_methods(cfg)
+        assert {n: methods[n].blind_range for n in names} == dict.fromkeys(names, want)
