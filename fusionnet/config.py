@@ -113,6 +113,15 @@ def user_config_dir() -> Path:
     return Path(env) / "configs" if env else work_root() / "user_configs"
 
 
+MOVED_GP_SETTINGS = {
+    "noise_std": "likelihood.noise_std", "noise_floor": "likelihood.noise_floor",
+    "noise_model": "likelihood (densifier/likelihood option)", "nu": "likelihood.nu",
+    "irls_iters": "likelihood.irls_iters", "prior": "mean.prior", "variance_scale": "calibration.scale",
+    "spread_variance": "calibration.spread", "prior_variance_scale": "calibration.prior_scale",
+}  # fmt: skip
+"""Top-level GP settings of configs written before the GP was composed of parts -> where they live now."""
+
+
 def densifier_config(name: str) -> DictConfig:
     """A densifier node by name: a ``configs/densifier/`` option, a config ``fusionnet-fit --name``
     wrote (:func:`user_config_dir`), or a path to such a YAML (its ``defaults`` base composed first).
@@ -133,6 +142,10 @@ def densifier_config(name: str) -> DictConfig:
         raise ValueError(f"{path}: not a densifier config (a YAML mapping)")
     bases = [d for d in node.pop("defaults", []) if isinstance(d, str) and d != "_self_"]
     base = compose_option("densifier", bases[0]) if bases else OmegaConf.create()
+    moved = sorted(set(node) & set(MOVED_GP_SETTINGS))
+    if moved and str(node.get("_target_") or base.get("_target_", "")).endswith("GPDensifier"):
+        where = ", ".join(f"{k} -> {MOVED_GP_SETTINGS[k]}" for k in moved)
+        raise ValueError(f"{path}: written for fusionnet < 0.3, whose GP took flat settings; move {where} (or refit)")
     OmegaConf.set_struct(base, False)  # the fit may add settings its base leaves at their defaults
     out = OmegaConf.merge(base, node)
     assert isinstance(out, DictConfig)

@@ -33,7 +33,7 @@ import torch
 from fusionnet.data.frame import Frame
 from fusionnet.data.sequence import Sequence
 from fusionnet.data.sweeps import Sweep, sequence_sweeps
-from fusionnet.densify import GPDensifier, SpatialGreyKernel
+from fusionnet.densify import GaussianLikelihood, GPDensifier, SpatialGreyKernel
 from fusionnet.densify.contract import noise_variance
 from fusionnet.fsd.fusion_model import SHIPPED, FusionModel, depth_logit
 from fusionnet.fsd.online import OnlineFreeSpace
@@ -62,7 +62,7 @@ SELFSUP = {"per_frame": 3000, "buffer_frames": 8, "bank": 2048, "k": 15, "stride
 def default_densifier() -> GPDensifier:
     """The GP of ``configs/densifier/gp.yaml`` (spatial x grey kernel)."""
     kernel = SpatialGreyKernel(k_p=22.4, k_i=0.00144, outputscale=3.06)
-    return GPDensifier(kernel, noise_std=0.06, noise_floor=0.03, patch_size=16, context=8, chunk_size=128)
+    return GPDensifier(kernel, likelihood=GaussianLikelihood(0.06, 0.03), patch_size=16, context=8, chunk_size=128)
 
 
 def shipped_fusion(name: str = "calibrated") -> FusionModel:

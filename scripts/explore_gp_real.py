@@ -19,7 +19,7 @@ from hydra.utils import instantiate
 from fusionnet.config import compose_option, shared_data_dir
 from fusionnet.data.holdout import ring_holdout
 from fusionnet.data.readers.kitti import read_kitti_object_frame
-from fusionnet.densify import GPDensifier
+from fusionnet.densify import FillMean, GaussianLikelihood, GPDensifier, StudentTLikelihood
 from fusionnet.densify.kernels import SpatialGreyKernel
 from fusionnet.geometry import estimate_rings
 
@@ -56,16 +56,17 @@ def _variants():
         return SpatialGreyKernel(k_p=kc, k_p_rows=kr, k_i=ki, outputscale=sf)
 
     for mean, ctx in (("constant", 16), ("plane", 8), ("plane", 16)):
-        gp = GPDensifier(kernel=k(400, 64, 0.003, 0.05), noise_std=0.01, noise_floor=0.005, mean=mean, context=ctx)
+        noise = GaussianLikelihood(0.01, 0.005)
+        gp = GPDensifier(kernel=k(400, 64, 0.003, 0.05), likelihood=noise, mean=mean, context=ctx)
         out[f"inverse depth, {mean} mean, context {ctx}"] = _inverse(gp)
     for noise in ("gaussian", "student_t"):  # the README's "what made the difference"
-        gp = GPDensifier(kernel=k(400, 16, 0.01, 1.0), noise_std=0.1, noise_floor=0.03, mean="fill", prior=dct,
-                         clamp_to_window=False, noise_model=noise)  # fmt: skip
+        lik = (GaussianLikelihood if noise == "gaussian" else StudentTLikelihood)(0.1, 0.03)
+        gp = GPDensifier(kernel=k(400, 16, 0.01, 1.0), likelihood=lik, mean=FillMean(dct), clamp_to_window=False)
         out[f"residual of dct, linear, sf2 1, {noise} noise, unclamped"] = gp
     for name, prior in (("dct", dct), ("guided", guided)):
         for log, sf, sn in ((True, 0.01, 0.02), (True, 0.05, 0.02), (False, 0.3, 0.06)):
-            gp = GPDensifier(kernel=k(67.8, 22.8, 0.0003, sf), noise_std=sn, noise_floor=sn / 2, mean="fill",
-                             prior=prior, log_depth=log)  # fmt: skip
+            gp = GPDensifier(kernel=k(67.8, 22.8, 0.0003, sf), likelihood=GaussianLikelihood(sn, sn / 2),
+                             mean=FillMean(prior), log_depth=log)  # fmt: skip
             out[f"residual of {name}, {'log' if log else 'linear'}, sf2 {sf}"] = gp
     return out
 

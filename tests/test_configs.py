@@ -52,7 +52,7 @@ SETTINGS_ONLY = {"paths", "ogm", "sensor"}
 def test_every_option_composes_and_instantiates(option: Path, tmp_path):
     group, name = str(option.parent), option.stem
     overrides = [f"{group}={name}"]
-    if group == "densifier/kernel":  # a nested group: chosen inside a GP densifier
+    if group.startswith("densifier/"):  # a nested group (kernel, mean, likelihood): chosen inside a GP
         overrides.insert(0, "densifier=gp")
     if group == "task":  # included by the data configs (data.task), not chosen on its own
         overrides = ["data=kitti_object"]
@@ -76,8 +76,10 @@ def test_every_option_composes_and_instantiates(option: Path, tmp_path):
         else:
             assert value is not None and callable(get_method(obj._target_)), path
         built += 1
-    if group == "densifier/kernel":
-        assert type(instantiate(cfg.densifier).kernel).__name__ == get_class(cfg.densifier.kernel._target_).__name__
+    if group.startswith("densifier/"):  # the part the GP was built with is the option's class
+        part = group.split("/")[1]
+        built_part = getattr(instantiate(cfg.densifier), part)
+        assert type(built_part) is get_class(cfg.densifier[part]._target_)
     if root not in SETTINGS_ONLY:
         assert built > 0, f"{option}: no object node to instantiate"
 

@@ -7,12 +7,13 @@ import subprocess
 import sys
 
 import pytest
+from omegaconf import OmegaConf
 
 from fusionnet.config import shared_data_dir
 
 BIN = os.path.dirname(sys.executable)
-ONE_SETTING = ["prior.s=300", "kernel.k_p_rows=100", "kernel.k_p=16", "kernel.k_i=0.01", "kernel.outputscale=0.25",
-               "noise_std=0.3"]  # fmt: skip
+ONE_SETTING = ["mean.prior.s=300", "kernel.k_p_rows=100", "kernel.k_p=16", "kernel.k_i=0.01", "kernel.outputscale=0.25",
+               "likelihood.noise_std=0.3"]  # fmt: skip
 
 
 def _run(*cmd, env):
@@ -31,7 +32,9 @@ def test_import_fit_evaluate(tmp_path):
     grid = [g for s in ONE_SETTING for g in ("--grid", s)]
     out = _run("fusionnet-fit", "--data", "sequence", "--set", f"data.path={seq}", "--name", "gp_walk", *grid,
                "--threads", "1", env=env)  # fmt: skip
-    assert (tmp_path / "home" / "configs" / "densifier" / "gp_walk.yaml").is_file() and "gp_walk" in out
+    written = OmegaConf.load(tmp_path / "home" / "configs" / "densifier" / "gp_walk.yaml")
+    assert "gp_walk" in out and written.likelihood.noise_std == 0.3 and written.mean.prior.s == 300
+    assert written.calibration.scale > 0 and written.calibration.spread >= 0  # the fitted parts, nested
     res = _run("fusionnet-eval", "data=sequence", f"data.path={seq}", "data.sensor_gp=gp_walk", "densifiers=[nearest]",
                "eval.figures=false", f"hydra.run.dir={tmp_path / 'run'}", env=env)  # fmt: skip
     assert "depth:gp_walk" in res and "depth:nearest" in res

@@ -3,4 +3,5 @@ defaults:
   - gp
   - override kernel: anisotropic
   - _self_
-noise_std: 0.083
+likelihood:
+  noise_std: 0.083

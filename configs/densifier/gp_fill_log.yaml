@@ -4,16 +4,13 @@
 # writes e.g. gp_kitti.yaml. In log space sigma_n and sqrt(outputscale) are relative errors.
 defaults:
   - gp
+  - override mean: fill_guided
   - _self_
-mean: fill
-prior:
-  _target_: fusionnet.densify.GuidedDensifier
-  window: 31
-  eps: 0.01
 log_depth: true
 log_estimate: median
-noise_std: 0.02
-noise_floor: 0.005
+likelihood:
+  noise_std: 0.02
+  noise_floor: 0.005
 kernel:
   k_p: 100.0
   k_i: 0.01

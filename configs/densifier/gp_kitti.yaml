@@ -1,19 +1,22 @@
-# Fitted by: fusionnet-fit --data kitti_object --base gp_robust --objective holdout --grid irls_iters=1,2,4 --out configs/densifier/gp_kitti.yaml
+# Fitted by: fusionnet-fit --data kitti_object --base gp_robust --objective holdout --grid likelihood.irls_iters=1,2,4 --out configs/densifier/gp_kitti.yaml
 # Grid of 384 settings scored on the scale-matched hold-out inside the input rings (1 in 4)
 # of 3 frames (pooled RMSE 2.915 m); intervals calibrated there (±1σ 0.683,
-# ±2σ 0.894: spread_variance, variance_scale). The scored rings were never used.
+# ±2σ 0.894: calibration.spread, calibration.scale). The scored rings were never used.
 defaults:
   - gp_robust
   - _self_
-prior:
-  s: 300
+mean:
+  prior:
+    s: 300
 kernel:
   k_p_rows: 400
   k_p: 64
   k_i: 0.1
   outputscale: 1
-noise_std: 0.3
-irls_iters: 4
-spread_variance: 3
-variance_scale: 0.381383
-prior_variance_scale: 0.655657
+likelihood:
+  noise_std: 0.3
+  irls_iters: 4
+calibration:
+  spread: 3
+  scale: 0.381383
+  prior_scale: 0.655657

@@ -2,5 +2,5 @@
 # it extrapolates badly across depth edges on KITTI, see README).
 defaults:
   - gp
+  - override mean: plane
   - _self_
-mean: plane

@@ -6,18 +6,9 @@
 #   fusionnet-fit --data kitti_object --base gp_robust --objective holdout --out configs/densifier/gp_kitti.yaml
 defaults:
   - gp
+  - override mean: fill_dct
+  - override likelihood: student_t
   - _self_
-mean: fill
-prior:
-  _target_: fusionnet.densify.DCTDensifier
-  s: 100.0
-  factor: 4
-  robust: true
-noise_model: student_t
-nu: 4.0
-irls_iters: 2
-noise_std: 0.3
-noise_floor: 0.03
 context: 8
 kernel:            # the values selected for KITTI (gp_kitti.yaml); other sensors: fit them
   k_p: 64.0

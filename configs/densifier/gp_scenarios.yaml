@@ -9,4 +9,5 @@ kernel:
   k_p: 3.86
   k_i: 1.33e-05
   outputscale: 5.8
-noise_std: 0.124
+likelihood:
+  noise_std: 0.124

@@ -35,6 +35,7 @@ from omegaconf import OmegaConf
 
 from fusionnet.config import build, compose_option, hydra_context, resolve_threads
 from fusionnet.densify.cache import predictive_noise
+from fusionnet.densify.gp_parts import VarianceCalibration
 from fusionnet.eval.holdout.calibration import (
     calibrate_intervals,
     fit_on_inputs,
@@ -43,6 +44,7 @@ from fusionnet.eval.holdout.calibration import (
     scale_matched_split,
     split_rings,
     tied_with_best,
+    variance_scale_for,
 )
 from fusionnet.geometry.projection import project_to_depth_map
 
@@ -64,38 +66,38 @@ def inner_split(frame, keep_every):
     return sa, torch.where(sa > 0, torch.zeros_like(tb), tb)
 
 
-def coverage1(gp, splits) -> float:
-    inside = total = 0
+def standardised_errors(gp, splits) -> torch.Tensor:
+    """``|depth - target| / predictive sd`` at every target pixel of the inner splits."""
+    zs = []
     with torch.inference_mode():
         for grey, sa, tb in splits:
             d, v = gp(grey, sa[None, None])
             v = v + predictive_noise(gp, v)
             m = tb[None, None] > 0
-            z = (d[m] - tb[None, None][m]).abs() / v[m].clamp_min(1e-12).sqrt()
-            inside += int((z <= 1).sum())
-            total += int(m.sum())
-    return inside / max(total, 1)
+            zs.append((d[m] - tb[None, None][m]).abs() / v[m].clamp_min(1e-12).sqrt())
+    return torch.cat(zs) if zs else torch.zeros(0)
 
 
-def calibrate(gp, splits, level=0.6827, steps=14) -> tuple[float, float]:
-    """Bisection (in log scale) of ``variance_scale`` until the inner hold-out's ±1σ coverage is ``level``."""
-    lo, hi = math.log(1e-3), math.log(1e3)
-    for _ in range(steps):
-        mid = 0.5 * (lo + hi)
-        gp.variance_scale = math.exp(mid)
-        lo, hi = (mid, hi) if coverage1(gp, splits) < level else (lo, mid)
-    gp.variance_scale = math.exp(0.5 * (lo + hi))
-    return gp.variance_scale, coverage1(gp, splits)
+def calibrate(gp, splits) -> tuple[float, float, float]:
+    """The variance factor that puts 68.3 % of the inner hold-out's errors inside ±1σ, found as the
+    hold-out objective finds it (:func:`~fusionnet.eval.holdout.calibration.variance_scale_for` on the
+    errors at factor 1); sets ``gp.calibration`` and returns ``(factor, ±1σ coverage before, after)``."""
+    gp.calibration = VarianceCalibration()
+    z = standardised_errors(gp, splits)
+    before = float((z <= 1).double().mean()) if z.numel() else math.nan
+    gp.calibration = VarianceCalibration(variance_scale_for(z))
+    after = float((standardised_errors(gp, splits) <= 1).double().mean())
+    return gp.calibration.scale, before, after
 
 
 # the holdout objective's default grid (config keys of the base densifier); --grid key=v1,v2 replaces one
 GRID = {
-    "prior.s": [30.0, 100.0, 300.0, 1000.0],
+    "mean.prior.s": [30.0, 100.0, 300.0, 1000.0],
     "kernel.k_p_rows": [100.0, 400.0],
     "kernel.k_p": [16.0, 64.0],
     "kernel.k_i": [0.01, 0.1],
     "kernel.outputscale": [0.25, 1.0],
-    "noise_std": [0.3, 1.0],
+    "likelihood.noise_std": [0.3, 1.0],
 }
 
 
@@ -110,6 +112,25 @@ def parse_grid(items: list[str]) -> dict:
         except ValueError:
             raise ValueError(f"--grid {key}: values must be numbers, got {vals!r}") from None
     return grid
+
+
+def yaml_lines(settings: dict[str, float]) -> list[str]:
+    """YAML lines of dotted settings (``mean.prior.s``: nested blocks), each parent block once."""
+    tree: dict = {}
+    for key, val in settings.items():
+        node = tree
+        *heads, leaf = key.split(".")
+        for head in heads:
+            node = node.setdefault(head, {})
+        node[leaf] = val
+
+    def emit(node: dict, indent: str) -> list[str]:
+        out = []
+        for k, v in node.items():
+            out += [f"{indent}{k}:", *emit(v, indent + "  ")] if isinstance(v, dict) else [f"{indent}{k}: {v:.6g}"]
+        return out
+
+    return emit(tree, "")
 
 
 def holdout_fit(a, frames, k, t0) -> None:
@@ -157,24 +178,14 @@ def holdout_fit(a, frames, k, t0) -> None:
         + f" --out {a.out}",
         f"# Grid of {len(rows)} settings scored on the {split_name(a, k)}",
         f"# of {len(frames)} frames (pooled RMSE {rows[0]['rmse']:.3f} m); intervals calibrated there (±1σ 0.683,",
-        f"# ±2σ {cov2:.3f}: spread_variance, variance_scale). {honesty(a.protocol, k)}",
+        f"# ±2σ {cov2:.3f}: calibration.spread, calibration.scale). {honesty(a.protocol, k)}",
         "defaults:",
         f"  - {a.base}",
         "  - _self_",
     ]
-    nested: dict = {}
-    for key, val in best.items():
-        head, _, leaf = key.rpartition(".")
-        nested.setdefault(head, {})[leaf] = val
-    for head, vals in nested.items():
-        if head:
-            lines.append(f"{head}:")
-            lines += [f"  {leaf}: {val:.6g}" for leaf, val in vals.items()]
-        else:
-            lines += [f"{leaf}: {val:.6g}" for leaf, val in vals.items()]
-    lines.append(f"spread_variance: {spread:.6g}")
-    lines.append(f"variance_scale: {scale:.6g}")
-    lines.append(f"prior_variance_scale: {cal['best']['prior_variance_scale']:.6g}")
+    settings = {**best, "calibration.spread": spread, "calibration.scale": scale,
+                "calibration.prior_scale": cal["best"]["prior_variance_scale"]}  # fmt: skip
+    lines += yaml_lines(settings)
     write_fitted(a.out, "\n".join(lines) + "\n", report)
     print("| " + " | ".join([*grid, "inner rmse"]) + " |\n|" + "---|" * (len(grid) + 1))
     for r in rows[:10]:
@@ -230,8 +241,7 @@ def fit(a) -> None:
     hist = fit_on_inputs(gp, greys, inputs, iters=a.iters)
     gp.float()
     splits = [(f.grey[None, None], *inner_split(f, k)) for f in frames]
-    before = coverage1(gp, splits)
-    scale, after = calibrate(gp, splits)
+    scale, before, after = calibrate(gp, splits)
     ls, sv = gp.kernel.lengthscale.detach(), float(gp.kernel.outputscale)
     kern = {"k_p": float(ls[1] ** 2), "outputscale": sv}
     if ls.numel() > 2 and 2 in gp.kernel.features:
@@ -254,8 +264,10 @@ def fit(a) -> None:
         "  - _self_",
         "kernel:",
         *[f"  {key}: {val:.6g}" for key, val in kern.items()],
-        f"noise_std: {fitted['noise_std']:.6g}",
-        f"variance_scale: {scale:.6g}",
+        "likelihood:",
+        f"  noise_std: {fitted['noise_std']:.6g}",
+        "calibration:",
+        f"  scale: {scale:.6g}",
     ]
     write_fitted(a.out, "\n".join(lines) + "\n", report)
     print(json.dumps(report, indent=1))

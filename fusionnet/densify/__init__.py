@@ -10,7 +10,18 @@ from fusionnet.densify.cp_completion import CPDensifier, cp_reconstruct, cp_wopt
 from fusionnet.densify.dct import dct, dct2, idct, idct2
 from fusionnet.densify.dct_smoothing import DCTDensifier, smoothn
 from fusionnet.densify.exact_gp import SolveStats, gp_log_marginal_likelihood, gp_posterior, robust_cholesky
-from fusionnet.densify.gp_densifier import DensifyOutput, GPDensifier
+from fusionnet.densify.gp_densifier import DensifyOutput, GPDensifier, gp_fill
+from fusionnet.densify.gp_parts import (
+    MEANS,
+    ConstantMean,
+    FillMean,
+    GaussianLikelihood,
+    PlaneMean,
+    PriorMean,
+    StudentTLikelihood,
+    VarianceCalibration,
+    ZeroMean,
+)
 from fusionnet.densify.guided import GuidedDensifier, box_mean, guided_fill, guided_filter
 from fusionnet.densify.kernels import (
     KERNELS,
@@ -49,6 +60,16 @@ __all__ = [
     "KERNELS",
     "DensifyOutput",
     "GPDensifier",
+    "gp_fill",
+    "MEANS",
+    "ConstantMean",
+    "FillMean",
+    "GaussianLikelihood",
+    "PlaneMean",
+    "PriorMean",
+    "StudentTLikelihood",
+    "VarianceCalibration",
+    "ZeroMean",
     "Kernel",
     "Matern52Kernel",
     "SolveStats",

@@ -107,18 +107,11 @@ __all__ = ["SPREAD_PRIOR", "DensifyOutput", "local_spread", "plane_fit", "values
 
 
 # (low, high, integer, low excluded, may be None) of each numeric GPDensifier setting
-GP_SETTINGS = {  # upper bounds: far beyond any sensor, low enough that float32 variances stay finite
-    "noise_std": (0, 1e3, False, True, False),
-    "noise_floor": (0, 1e3, False, True, False),
+GP_SETTINGS = {
     "patch_size": (2, 512, True, False, False),
     "context": (0, 512, True, False, True),
     "chunk_size": (1, None, True, False, False),
     "max_points": (1, None, True, False, True),
-    "variance_scale": (0, 1e6, False, True, False),
-    "nu": (0, 1e6, False, True, False),
-    "irls_iters": (0, 100, True, False, False),
-    "spread_variance": (0, 1e6, False, False, False),
-    "prior_variance_scale": (0, 1e6, False, True, True),
 }
 
 

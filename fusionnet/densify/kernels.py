@@ -84,15 +84,15 @@ def matern52_ard(x1: torch.Tensor, x2: torch.Tensor, lengthscale: torch.Tensor, 
 
 
 class Kernel(nn.Module):
-    """Base: positive ``lengthscale`` (D,) and ``outputscale`` via softplus.
+    """Base: positive ``lengthscale`` (D,) and ``outputscale`` via softplus; the covariance is the ARD
+    squared exponential. A new kernel overrides :meth:`covariance` (and, when its covariance on the
+    patch grid has a faster form than the generic one, :meth:`cross_on_grid`).
 
     Args:
         lengthscale: initial raw length scales (subclasses map them to one per used feature).
         outputscale: initial signal variance ``sigma_f^2`` (m^2).
         features: indices into ``(row, col, grey)`` that the kernel reads.
     """
-
-    kind = "rbf"
 
     def __init__(self, lengthscale, outputscale: float, features: tuple[int, ...]):
         super().__init__()
@@ -118,10 +118,22 @@ class Kernel(nn.Module):
             return x
         return x[..., list(self.features)]
 
+    def covariance(self, x1: torch.Tensor, x2: torch.Tensor) -> torch.Tensor:
+        """Covariance (P, N, M) of this kernel's features (P, N, D) and (P, M, D): ARD RBF."""
+        return rbf_ard(x1, x2, self.lengthscale, self.outputscale)
+
     def forward(self, x1: torch.Tensor, x2: torch.Tensor) -> torch.Tensor:
         """Covariance (P, N, M) between feature sets (P, N, 3) and (P, M, 3)."""
-        f = rbf_ard if self.kind == "rbf" else matern52_ard
-        return f(self.select(x1), self.select(x2), self.lengthscale, self.outputscale)
+        return self.covariance(self.select(x1), self.select(x2))
+
+    def cross_on_grid(self, x: torch.Tensor, query_grey: torch.Tensor, n: int, real: torch.Tensor) -> torch.Tensor:
+        """``K(X, X*)`` (P, N, n*n) between training features (P, N, 3) and the patch's n x n pixel grid
+        with grey levels ``query_grey`` (P, n*n), padding rows (``real`` False) zeroed. With the RBF
+        covariance its exponent is separable on the grid (:func:`grid_cross_covariance`); a kernel
+        that overrides :meth:`covariance` gets the generic form (:func:`generic_grid_cross`)."""
+        if type(self).covariance is Kernel.covariance:
+            return grid_cross_covariance(self, x, query_grey, n, real)
+        return generic_grid_cross(self, x, query_grey, n, real)
 
     def extra_repr(self) -> str:
         return f"lengthscale={self.lengthscale.tolist()}, outputscale={self.outputscale.item():.4g}"
@@ -182,7 +194,8 @@ class SpatialKernel(Kernel):
 class Matern52Kernel(SpatialGreyKernel):
     """Matern-5/2 over the paper's (row, col, grey) distance."""
 
-    kind = "matern52"
+    def covariance(self, x1: torch.Tensor, x2: torch.Tensor) -> torch.Tensor:
+        return matern52_ard(x1, x2, self.lengthscale, self.outputscale)
 
 
 KERNELS = {"spatial_grey": SpatialGreyKernel, "spatial": SpatialKernel, "matern52": Matern52Kernel}
@@ -196,6 +209,17 @@ def exp_no_subnormal_(arg: torch.Tensor) -> torch.Tensor:
     below ``sqrt(tiny)`` keeps every product normal and changes results by < 1e-15 relative.
     """
     return F.threshold_(arg, log_sqrt_tiny(arg.dtype), -math.inf).exp_()  # type: ignore[attr-defined]
+
+
+def generic_grid_cross(
+    kernel: Kernel, x: torch.Tensor, query_grey: torch.Tensor, n: int, real: torch.Tensor
+) -> torch.Tensor:
+    """``K(X, X*)`` (P, N, n*n) for any kernel: the grid's ``(row, col, grey)`` features built, then the
+    kernel evaluated on them; padding rows zeroed."""
+    q = torch.arange(n, dtype=x.dtype, device=x.device)
+    xq = torch.stack((q[:, None].expand(n, n).reshape(-1), q[None, :].expand(n, n).reshape(-1)), -1)
+    xq = torch.cat((xq.expand(x.shape[0], -1, -1), query_grey[..., None]), -1)
+    return kernel(x, xq) * real[..., None].to(x.dtype)
 
 
 def grid_cross_covariance(

@@ -6,7 +6,14 @@ import torch
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel
 
-from fusionnet.densify import GPDensifier, Matern52Kernel, SpatialGreyKernel, SpatialKernel, gp_posterior
+from fusionnet.densify import (
+    GaussianLikelihood,
+    GPDensifier,
+    Matern52Kernel,
+    SpatialGreyKernel,
+    SpatialKernel,
+    gp_posterior,
+)
 
 
 def _frame(H=40, W=56, density=0.08, seed=0, dtype=torch.float64):
@@ -50,7 +57,11 @@ def _naive(gp, grey, sparse):
 def test_matches_naive_per_patch_sklearn(size):
     grey, sparse, _ = _frame(*size, density=0.1)
     # the plain exact GP (the window clamp is checked against this reference below)
-    gp = GPDensifier(SpatialGreyKernel(k_p=16.0, k_i=0.04, outputscale=2.0), noise_std=0.05, clamp_to_window=False)
+    gp = GPDensifier(
+        SpatialGreyKernel(k_p=16.0, k_i=0.04, outputscale=2.0),
+        likelihood=GaussianLikelihood(0.05),
+        clamp_to_window=False,
+    )
     gp = gp.double()
     with torch.no_grad():
         out = gp.densify(grey, sparse)
@@ -161,7 +172,7 @@ def test_fit_recovers_generating_hyperparameters():
     with torch.no_grad():
         K = true(x, x) + 0.01 * torch.eye(N, dtype=torch.float64)
         y = (torch.linalg.cholesky(K) @ torch.randn(P, N, 1, generator=g, dtype=torch.float64)).squeeze(-1)
-    gp = GPDensifier(SpatialGreyKernel(k_p=50.0, k_i=0.01, outputscale=0.5), noise_std=0.3, noise_floor=0.01)
+    gp = GPDensifier(SpatialGreyKernel(k_p=50.0, k_i=0.01, outputscale=0.5), likelihood=GaussianLikelihood(0.3, 0.01))
     hist = gp.fit_points(x, y, torch.full((P,), N), iters=300, lr=0.1)
     assert hist[-1] < hist[0]
     assert gp.kernel.k_p.item() == pytest.approx(16.0, rel=0.15)
@@ -223,8 +234,9 @@ def test_window_clamp_against_the_plain_gp():
 
     grey, sparse, _ = _frame(37, 53, density=0.1)
     sparse = torch.where(sparse > 0, sparse + 3 * torch.rand_like(sparse) * (torch.rand_like(sparse) < 0.2), sparse)
-    plain = GPDensifier(SpatialGreyKernel(k_p=60.0, k_i=1.0, outputscale=2.0), noise_std=0.03, clamp_to_window=False)
-    clamped = GPDensifier(SpatialGreyKernel(k_p=60.0, k_i=1.0, outputscale=2.0), noise_std=0.03)
+    noise = dict(likelihood=GaussianLikelihood(0.03))
+    plain = GPDensifier(SpatialGreyKernel(k_p=60.0, k_i=1.0, outputscale=2.0), **noise, clamp_to_window=False)
+    clamped = GPDensifier(SpatialGreyKernel(k_p=60.0, k_i=1.0, outputscale=2.0), **noise)
     with torch.no_grad():
         d0, v0 = (t.double() for t in plain(grey, sparse))
         d1, v1 = (t.double() for t in clamped(grey, sparse))

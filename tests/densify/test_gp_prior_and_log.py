@@ -4,7 +4,14 @@ import pytest
 import torch
 from torch import nn
 
-from fusionnet.densify import GPDensifier, GuidedDensifier, SpatialGreyKernel
+from fusionnet.densify import (
+    FillMean,
+    GaussianLikelihood,
+    GPDensifier,
+    GuidedDensifier,
+    SpatialGreyKernel,
+    VarianceCalibration,
+)
 
 
 class ConstantFill(nn.Module):
@@ -26,14 +33,16 @@ def _scene(seed=0, H=48, W=64, dtype=torch.float64):
 
 
 def _gp(**kw):
-    return GPDensifier(SpatialGreyKernel(30.0, 0.05, 2.0), noise_std=0.05, context=8, **kw).double()
+    return GPDensifier(
+        SpatialGreyKernel(30.0, 0.05, 2.0), likelihood=GaussianLikelihood(0.05), context=8, **kw
+    ).double()
 
 
 def test_residual_gp_with_a_constant_fill_equals_the_plain_gp():
     grey, sparse, _ = _scene()
     c = 2.5
     # (the clamps differ by design: a fill mean is clamped to the frame's range, the others to the window's)
-    fill = _gp(mean="fill", prior=ConstantFill(c), clamp_to_window=False)(grey, sparse)
+    fill = _gp(mean=FillMean(ConstantFill(c)), clamp_to_window=False)(grey, sparse)
     shifted = torch.where(sparse > 0, sparse - c, sparse)
     plain = _gp(mean="zero", clamp_to_window=False)(grey, shifted)
     assert torch.allclose(fill[0], plain[0] + c, atol=1e-9) and torch.allclose(fill[1], plain[1], atol=1e-9)
@@ -66,7 +75,7 @@ def test_log_depth_is_positive_and_the_fill_removes_seams():
     assert (d_log > 0).all()
     sparse[..., :, 40:] = 0  # a wide hole: far from data
     fill, _ = GuidedDensifier(31, 1e-2)(grey, sparse)
-    d_fill, v_fill = _gp(mean="fill", prior=GuidedDensifier(31, 1e-2), log_depth=True)(grey, sparse)
+    d_fill, v_fill = _gp(mean=FillMean(GuidedDensifier(31, 1e-2)), log_depth=True)(grey, sparse)
     d_const, _ = _gp(mean="constant", log_depth=True)(grey, sparse)
     assert (d_fill > 0).all() and torch.isfinite(v_fill).all()
 
@@ -76,7 +85,13 @@ def test_log_depth_is_positive_and_the_fill_removes_seams():
 
 
 def test_bad_options():
-    with pytest.raises(ValueError, match="prior densifier"):
+    with pytest.raises(ValueError, match="a fill mean needs its densifier"):
         GPDensifier(mean="fill")
-    with pytest.raises(ValueError, match="variance_scale"):
-        GPDensifier(variance_scale=0.0)
+    with pytest.raises(TypeError, match="FillMean needs a densifier"):
+        FillMean(3.0)
+    with pytest.raises(ValueError, match="^scale must be"):
+        VarianceCalibration(scale=0.0)
+    with pytest.raises(TypeError, match="likelihood must be a GaussianLikelihood"):
+        GPDensifier(likelihood=0.05)
+    with pytest.raises(TypeError, match="calibration must be a VarianceCalibration"):
+        GPDensifier(calibration={"scale": 2.0})

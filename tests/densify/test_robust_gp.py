@@ -8,7 +8,15 @@ import pytest
 import torch
 
 from fusionnet.data.frame import Frame
-from fusionnet.densify import DCTDensifier, GPDensifier, SpatialGreyKernel
+from fusionnet.densify import (
+    DCTDensifier,
+    FillMean,
+    GaussianLikelihood,
+    GPDensifier,
+    SpatialGreyKernel,
+    StudentTLikelihood,
+    VarianceCalibration,
+)
 from fusionnet.densify.exact_gp import student_t_noise
 from fusionnet.densify.kernels import rbf_ard
 from fusionnet.eval.holdout.calibration import (
@@ -57,16 +65,17 @@ def test_an_outlier_gets_the_noise_and_no_longer_drags_its_window():
     sparse[..., ::3, ::2] = 10.0
     sparse[..., 15, 16] = 60.0  # a return through a gap to the background
     grey = torch.full_like(depth, 0.5)
-    kw = dict(kernel=SpatialGreyKernel(k_p=16.0, k_i=0.1, outputscale=4.0), noise_std=0.1, context=8)
-    gauss = GPDensifier(**kw, clamp_to_window=False).double()(grey, sparse)[0]
-    robust = GPDensifier(**kw, noise_model="student_t", clamp_to_window=False).double()(grey, sparse)[0]
+    kw = dict(kernel=SpatialGreyKernel(k_p=16.0, k_i=0.1, outputscale=4.0), context=8)
+    t_noise = StudentTLikelihood(noise_std=0.1, nu=4.0, irls_iters=2)
+    gauss = GPDensifier(**kw, likelihood=GaussianLikelihood(0.1), clamp_to_window=False).double()(grey, sparse)[0]
+    robust = GPDensifier(**kw, likelihood=t_noise, clamp_to_window=False).double()(grey, sparse)[0]
     near = (slice(None), slice(None), slice(13, 18), slice(14, 19))
     assert (gauss[near] - 10).abs().max() > 5  # the Gaussian GP reproduces the outlier and its halo
     assert (robust[near] - 10).abs().max() < 1.0
     # no outlier: the robust and the Gaussian GP agree closely
     sparse[..., 15, 16] = 10.0
-    a = GPDensifier(**kw).double()(grey, sparse)[0]
-    b = GPDensifier(**kw, noise_model="student_t").double()(grey, sparse)[0]
+    a = GPDensifier(**kw, likelihood=GaussianLikelihood(0.1)).double()(grey, sparse)[0]
+    b = GPDensifier(**kw, likelihood=StudentTLikelihood(0.1)).double()(grey, sparse)[0]
     assert torch.allclose(a, b, atol=1e-3)
 
 
@@ -75,7 +84,7 @@ def test_student_t_works_in_float32_and_keeps_the_dtype():
     grey = torch.rand(1, 1, 40, 56, generator=g)
     sparse = torch.zeros(1, 1, 40, 56)
     sparse[..., ::4, :] = 5 + 20 * torch.rand(1, 1, 10, 56, generator=g)
-    d, v = GPDensifier(noise_model="student_t")(grey, sparse)
+    d, v = GPDensifier(likelihood=StudentTLikelihood(0.06))(grey, sparse)
     assert d.dtype == v.dtype == torch.float32 and torch.isfinite(d).all() and (v >= 0).all()
 
 
@@ -89,8 +98,8 @@ def test_fill_mean_is_clamped_to_the_frames_data_range():
     sparse[..., ::6, ::3] = 7.0 + 3.0 * torch.rand(1, 1, 6, 16, generator=torch.Generator().manual_seed(1))
     obs = sparse[sparse > 0]
     with torch.no_grad():
-        d, v = GPDensifier(mean="fill", prior=Overshoot())(grey, sparse)
-        raw, _ = GPDensifier(mean="fill", prior=Overshoot(), clamp_to_window=False)(grey, sparse)
+        d, v = GPDensifier(mean=FillMean(Overshoot()))(grey, sparse)
+        raw, _ = GPDensifier(mean=FillMean(Overshoot()), clamp_to_window=False)(grey, sparse)
     assert float(d.min()) >= float(obs.min()) - 1e-4 and float(d.max()) <= float(obs.max()) + 1e-4
     low = raw < 0
     assert low.any()  # the clamp is what keeps it valid
@@ -162,27 +171,32 @@ def test_spread_variance_is_large_where_a_window_straddles_two_surfaces():
     sparse[..., ::4, :32] = 5.0
     sparse[..., ::4, 32:] = 40.0  # a depth edge at column 32
     grey = torch.full_like(sparse, 0.5)
-    kw = dict(kernel=SpatialGreyKernel(k_p=16.0, k_i=0.1, outputscale=4.0), noise_std=0.1, clamp_to_window=False)
+    kw = dict(
+        kernel=SpatialGreyKernel(k_p=16.0, k_i=0.1, outputscale=4.0),
+        likelihood=GaussianLikelihood(0.1),
+        clamp_to_window=False,
+    )
     with torch.no_grad():
         _, v0 = GPDensifier(**kw).double()(grey, sparse)
-        _, v1 = GPDensifier(**kw, spread_variance=1.0).double()(grey, sparse)
+        _, v1 = GPDensifier(**kw, calibration=VarianceCalibration(spread=1.0)).double()(grey, sparse)
     extra = (v1 - v0)[0, 0]
     assert (extra >= -1e-9).all()
     assert float(extra[:, 30:34].mean()) > 10 * float(extra[:, :8].mean()) + 1.0  # at the edge, not on a plane
-    with pytest.raises(ValueError, match="spread_variance"):
-        GPDensifier(spread_variance=-1.0)
+    with pytest.raises(ValueError, match="^spread must be"):
+        VarianceCalibration(spread=-1.0)
 
 
 def test_calibrate_intervals_reaches_the_nominal_inner_coverage():
     f = _ring_frame(2)
     splits = [scale_matched_split(f, 2)]
-    gp = GPDensifier(mean="fill", prior=DCTDensifier(s=10.0, factor=2), noise_model="student_t", noise_std=0.1).double()
+    gp = GPDensifier(mean=FillMean(DCTDensifier(s=10.0, factor=2)), likelihood=StudentTLikelihood(0.1)).double()
     for s in splits:
         s.grey, s.sparse, s.target = s.grey.double(), s.sparse.double(), s.target.double()
     cal = calibrate_intervals(gp, splits)
     z = score_splits(gp, splits)["z"]
     assert float((z.abs() < 1).double().mean()) == pytest.approx(0.683, abs=0.01)
-    assert cal["best"]["spread_variance"] == gp.spread_variance and len(cal["rows"]) > 1
+    assert cal["best"]["spread_variance"] == gp.calibration.spread and len(cal["rows"]) > 1
+    assert cal["best"]["variance_scale"] == gp.calibration.scale
 
 
 @pytest.mark.parametrize("max_points", [None, 5])
@@ -204,15 +218,15 @@ def test_fill_mean_windows_without_data_have_their_own_calibration():
     grey = torch.rand(1, 1, 64, 64, generator=torch.Generator().manual_seed(5))
     sparse = torch.zeros_like(grey)
     sparse[..., 40:, ::2] = 5.0 + 10.0 * torch.rand(1, 1, 24, 32, generator=torch.Generator().manual_seed(6))
-    kw = dict(mean="fill", prior=DCTDensifier(s=10.0, factor=2), variance_scale=2.0)
+    fill = FillMean(DCTDensifier(s=10.0, factor=2))
     with torch.no_grad():
-        a = GPDensifier(**kw).densify(grey, sparse)
-        b = GPDensifier(**kw, prior_variance_scale=50.0).densify(grey, sparse)
+        a = GPDensifier(mean=fill, calibration=VarianceCalibration(2.0)).densify(grey, sparse)
+        b = GPDensifier(mean=fill, calibration=VarianceCalibration(2.0, prior_scale=50.0)).densify(grey, sparse)
     assert a.prior_mask[..., :8, :].all() and not a.prior_mask[..., 48:, :].any()
     pm = a.prior_mask
     assert torch.allclose(b.variance[pm], a.variance[pm] * 25.0) and torch.equal(b.variance[~pm], a.variance[~pm])
-    with pytest.raises(ValueError, match="prior_variance_scale"):
-        GPDensifier(prior_variance_scale=0.0)
+    with pytest.raises(ValueError, match="^prior_scale must be"):
+        VarianceCalibration(prior_scale=0.0)
 
 
 def test_coarse_dct_scales_the_smoothing_by_factor_to_the_fourth():
@@ -251,7 +265,7 @@ def test_cross_covariance_blocks_give_the_chunk_result(monkeypatch):
     sparse = torch.zeros(1, 1, 48, 64)
     sparse[..., ::3, :] = 5 + 3 * torch.rand(1, 1, 16, 64, generator=g)
     sparse[..., 20:30, 30:40] = torch.where(sparse[..., 20:30, 30:40] > 0, 20.0, 0.0)  # an edge
-    gp = GPDensifier(noise_model="student_t", spread_variance=1.0, noise_std=0.3)
+    gp = GPDensifier(likelihood=StudentTLikelihood(0.3), calibration=VarianceCalibration(spread=1.0))
     outs = []
     for block in (1, 10**9):
         monkeypatch.setattr(gd, "CROSS_BLOCK", block)

@@ -18,6 +18,8 @@ from fusionnet.densify import (
     MorphologicalDensifier,
     NearestDensifier,
     SpatialGreyKernel,
+    StudentTLikelihood,
+    VarianceCalibration,
 )
 from fusionnet.densify.gp_terms import GP_SETTINGS
 from fusionnet.densify.patches import chunk_spans
@@ -43,11 +45,37 @@ def _bad_values(low, high, integer, above):
 def test_every_gp_setting_is_range_checked(name):
     low, high, integer, above, _ = GP_SETTINGS[name]
     for value in _bad_values(low, high, integer, above):
-        kwargs = {name: value}
-        if name == "noise_floor" and isinstance(value, float) and math.isfinite(value) and value > 0:
-            kwargs["noise_std"] = min(10 * value, 1e3)
         with pytest.raises(ValueError, match=rf"^{name} must be"):
-            GPDensifier(**kwargs)
+            GPDensifier(**{name: value})
+
+
+PART_SETTINGS = {  # setting of a GP part -> (part, (low, high, integer, low excluded))
+    "noise_std": (StudentTLikelihood, (0, 1e3, False, True)),
+    "noise_floor": (StudentTLikelihood, (0, 1e3, False, True)),
+    "nu": (StudentTLikelihood, (0, 1e6, False, True)),
+    "irls_iters": (StudentTLikelihood, (0, 100, True, False)),
+    "scale": (VarianceCalibration, (0, 1e6, False, True)),
+    "spread": (VarianceCalibration, (0, 1e6, False, False)),
+    "prior_scale": (VarianceCalibration, (0, 1e6, False, True)),
+}
+
+
+def _gp_with(name, value) -> GPDensifier:
+    """A GP with one setting, of the GP itself or of its likelihood / calibration."""
+    kwargs = {name: value}
+    if name == "noise_floor" and isinstance(value, int | float) and math.isfinite(value) and value > 0:
+        kwargs["noise_std"] = min(max(0.05, 2 * float(value)), 1e3)
+    if name not in PART_SETTINGS:
+        return GPDensifier(**kwargs)
+    part = PART_SETTINGS[name][0]
+    return GPDensifier(**{"likelihood" if part is StudentTLikelihood else "calibration": part(**kwargs)})
+
+
+@pytest.mark.parametrize("name", sorted(PART_SETTINGS))
+def test_every_setting_of_the_gp_parts_is_range_checked(name):
+    for value in _bad_values(*PART_SETTINGS[name][1]):
+        with pytest.raises(ValueError, match=rf"^{name} must be"):
+            _gp_with(name, value)
 
 
 def test_chunk_size_zero_does_not_hang():
@@ -105,20 +133,17 @@ number = st.one_of(
 
 @settings(max_examples=300, deadline=None)
 @given(
-    name=st.sampled_from(sorted(GP_SETTINGS)),
+    name=st.sampled_from(sorted(GP_SETTINGS) + sorted(PART_SETTINGS)),
     value=number,
     dtype=st.sampled_from(["float32", "float64", "float16", "bfloat16"]),
 )
 def test_any_gp_setting_builds_a_finite_gp_or_names_itself(name, value, dtype):
     """Any number for any setting: a GP whose output on a small frame is finite, or a ValueError
     naming the setting. Never a hang, a crash deep in torch or a NaN."""
-    kwargs = {name: value}
-    if name == "noise_floor" and isinstance(value, int | float) and math.isfinite(value) and value > 0:
-        kwargs["noise_std"] = max(0.05, 2 * float(value))
     if name in ("patch_size", "context") and isinstance(value, int | float) and math.isfinite(value) and value > 32:
-        kwargs[name] = 32 if float(value).is_integer() else value  # big windows: same checks, less work
+        value = 32 if float(value).is_integer() else value  # big windows: same checks, less work
     try:
-        gp = GPDensifier(**kwargs)
+        gp = _gp_with(name, value)
     except ValueError as e:
         assert str(e).startswith(name) or str(e).startswith("noise_std"), e
         return

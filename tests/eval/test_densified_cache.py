@@ -52,10 +52,10 @@ def test_changes_miss_and_damage_is_recomputed(tmp_path):
 
 def test_a_submodule_setting_changes_the_key():
     """A GP with a fill prior: the prior's plain attributes (DCT's s) are part of the fingerprint."""
-    from fusionnet.densify import DCTDensifier, GPDensifier
+    from fusionnet.densify import DCTDensifier, FillMean, GPDensifier
 
     def gp(s):
-        return GPDensifier(mean="fill", prior=DCTDensifier(s=s, factor=2))
+        return GPDensifier(mean=FillMean(DCTDensifier(s=s, factor=2)))
 
     assert densifier_fingerprint(gp(10.0)) == densifier_fingerprint(gp(10.0))
     assert densifier_fingerprint(gp(10.0)) != densifier_fingerprint(gp(30.0))
@@ -69,7 +69,7 @@ def test_cached_densifier_for_the_heads(tmp_path, monkeypatch):
     from omegaconf import OmegaConf
 
     from fusionnet.config import CONFIG_DIR
-    from fusionnet.densify import GPDensifier
+    from fusionnet.densify import GaussianLikelihood, GPDensifier
     from fusionnet.densify.cache import CachedDensifier
     from fusionnet.train.detectors import detector_key
     from fusionnet.train.heads import head_densifier
@@ -96,7 +96,7 @@ def test_cached_densifier_for_the_heads(tmp_path, monkeypatch):
         cached(grey[:1], sparse[:1, :, :, :-1])
     with pytest.raises(ValueError, match="shape"):
         cached(grey[0], sparse[0])
-    other = CachedDensifier(GPDensifier(noise_std=0.2), tmp_path, "gp")
+    other = CachedDensifier(GPDensifier(likelihood=GaussianLikelihood(0.2)), tmp_path, "gp")
     other(grey[:1], sparse[:1])
     assert len(list((tmp_path / "gp").glob("*.npz"))) == 3
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):

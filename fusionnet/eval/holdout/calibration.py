@@ -22,6 +22,7 @@ from fusionnet.data.frame import Frame
 from fusionnet.densify.cache import predictive_noise
 from fusionnet.densify.contract import densified
 from fusionnet.densify.gp_densifier import GPDensifier
+from fusionnet.densify.gp_parts import VarianceCalibration
 from fusionnet.geometry.projection import project_to_depth_map
 
 
@@ -277,16 +278,16 @@ SPREADS = (0.0, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0)
 
 
 def calibrate_intervals(gp: GPDensifier, splits: list[InnerSplit], spreads=SPREADS) -> dict:
-    """Fit ``gp.spread_variance`` and ``gp.variance_scale`` on inner splits, on the targets in windows
+    """Fit the GP's calibration (``gp.calibration``: ``spread``, ``scale``) on inner splits, on the targets in windows
     with data: for each spread weight the scale that puts 68.3 % of the standardised errors inside
     ±1σ, keeping the weight whose ±2σ coverage is nearest 95.4 % (one scale cannot fix both when
     errors are heavy-tailed; the spread term makes the variance large where the errors are). Then
-    ``gp.prior_variance_scale`` the same way on the targets in windows without data (kept equal to
-    ``variance_scale`` when there are fewer than ``MIN_TARGETS``; with fewer targets in windows with
+    its ``prior_scale`` the same way on the targets in windows without data (kept equal to
+    ``scale`` when there are fewer than ``MIN_TARGETS``; with fewer targets in windows with
     data, all targets set the shared scale). Returns the table."""
     rows, runs = [], []
     for b in spreads:
-        gp.spread_variance, gp.variance_scale, gp.prior_variance_scale = float(b), 1.0, 1.0
+        gp.calibration = VarianceCalibration(scale=1.0, spread=float(b))
         res = score_splits(gp, splits)
         if res["z"] is None:
             raise ValueError("the densifier has no variance to calibrate")
@@ -303,8 +304,7 @@ def calibrate_intervals(gp: GPDensifier, splits: list[InnerSplit], spreads=SPREA
     enough = zp.numel() >= MIN_TARGETS and int((~res["prior"]).sum()) >= MIN_TARGETS
     best["prior_variance_scale"] = variance_scale_for(zp) if enough else best["variance_scale"]
     best["n_prior_targets"] = int(zp.numel())
-    gp.spread_variance = best["spread_variance"]
-    gp.variance_scale, gp.prior_variance_scale = best["variance_scale"], best["prior_variance_scale"]
+    gp.calibration = VarianceCalibration(best["variance_scale"], best["spread_variance"], best["prior_variance_scale"])
     return {"best": best, "rows": rows}
 
 

@@ -10,13 +10,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 import torch
 from hydra.utils import instantiate
-from omegaconf import OmegaConf
 
 from fusionnet.config import check_number, compose_option
 from fusionnet.eval.holdout.intervals import check_range_power, pooled
@@ -36,28 +35,30 @@ COLUMNS = (
 LEVELS = np.linspace(0.05, 0.99, 40)
 
 
-DCT_FILL = {"_target_": "fusionnet.densify.DCTDensifier", "s": 300.0, "factor": 4, "robust": True}
+ABLATION_MEANS = {"constant": ("constant",), "zero": ("zero",), "plane": ("plane",), "fill": ("fill_guided",),
+                  "dct": ("fill_dct", "densifier.mean.prior.s=300.0")}  # fmt: skip
+"""The ablation's mean names -> ``densifier/mean`` option (and settings)."""
 
 
 def gp_variant(kernel: str, mean: str, space: str, noise: str = "gaussian"):
-    """The paper's GP with ``densifier/kernel=<kernel>``, prior ``mean`` (``constant``, ``fill``: the
-    guided fill, or ``dct``: robust DCT smoothing at 1/4 resolution, as ``gp_robust``) in ``linear`` or
-    ``log`` depth (log: noise and signal scales in log units), with ``gaussian`` or ``student_t`` noise."""
-    base = compose_option("densifier", "gp", overrides=(f"densifier/kernel={kernel}",))
-    node = cast(dict[str, Any], OmegaConf.to_container(base, resolve=True))
-    if mean == "fill":
-        node.update(mean="fill", prior={"_target_": "fusionnet.densify.GuidedDensifier", "window": 31, "eps": 0.01})
-    elif mean == "dct":
-        node.update(mean="fill", prior=dict(DCT_FILL))
-    else:
-        node["mean"] = mean
-    if space == "log":
-        node.update(log_depth=True, noise_std=0.02, noise_floor=0.005)
-        node["kernel"]["outputscale"] = 0.05
+    """The paper's GP (``densifier=gp``) with its parts swapped by config groups: ``densifier/kernel=
+    <kernel>``, prior ``mean`` (``constant``, ``zero``, ``plane``, ``fill``: the guided fill, or
+    ``dct``: robust DCT smoothing at 1/4 resolution, as ``gp_robust``) in ``linear`` or ``log`` depth
+    (log: noise and signal scales in log units), with ``gaussian`` or ``student_t`` noise at the
+    paper's ``sigma_n``."""
+    if mean not in ABLATION_MEANS:
+        raise ValueError(f"unknown prior mean {mean!r}; known: {sorted(ABLATION_MEANS)}")
+    if space not in ("linear", "log"):
+        raise ValueError(f"unknown depth space {space!r}; use linear or log")
     if noise not in ("gaussian", "student_t"):
         raise ValueError(f"unknown noise model {noise!r}; use gaussian or student_t")
-    node["noise_model"] = noise
-    return instantiate(node)
+    option, *settings = ABLATION_MEANS[mean]
+    over = [f"densifier/kernel={kernel}", f"densifier/mean={option}", f"densifier/likelihood={noise}", *settings]
+    if space == "log":
+        over += ["densifier.log_depth=true", "densifier.kernel.outputscale=0.05"]
+    sigma = ("0.02", "0.005") if space == "log" else ("0.06", "0.03")  # the paper's sigma_n for either noise
+    over += [f"densifier.likelihood.noise_std={sigma[0]}", f"densifier.likelihood.noise_floor={sigma[1]}"]
+    return instantiate(compose_option("densifier", "gp", overrides=tuple(over)))
 
 
 def coverage_curve(z: torch.Tensor) -> np.ndarray:
