@@ -122,16 +122,20 @@ MOVED_GP_SETTINGS = {
 """Top-level GP settings of configs written before the GP was composed of parts -> where they live now."""
 
 
-def densifier_config(name: str) -> DictConfig:
-    """A densifier node by name: a ``configs/densifier/`` option, a config ``fusionnet-fit --name``
-    wrote (:func:`user_config_dir`), or a path to such a YAML (its ``defaults`` base composed first).
+def densifier_config(name: str, overrides: tuple[str, ...] = ()) -> DictConfig:
+    """A densifier node by name: a ``configs/densifier/`` option (with Hydra ``overrides``, e.g.
+    ``densifier/likelihood=student_t``), a config ``fusionnet-fit --name`` wrote
+    (:func:`user_config_dir`), or a path to such a YAML (its ``defaults`` base composed first).
 
     Raises:
-        ValueError: none of these (the message lists the shipped options and where it looked).
+        ValueError: none of these (the message lists the shipped options and where it looked), or
+            overrides for a densifier that is not a shipped option.
     """
     name = str(name)
     if name in group_options("densifier"):
-        return compose_option("densifier", name)
+        return compose_option("densifier", name, overrides=tuple(overrides))
+    if overrides:
+        raise ValueError(f"densifier {name!r}: overrides {list(overrides)} apply to configs/densifier options only")
     path = Path(name) if name.endswith((".yaml", ".yml")) else user_config_dir() / "densifier" / f"{name}.yaml"
     if not path.is_file():
         raise ValueError(

@@ -58,8 +58,8 @@ def main() -> None:
             row = {"densifier": name, "threads": n, "keep_freed_memory": kept}
             for fid, g, s in inputs:
                 row[fid] = round(median_ms(lambda mod=mod, g=g, s=s: mod(g, s), a.repeats), 1)
-                if getattr(mod, "mean", None) == "fill":
-                    row[f"{fid}_fill"] = round(median_ms(lambda mod=mod, g=g, s=s: mod.prior(g, s), a.repeats), 1)
+                if getattr(mod, "fill_prior", None) is not None:
+                    row[f"{fid}_fill"] = round(median_ms(lambda mod=mod, g=g, s=s: mod.fill_prior(g, s), a.repeats), 1)
             rows.append(row)
     print(f"keep_freed_memory: {kept}")
     print(f"| densifier | ms 000000 / 000001 / 000002 ({n} threads) | of which the fill |\n|---|---|---|")

@@ -22,6 +22,7 @@ import torch
 from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 
+from fusionnet.cli.quiet import quiet_lightning
 from fusionnet.config import CONFIG_DIR
 from fusionnet.eval.online_methods import ProbabilisticFusion
 from fusionnet.eval.parts import build_methods, fusion_model, fusion_parts
@@ -48,6 +49,7 @@ def export_detectors(cfg) -> None:
 
 def main(overrides: list[str]) -> None:
     torch.set_num_threads(2)
+    quiet_lightning()
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
         cfg = compose("eval", overrides=[*overrides, "eval.detectors.pretrained=false"])
         dm = instantiate(cfg.data.datamodule)

@@ -93,3 +93,30 @@ def test_only_the_assembly_modules_receive_the_configuration():
         str(p.relative_to(PKG)) for p in MODULES if p.parent.name != "cli" and "DictConfig" in p.read_text()
     )
     assert set(readers) <= CONFIG_READERS, set(readers) - CONFIG_READERS
+
+
+COMPOSERS = {"train/detectors.py", "train/heads.py", "eval/parts.py"}
+"""Below the CLI only ``config.py`` imports Hydra's compose API, and only the assembly modules call its
+``compose_option`` (tasks and methods receive built objects, or ask ``EvalParts.densifier``)."""
+
+
+def _names_imported(tree) -> set[str]:
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module:
+            out |= {f"{node.module}.{a.name}" for a in node.names}
+        elif isinstance(node, ast.Import):
+            out |= {a.name for a in node.names}
+    return out
+
+
+def test_only_the_assembly_composes_configs():
+    for path in MODULES:
+        rel = str(path.relative_to(PKG))
+        if path.parent.name == "cli":
+            continue
+        names = _names_imported(ast.parse(path.read_text()))
+        hydra_compose = {n for n in names if n in ("hydra.compose", "hydra.initialize", "hydra.initialize_config_dir")}
+        assert not hydra_compose or rel == "config.py", (rel, hydra_compose)
+        if "fusionnet.config.compose_option" in names:
+            assert rel in COMPOSERS, f"{rel} composes a config by name: take the built object (or EvalParts.densifier)"

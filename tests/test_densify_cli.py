@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from hydra import compose, initialize_config_dir
 
-from fusionnet.cli.densify import densify_dataset, safe_name
+from fusionnet.cli.densify_dataset import densify_dataset, safe_name
 from fusionnet.config import CONFIG_DIR
 from fusionnet.data.sequence import Sequence
 from fusionnet.data.sim.simulate import simulate_sequence

@@ -13,10 +13,6 @@ from __future__ import annotations
 import argparse
 import sys
 
-import numpy as np
-
-from fusionnet.data.readers.calib_files import read_extrinsics, read_intrinsics, write_calib_json
-
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
@@ -29,6 +25,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--height", type=int, help="image height (when the intrinsics file has none)")
     ap.add_argument("out", help="out=<calib.json> (or just the path)")
     a = ap.parse_args(argv)
+    import numpy as np
+
+    from fusionnet.data.readers.calib_files import read_extrinsics, read_intrinsics, write_calib_json
+
     out = a.out.split("=", 1)[1] if a.out.startswith("out=") else a.out
     try:
         intr = read_intrinsics(a.intrinsics, a.width, a.height)

@@ -3,24 +3,14 @@ scenarios, paper Table 1 and more); writes ``results.json``, ``results.md`` and 
 
 from __future__ import annotations
 
-import logging
 import sys
-import warnings
 
 import hydra
 from omegaconf import DictConfig
 
 from fusionnet.cli.errors import check_command_line, remove_if_unfinished, run_reporting_user_errors
+from fusionnet.cli.quiet import quiet_lightning
 from fusionnet.config import CONFIG_DIR, register_resolvers, resolve_threads
-
-
-def quiet_lightning() -> None:
-    """Keep Lightning's per-fit banners out of the evaluation's output."""
-    import lightning  # noqa: F401  (import first: it sets its own log levels on import)
-
-    for name in ("lightning", "lightning.pytorch", "lightning.fabric"):
-        logging.getLogger(name).setLevel(logging.WARNING)
-    warnings.filterwarnings("ignore", module="lightning")
 
 
 @hydra.main(version_base="1.3", config_path=str(CONFIG_DIR), config_name="eval")
@@ -35,7 +25,7 @@ def app(cfg: DictConfig) -> None:
 
         torch.set_num_threads(resolve_threads(cfg.threads))
         keep_freed_memory(cfg.get("keep_freed_memory", True))
-        quiet_lightning()
+        quiet_lightning(banners=False)
         return evaluate(cfg, HydraConfig.get().runtime.output_dir)
 
     out_dir = HydraConfig.get().runtime.output_dir

@@ -9,14 +9,16 @@ from __future__ import annotations
 import argparse
 import sys
 
-from fusionnet.data.readers.importers import FORMATS, import_recording
+FORMAT_NAMES = ("dgp", "kitti_object", "kitti_raw", "nuscenes", "pcd", "rosbag", "vlp16_sample")
+"""The readers' names (``fusionnet.data.readers.importers.FORMATS``, imported after parsing: --help
+without torch; a test checks they agree)."""
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="fusionnet-import", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    ap.add_argument("format", choices=sorted(FORMATS))
+    ap.add_argument("format", choices=FORMAT_NAMES)
     ap.add_argument("src")
     ap.add_argument("out", help="out=<dir> (or just <dir>)")
     ap.add_argument("--overwrite", action="store_true", help="replace an existing non-empty output folder")
@@ -36,6 +38,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--camera", help="dgp: camera sensor name (default: the first image datum)")
     ap.add_argument("--lidar", help="dgp: LiDAR sensor name (default: the first point-cloud datum)")
     a = ap.parse_args(argv)
+    from fusionnet.data.readers.importers import import_recording
+
     out = a.out.split("=", 1)[1] if a.out.startswith("out=") else a.out
     opts = {"calib": a.calib, "cloud_topic": a.cloud_topic, "image_topic": a.image_topic, "rings": a.rings}
     opts |= {"camera": a.camera, "lidar": a.lidar}

@@ -18,9 +18,6 @@ from pathlib import Path
 
 
 def main(argv: list[str] | None = None) -> int:
-    from fusionnet.eval.multirun import DEPTH, SCORES, collect, markdown, merged_tables
-    from fusionnet.eval.tasks.common import write_text_atomic
-
     ap = argparse.ArgumentParser(
         prog="fusionnet-report", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
@@ -28,6 +25,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--region", default="image", choices=["image", "blind_spot", "lidar_band", "beyond"])
     ap.add_argument("--out", type=Path, help="folder for report.md / report.json (default: the sweep folder)")
     a = ap.parse_args(argv)
+    from fusionnet.eval.multirun import DEPTH, SCORES, collect, markdown, merged_tables
+    from fusionnet.eval.tasks.common import write_text_atomic
+
     try:
         jobs = collect(a.sweep)
         scores, depth = merged_tables(jobs, a.region)

@@ -7,56 +7,18 @@ Usage: ``fusionnet-simulate scenario=<1-6> out=<dir> [frames=N] [seed=0] [width=
 from __future__ import annotations
 
 import sys
-import time
-from pathlib import Path
 
 import hydra
 from omegaconf import DictConfig
 
 from fusionnet.cli.errors import check_command_line, run_reporting_user_errors
 from fusionnet.config import CONFIG_DIR, register_resolvers
-from fusionnet.data.sequence import Sequence
-from fusionnet.data.sim.simulate import simulate_sequence
-from fusionnet.viz.figures import write_preview
-
-
-def simulate(cfg: DictConfig) -> list[Path]:
-    """Simulate the configured scenario(s) with the ``sensor`` rig; prints one line per sequence,
-    writes each one's ``preview.png`` (middle frame) and returns their folders."""
-
-    if str(cfg.scenario) == "all":
-        ids = list(range(1, 7))
-    elif isinstance(cfg.scenario, int) and not isinstance(cfg.scenario, bool) and 1 <= cfg.scenario <= 6:
-        ids = [cfg.scenario]
-    else:
-        raise ValueError(f"scenario must be 1-6 or 'all', got {cfg.scenario!r}")
-    outs = []
-    for sid in ids:
-        out = Path(cfg.out) / f"scenario{sid}" if len(ids) > 1 else Path(cfg.out)
-        t0 = time.perf_counter()
-        rig = {k: cfg.sensor[k] for k in ("h_c", "h_l", "dx", "dy")}
-        path = simulate_sequence(
-            sid,
-            out,
-            cfg.frames,
-            cfg.seed,
-            cfg.width,
-            cfg.height,
-            cfg.dropout,
-            cfg.lost_beam,
-            cfg.progress,
-            rig=rig,
-            overwrite=cfg.overwrite,
-        )
-        seq = Sequence(path)
-        write_preview(path / "preview.png", seq.load(len(seq) // 2))
-        print(f"scenario {sid}: wrote {path} ({time.perf_counter() - t0:.1f} s), preview {path / 'preview.png'}")
-        outs.append(path)
-    return outs
 
 
 @hydra.main(version_base="1.3", config_path=str(CONFIG_DIR), config_name="simulate")
 def app(cfg: DictConfig) -> None:
+    from fusionnet.cli.simulate_scenes import simulate  # the renderer and torch: not for --help
+
     run_reporting_user_errors("fusionnet-simulate", simulate, cfg)
 
 

@@ -9,22 +9,26 @@ from __future__ import annotations
 import sys
 
 import hydra
-import torch
 from omegaconf import DictConfig
 
 from fusionnet.cli.errors import check_command_line, remove_if_unfinished, run_reporting_user_errors
+from fusionnet.cli.quiet import quiet_lightning
 from fusionnet.config import CONFIG_DIR, register_resolvers, resolve_threads
-from fusionnet.threads import keep_freed_memory
-from fusionnet.train.heads import train
 
 
 @hydra.main(version_base="1.3", config_path=str(CONFIG_DIR), config_name="train")
 def app(cfg: DictConfig) -> None:
     from hydra.core.hydra_config import HydraConfig
 
-    def job():
+    def job():  # torch, Lightning and the package are imported here: --help and a bad override need neither
+        import torch
+
+        from fusionnet.threads import keep_freed_memory
+        from fusionnet.train.heads import train
+
         torch.set_num_threads(resolve_threads(cfg.threads))
         keep_freed_memory(cfg.get("keep_freed_memory", True))
+        quiet_lightning()
         return train(cfg, HydraConfig.get().runtime.output_dir)
 
     out_dir = HydraConfig.get().runtime.output_dir

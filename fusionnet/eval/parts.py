@@ -38,7 +38,8 @@ class EvalParts:
     Attributes:
         densifiers: the evaluated densifiers, name -> module.
         densifier_chosen: one densifier was chosen (``densifier=<name>``), not the ``densifiers`` list.
-        densifier: any densifier by name (a shipped option, a user config or a YAML path).
+        densifier: ``densifier(name, overrides=())``: any densifier by name (a shipped option, with
+            Hydra overrides such as ``densifier/mean=plane``; a user config or a YAML path).
         methods: the free-space methods, name -> object.
         detectors: ``detectors(log, head_inputs=None)``: the trained SVM and heads (loaded or trained;
             ``head_inputs`` replaces the configured head ablation, e.g. ``[["grey"]]``).
@@ -53,7 +54,7 @@ class EvalParts:
 
     densifiers: Callable[[], dict] = dict
     densifier_chosen: bool = False
-    densifier: Callable[[str], Any] = lambda name: instantiate(densifier_config(name))
+    densifier: Callable[..., Any] = lambda name, overrides=(): instantiate(densifier_config(name, tuple(overrides)))
     methods: Callable[[], dict] = dict
     detectors: Callable[..., Detectors] = lambda log, head_inputs=None: Detectors()
     head_densifier: Callable[[], Any] | None = None

@@ -192,7 +192,7 @@ def test_hostile_files_stay_within_200_mb(tmp_path):
 def test_densify_records_what_wrote_each_file(tmp_path):
     from hydra import compose, initialize_config_dir
 
-    from fusionnet.cli.densify import densify_dataset, provenance
+    from fusionnet.cli.densify_dataset import densify_dataset, provenance
     from fusionnet.config import CONFIG_DIR
     from fusionnet.data.sim.simulate import simulate_sequence
 

@@ -119,3 +119,10 @@ def test_pcd_folder_import_and_cli_errors(tmp_path, capsys):
     assert import_main(["pcd", str(src), f"out={tmp_path / 'seq3'}"]) == 1
     assert "missing key 'width'" in capsys.readouterr().err
     assert import_main(["kitti_object", str(tmp_path / "nowhere"), "out=x"]) == 1
+
+
+def test_the_command_lists_every_reader():
+    from fusionnet.cli.importer import FORMAT_NAMES
+    from fusionnet.data.readers.importers import FORMATS
+
+    assert tuple(sorted(FORMATS)) == FORMAT_NAMES

@@ -127,7 +127,7 @@ def test_fill_rows_score_the_gp_mean_alone(tmp_path):
     f = read_kitti_object_frame(root, "000001")
     f.ring = estimate_rings(f.points, 64, "scan")
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
-        prior = instantiate(compose_option("densifier", "gp_kitti")).prior
+        prior = instantiate(compose_option("densifier", "gp_kitti")).fill_prior
     (ref,) = evaluate_holdout([f], {"fill": prior}, keep_every=4, dataset="kitti")
     assert by["depth:gp_kitti:fill"]["rmse"] == pytest.approx(ref["rmse"], rel=1e-6)
     assert by["depth:gp_kitti"]["rmse"] < by["depth:gp_kitti:fill"]["rmse"]  # on KITTI the GP adds to its fill

@@ -15,9 +15,8 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 import torch
-from hydra.utils import instantiate
 
-from fusionnet.config import check_number, compose_option
+from fusionnet.config import check_number
 from fusionnet.eval.holdout.intervals import check_range_power, pooled
 from fusionnet.eval.holdout.task import evaluate_holdout
 from fusionnet.eval.tables import markdown_table
@@ -40,12 +39,12 @@ ABLATION_MEANS = {"constant": ("constant",), "zero": ("zero",), "plane": ("plane
 """The ablation's mean names -> ``densifier/mean`` option (and settings)."""
 
 
-def gp_variant(kernel: str, mean: str, space: str, noise: str = "gaussian"):
-    """The paper's GP (``densifier=gp``) with its parts swapped by config groups: ``densifier/kernel=
-    <kernel>``, prior ``mean`` (``constant``, ``zero``, ``plane``, ``fill``: the guided fill, or
-    ``dct``: robust DCT smoothing at 1/4 resolution, as ``gp_robust``) in ``linear`` or ``log`` depth
-    (log: noise and signal scales in log units), with ``gaussian`` or ``student_t`` noise at the
-    paper's ``sigma_n``."""
+def gp_variant(kernel: str, mean: str, space: str, noise: str = "gaussian") -> tuple[str, ...]:
+    """The Hydra overrides that turn the paper's GP (``densifier=gp``) into a variant, its parts swapped
+    by config group: ``densifier/kernel=<kernel>``, prior ``mean`` (``constant``, ``zero``, ``plane``,
+    ``fill``: the guided fill, or ``dct``: robust DCT smoothing at 1/4 resolution, as ``gp_robust``)
+    in ``linear`` or ``log`` depth (log: noise and signal scales in log units), with ``gaussian`` or
+    ``student_t`` noise at the paper's ``sigma_n``. Built by ``EvalParts.densifier("gp", overrides)``."""
     if mean not in ABLATION_MEANS:
         raise ValueError(f"unknown prior mean {mean!r}; known: {sorted(ABLATION_MEANS)}")
     if space not in ("linear", "log"):
@@ -58,7 +57,7 @@ def gp_variant(kernel: str, mean: str, space: str, noise: str = "gaussian"):
         over += ["densifier.log_depth=true", "densifier.kernel.outputscale=0.05"]
     sigma = ("0.02", "0.005") if space == "log" else ("0.06", "0.03")  # the paper's sigma_n for either noise
     over += [f"densifier.likelihood.noise_std={sigma[0]}", f"densifier.likelihood.noise_floor={sigma[1]}"]
-    return instantiate(compose_option("densifier", "gp", overrides=tuple(over)))
+    return tuple(over)
 
 
 def coverage_curve(z: torch.Tensor) -> np.ndarray:
@@ -132,7 +131,7 @@ class KernelAblation:
         }
 
     def run(self, parts: EvalParts, out_dir: Path, log: Log) -> dict:
-        variants = {name: gp_variant(*v) for name, v in self.variants.items()}
+        variants = {name: parts.densifier("gp", gp_variant(*v)) for name, v in self.variants.items()}
         datasets = self.datasets
         rows: list[dict] = []
         curves: dict[str, list] = {}

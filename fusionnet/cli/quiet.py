@@ -1,0 +1,34 @@
+"""Lightning's advertising and its dependencies' deprecation notices kept out of the commands'
+output (a user reads the progress and the results, not tips about cloud loggers)."""
+
+from __future__ import annotations
+
+import logging
+import warnings
+
+TIP_PREFIX = "💡 Tip:"
+DEPRECATED = r".*isinstance\(treespec, LeafSpec\)` is deprecated"  # torch's notice about Lightning's own code
+
+
+class _NoTips(logging.Filter):
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not str(record.getMessage()).startswith(TIP_PREFIX)
+
+
+def quiet_lightning(banners: bool = True) -> None:
+    """Drop Lightning's tips and the deprecation notice its tree code triggers; ``banners=False``
+    also drops its per-fit banners (INFO: accelerators found, the model summary) and its warnings."""
+    import lightning  # noqa: F401  (import first: it sets its own log levels on import)
+
+    for name in ("lightning", "lightning.pytorch", "lightning.fabric", "lightning.pytorch.utilities.rank_zero"):
+        log = logging.getLogger(name)
+        if not any(isinstance(f, _NoTips) for f in log.filters):
+            log.addFilter(_NoTips())
+        for handler in log.handlers:
+            if not any(isinstance(f, _NoTips) for f in handler.filters):
+                handler.addFilter(_NoTips())
+        if not banners:
+            log.setLevel(logging.WARNING)
+    warnings.filterwarnings("ignore", message=DEPRECATED)
+    if not banners:
+        warnings.filterwarnings("ignore", module="lightning")
