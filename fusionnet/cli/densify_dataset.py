@@ -4,7 +4,6 @@ densified into ``<out>/<frame>.npz`` (depth, variance), atomically and resumably
 from __future__ import annotations
 
 import hashlib
-import os
 import re
 from collections.abc import Callable
 from pathlib import Path
@@ -20,6 +19,7 @@ import fusionnet
 from fusionnet.config import build
 from fusionnet.data.budget import load_npz
 from fusionnet.data.frame import Frame
+from fusionnet.data.partials import write_npz_atomic
 from fusionnet.data.sequence import remove_stale
 
 
@@ -50,19 +50,6 @@ class FrameInputs(Dataset):
 
 def _single(items: list[dict]) -> dict:
     return items[0]  # frames differ in size: one frame per batch
-
-
-def write_npz_atomic(path: Path, **arrays: np.ndarray) -> Path:
-    """``np.savez`` to ``path`` through a temporary file renamed into place."""
-    tmp = path.with_name(f".{path.stem}.partial-{os.getpid()}.npz")
-    try:
-        with open(tmp, "wb") as fh:
-            np.savez(fh, **arrays)  # type: ignore[arg-type]
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)  # a full disk or Ctrl-C leaves no temporary behind
-        raise
-    return path
 
 
 def densifier_hash(node: DictConfig) -> str:

@@ -34,6 +34,7 @@ from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
 from fusionnet.config import build, compose_option, hydra_context, resolve_threads
+from fusionnet.data.partials import write_text_atomic
 from fusionnet.densify.cache import predictive_noise
 from fusionnet.densify.gp_parts import VarianceCalibration
 from fusionnet.eval.holdout.calibration import (
@@ -51,11 +52,8 @@ from fusionnet.geometry.projection import project_to_depth_map
 
 def write_fitted(out: Path, yaml_text: str, report: dict) -> None:
     """The fitted config and its JSON report (``<out>.json``), each written atomically."""
-    out.parent.mkdir(parents=True, exist_ok=True)
     for path, text in ((out, yaml_text), (out.with_suffix(".json"), json.dumps(report, indent=1))):
-        tmp = path.with_name(f".{path.name}.partial")
-        tmp.write_text(text)
-        tmp.replace(path)
+        write_text_atomic(path, text)
     print(f"wrote {out} (use it as data.sensor_gp={out.stem} from the user configs, or data.sensor_gp={out})")
 
 

@@ -25,8 +25,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--region", default="image", choices=["image", "blind_spot", "lidar_band", "beyond"])
     ap.add_argument("--out", type=Path, help="folder for report.md / report.json (default: the sweep folder)")
     a = ap.parse_args(argv)
+    from fusionnet.data.partials import write_text_atomic
     from fusionnet.eval.multirun import DEPTH, SCORES, collect, markdown, merged_tables
-    from fusionnet.eval.tasks.common import write_text_atomic
 
     try:
         jobs = collect(a.sweep)

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -41,6 +40,7 @@ def run(a) -> dict:
 
     import fusionnet
     from fusionnet.config import resolve_threads
+    from fusionnet.data.partials import write_npz_atomic, write_text_atomic
     from fusionnet.data.sequence import Sequence, remove_stale
     from fusionnet.pipeline import Pipeline, sequence_stream
 
@@ -59,9 +59,7 @@ def run(a) -> dict:
         old = json.loads(meta.read_text())
         if {k: old.get(k) for k in settings} != settings:
             raise ValueError(f"{out} holds a run with other settings ({meta}); choose another --out")
-    tmp = meta.with_name(f".{meta.stem}.partial-{os.getpid()}.json")
-    tmp.write_text(json.dumps(settings, indent=1))
-    tmp.replace(meta)
+    write_text_atomic(meta, json.dumps(settings, indent=1))
     written, replayed, t0 = 0, 0, time.perf_counter()
     for i, f, history in sequence_stream(seq, n):
         path = out / f"{seq.frame_name(i)}.npz"
@@ -72,15 +70,9 @@ def run(a) -> dict:
         r = pipe.run(f, history)
         arrays = {"p_free": r.p_free, "free": r.free, "depth": r.depth, "memory": r.memory, "p_image": r.p_image,
                   "zone": r.zone, **({"variance": r.variance} if r.variance is not None else {})}  # fmt: skip
-        tmp = path.with_name(f".{path.stem}.partial-{os.getpid()}.npz")
-        try:
-            payload = {k: v.cpu().numpy() for k, v in arrays.items()}
-            payload |= {f"ms_{k}": np.asarray(v, np.float64) for k, v in r.ms.items()}
-            np.savez_compressed(tmp, **payload)  # type: ignore[arg-type]
-            tmp.replace(path)
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
+        payload = {k: v.cpu().numpy() for k, v in arrays.items()}
+        payload |= {f"ms_{k}": np.asarray(v, np.float64) for k, v in r.ms.items()}
+        write_npz_atomic(path, compressed=True, **payload)
         written += 1
     dt = time.perf_counter() - t0
     print(f"{PROG}: {written} frames written, {replayed} replayed from an earlier run, in {dt:.1f} s; files in {out}")

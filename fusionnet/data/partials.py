@@ -8,6 +8,8 @@ import re
 import shutil
 from pathlib import Path
 
+import numpy as np
+
 PROGRESS = "progress.json"
 
 
@@ -38,3 +40,41 @@ def remove_stale(folder: Path, name: str | None = None) -> list[Path]:
             shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink(missing_ok=True)
             gone.append(p)
     return gone
+
+
+def temporary_for(path: Path) -> Path:
+    """The hidden temporary a writer of ``path`` uses: ``.<stem>.partial-<pid><suffix>`` beside it
+    (a dead writer's is found and removed by :func:`remove_stale`)."""
+    path = Path(path)
+    return path.with_name(f".{path.stem}.partial-{os.getpid()}{path.suffix}")
+
+
+def _atomic(path: Path, write) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = temporary_for(path)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)  # a full disk or Ctrl-C leaves no temporary behind
+        raise
+    return path
+
+
+def write_text_atomic(path: str | Path, text: str) -> Path:
+    """Write ``text`` to ``path`` through a temporary renamed into place: a reader sees the old
+    file or the new one, never a part."""
+    return _atomic(Path(path), lambda tmp: tmp.write_text(text))
+
+
+def write_npz_atomic(path: str | Path, compressed: bool = False, **arrays) -> Path:
+    """``np.savez`` (``np.savez_compressed`` when ``compressed``) of ``arrays`` to ``path`` through a
+    temporary renamed into place."""
+    save = np.savez_compressed if compressed else np.savez
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as fh:
+            save(fh, **arrays)
+
+    return _atomic(Path(path), write)

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import hashlib
 import inspect
-import os
 import time
 from pathlib import Path
 
@@ -21,6 +20,7 @@ import torch
 from torch import nn
 
 from fusionnet.data.budget import image_bytes, load_npz
+from fusionnet.data.partials import write_npz_atomic
 from fusionnet.densify.contract import checked_output, noise_variance
 
 
@@ -87,12 +87,9 @@ class DensifiedCache:
         if name not in self.names:
             return
         p = self.path(name, key)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        tmp = p.with_name(f".{p.stem}.partial-{os.getpid()}.npz")
         var = np.zeros(0, np.float32) if variance is None else variance.detach().cpu().numpy()
-        np.savez(tmp, depth=depth.detach().cpu().numpy(), variance=var, has_variance=variance is not None,
-                 noise_var=noise_var, ms=ms)  # fmt: skip
-        tmp.replace(p)
+        write_npz_atomic(p, depth=depth.detach().cpu().numpy(), variance=var, has_variance=variance is not None,
+                         noise_var=noise_var, ms=ms)  # fmt: skip
 
 
 def predictive_noise(module, like: torch.Tensor) -> torch.Tensor:

@@ -35,6 +35,7 @@ import cv2
 import numpy as np
 import yaml
 
+from fusionnet.data.partials import write_text_atomic
 from fusionnet.data.readers.cloud import camera_from_calib, json_matrix, quaternion_matrix
 from fusionnet.data.readers.kitti import read_kitti_calib
 
@@ -305,8 +306,5 @@ def write_calib_json(intrinsics: dict, lidar_to_camera: np.ndarray, out: str | P
     """Check (through the importers' own loader) and write a ``calib.json``; returns the dict."""
     calib = {**intrinsics, "lidar_to_camera": json_matrix(lidar_to_camera.tolist(), (4, 4), "extrinsics").tolist()}
     camera_from_calib(calib, str(out))  # the camera and a rigid transform, or a ValueError naming out
-    out = Path(out)
-    tmp = out.with_name(f".{out.name}.partial")
-    tmp.write_text(json.dumps(calib, indent=1))
-    tmp.replace(out)
+    write_text_atomic(out, json.dumps(calib, indent=1))
     return calib

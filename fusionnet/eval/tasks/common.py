@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import time
 from pathlib import Path
 
 import fusionnet
 from fusionnet.config import SOURCE_ROOT, SOURCE_TREE
+from fusionnet.data.partials import write_text_atomic
 
 
 class Log:
@@ -30,16 +30,6 @@ class Log:
         if self.path is not None:
             with open(self.path, "a") as f:
                 f.write(line + "\n")
-
-
-def write_text_atomic(path: Path, text: str) -> Path:
-    """Write ``text`` to ``path`` through a temporary file renamed into place."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-    return path
 
 
 def provenance() -> dict:

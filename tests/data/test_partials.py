@@ -1,0 +1,43 @@
+"""The one atomic writer of the package (text and npz): a reader sees the old file or the new one,
+a failed write leaves neither a part nor a temporary, and a killed writer's temporary is one that
+``remove_stale`` recognises."""
+
+import os
+
+import numpy as np
+import pytest
+
+from fusionnet.data.partials import STALE, remove_stale, temporary_for, write_npz_atomic, write_text_atomic
+
+
+def test_text_and_npz_round_trip(tmp_path):
+    p = write_text_atomic(tmp_path / "sub" / "a.json", '{"x": 1}')
+    assert p.read_text() == '{"x": 1}'
+    for compressed in (False, True):
+        q = write_npz_atomic(tmp_path / f"b{compressed}.npz", compressed=compressed, depth=np.arange(6.0).reshape(2, 3))
+        with np.load(q) as z:
+            assert np.array_equal(z["depth"], np.arange(6.0).reshape(2, 3))
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["bFalse.npz", "bTrue.npz", "sub"]  # no temporaries
+
+
+def test_a_failed_write_keeps_the_old_file_and_no_temporary(tmp_path):
+    p = write_text_atomic(tmp_path / "a.txt", "old")
+    with pytest.raises(TypeError):
+        write_text_atomic(p, 123)  # type: ignore[arg-type]
+
+    class Boom:
+        def __array__(self, *a, **k):
+            raise RuntimeError("disk full")
+
+    with pytest.raises(RuntimeError, match="disk full"):
+        write_npz_atomic(tmp_path / "a.npz", x=Boom())
+    assert p.read_text() == "old" and sorted(x.name for x in tmp_path.iterdir()) == ["a.txt"]
+
+
+def test_a_dead_writers_temporary_is_removed_a_live_ones_kept(tmp_path):
+    mine = temporary_for(tmp_path / "frame.npz")
+    assert mine.name == f".frame.partial-{os.getpid()}.npz" and STALE.match(mine.name)
+    dead = tmp_path / ".frame.partial-999999999.npz"  # no such process
+    dead.write_bytes(b"x")
+    mine.write_bytes(b"x")
+    assert remove_stale(tmp_path) == [dead] and mine.exists()
