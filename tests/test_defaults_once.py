@@ -7,7 +7,8 @@ import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from fusionnet.config import CONFIG_DIR
+from fusionnet.config import CONFIG_DIR, compose_option
+from fusionnet.densify import GaussianLikelihood, GPDensifier, StudentTLikelihood, VarianceCalibration
 from fusionnet.eval.holdout.task import evaluate_holdout
 from fusionnet.eval.online_methods import OnlineMethod
 from fusionnet.fsd.online import OnlineFreeSpace
@@ -55,3 +56,17 @@ def test_holdout_defaults_match_configs_eval(cfg):
     code.pop("calibration")  # the function takes a resolved protocol; the YAML's auto is resolved by the task
     both = _agree(code, ev, "evaluate_holdout vs eval.interval_*")
     assert "range_power" in both
+
+
+def test_the_gps_parts_default_to_their_yaml_options():
+    """The GP's scalar settings, its calibration and each likelihood option: the classes' defaults
+    are the shipped YAML's (``context`` None means n // 2, the YAML's 8). The kernel's YAML holds
+    values fitted for ``gp.yaml`` and is not a default of the kernel classes."""
+    gp = OmegaConf.to_container(compose_option("densifier", "gp"), resolve=True)
+    code = _defaults(GPDensifier, ("kernel", "mean", "likelihood", "calibration", "kernel_kwargs"))
+    assert code.pop("context") is None and gp["context"] == gp["patch_size"] // 2
+    _agree(code, gp, "GPDensifier vs densifier/gp.yaml")
+    _agree(_defaults(VarianceCalibration), gp["calibration"], "VarianceCalibration vs gp.yaml's calibration")
+    _agree(_defaults(GaussianLikelihood), gp["likelihood"], "GaussianLikelihood vs densifier/likelihood/gaussian")
+    t = compose_option("densifier", "gp", overrides=("densifier/likelihood=student_t",)).likelihood
+    _agree(_defaults(StudentTLikelihood), OmegaConf.to_container(t), "StudentTLikelihood vs likelihood/student_t")
