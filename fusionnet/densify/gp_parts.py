@@ -20,6 +20,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from fusionnet.config import check_number
+from fusionnet.densify.contract import checked_output
 from fusionnet.densify.exact_gp import student_t_noise
 from fusionnet.densify.gp_terms import values_at_training_points, window_means
 from fusionnet.densify.kernels import inv_softplus
@@ -111,8 +112,8 @@ class FillMean(PriorMean):
         self.prior = prior
 
     def forward(self, pb, grey, sparse, log_depth):
-        with torch.no_grad():
-            fill, _ = self.prior(grey, sparse)
+        with torch.no_grad():  # a fill of the wrong shape or with NaN: one error naming the prior
+            fill, _ = checked_output(self.prior, self.prior(grey, sparse), sparse)
         fill = fill.to(sparse.dtype)
         if log_depth:  # a fill never below the nearest data's scale (log of <= 0 is undefined)
             obs = sparse > 0

@@ -8,6 +8,7 @@ import torch
 from fusionnet.config import MOVED_GP_SETTINGS, densifier_config
 from fusionnet.densify import (
     ConstantMean,
+    FillMean,
     GaussianLikelihood,
     GPDensifier,
     PriorMean,
@@ -172,3 +173,25 @@ def test_a_config_with_the_old_flat_gp_settings_is_one_clear_error(tmp_path):
     ok.write_text("defaults:\n  - gp_robust\n  - _self_\nlikelihood:\n  noise_std: 0.5\ncalibration:\n  scale: 0.5\n")
     node = densifier_config(str(ok))
     assert node.likelihood.noise_std == 0.5 and node.likelihood.irls_iters == 2 and node.calibration.scale == 0.5
+
+
+class BadFill(torch.nn.Module):
+    def __init__(self, kind):
+        super().__init__()
+        self.kind = kind
+
+    def forward(self, grey, sparse):
+        if self.kind == "nan":
+            return torch.full_like(sparse, float("nan")), None
+        if self.kind == "shape":
+            return sparse[..., :-1], None
+        return sparse.sum()
+
+
+@pytest.mark.parametrize(
+    ("kind", "msg"), [("nan", "non-finite depths"), ("shape", "for an input of"), ("scalar", "must return")]
+)
+def test_a_fill_mean_whose_prior_misbehaves_is_one_error_naming_it(kind, msg):
+    grey, sparse = _frame(5)
+    with pytest.raises(ValueError, match=f"densifier BadFill .*{msg}|densifier BadFill must return"):
+        GPDensifier(mean=FillMean(BadFill(kind))).double()(grey, sparse)
