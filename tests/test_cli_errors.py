@@ -75,13 +75,37 @@ def test_machine_faults_and_interrupts_are_one_line(capsys):
         ("eval", ["eval.figures=maybe"], "eval.figures must be true or false"),
         ("train", ["trainer.max_epochs=abc"], "trainer.max_epochs must be a number"),
         ("densify", ["densifier=gpp", "out=/tmp/x"], "did you mean 'gp'?"),
+        # a GP part chosen by its nested group, or one of its settings, after a valid densifier=gp:
+        # the message names the part (not the valid densifier=gp before it)
+        ("eval", ["densifier=gp", "densifier/likelihood=cauchy"], "densifier/likelihood: no option 'cauchy'; known"),
+        ("eval", ["densifier=gp", "densifier/mean=fill"], "(did you mean 'fill_dct'?)"),
+        (
+            "eval",
+            ["densifier=gp", "densifier.likelihod.noise_std=1"],
+            "densifier.likelihod: no such setting (did you mean 'likelihood'?)",
+        ),
+        ("eval", ["densifier=gp", "densifier.mean.prior.s=0"], "densifier.mean.prior: no such setting"),
+        (
+            "eval",
+            ["densifier=gp", "densifier.likelihood.noise_std=abc"],
+            "densifier.likelihood.noise_std must be a number (default 0.06)",
+        ),
     ],
 )
 def test_overrides_are_checked_before_any_work(config, overrides, needle):
     from fusionnet.cli.errors import override_error
 
     assert needle in override_error(config, overrides)
-    assert override_error(config, [o for o in overrides if o.startswith("out=")]) is None
+    good = [o for o in overrides if o.startswith("out=") or o == "densifier=gp"]
+    assert override_error(config, good) is None
+
+
+def test_a_setting_a_constructor_refuses_is_named_by_its_config_key():
+    res = _run("fusionnet-eval", "densifier=gp", "densifier.calibration.scale=-1", "data.scenarios=[4]",
+               "hydra.run.dir=/tmp/fn_err_cal")  # fmt: skip
+    assert res.returncode == 2, res.stderr[-2000:]
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert lines == ["fusionnet-eval: error: densifier.calibration: scale must be a number > 0 and <= 1e+06, got -1"]
 
 
 def test_a_bad_override_is_one_line_and_no_run_folder(tmp_path):

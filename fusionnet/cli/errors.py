@@ -8,6 +8,7 @@ from __future__ import annotations
 import difflib
 import errno
 import os
+import re
 import shutil
 import sys
 from collections.abc import Callable
@@ -63,7 +64,7 @@ def run_reporting_user_errors(prog: str, fn: Callable, *args, cleanup: Callable 
         if full:
             raise
         _tidy(cleanup)
-        print(f"{prog}: error: {' '.join(str(e).split())}", file=sys.stderr)
+        print(f"{prog}: error: {' '.join(user_message(e).split())}", file=sys.stderr)
         sys.exit(2)
     except OSError as e:
         if full or e.errno not in MACHINE_FAULTS:
@@ -72,6 +73,16 @@ def run_reporting_user_errors(prog: str, fn: Callable, *args, cleanup: Callable 
         where = e.filename or "(unknown path)"
         print(f"{prog}: error: {where}: {e.strerror or os.strerror(e.errno)}", file=sys.stderr)
         sys.exit(1)
+
+
+def user_message(e: BaseException) -> str:
+    """The message of a user error; a setting refused by a constructor as ``<config key>: <reason>``
+    (not Hydra's ``Error in call to target ...`` wrapper)."""
+    cause = e.__cause__
+    if isinstance(e, InstantiationException) and isinstance(cause, ValueError | TypeError):
+        key = re.search(r"full_key: (\S+)", str(e))
+        return f"{key.group(1)}: {cause}" if key else str(cause)
+    return str(e)
 
 
 def _tidy(cleanup: Callable | None) -> None:
@@ -87,6 +98,22 @@ def _suggest(word: str, options) -> str:
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 
+def _first_missing(base, key: str) -> str | None:
+    """``<path>: no such setting (did you mean ...)`` for the first segment of the dotted ``key``
+    that ``base`` does not have (None when every segment is there or a value is reached first)."""
+    from omegaconf import OmegaConf
+
+    node, parts = base, key.split(".")
+    for i, part in enumerate(parts):
+        if not OmegaConf.is_dict(node):
+            return None
+        if part not in node:
+            groups = [p.name for p in CONFIG_DIR.iterdir() if p.is_dir()] if i == 0 else []
+            return f"{'.'.join(parts[: i + 1])}: no such setting{_suggest(part, list(node.keys()) + groups)}"
+        node = node[part]
+    return None
+
+
 def override_error(config_name: str, overrides: list[str]) -> str | None:
     """What is wrong with the command line's overrides of ``configs/<config_name>.yaml``, in one line
     with a "did you mean" where a key or option is misspelt, or None when they compose: checked before
@@ -96,30 +123,39 @@ def override_error(config_name: str, overrides: list[str]) -> str | None:
     from omegaconf import OmegaConf
 
     plain = [o for o in overrides if not o.startswith("hydra.") and not o.startswith("+hydra")]
+
+    def group_of(o: str) -> str | None:
+        key, _, value = o.lstrip("+~").partition("=")
+        group = key.split("@")[0]
+        return group if value and (CONFIG_DIR / group).is_dir() else None
+
+    groups = [o for o in plain if group_of(o)]
+    for o in groups:  # a group choice: every option it names must exist (nested groups too)
+        key, _, value = o.lstrip("+~").partition("=")
+        known = group_options(group_of(o) or "")
+        for item in (i.strip() for i in value.strip("[]").split(",")):
+            if item and item != "null" and item not in known:
+                return f"{key}: no option {item!r}; known: {known}{_suggest(item, known)}"
     GlobalHydra.instance().clear()
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
-        base = compose(config_name)
+        try:  # the settings as the chosen options define them (densifier=gp brings densifier.*)
+            base = compose(config_name, overrides=groups)
+        except Exception:  # noqa: BLE001 - the full composition below names the problem
+            base = compose(config_name)
         try:
             compose(config_name, overrides=plain)
         except Exception as e:  # noqa: BLE001 - Hydra / OmegaConf raise many kinds; each becomes one line
             msg = " ".join(str(e).split("\n")[0].split())
             for o in plain:
-                key, _, value = o.lstrip("+~").partition("=")
-                group = key.split("@")[0]
-                if (CONFIG_DIR / group).is_dir() and value:
-                    known = group_options(group)
-                    for item in value.strip("[]").split(","):
-                        if item.strip() and item.strip() not in known:
-                            return f"{key}: no option {item.strip()!r}; known: {known}{_suggest(item.strip(), known)}"
-                parent, _, leaf = key.rpartition(".")
-                node = OmegaConf.select(base, parent) if parent else base
-                if OmegaConf.is_dict(node) and leaf not in node and not o.startswith("+"):
-                    near = _suggest(leaf, list(node.keys()) + [p.name for p in CONFIG_DIR.iterdir() if p.is_dir()])
-                    return f"{key}: no such setting{near}"
+                if group_of(o) or o.startswith("+"):
+                    continue
+                missing = _first_missing(base, o.lstrip("~").partition("=")[0])
+                if missing is not None:
+                    return missing
             return msg
         for o in plain:
             key, _, value = o.partition("=")
-            if not value or key.startswith(("+", "~")) or (CONFIG_DIR / key).is_dir():
+            if not value or key.startswith(("+", "~")) or group_of(o):
                 continue
             old = OmegaConf.select(base, key, throw_on_missing=False)
             if isinstance(old, bool) and value.lower() not in ("true", "false"):
