@@ -1,7 +1,13 @@
-"""Entry points (``[project.scripts]`` in pyproject.toml): thin ``main()`` functions over plain
-functions that tests call directly.
+"""Entry points (``[project.scripts]`` in pyproject.toml): thin ``main()`` functions that parse the
+command line before importing torch (``--help`` and a bad argument in well under a second), over
+plain functions that tests call directly.
 
 ``fusionnet-eval`` -> :mod:`fusionnet.cli.eval`, ``fusionnet-train`` -> :mod:`fusionnet.cli.train`,
-``fusionnet-simulate`` -> :mod:`fusionnet.cli.simulate`, ``fusionnet-import`` ->
-:mod:`fusionnet.cli.importer`, ``fusionnet-project`` -> :mod:`fusionnet.cli.project`.
+``fusionnet-simulate`` -> :mod:`fusionnet.cli.simulate` (work: :mod:`~fusionnet.cli.simulate_scenes`),
+``fusionnet-densify`` -> :mod:`fusionnet.cli.densify` (work: :mod:`~fusionnet.cli.densify_dataset`),
+``fusionnet-fit`` -> :mod:`fusionnet.cli.fit` (work: :mod:`~fusionnet.cli.fit_gp`),
+``fusionnet-import`` -> :mod:`fusionnet.cli.importer`, ``fusionnet-calib`` -> :mod:`fusionnet.cli.calib`,
+``fusionnet-run`` -> :mod:`fusionnet.cli.run`, ``fusionnet-view`` -> :mod:`fusionnet.cli.view`,
+``fusionnet-report`` -> :mod:`fusionnet.cli.report`, ``fusionnet-project`` -> :mod:`fusionnet.cli.project`.
+Errors: :mod:`fusionnet.cli.errors`; Lightning's tips silenced: :mod:`fusionnet.cli.quiet`.
 """
