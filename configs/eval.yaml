@@ -40,7 +40,7 @@ eval:
   interval_range_power: 1.0   # calibrated rows: sd x max(depth, 1 m)^power before fitting (1: errors proportional to range; 0: the densifier's sd)
   interval_adaptive: true  # keep-every protocols: divide each frame's standardised errors by its input-only reference scale (calibration.input_reference_scale) before pooling frames
   intervals_file: null     # real data: a run's intervals.json (Student-t intervals fitted on all its frames): rows <name>:tcal scored with them
-  detectors:               # the trained SVM and heads (fusionnet.train.detectors)
+  detectors:               # the trained SVM and heads (fusionnet.cli.training)
     cache_dir: ${paths.root_dir}/outputs/detectors
     reuse: true            # load a cached training with the same settings and data instead of retraining
     pretrained: true       # use the package's detectors and fusion weights when they were trained with exactly these settings and data (same key); false trains them

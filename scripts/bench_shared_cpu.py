@@ -27,7 +27,7 @@ from fusionnet.data.readers.kitti import read_kitti_object_frame
 from fusionnet.data.holdout import ring_holdout
 from fusionnet.geometry.lidar import estimate_rings
 from hydra.utils import instantiate
-from fusionnet.config import compose_option
+from fusionnet.cli.compose import compose_option
 f = read_kitti_object_frame(shared_data_dir() / "kitti_object_3frames/data/object/training", "000000")
 f.ring = estimate_rings(f.points, 64, "scan")
 sp = ring_holdout(f, 4)

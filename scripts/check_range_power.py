@@ -24,7 +24,8 @@ def main(argv=None) -> int:
     from hydra import compose, initialize_config_dir
     from hydra.utils import instantiate
 
-    from fusionnet.config import CONFIG_DIR, densifier_config
+    from fusionnet.cli.compose import densifier_config
+    from fusionnet.config import CONFIG_DIR
     from fusionnet.eval.holdout.intervals import pooled
     from fusionnet.eval.holdout.task import evaluate_holdout
 

@@ -34,7 +34,7 @@ import torch
 from hydra import compose
 from hydra.utils import instantiate
 
-from fusionnet.config import compose_option, hydra_context
+from fusionnet.cli.compose import compose_option, hydra_context
 from fusionnet.data.holdout import ring_holdout
 from fusionnet.densify import VarianceCalibration
 from fusionnet.eval.holdout.calibration import masked_split, scale_matched_split

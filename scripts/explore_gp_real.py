@@ -16,7 +16,8 @@ from pathlib import Path
 import torch
 from hydra.utils import instantiate
 
-from fusionnet.config import compose_option, shared_data_dir
+from fusionnet.cli.compose import compose_option
+from fusionnet.config import shared_data_dir
 from fusionnet.data.holdout import ring_holdout
 from fusionnet.data.readers.kitti import read_kitti_object_frame
 from fusionnet.densify import FillMean, GaussianLikelihood, GPDensifier, StudentTLikelihood

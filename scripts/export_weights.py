@@ -22,12 +22,13 @@ import torch
 from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 
+from fusionnet.cli.evaluate import build_methods, fusion_model, fusion_parts
 from fusionnet.cli.quiet import quiet_lightning
+from fusionnet.cli.training import detector_key, load_or_train_detectors
 from fusionnet.config import CONFIG_DIR
 from fusionnet.eval.online_methods import ProbabilisticFusion
-from fusionnet.eval.parts import build_methods, fusion_model, fusion_parts
 from fusionnet.fsd.fusion_model import SHIPPED
-from fusionnet.train.detectors import CACHE_KEYS, SHIPPED_DETECTORS, detector_key, load_or_train_detectors
+from fusionnet.train.detectors import CACHE_KEYS, SHIPPED_DETECTORS
 from fusionnet.train.fusion import fusion_key
 
 

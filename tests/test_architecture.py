@@ -81,23 +81,15 @@ def test_size_limits_and_no_hidden_package_imports(path):
             assert not inner, f"{node.name} imports {inner} inside the function: import at the top"
 
 
-CONFIG_READERS = {"config.py", "eval/run.py", "eval/parts.py", "train/detectors.py", "train/heads.py",
-                  "train/svm.py"}  # fmt: skip
-"""Below the CLI only these modules take the composed configuration: the evaluation's assembly
-(``eval/run.py``, ``eval/parts.py``), training (built at the top, as lightning-hydra-template does)
-and the config helpers. Tasks, methods and everything else get objects."""
+BELOW_CLI = [p for p in MODULES if "cli" not in p.relative_to(PKG).parts]
 
 
-def test_only_the_assembly_modules_receive_the_configuration():
-    readers = sorted(
-        str(p.relative_to(PKG)) for p in MODULES if p.parent.name != "cli" and "DictConfig" in p.read_text()
-    )
-    assert set(readers) <= CONFIG_READERS, set(readers) - CONFIG_READERS
-
-
-COMPOSERS = {"train/detectors.py", "train/heads.py", "eval/parts.py"}
-"""Below the CLI only ``config.py`` imports Hydra's compose API, and only the assembly modules call its
-``compose_option`` (tasks and methods receive built objects, or ask ``EvalParts.densifier``)."""
+def test_nothing_below_the_cli_receives_the_configuration():
+    """The composed configuration stops at the commands (``fusionnet/cli/``: the entry points and
+    their assembly, :mod:`fusionnet.cli.evaluate` and :mod:`fusionnet.cli.training`): tasks, methods,
+    densifiers and everything else receive objects. No module below names ``DictConfig``."""
+    readers = sorted(str(p.relative_to(PKG)) for p in BELOW_CLI if "DictConfig" in p.read_text())
+    assert not readers, readers
 
 
 def _names_imported(tree) -> set[str]:
@@ -110,13 +102,12 @@ def _names_imported(tree) -> set[str]:
     return out
 
 
-def test_only_the_assembly_composes_configs():
-    for path in MODULES:
+def test_nothing_below_the_cli_composes_configs():
+    """Hydra's compose API (and composing an option by name) is the commands' alone
+    (:mod:`fusionnet.cli.compose`)."""
+    for path in BELOW_CLI:
         rel = str(path.relative_to(PKG))
-        if path.parent.name == "cli":
-            continue
         names = _names_imported(ast.parse(path.read_text()))
-        hydra_compose = {n for n in names if n in ("hydra.compose", "hydra.initialize", "hydra.initialize_config_dir")}
-        assert not hydra_compose or rel == "config.py", (rel, hydra_compose)
-        if "fusionnet.config.compose_option" in names:
-            assert rel in COMPOSERS, f"{rel} composes a config by name: take the built object (or EvalParts.densifier)"
+        hydra = {n for n in names if n in ("hydra.compose", "hydra.initialize", "hydra.initialize_config_dir")}
+        hydra |= {n for n in names if n.startswith("hydra.core.hydra_config") or n.startswith("fusionnet.cli")}
+        assert not hydra, (rel, hydra)

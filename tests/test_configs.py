@@ -8,7 +8,8 @@ from hydra import compose, initialize_config_dir
 from hydra.utils import get_class, get_method, instantiate
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
-from fusionnet.config import CONFIG_DIR, compose_option, group_options
+from fusionnet.cli.compose import compose_option
+from fusionnet.config import CONFIG_DIR, group_options
 
 OPTIONS = sorted(p.relative_to(CONFIG_DIR) for p in CONFIG_DIR.glob("*/**/*.yaml"))
 

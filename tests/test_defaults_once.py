@@ -7,7 +7,8 @@ import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from fusionnet.config import CONFIG_DIR, compose_option
+from fusionnet.cli.compose import compose_option
+from fusionnet.config import CONFIG_DIR
 from fusionnet.densify import GaussianLikelihood, GPDensifier, StudentTLikelihood, VarianceCalibration
 from fusionnet.eval.holdout.task import evaluate_holdout
 from fusionnet.eval.online_methods import OnlineMethod

@@ -8,7 +8,7 @@ import pytest
 import torch
 from hydra.utils import instantiate
 
-from fusionnet.config import compose_option
+from fusionnet.cli.compose import compose_option
 from fusionnet.densify.dct import block_order, dct2, dct2_blocked, idct2_blocked
 from fusionnet.ogm import GridSpec, lidar_grid
 from fusionnet.ogm.grid import OCCUPIED, visibility_cut

@@ -1,6 +1,6 @@
-# The beam hold-out task of the real-data configs (fusionnet.eval.tasks.HoldoutEvaluation): every
+# The beam hold-out task of the real-data configs (fusionnet.eval.holdout.HoldoutEvaluation): every
 # setting it reads, named once here and checked when it is built (before any frame is read).
-_target_: fusionnet.eval.tasks.HoldoutEvaluation
+_target_: fusionnet.eval.holdout.HoldoutEvaluation
 name: ${data.name}
 keep_every: ${data.keep_every}
 protocol: ${oc.select:data.protocol,every}        # every | leave_one_out

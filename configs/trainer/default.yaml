@@ -1,4 +1,4 @@
-# Lightning Trainer arguments (instantiated by fusionnet.train.heads.make_trainer with the logger and
+# Lightning Trainer arguments (instantiated by fusionnet.cli.training.make_trainer with the logger and
 # a checkpoint callback).
 _target_: lightning.pytorch.Trainer
 accelerator: cpu

@@ -20,7 +20,7 @@ def app(cfg: DictConfig) -> None:
     def job():  # torch and the package are imported here: --help and a bad override need neither
         import torch
 
-        from fusionnet.eval.run import evaluate
+        from fusionnet.cli.evaluate import evaluate
         from fusionnet.threads import keep_freed_memory
 
         torch.set_num_threads(resolve_threads(cfg.threads))

@@ -33,7 +33,8 @@ from hydra import compose
 from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
-from fusionnet.config import build, compose_option, hydra_context, resolve_threads
+from fusionnet.cli.compose import compose_option, hydra_context
+from fusionnet.config import build, resolve_threads
 from fusionnet.data.partials import write_text_atomic
 from fusionnet.densify.cache import predictive_noise
 from fusionnet.densify.gp_parts import VarianceCalibration

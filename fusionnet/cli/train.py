@@ -23,8 +23,8 @@ def app(cfg: DictConfig) -> None:
     def job():  # torch, Lightning and the package are imported here: --help and a bad override need neither
         import torch
 
+        from fusionnet.cli.training import train
         from fusionnet.threads import keep_freed_memory
-        from fusionnet.train.heads import train
 
         torch.set_num_threads(resolve_threads(cfg.threads))
         keep_freed_memory(cfg.get("keep_freed_memory", True))

@@ -15,7 +15,7 @@ class:
 
 :func:`densified` gives any densifier's output as one :class:`Densified`. A new densifier is a class
 that honours the call and a YAML with its ``_target_`` (``configs/densifier/`` or a user config
-folder: ``fusionnet.config.densifier_config``); nothing else names it.
+folder: ``fusionnet.cli.compose.densifier_config``); nothing else names it.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
-"""Evaluation as a composition of configured parts: a task (``data.task``), free-space methods
+"""Evaluation as a composition of parts: a task (``data.task``), free-space methods
 (``configs/method/``), densifiers (``configs/densifier/``), regions, confusion counts and one table
-writer."""
+writer; run from the configuration by :func:`fusionnet.cli.evaluate.evaluate`."""
 
 from fusionnet.eval.context import Densified, FrameContext, densify
 from fusionnet.eval.methods import (
@@ -14,7 +14,6 @@ from fusionnet.eval.methods import (
     UncertaintyFusion,
 )
 from fusionnet.eval.regions import REGIONS, region_masks
-from fusionnet.eval.run import evaluate
 from fusionnet.eval.scoring import ConfusionTable, scores_from_counts
 from fusionnet.eval.tables import markdown_table
 
@@ -31,7 +30,6 @@ __all__ = [
     "LidarGridMethod",
     "UncertaintyFusion",
     "densify",
-    "evaluate",
     "REGIONS",
     "markdown_table",
     "region_masks",

@@ -1,18 +1,8 @@
-"""Training the image-side detectors: the HOG + SVM baseline and the learned free-space heads
-(Lightning, on the scenario DataModule), and the cache that lets the evaluation load them instead
-of training inline."""
+"""The trained image-side detectors and where a trained set lives (the package's, the cache's keys),
+loading a learned head, and the probabilistic fusion's fit. Training from the configuration:
+:mod:`fusionnet.cli.training`."""
 
-from fusionnet.train.detectors import Detectors, detector_key, load_detectors, load_or_train_detectors
-from fusionnet.train.heads import make_trainer, train, train_head
-from fusionnet.train.svm import train_svm
+from fusionnet.train.detectors import SHIPPED_DETECTORS, Detectors, saved_key
+from fusionnet.train.heads import load_head
 
-__all__ = [
-    "Detectors",
-    "detector_key",
-    "load_detectors",
-    "load_or_train_detectors",
-    "make_trainer",
-    "train",
-    "train_head",
-    "train_svm",
-]
+__all__ = ["SHIPPED_DETECTORS", "Detectors", "load_head", "saved_key"]

@@ -5,7 +5,7 @@ plain exact-GP formulas (:func:`fusionnet.densify.gp_posterior`, computed here p
 import pytest
 import torch
 
-from fusionnet.config import MOVED_GP_SETTINGS, densifier_config
+from fusionnet.cli.compose import MOVED_GP_SETTINGS, densifier_config
 from fusionnet.densify import (
     ConstantMean,
     FillMean,

@@ -13,7 +13,7 @@ SCRIPT = r"""
 import json, resource
 import torch
 from hydra.utils import instantiate
-from fusionnet.config import compose_option
+from fusionnet.cli.compose import compose_option
 from fusionnet.threads import keep_freed_memory
 kept = keep_freed_memory()
 torch.set_num_threads(2)

@@ -7,7 +7,7 @@ import torch
 from hydra import compose
 from hydra.utils import instantiate
 
-from fusionnet.config import compose_option, hydra_context
+from fusionnet.cli.compose import compose_option, hydra_context
 from fusionnet.data.holdout import ring_holdout
 from tests.conftest import KITTI_ROOT, NUSC_ROOT, VLP16_ROOT, need
 

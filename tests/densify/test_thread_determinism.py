@@ -10,7 +10,8 @@ import pytest
 import torch
 from hydra.utils import instantiate
 
-from fusionnet.config import compose_option, group_options
+from fusionnet.cli.compose import compose_option
+from fusionnet.config import group_options
 from fusionnet.data.holdout import ring_holdout
 from fusionnet.data.readers.kitti import read_kitti_object_frame
 from fusionnet.densify.cp_completion import CPDensifier

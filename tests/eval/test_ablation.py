@@ -8,8 +8,8 @@ import pytest
 import torch
 from hydra import compose, initialize_config_dir
 
+from fusionnet.cli.evaluate import evaluate
 from fusionnet.config import CONFIG_DIR
-from fusionnet.eval import evaluate
 from fusionnet.eval.holdout.intervals import pooled
 from fusionnet.eval.tasks.ablation import coverage_curve
 
@@ -65,8 +65,7 @@ def test_kernel_ablation_keeps_finished_datasets_when_a_later_one_fails(tmp_path
     """The task is built from its config, then run on parts whose second dataset fails to read."""
     import dataclasses
 
-    from fusionnet.eval.parts import parts_from_config
-    from fusionnet.eval.run import build_task
+    from fusionnet.cli.evaluate import build_task, parts_from_config
     from fusionnet.eval.tasks.common import Log
 
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):

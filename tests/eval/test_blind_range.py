@@ -36,8 +36,8 @@ def test_online_methods_and_uncertainty_fusion_take_the_frames_height():
 def test_one_setting_in_the_configs_reaches_every_method_that_takes_it():
     from hydra import compose, initialize_config_dir
 
+    from fusionnet.cli.evaluate import build_methods
     from fusionnet.config import CONFIG_DIR
-    from fusionnet.eval.parts import build_methods
 
     names = ("lidar_memory", "image_selfsup", "fusion_probabilistic", "fusion_uncertainty", "fusion_uncertainty_head")
     for value, want in (("null", None), ("3.0", 3.0)):

@@ -68,11 +68,10 @@ def test_cached_densifier_for_the_heads(tmp_path, monkeypatch):
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
+    from fusionnet.cli.training import detector_key, head_densifier
     from fusionnet.config import CONFIG_DIR
     from fusionnet.densify import GaussianLikelihood, GPDensifier
     from fusionnet.densify.cache import CachedDensifier
-    from fusionnet.train.detectors import detector_key
-    from fusionnet.train.heads import head_densifier
 
     f0, f1 = _frame(), _frame(shift=0.5)
     grey = torch.stack((f0.grey, f1.grey))[:, None]

@@ -7,8 +7,8 @@ import pytest
 import torch
 from hydra import compose, initialize_config_dir
 
+from fusionnet.cli.evaluate import evaluate
 from fusionnet.config import CONFIG_DIR
-from fusionnet.eval import evaluate
 
 METHODS = {
     "depth:gp",
@@ -105,7 +105,7 @@ def test_data_without_task_or_with_a_bad_task(tmp_path):
 def test_a_densifier_node_without_a_name_is_a_clear_error(tmp_path):
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
         cfg = compose("eval", overrides=["densifier=nearest", "data=kitti_object"])
-    from fusionnet.eval.parts import densifier_configs
+    from fusionnet.cli.evaluate import densifier_configs
 
     with pytest.raises(ValueError, match="densifier_name"):
         densifier_configs(cfg)

@@ -18,8 +18,7 @@ from fusionnet.geometry.pinhole import PinholeCamera
 
 def _run_task(cfg, out, log):
     """The task the data config builds (``configs/task/holdout.yaml``), run on its config."""
-    from fusionnet.eval.parts import parts_from_config
-    from fusionnet.eval.run import build_task
+    from fusionnet.cli.evaluate import build_task, parts_from_config
 
     return build_task(cfg).run(parts_from_config(cfg), out, log)
 

@@ -4,9 +4,9 @@ before any frame is read (the reader's folder need not exist)."""
 import pytest
 from hydra import compose, initialize_config_dir
 
+from fusionnet.cli.evaluate import build_task
 from fusionnet.config import CONFIG_DIR
 from fusionnet.eval.holdout.task import HoldoutEvaluation, IntervalSettings
-from fusionnet.eval.run import build_task
 
 
 def _task(*overrides):

@@ -15,8 +15,7 @@ from tests.conftest import KITTI_ROOT, need
 
 def _run_task(cfg, out, log):
     """The task the data config builds (``configs/task/holdout.yaml``), run on its config."""
-    from fusionnet.eval.parts import parts_from_config
-    from fusionnet.eval.run import build_task
+    from fusionnet.cli.evaluate import build_task, parts_from_config
 
     return build_task(cfg).run(parts_from_config(cfg), out, log)
 
@@ -113,7 +112,7 @@ def test_fill_rows_score_the_gp_mean_alone(tmp_path):
     """``eval.fill_rows``: a fill-mean GP's prior is scored on its own, as evaluating it directly."""
     from hydra.utils import instantiate
 
-    from fusionnet.config import compose_option
+    from fusionnet.cli.compose import compose_option
     from fusionnet.eval.holdout.task import evaluate_holdout
 
     root = need(KITTI_ROOT)

@@ -7,9 +7,10 @@ import inspect
 import pytest
 from hydra import compose, initialize_config_dir
 
+from fusionnet.cli.evaluate import build_task
 from fusionnet.config import CONFIG_DIR
-from fusionnet.eval.run import build_task
-from fusionnet.eval.tasks import HoldoutEvaluation, RoadTransferEvaluation, ScenarioEvaluation
+from fusionnet.eval.holdout import HoldoutEvaluation
+from fusionnet.eval.tasks import RoadTransferEvaluation, ScenarioEvaluation
 from fusionnet.eval.tasks.ablation import KernelAblation
 
 
@@ -74,7 +75,7 @@ def test_a_hand_built_parts_without_what_the_task_needs_is_a_clear_error(tmp_pat
 
 
 def test_bad_sources_and_road_frames_are_the_constructors_message():
-    from fusionnet.eval.parts import parts_from_config
+    from fusionnet.cli.evaluate import parts_from_config
 
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
         cfg = compose("eval", overrides=["data=kitti_object", "data.rings.method=bogus"])

@@ -6,9 +6,9 @@ import pytest
 import torch
 from hydra import compose, initialize_config_dir
 
+from fusionnet.cli.training import train
 from fusionnet.config import CONFIG_DIR
 from fusionnet.fsd import FSDHead, FSDModule, head_inputs
-from fusionnet.train import train
 from tests.conftest import SMALL_SCENARIO
 
 SMALL = SMALL_SCENARIO

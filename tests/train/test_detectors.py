@@ -7,9 +7,9 @@ import pytest
 import torch
 from hydra import compose, initialize_config_dir
 
+from fusionnet.cli.training import detector_key, load_or_train_detectors
 from fusionnet.config import CONFIG_DIR
 from fusionnet.fsd.head import FSDModule
-from fusionnet.train.detectors import detector_key, load_or_train_detectors
 from fusionnet.train.heads import load_head
 from tests.conftest import SMALL_SCENARIO
 

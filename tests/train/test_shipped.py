@@ -7,13 +7,14 @@ import torch
 from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 
-import fusionnet.train.detectors as detectors
+import fusionnet.cli.training as training
+from fusionnet.cli.evaluate import build_methods, fusion_parts
+from fusionnet.cli.training import detector_key, load_or_train_detectors
 from fusionnet.config import CONFIG_DIR
 from fusionnet.eval.online_methods import ProbabilisticFusion
-from fusionnet.eval.parts import build_methods, fusion_parts
 from fusionnet.fsd.fusion_model import SHIPPED
 from fusionnet.pipeline import shipped_fusion
-from fusionnet.train.detectors import SHIPPED_DETECTORS, detector_key, load_or_train_detectors, saved_key
+from fusionnet.train.detectors import SHIPPED_DETECTORS, saved_key
 from fusionnet.train.fusion import fusion_key, load_or_fit_fusion, shipped_fusion_models
 
 
@@ -42,7 +43,7 @@ def test_the_shipped_weights_are_the_default_configurations(tmp_path):
 
 
 def test_the_evaluation_loads_the_shipped_detectors_instead_of_training(tmp_path, monkeypatch):
-    monkeypatch.setattr(detectors, "_train_into", _no_training)
+    monkeypatch.setattr(training, "_train_into", _no_training)
     logs: list[str] = []
     found = load_or_train_detectors(_cfg(tmp_path), logs.append)
     assert "package's" in logs[-1] and found.svm is not None

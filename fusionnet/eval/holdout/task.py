@@ -308,7 +308,7 @@ class HoldoutEvaluation:
         each fill-mean GP's fill with ``fill_rows``."""
         densifiers = parts.densifiers()
         if self.sensor_gp and not parts.densifier_chosen and self.sensor_gp not in densifiers:
-            densifiers[self.sensor_gp] = parts.densifier(self.sensor_gp)
+            densifiers[self.sensor_gp] = parts.need("densifier")(self.sensor_gp)
         if self.fill_rows:  # each fill-mean GP's mean alone: what the GP adds to it
             for name, module in list(densifiers.items()):
                 if fill_prior(module) is not None:

@@ -131,7 +131,7 @@ class KernelAblation:
         }
 
     def run(self, parts: EvalParts, out_dir: Path, log: Log) -> dict:
-        variants = {name: parts.densifier("gp", gp_variant(*v)) for name, v in self.variants.items()}
+        variants = {name: parts.need("densifier")("gp", gp_variant(*v)) for name, v in self.variants.items()}
         datasets = self.datasets
         rows: list[dict] = []
         curves: dict[str, list] = {}

@@ -111,7 +111,7 @@ class ScenarioEvaluation:
         for m in online:
             if isinstance(m, ProbabilisticFusion):
                 if m.densifier not in densifiers and m.densifier not in extra:
-                    extra[m.densifier] = parts.densifier(m.densifier)
+                    extra[m.densifier] = parts.need("densifier")(m.densifier)
                 m.models = parts.need("fusion")(dm, m, log)
         table, hazards, depth_acc = ConfusionTable(), HazardTable(), cast(dict[int, list[dict]], {})
         curves = CurveTable()
