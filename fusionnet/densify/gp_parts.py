@@ -22,7 +22,7 @@ from torch import nn
 from fusionnet.config import check_number
 from fusionnet.densify.contract import checked_output
 from fusionnet.densify.exact_gp import student_t_noise
-from fusionnet.densify.gp_terms import values_at_training_points, window_means
+from fusionnet.densify.gp_terms import plane_fit, values_at_training_points
 from fusionnet.densify.kernels import inv_softplus
 from fusionnet.densify.patches import (
     PatchBatch,
@@ -78,21 +78,31 @@ class ZeroMean(PriorMean):
     """Zero prior mean."""
 
     def forward(self, pb, grey, sparse, log_depth):
-        return window_means("zero", pb)
+        P, n = pb.y_train.shape[0], pb.patch_size
+        return torch.zeros_like(pb.y_train), pb.y_train.new_zeros(P, n * n)
 
 
 class ConstantMean(PriorMean):
     """Each window's data mean (the paper's)."""
 
     def forward(self, pb, grey, sparse, log_depth):
-        return window_means("constant", pb)
+        y = pb.y_train
+        P, N = y.shape
+        m = y.sum(1) / pb.lengths.clamp_min(1).to(y.dtype)
+        return m[:, None].expand(P, N), m[:, None].expand(P, pb.patch_size**2)
 
 
 class PlaneMean(PriorMean):
-    """A least-squares plane in (row, col) through each window's data."""
+    """A least-squares plane ``a + b row + c col`` through each window's data (rows and columns in
+    units of 16 pixels; a constant for fewer than 3 points)."""
 
     def forward(self, pb, grey, sparse, log_depth):
-        return window_means("plane", pb)
+        x, y, n = pb.x_train, pb.y_train, pb.patch_size
+        coef = plane_fit(x, y, pb.lengths)
+        q = torch.arange(n, dtype=y.dtype, device=y.device) / 16.0
+        qr, qc = q[:, None].expand(n, n).reshape(-1), q[None, :].expand(n, n).reshape(-1)
+        mt = coef[:, :1] + coef[:, 1:2] * x[..., 0] / 16.0 + coef[:, 2:3] * x[..., 1] / 16.0
+        return mt, coef[:, :1] + coef[:, 1:2] * qr + coef[:, 2:3] * qc
 
 
 class FillMean(PriorMean):

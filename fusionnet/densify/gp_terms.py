@@ -1,5 +1,5 @@
 """Pieces of the GP densifier kept apart from its module: the output record, the plane prior mean,
-the window means, reading a dense image at every window's training pixels, and the local spread of a window's data
+reading a dense image at every window's training pixels, and the local spread of a window's data
 around the prediction (the ``spread_variance`` term)."""
 
 from __future__ import annotations
@@ -83,27 +83,7 @@ def local_spread(
     return ((a2 - 2 * m * a1 + m.square() * a0) / (a0 + prior)).squeeze(1).clamp_min(0)
 
 
-def window_means(mean: str, pb: PatchBatch) -> tuple[torch.Tensor, torch.Tensor]:
-    """A per-window prior mean (``zero``, ``constant`` = the window's data mean, or ``plane``) at the
-    training points (P, N) and at the patch pixels (P, n*n)."""
-    x, y, lengths = pb.x_train, pb.y_train, pb.lengths
-    P, N = y.shape
-    n = pb.patch_size
-    if mean == "zero":
-        return torch.zeros_like(y), y.new_zeros(P, n * n)
-    if mean == "constant":
-        m = y.sum(1) / lengths.clamp_min(1).to(y.dtype)
-        return m[:, None].expand(P, N), m[:, None].expand(P, n * n)
-    coef = plane_fit(x, y, lengths)
-    q = torch.arange(n, dtype=y.dtype, device=y.device) / 16.0
-    qr = q[:, None].expand(n, n).reshape(-1)
-    qc = q[None, :].expand(n, n).reshape(-1)
-    mt = coef[:, :1] + coef[:, 1:2] * x[..., 0] / 16.0 + coef[:, 2:3] * x[..., 1] / 16.0
-    mq = coef[:, :1] + coef[:, 1:2] * qr + coef[:, 2:3] * qc
-    return mt, mq
-
-
-__all__ = ["SPREAD_PRIOR", "DensifyOutput", "local_spread", "plane_fit", "values_at_training_points", "window_means"]
+__all__ = ["SPREAD_PRIOR", "DensifyOutput", "local_spread", "plane_fit", "values_at_training_points"]
 
 
 # (low, high, integer, low excluded, may be None) of each numeric GPDensifier setting
