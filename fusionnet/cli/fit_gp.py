@@ -80,11 +80,13 @@ def standardised_errors(gp, splits) -> torch.Tensor:
 def calibrate(gp, splits) -> tuple[float, float, float]:
     """The variance factor that puts 68.3 % of the inner hold-out's errors inside ±1σ, found as the
     hold-out objective finds it (:func:`~fusionnet.eval.holdout.calibration.variance_scale_for` on the
-    errors at factor 1); sets ``gp.calibration`` and returns ``(factor, ±1σ coverage before, after)``."""
-    gp.calibration = VarianceCalibration()
+    errors at factor 1, the base's ``spread`` kept, windows without data on the same factor); sets
+    ``gp.calibration`` and returns ``(factor, ±1σ coverage before, after)``."""
+    spread = gp.calibration.spread  # the base's spread term stays (the YAML inherits it)
+    gp.calibration = VarianceCalibration(1.0, spread)  # windows without data: the same factor
     z = standardised_errors(gp, splits)
     before = float((z <= 1).double().mean()) if z.numel() else math.nan
-    gp.calibration = VarianceCalibration(variance_scale_for(z))
+    gp.calibration = VarianceCalibration(variance_scale_for(z), spread)
     after = float((standardised_errors(gp, splits) <= 1).double().mean())
     return gp.calibration.scale, before, after
 
@@ -113,8 +115,9 @@ def parse_grid(items: list[str]) -> dict:
     return grid
 
 
-def yaml_lines(settings: dict[str, float]) -> list[str]:
-    """YAML lines of dotted settings (``mean.prior.s``: nested blocks), each parent block once."""
+def yaml_lines(settings: dict[str, float | None]) -> list[str]:
+    """YAML lines of dotted settings (``mean.prior.s``: nested blocks), each parent block once; None
+    is written as ``null``."""
     tree: dict = {}
     for key, val in settings.items():
         node = tree
@@ -126,7 +129,10 @@ def yaml_lines(settings: dict[str, float]) -> list[str]:
     def emit(node: dict, indent: str) -> list[str]:
         out = []
         for k, v in node.items():
-            out += [f"{indent}{k}:", *emit(v, indent + "  ")] if isinstance(v, dict) else [f"{indent}{k}: {v:.6g}"]
+            if isinstance(v, dict):
+                out += [f"{indent}{k}:", *emit(v, indent + "  ")]
+            else:
+                out.append(f"{indent}{k}: {'null' if v is None else format(v, '.6g')}")
         return out
 
     return emit(tree, "")
@@ -261,12 +267,14 @@ def fit(a) -> None:
         "defaults:",
         f"  - {a.base}",
         "  - _self_",
-        "kernel:",
-        *[f"  {key}: {val:.6g}" for key, val in kern.items()],
-        "likelihood:",
-        f"  noise_std: {fitted['noise_std']:.6g}",
-        "calibration:",
-        f"  scale: {scale:.6g}",
+        *yaml_lines(
+            {
+                **{f"kernel.{key}": val for key, val in kern.items()},
+                "likelihood.noise_std": fitted["noise_std"],
+                "calibration.scale": scale,
+                "calibration.prior_scale": None,
+            }
+        ),  # fmt: skip
     ]
     write_fitted(a.out, "\n".join(lines) + "\n", report)
     print(json.dumps(report, indent=1))
