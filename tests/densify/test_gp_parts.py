@@ -36,6 +36,18 @@ class LaplaceKernel(Kernel):
         return self.outputscale * torch.exp(-d)
 
 
+def _pixel_grid(n: int) -> torch.Tensor:
+    """(n * n, 2) (row, col) of a patch's pixels, row-major (the reference's query points)."""
+    q = torch.arange(n, dtype=torch.float64)
+    return torch.stack((q[:, None].expand(n, n).reshape(-1), q[None, :].expand(n, n).reshape(-1)), -1)
+
+
+def _patch(image: torch.Tensor, p: int, cols: int, n: int) -> torch.Tensor:
+    """Patch ``p`` (row-major over a grid ``cols`` patches wide) of a (1, 1, H, W) image, flattened."""
+    i, j = divmod(p, cols)
+    return image[0, 0, i * n : (i + 1) * n, j * n : (j + 1) * n].reshape(-1)
+
+
 def _frame(seed=0, H=32, W=32, dtype=torch.float64):
     g = torch.Generator().manual_seed(seed)
     grey = torch.rand(1, 1, H, W, generator=g, dtype=dtype)
@@ -74,9 +86,7 @@ def test_a_kernel_overriding_only_its_covariance_is_the_gp_of_that_covariance():
     with torch.no_grad():
         out = gp.densify(grey, sparse)
         pb = gather_patches(grey, sparse, 16, 0, None)
-        n = 16
-        q = torch.arange(n, dtype=torch.float64)
-        xq = torch.stack((q[:, None].expand(n, n).reshape(-1), q[None, :].expand(n, n).reshape(-1)), -1)
+        n, xq = 16, _pixel_grid(16)
         for p in range(pb.lengths.numel()):
             k = int(pb.lengths[p])
             x, y = pb.x_train[p : p + 1, :k, :2], pb.y_train[p : p + 1, :k]
@@ -84,8 +94,7 @@ def test_a_kernel_overriding_only_its_covariance_is_the_gp_of_that_covariance():
             Ks = gp.kernel.covariance(x, xq[None])[0]
             m = y.mean()
             mu = m + Ks.T @ torch.linalg.solve(K, y[0] - m)
-            i, j = divmod(p, pb.grid[1])
-            assert torch.allclose(out.depth[0, 0, i * n : (i + 1) * n, j * n : (j + 1) * n].reshape(-1), mu, atol=1e-9)
+            assert torch.allclose(_patch(out.depth, p, pb.grid[1], n), mu, atol=1e-9)
 
 
 class OneLoudPoint(GaussianLikelihood):
@@ -106,9 +115,7 @@ def test_a_likelihood_with_per_point_noise_drops_the_loud_point():
     with torch.no_grad():
         out = gp.densify(grey, sparse)
         pb = gather_patches(grey, sparse, 16, 0, None)
-        n = 16
-        q = torch.arange(n, dtype=torch.float64)
-        xq = torch.stack((q[:, None].expand(n, n).reshape(-1), q[None, :].expand(n, n).reshape(-1)), -1)
+        n, xq = 16, _pixel_grid(16)
         for p in range(pb.lengths.numel()):
             k = int(pb.lengths[p])
             m = pb.y_train[p, :k].mean()
@@ -116,10 +123,7 @@ def test_a_likelihood_with_per_point_noise_drops_the_loud_point():
             xs = torch.cat((xq, pb.query_grey[p][:, None]), -1)[None]
             mu, _ = gp_posterior(x, y, xs, torch.tensor([k - 1]), gp.kernel.lengthscale, gp.kernel.outputscale,
                                  gp.noise_var, m[None])  # fmt: skip
-            i, j = divmod(p, pb.grid[1])
-            assert torch.allclose(
-                out.depth[0, 0, i * n : (i + 1) * n, j * n : (j + 1) * n].reshape(-1), mu[0], atol=1e-6
-            )
+            assert torch.allclose(_patch(out.depth, p, pb.grid[1], n), mu[0], atol=1e-6)
 
 
 class OffsetMean(PriorMean):
