@@ -50,6 +50,9 @@ def main() -> int:
     ap.add_argument("new", type=Path)
     ap.add_argument("--ignore", action="append", default=["ms/frame", "ms"], help="a column header to skip")
     a = ap.parse_args()
+    for path in (a.old, a.new):
+        if not path.is_file():
+            ap.error(f"{path}: no such file")
     old, new = cells(a.old, set(a.ignore)), cells(a.new, set(a.ignore))
     common = [k for k in old if k in new]
     differ = [k for k in common if old[k] != new[k]]
