@@ -270,7 +270,7 @@ def fit(a) -> None:
         *yaml_lines(
             {
                 **{f"kernel.{key}": val for key, val in kern.items()},
-                "likelihood.noise_std": fitted["noise_std"],
+                "likelihood.noise_std": math.sqrt(float(gp.noise_var)),
                 "calibration.scale": scale,
                 "calibration.prior_scale": None,
             }
