@@ -44,6 +44,14 @@ def register_resolvers() -> None:
 register_resolvers()
 
 
+def online_defaults() -> dict:
+    """The online settings of ``configs/ogm/default.yaml`` (``online``, interpolations resolved):
+    the defaults :class:`fusionnet.Pipeline` runs with, read from the one place they are written."""
+    ogm = OmegaConf.load(CONFIG_DIR / "ogm" / "default.yaml")
+    node = OmegaConf.create({"ogm": ogm})
+    return OmegaConf.to_container(node.ogm.online, resolve=True)  # type: ignore[return-value]
+
+
 def group_options(group: str) -> list[str]:
     """The option names of a config group (``configs/<group>/*.yaml``)."""
     return sorted(p.stem for p in (CONFIG_DIR / group).glob("*.yaml"))

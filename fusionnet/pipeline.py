@@ -30,33 +30,22 @@ from dataclasses import dataclass, replace
 import numpy as np
 import torch
 
+from fusionnet.config import online_defaults
 from fusionnet.data.frame import Frame
 from fusionnet.data.sequence import Sequence
 from fusionnet.data.sweeps import Sweep, sequence_sweeps
 from fusionnet.densify import GaussianLikelihood, GPDensifier, SpatialGreyKernel
 from fusionnet.densify.contract import noise_variance
-from fusionnet.fsd.fusion_model import SHIPPED, FusionModel, depth_logit
+from fusionnet.fsd.fusion_model import SHIPPED, FusionModel
 from fusionnet.fsd.online import OnlineFreeSpace
+from fusionnet.fsd.step import OnlineStep
 from fusionnet.geometry.camera import CameraModel
 from fusionnet.geometry.extrinsics import Extrinsics
 from fusionnet.geometry.lidar import VLP16, LidarModel
 from fusionnet.ogm.grid import GridSpec
 from fusionnet.ogm.memory import MemoryGrid
-from fusionnet.threads import one_thread
 
 FUSIONS = ("calibrated", "safe")
-MEMORY = {
-    "window": 3.0,
-    "tau": 1.5,
-    "obstacle_height": 0.10,
-    "l_occ": 2.0,
-    "l_free": -1.0,
-    "free_height": 0.15,
-    "l_raised": 2.0,
-    "raised_sigma": 3.0,
-}
-SELFSUP = {"per_frame": 3000, "buffer_frames": 8, "bank": 2048, "k": 15, "stride": 2}
-"""The online settings of ``configs/ogm/default.yaml`` (a test checks they agree)."""
 
 
 def default_densifier() -> GPDensifier:
@@ -79,13 +68,16 @@ class PipelineOutput:
 
     Attributes:
         sparse: LiDAR depth projected into the camera (0 = no return).
-        depth, variance: the densifier's depth and posterior variance (None without one).
+        depth, variance: the densifier's depth and posterior variance (None without one); NaN / inf
+            above :meth:`Pipeline.depth_start` unless the pipeline was built with ``depth_rows="all"``.
         memory: the LiDAR memory's occupancy log-odds at each pixel's floor cell.
         p_image: the online image detector's P(free) (0.5 before it has learnt anything).
         p_free: the fused P(free); ``free`` = ``p_free > threshold``.
         zone: 0 blind spot, 1 beam band, 2 farther, -1 not floor (the ray misses the floor).
         grid: the memory grid (X, Y) around the robot at this frame.
         ms: milliseconds per stage (align, densify, memory, image, fusion) and total.
+        fusion_sources: the per-pixel sources the fusion summed (``memory``, ``image``, ``depth``,
+            ``image_memory``: :data:`fusionnet.fsd.fusion_model.SOURCES`).
     """
 
     sparse: torch.Tensor
@@ -98,6 +90,7 @@ class PipelineOutput:
     zone: torch.Tensor
     grid: MemoryGrid
     ms: dict[str, float]
+    fusion_sources: dict[str, torch.Tensor]
 
 
 class Pipeline:
@@ -113,6 +106,10 @@ class Pipeline:
         online: an :class:`OnlineFreeSpace` (default: the evaluation's settings on a 0.1 m, 20 m grid).
         tau: the depth rule's floor tolerance (m). threshold: the decision probability.
         device: where the tensors live (``cpu`` or ``cuda``).
+        depth_rows: ``floor`` (default) densifies only the rows from the first patch row whose rays
+            meet the floor (:meth:`depth_start`; depth is NaN and variance inf above: the fusion reads
+            depth on floor pixels only, and the horizon's upper half costs as much as the rest);
+            ``all`` densifies the whole image.
     """
 
     def __init__(
@@ -128,7 +125,11 @@ class Pipeline:
         tau: float = 0.05,
         threshold: float = 0.5,
         device: str | torch.device = "cpu",
+        depth_rows: str = "floor",
     ):
+        if depth_rows not in ("floor", "all"):
+            raise ValueError(f"depth_rows must be 'floor' or 'all', got {depth_rows!r}")
+        self.depth_rows = depth_rows
         if not isinstance(camera, CameraModel) or not isinstance(extrinsics, Extrinsics):
             raise TypeError("camera must be a CameraModel and extrinsics an Extrinsics")
         if not (math.isfinite(h_l) and h_l > 0):
@@ -144,9 +145,8 @@ class Pipeline:
         self.densifier = (densifier if densifier is not None else default_densifier()).to(self.device)
         self.fusion = shipped_fusion(fusion) if isinstance(fusion, str) else fusion
         self._online = online
-        self.online = online or self._default_online()
         self.tau, self.threshold = float(tau), float(threshold)
-        self.frames = 0
+        self.step = OnlineStep(online or self._default_online(), self.tau, {"fusion": self.fusion})
 
     @classmethod
     def for_sequence(cls, seq: Sequence, h_l: float | None = None, h_c: float | None = None, **kwargs) -> Pipeline:
@@ -160,16 +160,18 @@ class Pipeline:
         return cls(seq.camera_of(0), seq.extrinsics_of(0), h_l, h_c, **kwargs)
 
     def _default_online(self) -> OnlineFreeSpace:
+        """The evaluation's online settings (:func:`~fusionnet.config.online_defaults`)."""
+        o = online_defaults()
         return OnlineFreeSpace(
-            GridSpec(0.1, 20.0), self.h_l, self.lidar.blind_spot_range(), dict(MEMORY), dict(SELFSUP)
-        )
+            GridSpec(o["resolution"], o["size"]), self.h_l, self.lidar.blind_spot_range(), o["memory"], o["selfsup"],
+            o["label_free"], o["label_occupied"], o["label_confirm"], o["image_model"], o["conv"],
+        )  # fmt: skip
 
     def reset(self) -> None:
         """Forget the memory and what the image detector learnt (a new drive)."""
         if self._online is not None:
             raise RuntimeError("reset() rebuilds the default online state; build a new Pipeline for a custom one")
-        self.online = self._default_online()
-        self.frames = 0
+        self.step = OnlineStep(self._default_online(), self.tau, {"fusion": self.fusion})
 
     def add_sweep(self, points: torch.Tensor | np.ndarray, time: float, pose: np.ndarray | None = None) -> float:
         """Feed a LiDAR-only sweep (one without an image) into the memory as it arrives, so the
@@ -180,9 +182,18 @@ class Pipeline:
         if not math.isfinite(float(time)) or float(time) < self.online.last_time:
             raise ValueError(f"sweeps must come in time order after the last frame, got time {time!r}")
         t0 = clock.perf_counter()
-        with one_thread(self.device):
-            self.online.memory.add(pts.float().to(self.device), np.eye(4) if pose is None else pose, float(time))
+        self.step.add_sweep(Sweep(float(time), np.eye(4) if pose is None else pose, pts.float().to(self.device)))
         return (clock.perf_counter() - t0) * 1e3
+
+    @property
+    def online(self) -> OnlineFreeSpace:
+        """The memory + image detector state."""
+        return self.step.online
+
+    @property
+    def frames(self) -> int:
+        """Frames stepped since the start (or the last :meth:`reset`)."""
+        return self.step.frames
 
     def __call__(
         self,
@@ -215,13 +226,42 @@ class Pipeline:
                       lidar_time=t, camera_time=t, h_l=self.h_l, h_c=self.h_c, name=f"frame{self.frames}")  # fmt: skip
         return self.run(frame, sweeps)
 
+    def depth_start(self, frame: Frame) -> int:
+        """The first image row the densifier is asked for: 0 with ``depth_rows="all"``; with
+        ``"floor"`` the first row of the densifier's patch grid (``patch_size``, default 16) that holds
+        a pixel whose ray meets the floor inside the grid (the fusion reads depth nowhere else)."""
+        if self.depth_rows == "all":
+            return 0
+        cells = self.online.cells(frame.camera, frame.extrinsics, self.device)
+        rows = torch.nonzero(cells.floor.any(1))
+        if rows.numel() == 0:
+            return 0
+        p = int(getattr(self.densifier, "patch_size", 16))
+        return (int(rows[0]) // p) * p
+
+    def _densify(self, frame: Frame, grey: torch.Tensor, sparse: torch.Tensor):
+        """Depth and variance (H, W) on the rows from :meth:`depth_start` (NaN and None above): the
+        densifier sees one more patch row above them, so those rows' patches keep their context."""
+        k = self.depth_start(frame)
+        c = max(0, k - int(getattr(self.densifier, "patch_size", 16)))
+        with torch.inference_mode():
+            d, v = self.densifier(grey[None, None, c:], sparse[None, None, c:])
+        if c == 0 and k == 0:
+            return d[0, 0], None if v is None else v[0, 0]
+        depth = torch.full(grey.shape, math.nan, dtype=d.dtype, device=d.device)
+        depth[k:] = d[0, 0, k - c :]
+        if v is None:
+            return depth, None
+        var = torch.full(grey.shape, math.inf, dtype=v.dtype, device=v.device)
+        var[k:] = v[0, 0, k - c :]
+        return depth, var
+
     def advance(self, frame: Frame, sweeps: list[Sweep] | tuple = ()) -> None:
         """Step the memory and the image detector through ``frame`` without densifying or fusing (a
         resumed run replays the frames it wrote before, so the state it continues from is the same)."""
-        own = Sweep(frame.lidar_time, frame.pose, frame.points)
-        with one_thread(self.device):
-            self.online.step(frame, [*[s for s in sweeps if s.time < frame.lidar_time - 1e-9], own])
-        self.frames += 1
+        if (frame.h_l, frame.h_c) != (self.h_l, self.h_c):
+            frame = replace(frame, h_l=self.h_l, h_c=self.h_c)
+        self.step.advance(frame, sweeps)
 
     def run(self, frame: Frame, sweeps: list[Sweep] | tuple = ()) -> PipelineOutput:
         """One :class:`~fusionnet.data.frame.Frame` (its ``pose`` and ``lidar_time`` are used) with the
@@ -231,29 +271,31 @@ class Pipeline:
                 f"{frame.name}: camera {frame.camera.width}x{frame.camera.height}, the pipeline's is "
                 f"{self.camera.width}x{self.camera.height} (one pipeline per camera)"
             )
-        ms: dict[str, float] = {}
+        if (frame.h_l, frame.h_c) != (self.h_l, self.h_c):  # the rig's heights are the pipeline's
+            frame = replace(frame, h_l=self.h_l, h_c=self.h_c)
         t0 = clock.perf_counter()
         sparse = frame.sparse.to(self.device)
         grey = frame.grey.to(self.device)
         t1 = clock.perf_counter()
-        with torch.inference_mode():
-            depth, var = self.densifier(grey[None, None], sparse[None, None])
-        depth, var = depth[0, 0], None if var is None else var[0, 0]
+        depth, var = self._densify(frame, grey, sparse)
         t2 = clock.perf_counter()
-        own = Sweep(frame.lidar_time, frame.pose, frame.points)
-        history = [s for s in sweeps if s.time < frame.lidar_time - 1e-9]
-        with one_thread(self.device):  # the same result on any number of threads
-            src = self.online.step(frame, [*history, own])
+        out = self.step(frame, sweeps, depth, var, noise_variance(self.densifier))
         t3 = clock.perf_counter()
-        noise = noise_variance(self.densifier)
-        sources = src.fusion_sources(depth_logit(depth, var, noise, frame.camera, self.h_c, self.tau))
-        p = self.fusion.probability(sources, src.zone)
-        t4 = clock.perf_counter()
-        ms.update(align=(t1 - t0) * 1e3, densify=(t2 - t1) * 1e3, memory=src.ms_memory, image=src.ms_image,
-                  fusion=(t4 - t3) * 1e3, total=(t4 - t0) * 1e3)  # fmt: skip
-        self.frames += 1
+        src, p = out.sources, out.p_free["fusion"]
+        ms = {"align": (t1 - t0) * 1e3, "densify": (t2 - t1) * 1e3, **out.ms}
+        ms["total"] = (t3 - t0) * 1e3
         return PipelineOutput(
-            sparse, depth, var, src.memory, src.p_image, p, p > self.threshold, src.zone, src.grid, ms
+            sparse,
+            depth,
+            var,
+            src.memory,
+            src.p_image,
+            p,
+            p > self.threshold,
+            src.zone,
+            src.grid,
+            ms,
+            out.fusion_sources,
         )
 
 

@@ -48,10 +48,10 @@ def scenario_runs(scenarios: list[int], device: str) -> tuple[dict[str, list[flo
 
     from fusionnet import Pipeline
     from fusionnet.config import CONFIG_DIR
+    from fusionnet.data.sweeps import sweeps_for_frame
     from fusionnet.eval.context import FrameContext, SequenceState
     from fusionnet.pipeline import default_densifier, shipped_fusion
     from fusionnet.train.detectors import Detectors
-    from fusionnet.train.fusion import sweeps_between
 
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
         cfg = compose("eval", overrides=["method=[fusion_probabilistic]"])
@@ -70,7 +70,7 @@ def scenario_runs(scenarios: list[int], device: str) -> tuple[dict[str, list[flo
         pipe = Pipeline(f0.camera, f0.extrinsics, h_l=f0.h_l, h_c=f0.h_c, device=device)
         last = -np.inf
         for k, f in enumerate(frames):
-            history = [w for w in sweeps_between(sweeps, last, f.lidar_time) if w.frame is None]
+            history = [w for w in sweeps_for_frame(sweeps, last, f)[:-1] if w.frame is None]
             last = f.lidar_time
             between = [pipe.add_sweep(w.points, w.time, w.pose) for w in history]  # as they arrive
             out = pipe.run(f)

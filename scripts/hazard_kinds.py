@@ -31,7 +31,6 @@ def main(argv=None) -> int:
     from fusionnet.data.sequence import Sequence
     from fusionnet.eval.regions import region_masks
     from fusionnet.geometry.lidar import VLP16
-    from fusionnet.train.fusion import sweeps_between
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 20, 21])
@@ -52,11 +51,8 @@ def main(argv=None) -> int:
             f0 = frames[0]
             rows_fusion = (("fusion:probabilistic", "calibrated"), ("fusion:probabilistic-safe", "safe"))
             pipes = {r: Pipeline(f0.camera, f0.extrinsics, f0.h_l, f0.h_c, fusion=fz) for r, fz in rows_fusion}
-            last = float("-inf")
             for f in frames:
-                hist = [w for w in sweeps_between(sweeps, last, f.lidar_time) if w.frame is None]
-                last = f.lidar_time
-                outs = {r: p.run(f, hist) for r, p in pipes.items()}
+                outs = {r: p.run(f, sweeps) for r, p in pipes.items()}  # the step picks the frame's sweeps
                 outs["image_selfsup"] = outs["fusion:probabilistic"]
                 regions = region_masks(f, VLP16, ("image", "blind_spot"))
                 for inst in f.gt_instance.unique().tolist():

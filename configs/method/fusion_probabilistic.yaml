@@ -10,6 +10,8 @@ fusion_probabilistic:
   label_occupied: ${ogm.online.label_occupied}
   label_confirm: ${ogm.online.label_confirm}
   blind_range: ${ogm.blind_range}
+  image_model: ${ogm.online.image_model}
+  conv: ${ogm.online.conv}
   densifier: gp         # the depth source (its predictive variance enters P(|h| < tau))
   tau: ${fsd.tau}
   threshold: 0.5

@@ -10,3 +10,5 @@ lidar_memory:
   label_occupied: ${ogm.online.label_occupied}
   label_confirm: ${ogm.online.label_confirm}
   blind_range: ${ogm.blind_range}
+  image_model: ${ogm.online.image_model}
+  conv: ${ogm.online.conv}

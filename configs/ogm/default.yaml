@@ -19,7 +19,18 @@ online:                 # the methods that learn along a sequence (SPEC §4 item
     free_height: 0.15   # m: a beam passing this high or higher above a cell says nothing about it
     l_raised: 2.0       # log-odds of a cell with returns clearly above the floor but below obstacle_height
     raised_sigma: 3.0   # "clearly": this many floor-noise sigmas (measured per sweep) above the sweep's floor plane
-  selfsup:              # fusionnet.fsd.selfsup.SelfSupervisedDetector
+  image_model: conv     # the online image detector: conv (fusionnet.fsd.conv_detector.ConvDetector, an FCN trained online) or knn (the k-NN vote of `selfsup`)
+  conv:                 # fusionnet.fsd.conv_detector.ConvDetector
+    stride: 2           # pixels per cell side (the network runs at the image's size / stride)
+    width: 16           # hidden channels
+    steps: 8            # Adam steps per frame
+    batch: 8            # crops per step
+    crop: 32            # crop side (cells)
+    lr: 0.01
+    buffer_frames: 8    # the latest frames the crops are drawn from
+    calib_pixels: 3000  # held-out labelled cells per frame for the Platt scaling
+    warmup: 100         # steps taken by the first frames' lessons before `steps` per frame
+  selfsup:              # fusionnet.fsd.selfsup.SelfSupervisedDetector (image_model: knn)
     per_frame: 3000     # LiDAR-labelled pixels sampled per frame (half free, half occupied)
     buffer_frames: 8    # the latest frames whose samples make the bank
     bank: 2048          # samples that vote

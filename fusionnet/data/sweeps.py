@@ -41,6 +41,25 @@ class Sweep:
     frame: int | None = None
 
 
+def sweeps_for_frame(sweeps: list[Sweep], after: float, frame, index: int | None = None) -> list[Sweep]:
+    """The sweeps a frame brings to the LiDAR memory: those of ``sweeps`` (time order) after
+    ``after`` (the previous frame's time) and before the frame, then the frame's own sweep (its
+    ``points`` at its ``lidar_time`` and ``pose``). A sweep in ``sweeps`` at the frame's own time is
+    the frame's (a sequence's list holds them, :func:`sequence_sweeps`) and is not added twice. This
+    is the one rule the fusion fit, the evaluation and :class:`fusionnet.Pipeline` use.
+
+    Example:
+        >>> from types import SimpleNamespace
+        >>> f = SimpleNamespace(lidar_time=0.3, pose=np.eye(4), points=torch.zeros(1, 3))
+        >>> ws = [Sweep(t, np.eye(4), torch.zeros(1, 3)) for t in (0.1, 0.2, 0.3, 0.4)]
+        >>> [w.time for w in sweeps_for_frame(ws, 0.1, f)]
+        [0.2, 0.3]
+    """
+    t = float(frame.lidar_time)
+    history = [s for s in sweeps if after < s.time < t - 1e-9]
+    return [*history, Sweep(t, frame.pose, frame.points, index)]
+
+
 def sequence_sweeps(seq: Sequence, with_frames: bool = True) -> list[Sweep]:
     """Every LiDAR-only sweep of ``seq`` (``sweeps/``) and, with ``with_frames``, the frames' own
     sweeps (points loaded lazily per frame would cost an image read: they are loaded here), sorted

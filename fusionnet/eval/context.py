@@ -48,7 +48,7 @@ class FrameContext:
         cache: outputs of slow densifiers kept across runs (``eval.cache_densified``).
         grids: occupancy grids the grid methods built (for the figures), with their ``grid_spec``.
         sequence: the sequence's state (methods that learn along it need it; frames in order).
-        timings: ms of the frame's shared stages (``lidar_memory``, ``image_selfsup``), for the tables.
+        timings: ms of the frame's shared stages (``lidar_memory``, ``image_selfsup[<model>]``), for the tables.
         probabilities: ``P(free)`` (H, W) of the rows that have one (PR curves, figures).
     """
 

@@ -8,13 +8,12 @@ from __future__ import annotations
 from fusionnet.config import check_number
 from fusionnet.eval.context import FrameContext
 from fusionnet.eval.methods import FreeSpaceMethod
-from fusionnet.fsd.fusion_model import FusionModel, depth_logit
+from fusionnet.fsd.fusion_model import FusionModel
 from fusionnet.fsd.online import OnlineFreeSpace, OnlineSources
+from fusionnet.fsd.step import OnlineStep
 from fusionnet.geometry.extrinsics import PAPER_RIG
 from fusionnet.geometry.lidar import blind_spot_range
 from fusionnet.ogm.grid import GridSpec
-from fusionnet.threads import one_thread
-from fusionnet.train.fusion import sweeps_between
 
 
 class OnlineMethod(FreeSpaceMethod):
@@ -22,7 +21,9 @@ class OnlineMethod(FreeSpaceMethod):
 
     Args:
         memory: :class:`fusionnet.ogm.memory.LidarMemory` keyword arguments.
-        selfsup: :class:`fusionnet.fsd.selfsup.SelfSupervisedDetector` keyword arguments.
+        selfsup: :class:`fusionnet.fsd.selfsup.SelfSupervisedDetector` keyword arguments (``knn``).
+        image_model: the online image detector, ``conv`` or ``knn`` (:data:`fusionnet.fsd.online.IMAGE_MODELS`).
+        conv: :class:`fusionnet.fsd.conv_detector.ConvDetector` keyword arguments (``conv``).
         blind_range: the blind-spot radius (m); default (None): the VLP-16's at the frames' LiDAR
             height (2.28 m at the paper's 0.61 m).
     """
@@ -37,9 +38,12 @@ class OnlineMethod(FreeSpaceMethod):
         label_occupied: float = 1.0,
         label_confirm: float = 0.9,
         blind_range: float | None = None,
+        image_model: str = "conv",
+        conv: dict | None = None,
     ):
         self.spec = GridSpec(resolution, size)
         self.memory_args, self.selfsup_args = dict(memory or {}), dict(selfsup or {})
+        self.image_model, self.conv_args = str(image_model), dict(conv or {})
         self.labels = (float(check_number("label_free", label_free, high=0)),
                        float(check_number("label_occupied", label_occupied, low=0)),
                        float(check_number("label_confirm", label_confirm, 0, 1, above=True)))  # fmt: skip
@@ -51,6 +55,8 @@ class OnlineMethod(FreeSpaceMethod):
             "grid": [self.spec.resolution, self.spec.size],
             "memory": self.memory_args,
             "selfsup": self.selfsup_args,
+            "image_model": self.image_model,
+            "conv": self.conv_args,
             "labels": list(self.labels),
             "blind_range": self.blind_range,
         }
@@ -61,7 +67,15 @@ class OnlineMethod(FreeSpaceMethod):
 
     def make_online(self, h_l: float) -> OnlineFreeSpace:
         blind = self.blind_range_at(h_l)
-        return OnlineFreeSpace(self.spec, h_l, blind, self.memory_args, self.selfsup_args, *self.labels)
+        return OnlineFreeSpace(self.spec, h_l, blind, self.memory_args, self.selfsup_args, *self.labels,
+                               image_model=self.image_model, conv=self.conv_args)  # fmt: skip
+
+    def step(self, ctx: FrameContext) -> OnlineStep:
+        """The sequence's online step (one per sequence and settings, shared by the online rows)."""
+        if ctx.sequence is None:
+            raise RuntimeError(f"{type(self).__name__} needs the frame's sequence state (frames in order)")
+        key = ("online-step", repr(sorted(self.settings().items())))
+        return ctx.sequence.get(key, lambda: OnlineStep(self.make_online(ctx.frame.h_l)))
 
     def sources(self, ctx: FrameContext) -> OnlineSources:
         """This frame's online sources (the shared state advanced once per frame)."""
@@ -70,12 +84,9 @@ class OnlineMethod(FreeSpaceMethod):
         key = ("online", repr(sorted(self.settings().items())))
 
         def advance():
-            state = ctx.sequence.get(key, lambda: self.make_online(ctx.frame.h_l))
-            f = ctx.frame
-            with one_thread(f.points.device):  # the same result on any number of threads
-                src = state.step(f, sweeps_between(ctx.sequence.sweeps, state.last_time, f.lidar_time))
+            src = self.step(ctx).advance(ctx.frame, ctx.sequence.sweeps)
             ctx.timings["lidar_memory"] = src.ms_memory
-            ctx.timings["image_selfsup"] = src.ms_image
+            ctx.timings[f"image_selfsup[{self.image_model}]"] = src.ms_image
             return src
 
         return ctx.memo(key, advance)
@@ -91,12 +102,16 @@ class LidarMemoryMethod(OnlineMethod):
 
 
 class SelfSupervisedImage(OnlineMethod):
-    """SPEC §4 item 9 (row ``image_selfsup``): the online detector's ``P(free) > 0.5``."""
+    """SPEC §4 item 9 (row ``image_selfsup``, or ``row``): the online detector's ``P(free) > 0.5``."""
+
+    def __init__(self, row: str = "image_selfsup", **kw):
+        super().__init__(**kw)
+        self.row = str(row)
 
     def masks(self, ctx):
         p = self.sources(ctx).p_image
-        ctx.probabilities["image_selfsup"] = p
-        return {"image_selfsup": p > 0.5}
+        ctx.probabilities[self.row] = p
+        return {self.row: p > 0.5}
 
 
 class ProbabilisticFusion(OnlineMethod):
@@ -128,11 +143,10 @@ class ProbabilisticFusion(OnlineMethod):
                 f"the probabilistic fusion has no fitted {sorted(missing)} weights (the task fits them first)"
             )
         src = self.sources(ctx)
-        f, d = ctx.frame, ctx.densified(self.densifier)
-        sources = src.fusion_sources(depth_logit(d.depth, d.variance, d.noise_var, f.camera, f.h_c, self.tau))
+        d = ctx.densified(self.densifier)
+        fused = self.step(ctx).fuse(src, ctx.frame, d.depth, d.variance, d.noise_var, self.models, self.tau)
         out = {}
         for model, row in (("calibrated", "fusion:probabilistic"), ("safe", "fusion:probabilistic-safe")):
-            p = self.models[model].probability(sources, src.zone)
-            ctx.probabilities[row] = p
-            out[row] = p > self.threshold
+            ctx.probabilities[row] = fused.p_free[model]
+            out[row] = fused.p_free[model] > self.threshold
         return out

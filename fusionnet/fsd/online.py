@@ -23,11 +23,16 @@ from dataclasses import dataclass
 
 import torch
 
-from fusionnet.fsd.selfsup import SelfSupervisedDetector, pixel_features
+from fusionnet.fsd.conv_detector import ConvDetector
+from fusionnet.fsd.selfsup import SelfSupervisedDetector
 from fusionnet.geometry.camera import CameraModel
 from fusionnet.geometry.extrinsics import Extrinsics
 from fusionnet.ogm.grid import GridSpec, floor_points
 from fusionnet.ogm.memory import EvidenceMemory, LidarMemory, MemoryGrid
+
+IMAGE_MODELS = ("conv", "knn")
+"""The online image detectors: ``conv`` (:class:`~fusionnet.fsd.conv_detector.ConvDetector`, an FCN
+trained online) and ``knn`` (:class:`~fusionnet.fsd.selfsup.SelfSupervisedDetector`, a k-NN vote)."""
 
 BAND_FAR = 10.0
 """Floor distance (m) where the zone ``band`` ends (the grid's half size at the defaults)."""
@@ -130,6 +135,8 @@ class OnlineFreeSpace:
         label_free: float = -0.5,
         label_occupied: float = 1.0,
         label_confirm: float = 0.9,
+        image_model: str = "conv",
+        conv: dict | None = None,
     ):
         if not (label_free < 0 < label_occupied):
             raise ValueError(f"need label_free < 0 < label_occupied, got {label_free}, {label_occupied}")
@@ -139,7 +146,12 @@ class OnlineFreeSpace:
         self.memory = LidarMemory(spec, h_l, **(memory or {}))
         self.image_memory = EvidenceMemory(spec, h_l, self.memory.window, self.memory.tau)
         self._counts: tuple[PixelCells, torch.Tensor] | None = None
-        self.detector = SelfSupervisedDetector(**(selfsup or {}))
+        if image_model not in IMAGE_MODELS:
+            raise ValueError(f"image_model must be one of {list(IMAGE_MODELS)}, got {image_model!r}")
+        self.image_model = image_model
+        self.detector: ConvDetector | SelfSupervisedDetector = (
+            ConvDetector(**(conv or {})) if image_model == "conv" else SelfSupervisedDetector(**(selfsup or {}))
+        )
         self.label_free, self.label_occupied = float(label_free), float(label_occupied)
         self.label_confirm = float(label_confirm)
         self._cells: tuple | None = None
@@ -172,7 +184,7 @@ class OnlineFreeSpace:
         cells = self.cells(frame.camera, frame.extrinsics, frame.points.device)
         mem = cells.lookup(grid.log_odds)
         t1 = time.perf_counter()
-        feats = pixel_features(torch.from_numpy(frame.rgb).to(frame.points.device), cells.xy, cells.down)
+        feats = self.detector.features(torch.from_numpy(frame.rgb).to(frame.points.device), cells.xy, cells.down)
         p = self.detector.predict(feats, cells.down)
         blind = cells.distance < self.blind_range
         labels = training_labels(mem, cells.floor, blind, p, self.label_free, self.label_occupied, self.label_confirm)

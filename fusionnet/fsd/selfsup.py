@@ -173,6 +173,10 @@ class SelfSupervisedDetector:
     def trained(self) -> bool:
         return self._bank is not None
 
+    def features(self, rgb: torch.Tensor, floor_xy: torch.Tensor, floor: torch.Tensor) -> torch.Tensor:
+        """The vote's per-pixel features of a frame (:func:`pixel_features`)."""
+        return pixel_features(rgb, floor_xy, floor)
+
     def scores(self, feats: torch.Tensor) -> torch.Tensor:
         """Vote logits ``log((n_free + 1/2) / (n_occupied + 1/2))`` (N,) of features (N, F). Blocks of
         query rows run side by side on the CPU's threads, each on one thread (the same result on

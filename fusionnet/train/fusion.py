@@ -14,22 +14,32 @@ import hashlib
 import json
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import torch
 
 import fusionnet
-from fusionnet.fsd.fusion_model import FusionModel, depth_logit, design
+from fusionnet.fsd.fusion_model import FusionModel, design
 from fusionnet.fsd.online import OnlineFreeSpace
+from fusionnet.fsd.step import OnlineStep
 from fusionnet.threads import one_thread
 
 HAZARD_WEIGHTS = (1.0, 3.0, 10.0, 30.0, 100.0)
 
 
-def sweeps_between(sweeps: list, after: float, until: float) -> list:
-    """The sweeps with ``after < time <= until`` (sorted input, sorted output)."""
-    return [s for s in sweeps if after < s.time <= until + 1e-9]
+def design_rows(frames: list, sweeps: list, online: OnlineFreeSpace, depth_of: Callable, tau: float) -> Iterator:
+    """``(frame, design rows, flat pixel indices)`` per frame of one sequence, in order: the frames
+    stepped through :class:`~fusionnet.fsd.step.OnlineStep` (the pipeline's step) with ``sweeps``
+    (the sequence's, time order), each frame's fusion sources made design rows
+    (:func:`~fusionnet.fsd.fusion_model.design`). Frames need ground truth (the fit's labels)."""
+    step = OnlineStep(online, tau)
+    for f in frames:
+        if f.gt_free is None:
+            raise ValueError(f"{f.name}: fitting the fusion needs ground truth")
+        out = step(f, sweeps, *depth_of(f))
+        x, idx = design(out.fusion_sources, out.sources.zone)
+        yield f, x, idx
 
 
 def fit_fusion(
@@ -62,16 +72,7 @@ def fit_fusion(
     for frames, sweeps in sequences:
         if not frames:
             continue
-        online = make_online(frames[0].h_l)
-        last = -float("inf")
-        for f in frames:
-            if f.gt_free is None:
-                raise ValueError(f"{f.name}: fitting the fusion needs ground truth")
-            with one_thread(f.points.device):  # as in the evaluation: the same on any number of threads
-                src = online.step(f, sweeps_between(sweeps, last, f.lidar_time))
-            last = f.lidar_time
-            d, v, nv = depth_of(f)
-            x, idx = design(src.fusion_sources(depth_logit(d, v, nv, f.camera, f.h_c, tau)), src.zone)
+        for f, x, idx in design_rows(frames, sweeps, make_online(frames[0].h_l), depth_of, tau):
             take = torch.randperm(idx.numel(), generator=gen)[:per_frame]
             xs.append(x[take])
             ys.append(f.gt_free.reshape(-1)[idx[take]].double())

@@ -12,9 +12,11 @@ from fusionnet.config import CONFIG_DIR, PROJECT_ROOT
 from fusionnet.data.sequence import Sequence
 from fusionnet.data.sim.simulate import simulate_sequence
 from fusionnet.data.sweeps import render_history, sequence_sweeps
+from fusionnet.densify.contract import noise_variance
 from fusionnet.eval.context import FrameContext, SequenceState
 from fusionnet.eval.online_methods import ProbabilisticFusion
-from fusionnet.pipeline import MEMORY, SELFSUP, default_densifier, sequence_stream, shipped_fusion
+from fusionnet.geometry import EquirectangularCamera, Extrinsics
+from fusionnet.pipeline import default_densifier, sequence_stream, shipped_fusion
 from fusionnet.train.detectors import Detectors
 
 
@@ -26,15 +28,20 @@ def seq(tmp_path_factory):
 
 
 def test_defaults_are_the_shipped_configs():
-    online = yaml.safe_load((PROJECT_ROOT / "configs" / "ogm" / "default.yaml").read_text())["online"]
-    assert {k: v for k, v in online["memory"].items() if k != "obstacle_height"} == {
-        k: v for k, v in MEMORY.items() if k != "obstacle_height"
-    }
-    assert (
-        MEMORY["obstacle_height"]
-        == yaml.safe_load((PROJECT_ROOT / "configs/ogm/default.yaml").read_text())["obstacle_height"]
-    )
-    assert online["selfsup"] == SELFSUP
+    """The Pipeline's online state is built from configs/ogm/default.yaml (read, not copied)."""
+    ogm = yaml.safe_load((PROJECT_ROOT / "configs" / "ogm" / "default.yaml").read_text())
+    online = ogm["online"]
+    pipe = Pipeline(EquirectangularCamera(64, 32), Extrinsics(torch.eye(4)), h_l=0.6)
+    mem = pipe.online.memory
+    assert (mem.window, mem.tau) == (online["memory"]["window"], online["memory"]["tau"])
+    assert pipe.online.image_model == online["image_model"]
+    det = pipe.online.detector
+    if online["image_model"] == "conv":
+        assert (det.stride, det.steps, det.lr, det.warmup) == tuple(
+            online["conv"][k] for k in ("stride", "steps", "lr", "warmup")
+        )
+    assert (pipe.online.label_free, pipe.online.label_occupied) == (online["label_free"], online["label_occupied"])
+    assert pipe.online.spec.resolution == ogm["resolution"]
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
         gp = instantiate(compose("eval", overrides=["densifier=gp"]).densifier)
     ref = default_densifier()
@@ -51,17 +58,47 @@ def test_pipeline_equals_the_evaluation_path(seq):
     assert isinstance(method, ProbabilisticFusion)
     method.models = {"calibrated": shipped_fusion("calibrated"), "safe": shipped_fusion("safe")}
     state = SequenceState(sequence_sweeps(seq))  # the evaluation's sweeps, frames' own included
-    pipe = Pipeline.for_sequence(seq)
+    pipe = Pipeline.for_sequence(seq, depth_rows="all")
+    fast = Pipeline.for_sequence(seq)  # the default: depth on the floor's rows only
     steps = 0
     for _, f, history in sequence_stream(seq):
         ctx = FrameContext(f, {"gp": default_densifier()}, Detectors(), sequence=state)
         ref = method.masks(ctx)
         mine = pipe.run(f, history)
+        quick = fast.run(f, history)
         steps += 1
         assert torch.allclose(mine.p_free, ctx.probabilities["fusion:probabilistic"], atol=1e-6)
         assert torch.equal(mine.free, ref["fusion:probabilistic"])
+        k = fast.depth_start(f)
+        assert 0 < k < f.grey.shape[0] and bool((mine.zone[:k] < 0).all())  # no floor pixel above k
+        assert bool(torch.isnan(quick.depth[:k]).all()) and torch.allclose(quick.depth[k:], mine.depth[k:], atol=5e-3)
+        assert float((quick.free != mine.free).float().mean()) < 1e-3
         assert set(mine.ms) == {"align", "densify", "memory", "image", "fusion", "total"}
     assert steps == len(seq) and (mine.zone == 0).any() and mine.variance is not None and (mine.variance > 0).all()
+
+
+def test_the_fusion_fit_builds_its_rows_from_the_pipelines_step(seq):
+    """The fit's design rows equal those of the pipeline's sources, frame after frame."""
+    from fusionnet.fsd.fusion_model import design
+    from fusionnet.train.fusion import design_rows
+
+    pipe = Pipeline.for_sequence(seq, depth_rows="all")
+    gp = default_densifier()
+    frames = [seq.load(i) for i in range(len(seq))]
+
+    def depth_of(f):
+        with torch.inference_mode():
+            d, v = gp(f.grey[None, None], f.sparse[None, None])
+        return d[0, 0], v[0, 0], noise_variance(gp)
+
+    fit = design_rows(frames, sequence_sweeps(seq), pipe._default_online(), depth_of, pipe.tau)
+    n = 0
+    for (_, f, history), (_, x, idx) in zip(sequence_stream(seq), fit, strict=True):
+        out = pipe.run(f, history)
+        x_ref, idx_ref = design(out.fusion_sources, out.zone)
+        assert torch.equal(idx, idx_ref) and torch.equal(x, x_ref)
+        n += 1
+    assert n == len(seq) > 1
 
 
 def test_plain_call_and_bad_input(seq):

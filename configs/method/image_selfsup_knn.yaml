@@ -1,0 +1,15 @@
+# SPEC §4 item 9, the k-NN vote detector (row image_selfsup_knn; the default row uses ogm.online.image_model): the image detector trained online on LiDAR labels of earlier frames (no ground truth).
+# (keyed by the file name: the group is multi-select, method=[a,b] picks several)
+image_selfsup_knn:
+  _target_: fusionnet.eval.online_methods.SelfSupervisedImage
+  row: image_selfsup_knn
+  resolution: ${ogm.online.resolution}
+  size: ${ogm.online.size}
+  memory: ${ogm.online.memory}
+  selfsup: ${ogm.online.selfsup}
+  label_free: ${ogm.online.label_free}
+  label_occupied: ${ogm.online.label_occupied}
+  label_confirm: ${ogm.online.label_confirm}
+  blind_range: ${ogm.blind_range}
+  image_model: knn
+  conv: ${ogm.online.conv}
