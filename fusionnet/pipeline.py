@@ -22,9 +22,11 @@ Example:
 
 from __future__ import annotations
 
+import functools
 import math
 import time as clock
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -48,18 +50,39 @@ from fusionnet.ogm.memory import MemoryGrid
 FUSIONS = ("calibrated", "safe")
 
 
-def default_densifier() -> GPDensifier:
-    """The GP of ``configs/densifier/gp.yaml`` (spatial x grey kernel)."""
+def default_densifier(context: int = 8) -> GPDensifier:
+    """The GP of ``configs/densifier/gp.yaml`` (spatial x grey kernel); ``context=4``:
+    ``configs/densifier/gp_fast.yaml``."""
     kernel = SpatialGreyKernel(k_p=22.4, k_i=0.00144, outputscale=3.06)
-    return GPDensifier(kernel, likelihood=GaussianLikelihood(0.06, 0.03), patch_size=16, context=8, chunk_size=128)
+    return GPDensifier(kernel, likelihood=GaussianLikelihood(0.06, 0.03), patch_size=16, context=context,
+                       chunk_size=128)  # fmt: skip
 
 
-def shipped_fusion(name: str = "calibrated") -> FusionModel:
+PRESETS = ("full", "fast")
+"""The pipeline's settings: ``full`` (the evaluation's ``fusion:probabilistic``) and ``fast`` (the GP
+with 4 pixels of context, ``densifier=gp_fast``, and the k-NN vote on every 4th pixel each way,
+``ogm.online.selfsup.stride=4``, with fusion weights fitted for them on the training rendering).
+Their cost and scores: docs/benchmarks.md."""
+
+
+def preset(name: str, fusion: str = "calibrated") -> dict:
+    """The :class:`Pipeline` keyword arguments of a preset (:data:`PRESETS`) with its shipped
+    fusion weights (``calibrated`` or ``safe``): ``Pipeline(camera, extrinsics, h_l, **preset("fast"))``."""
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r}; known: {list(PRESETS)}")
+    if name == "full":
+        return {"fusion": shipped_fusion(fusion)}
+    return {"densifier": default_densifier(context=4), "online_settings": {"selfsup": {"stride": 4}},
+            "fusion": shipped_fusion(fusion, prefix="fast_")}  # fmt: skip
+
+
+def shipped_fusion(name: str = "calibrated", prefix: str = "") -> FusionModel:
     """The shipped fusion weights: ``calibrated`` (P(free) as fitted) or ``safe`` (hazard pixels
-    weighted up until at most 5 % of them were called free on the training rendering)."""
+    weighted up until at most 5 % of them were called free on the training rendering); ``prefix``
+    ``fast_``: those fitted for the ``fast`` preset (:func:`preset`)."""
     if name not in FUSIONS:
         raise ValueError(f"unknown fusion {name!r}; shipped: {list(FUSIONS)}")
-    return FusionModel.load(SHIPPED / f"fusion_{name}.json")
+    return FusionModel.load(SHIPPED / f"fusion_{prefix}{name}.json")
 
 
 @dataclass
@@ -75,7 +98,8 @@ class PipelineOutput:
         p_free: the fused P(free); ``free`` = ``p_free > threshold``.
         zone: 0 blind spot, 1 beam band, 2 farther, -1 not floor (the ray misses the floor).
         grid: the memory grid (X, Y) around the robot at this frame.
-        ms: milliseconds per stage (align, densify, memory, image, fusion) and total.
+        ms: milliseconds per stage (align, densify, memory, image, fusion) and the frame's wall time
+            (``total``; with ``overlap`` memory and image run beside densify, so the stages sum to more).
         fusion_sources: the per-pixel sources the fusion summed (``memory``, ``image``, ``depth``,
             ``image_memory``: :data:`fusionnet.fsd.fusion_model.SOURCES`).
     """
@@ -104,12 +128,18 @@ class Pipeline:
         densifier: ``forward(grey, sparse) -> (depth, variance | None)``; default the GP.
         fusion: a :class:`FusionModel` or a shipped name (``calibrated``, ``safe``).
         online: an :class:`OnlineFreeSpace` (default: the evaluation's settings on a 0.1 m, 20 m grid).
+        online_settings: overrides of those settings (keys of ``ogm.online``, e.g.
+            ``{"selfsup": {"stride": 4}}``; kept by :meth:`reset`).
         tau: the depth rule's floor tolerance (m). threshold: the decision probability.
         device: where the tensors live (``cpu`` or ``cuda``).
         depth_rows: ``floor`` (default) densifies only the rows from the first patch row whose rays
             meet the floor (:meth:`depth_start`; depth is NaN and variance inf above: the fusion reads
             depth on floor pixels only, and the horizon's upper half costs as much as the rest);
             ``all`` densifies the whole image.
+        overlap: run the memory and the image detector on a thread of their own while the densifier
+            runs (each computation is deterministic on its own, so the result is the same as in
+            sequence). Off by default: on two cores the GP and the k-NN vote each keep both busy,
+            so it saved nothing (docs/benchmarks.md); it pays when the densifier runs on a GPU.
     """
 
     def __init__(
@@ -122,11 +152,14 @@ class Pipeline:
         densifier=None,
         fusion: FusionModel | str = "calibrated",
         online: OnlineFreeSpace | None = None,
+        online_settings: dict | None = None,
         tau: float = 0.05,
         threshold: float = 0.5,
         device: str | torch.device = "cpu",
         depth_rows: str = "floor",
+        overlap: bool = False,
     ):
+        self.overlap = bool(overlap)
         if depth_rows not in ("floor", "all"):
             raise ValueError(f"depth_rows must be 'floor' or 'all', got {depth_rows!r}")
         self.depth_rows = depth_rows
@@ -145,8 +178,11 @@ class Pipeline:
         self.densifier = (densifier if densifier is not None else default_densifier()).to(self.device)
         self.fusion = shipped_fusion(fusion) if isinstance(fusion, str) else fusion
         self._online = online
+        self.online_settings = dict(online_settings or {})
         self.tau, self.threshold = float(tau), float(threshold)
-        self.step = OnlineStep(online or self._default_online(), self.tau, {"fusion": self.fusion})
+        self.step = OnlineStep(
+            online or self._default_online(**self.online_settings), self.tau, {"fusion": self.fusion}
+        )
 
     @classmethod
     def for_sequence(cls, seq: Sequence, h_l: float | None = None, h_c: float | None = None, **kwargs) -> Pipeline:
@@ -159,9 +195,14 @@ class Pipeline:
             raise ValueError(f"{seq.root}: the manifest has no rig heights; give the LiDAR height (--h-l <m>)")
         return cls(seq.camera_of(0), seq.extrinsics_of(0), h_l, h_c, **kwargs)
 
-    def _default_online(self) -> OnlineFreeSpace:
-        """The evaluation's online settings (:func:`~fusionnet.config.online_defaults`)."""
+    def _default_online(self, **overrides) -> OnlineFreeSpace:
+        """The evaluation's online settings (:func:`~fusionnet.config.online_defaults`), with
+        ``overrides`` of its keys (e.g. ``image_model="conv"``; a dict value updates that dict)."""
         o = online_defaults()
+        for k, v in overrides.items():
+            if k not in o:
+                raise ValueError(f"unknown online setting {k!r}; known: {sorted(o)}")
+            o[k] = {**o[k], **v} if isinstance(o[k], dict) else v
         return OnlineFreeSpace(
             GridSpec(o["resolution"], o["size"]), self.h_l, self.lidar.blind_spot_range(), o["memory"], o["selfsup"],
             o["label_free"], o["label_occupied"], o["label_confirm"], o["image_model"], o["conv"],
@@ -171,7 +212,7 @@ class Pipeline:
         """Forget the memory and what the image detector learnt (a new drive)."""
         if self._online is not None:
             raise RuntimeError("reset() rebuilds the default online state; build a new Pipeline for a custom one")
-        self.step = OnlineStep(self._default_online(), self.tau, {"fusion": self.fusion})
+        self.step = OnlineStep(self._default_online(**self.online_settings), self.tau, {"fusion": self.fusion})
 
     def add_sweep(self, points: torch.Tensor | np.ndarray, time: float, pose: np.ndarray | None = None) -> float:
         """Feed a LiDAR-only sweep (one without an image) into the memory as it arrives, so the
@@ -276,12 +317,20 @@ class Pipeline:
         t0 = clock.perf_counter()
         sparse = frame.sparse.to(self.device)
         grey = frame.grey.to(self.device)
+        self.depth_start(frame)  # the pixel -> floor cell map is built here, before the two tasks share it
         t1 = clock.perf_counter()
-        depth, var = self._densify(frame, grey, sparse)
-        t2 = clock.perf_counter()
-        out = self.step(frame, sweeps, depth, var, noise_variance(self.densifier))
+        if self.overlap:  # the memory and the detector on their own thread while the densifier runs
+            task = _worker().submit(self.step.advance, frame, sweeps)
+            depth, var = self._densify(frame, grey, sparse)
+            t2 = clock.perf_counter()
+            src = task.result()
+        else:
+            depth, var = self._densify(frame, grey, sparse)
+            t2 = clock.perf_counter()
+            src = self.step.advance(frame, sweeps)
+        out = self.step.fuse(src, frame, depth, var, noise_variance(self.densifier))
         t3 = clock.perf_counter()
-        src, p = out.sources, out.p_free["fusion"]
+        p = out.p_free["fusion"]
         ms = {"align": (t1 - t0) * 1e3, "densify": (t2 - t1) * 1e3, **out.ms}
         ms["total"] = (t3 - t0) * 1e3
         return PipelineOutput(
@@ -297,6 +346,12 @@ class Pipeline:
             ms,
             out.fusion_sources,
         )
+
+
+@functools.lru_cache(maxsize=1)
+def _worker() -> ThreadPoolExecutor:
+    """The thread the pipelines' online steps run on beside the densifier (one for the process)."""
+    return ThreadPoolExecutor(1, thread_name_prefix="fusionnet-online")
 
 
 def sequence_stream(seq: Sequence, frames: int | None = None) -> Iterator[tuple[int, Frame, list[Sweep]]]:

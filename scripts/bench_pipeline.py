@@ -13,14 +13,24 @@ path (``FrameContext`` + ``ProbabilisticFusion``, the ``fusion:probabilistic`` r
 ``fusionnet-eval``) runs on the same frame in the same process, so the ratio pipeline / evaluation
 is measured on one machine at one time.
 
+Variants (``--variants``, each timed on the same frames in the same run, so their ratios hold on
+any machine):
+  default   ``fusionnet.Pipeline()`` as shipped
+  previous  the whole image densified (``depth_rows="all"``: the pipeline before it skipped the rows
+            above the floor)
+  fast      the ``fast`` preset (:func:`fusionnet.pipeline.preset`)
+  conv      the online FCN as the image detector (``image_model: conv``; timing only: the shipped
+            fusion weights are the k-NN vote's)
+
 Usage: python scripts/bench_pipeline.py [--scenarios 1 2 3 4 5 6] [--repeats 10] [--threads 2]
-       [--out outputs/bench_pipeline.json] [--device cpu|cuda]
+       [--variants default previous fast conv] [--out outputs/bench_pipeline.json] [--device cpu|cuda]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import statistics
 import sys
 import time
@@ -42,11 +52,22 @@ def pct(values: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(values), q)) if values else float("nan")
 
 
-def scenario_runs(scenarios: list[int], device: str) -> tuple[dict[str, list[float]], list[float], list[float]]:
+def make_pipeline(variant: str, camera, extrinsics, h_l, h_c, device):
+    """The pipeline of a variant (module doc)."""
+    from fusionnet import Pipeline
+    from fusionnet.pipeline import preset
+
+    kw = {"default": {}, "fast": preset("fast"),
+          "previous": {"depth_rows": "all"}, "conv": {"online_settings": {"image_model": "conv"}}}  # fmt: skip
+    return Pipeline(camera, extrinsics, h_l=h_l, h_c=h_c, device=device, **kw[variant])
+
+
+def scenario_runs(
+    scenarios: list[int], device: str, variant: str = "default"
+) -> tuple[dict[str, list[float]], list[float], list[float]]:
     from hydra import compose, initialize_config_dir
     from hydra.utils import instantiate
 
-    from fusionnet import Pipeline
     from fusionnet.config import CONFIG_DIR
     from fusionnet.data.sweeps import sweeps_for_frame
     from fusionnet.eval.context import FrameContext, SequenceState
@@ -67,33 +88,35 @@ def scenario_runs(scenarios: list[int], device: str) -> tuple[dict[str, list[flo
         method.models = {"calibrated": shipped_fusion("calibrated"), "safe": shipped_fusion("safe")}
         state, gp = SequenceState(sweeps), default_densifier()
         f0 = frames[0]
-        pipe = Pipeline(f0.camera, f0.extrinsics, h_l=f0.h_l, h_c=f0.h_c, device=device)
+        pipe = make_pipeline(variant, f0.camera, f0.extrinsics, f0.h_l, f0.h_c, device)
         last = -np.inf
         for k, f in enumerate(frames):
             history = [w for w in sweeps_for_frame(sweeps, last, f)[:-1] if w.frame is None]
             last = f.lidar_time
             between = [pipe.add_sweep(w.points, w.time, w.pose) for w in history]  # as they arrive
             out = pipe.run(f)
-            t0 = time.perf_counter()
-            method.masks(FrameContext(f, {"gp": gp}, Detectors(), sequence=state))
-            t_eval = (time.perf_counter() - t0) * 1e3
+            t_eval = math.nan
+            if variant == "default":
+                t0 = time.perf_counter()
+                method.masks(FrameContext(f, {"gp": gp}, Detectors(), sequence=state))
+                t_eval = (time.perf_counter() - t0) * 1e3
             if k == 0:
                 continue  # warm-up: first allocations, first kernel plans
             for name in STAGES:
                 stages[name].append(out.ms[name])
-            evaluation.append(t_eval)
+            if variant == "default":
+                evaluation.append(t_eval)
             sweep_ms.extend(between)
-        print(f"scenario {s}: {len(frames)} frames", file=sys.stderr)
+        print(f"{variant}: scenario {s}: {len(frames)} frames", file=sys.stderr)
     return stages, evaluation, sweep_ms
 
 
-def kitti_runs(repeats: int, device: str) -> dict[str, list[float]]:
-    from fusionnet import Pipeline
+def kitti_runs(repeats: int, device: str, variant: str = "default") -> dict[str, list[float]]:
     from fusionnet.config import shared_data_dir
     from fusionnet.data.readers.kitti import read_kitti_object_frame
 
     f = read_kitti_object_frame(shared_data_dir() / "kitti_object_3frames/data/object/training", "000000")
-    pipe = Pipeline(f.camera, f.extrinsics, h_l=1.73, lidar=None, device=device)
+    pipe = make_pipeline(variant, f.camera, f.extrinsics, 1.73, None, device)
     stages: dict[str, list[float]] = {s: [] for s in STAGES}
     for k in range(repeats + 1):
         out = pipe(f.rgb, f.points, time=0.1 * k)
@@ -110,19 +133,28 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=10)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--device", default="cpu")
+    ap.add_argument("--variants", nargs="+", default=["default"], choices=["default", "previous", "fast", "conv"])
     ap.add_argument("--out", type=Path, default=ROOT / "outputs" / "bench_pipeline.json")
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
-    scen, evaluation, sweep_ms = (
-        scenario_runs(a.scenarios, a.device) if a.scenarios else ({s: [] for s in STAGES}, [], [])
-    )
-    kitti = kitti_runs(a.repeats, a.device) if a.repeats else {s: [] for s in STAGES}
-    rows = {"scenario 512x256": scen, "kitti 1224x370": kitti}
+    rows: dict[str, dict] = {}
+    evaluation: list[float] = []
+    sweep_ms: list[float] = []
+    for variant in a.variants:
+        tag = "" if variant == "default" else f" ({variant})"
+        if a.scenarios:
+            scen, ev, sw = scenario_runs(a.scenarios, a.device, variant)
+            rows[f"scenario 512x256{tag}"] = scen
+            if variant == "default":
+                evaluation, sweep_ms = ev, sw
+        if a.repeats:
+            rows[f"kitti 1224x370{tag}"] = kitti_runs(a.repeats, a.device, variant)
     print(f"| frames | n | {' | '.join(f'{s} median / p95 (ms)' for s in STAGES)} |")
     print(f"|---|---|{'---|' * len(STAGES)}")
     for name, st in rows.items():
         cells = [f"{statistics.median(st[s]):.0f} / {pct(st[s], 95):.0f}" if st[s] else "-" for s in STAGES]
         print(f"| {name} | {len(st['total'])} | {' | '.join(cells)} |")
+    scen = rows.get("scenario 512x256", {"total": []})
     if evaluation:
         ratio = [p / e for p, e in zip(scen["total"], evaluation, strict=True)]
         print(f"\nevaluation path (fusion:probabilistic row) on the same scenario frames: median "

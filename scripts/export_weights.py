@@ -4,7 +4,15 @@ only, and write them into the package (``fusionnet/fsd/weights/``), where ``fusi
 them when its settings produce the same key (``eval.detectors.pretrained``) and
 :class:`fusionnet.Pipeline` loads the fusion weights.
 
-    python scripts/export_weights.py [hydra overrides of configs/eval.yaml]
+    python scripts/export_weights.py [--fusion-only] [--prefix P] [hydra overrides of configs/eval.yaml]
+
+The pipeline's ``fast`` preset's weights (``fusion_fast_*.json``)::
+
+    python scripts/export_weights.py --fusion-only --prefix fast_ \
+        method.fusion_probabilistic.densifier=gp_fast ogm.online.selfsup.stride=4
+
+``--fusion-only`` refits the fusion weights and keeps the package's detectors (their training does
+not read the online settings; retrained on another CPU they come out different: CHANGELOG 0.3.0).
 
 The training and the fit are the ones ``fusionnet-eval`` runs (``fusionnet.train.detectors``,
 ``fusionnet.eval.parts.fusion_model``): they read the training rendering (``data.train_seed``) and
@@ -49,6 +57,13 @@ def export_detectors(cfg) -> None:
 
 
 def main(overrides: list[str]) -> None:
+    fusion_only = "--fusion-only" in overrides
+    overrides = [o for o in overrides if o != "--fusion-only"]
+    prefix = ""
+    if "--prefix" in overrides:
+        k = overrides.index("--prefix")
+        prefix = overrides[k + 1]
+        overrides = overrides[:k] + overrides[k + 2 :]
     torch.set_num_threads(2)
     quiet_lightning()
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
@@ -62,9 +77,10 @@ def main(overrides: list[str]) -> None:
     for name, model in models.items():
         trained_on = f"scenarios {list(dm.train_scenarios)}, seed {cfg.data.train_seed}"
         model.info = {**model.info, "key": key, "trained_on": trained_on}
-        model.save(SHIPPED / f"fusion_{name}.json")
-        print(f"wrote {SHIPPED / f'fusion_{name}.json'} (key {key})")
-    export_detectors(cfg)
+        model.save(SHIPPED / f"fusion_{prefix}{name}.json")
+        print(f"wrote {SHIPPED / f'fusion_{prefix}{name}.json'} (key {key})")
+    if not fusion_only:
+        export_detectors(cfg)
 
 
 if __name__ == "__main__":

@@ -19,8 +19,8 @@ online:                 # the methods that learn along a sequence (SPEC §4 item
     free_height: 0.15   # m: a beam passing this high or higher above a cell says nothing about it
     l_raised: 2.0       # log-odds of a cell with returns clearly above the floor but below obstacle_height
     raised_sigma: 3.0   # "clearly": this many floor-noise sigmas (measured per sweep) above the sweep's floor plane
-  image_model: conv     # the online image detector: conv (fusionnet.fsd.conv_detector.ConvDetector, an FCN trained online) or knn (the k-NN vote of `selfsup`)
-  conv:                 # fusionnet.fsd.conv_detector.ConvDetector
+  image_model: knn      # the online image detector: knn (the k-NN vote of `selfsup`) or conv (fusionnet.fsd.conv_detector.ConvDetector, an FCN trained online: row image_selfsup_conv; docs/benchmarks.md)
+  conv:                 # fusionnet.fsd.conv_detector.ConvDetector (image_model: conv)
     stride: 2           # pixels per cell side (the network runs at the image's size / stride)
     width: 16           # hidden channels
     steps: 8            # Adam steps per frame

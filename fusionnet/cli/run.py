@@ -26,6 +26,7 @@ def parse(argv):
     ap.add_argument("sequence", help="a sequence folder (manifest.json)")
     ap.add_argument("--out", required=True, help="output folder")
     ap.add_argument("--fusion", default="calibrated", choices=["calibrated", "safe"], help="shipped fusion weights")
+    ap.add_argument("--preset", default="full", choices=["full", "fast"], help="pipeline settings (docs/benchmarks.md)")
     ap.add_argument("--h-l", type=float, help="LiDAR height above the floor (m), when the manifest has no rig")
     ap.add_argument("--h-c", type=float, help="camera height above the floor (m) (default from the extrinsics)")
     ap.add_argument("--threads", default="auto", help="torch threads: a number or auto (results do not depend on it)")
@@ -42,18 +43,18 @@ def run(a) -> dict:
     from fusionnet.config import resolve_threads
     from fusionnet.data.partials import write_npz_atomic, write_text_atomic
     from fusionnet.data.sequence import Sequence, remove_stale
-    from fusionnet.pipeline import Pipeline, sequence_stream
+    from fusionnet.pipeline import Pipeline, preset, sequence_stream
 
     torch.set_num_threads(resolve_threads(int(a.threads) if a.threads.isdigit() else a.threads))
     seq = Sequence(a.sequence)
-    pipe = Pipeline.for_sequence(seq, a.h_l, a.h_c, fusion=a.fusion, device=a.device)
+    pipe = Pipeline.for_sequence(seq, a.h_l, a.h_c, device=a.device, **preset(a.preset, a.fusion))
     h_l, h_c = pipe.h_l, pipe.h_c
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     remove_stale(out)
     n = len(seq) if a.frames is None else min(len(seq), a.frames)
     settings = {"format": "fusionnet-run", "fusionnet": fusionnet.__version__, "sequence": str(seq.root.resolve()),
-                "fusion": a.fusion, "h_l": h_l, "h_c": h_c}  # fmt: skip
+                "fusion": a.fusion, "preset": a.preset, "h_l": h_l, "h_c": h_c}  # fmt: skip
     meta = out / "run.json"
     if meta.is_file():
         old = json.loads(meta.read_text())

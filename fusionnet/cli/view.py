@@ -23,6 +23,7 @@ def parse(argv):
     ap.add_argument("--save", help="write the recording to this .rrd file instead of opening the viewer")
     ap.add_argument("--frames", type=int, help="only the first N frames")
     ap.add_argument("--fusion", default="calibrated", choices=["calibrated", "safe"])
+    ap.add_argument("--preset", default="full", choices=["full", "fast"], help="pipeline settings (docs/benchmarks.md)")
     ap.add_argument("--h-l", type=float, help="LiDAR height above the floor (m), when the manifest has no rig")
     ap.add_argument("--h-c", type=float, help="camera height above the floor (m) (default from the extrinsics)")
     return ap.parse_args(argv)
@@ -34,11 +35,11 @@ def view(a) -> int:
     except ImportError:
         raise ValueError("the viewer needs rerun-sdk: pip install 'fusionnet[viewer]'") from None
     from fusionnet.data.sequence import Sequence
-    from fusionnet.pipeline import Pipeline, sequence_stream
+    from fusionnet.pipeline import Pipeline, preset, sequence_stream
     from fusionnet.viz.rerun_view import log_frame, log_setup
 
     seq = Sequence(a.sequence)
-    pipe = Pipeline.for_sequence(seq, a.h_l, a.h_c, fusion=a.fusion)
+    pipe = Pipeline.for_sequence(seq, a.h_l, a.h_c, **preset(a.preset, a.fusion))
     rec = rr.RecordingStream("fusionnet", recording_id=seq.name)
     if a.save:
         rec.save(a.save)

@@ -38,7 +38,7 @@ class OnlineMethod(FreeSpaceMethod):
         label_occupied: float = 1.0,
         label_confirm: float = 0.9,
         blind_range: float | None = None,
-        image_model: str = "conv",
+        image_model: str = "knn",
         conv: dict | None = None,
     ):
         self.spec = GridSpec(resolution, size)
@@ -51,12 +51,14 @@ class OnlineMethod(FreeSpaceMethod):
         self.make_online(PAPER_RIG["h_l"])  # settings checked now, not at the first frame
 
     def settings(self) -> dict:
+        """What the online state depends on (its cache key and the fusion fit's); the detector's
+        settings only, so the k-NN vote keeps the key it had before the FCN existed."""
+        detector = {"selfsup": self.selfsup_args} if self.image_model == "knn" else {
+            "image_model": self.image_model, "conv": self.conv_args}  # fmt: skip
         return {
             "grid": [self.spec.resolution, self.spec.size],
             "memory": self.memory_args,
-            "selfsup": self.selfsup_args,
-            "image_model": self.image_model,
-            "conv": self.conv_args,
+            **detector,
             "labels": list(self.labels),
             "blind_range": self.blind_range,
         }

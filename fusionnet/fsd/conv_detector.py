@@ -22,12 +22,17 @@ detector's own seeded generator, and the caller runs it on one CPU thread
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
 from fusionnet.fsd.selfsup import newton_logistic
+
+CONTEXT_CELLS = 16
+"""Cell rows above the first floor row that the network also sees (its receptive field: the floor's
+top rows keep their context while the sky and ceiling rows cost nothing)."""
 
 CHANNELS_IN = 5
 """Input channels per pixel: R, G, B (centred), log floor distance (scaled), on-floor flag."""
@@ -55,10 +60,21 @@ def conv_inputs(rgb: torch.Tensor, floor_xy: torch.Tensor, floor: torch.Tensor) 
     return torch.cat(((c - mu) / sd, logd[None], ok[None].float()), 0)
 
 
+@dataclass
+class ConvInput:
+    """A frame's network input: the cells (5 s^2, h, w) from image row ``row0`` down, the image's
+    (H, W), and the network's logits on them once computed (the prediction's, reused by the lesson)."""
+
+    cells: torch.Tensor
+    row0: int
+    shape: tuple[int, ...]
+    logits: torch.Tensor | None = None
+
+
 class FreeSpaceFCN(nn.Module):
     """Space-to-depth stem, three dilated 3 x 3 convolutions, a 1 x 1 logit (module doc)."""
 
-    def __init__(self, stride: int = 4, width: int = 16):
+    def __init__(self, stride: int = 2, width: int = 16):
         super().__init__()
         self.stride = stride
         self.stem = nn.Conv2d(CHANNELS_IN * stride * stride, width, 1)
@@ -117,15 +133,15 @@ class ConvDetector:
 
     def __init__(
         self,
-        stride: int = 4,
+        stride: int = 2,
         width: int = 16,
-        steps: int = 4,
+        steps: int = 8,
         batch: int = 8,
         crop: int = 32,
         lr: float = 0.01,
         buffer_frames: int = 8,
         calib_pixels: int = 3000,
-        warmup: int = 0,
+        warmup: int = 100,
         seed: int = 0,
     ):
         for name, v, lo in (("stride", stride, 1), ("width", width, 1), ("steps", steps, 0), ("batch", batch, 1),
@@ -152,27 +168,34 @@ class ConvDetector:
     def trained(self) -> bool:
         return self._trained
 
-    def features(self, rgb: torch.Tensor, floor_xy: torch.Tensor, floor: torch.Tensor) -> torch.Tensor:
-        """The network's input cells (5 s^2, h, w) of a frame (:func:`conv_inputs`, space to depth)."""
-        return self.net.cells(conv_inputs(rgb, floor_xy, floor)[None])[0]
+    def features(self, rgb: torch.Tensor, floor_xy: torch.Tensor, floor: torch.Tensor) -> ConvInput:
+        """The network's input cells of a frame (:func:`conv_inputs`, space to depth), from
+        :data:`CONTEXT_CELLS` cell rows above the first row whose rays meet the floor."""
+        rows = torch.nonzero(floor.any(1))
+        first = int(rows[0]) // self.stride if rows.numel() else 0
+        row0 = max(0, first - CONTEXT_CELLS) * self.stride
+        cells = self.net.cells(conv_inputs(rgb, floor_xy, floor)[None, :, row0:])[0]
+        return ConvInput(cells, row0, tuple(floor.shape))
 
-    def _logits(self, cells: torch.Tensor) -> torch.Tensor:
-        net = self.net.to(cells.device)
-        with torch.inference_mode():
-            return net(cells[None])[0, 0]
+    def _logits(self, x: ConvInput) -> torch.Tensor:
+        if x.logits is None:
+            net = self.net.to(x.cells.device)
+            with torch.inference_mode():
+                x.logits = net(x.cells[None])[0, 0]
+        return x.logits
 
-    def predict(self, cells: torch.Tensor, floor: torch.Tensor) -> torch.Tensor:
-        """Calibrated ``P(free)`` (H, W) from a frame's cells; 0 where ``floor`` (H, W) is False, 0.5
-        everywhere else before anything was learnt."""
-        out = torch.zeros(floor.shape, dtype=torch.float32, device=cells.device)
+    def predict(self, x: ConvInput, floor: torch.Tensor) -> torch.Tensor:
+        """Calibrated ``P(free)`` (H, W) of a frame; 0 where ``floor`` (H, W) is False, 0.5 everywhere
+        else before anything was learnt."""
+        out = torch.zeros(floor.shape, dtype=torch.float32, device=x.cells.device)
         if not self._trained:
             return torch.where(floor, torch.full_like(out, 0.5), out)
-        z = self._logits(cells)
+        z = self._logits(x)
         a, b = (float(v) for v in self.platt)
         h, w = z.shape
         up = F.interpolate((a * z + b)[None, None], size=(h * self.stride, w * self.stride), mode="bilinear")
-        p = torch.sigmoid(up[0, 0, : floor.shape[0], : floor.shape[1]])
-        return torch.where(floor, p, out)
+        out[x.row0 :] = torch.sigmoid(up[0, 0, : floor.shape[0] - x.row0, : floor.shape[1]])
+        return torch.where(floor, out, torch.zeros_like(out))
 
     def _balanced(self, lab: torch.Tensor, n: int) -> torch.Tensor:
         """Up to ``n`` flat indices of labelled cells, half free and half occupied where possible."""
@@ -184,22 +207,24 @@ class ConvDetector:
                 idx.append(cand[take.to(cand.device)])
         return torch.cat(idx) if idx else torch.zeros(0, dtype=torch.long, device=lab.device)
 
-    def learn(self, cells: torch.Tensor, labels: torch.Tensor) -> None:
+    def learn(self, x: ConvInput, labels: torch.Tensor) -> None:
         """Learn from a frame's labels (H, W) int8 (1 free, 0 occupied, -1 none): first the current
-        network's held-out logits on them refit the Platt scaling, then the frame joins the buffer
-        and the network takes ``steps`` optimiser steps."""
-        lab = cell_labels(labels, self.stride)
+        network's held-out logits on them (those :meth:`predict` computed) refit the Platt scaling,
+        then the frame joins the buffer and the network takes ``steps`` optimiser steps."""
+        if tuple(labels.shape) != x.shape:
+            raise ValueError(f"labels {tuple(labels.shape)} do not match the frame {x.shape}")
+        lab = cell_labels(labels[x.row0 :], self.stride)
         sel = self._balanced(lab, self.calib_pixels)
         if sel.numel() == 0:
             return
         y = lab.reshape(-1)[sel].double().cpu()
         if self._trained and y.min() != y.max():  # held-out check of the current network on the new frame
-            s = self._logits(cells).reshape(-1)[sel].double().cpu()
+            s = self._logits(x).reshape(-1)[sel].double().cpu()
             self._cal = [*self._cal, (s, y)][-self.buffer_frames :]
             s = torch.cat([c[0] for c in self._cal])
             t = torch.cat([c[1] for c in self._cal])
             self.platt = newton_logistic(torch.stack((torch.ones_like(s), s), 1), t, None, 1e-6, 8).flip(0)
-        self._buffer = [*self._buffer, (cells, lab)][-self.buffer_frames :]
+        self._buffer = [*self._buffer, (x.cells, lab)][-self.buffer_frames :]
         if not any(bool((b[1] == 0).any()) for b in self._buffer) or not any(
             bool((b[1] == 1).any()) for b in self._buffer
         ):

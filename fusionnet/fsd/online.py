@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 import torch
 
@@ -30,9 +31,24 @@ from fusionnet.geometry.extrinsics import Extrinsics
 from fusionnet.ogm.grid import GridSpec, floor_points
 from fusionnet.ogm.memory import EvidenceMemory, LidarMemory, MemoryGrid
 
-IMAGE_MODELS = ("conv", "knn")
-"""The online image detectors: ``conv`` (:class:`~fusionnet.fsd.conv_detector.ConvDetector`, an FCN
-trained online) and ``knn`` (:class:`~fusionnet.fsd.selfsup.SelfSupervisedDetector`, a k-NN vote)."""
+IMAGE_MODELS = ("knn", "conv")
+"""The online image detectors: ``knn`` (:class:`~fusionnet.fsd.selfsup.SelfSupervisedDetector`, a
+k-NN vote over floor-distance-aware window features; the default) and ``conv``
+(:class:`~fusionnet.fsd.conv_detector.ConvDetector`, a small FCN trained online)."""
+
+class ImageDetector(Protocol):
+    """What the online state asks of an image detector (:data:`IMAGE_MODELS`): a frame's
+    ``features`` (any object), then ``predict`` (from what was learnt before), then ``learn``."""
+
+    @property
+    def trained(self) -> bool: ...
+
+    def features(self, rgb: torch.Tensor, floor_xy: torch.Tensor, floor: torch.Tensor) -> Any: ...
+
+    def predict(self, feats: Any, floor: torch.Tensor) -> torch.Tensor: ...
+
+    def learn(self, feats: Any, labels: torch.Tensor) -> None: ...
+
 
 BAND_FAR = 10.0
 """Floor distance (m) where the zone ``band`` ends (the grid's half size at the defaults)."""
@@ -135,7 +151,7 @@ class OnlineFreeSpace:
         label_free: float = -0.5,
         label_occupied: float = 1.0,
         label_confirm: float = 0.9,
-        image_model: str = "conv",
+        image_model: str = "knn",
         conv: dict | None = None,
     ):
         if not (label_free < 0 < label_occupied):
@@ -149,7 +165,7 @@ class OnlineFreeSpace:
         if image_model not in IMAGE_MODELS:
             raise ValueError(f"image_model must be one of {list(IMAGE_MODELS)}, got {image_model!r}")
         self.image_model = image_model
-        self.detector: ConvDetector | SelfSupervisedDetector = (
+        self.detector: ImageDetector = (
             ConvDetector(**(conv or {})) if image_model == "conv" else SelfSupervisedDetector(**(selfsup or {}))
         )
         self.label_free, self.label_occupied = float(label_free), float(label_occupied)

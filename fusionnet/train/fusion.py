@@ -109,13 +109,20 @@ def fusion_key(parts: dict) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
+FUSION_NAMES = ("calibrated", "safe")
+
+
 def shipped_fusion_models(folder: str | Path, key: str) -> dict[str, FusionModel] | None:
-    """The fusion models ``folder/fusion_<name>.json`` (the package's :data:`SHIPPED`) if every one
-    of them was fitted under ``key`` (their ``fit.key``), else None."""
-    models = {p.stem.removeprefix("fusion_"): FusionModel.load(p) for p in sorted(Path(folder).glob("fusion_*.json"))}
-    if not models or any(m.info.get("key") != key for m in models.values()):
-        return None
-    return models
+    """The fusion models ``folder/fusion_[<prefix>]<name>.json`` (the package's :data:`SHIPPED`;
+    a prefix such as ``fast_`` marks another preset's) fitted under ``key`` (their ``fit.key``), by
+    name, when every name of :data:`FUSION_NAMES` has one; else None."""
+    found: dict[str, FusionModel] = {}
+    for p in sorted(Path(folder).glob("fusion_*.json")):
+        name = next((n for n in FUSION_NAMES if p.stem.endswith(n)), None)
+        m = FusionModel.load(p)
+        if name is not None and m.info.get("key") == key:
+            found[name] = m
+    return found if set(found) == set(FUSION_NAMES) else None
 
 
 def load_or_fit_fusion(

@@ -58,14 +58,15 @@ def log_frame(rec, index: int, frame, out) -> None:
     ok = _np(proj.valid)
     d = _np(proj.depth)[ok]
     rec.log("camera/lidar", rr.Points2D(_np(proj.uv)[ok], colors=colour_by(d, 0.0, 20.0), radii=1.0))
-    depth = _np(out.depth).astype(np.float32)
+    depth = np.nan_to_num(_np(out.depth).astype(np.float32), nan=0.0)  # rows not densified: no depth (0)
     top = float(np.percentile(depth[depth > 0], 99)) if (depth > 0).any() else 1.0
     rec.log("depth/dense", rr.DepthImage(depth, meter=1.0, colormap="turbo", depth_range=(0.0, top)))
     rec.log("depth/sparse", rr.DepthImage(_np(out.sparse).astype(np.float32), meter=1.0, colormap="turbo",
                                           depth_range=(0.0, top)))  # fmt: skip
     if out.variance is not None:
         std = np.sqrt(np.clip(_np(out.variance), 0, None)).astype(np.float32)
-        span = (0.0, float(np.percentile(std, 99)))
+        std = np.where(np.isfinite(std), std, 0.0).astype(np.float32)
+        span = (0.0, float(np.percentile(std[std > 0], 99)) if (std > 0).any() else 1.0)
         rec.log("depth/std", rr.DepthImage(std, meter=1.0, colormap="viridis", depth_range=span))
     rec.log("free_space/p_free", rr.Image(_np(out.p_free).astype(np.float32)))
     rec.log("free_space/p_image", rr.Image(_np(out.p_image).astype(np.float32)))

@@ -58,7 +58,8 @@ def test_pipeline_equals_the_evaluation_path(seq):
     assert isinstance(method, ProbabilisticFusion)
     method.models = {"calibrated": shipped_fusion("calibrated"), "safe": shipped_fusion("safe")}
     state = SequenceState(sequence_sweeps(seq))  # the evaluation's sweeps, frames' own included
-    pipe = Pipeline.for_sequence(seq, depth_rows="all")
+    pipe = Pipeline.for_sequence(seq, depth_rows="all", overlap=False)
+    side = Pipeline.for_sequence(seq, depth_rows="all")  # the online step beside the densifier (default)
     fast = Pipeline.for_sequence(seq)  # the default: depth on the floor's rows only
     steps = 0
     for _, f, history in sequence_stream(seq):
@@ -66,7 +67,9 @@ def test_pipeline_equals_the_evaluation_path(seq):
         ref = method.masks(ctx)
         mine = pipe.run(f, history)
         quick = fast.run(f, history)
+        beside = side.run(f, history)
         steps += 1
+        assert torch.equal(beside.p_free, mine.p_free) and torch.equal(beside.p_image, mine.p_image)
         assert torch.allclose(mine.p_free, ctx.probabilities["fusion:probabilistic"], atol=1e-6)
         assert torch.equal(mine.free, ref["fusion:probabilistic"])
         k = fast.depth_start(f)

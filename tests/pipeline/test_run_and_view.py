@@ -35,7 +35,8 @@ def test_run_writes_frames_and_resumes_to_the_same_files(seq, tmp_path, capsys):
     for n in names:
         with np.load(one / n) as a, np.load(two / n) as b:
             assert set(a.files) >= {"p_free", "free", "depth", "variance", "memory", "p_image", "zone"}
-            assert all(np.array_equal(a[k], b[k]) for k in a.files if not k.startswith("ms_")), n
+            same = [np.array_equal(a[k], b[k], equal_nan=a[k].dtype.kind == "f") for k in a.files if k[:3] != "ms_"]
+            assert all(same), n  # NaN: the rows above the floor are not densified (Pipeline.depth_start)
             assert 0 <= a["p_free"].min() and a["p_free"].max() <= 1 and a["free"].dtype == bool
     assert not [p for p in two.iterdir() if p.name.startswith(".")]
     with pytest.raises(SystemExit) as e:

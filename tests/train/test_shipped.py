@@ -2,6 +2,8 @@
 (same key, wherever the checkout lies), the evaluation uses them instead of training, and any change
 of what they depend on, or ``eval.detectors.pretrained=false``, trains instead."""
 
+from pathlib import Path
+
 import pytest
 import torch
 from hydra import compose, initialize_config_dir
@@ -40,6 +42,27 @@ def test_the_shipped_weights_are_the_default_configurations(tmp_path):
     assert models is not None and set(models) == {"calibrated", "safe"}
     assert torch.equal(models["safe"].weights, shipped_fusion("safe").weights)
     assert shipped_fusion_models(SHIPPED, "0" * 16) is None
+
+
+def test_the_fast_presets_weights_are_those_its_settings_fit():
+    """``fusion_fast_*.json`` were fitted with the fast preset's settings (the densifier ``gp_fast``,
+    the vote on every 4th pixel), which the pipeline's preset uses."""
+    from fusionnet.pipeline import default_densifier, preset
+
+    cfg = _cfg(Path("/elsewhere"), "method.fusion_probabilistic.densifier=gp_fast", "ogm.online.selfsup.stride=4")
+    method = next(m for m in build_methods(cfg).values() if isinstance(m, ProbabilisticFusion))
+    key = fusion_key(fusion_parts(cfg, instantiate(cfg.data.datamodule), method))
+    models = shipped_fusion_models(SHIPPED, key)
+    assert models is not None and set(models) == {"calibrated", "safe"}
+    kw = preset("fast", "safe")
+    assert torch.equal(kw["fusion"].weights, models["safe"].weights)
+    assert kw["online_settings"] == {"selfsup": {"stride": 4}} and method.selfsup_args["stride"] == 4
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        gp = instantiate(compose("eval", overrides=["densifier=gp_fast"]).densifier)
+    ref = kw["densifier"]
+    assert str(gp) == str(ref) == str(default_densifier(context=4)) and gp.context == ref.context == 4
+    with pytest.raises(ValueError, match="unknown preset"):
+        preset("turbo")
 
 
 def test_the_evaluation_loads_the_shipped_detectors_instead_of_training(tmp_path, monkeypatch):

@@ -1,8 +1,8 @@
-# SPEC §4 item 9, the k-NN vote detector (row image_selfsup_knn; the default row uses ogm.online.image_model): the image detector trained online on LiDAR labels of earlier frames (no ground truth).
+# SPEC §4 item 9 with the online FCN (fusionnet.fsd.conv_detector; row image_selfsup_conv; the row image_selfsup uses ogm.online.image_model): trained online on LiDAR labels of earlier frames (no ground truth).
 # (keyed by the file name: the group is multi-select, method=[a,b] picks several)
-image_selfsup_knn:
+image_selfsup_conv:
   _target_: fusionnet.eval.online_methods.SelfSupervisedImage
-  row: image_selfsup_knn
+  row: image_selfsup_conv
   resolution: ${ogm.online.resolution}
   size: ${ogm.online.size}
   memory: ${ogm.online.memory}
@@ -11,5 +11,5 @@ image_selfsup_knn:
   label_occupied: ${ogm.online.label_occupied}
   label_confirm: ${ogm.online.label_confirm}
   blind_range: ${ogm.blind_range}
-  image_model: knn
+  image_model: conv
   conv: ${ogm.online.conv}
