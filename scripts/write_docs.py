@@ -57,13 +57,16 @@ def main(argv=None) -> int:
     ap.add_argument("--online", type=Path, nargs="*", default=[],
                     help="runs of other test renderings (online rows): docs/online_results.md")  # fmt: skip
     ap.add_argument("--online-out", type=Path, default=Path("docs/online_results.md"))
+    ap.add_argument("--dev", nargs="*", default=[], metavar="NAME=RUN",
+                    help="development-seed runs of the pipeline's variants (scores in docs/benchmarks.md)")  # fmt: skip
     a = ap.parse_args(argv)
+    dev = dict(d.split("=", 1) for d in a.dev)
     online = [a.run, *a.online]
     if a.online:
         write_atomic(a.online_out, online_markdown(online))
         print(f"wrote {a.online_out}")
     if a.bench.is_file():
-        write_atomic(a.bench_out, benchmarks_markdown(json.loads(a.bench.read_text()), a.bench))
+        write_atomic(a.bench_out, benchmarks_markdown(json.loads(a.bench.read_text()), a.bench, dev))
         print(f"wrote {a.bench_out}")
     md, full = a.run / "results.md", a.run / "results_full.json"
     if not md.is_file() or not full.is_file():
@@ -159,8 +162,35 @@ def online_markdown(runs: list[Path]) -> str:
     return "\n".join([*head, *table, *tail]) + "\n"
 
 
-def benchmarks_markdown(info: dict, src: Path) -> str:
-    """docs/benchmarks.md from scripts/bench_pipeline.py's JSON."""
+DEV_ROWS = ("image_selfsup", "image_selfsup_conv", "fusion:probabilistic", "fusion:probabilistic-safe")
+
+
+def dev_scores(dev: dict[str, str]) -> list[str]:
+    """The scores of the pipeline variants' development-seed runs (``name -> run folder``), pooled."""
+    if not dev:
+        return []
+    lines = ["", "Scores of the variants on a development rendering (never a reported test seed), pooled over the "
+             "scenarios; `image_selfsup_conv` is the online FCN (`ogm.online.image_model=conv`):", "",
+             "| variant | run | seed | row | F1 | accuracy | hazard recall (image / blind spot) | false free "
+             "(image / blind spot) | blind-spot accuracy per scenario |",
+             "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for name, run in dev.items():
+        info = json.loads((Path(run) / "results_full.json").read_text())
+        rows, seed = info["rows"], info["config"]["data"]["test_seed"]
+        scen = sorted({r["scenario"] for r in rows if r["scenario"] != "all"})
+        for m in DEV_ROWS:
+            a, b = _row(rows, "all", m, "image"), _row(rows, "all", m, "blind_spot") or {}
+            if a is None:
+                continue
+            per = " / ".join(f"{r['accuracy']:.3f}" for sc in scen if (r := _row(rows, sc, m, "blind_spot")))
+            lines.append(f"| {name} | `{run}` | {seed} | {m} | {a['f1']:.3f} | {a['accuracy']:.3f} | "
+                         f"{a['hazard_recall']:.3f} / {b.get('hazard_recall', float('nan')):.3f} | "
+                         f"{a['false_free']:.3f} / {b.get('false_free', float('nan')):.3f} | {per} |")  # fmt: skip
+    return lines
+
+
+def benchmarks_markdown(info: dict, src: Path, dev: dict | None = None) -> str:
+    """docs/benchmarks.md from scripts/bench_pipeline.py's JSON (and the variants' development runs)."""
     stages = ("align", "densify", "memory", "image", "fusion", "total")
     lines = [
         "# Benchmarks: the per-frame pipeline",
@@ -187,6 +217,14 @@ def benchmarks_markdown(info: dict, src: Path) -> str:
     if sw:
         lines += ["", f"LiDAR-only sweeps between the frames (`Pipeline.add_sweep`, before the next image "
                   f"arrives): {len(sw)} sweeps, {_cell(sw)} ms each."]  # fmt: skip
+    lines += [
+        "",
+        "Variants (rows in parentheses, same frames, same run): `previous`, the whole image densified (the "
+        'pipeline before `depth_rows="floor"`); `fast`, the `fast` preset (the GP with 4 pixels of context, the '
+        "k-NN vote on every 4th pixel, its own fusion weights); `conv`, the online FCN as the image detector "
+        "(timing only).",
+    ]
+    lines += dev_scores(dev or {})
     return "\n".join(lines) + "\n"
 
 

@@ -111,3 +111,14 @@ def test_nothing_below_the_cli_composes_configs():
         hydra = {n for n in names if n in ("hydra.compose", "hydra.initialize", "hydra.initialize_config_dir")}
         hydra |= {n for n in names if n.startswith("hydra.core.hydra_config") or n.startswith("fusionnet.cli")}
         assert not hydra, (rel, hydra)
+
+
+def test_one_online_step():
+    """Only :class:`fusionnet.fsd.step.OnlineStep` (and the state it drives) steps the memory and the
+    image detector: no other module or script feeds a memory, teaches a detector or steps the
+    online state itself (what is fitted, measured and run on a robot is one computation)."""
+    own = {PKG / "fsd" / "online.py", PKG / "fsd" / "step.py"}
+    calls = ("memory.add(", "detector.learn(", "online.step(", ".image_memory.add(")
+    files = [*PKG.rglob("*.py"), *(PKG.parent / "scripts").glob("*.py")]
+    found = [(str(p.relative_to(PKG.parent)), c) for p in files if p not in own for c in calls if c in p.read_text()]
+    assert not found, found

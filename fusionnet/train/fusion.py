@@ -20,7 +20,7 @@ from pathlib import Path
 import torch
 
 import fusionnet
-from fusionnet.fsd.fusion_model import FusionModel, design
+from fusionnet.fsd.fusion_model import TERMS, ZONES, FusionModel, design
 from fusionnet.fsd.online import OnlineFreeSpace
 from fusionnet.fsd.step import OnlineStep
 from fusionnet.threads import one_thread
@@ -61,14 +61,16 @@ def fit_fusion(
         per_frame: floor pixels sampled per frame.
         hazard_weights, max_false_free: the safety operating point (model ``safe``). A missed hazard
             costs more than a false obstacle: hazard pixels (ground-truth instances) weigh ``lambda``
-            in the fit, the smallest ``lambda`` of ``hazard_weights`` whose fit calls at most
-            ``max_false_free`` of the training hazard pixels free (the largest if none does).
+            in the fit; of each ``lambda``'s fit and each decision shift (:data:`SHIFTS`), the one
+            of highest training accuracy that calls at most ``max_false_free`` of the training
+            hazard pixels free (:func:`_fit_models`).
 
     Returns ``{"calibrated": unweighted fit (a calibrated P(free)), "safe": the weighted one}`` and
     the number of pixels they were fitted on.
     """
     gen = torch.Generator().manual_seed(seed)
-    xs, ys, hs = [], [], []
+    xs, ys, hs, ws = [], [], [], []
+    rest = torch.zeros(3, dtype=torch.float64)  # off-floor pixels: all, not free (right), hazard
     for frames, sweeps in sequences:
         if not frames:
             continue
@@ -78,29 +80,60 @@ def fit_fusion(
             ys.append(f.gt_free.reshape(-1)[idx[take]].double())
             inst = f.gt_instance if f.gt_instance is not None else torch.zeros_like(f.gt_free, dtype=torch.long)
             hs.append(inst.reshape(-1)[idx[take]] > 0)
+            ws.append(torch.full((take.numel(),), idx.numel() / max(take.numel(), 1), dtype=torch.float64))
+            off = torch.ones(f.gt_free.numel(), dtype=torch.bool)
+            off[idx] = False  # the pipeline calls every off-floor pixel not free
+            rest += torch.tensor([float(off.sum()), float((off & (f.gt_free.reshape(-1) <= 0.5)).sum()),
+                                  float((off & (inst.reshape(-1) > 0)).sum())], dtype=torch.float64)  # fmt: skip
     if not xs:
         raise ValueError("no training frames to fit the fusion on")
-    x, y, haz = torch.cat(xs), torch.cat(ys), torch.cat(hs)
+    x, y, haz, w = torch.cat(xs), torch.cat(ys), torch.cat(hs), torch.cat(ws)
     with one_thread(x.device):  # threaded reductions would move the weights' last bits with the load
-        return _fit_models(x, y, haz, hazard_weights, max_false_free), int(len(y))
+        return _fit_models(x, y, haz, hazard_weights, max_false_free, (w, rest)), int(len(y))
 
 
-def _fit_models(x, y, haz, hazard_weights, max_false_free) -> dict[str, FusionModel]:
-    """The calibrated fit and the hazard-weighted one (see :func:`fit_fusion`)."""
+SHIFTS = tuple(float(v) for v in torch.linspace(-2.0, 4.0, 25))
+"""Decision shifts (logit units) the safe operating point is chosen among: ``P(free) > 0.5`` of the
+shifted model is ``P(free) > sigmoid(shift)`` of the fitted one."""
+
+
+def _fit_models(x, y, haz, hazard_weights, max_false_free, scored=None) -> dict[str, FusionModel]:
+    """The calibrated fit and the safe operating point (see :func:`fit_fusion`): among the fits of
+    each hazard weight and each decision shift of :data:`SHIFTS` (a shift moves every zone's bias),
+    the one of highest training accuracy that calls at most ``max_false_free`` of the training hazard
+    pixels free (the most cautious one if none does).
+
+    ``scored``: ``(w, rest)`` to score the candidates the way the evaluation scores a frame: each
+    sampled row stands for ``w`` floor pixels, and ``rest`` = (pixels off the floor, of them not
+    free, of them hazard) adds the pixels the pipeline calls not free without a row. None: the rows
+    alone, one pixel each."""
     calibrated = FusionModel.fit(x, y)
     calibrated.info = {"hazard_weight": 1.0}
-    model, info, tried = None, {}, []
+    truth = y > 0.5
+    w, rest = scored if scored is not None else (torch.ones_like(y), torch.zeros(3, dtype=torch.float64))
+    w = w.double()
+    n_all, n_haz = float(w.sum() + rest[0]), float(w[haz].sum() + rest[2])
+    best, best_key, tried = None, None, []
+    bias = [k * len(TERMS) + TERMS.index("bias") for k in range(len(ZONES))]
     for lam in hazard_weights:
-        model = FusionModel.fit(x, y, torch.where(haz, float(lam), 1.0).double())
-        p = torch.sigmoid(x.double() @ model.weights.reshape(-1)) > 0.5
-        ff = float(p[haz].double().mean()) if bool(haz.any()) else 0.0
-        info = {"hazard_weight": lam, "train_false_free": ff, "train_accuracy": float((p == (y > 0.5)).double().mean())}
-        tried.append(dict(info))
-        if ff <= max_false_free:
-            break
-    assert model is not None
-    model.info = {**info, "tried": tried}
-    return {"calibrated": calibrated, "safe": model}
+        model = calibrated if lam == 1.0 else FusionModel.fit(x, y, torch.where(haz, float(lam), 1.0).double())
+        z = x.double() @ model.weights.reshape(-1)
+        for shift in SHIFTS:
+            free = z > shift
+            ff = float(w[free & haz].sum()) / n_haz if n_haz > 0 else 0.0
+            acc = (float(w[free == truth].sum()) + float(rest[1])) / n_all
+            info = {"hazard_weight": lam, "shift": shift, "train_false_free": ff, "train_accuracy": acc}
+            tried.append(info)
+            key = (ff <= max_false_free, acc if ff <= max_false_free else -ff)
+            if best_key is None or key > best_key:
+                best, best_key = (model, info), key
+    assert best is not None
+    model, info = best
+    w = model.weights.reshape(-1).clone()
+    w[bias] -= info["shift"]
+    safe = FusionModel(w.reshape(len(ZONES), -1))
+    safe.info = {**info, "tried": tried}
+    return {"calibrated": calibrated, "safe": safe}
 
 
 def fusion_key(parts: dict) -> str:
