@@ -123,7 +123,7 @@ def _fit_models(x, y, haz, hazard_weights, max_false_free, scored=None) -> dict[
             ff = float(w[free & haz].sum()) / n_haz if n_haz > 0 else 0.0
             acc = (float(w[free == truth].sum()) + float(rest[1])) / n_all
             info = {"hazard_weight": lam, "shift": shift, "train_false_free": ff, "train_accuracy": acc}
-            tried.append(info)
+            tried.append([lam, round(shift, 4), round(ff, 5), round(acc, 5)])
             key = (ff <= max_false_free, acc if ff <= max_false_free else -ff)
             if best_key is None or key > best_key:
                 best, best_key = (model, info), key
@@ -132,7 +132,8 @@ def _fit_models(x, y, haz, hazard_weights, max_false_free, scored=None) -> dict[
     w = model.weights.reshape(-1).clone()
     w[bias] -= info["shift"]
     safe = FusionModel(w.reshape(len(ZONES), -1))
-    safe.info = {**info, "tried": tried}
+    safe.info = {**info, "tried_columns": ["hazard_weight", "shift", "train_false_free", "train_accuracy"],
+                 "tried": tried}  # fmt: skip
     return {"calibrated": calibrated, "safe": safe}
 
 

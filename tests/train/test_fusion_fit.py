@@ -49,15 +49,16 @@ def test_safe_point_is_the_most_accurate_candidate_within_the_budget():
     assert abs(acc - safe.info["train_accuracy"]) < 1e-12
     # brute force over the same candidates: each weight's fit, each shift of every zone's bias
     best = -1.0
-    for cand in safe.info["tried"]:
-        assert cand["shift"] in SHIFTS and cand["hazard_weight"] in lams
-        if cand["train_false_free"] <= budget:
-            best = max(best, cand["train_accuracy"])
-    assert acc == best
+    assert len(safe.info["tried"]) == len(lams) * len(SHIFTS)
+    for lam, shift, c_ff, c_acc in safe.info["tried"]:
+        assert any(abs(shift - s) < 1e-4 for s in SHIFTS) and lam in lams
+        if c_ff <= budget:
+            best = max(best, c_acc)
+    assert abs(acc - best) < 1e-5
     # the old rule (threshold 0.5, the smallest weight within the budget) is among the candidates,
     # so the chosen point is at least as accurate
-    at_half = [c for c in safe.info["tried"] if abs(c["shift"]) < 1e-9 and c["train_false_free"] <= budget]
-    assert all(acc >= c["train_accuracy"] for c in at_half)
+    at_half = [c for c in safe.info["tried"] if abs(c[1]) < 1e-9 and c[2] <= budget]
+    assert all(acc >= c[3] - 1e-5 for c in at_half)
     # the calibrated row calls more hazard pixels free than the budget allows on this data
     cal = (x.double() @ models["calibrated"].weights.reshape(-1) > 0).numpy()
     assert cal[h].mean() > budget
@@ -66,8 +67,8 @@ def test_safe_point_is_the_most_accurate_candidate_within_the_budget():
 def test_an_impossible_budget_gives_the_most_cautious_candidate():
     x, y, haz = _data(seed=2)
     safe = _fit_models(x, y, haz, (1.0, 3.0), 0.0)["safe"]
-    lowest = min(c["train_false_free"] for c in safe.info["tried"])
-    assert safe.info["train_false_free"] == lowest
+    lowest = min(c[2] for c in safe.info["tried"])
+    assert abs(safe.info["train_false_free"] - lowest) < 1e-5
 
 
 def test_scored_like_the_evaluation_counts_weights_and_off_floor_pixels():
