@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import statistics
 import sys
 import time
@@ -62,9 +61,9 @@ def make_pipeline(variant: str, camera, extrinsics, h_l, h_c, device):
     return Pipeline(camera, extrinsics, h_l=h_l, h_c=h_c, device=device, **kw[variant])
 
 
-def scenario_runs(
-    scenarios: list[int], device: str, variant: str = "default"
-) -> tuple[dict[str, list[float]], list[float], list[float]]:
+def scenario_runs(scenarios: list[int], device: str, variants: list[str]) -> tuple[dict, list[float], list[float]]:
+    """Per variant the stage times over the scenario frames (all variants on each frame in turn, so a
+    change of the machine's load falls on all alike), the evaluation path's times and the sweeps'."""
     from hydra import compose, initialize_config_dir
     from hydra.utils import instantiate
 
@@ -78,7 +77,7 @@ def scenario_runs(
         cfg = compose("eval", overrides=["method=[fusion_probabilistic]"])
     dm = instantiate(cfg.data.datamodule)
     dm.prepare_data()
-    stages: dict[str, list[float]] = {s: [] for s in STAGES}
+    stages: dict[str, dict[str, list[float]]] = {v: {s: [] for s in STAGES} for v in variants}
     evaluation: list[float] = []
     sweep_ms: list[float] = []
     for s in scenarios:
@@ -88,41 +87,41 @@ def scenario_runs(
         method.models = {"calibrated": shipped_fusion("calibrated"), "safe": shipped_fusion("safe")}
         state, gp = SequenceState(sweeps), default_densifier()
         f0 = frames[0]
-        pipe = make_pipeline(variant, f0.camera, f0.extrinsics, f0.h_l, f0.h_c, device)
+        pipes = {v: make_pipeline(v, f0.camera, f0.extrinsics, f0.h_l, f0.h_c, device) for v in variants}
         last = -np.inf
         for k, f in enumerate(frames):
             history = [w for w in sweeps_for_frame(sweeps, last, f)[:-1] if w.frame is None]
             last = f.lidar_time
-            between = [pipe.add_sweep(w.points, w.time, w.pose) for w in history]  # as they arrive
-            out = pipe.run(f)
-            t_eval = math.nan
-            if variant == "default":
-                t0 = time.perf_counter()
-                method.masks(FrameContext(f, {"gp": gp}, Detectors(), sequence=state))
-                t_eval = (time.perf_counter() - t0) * 1e3
-            if k == 0:
-                continue  # warm-up: first allocations, first kernel plans
-            for name in STAGES:
-                stages[name].append(out.ms[name])
-            if variant == "default":
-                evaluation.append(t_eval)
-            sweep_ms.extend(between)
-        print(f"{variant}: scenario {s}: {len(frames)} frames", file=sys.stderr)
+            for v, pipe in pipes.items():
+                between = [pipe.add_sweep(w.points, w.time, w.pose) for w in history]  # as they arrive
+                out = pipe.run(f)
+                if k == 0:
+                    continue  # warm-up: first allocations, first kernel plans
+                for name in STAGES:
+                    stages[v][name].append(out.ms[name])
+                if v == variants[0]:
+                    sweep_ms.extend(between)
+            t0 = time.perf_counter()
+            method.masks(FrameContext(f, {"gp": gp}, Detectors(), sequence=state))
+            if k:
+                evaluation.append((time.perf_counter() - t0) * 1e3)
+        print(f"scenario {s}: {len(frames)} frames", file=sys.stderr)
     return stages, evaluation, sweep_ms
 
 
-def kitti_runs(repeats: int, device: str, variant: str = "default") -> dict[str, list[float]]:
+def kitti_runs(repeats: int, device: str, variants: list[str]) -> dict[str, dict[str, list[float]]]:
     from fusionnet.config import shared_data_dir
     from fusionnet.data.readers.kitti import read_kitti_object_frame
 
     f = read_kitti_object_frame(shared_data_dir() / "kitti_object_3frames/data/object/training", "000000")
-    pipe = make_pipeline(variant, f.camera, f.extrinsics, 1.73, None, device)
-    stages: dict[str, list[float]] = {s: [] for s in STAGES}
+    pipes = {v: make_pipeline(v, f.camera, f.extrinsics, 1.73, None, device) for v in variants}
+    stages: dict[str, dict[str, list[float]]] = {v: {s: [] for s in STAGES} for v in variants}
     for k in range(repeats + 1):
-        out = pipe(f.rgb, f.points, time=0.1 * k)
-        if k:
-            for name in STAGES:
-                stages[name].append(out.ms[name])
+        for v, pipe in pipes.items():
+            out = pipe(f.rgb, f.points, time=0.1 * k)
+            if k:
+                for name in STAGES:
+                    stages[v][name].append(out.ms[name])
     print(f"kitti: {f.rgb.shape[1]}x{f.rgb.shape[0]}, {len(f.points)} points", file=sys.stderr)
     return stages
 
@@ -140,23 +139,24 @@ def main(argv=None) -> int:
     rows: dict[str, dict] = {}
     evaluation: list[float] = []
     sweep_ms: list[float] = []
+    scen = scenario_runs(a.scenarios, a.device, a.variants) if a.scenarios else None
+    kitti = kitti_runs(a.repeats, a.device, a.variants) if a.repeats else None
     for variant in a.variants:
         tag = "" if variant == "default" else f" ({variant})"
-        if a.scenarios:
-            scen, ev, sw = scenario_runs(a.scenarios, a.device, variant)
-            rows[f"scenario 512x256{tag}"] = scen
-            if variant == "default":
-                evaluation, sweep_ms = ev, sw
-        if a.repeats:
-            rows[f"kitti 1224x370{tag}"] = kitti_runs(a.repeats, a.device, variant)
+        if scen is not None:
+            rows[f"scenario 512x256{tag}"] = scen[0][variant]
+        if kitti is not None:
+            rows[f"kitti 1224x370{tag}"] = kitti[variant]
+    if scen is not None:
+        evaluation, sweep_ms = scen[1], scen[2]
     print(f"| frames | n | {' | '.join(f'{s} median / p95 (ms)' for s in STAGES)} |")
     print(f"|---|---|{'---|' * len(STAGES)}")
     for name, st in rows.items():
         cells = [f"{statistics.median(st[s]):.0f} / {pct(st[s], 95):.0f}" if st[s] else "-" for s in STAGES]
         print(f"| {name} | {len(st['total'])} | {' | '.join(cells)} |")
-    scen = rows.get("scenario 512x256", {"total": []})
-    if evaluation:
-        ratio = [p / e for p, e in zip(scen["total"], evaluation, strict=True)]
+    first = rows.get("scenario 512x256" if "default" in a.variants else f"scenario 512x256 ({a.variants[0]})")
+    if evaluation and first:
+        ratio = [p / e for p, e in zip(first["total"], evaluation, strict=True)]
         print(f"\nevaluation path (fusion:probabilistic row) on the same scenario frames: median "
               f"{statistics.median(evaluation):.0f} ms, p95 {pct(evaluation, 95):.0f} ms; pipeline / evaluation "
               f"median {statistics.median(ratio):.2f}")  # fmt: skip
