@@ -36,6 +36,7 @@ IMAGE_MODELS = ("knn", "conv")
 k-NN vote over floor-distance-aware window features; the default) and ``conv``
 (:class:`~fusionnet.fsd.conv_detector.ConvDetector`, a small FCN trained online)."""
 
+
 class ImageDetector(Protocol):
     """What the online state asks of an image detector (:data:`IMAGE_MODELS`): a frame's
     ``features`` (any object), then ``predict`` (from what was learnt before), then ``learn``."""

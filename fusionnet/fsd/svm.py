@@ -127,7 +127,34 @@ class HOGSVMDetector:
             n_folds = meta["n_folds"]
             if not (n_folds.is_integer() and 1 <= n_folds <= 100):
                 raise ValueError(f"n_folds {n_folds} is not a fold count")
-            folds = [{k: z[f"fold{i}_{k}"].astype(np.float64) for k in CalibratedRBF.KEYS} for i in range(int(n_folds))]
+            if "patch" not in meta:
+                raise ValueError("meta has no 'patch' (the patch size)")
+            patch = meta["patch"]
+            if not (np.isfinite(patch) and patch.is_integer() and 16 <= patch <= 512):
+                raise ValueError(f"meta 'patch' must be an integer from 16 to 512 pixels, got {patch}")
+            width = int(hog_patches(torch.zeros(1, int(patch), int(patch), dtype=torch.float64)).shape[1])
+            folds = []
+            for i in range(int(n_folds)):
+                fold = {}
+                for k in CalibratedRBF.KEYS:
+                    name = f"fold{i}_{k}"
+                    if name not in z:
+                        raise ValueError(f"no array {name!r}")
+                    v = z[name]
+                    if v.dtype.kind not in "fiu":
+                        raise ValueError(f"{name} must be numbers, got dtype {v.dtype}")
+                    want = {"sv": 2, "dual": 1}.get(k, 0)
+                    if v.ndim != want:
+                        raise ValueError(f"{name} must have {want} dimension(s), got shape {v.shape}")
+                    fold[k] = v.astype(np.float64)
+                if fold["sv"].shape[1] != width:
+                    raise ValueError(f"fold{i}_sv rows are {fold['sv'].shape[1]} wide; HOG of {int(patch)}-pixel "
+                                     f"patches is {width}")  # fmt: skip
+                if fold["dual"].shape != (fold["sv"].shape[0],):
+                    raise ValueError(f"fold{i}_dual {fold['dual'].shape} does not match fold{i}_sv {fold['sv'].shape}")
+                if not fold["gamma"] > 0:
+                    raise ValueError(f"fold{i}_gamma must be positive, got {float(fold['gamma'])}")
+                folds.append(fold)
             bad = [f"fold{i}_{k}" for i, f in enumerate(folds) for k, v in f.items() if not np.isfinite(v).all()]
             if bad or not all(np.isfinite(v) for v in meta.values()):
                 raise ValueError(f"non-finite values in {bad or 'meta'}")

@@ -85,3 +85,71 @@ def test_patch_labels_majority():
     free[:, :16] = True
     free[:9, 16:] = True  # 9 of 16 rows of the top-right patch
     assert patch_labels(free).tolist() == [True, True, True, False]
+
+
+def _damaged(tmp_path, change):
+    """The shipped svm.npz with one change (``change(arrays)`` edits the dict of arrays)."""
+    from fusionnet.train.detectors import SHIPPED_DETECTORS
+
+    with np.load(SHIPPED_DETECTORS / "svm.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    change(arrays)
+    path = tmp_path / "svm.npz"
+    np.savez(path, **arrays)
+    return path
+
+
+def _set_meta(key, value):
+    def change(a):
+        keys = [str(k) for k in a["meta_keys"]]
+        vals = list(a["meta"])
+        if value is None:
+            i = keys.index(key)
+            del keys[i], vals[i]
+        else:
+            vals[keys.index(key)] = value
+        a["meta_keys"], a["meta"] = np.array(keys), np.array(vals, np.float64)
+
+    return change
+
+
+@pytest.mark.parametrize(
+    "change, field",
+    [
+        (_set_meta("patch", None), "'patch'"),
+        (_set_meta("patch", 0), "'patch'"),
+        (_set_meta("patch", -16), "'patch'"),
+        (_set_meta("patch", 16.5), "'patch'"),
+        (lambda a: a.update(fold0_sv=a["fold0_sv"][:, :20]), "fold0_sv"),
+        (lambda a: a.update(fold0_gamma=np.array([0.1, 0.2])), "fold0_gamma"),
+        (lambda a: a.update(fold0_gamma=np.array(-1.0)), "fold0_gamma"),
+        (lambda a: a.update(fold0_dual=a["fold0_dual"][:-1]), "fold0_dual"),
+        (lambda a: a.update(fold0_sv=a["fold0_sv"].astype(str)), "fold0_sv"),
+        (lambda a: a.pop("fold0_a"), "fold0_a"),
+    ],
+    ids=[
+        "no-patch",
+        "patch-0",
+        "patch-neg",
+        "patch-frac",
+        "sv-width",
+        "gamma-array",
+        "gamma-neg",
+        "dual-len",
+        "sv-str",
+        "no-a",
+    ],  # fmt: skip
+)
+def test_damaged_model_file_is_refused_at_load_naming_the_file_and_field(tmp_path, change, field):
+    path = _damaged(tmp_path, change)
+    with pytest.raises(ValueError, match="not a saved HOGSVMDetector") as e:
+        HOGSVMDetector.load(path)
+    assert str(path) in str(e.value) and field in str(e.value) and "\n" not in str(e.value)
+
+
+def test_the_shipped_model_still_loads_and_predicts():
+    from fusionnet.train.detectors import SHIPPED_DETECTORS
+
+    det = HOGSVMDetector.load(SHIPPED_DETECTORS / "svm.npz")
+    p = det.predict(torch.rand(64, 96, generator=torch.Generator().manual_seed(0)))
+    assert p.shape == (64, 96) and bool(((p >= 0) & (p <= 1)).all())
