@@ -63,6 +63,21 @@ def make_trainer(cfg: DictConfig, out_dir: Path, **overrides) -> L.Trainer:
     return instantiate(cfg.trainer, logger=logger, callbacks=[ckpt], default_root_dir=str(out_dir), **overrides)
 
 
+def check_checkpoint(path) -> None:
+    """Refuse a checkpoint to resume from that is missing or does not load (``weights_only``: it
+    cannot run code) in one line naming the file, before Lightning meets it."""
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"checkpoint to resume from not found: {p}")
+    try:
+        ckpt = torch.load(p, map_location="cpu", weights_only=True)
+    except Exception as e:  # UnpicklingError, RuntimeError (a zip that is not one), EOFError, ...
+        first = (str(e).strip().splitlines() or [""])[0]
+        raise ValueError(f"{p}: not a loadable checkpoint ({type(e).__name__}: {first})") from None
+    if not isinstance(ckpt, dict) or "state_dict" not in ckpt:
+        raise ValueError(f"{p}: not a Lightning checkpoint (no 'state_dict')")
+
+
 def train_head(cfg: DictConfig, datamodule, inputs, out_dir: Path, ckpt_path=None, **trainer_overrides):
     """Fit one head on ``datamodule`` (seeded by ``cfg.seed``); returns ``(module, trainer)``.
 
@@ -70,6 +85,8 @@ def train_head(cfg: DictConfig, datamodule, inputs, out_dir: Path, ckpt_path=Non
     how busy the machine is (reductions split over threads round differently); the inputs are
     densified before, on every thread. The crops restart from their seed, so a head's weights do not
     depend on the heads trained before it (in this process or another)."""
+    if ckpt_path is not None:
+        check_checkpoint(ckpt_path)
     L.seed_everything(cfg.seed, workers=True)
     module = instantiate(cfg.model.module, inputs=[str(i) for i in inputs])
     trainer = make_trainer(cfg, Path(out_dir), **trainer_overrides)

@@ -16,5 +16,6 @@ def load_head(path: str | Path) -> FSDModule:
     try:
         module = FSDModule.load_from_checkpoint(path, map_location="cpu", weights_only=True)
     except Exception as e:  # torch raises UnpicklingError / RuntimeError / KeyError for foreign files
-        raise ValueError(f"{path}: not a loadable FSDModule checkpoint ({type(e).__name__}: {e})") from None
+        first = (str(e).strip().splitlines() or [""])[0]
+        raise ValueError(f"{path}: not a loadable FSDModule checkpoint ({type(e).__name__}: {first})") from None
     return module.eval()

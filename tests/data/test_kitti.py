@@ -69,3 +69,22 @@ def test_truncated_bin_and_missing_key(tmp_path):
         read_kitti_object_frame(tmp_path, "000000")
     with pytest.raises(FileNotFoundError):
         read_kitti_calib(tmp_path / "nope.txt")
+
+
+def test_a_p2_below_the_diagonal_names_the_file(tmp_path):
+    """A P2 whose intrinsic block has an entry below the diagonal is refused naming the calib file."""
+    root = need(KITTI_ROOT)
+    for d in ("image_2", "velodyne", "calib"):
+        (tmp_path / d).mkdir()
+        for f in (root / d).glob("000000.*"):
+            (tmp_path / d / f.name).write_bytes(f.read_bytes())
+    lines = (root / "calib" / "000000.txt").read_text().splitlines()
+    for i, line in enumerate(lines):
+        if line.startswith("P2:"):
+            v = line.split()[1:]
+            v[4] = "5.0"  # row 1, column 0: below the diagonal
+            lines[i] = "P2: " + " ".join(v)
+    (tmp_path / "calib" / "000000.txt").write_text("\n".join(lines) + "\n")
+    with pytest.raises(ValueError, match=r"calib/000000.txt: P2: K is not a valid intrinsic matrix") as e:
+        read_kitti_object_frame(tmp_path, "000000")
+    assert "\n" not in str(e.value)

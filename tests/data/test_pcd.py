@@ -71,6 +71,11 @@ def test_header_with_fewer_points_than_the_data_is_refused(tmp_path):
     # a trailing newline after binary data (some writers add one) is not a lie
     (tmp_path / "nl.pcd").write_bytes(_head(["x"], [4], ["F"], [1], 10) + x.tobytes() + b"\n\n\n\n\n")
     np.testing.assert_array_equal(read_pcd(tmp_path / "nl.pcd")["x"], x)
+    # zero bytes after the declared points are points at the origin the header does not count
+    one = _head(["x", "y", "z"], [4, 4, 4], ["F", "F", "F"], [1, 1, 1], 1) + np.ones(3, np.float32).tobytes()
+    (tmp_path / "zeros.pcd").write_bytes(one + bytes(12000))
+    with pytest.raises(ValueError, match=r"zeros.pcd: header says 1 points .*1000 more points"):
+        read_pcd(tmp_path / "zeros.pcd")
 
 
 lzf = pytest.importorskip("lzf")

@@ -167,3 +167,30 @@ def test_hostile_sequences_and_geometry_are_clear_errors(tmp_path):
         (out / "manifest.json").write_text(json.dumps(bad))
         with pytest.raises(ValueError, match=needle):
             Sequence(out)
+
+
+def test_a_calibration_text_with_nan_is_refused_naming_the_file_and_key(tmp_path):
+    from fusionnet.data.readers.vlp16_sample import read_matrix_text
+
+    p = tmp_path / "calib.txt"
+    p.write_text("Mc: 1 0 0 0 0 1 0 0 0 0 1 0\nRlc: 1 0 0 0 1 0 0 0 nan\nTlc: 0 0 0\n")
+    with pytest.raises(ValueError, match=r"calib.txt: calibration key 'Rlc' holds a non-finite value"):
+        read_matrix_text(p, {"Mc": 12, "Rlc": 9, "Tlc": 3})
+    p.write_text("Mc: 1 0 0 0 0 1 0 0 0 0 1 0\nRlc: 1 0 0 0 1 0 0 0 1\nTlc: 0 inf 0\n")
+    with pytest.raises(ValueError, match="'Tlc' holds a non-finite"):
+        read_matrix_text(p, {"Mc": 12, "Rlc": 9, "Tlc": 3})
+
+
+def test_point_fields_of_different_lengths_name_the_cloud():
+    from fusionnet.data.readers.cloud import cloud_from_fields
+
+    f = {"x": np.zeros(5, np.float32), "y": np.zeros(5, np.float32), "z": np.zeros(4, np.float32)}
+    with pytest.raises(ValueError, match=r"scan7.pcd: the point fields differ in length"):
+        cloud_from_fields(f, "scan7.pcd")
+    f["z"] = np.zeros(5, np.float32)
+    f["ring"] = np.zeros(3, np.uint16)
+    with pytest.raises(ValueError, match="scan7.pcd"):
+        cloud_from_fields(f, "scan7.pcd")
+    f["ring"] = np.zeros(5, np.uint16)
+    pts, ring, _ = cloud_from_fields(f, "scan7.pcd")
+    assert pts.shape == (5, 3) and ring.shape == (5,)

@@ -1,6 +1,7 @@
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 import torch
@@ -45,6 +46,14 @@ def test_train_checkpoints_and_resume(tmp_path):
     cfg2 = _cfg(tmp_path, ["trainer.max_epochs=3", "trainer.enable_progress_bar=false", f"ckpt_path={out['last']}"])
     out2 = train(cfg2, tmp_path / "run2")
     assert torch.load(out2["last"], weights_only=False)["epoch"] == 2  # resumed, one more epoch
+    bad = tmp_path / "damaged.ckpt"
+    bad.write_bytes(Path(out["last"]).read_bytes()[:5000])  # a truncated checkpoint
+    cfg3 = _cfg(tmp_path, ["trainer.max_epochs=3", f"ckpt_path={bad}"])
+    with pytest.raises(ValueError, match="damaged.ckpt: not a loadable checkpoint") as e:
+        train(cfg3, tmp_path / "run3")
+    assert "\n" not in str(e.value)
+    with pytest.raises(FileNotFoundError, match="not found"):
+        train(_cfg(tmp_path, [f"ckpt_path={tmp_path / 'none.ckpt'}"]), tmp_path / "run4")
 
 
 @pytest.mark.slow

@@ -20,6 +20,9 @@ def cloud_from_fields(fields: dict[str, np.ndarray], where: str):
     for c in ("x", "y", "z"):
         if c not in fields:
             raise ValueError(f"{where}: point cloud lacks field {c!r}")
+    shapes = {c: np.shape(fields[c]) for c in ("x", "y", "z", "ring", "intensity") if c in fields}
+    if len(set(shapes.values())) > 1 or len(shapes["x"]) != 1:
+        raise ValueError(f"{where}: the point fields differ in length or are not one value a point ({shapes})")
     pts = torch.from_numpy(np.stack([fields["x"], fields["y"], fields["z"]], 1).astype(np.float32))
     ring = torch.from_numpy(fields["ring"].astype(np.int64)) if "ring" in fields else None
     inten = torch.from_numpy(fields["intensity"].astype(np.float32)) if "intensity" in fields else None

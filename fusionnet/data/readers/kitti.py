@@ -100,8 +100,11 @@ def kitti_camera_and_extrinsics(
     m_r[:3, :3] = R0
     m_t = np.eye(4)
     m_t[:3, :] = Tr
-    ext = Extrinsics(torch.from_numpy(m_b @ m_r @ m_t))
-    return PinholeCamera(torch.from_numpy(K.copy()), width, height), ext
+    try:
+        ext = Extrinsics(torch.from_numpy(m_b @ m_r @ m_t))
+        return PinholeCamera(torch.from_numpy(K.copy()), width, height), ext
+    except ValueError as e:  # the camera's own check (e.g. K not upper triangular): name the file and matrix
+        raise ValueError(f"{path}: P{cam}: {e}") from None
 
 
 def find_by_stem(folder: Path, stem: str, suffixes: tuple[str, ...]) -> Path:

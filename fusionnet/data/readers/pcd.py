@@ -227,7 +227,7 @@ def _read_body(kind: str, body: bytes, n: int, dtypes: list, counts: list[int], 
                 f"{path}: header says DATA binary but the data is a binary_compressed block "
                 f"(sizes {need} bytes uncompressed in its first 8 bytes): fix the DATA line"
             )
-        if len(body) - need >= max(dt.itemsize, 1) and body[need:].strip(b"\0\r\n "):
+        if len(body) - need >= max(dt.itemsize, 1) and body[need:].strip(b"\r\n "):  # NUL bytes are points too
             raise ValueError(
                 f"{path}: header says {n} points ({need} bytes), binary data holds {len(body)} bytes "
                 f"({(len(body) - need) // max(dt.itemsize, 1)} more points): the header is wrong"

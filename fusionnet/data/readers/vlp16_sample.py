@@ -33,6 +33,8 @@ def read_matrix_text(path: str | Path, keys: dict[str, int]) -> dict[str, np.nda
             raise ValueError(f"{path}: calibration key {k!r} missing (have {sorted(found)})")
         if found[k].size != size:
             raise ValueError(f"{path}: calibration key {k!r} has {found[k].size} values, expected {size}")
+        if not np.isfinite(found[k]).all():
+            raise ValueError(f"{path}: calibration key {k!r} holds a non-finite value (nan or inf)")
     return found
 
 
@@ -61,8 +63,12 @@ def read_vlp16_sample(root: str | Path) -> Frame:
     m[:3, 3] = cal["Tlc"]
     a = np.eye(4)
     a[:3, :3] = np.array(OPTICAL_FROM_BODY)
-    ext = Extrinsics(torch.from_numpy(m @ a))
-    cam = PinholeCamera(torch.from_numpy(mc), image.shape[1], image.shape[0])
+    where = root / "derived" / "calib_transcribed_from_Lidar_camera_m.txt"
+    try:
+        ext = Extrinsics(torch.from_numpy(m @ a))
+        cam = PinholeCamera(torch.from_numpy(mc), image.shape[1], image.shape[0])
+    except ValueError as e:
+        raise ValueError(f"{where}: {e}") from None
     ring = torch.from_numpy(cloud["ring"].astype(np.int64)) if "ring" in cloud else None
     inten = torch.from_numpy(cloud["intensity"].astype(np.float32)) if "intensity" in cloud else None
     return Frame(pts, image, cam, ext, intensity=inten, ring=ring, name="vlp16_sample")
