@@ -130,19 +130,20 @@ def online_markdown(runs: list[Path]) -> str:
     """docs/online_results.md: per test rendering (one run each), the online rows pooled over the
     scenarios (whole image and blind spot), the best whole-image F1 per scenario, and the detector's
     blind-spot accuracy per scenario."""
-    sources, table, blind_acc = [], [], []
+    sources, table, blind_acc, blind_conv = [], [], [], []
     for run in runs:
         info = json.loads((run / "results_full.json").read_text())
         rows, seed = info["rows"], info["config"]["data"]["test_seed"]
         scen = sorted({r["scenario"] for r in rows if r["scenario"] != "all"})
         present = [m for m in ONLINE_ROWS if _row(rows, "all", m, "image")]
         wins = dict.fromkeys(present, 0)
+        extra = [m for m in ("image_selfsup_conv",) if _row(rows, "all", m, "image")]  # a row, not in the pool
         for sc in scen:
             f1 = {m: r["f1"] for m in present if (r := _row(rows, sc, m, "image"))}
             wins[max(f1, key=lambda m: f1[m] if f1[m] == f1[m] else -1.0)] += 1
-        for m in present:
+        for m in [*present, *extra]:
             a, b = _row(rows, "all", m, "image"), _row(rows, "all", m, "blind_spot") or {}
-            best = f"{wins[m]} of {len(scen)}" if wins[m] else ""
+            best = f"{wins[m]} of {len(scen)}" if wins.get(m) else ""
             table.append(
                 f"| {seed} | {m} | {a['f1']:.3f} | {a['accuracy']:.3f} | {a['hazard_recall']:.3f} / "
                 f"{b.get('hazard_recall', float('nan')):.3f} | {a['false_free']:.3f} / "
@@ -150,6 +151,9 @@ def online_markdown(runs: list[Path]) -> str:
             )
         acc = [_row(rows, sc, "image_selfsup", "blind_spot") for sc in scen]
         blind_acc.append(f"seed {seed}: " + " / ".join(f"{r['accuracy']:.3f}" if r else "-" for r in acc))
+        conv = [_row(rows, sc, "image_selfsup_conv", "blind_spot") for sc in scen]
+        if any(conv):
+            blind_conv.append(f"seed {seed}: " + " / ".join(f"{r['accuracy']:.3f}" if r else "-" for r in conv))
         when = datetime.fromtimestamp((run / "results.md").stat().st_mtime, UTC).strftime("%Y-%m-%d %H:%M UTC")
         commit_ = (info.get("provenance") or {}).get("commit")
         sources.append(f"* seed {seed}: run `{run}` ({when}, commit {commit_}, {info['runtime_s']:.0f} s)")
@@ -159,6 +163,9 @@ def online_markdown(runs: list[Path]) -> str:
             "| seed | row | F1 | accuracy | hazard recall (image / blind spot) | false free (image / blind spot) "
             "| best F1 in |", "|---|---|---|---|---|---|---|"]  # fmt: skip
     tail = ["", "`image_selfsup`'s blind-spot accuracy per scenario (1-6): " + "; ".join(blind_acc) + "."]
+    if blind_conv:
+        tail += ["", "`image_selfsup_conv` (the online FCN, a row: not in the pool of \"best F1 in\"), the same: "
+                 + "; ".join(blind_conv) + "."]  # fmt: skip
     return "\n".join([*head, *table, *tail]) + "\n"
 
 
@@ -177,13 +184,15 @@ def dev_scores(dev: dict[str, str]) -> list[str]:
     for name, run in dev.items():
         info = json.loads((Path(run) / "results_full.json").read_text())
         rows, seed = info["rows"], info["config"]["data"]["test_seed"]
+        model = info["config"].get("ogm", {}).get("online", {}).get("image_model", "knn")
         scen = sorted({r["scenario"] for r in rows if r["scenario"] != "all"})
         for m in DEV_ROWS:
             a, b = _row(rows, "all", m, "image"), _row(rows, "all", m, "blind_spot") or {}
             if a is None:
                 continue
             per = " / ".join(f"{r['accuracy']:.3f}" for sc in scen if (r := _row(rows, sc, m, "blind_spot")))
-            lines.append(f"| {name} | `{run}` | {seed} | {m} | {a['f1']:.3f} | {a['accuracy']:.3f} | "
+            label = f"{m} ({'FCN' if model == 'conv' else 'k-NN'})" if m == "image_selfsup" else m
+            lines.append(f"| {name} | `{run}` | {seed} | {label} | {a['f1']:.3f} | {a['accuracy']:.3f} | "
                          f"{a['hazard_recall']:.3f} / {b.get('hazard_recall', float('nan')):.3f} | "
                          f"{a['false_free']:.3f} / {b.get('false_free', float('nan')):.3f} | {per} |")  # fmt: skip
     return lines
