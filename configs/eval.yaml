@@ -8,7 +8,7 @@ defaults:
   - paths: default
   - data: all
   - densifier: null        # choose one (densifier=gp); null = every one in `densifiers`
-  - method: [depth, depth_uncertain, image, lidar, lidar_memory, image_selfsup, image_selfsup_conv, fusion_conservative, fusion_uncertainty, fusion_probabilistic, fusion_conservative_head, fusion_uncertainty_head, heads]
+  - method: [depth, depth_uncertain, image, lidar, lidar_memory, image_selfsup, fusion_conservative, fusion_uncertainty, fusion_probabilistic, fusion_conservative_head, fusion_uncertainty_head, heads]
   - sensor: paper
   - fsd: default
   - ogm: default

@@ -12,6 +12,7 @@ from fusionnet.config import CONFIG_DIR
 from fusionnet.densify import GaussianLikelihood, GPDensifier, StudentTLikelihood, VarianceCalibration
 from fusionnet.eval.holdout.task import evaluate_holdout
 from fusionnet.eval.online_methods import OnlineMethod
+from fusionnet.fsd.conv_detector import ConvDetector
 from fusionnet.fsd.online import OnlineFreeSpace
 from fusionnet.fsd.selfsup import SelfSupervisedDetector
 from fusionnet.ogm.grid import GridSpec
@@ -45,7 +46,8 @@ def test_memory_and_detector_defaults_match_configs_ogm(cfg):
     _agree(
         _defaults(SelfSupervisedDetector, ("seed",)), online["selfsup"], "SelfSupervisedDetector vs ogm.online.selfsup"
     )
-    nested = ("memory", "selfsup")  # None in code: the classes' own defaults, checked above
+    _agree(_defaults(ConvDetector, ("seed",)), online["conv"], "ConvDetector vs ogm.online.conv")
+    nested = ("memory", "selfsup", "conv")  # None in code: the classes' own defaults, checked above
     _agree(_defaults(OnlineFreeSpace, nested), online, "OnlineFreeSpace vs ogm.online")
     _agree(_defaults(OnlineMethod, nested), online, "OnlineMethod vs ogm.online")
     _agree(_defaults(GridSpec), cfg["ogm"], "GridSpec vs ogm")

@@ -9,7 +9,7 @@ from fusionnet.config import check_number
 from fusionnet.eval.context import FrameContext
 from fusionnet.eval.methods import FreeSpaceMethod
 from fusionnet.fsd.fusion_model import FusionModel
-from fusionnet.fsd.online import OnlineFreeSpace, OnlineSources
+from fusionnet.fsd.online import OnlineFreeSpace, OnlineSources, check_detector_settings
 from fusionnet.fsd.step import OnlineStep
 from fusionnet.geometry.extrinsics import PAPER_RIG
 from fusionnet.geometry.lidar import blind_spot_range
@@ -49,6 +49,7 @@ class OnlineMethod(FreeSpaceMethod):
                        float(check_number("label_confirm", label_confirm, 0, 1, above=True)))  # fmt: skip
         self.blind_range = None if blind_range is None else float(check_number("blind_range", blind_range, low=0))
         self.make_online(PAPER_RIG["h_l"])  # settings checked now, not at the first frame
+        check_detector_settings(self.selfsup_args, self.conv_args)  # both detectors' (a row may switch)
 
     def settings(self) -> dict:
         """What the online state depends on (its cache key and the fusion fit's); the detector's

@@ -37,6 +37,12 @@ k-NN vote over floor-distance-aware window features; the default) and ``conv``
 (:class:`~fusionnet.fsd.conv_detector.ConvDetector`, a small FCN trained online)."""
 
 
+def check_detector_settings(selfsup: dict | None, conv: dict | None) -> None:
+    """Refuse bad settings of either image detector now (each names its setting), whichever is used."""
+    SelfSupervisedDetector(**(selfsup or {}))
+    ConvDetector(**(conv or {}))
+
+
 class ImageDetector(Protocol):
     """What the online state asks of an image detector (:data:`IMAGE_MODELS`): a frame's
     ``features`` (any object), then ``predict`` (from what was learnt before), then ``learn``."""
