@@ -7,6 +7,7 @@ Prints what was written and every skipped frame with its reason; exits 1 if noth
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 FORMAT_NAMES = ("dgp", "kitti_object", "kitti_raw", "nuscenes", "pcd", "rosbag", "vlp16_sample")
@@ -38,6 +39,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--camera", help="dgp: camera sensor name (default: the first image datum)")
     ap.add_argument("--lidar", help="dgp: LiDAR sensor name (default: the first point-cloud datum)")
     a = ap.parse_args(argv)
+    from fusionnet.cli.errors import MACHINE_FAULTS
     from fusionnet.data.readers.importers import import_recording
 
     out = a.out.split("=", 1)[1] if a.out.startswith("out=") else a.out
@@ -45,9 +47,20 @@ def main(argv: list[str] | None = None) -> int:
     opts |= {"camera": a.camera, "lidar": a.lidar}
     try:
         report = import_recording(a.format, a.src, out, overwrite=a.overwrite, **opts)
-    except (OSError, ValueError, ImportError) as e:
-        print(f"fusionnet-import: {e}", file=sys.stderr)
-        return 1
+    except KeyboardInterrupt:  # what was written is complete (atomic files); a rerun resumes
+        print("fusionnet-import: interrupted", file=sys.stderr)
+        return 130
+    except OSError as e:
+        if e.errno in MACHINE_FAULTS:  # a full disk, a read-only folder: the machine, naming the path
+            print(
+                f"fusionnet-import: error: {e.filename or out}: {e.strerror or os.strerror(e.errno)}", file=sys.stderr
+            )
+            return 1
+        print(f"fusionnet-import: error: {' '.join(str(e).split())}", file=sys.stderr)
+        return 2 if isinstance(e, FileNotFoundError | NotADirectoryError | IsADirectoryError) else 1
+    except (ValueError, ImportError) as e:  # the recording or the arguments: a user error
+        print(f"fusionnet-import: error: {' '.join(str(e).split())}", file=sys.stderr)
+        return 2
     print(report.summary())
     return 0
 

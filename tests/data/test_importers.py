@@ -116,9 +116,33 @@ def test_pcd_folder_import_and_cli_errors(tmp_path, capsys):
     assert import_main(["pcd", str(src), f"out={tmp_path / 'seq2'}"]) == 0
     assert "skipped b.pcd" in capsys.readouterr().out
     (src / "calib.json").write_text(json.dumps({"K": calib["K"]}))
-    assert import_main(["pcd", str(src), f"out={tmp_path / 'seq3'}"]) == 1
-    assert "missing key 'width'" in capsys.readouterr().err
-    assert import_main(["kitti_object", str(tmp_path / "nowhere"), "out=x"]) == 1
+    assert import_main(["pcd", str(src), f"out={tmp_path / 'seq3'}"]) == 2  # a user error (README: exit 2)
+    err = capsys.readouterr().err
+    assert "missing key 'width'" in err and err.count("\n") == 1
+    assert import_main(["kitti_object", str(tmp_path / "nowhere"), "out=x"]) == 2
+    assert capsys.readouterr().err.startswith("fusionnet-import: error: ")
+
+
+def test_the_command_is_one_line_on_ctrl_c_and_on_a_full_disk(tmp_path, monkeypatch, capsys):
+    import errno
+
+    import fusionnet.data.readers.importers as importers
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    def full(*a, **k):
+        raise OSError(errno.ENOSPC, "No space left on device", str(tmp_path / "seq" / "frame.npz"))
+
+    monkeypatch.setattr(importers, "import_recording", interrupted)
+    assert import_main(["pcd", str(tmp_path), f"out={tmp_path / 'seq'}"]) == 130
+    assert capsys.readouterr().err == "fusionnet-import: interrupted\n"
+    monkeypatch.setattr(importers, "import_recording", full)
+    assert import_main(["pcd", str(tmp_path), f"out={tmp_path / 'seq'}"]) == 1
+    assert (
+        capsys.readouterr().err
+        == f"fusionnet-import: error: {tmp_path / 'seq' / 'frame.npz'}: No space left on device\n"
+    )
 
 
 def test_the_command_lists_every_reader():

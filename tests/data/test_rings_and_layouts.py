@@ -78,9 +78,9 @@ def test_import_cropped_kitti_with_rings_auto_and_mismatched_calib_stems(tmp_pat
     g = Sequence(tmp_path / "auto").load(0)
     assert torch.equal(g.points, pts) and int(g.ring.max()) + 1 == 46
     assert torch.allclose(g.extrinsics.matrix, f.extrinsics.matrix)
-    assert import_main(["kitti_object", str(src), f"out={tmp_path / 'x'}", "--rings", "many"]) == 1
+    assert import_main(["kitti_object", str(src), f"out={tmp_path / 'x'}", "--rings", "many"]) == 2
     assert "rings must be 'auto' or a number" in capsys.readouterr().err
-    assert import_main(["nuscenes", str(src), f"out={tmp_path / 'y'}", "--rings", "auto"]) == 1
+    assert import_main(["nuscenes", str(src), f"out={tmp_path / 'y'}", "--rings", "auto"]) == 2
     assert "does not take option 'rings'" in capsys.readouterr().err
     (src / "calib" / "000000.txt").rename(src / "calib" / "0000000.txt")
     (src / "calib" / "00000.txt").write_text("")  # two files numbered 0
