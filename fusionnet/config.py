@@ -28,9 +28,12 @@ def work_root() -> Path:
 
 
 def shared_data_dir() -> Path:
-    """``$FUSIONNET_DATA`` if set, else ``<checkout>/../shared/data``."""
+    """``$FUSIONNET_DATA`` if set, else the samples shipped in the checkout (``<checkout>/data``; from a
+    wheel, ``./data`` of the current folder: set ``FUSIONNET_DATA`` to a checkout's ``data/``)."""
     env = os.environ.get("FUSIONNET_DATA")
-    return Path(env) if env else SOURCE_ROOT.parent / "shared" / "data"
+    if env:
+        return Path(env)
+    return SOURCE_ROOT / "data" if SOURCE_TREE else Path.cwd() / "data"  # a wheel: set FUSIONNET_DATA
 
 
 def register_resolvers() -> None:

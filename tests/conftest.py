@@ -3,6 +3,8 @@ from pathlib import Path
 
 import pytest
 import torch
+
+from fusionnet.config import shared_data_dir
 from hypothesis import settings
 
 # The suite's property tests are reproducible (the same 1000 cases each run, no example database);
@@ -11,7 +13,7 @@ settings.register_profile("default", derandomize=True, database=None)
 settings.register_profile("explore", derandomize=False)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 
-SHARED = Path(os.environ.get("FUSIONNET_DATA", Path(__file__).resolve().parents[1].parent / "shared" / "data"))
+SHARED = shared_data_dir()  # the samples shipped in data/ (or $FUSIONNET_DATA)
 KITTI_ROOT = SHARED / "kitti_object_3frames" / "data" / "object" / "training"
 SMALL_SCENARIO = ["data.scenarios=[4]", "data.train_scenarios=[4]", "data.frames=2", "data.width=128",
                   "data.height=64", "model.width=4"]  # fmt: skip

@@ -24,7 +24,7 @@ def test_wheel_installs_and_runs(tmp_path):
     assert res.returncode == 0, res.stderr[-3000:]
     work = tmp_path / "work"
     work.mkdir()
-    env = {**os.environ, "FUSIONNET_DATA": str(ROOT.parent / "shared" / "data")}
+    env = {**os.environ, "FUSIONNET_DATA": str(ROOT / "data")}
     env.pop("PYTHONPATH", None)
     cmd = [str(venv / "bin" / "fusionnet-eval"), "experiment=quick", "data.scenarios=[4]",
            "data.train_scenarios=[4]", "model.enabled=false",
