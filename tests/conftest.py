@@ -3,9 +3,9 @@ from pathlib import Path
 
 import pytest
 import torch
+from hypothesis import settings
 
 from fusionnet.config import shared_data_dir
-from hypothesis import settings
 
 # The suite's property tests are reproducible (the same 1000 cases each run, no example database);
 # `pytest --hypothesis-profile=explore` draws new cases.

@@ -21,13 +21,13 @@ detector's own seeded generator, and the caller runs it on one CPU thread
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
+from fusionnet.config import check_number
 from fusionnet.fsd.selfsup import newton_logistic
 
 CONTEXT_CELLS = 16
@@ -144,13 +144,11 @@ class ConvDetector:
         warmup: int = 100,
         seed: int = 0,
     ):
-        for name, v, lo in (("stride", stride, 1), ("width", width, 1), ("steps", steps, 0), ("batch", batch, 1),
-                            ("crop", crop, 4), ("buffer_frames", buffer_frames, 1),
-                            ("calib_pixels", calib_pixels, 10), ("warmup", warmup, 0)):  # fmt: skip
-            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-                raise ValueError(f"conv.{name} must be an integer >= {lo}, got {v!r}")
-        if isinstance(lr, bool) or not isinstance(lr, int | float) or not (0 < lr < 10 and math.isfinite(lr)):
-            raise ValueError(f"conv.lr must be a positive number below 10, got {lr!r}")
+        ints = {"stride": (stride, 1), "width": (width, 1), "steps": (steps, 0), "batch": (batch, 1), "crop": (crop, 4),
+                "buffer_frames": (buffer_frames, 1), "calib_pixels": (calib_pixels, 10), "warmup": (warmup, 0)}  # fmt: skip
+        for name, (v, lo) in ints.items():
+            check_number(f"conv.{name}", v, low=lo, integer=True)
+        lr = float(check_number("conv.lr", lr, low=0, high=10, above=True))
         self.stride, self.steps, self.batch, self.crop, self.lr = stride, steps, batch, crop, float(lr)
         self.buffer_frames, self.calib_pixels, self.warmup, self.seed = buffer_frames, calib_pixels, warmup, int(seed)
         self.gen = torch.Generator().manual_seed(self.seed)
