@@ -144,8 +144,9 @@ class ConvDetector:
         warmup: int = 100,
         seed: int = 0,
     ):
-        ints = {"stride": (stride, 1), "width": (width, 1), "steps": (steps, 0), "batch": (batch, 1), "crop": (crop, 4),
-                "buffer_frames": (buffer_frames, 1), "calib_pixels": (calib_pixels, 10), "warmup": (warmup, 0)}  # fmt: skip
+        ints = {"stride": (stride, 1), "width": (width, 1), "steps": (steps, 0), "batch": (batch, 1),
+                "crop": (crop, 4), "buffer_frames": (buffer_frames, 1), "calib_pixels": (calib_pixels, 10),
+                "warmup": (warmup, 0)}  # fmt: skip
         for name, (v, lo) in ints.items():
             check_number(f"conv.{name}", v, low=lo, integer=True)
         lr = float(check_number("conv.lr", lr, low=0, high=10, above=True))
