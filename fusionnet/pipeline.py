@@ -41,6 +41,7 @@ from fusionnet.densify.contract import noise_variance
 from fusionnet.fsd.fusion_model import SHIPPED, FusionModel
 from fusionnet.fsd.online import OnlineFreeSpace
 from fusionnet.fsd.step import OnlineStep
+from fusionnet.fsd.stream import FrameStatus, StreamSettings, finite_returns
 from fusionnet.geometry.camera import CameraModel
 from fusionnet.geometry.extrinsics import Extrinsics
 from fusionnet.geometry.lidar import VLP16, LidarModel
@@ -102,6 +103,8 @@ class PipelineOutput:
             (``total``; with ``overlap`` memory and image run beside densify, so the stages sum to more).
         fusion_sources: the per-pixel sources the fusion summed (``memory``, ``image``, ``depth``,
             ``image_memory``: :data:`fusionnet.fsd.fusion_model.SOURCES`).
+        status: what the frame used, and why not where it did not
+            (:class:`~fusionnet.fsd.stream.FrameStatus`; ``status.ok`` on a clean stream).
     """
 
     sparse: torch.Tensor
@@ -115,6 +118,7 @@ class PipelineOutput:
     grid: MemoryGrid
     ms: dict[str, float]
     fusion_sources: dict[str, torch.Tensor]
+    status: FrameStatus
 
 
 class Pipeline:
@@ -180,9 +184,7 @@ class Pipeline:
         self._online = online
         self.online_settings = dict(online_settings or {})
         self.tau, self.threshold = float(tau), float(threshold)
-        self.step = OnlineStep(
-            online or self._default_online(**self.online_settings), self.tau, {"fusion": self.fusion}
-        )
+        self.step = self._new_step(online)
 
     @classmethod
     def for_sequence(cls, seq: Sequence, h_l: float | None = None, h_c: float | None = None, **kwargs) -> Pipeline:
@@ -212,18 +214,22 @@ class Pipeline:
         """Forget the memory and what the image detector learnt (a new drive)."""
         if self._online is not None:
             raise RuntimeError("reset() rebuilds the default online state; build a new Pipeline for a custom one")
-        self.step = OnlineStep(self._default_online(**self.online_settings), self.tau, {"fusion": self.fusion})
+        self.step = self._new_step(None)
+
+    def _new_step(self, online: OnlineFreeSpace | None) -> OnlineStep:
+        stream = StreamSettings.of({**online_defaults()["stream"], **self.online_settings.get("stream", {})})
+        return OnlineStep(online or self._default_online(**self.online_settings), self.tau, {"fusion": self.fusion},
+                          stream)  # fmt: skip
 
     def add_sweep(self, points: torch.Tensor | np.ndarray, time: float, pose: np.ndarray | None = None) -> float:
         """Feed a LiDAR-only sweep (one without an image) into the memory as it arrives, so the
-        frame that follows does not pay for it; returns the milliseconds it took."""
-        pts = torch.as_tensor(points)
-        if pts.ndim != 2 or pts.shape[-1] != 3 or not pts.is_floating_point():
-            raise ValueError(f"points must be a float (N, 3) array, got {tuple(pts.shape)} {pts.dtype}")
-        if not math.isfinite(float(time)) or float(time) < self.online.last_time:
-            raise ValueError(f"sweeps must come in time order after the last frame, got time {time!r}")
+        frame that follows does not pay for it; returns the milliseconds it took. A sweep the
+        stream rules keep out (late beyond the memory's window, a pose or time that is not finite,
+        blind: docs/stream_faults.md) is dropped, and the next frame's ``status`` lists it."""
+        pts = _points(points)
         t0 = clock.perf_counter()
-        self.step.add_sweep(Sweep(float(time), np.eye(4) if pose is None else pose, pts.float().to(self.device)))
+        pose = np.eye(4) if pose is None else np.asarray(pose, dtype=np.float64)
+        self.step.add_sweep(Sweep(float(time), pose, pts.to(self.device)))
         return (clock.perf_counter() - t0) * 1e3
 
     @property
@@ -244,13 +250,14 @@ class Pipeline:
         pose: np.ndarray | None = None,
         sweeps: list[Sweep] | tuple = (),
     ) -> PipelineOutput:
-        """One frame: ``image`` (H, W, 3) uint8 RGB, ``points`` (N, 3) in the LiDAR frame, its
+        """One frame: ``image`` (H, W, 3) uint8 RGB, ``points`` (N, 3) in the LiDAR frame (None: the
+        image came without a sweep; returns at the origin, a driver's "no return", are dropped), its
         ``time`` (s; default 0.1 s after the previous frame) and ``pose`` (4 x 4 world-from-LiDAR;
-        default identity: a robot that does not move), with the LiDAR-only ``sweeps`` since the
-        previous frame (optional, in time order)."""
-        pts = torch.as_tensor(points)
-        if pts.ndim != 2 or pts.shape[-1] != 3 or not pts.is_floating_point():
-            raise ValueError(f"points must be a float (N, 3) array, got {tuple(pts.shape)} {pts.dtype}")
+        default identity: a robot that does not move; NaN: unknown), with the LiDAR-only ``sweeps``
+        since the previous frame (optional, in time order). Faults of the stream (time going back,
+        a pose jump, a blind sweep, a black image, ...) are handled as docs/stream_faults.md says and
+        reported in the output's ``status``."""
+        pts = _points(points)
         img = np.asarray(image)
         if img.shape != (self.camera.height, self.camera.width, 3) or img.dtype != np.uint8:
             raise ValueError(
@@ -261,8 +268,8 @@ class Pipeline:
         if not math.isfinite(t):
             raise ValueError(f"time must be a finite number of seconds, got {time!r}")
         pose = np.eye(4) if pose is None else np.asarray(pose, dtype=np.float64)
-        if pose.shape != (4, 4) or not np.isfinite(pose).all():
-            raise ValueError(f"pose must be a finite 4 x 4 matrix, got shape {pose.shape}")
+        if pose.shape != (4, 4):
+            raise ValueError(f"pose must be a 4 x 4 matrix, got shape {pose.shape}")
         frame = Frame(pts.float().to(self.device), img, self.camera, self.extrinsics, pose=pose, camera_pose=pose,
                       lidar_time=t, camera_time=t, h_l=self.h_l, h_c=self.h_c, name=f"frame{self.frames}")  # fmt: skip
         return self.run(frame, sweeps)
@@ -319,13 +326,16 @@ class Pipeline:
         grey = frame.grey.to(self.device)
         self.depth_start(frame)  # the pixel -> floor cell map is built here, before the two tasks share it
         t1 = clock.perf_counter()
+        densify = self._densify
+        if finite_returns(frame.points) < self.step.stream.min_returns:  # a blind sweep: no depth
+            densify = _no_depth
         if self.overlap:  # the memory and the detector on their own thread while the densifier runs
             task = _worker().submit(self.step.advance, frame, sweeps)
-            depth, var = self._densify(frame, grey, sparse)
+            depth, var = densify(frame, grey, sparse)
             t2 = clock.perf_counter()
             src = task.result()
         else:
-            depth, var = self._densify(frame, grey, sparse)
+            depth, var = densify(frame, grey, sparse)
             t2 = clock.perf_counter()
             src = self.step.advance(frame, sweeps)
         out = self.step.fuse(src, frame, depth, var, noise_variance(self.densifier))
@@ -345,7 +355,26 @@ class Pipeline:
             src.grid,
             ms,
             out.fusion_sources,
+            src.status,
         )
+
+
+def _no_depth(frame: Frame, grey: torch.Tensor, sparse: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """What a blind sweep gives: no depth anywhere (NaN, variance inf)."""
+    return torch.full_like(grey, math.nan), torch.full_like(grey, math.inf)
+
+
+def _points(points) -> torch.Tensor:
+    """A sweep's points as float (N, 3), None as no points; returns at the origin (a driver's
+    "no return") dropped; a wrong shape or type is a ValueError."""
+    if points is None:
+        return torch.zeros(0, 3)
+    pts = torch.as_tensor(points)
+    if pts.ndim != 2 or pts.shape[-1] != 3 or not pts.is_floating_point():
+        raise ValueError(f"points must be a float (N, 3) array, got {tuple(pts.shape)} {pts.dtype}")
+    pts = pts.float()
+    zero = (pts == 0).all(1)
+    return pts[~zero] if bool(zero.any()) else pts
 
 
 @functools.lru_cache(maxsize=1)

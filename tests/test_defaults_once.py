@@ -15,6 +15,7 @@ from fusionnet.eval.online_methods import OnlineMethod
 from fusionnet.fsd.conv_detector import ConvDetector
 from fusionnet.fsd.online import OnlineFreeSpace
 from fusionnet.fsd.selfsup import SelfSupervisedDetector
+from fusionnet.fsd.stream import StreamSettings
 from fusionnet.ogm.grid import GridSpec
 from fusionnet.ogm.memory import LidarMemory, sweep_log_odds
 
@@ -47,7 +48,8 @@ def test_memory_and_detector_defaults_match_configs_ogm(cfg):
         _defaults(SelfSupervisedDetector, ("seed",)), online["selfsup"], "SelfSupervisedDetector vs ogm.online.selfsup"
     )
     _agree(_defaults(ConvDetector, ("seed",)), online["conv"], "ConvDetector vs ogm.online.conv")
-    nested = ("memory", "selfsup", "conv")  # None in code: the classes' own defaults, checked above
+    nested = ("memory", "selfsup", "conv", "stream")  # None in code: the classes' own defaults, checked above
+    _agree(_defaults(StreamSettings), online["stream"], "StreamSettings vs ogm.online.stream")
     _agree(_defaults(OnlineFreeSpace, nested), online, "OnlineFreeSpace vs ogm.online")
     _agree(_defaults(OnlineMethod, nested), online, "OnlineMethod vs ogm.online")
     _agree(_defaults(GridSpec), cfg["ogm"], "GridSpec vs ogm")

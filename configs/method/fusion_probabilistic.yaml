@@ -12,6 +12,7 @@ fusion_probabilistic:
   blind_range: ${ogm.blind_range}
   image_model: ${ogm.online.image_model}
   conv: ${ogm.online.conv}
+  stream: ${ogm.online.stream}
   densifier: gp         # the depth source (its predictive variance enters P(|h| < tau))
   tau: ${fsd.tau}
   threshold: 0.5

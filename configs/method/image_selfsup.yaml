@@ -12,3 +12,4 @@ image_selfsup:
   blind_range: ${ogm.blind_range}
   image_model: ${ogm.online.image_model}
   conv: ${ogm.online.conv}
+  stream: ${ogm.online.stream}

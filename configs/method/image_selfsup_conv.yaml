@@ -13,3 +13,4 @@ image_selfsup_conv:
   blind_range: ${ogm.blind_range}
   image_model: conv
   conv: ${ogm.online.conv}
+  stream: ${ogm.online.stream}

@@ -36,6 +36,15 @@ online:                 # the methods that learn along a sequence (SPEC §4 item
     bank: 2048          # samples that vote
     k: 15               # neighbours per vote
     stride: 2           # vote on every 2nd pixel each way (nearest upsampled)
+  stream:               # fusionnet.fsd.stream.StreamSettings: what a faulty stream withholds (docs/stream_faults.md)
+    min_returns: 50     # a sweep with fewer finite returns is blind (not in the memory, no depth, no lesson)
+    jump_distance: 1.0  # m a pose may leave the constant-velocity prediction before it counts as a relocalisation (memories reset)
+    jump_angle: 0.5     # rad the rotation may leave the constant-rate prediction
+    max_accel: 10.0     # m/s^2 the platform may accelerate (widens jump_distance over long gaps)
+    dark: 8             # grey level (0-255) at or below which a pixel is black
+    bright: 247         # at or above which it is saturated
+    unusable_fraction: 0.9  # the share of black (or saturated) pixels that makes an image unusable
+    min_contrast: 2.0   # grey-level standard deviation below which an image is flat (a lens cap)
   label_free: -0.5      # memory log-odds below this: a free training pixel
   label_occupied: 1.0   # above this: an occupied one
   label_confirm: 0.9    # blind spot: a remembered obstacle is an occupied label only where the detector's P(free) is below this (a moved object's trail is not)

@@ -3,7 +3,8 @@ imported recording) through :class:`fusionnet.Pipeline`, frame by frame in time 
 LiDAR-only sweeps between frames where the folder has them (``sweeps/``).
 
 Writes ``<out>/<frame>.npz`` per frame (``p_free``, ``free``, ``depth``, ``variance``, ``memory``,
-``p_image``, ``zone``, ``ms_<stage>``; each file written to a temporary name and renamed into
+``p_image``, ``zone``, ``ms_<stage>``, ``status``: a JSON text of what the frame used,
+docs/stream_faults.md; each file written to a temporary name and renamed into
 place) and ``<out>/run.json`` (what wrote them). Resumable: a rerun into the same folder with the
 same settings replays the frames already written through the memory and the image detector (no
 densifying) and computes the rest, so the files are those of one uninterrupted run; other settings
@@ -61,7 +62,7 @@ def run(a) -> dict:
         if {k: old.get(k) for k in settings} != settings:
             raise ValueError(f"{out} holds a run with other settings ({meta}); choose another --out")
     write_text_atomic(meta, json.dumps(settings, indent=1))
-    written, replayed, t0 = 0, 0, time.perf_counter()
+    written, replayed, faults, t0 = 0, 0, 0, time.perf_counter()
     for i, f, history in sequence_stream(seq, n):
         path = out / f"{seq.frame_name(i)}.npz"
         if path.is_file():
@@ -73,11 +74,16 @@ def run(a) -> dict:
                   "zone": r.zone, **({"variance": r.variance} if r.variance is not None else {})}  # fmt: skip
         payload = {k: v.cpu().numpy() for k, v in arrays.items()}
         payload |= {f"ms_{k}": np.asarray(v, np.float64) for k, v in r.ms.items()}
+        payload["status"] = np.asarray(json.dumps(r.status.as_dict()))
         write_npz_atomic(path, compressed=True, **payload)
         written += 1
+        if not r.status.ok:
+            faults += 1
+            print(f"{PROG}: {seq.frame_name(i)}: {r.status.summary()}")
     dt = time.perf_counter() - t0
-    print(f"{PROG}: {written} frames written, {replayed} replayed from an earlier run, in {dt:.1f} s; files in {out}")
-    return {"written": written, "replayed": replayed, "out": str(out)}
+    print(f"{PROG}: {written} frames written ({faults} with a stream fault), {replayed} replayed from an earlier "
+          f"run, in {dt:.1f} s; files in {out}")  # fmt: skip
+    return {"written": written, "replayed": replayed, "faults": faults, "out": str(out)}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -5,12 +5,15 @@ memory and the detector are advanced once per frame whichever rows are asked for
 
 from __future__ import annotations
 
+from dataclasses import asdict
+
 from fusionnet.config import check_number
 from fusionnet.eval.context import FrameContext
 from fusionnet.eval.methods import FreeSpaceMethod
 from fusionnet.fsd.fusion_model import FusionModel
 from fusionnet.fsd.online import OnlineFreeSpace, OnlineSources, check_detector_settings
 from fusionnet.fsd.step import OnlineStep
+from fusionnet.fsd.stream import StreamSettings
 from fusionnet.geometry.extrinsics import PAPER_RIG
 from fusionnet.geometry.lidar import blind_spot_range
 from fusionnet.ogm.grid import GridSpec
@@ -24,6 +27,7 @@ class OnlineMethod(FreeSpaceMethod):
         selfsup: :class:`fusionnet.fsd.selfsup.SelfSupervisedDetector` keyword arguments (``knn``).
         image_model: the online image detector, ``conv`` or ``knn`` (:data:`fusionnet.fsd.online.IMAGE_MODELS`).
         conv: :class:`fusionnet.fsd.conv_detector.ConvDetector` keyword arguments (``conv``).
+        stream: :class:`fusionnet.fsd.stream.StreamSettings` fields (what a faulty stream withholds).
         blind_range: the blind-spot radius (m); default (None): the VLP-16's at the frames' LiDAR
             height (2.28 m at the paper's 0.61 m).
     """
@@ -40,8 +44,10 @@ class OnlineMethod(FreeSpaceMethod):
         blind_range: float | None = None,
         image_model: str = "knn",
         conv: dict | None = None,
+        stream: dict | None = None,
     ):
         self.spec = GridSpec(resolution, size)
+        self.stream = StreamSettings.of(stream)
         self.memory_args, self.selfsup_args = dict(memory or {}), dict(selfsup or {})
         self.image_model, self.conv_args = str(image_model), dict(conv or {})
         self.labels = (float(check_number("label_free", label_free, high=0)),
@@ -62,6 +68,7 @@ class OnlineMethod(FreeSpaceMethod):
             **detector,
             "labels": list(self.labels),
             "blind_range": self.blind_range,
+            **({"stream": asdict(self.stream)} if self.stream != StreamSettings() else {}),
         }
 
     def blind_range_at(self, h_l: float) -> float:
@@ -78,7 +85,7 @@ class OnlineMethod(FreeSpaceMethod):
         if ctx.sequence is None:
             raise RuntimeError(f"{type(self).__name__} needs the frame's sequence state (frames in order)")
         key = ("online-step", repr(sorted(self.settings().items())))
-        return ctx.sequence.get(key, lambda: OnlineStep(self.make_online(ctx.frame.h_l)))
+        return ctx.sequence.get(key, lambda: OnlineStep(self.make_online(ctx.frame.h_l), stream=self.stream))
 
     def sources(self, ctx: FrameContext) -> OnlineSources:
         """This frame's online sources (the shared state advanced once per frame)."""

@@ -19,13 +19,14 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import torch
 
 from fusionnet.fsd.conv_detector import ConvDetector
 from fusionnet.fsd.selfsup import SelfSupervisedDetector
+from fusionnet.fsd.stream import FrameStatus
 from fusionnet.geometry.camera import CameraModel
 from fusionnet.geometry.extrinsics import Extrinsics
 from fusionnet.ogm.grid import GridSpec, floor_points
@@ -74,6 +75,7 @@ class OnlineSources:
     ms_memory: float
     ms_image: float
     image_memory: torch.Tensor | None = None
+    status: FrameStatus = field(default_factory=FrameStatus)
 
     def fusion_sources(self, depth: torch.Tensor) -> dict[str, torch.Tensor]:
         """The per-pixel sources the probabilistic fusion sums
@@ -193,9 +195,17 @@ class OnlineFreeSpace:
             )
         return c[3]
 
-    def step(self, frame, sweeps) -> OnlineSources:
+    def step(
+        self, frame, sweeps, learn: bool = True, image: bool = True, pose: bool = True, remember: bool = True
+    ) -> OnlineSources:
         """Advance to ``frame`` (a :class:`fusionnet.data.frame.Frame` with ``pose``, ``lidar_time``)
-        given the sweeps (``time``, ``pose``, ``points``) since the previous step, in time order."""
+        given the sweeps (``time``, ``pose``, ``points``) since the previous step, in time order.
+
+        What a faulty stream withholds (:mod:`fusionnet.fsd.stream`): ``learn`` False, the detector
+        does not learn from the frame; ``image`` False, the image is not looked at (its sources are
+        unknown: ``P(free)`` 0.5, logit 0); ``pose`` False, the frame's pose is unknown, so the
+        memories are neither asked nor fed (their sources are 0) and the detector does not learn;
+        ``remember`` False (a frame that repeats the previous one), the image memory is not fed."""
         if frame.lidar_time < self.last_time:
             raise ValueError(f"{frame.name}: frames must come in time order ({frame.lidar_time} < {self.last_time})")
         t0 = time.perf_counter()
@@ -203,25 +213,46 @@ class OnlineFreeSpace:
             if s.time > frame.lidar_time + 1e-9:
                 raise ValueError(f"{frame.name}: a sweep at {s.time} s is after the frame ({frame.lidar_time} s)")
             self.memory.add(s.points.to(frame.points.device), s.pose, s.time)
-        grid = self.memory.query(frame.pose, frame.lidar_time)
         cells = self.cells(frame.camera, frame.extrinsics, frame.points.device)
+        if pose:
+            grid = self.memory.query(frame.pose, frame.lidar_time)
+        else:
+            grid = self.memory.empty(frame.points.device)
         mem = cells.lookup(grid.log_odds)
         t1 = time.perf_counter()
-        feats = self.detector.features(torch.from_numpy(frame.rgb).to(frame.points.device), cells.xy, cells.down)
-        p = self.detector.predict(feats, cells.down)
+        if image:
+            feats = self.detector.features(torch.from_numpy(frame.rgb).to(frame.points.device), cells.xy, cells.down)
+            p = self.detector.predict(feats, cells.down)
+        else:
+            p = torch.where(cells.down, torch.full(cells.down.shape, 0.5, device=cells.down.device), 0.0)
         blind = cells.distance < self.blind_range
         labels = training_labels(mem, cells.floor, blind, p, self.label_free, self.label_occupied, self.label_confirm)
-        self.detector.learn(feats, labels)
+        if learn and image and pose:
+            self.detector.learn(feats, labels)
         logit = torch.where(cells.down, torch.logit(p.clamp(1e-4, 1 - 1e-4)), torch.zeros_like(p))
-        image_memory = self.image_evidence(cells, logit, frame.pose, frame.lidar_time)
+        if pose:
+            image_memory = self.image_evidence(cells, logit, frame.pose, frame.lidar_time, add=image and remember)
+        else:
+            image_memory = torch.zeros_like(logit)
         t2 = time.perf_counter()
         self.last_time = frame.lidar_time
         zone = cells.zones(self.blind_range)
         return OnlineSources(mem, logit, p, zone, labels, grid, (t1 - t0) * 1e3, (t2 - t1) * 1e3, image_memory)
 
-    def image_evidence(self, cells: PixelCells, logit: torch.Tensor, pose, time: float) -> torch.Tensor:
-        """The image logit averaged per floor cell, added to the image memory; the memory's
-        decayed mean at each pixel's cell (H, W)."""
+    def clear_memories(self) -> None:
+        """Empty the LiDAR and image memories and forget the time (a clock reset or a
+        relocalisation); the detector keeps what it learnt."""
+        self.memory.clear()
+        self.image_memory.clear()
+        self.last_time = -math.inf
+
+    def image_evidence(
+        self, cells: PixelCells, logit: torch.Tensor, pose, time: float, add: bool = True
+    ) -> torch.Tensor:
+        """The image logit averaged per floor cell, added to the image memory (unless not ``add``);
+        the memory's decayed mean at each pixel's cell (H, W)."""
+        if not add:
+            return cells.lookup(self.image_memory.query(pose, time)[0])
         n = self.spec.cells
         idx = cells.flat[cells.floor]
         total = torch.zeros(n * n, dtype=torch.float32, device=logit.device).index_add_(

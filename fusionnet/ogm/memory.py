@@ -18,6 +18,7 @@ value of earlier frames the same way (the image detector's logit) as a decayed m
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -197,6 +198,25 @@ class PosedGrids:
         self._items.append((float(time), pose, grids))
         self._items = [it for it in self._items if it[0] >= time - self.window - 1e-9]
 
+    def insert(self, time: float, pose: np.ndarray, *grids: torch.Tensor) -> bool:
+        """Keep a late item (older than the newest) at its place in time; False (not kept) when it
+        is outside the window of the newest item or another item has its time."""
+        pose = np.asarray(pose, dtype=np.float64)
+        if pose.shape != (4, 4) or not np.isfinite(pose).all():
+            raise ValueError(f"pose must be a finite 4x4 matrix, got shape {pose.shape}")
+        times = [it[0] for it in self._items]
+        if not times or time >= times[-1]:
+            self.push(time, pose, *grids)
+            return True
+        if time < times[-1] - self.window - 1e-9 or any(abs(t - time) <= 1e-9 for t in times):
+            return False
+        self._items.insert(bisect.bisect_right(times, time), (float(time), pose, grids))
+        return True
+
+    def clear(self) -> None:
+        """Forget every item (a clock reset or a relocalisation: their poses no longer relate)."""
+        self._items = []
+
     def warped(self, pose: np.ndarray, time: float) -> Iterator[tuple[float, float, tuple[torch.Tensor, ...]]]:
         """``(age, exp(-age / tau), grids warped to pose)`` of every item at or before ``time`` and
         within the window."""
@@ -261,6 +281,19 @@ class LidarMemory(PosedGrids):
         grid = sweep_log_odds(points, self.h_l, self.spec, **self.sweep_args)
         self.push(time, pose, grid)
         return grid
+
+    def add_late(self, points: torch.Tensor, pose: np.ndarray, time: float) -> bool:
+        """Add a sweep that arrived after newer ones, at its own time; False (not kept) outside the
+        window or at the time of a sweep already kept."""
+        times = [it[0] for it in self._items]
+        if times and (time < times[-1] - self.window - 1e-9 or any(abs(t - time) <= 1e-9 for t in times)):
+            return False
+        return self.insert(time, pose, sweep_log_odds(points, self.h_l, self.spec, **self.sweep_args))
+
+    def empty(self, device=None) -> MemoryGrid:
+        """A memory that knows nothing (log-odds 0, age inf): what a frame of unknown pose gets."""
+        n = self.spec.cells
+        return MemoryGrid(torch.zeros(n, n, device=device), torch.full((n, n), math.inf, device=device))
 
     def query(self, pose: np.ndarray, time: float) -> MemoryGrid:
         """The memory in the LiDAR frame of ``pose`` at ``time``, from the sweeps at or before it."""

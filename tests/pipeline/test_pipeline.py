@@ -114,8 +114,9 @@ def test_plain_call_and_bad_input(seq):
         pipe(f.rgb[:10], f.points, time=0.1)
     with pytest.raises(ValueError, match=r"points must be a float \(N, 3\)"):
         pipe(f.rgb, f.points[:, :2], time=0.1)
-    with pytest.raises(ValueError, match="time order"):
-        pipe(f.rgb, f.points, time=-1.0)
+    assert "clock reset" in pipe(f.rgb, f.points, time=-1.0).status.reset  # docs/stream_faults.md
+    with pytest.raises(ValueError, match="time must be a finite"):
+        pipe(f.rgb, f.points, time=float("nan"))
     with pytest.raises(ValueError, match="pose must be"):
         pipe(f.rgb, f.points, time=0.2, pose=np.eye(3))
     small = f.camera.resized(f.camera.width // 2, f.camera.height // 2)

@@ -1,0 +1,204 @@
+"""What a robot's driver actually sends, and what the online step does with it (the stream-fault
+contract of :class:`fusionnet.Pipeline`; the table in docs/stream_faults.md).
+
+A driver repeats timestamps and sends them backwards (a clock reset), drops and delays sweeps, sends
+an image with no sweep, a pose that jumps (relocalisation) or is NaN, a sweep with (almost) no
+returns (a wet or covered sensor), a black or saturated image. :class:`StreamGuard` looks at each
+input before the LiDAR memory or the image detector sees it and decides what may be used; every
+frame's :class:`FrameStatus` says what was used and why. The rules:
+
+* a frame earlier than the previous frame is a clock reset: both memories are emptied (the detector
+  keeps what it learnt: the floor has not changed) and the frame starts a new drive;
+* a frame at the previous frame's time repeats it: its sweep is not added a second time and the
+  detector does not learn from it again;
+* a sweep older than the newest one but inside the memory's window arrived late: it joins the
+  memory at its own time (later frames use it); one older than the previous frame by more than the
+  window, from before a relocalisation, or at the time of a sweep already kept is dropped;
+* a pose that is not finite is not used: its sweep does not enter the memory, the memory sources
+  are unknown (0) at that frame and the detector does not learn;
+* a pose that leaves the constant-velocity prediction from the two poses before it by more than
+  ``jump_distance`` (plus ``max_accel`` over the gap) or ``jump_angle`` is a relocalisation: both
+  memories are emptied, the pose starts a new drive;
+* a sweep with fewer than ``min_returns`` finite returns (or none at all) is blind: it does not
+  enter the memory, the depth source is unknown, the detector does not learn;
+* an image that is mostly black, mostly saturated or flat is unusable: the image sources are
+  unknown (``P(free)`` 0.5) and the detector does not learn from it;
+* a dropped sweep needs no rule: the cells keep their older evidence, decayed, and their age grows.
+
+Nothing here changes a clean stream: the evaluation runs the same step and its rows are those of
+the step without the guard.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fusionnet.config import check_number
+
+
+@dataclass(frozen=True)
+class StreamSettings:
+    """The guard's thresholds (``ogm.online.stream`` in ``configs/ogm/default.yaml``).
+
+    Attributes:
+        min_returns: a sweep with fewer finite returns is blind.
+        jump_distance: metres a pose may leave the constant-velocity prediction (a relocalisation
+            beyond it resets the memories).
+        jump_angle: radians the rotation may leave the constant-rate prediction.
+        max_accel: m/s^2 the platform may accelerate (widens the distance over long gaps).
+        dark, bright: a grey level (0-255) at or below ``dark`` is black, at or above ``bright``
+            saturated. unusable_fraction: the share of such pixels that makes an image unusable.
+        min_contrast: grey-level standard deviation (0-255) below which an image is flat.
+    """
+
+    min_returns: int = 50
+    jump_distance: float = 1.0
+    jump_angle: float = 0.5
+    max_accel: float = 10.0
+    dark: int = 8
+    bright: int = 247
+    unusable_fraction: float = 0.9
+    min_contrast: float = 2.0
+
+    @classmethod
+    def of(cls, settings: dict | StreamSettings | None) -> StreamSettings:
+        """Settings from a dict of some of the fields (a YAML node); an unknown key is one line."""
+        if isinstance(settings, StreamSettings):
+            return settings
+        d = dict(settings or {})
+        unknown = sorted(set(d) - set(cls.__dataclass_fields__))
+        if unknown:
+            raise ValueError(f"unknown stream setting(s) {unknown}; known: {sorted(cls.__dataclass_fields__)}")
+        return cls(**d)
+
+    def __post_init__(self):
+        check_number("stream.min_returns", self.min_returns, low=1, integer=True)
+        check_number("stream.jump_distance", self.jump_distance, low=0, above=True)
+        check_number("stream.jump_angle", self.jump_angle, low=0, above=True)
+        check_number("stream.max_accel", self.max_accel, low=0)
+        check_number("stream.dark", self.dark, 0, 255)
+        check_number("stream.bright", self.bright, 0, 255)
+        if not self.dark < self.bright:
+            raise ValueError(f"stream.dark ({self.dark}) must be below stream.bright ({self.bright})")
+        check_number("stream.unusable_fraction", self.unusable_fraction, 0, 1, above=True)
+        check_number("stream.min_contrast", self.min_contrast, low=0)
+
+
+@dataclass(frozen=True)
+class FrameStatus:
+    """What one frame's output used, and why not where it did not.
+
+    Attributes:
+        sweep: ``used``, ``blind`` (fewer than ``min_returns`` finite returns), ``none`` (the frame
+            came without a sweep) or ``repeated`` (the frame repeats the previous one's time).
+        pose: ``used`` or ``invalid`` (not finite: the memory sources are unknown).
+        image: ``used``, ``black``, ``saturated`` or ``flat`` (the image sources are unknown).
+        learned: the image detector learnt from this frame.
+        reset: why the memories were emptied before this frame (``""``: they were not).
+        sweeps: LiDAR-only sweeps since the previous frame that entered the memory.
+        dropped: those that did not, each with its reason.
+    """
+
+    sweep: str = "used"
+    pose: str = "used"
+    image: str = "used"
+    learned: bool = True
+    reset: str = ""
+    sweeps: int = 0
+    dropped: tuple[str, ...] = field(default=())
+
+    @property
+    def ok(self) -> bool:
+        """Everything was used (a clean frame)."""
+        return (self.sweep, self.pose, self.image, self.reset, self.dropped) == ("used", "used", "used", "", ())
+
+    def summary(self) -> str:
+        """One line: ``ok`` or what was not used and why."""
+        if self.ok:
+            return "ok"
+        what = (("sweep", self.sweep), ("pose", self.pose), ("image", self.image))
+        parts = [f"{k} {v}" for k, v in what if v != "used"]
+        if self.reset:
+            parts.insert(0, f"memory reset ({self.reset})")
+        if not self.learned:
+            parts.append("detector did not learn")
+        if self.dropped:
+            parts.append(f"{len(self.dropped)} sweep(s) dropped ({'; '.join(self.dropped)})")
+        return ", ".join(parts)
+
+    def as_dict(self) -> dict:
+        return {"sweep": self.sweep, "pose": self.pose, "image": self.image, "learned": self.learned,
+                "reset": self.reset, "sweeps": self.sweeps, "dropped": list(self.dropped)}  # fmt: skip
+
+
+def finite_returns(points) -> int:
+    """The sweep's returns with finite coordinates."""
+    import torch
+
+    return int(torch.isfinite(points).all(1).sum()) if points.numel() else 0
+
+
+def image_fault(rgb: np.ndarray, s: StreamSettings) -> str:
+    """``""`` for a usable image, else ``black``, ``saturated`` or ``flat`` (module doc); judged on
+    every 4th pixel each way (a fault covers the image, not a few pixels)."""
+    sub = np.asarray(rgb)[::4, ::4]
+    grey = sub.mean(2) if sub.ndim == 3 else sub.astype(np.float64)
+    if float((grey <= s.dark).mean()) >= s.unusable_fraction:
+        return "black"
+    if float((grey >= s.bright).mean()) >= s.unusable_fraction:
+        return "saturated"
+    if float(grey.std()) < s.min_contrast:
+        return "flat"
+    return ""
+
+
+def rotation_angle(r: np.ndarray) -> float:
+    """The angle (rad) of a 3 x 3 rotation."""
+    return float(math.acos(max(-1.0, min(1.0, (float(np.trace(r)) - 1.0) / 2.0))))
+
+
+class StreamGuard:
+    """The per-drive state of the rules (module doc): the times and poses seen so far."""
+
+    def __init__(self, settings: StreamSettings | None = None):
+        self.settings = settings or StreamSettings()
+        self.poses: list[tuple[float, np.ndarray]] = []  # the last two accepted (time, pose)
+
+    def restart(self) -> None:
+        """A new drive (after a reset): no motion known."""
+        self.poses = []
+
+    def pose_fault(self, pose: np.ndarray) -> str:
+        """``""`` or ``invalid`` (not a finite 4 x 4)."""
+        p = np.asarray(pose, dtype=np.float64)
+        return "" if p.shape == (4, 4) and bool(np.isfinite(p).all()) else "invalid"
+
+    def jump(self, time: float, pose: np.ndarray) -> str:
+        """Why ``pose`` at ``time`` is a relocalisation (``""``: it is not): how far it leaves the
+        constant-velocity prediction from the two accepted poses before it."""
+        if len(self.poses) < 2:
+            return ""
+        (t0, p0), (t1, p1) = self.poses
+        dt, dt0 = time - t1, t1 - t0
+        if dt <= 0 or dt0 <= 1e-6:
+            return ""
+        s = self.settings
+        v = (p1[:3, 3] - p0[:3, 3]) / dt0
+        miss = float(np.linalg.norm(pose[:3, 3] - (p1[:3, 3] + v * dt)))
+        allowed = s.jump_distance + 0.5 * s.max_accel * dt * dt
+        if miss > allowed:
+            return f"pose jumped {miss:.2f} m from the predicted position in {dt:.3f} s"
+        rate = rotation_angle(p0[:3, :3].T @ p1[:3, :3]) / dt0
+        turn = rotation_angle(p1[:3, :3].T @ pose[:3, :3])
+        if abs(turn - rate * dt) > s.jump_angle:
+            return f"pose turned {math.degrees(turn):.0f} deg in {dt:.3f} s"
+        return ""
+
+    def accept(self, time: float, pose: np.ndarray) -> None:
+        """Remember an accepted pose (the motion the next one is checked against)."""
+        if self.poses and time <= self.poses[-1][0] + 1e-6:
+            return
+        self.poses = [*self.poses, (float(time), np.asarray(pose, dtype=np.float64))][-2:]

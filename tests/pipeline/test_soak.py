@@ -1,0 +1,56 @@
+"""The soak (fusionnet.eval.soak, scripts/soak_pipeline.py) in short: 200 frames of a faulty stream."""
+
+from collections import Counter
+from dataclasses import replace
+
+import pytest
+
+from fusionnet import Pipeline
+from fusionnet.data.sequence import Sequence
+from fusionnet.data.sim.simulate import simulate_sequence
+from fusionnet.data.sweeps import render_history
+from fusionnet.eval.soak import FAULTS, faulty_stream, soak
+from fusionnet.pipeline import sequence_stream
+
+
+@pytest.fixture(scope="module")
+def scenes(tmp_path_factory):
+    out = []
+    for s in (3, 6):
+        root = simulate_sequence(s, tmp_path_factory.mktemp("s") / f"s{s}", frames=5, width=128, height=64,
+                                 progress=False)  # fmt: skip
+        render_history(root)
+        thin = [(replace(f, points=f.points[::4]), [replace(w, points=w.points[::4]) for w in h[-3:]])
+                for _, f, h in sequence_stream(Sequence(root))]  # fmt: skip
+        out.append(thin)  # every 4th return, 3 sweeps before each frame: the short version's cost
+    return out
+
+
+def test_the_stream_injects_every_fault_and_keeps_time_going(scenes):
+    items = list(faulty_stream(scenes, 200, seed=0, p_fault=0.3))
+    assert len(items) == 200
+    assert set(Counter(i.fault for i in items)) == {"", *FAULTS}
+    assert list(faulty_stream(scenes, 200, seed=0, p_fault=0.3))[57].fault == items[57].fault  # seeded
+
+
+def test_200_frames_of_a_faulty_stream(scenes):
+    f0 = scenes[0][0][0]
+    made: list[Pipeline] = []
+
+    def make():
+        made.append(Pipeline(f0.camera, f0.extrinsics, h_l=f0.h_l, h_c=f0.h_c))
+        return made[-1]
+
+    rows = []
+    result = soak(make, scenes, frames=200, seed=1, p_fault=0.2, block=50, report=rows.append)
+    assert [r["frames"] for r in result["rows"]] == [50, 100, 150, 200] and rows == result["rows"]
+    assert result["identical_before_first_fault"] >= 1
+    pipe = made[-1]
+    window = pipe.online.memory.window
+    times = [it[0] for it in pipe.online.memory._items]
+    assert times == sorted(times) and times[-1] - times[0] <= window + 1e-9  # bounded by the window
+    assert len(pipe.online.detector._x) <= pipe.online.detector.buffer_frames
+    assert len(pipe.online.image_memory) <= len(times) + 1
+    for r in result["rows"]:
+        assert r["faults"] > 0 and r["resets"] > 0
+        assert 0.8 < r["soak"]["accuracy"] <= 1 and 0.8 < r["clean"]["accuracy"] <= 1
