@@ -47,7 +47,8 @@ class FreeFromDepth(FreeSpaceMethod):
     def masks(self, ctx):
         f = ctx.frame
         return {
-            f"depth:{n}": free_from_depth(ctx.densified(n).depth, f.camera, f.h_c, self.tau) for n in ctx.densifiers
+            f"depth:{n}": free_from_depth(ctx.densified(n).depth, f.camera, f.h_c, self.tau, f.extrinsics)
+            for n in ctx.densifiers
         }
 
 
@@ -65,7 +66,7 @@ class FreeFromDepthUncertain(FreeSpaceMethod):
         for n in ctx.densifiers:
             d = ctx.densified(n)
             if d.variance is not None:
-                p = free_probability(d.depth, d.variance + d.noise_var, f.camera, f.h_c, self.tau)
+                p = free_probability(d.depth, d.variance + d.noise_var, f.camera, f.h_c, self.tau, f.extrinsics)
                 out[f"depth:{n}-uncertain"] = p > self.p_free
         return out
 

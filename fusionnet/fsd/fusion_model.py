@@ -30,14 +30,20 @@ scenarios' training rendering by ``scripts/export_weights.py``; each records the
 
 
 def depth_logit(
-    depth: torch.Tensor, variance: torch.Tensor | None, noise_var: float, camera: CameraModel, h_c: float, tau: float
+    depth: torch.Tensor,
+    variance: torch.Tensor | None,
+    noise_var: float,
+    camera: CameraModel,
+    h_c: float,
+    tau: float,
+    extrinsics=None,
 ) -> torch.Tensor:
     """``logit P(|h| < tau)`` (H, W), clamped to +-6; 0 where the depth is invalid. Without a variance
-    the rule is hard (+-6)."""
+    the rule is hard (+-6). ``extrinsics``: the floor's normal in the camera (a level camera if None)."""
     if variance is None:
-        p = free_probability(depth, torch.full_like(depth, 1e-8), camera, h_c, tau)
+        p = free_probability(depth, torch.full_like(depth, 1e-8), camera, h_c, tau, extrinsics)
     else:
-        p = free_probability(depth, variance + noise_var, camera, h_c, tau)
+        p = free_probability(depth, variance + noise_var, camera, h_c, tau, extrinsics)
     lo = torch.logit(p.clamp(1e-6, 1 - 1e-6)).clamp(-LOGIT_CLAMP, LOGIT_CLAMP)
     return torch.where((depth > 0) & torch.isfinite(depth), lo, torch.zeros_like(lo))
 

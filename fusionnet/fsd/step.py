@@ -173,7 +173,7 @@ class OnlineStep:
         and ``tau`` default to the step's own (a shared step serves rows with their own)."""
         t0 = clock.perf_counter()
         tau = self.tau if tau is None else float(tau)
-        dl = depth_logit(depth, variance, noise_var, frame.camera, frame.h_c, tau)
+        dl = depth_logit(depth, variance, noise_var, frame.camera, frame.h_c, tau, frame.extrinsics)
         if src.status.sweep in ("none", "blind"):  # no depth from a sweep that was not there
             dl = torch.zeros_like(dl)
         sources = src.fusion_sources(dl)

@@ -95,6 +95,11 @@ class Extrinsics:
         return self.matrix[:3, :3]
 
     @property
+    def up(self) -> torch.Tensor:
+        """The LiDAR frame's z axis (the floor's normal for a level LiDAR) in camera coordinates (3,)."""
+        return self.rotation[:, 2]
+
+    @property
     def translation(self) -> torch.Tensor:
         return self.matrix[:3, 3]
 
