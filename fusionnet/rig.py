@@ -27,8 +27,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from fusionnet.data.readers.cloud import camera_from_calib, read_json
 from fusionnet.geometry.camera import CameraModel
 from fusionnet.geometry.extrinsics import Extrinsics
+from fusionnet.pipeline import Pipeline
 
 
 @dataclass(frozen=True)
@@ -157,8 +159,6 @@ class Rig:
         ``dist``, ``h_l``, ``h_c``). ``h_l`` given here wins over the file's; without either it is
         estimated from ``points`` (a sweep, :func:`estimate_lidar_height`); without points it is
         refused in one line that says how to give it."""
-        from fusionnet.data.readers.cloud import camera_from_calib, read_json
-
         path = Path(path)
         calib = read_json(path, "calibration")
         camera, extrinsics = camera_from_calib(calib, str(path))
@@ -190,9 +190,7 @@ class Rig:
             raise ValueError(f"{where}: {e}") from None
         return cls(camera, extrinsics, fit.h_l, None if h_c is None else float(h_c), fit)
 
-    def pipeline(self, **kwargs):
+    def pipeline(self, **kwargs) -> Pipeline:
         """A :class:`fusionnet.Pipeline` for this rig, in the level LiDAR frame: give it
         ``rig.levelled(points)`` (other arguments as the Pipeline's)."""
-        from fusionnet.pipeline import Pipeline
-
         return Pipeline(self.camera, self.level_extrinsics, h_l=self.h_l, h_c=self.h_c, **kwargs)

@@ -11,6 +11,7 @@ PKG = Path(__file__).resolve().parent.parent / "fusionnet"
 LAYERS = {
     "config": 0,
     "threads": 0,
+    "progress": 0,
     "geometry": 0,
     "metrics": 0,
     "data": 1,
@@ -21,6 +22,7 @@ LAYERS = {
     "viz": 4,
     "train": 5,
     "pipeline": 5,
+    "rig": 5,
     "eval": 6,
     "cli": 7,
 }

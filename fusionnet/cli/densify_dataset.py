@@ -21,6 +21,7 @@ from fusionnet.data.budget import load_npz
 from fusionnet.data.frame import Frame
 from fusionnet.data.partials import write_npz_atomic
 from fusionnet.data.sequence import remove_stale
+from fusionnet.progress import lightning_callbacks
 
 
 def safe_name(name: str) -> str:
@@ -121,7 +122,8 @@ def densify_dataset(cfg: DictConfig) -> dict:
     before = {p.name: (p.stat().st_mtime_ns, provenance(p)) for p in out.glob("*.npz")}
     dhash = densifier_hash(cfg.densifier)
     loader = torch.utils.data.DataLoader(FrameInputs(items), batch_size=1, collate_fn=_single)
-    trainer = instantiate(cfg.trainer, logger=False, enable_checkpointing=False, default_root_dir=str(out))
+    trainer = instantiate(cfg.trainer, logger=False, enable_checkpointing=False, default_root_dir=str(out),
+                          callbacks=lightning_callbacks("densify"))  # fmt: skip
     trainer.predict(DensifyWriter(instantiate(cfg.densifier), out, dhash), loader, return_predictions=False)
     after = {p.name: (p.stat().st_mtime_ns, provenance(p)) for p in out.glob("*.npz")}
     written = sorted(after)

@@ -45,6 +45,7 @@ def run(a) -> dict:
     from fusionnet.data.partials import write_npz_atomic, write_text_atomic
     from fusionnet.data.sequence import Sequence, remove_stale
     from fusionnet.pipeline import Pipeline, preset, sequence_stream
+    from fusionnet.progress import track
 
     torch.set_num_threads(resolve_threads(int(a.threads) if a.threads.isdigit() else a.threads))
     seq = Sequence(a.sequence)
@@ -63,7 +64,7 @@ def run(a) -> dict:
             raise ValueError(f"{out} holds a run with other settings ({meta}); choose another --out")
     write_text_atomic(meta, json.dumps(settings, indent=1))
     written, replayed, faults, t0 = 0, 0, 0, time.perf_counter()
-    for i, f, history in sequence_stream(seq, n):
+    for i, f, history in track(sequence_stream(seq, n), f"{PROG} {seq.name}", total=n):
         path = out / f"{seq.frame_name(i)}.npz"
         if path.is_file():
             pipe.advance(f, history)

@@ -28,6 +28,7 @@ from fusionnet.data.sim.scenarios import SCENARIOS
 from fusionnet.data.sim.simulate import SCENE_VERSION
 from fusionnet.densify.cache import CachedDensifier
 from fusionnet.fsd.svm import HOGSVMDetector
+from fusionnet.progress import lightning_callbacks
 from fusionnet.threads import one_thread
 from fusionnet.train.detectors import CACHE_KEYS, NOT_TRAINING, SHIPPED_DETECTORS, Detectors, saved_key
 from fusionnet.train.heads import load_head
@@ -60,7 +61,8 @@ def make_trainer(cfg: DictConfig, out_dir: Path, **overrides) -> L.Trainer:
     ckpt = L.pytorch.callbacks.ModelCheckpoint(
         dirpath=str(out_dir / "checkpoints"), save_last=True, monitor="val/loss", mode="min"
     )
-    return instantiate(cfg.trainer, logger=logger, callbacks=[ckpt], default_root_dir=str(out_dir), **overrides)
+    callbacks = [ckpt, *lightning_callbacks("train head")]
+    return instantiate(cfg.trainer, logger=logger, callbacks=callbacks, default_root_dir=str(out_dir), **overrides)
 
 
 def check_checkpoint(path) -> None:

@@ -36,6 +36,7 @@ def view(a) -> int:
         raise ValueError("the viewer needs rerun-sdk: pip install 'fusionnet[viewer]'") from None
     from fusionnet.data.sequence import Sequence
     from fusionnet.pipeline import Pipeline, preset, sequence_stream
+    from fusionnet.progress import track
     from fusionnet.viz.rerun_view import log_frame, log_setup
 
     seq = Sequence(a.sequence)
@@ -47,7 +48,8 @@ def view(a) -> int:
         rec.spawn()
     log_setup(rec)
     n = 0
-    for i, f, history in sequence_stream(seq, a.frames):
+    total = len(seq) if a.frames is None else min(len(seq), a.frames)
+    for i, f, history in track(sequence_stream(seq, a.frames), f"{PROG} {seq.name}", total=total):
         log_frame(rec, i, f, pipe.run(f, history))
         n += 1
     rec.flush()

@@ -14,7 +14,6 @@ import lightning as L
 import torch
 import torch.nn.functional as F
 from torch.utils.data import DataLoader, Dataset
-from tqdm import tqdm
 
 from fusionnet.data.frame import Frame
 from fusionnet.data.sequence import Sequence
@@ -24,6 +23,7 @@ from fusionnet.data.sim.simulator import Rig
 from fusionnet.data.sweeps import render_history, sequence_sweeps
 from fusionnet.geometry.extrinsics import PAPER_RIG
 from fusionnet.geometry.lidar import LidarModel
+from fusionnet.progress import track
 
 RIG_KEYS = ("h_c", "h_l", "dx", "dy")
 
@@ -92,7 +92,7 @@ class DensifiedFrames(Dataset):
         self.gen = torch.Generator().manual_seed(self.seed)
         self.items = []
         # a bar on a terminal (quiet otherwise): the heads' 168 frames take about a minute uncached
-        for f in tqdm(frames, desc="densify head inputs", unit="frame", leave=False, disable=None):
+        for f in track(frames, "densify head inputs"):
             if not f.has_ground_truth:
                 raise ValueError(f"{f.name}: no ground truth to train on")
             with torch.inference_mode():

@@ -23,6 +23,7 @@ import fusionnet
 from fusionnet.fsd.fusion_model import TERMS, ZONES, FusionModel, design
 from fusionnet.fsd.online import OnlineFreeSpace
 from fusionnet.fsd.step import OnlineStep
+from fusionnet.progress import track
 from fusionnet.threads import one_thread
 
 HAZARD_WEIGHTS = (1.0, 3.0, 10.0, 30.0, 100.0)
@@ -71,10 +72,11 @@ def fit_fusion(
     gen = torch.Generator().manual_seed(seed)
     xs, ys, hs, ws = [], [], [], []
     rest = torch.zeros(3, dtype=torch.float64)  # off-floor pixels: all, not free (right), hazard
-    for frames, sweeps in sequences:
+    for k, (frames, sweeps) in enumerate(sequences, 1):
         if not frames:
             continue
-        for f, x, idx in design_rows(frames, sweeps, make_online(frames[0].h_l), depth_of, tau):
+        rows = design_rows(frames, sweeps, make_online(frames[0].h_l), depth_of, tau)
+        for f, x, idx in track(rows, f"fusion fit, sequence {k}/{len(sequences)}", total=len(frames)):
             take = torch.randperm(idx.numel(), generator=gen)[:per_frame]
             xs.append(x[take])
             ys.append(f.gt_free.reshape(-1)[idx[take]].double())

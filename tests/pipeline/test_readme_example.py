@@ -30,3 +30,17 @@ def test_readme_pipeline_example(tmp_path, capsys):
     out = scope["out"]
     assert out.p_free.shape == (48, 96) and set(out.ms) >= {"densify", "total"}
     assert "total" in capsys.readouterr().out
+
+
+def test_readme_own_robot_example(capsys):
+    root = shared_data_dir() / "vlp16_camera_1frame"
+    if not (root / "derived" / "free_space_labels.json").is_file():
+        pytest.skip("the VLP-16 sample is not in data/")
+    code = readme_block("## Your own robot")
+    assert len(code.strip().splitlines()) <= 15
+    code = code.replace('"data/vlp16_camera_1frame"', repr(str(root)))
+    scope: dict = {}
+    exec(compile(code, "README.md", "exec"), scope)
+    printed = capsys.readouterr().out
+    assert "above the floor plane" in printed and printed.splitlines()[1].startswith("ok {'accuracy'")
+    assert scope["out"].free.shape == (720, 1280) and scope["rig"].floor.residual < 0.05

@@ -2,6 +2,7 @@
 headless and read back with the SDK)."""
 
 import json
+import re
 import os
 import subprocess
 import sys
@@ -24,10 +25,15 @@ def seq(tmp_path_factory):
     return root
 
 
-def test_run_writes_frames_and_resumes_to_the_same_files(seq, tmp_path, capsys):
+def test_run_writes_frames_and_resumes_to_the_same_files(seq, tmp_path, capsys, monkeypatch):
     one, two = tmp_path / "one", tmp_path / "two"
+    monkeypatch.setenv("FUSIONNET_PROGRESS", "lines")
     assert run_main([str(seq), "--out", str(one), "--threads", "1"]) == 0
+    assert re.search(r"fusionnet-run \w+: (\d+)/\1 frames, [\d.]+ frames/s", capsys.readouterr().err)  # as a log gets it
+    monkeypatch.delenv("FUSIONNET_PROGRESS")
     names = sorted(p.name for p in one.glob("*.npz"))
+    with np.load(one / names[0]) as a:
+        assert json.loads(str(a["status"]))["sweep"] == "used"  # docs/stream_faults.md
     assert len(names) >= 3 and json.loads((one / "run.json").read_text())["fusion"] == "calibrated"
     run_main([str(seq), "--out", str(two), "--frames", "2", "--threads", "2"])  # killed after 2 frames ...
     run_main([str(seq), "--out", str(two), "--threads", "2"])  # ... and resumed

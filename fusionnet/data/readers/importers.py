@@ -21,7 +21,6 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from fusionnet.data.frame import Frame, read_image_rgb
 from fusionnet.data.readers.cloud import camera_from_calib, cloud_from_fields, read_json
@@ -39,6 +38,7 @@ from fusionnet.data.readers.vlp16_sample import read_vlp16_sample
 from fusionnet.data.sequence import SequenceWriter, camera_from_dict
 from fusionnet.data.sources import rings_of
 from fusionnet.geometry.extrinsics import Extrinsics
+from fusionnet.progress import track
 
 
 @dataclass
@@ -71,7 +71,7 @@ def write_frames(
     old = SequenceWriter.resumable(out)
     done = {str(e.get("source")) for e in old[1]["frames"]} if old is not None else set()
     try:
-        for name, load in tqdm(frames, desc="import", unit="frame", disable=None):
+        for name, load in track(frames, "import"):
             if name in done:  # written by a killed import of the same recording: resumed after it
                 report.resumed.append(name)
                 continue

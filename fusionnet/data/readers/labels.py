@@ -65,7 +65,7 @@ def read_region_labels(path: str | Path) -> RegionLabels:
     path = Path(path)
     d = read_json(path, "labels file")
     if not isinstance(d, dict) or d.get("format") != FORMAT:
-        raise ValueError(f"{path}: not a {FORMAT} file (needs \"format\": \"{FORMAT}\")")
+        raise ValueError(f'{path}: not a {FORMAT} file (needs "format": "{FORMAT}")')
     for k in ("width", "height"):
         v = d.get(k)
         if isinstance(v, bool) or not isinstance(v, int) or v <= 0:

@@ -5,12 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from fusionnet.data.sequence import SequenceWriter
 from fusionnet.data.sim.scenarios import get_scenario
 from fusionnet.data.sim.simulator import CAMERA_FPS, LIDAR_HZ, Rig, Simulator
 from fusionnet.geometry.equirectangular import EquirectangularCamera
+from fusionnet.progress import track
 
 SCENE_VERSION = 2
 """Bumped when the built-in scenes change (2: seeded hazards); part of the cache paths and keys."""
@@ -87,7 +87,7 @@ def simulate_sequence(
 
 def _render_all(sim, sweeps, w, sid: int, progress: bool) -> None:
     # disable=None: the bar shows on a terminal only, not in logs
-    for t in tqdm(sweeps, desc=f"scenario {sid}", disable=None if progress else True, unit="frame"):
+    for t in track(sweeps, f"render scenario {sid}") if progress else sweeps:
         sweep = sim.scan_lidar(float(t))
         tc = sim.paired_camera_time(float(t))
         cam = sim.render_camera(tc)

@@ -24,6 +24,7 @@ from fusionnet.densify.contract import densified
 from fusionnet.densify.gp_densifier import GPDensifier
 from fusionnet.densify.gp_parts import VarianceCalibration
 from fusionnet.geometry.projection import project_to_depth_map
+from fusionnet.progress import track
 
 
 def fit_on_inputs(
@@ -247,7 +248,8 @@ def grid_search(make: Callable[[dict], torch.nn.Module], grid: dict[str, list], 
         raise ValueError("no inner split to select on")
     keys = list(grid)
     rows = []
-    for values in itertools.product(*(grid[k] for k in keys)):
+    combos = list(itertools.product(*(grid[k] for k in keys)))
+    for values in track(combos, "GP fit: grid settings", unit="setting"):
         params = dict(zip(keys, values, strict=True))
         rows.append({**params, "rmse": score_splits(make(params), splits)["rmse"]})
     rows.sort(key=lambda r: r["rmse"])

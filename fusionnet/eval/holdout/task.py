@@ -37,6 +37,7 @@ from fusionnet.eval.holdout.intervals import (
 from fusionnet.eval.tables import SPREAD_COLUMNS, coverage_spread, markdown_table
 from fusionnet.eval.tasks.common import Log, write_results
 from fusionnet.metrics.depth import depth_errors, uncertainty_metrics
+from fusionnet.progress import track
 from fusionnet.viz.figures import fig_real
 
 HOLDOUT_COLUMNS = ("frame", "method", "mae", "rmse", "nll", "cov1", "cov2", "ause", "ms", "n_points")
@@ -178,7 +179,7 @@ def evaluate_holdout(
     check_calibration(interval_calibration, interval_sectors)
     rows = []
     scored = {} if scored is None else scored
-    for frame in tqdm(frames, desc=dataset, unit="frame", leave=False, disable=None):
+    for frame in track(frames, f"hold-out {dataset}"):
         splits = _splits(frame, protocol, keep_every, offset, loo_rings, block)
         if not any(bool((s.sparse > 0).any()) for s in splits):
             raise ValueError(f"{frame.name}: no input pixel (no LiDAR return lands in the image)")

@@ -9,7 +9,6 @@ from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from fusionnet.config import check_number
 from fusionnet.data.sim.scenarios import SCENARIOS
@@ -23,6 +22,7 @@ from fusionnet.eval.tasks.common import Log, write_results
 from fusionnet.eval.tasks.motion import motion_spread
 from fusionnet.geometry.lidar import LidarModel, blind_spot_range
 from fusionnet.metrics.depth import depth_errors, uncertainty_metrics
+from fusionnet.progress import track
 from fusionnet.train.detectors import Detectors
 from fusionnet.viz.figures import fig9, fig10, fig11
 
@@ -125,7 +125,7 @@ class ScenarioEvaluation:
             frames = dm.scenario_frames(s, self.test_seed)
             seq = SequenceState(dm.sweeps(s, self.test_seed) if online else [])
             fig_k = figure_frame(frames, dm.lidar) if self.figures else -1
-            for k, f in enumerate(tqdm(frames, desc=f"scenario {s}", unit="frame", leave=False, disable=None)):
+            for k, f in enumerate(track(frames, f"evaluate scenario {s}")):
                 ctx = FrameContext(f, densifiers, detectors, extra, cache=cache, sequence=seq)
                 live = {n: m for n, m in methods.items() if n not in failures}
                 masks = score_frame(ctx, live, (table, hazards), s, self.regions, dm.lidar, failures, log)

@@ -1,0 +1,88 @@
+"""Progress of the long steps (evaluation frames, fusion fit, detector training, import, densify,
+run, view, GP fit): a bar on a terminal, quiet when the output goes to a file or CI (as tqdm does).
+
+``FUSIONNET_PROGRESS`` overrides that: ``lines`` prints one line per step at most every 5 s
+(``<what>: 12/84 frames, 3.1 frames/s, about 23 s left``) to stderr wherever the output goes (a log
+or a test), ``bar`` forces the bar, ``off`` silences both.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from collections.abc import Iterable, Iterator
+from typing import TypeVar
+
+from tqdm import tqdm
+
+T = TypeVar("T")
+MODES = ("auto", "lines", "bar", "off")
+INTERVAL = 5.0
+"""Seconds between two progress lines (``lines`` mode); the last item always prints one."""
+
+
+def mode() -> str:
+    """``FUSIONNET_PROGRESS`` (default ``auto``: a bar on a terminal, nothing otherwise)."""
+    m = os.environ.get("FUSIONNET_PROGRESS", "auto").strip().lower() or "auto"
+    if m not in MODES:
+        raise ValueError(f"FUSIONNET_PROGRESS must be one of {', '.join(MODES)}, got {m!r}")
+    return m
+
+
+def _lines(items: Iterable[T], desc: str, total: int | None, unit: str) -> Iterator[T]:
+    t0 = last = time.perf_counter()
+    k = 0
+    for k, item in enumerate(items, 1):
+        yield item
+        now = time.perf_counter()
+        if now - last >= INTERVAL or k == total:
+            rate = k / max(now - t0, 1e-9)
+            left = f", about {(total - k) / rate:.0f} s left" if total else ""
+            of = f"/{total}" if total else ""
+            print(f"{desc}: {k}{of} {unit}s, {rate:.2f} {unit}s/s{left}", file=sys.stderr, flush=True)
+            last = now
+
+
+def track(
+    items: Iterable[T], desc: str, total: int | None = None, unit: str = "frame", leave: bool = False
+) -> Iterator[T]:
+    """``items`` with progress (module doc); ``total`` defaults to ``len(items)`` where it has one."""
+    if total is None and hasattr(items, "__len__"):
+        total = len(items)  # type: ignore[arg-type]
+    m = mode()
+    if m == "lines":
+        return _lines(items, desc, total, unit)
+    if m == "off":
+        return iter(items)
+    return iter(tqdm(items, desc=desc, total=total, unit=unit, leave=leave, disable=None if m == "auto" else False))
+
+
+def lightning_callbacks(desc: str) -> list:
+    """Lightning callbacks that print ``lines``-mode progress (training epochs, prediction batches);
+    none in the other modes (Lightning's own bar shows on a terminal)."""
+    if mode() != "lines":
+        return []
+    import lightning as L
+
+    class Lines(L.Callback):
+        def __init__(self):
+            self.t0 = self.last = time.perf_counter()
+
+        def _say(self, k: int, total, unit: str) -> None:
+            now = time.perf_counter()
+            if now - self.last < INTERVAL and k != total:
+                return
+            rate = k / max(now - self.t0, 1e-9)
+            left = f", about {(total - k) / rate:.0f} s left" if total else ""
+            print(f"{desc}: {k}/{total} {unit}s, {rate:.2f} {unit}s/s{left}", file=sys.stderr, flush=True)
+            self.last = now
+
+        def on_train_epoch_end(self, trainer, pl_module):
+            self._say(trainer.current_epoch + 1, trainer.max_epochs, "epoch")
+
+        def on_predict_batch_end(self, trainer, pl_module, outputs, batch, batch_idx, dataloader_idx=0):
+            total = trainer.num_predict_batches[dataloader_idx] if trainer.num_predict_batches else None
+            self._say(batch_idx + 1, total, "frame")
+
+    return [Lines()]
