@@ -2,8 +2,8 @@
 headless and read back with the SDK)."""
 
 import json
-import re
 import os
+import re
 import subprocess
 import sys
 
@@ -29,7 +29,7 @@ def test_run_writes_frames_and_resumes_to_the_same_files(seq, tmp_path, capsys, 
     one, two = tmp_path / "one", tmp_path / "two"
     monkeypatch.setenv("FUSIONNET_PROGRESS", "lines")
     assert run_main([str(seq), "--out", str(one), "--threads", "1"]) == 0
-    assert re.search(r"fusionnet-run \w+: (\d+)/\1 frames, [\d.]+ frames/s", capsys.readouterr().err)  # as a log gets it
+    assert re.search(r"fusionnet-run \w+: (\d+)/\1 frames, [\d.]+ frames/s", capsys.readouterr().err)  # progress
     monkeypatch.delenv("FUSIONNET_PROGRESS")
     names = sorted(p.name for p in one.glob("*.npz"))
     with np.load(one / names[0]) as a:
