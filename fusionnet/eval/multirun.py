@@ -77,15 +77,52 @@ def _pooled(rows: list[dict], region: str) -> dict[str, dict]:
     return {m: rs.get("all", next(iter(rs.values()))) for m, rs in by_method.items() if "all" in rs or len(rs) == 1}
 
 
+def job_labels(jobs: list[Job]) -> dict[str, str]:
+    """Each job's name in the report: the overrides that differ between the jobs (an override all
+    jobs share, such as ``threads=1``, says nothing), else the job's folder name."""
+
+    def split(o: str) -> tuple[str, str]:
+        k, _, v = o.partition("=")
+        return k, v
+
+    values: dict[str, set] = {}
+    for j in jobs:
+        for o in j.overrides:
+            k, v = split(o)
+            values.setdefault(k, set()).add(v)
+    shared = {k for k, vs in values.items() if len(vs) == 1 and all(any(split(o)[0] == k for o in j.overrides)
+                                                                   for j in jobs)}  # fmt: skip
+    if len(jobs) < 2:
+        shared = set()
+    return {j.name: " ".join(o for o in j.overrides if split(o)[0] not in shared) or j.name for j in jobs}
+
+
+DIFFERENCES = ("f1", "false_free")
+"""The scores the report also gives as a difference to the baseline job."""
+
+
+def with_differences(rows: list[dict], baseline: str) -> list[dict]:
+    """``rows`` with ``d_<score>`` (:data:`DIFFERENCES`): the row's score minus the baseline job's
+    for the same method (absent where the baseline has no such row)."""
+    base = {r["method"]: r for r in rows if r["job"] == baseline}
+    out = []
+    for r in rows:
+        b = base.get(r["method"])
+        extra = {f"d_{k}": r[k] - b[k] for k in DIFFERENCES if b is not None and k in r and k in b}
+        out.append({**r, **extra})
+    return out
+
+
 def merged_tables(jobs: list[Job], region: str = "image") -> tuple[list[dict], list[dict]]:
-    """(score rows, depth rows): one per (job, method), each with ``job`` (its overrides joined by
-    spaces) and the scores of :data:`SCORES` present in the job's pooled row; the depth rows the
-    mean over the job's scenarios of :data:`DEPTH` (the evaluation scores depth per scenario)."""
+    """(score rows, depth rows): one per (job, method), each with ``job`` (:func:`job_labels`) and
+    the scores of :data:`SCORES` present in the job's pooled row; the depth rows the mean over the
+    job's scenarios of :data:`DEPTH` (the evaluation scores depth per scenario)."""
     scores, depth = [], []
+    labels = job_labels(jobs)
     for job in jobs:
         if job.rows is None:
             continue
-        tag = " ".join(job.overrides) or job.name
+        tag = labels[job.name]
         for method, r in sorted(_pooled(job.rows, region).items()):
             scores.append({"job": tag, "method": method, **{k: r[k] for k in SCORES if k in r}})
         by_method: dict[str, list[dict]] = {}
@@ -97,11 +134,25 @@ def merged_tables(jobs: list[Job], region: str = "image") -> tuple[list[dict], l
     return scores, depth
 
 
+HEADERS = {"hazard_recall": "hazard recall", "false_free": "false free", "d_f1": "ΔF1 vs baseline",
+           "d_false_free": "Δfalse free vs baseline"}  # fmt: skip
+
+
+def cell(v, signed: bool = False) -> str:
+    """A table cell: floats with 3 decimals (a sign for a difference), ``-`` where the value is
+    undefined (NaN, or the row has none)."""
+    if v is None or (isinstance(v, float) and v != v):
+        return "-"
+    if isinstance(v, float):
+        return f"{v:+.3f}" if signed else f"{v:.3f}"
+    return str(v)
+
+
 def markdown(rows: list[dict], columns: tuple[str, ...]) -> str:
     """A markdown table of ``rows`` (job, method, then ``columns``; missing values blank)."""
     cols = [c for c in columns if any(c in r for r in rows)]
-    out = ["| job | method | " + " | ".join(cols) + " |", "|---|---|" + "---|" * len(cols)]
+    out = ["| job | method | " + " | ".join(HEADERS.get(c, c) for c in cols) + " |", "|---|---|" + "---|" * len(cols)]
     for r in rows:
-        vals = [f"{r[c]:.3f}" if isinstance(r.get(c), float) else str(r.get(c, "")) for c in cols]
+        vals = [cell(r.get(c), c.startswith("d_")) for c in cols]
         out.append(f"| {r['job']} | {r['method']} | " + " | ".join(vals) + " |")
     return "\n".join(out)

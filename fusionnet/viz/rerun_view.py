@@ -8,6 +8,10 @@ Entities, on the timelines ``frame`` (index) and ``time`` (the sweep's seconds):
 * ``free_space/p_free``, ``free_space/p_image`` (P(free) in [0, 1]), ``free_space/memory``
   (log-odds), ``free_space/decision`` (a segmentation with a legend: free, occupied, not floor).
 * ``grid/memory`` the memory grid seen from above (log-odds), ``timing/<stage>`` ms per stage.
+
+The recording carries a default layout (:func:`blueprint`): the image with the fused decision
+over it beside the 3-D sweep, then depth, its standard deviation, the memory grid and the ms per
+stage. A screenshot of it: ``python scripts/viewer_screenshot.py`` (docs/figures/viewer.png).
 """
 
 from __future__ import annotations
@@ -32,10 +36,34 @@ def colour_by(values: np.ndarray, lo: float, hi: float) -> np.ndarray:
     return cv2.applyColorMap((x * 255).astype(np.uint8)[:, None], cv2.COLORMAP_TURBO)[:, 0, ::-1].copy()
 
 
+def blueprint():
+    """The default layout (module doc)."""
+    import rerun.blueprint as rrb
+
+    return rrb.Blueprint(
+        rrb.Vertical(
+            rrb.Horizontal(
+                rrb.Spatial2DView(name="image, LiDAR and fused free space", origin="/",
+                                  contents=["camera/**", "free_space/decision"]),  # fmt: skip
+                rrb.Spatial3DView(name="sweep (3-D)", origin="world"),
+            ),
+            rrb.Horizontal(
+                rrb.Spatial2DView(name="dense depth", origin="depth/dense"),
+                rrb.Spatial2DView(name="depth std", origin="depth/std"),
+                rrb.Spatial2DView(name="memory grid (log-odds)", origin="grid/memory"),
+                rrb.TimeSeriesView(name="ms per stage", origin="timing"),
+            ),
+            row_shares=[3, 2],
+        ),
+        collapse_panels=True,
+    )
+
+
 def log_setup(rec) -> None:
-    """Static parts: the decision legend and the world's axes (z up)."""
+    """Static parts: the default layout, the decision legend and the world's axes (z up)."""
     import rerun as rr
 
+    rec.send_blueprint(blueprint())
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.log(
         "free_space/decision", rr.AnnotationContext([(i, name, colour) for i, name, colour in DECISION]), static=True
@@ -73,7 +101,7 @@ def log_frame(rec, index: int, frame, out) -> None:
     rec.log("free_space/memory", rr.Image(np.clip(_np(out.memory), -8, 8).astype(np.float32)))
     zone = _np(out.zone)
     decision = np.where(zone < 0, 2, _np(out.free).astype(np.uint8)).astype(np.uint8)
-    rec.log("free_space/decision", rr.SegmentationImage(decision))
+    rec.log("free_space/decision", rr.SegmentationImage(decision, opacity=0.45, draw_order=1.0))
     rec.log("grid/memory", rr.Image(np.clip(_np(out.grid.log_odds), -8, 8).astype(np.float32)))
     for stage, ms in out.ms.items():
         rec.log(f"timing/{stage}", rr.Scalars(float(ms)))

@@ -72,3 +72,26 @@ def test_a_job_without_pooled_rows_uses_its_only_scenario_and_skips_mixed_ones(t
     (d / "results_full.json").write_text(json.dumps({"rows": rows}))
     scores, depth = merged_tables(collect(tmp_path))
     assert scores == [{"job": "data=scenario4", "method": "lidar", "f1": 0.8}] and depth == []
+
+
+def test_report_names_jobs_by_what_differs_with_differences_a_plot_and_no_nan(tmp_path, capsys):
+    _job(tmp_path, "0_a", ["threads=1", "densifier=gp"], 0.5)
+    _job(tmp_path, "1_b", ["threads=1", "densifier=dct"], 0.7)
+    f = tmp_path / "1_b" / "results_full.json"
+    data = json.loads(f.read_text())
+    pooled = next(r for r in data["rows"] if (r["scenario"], r["method"], r["region"]) == ("all", "lidar", "image"))
+    pooled["precision"] = float("nan")  # e.g. no pixel called free
+    f.write_text(json.dumps(data))
+    assert main([str(tmp_path)]) == 0
+    md = (tmp_path / "report.md").read_text()
+    assert "| densifier=gp | lidar |" in md and "threads=1" not in md.split("## Scores")[1]
+    row = next(ln for ln in md.splitlines() if ln.startswith("| densifier=dct | lidar |"))
+    assert "+0.200" in row and "| nan" not in md and "| - |" in row  # ΔF1 to the first job; undefined: -
+    png = tmp_path / "report.png"
+    assert png.is_file() and png.stat().st_size > 1000 and "report.png" in md
+    assert main([str(tmp_path), "--baseline", "1"]) == 0
+    row = next(
+        ln for ln in (tmp_path / "report.md").read_text().splitlines() if ln.startswith("| densifier=gp | lidar |")
+    )
+    assert "-0.200" in row
+    assert main([str(tmp_path), "--baseline", "7"]) == 2 and "names no finished job" in capsys.readouterr().err
