@@ -43,8 +43,9 @@ def blueprint():
     return rrb.Blueprint(
         rrb.Vertical(
             rrb.Horizontal(
-                rrb.Spatial2DView(name="image, LiDAR and fused free space", origin="/",
-                                  contents=["camera/**", "free_space/decision"]),  # fmt: skip
+                rrb.Spatial2DView(
+                    name="image, LiDAR and fused free space", origin="/", contents=["camera/**", "free_space/decision"]
+                ),  # fmt: skip
                 rrb.Spatial3DView(name="sweep (3-D)", origin="world"),
             ),
             rrb.Horizontal(
