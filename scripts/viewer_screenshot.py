@@ -1,7 +1,10 @@
 #!/usr/bin/env python
 """A screenshot of ``fusionnet-view``'s recording in the real Rerun viewer: the web viewer
 (``rerun --serve-web``) opened in headless Chromium (software rendering), so it works on a machine
-without a display or GPU. Writes ``docs/figures/viewer.png`` (or ``--out``).
+without a display or GPU. Writes ``docs/figures/viewer.png`` (or ``--out``). The page gets
+``--wait`` seconds of real time to load the viewer and the recording (Chromium's own
+``--screenshot`` fires before the viewer's WebAssembly has started), then the picture is taken
+through Chromium's DevTools protocol (a minimal WebSocket client of the standard library).
 
 Needs the viewer extra (``pip install -c constraints.txt -e ".[viewer]"``) and Chromium (Debian:
 ``apt-get install chromium``). The recording: ``--rrd`` if given, else ``fusionnet-view --save`` of
@@ -14,6 +17,8 @@ Usage: python scripts/viewer_screenshot.py [--sequence <dir>] [--frames 8] [--rr
 from __future__ import annotations
 
 import argparse
+import base64
+import json
 import os
 import shutil
 import socket
@@ -21,6 +26,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import urllib.request
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -41,6 +47,88 @@ def wait_for(port: int, seconds: float) -> None:
                 return
         time.sleep(0.2)
     raise RuntimeError(f"the Rerun web viewer did not start on port {port} within {seconds:.0f} s")
+
+
+class DevTools:
+    """Just enough of a WebSocket client (RFC 6455, text frames) to send DevTools commands."""
+
+    def __init__(self, ws_url: str):
+        host, _, path = ws_url.removeprefix("ws://").partition("/")
+        h, _, port = host.partition(":")
+        self.sock = socket.create_connection((h, int(port)), timeout=120)
+        key = base64.b64encode(os.urandom(16)).decode()
+        self.sock.sendall(f"GET /{path} HTTP/1.1\r\nHost: {host}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                          f"Sec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n\r\n".encode())  # fmt: skip
+        head = b""
+        while b"\r\n\r\n" not in head:
+            head += self.sock.recv(1)
+        if b" 101 " not in head.split(b"\r\n", 1)[0]:
+            raise RuntimeError(f"DevTools refused the WebSocket: {head[:80]!r}")
+        self.next_id = 0
+
+    def _exact(self, n: int) -> bytes:
+        out = b""
+        while len(out) < n:
+            chunk = self.sock.recv(n - len(out))
+            if not chunk:
+                raise RuntimeError("DevTools closed the connection")
+            out += chunk
+        return out
+
+    def _send(self, text: str) -> None:
+        data, mask = text.encode(), os.urandom(4)
+        n = len(data)
+        head = bytes([0x81]) + (bytes([0x80 | n]) if n < 126 else bytes([0x80 | 126]) + n.to_bytes(2, "big"))
+        self.sock.sendall(head + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(data)))
+
+    def _message(self) -> str:
+        parts = []
+        while True:
+            b0, b1 = self._exact(2)
+            n = b1 & 0x7F
+            if n == 126:
+                n = int.from_bytes(self._exact(2), "big")
+            elif n == 127:
+                n = int.from_bytes(self._exact(8), "big")
+            parts.append(self._exact(n))
+            if b0 & 0x80:
+                return b"".join(parts).decode()
+
+    def call(self, method: str, **params) -> dict:
+        self.next_id += 1
+        self._send(json.dumps({"id": self.next_id, "method": method, "params": params}))
+        while True:
+            msg = json.loads(self._message())
+            if msg.get("id") == self.next_id:
+                if "error" in msg:
+                    raise RuntimeError(f"DevTools {method}: {msg['error']}")
+                return msg.get("result", {})
+
+
+def screenshot(chromium: str, url: str, out: Path, size: str, wait: float, home: str) -> None:
+    """Open ``url`` in headless Chromium, wait ``wait`` s, save a PNG of the page."""
+    w, h = size.split("x")
+    port = free_port()
+    cmd = [chromium, "--headless=new", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+           "--hide-scrollbars", f"--window-size={w},{h}", f"--remote-debugging-port={port}",
+           f"--user-data-dir={home}/chromium", "about:blank"]  # fmt: skip
+    browser = subprocess.Popen(
+        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env={**os.environ, "HOME": home}
+    )
+    try:
+        wait_for(port, 30)
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/json") as r:
+            page = next(t for t in json.load(r) if t.get("type") == "page")
+        tools = DevTools(page["webSocketDebuggerUrl"])
+        tools.call("Page.enable")
+        tools.call("Page.navigate", url=url)
+        time.sleep(wait)
+        png = tools.call("Page.captureScreenshot", format="png")["data"]
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_bytes(base64.b64decode(png))
+    finally:
+        browser.terminate()
+        browser.wait(10)
 
 
 def default_sequence() -> Path:
@@ -85,13 +173,7 @@ def main(argv=None) -> int:
             wait_for(web, 30)
             wait_for(grpc, 30)
             url = f"http://127.0.0.1:{web}/?url=rerun%2Bhttp://127.0.0.1:{grpc}/proxy"
-            w, h = a.size.split("x")
-            a.out.parent.mkdir(parents=True, exist_ok=True)
-            cmd = [chromium, "--headless", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
-                   "--hide-scrollbars", f"--window-size={w},{h}", f"--virtual-time-budget={int(a.wait * 1000)}",
-                   f"--screenshot={a.out}", url]  # fmt: skip
-            env = {**os.environ, "HOME": tmp}
-            subprocess.run(cmd, check=True, env=env, timeout=a.wait + 120, capture_output=True)
+            screenshot(chromium, url, a.out, a.size, a.wait, tmp)
         finally:
             server.terminate()
             server.wait(10)
