@@ -49,6 +49,14 @@ def temporary_for(path: Path) -> Path:
     return path.with_name(f".{path.stem}.partial-{os.getpid()}{path.suffix}")
 
 
+def named(error: OSError, path: str | Path) -> OSError:
+    """``error`` naming ``path`` where it names no file (a write into an open file: numpy's zip
+    writer on a full disk says only "No space left on device")."""
+    if error.filename is not None:
+        return error
+    return OSError(error.errno, error.strerror or os.strerror(error.errno or 0), str(path))
+
+
 def _atomic(path: Path, write) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -56,8 +64,11 @@ def _atomic(path: Path, write) -> Path:
     try:
         write(tmp)
         os.replace(tmp, path)
+    except OSError as e:
+        tmp.unlink(missing_ok=True)  # a full disk leaves no temporary behind
+        raise named(e, path) from e
     except BaseException:
-        tmp.unlink(missing_ok=True)  # a full disk or Ctrl-C leaves no temporary behind
+        tmp.unlink(missing_ok=True)  # nor does Ctrl-C
         raise
     return path
 

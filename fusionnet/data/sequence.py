@@ -25,7 +25,7 @@ import torch
 
 from fusionnet.data.budget import cloud_bytes, image_bytes, load_npz
 from fusionnet.data.frame import Frame, read_image_rgb
-from fusionnet.data.partials import PROGRESS, STALE, _alive, remove_stale
+from fusionnet.data.partials import PROGRESS, STALE, _alive, named, remove_stale
 from fusionnet.data.readers.cloud import json_matrix, malformed, read_json
 from fusionnet.geometry.camera import CameraModel
 from fusionnet.geometry.equirectangular import EquirectangularCamera
@@ -260,6 +260,14 @@ def _load_npz(path: Path, max_bytes: int, keys: tuple[str, ...]) -> dict[str, np
     return load_npz(path, max_bytes, keys)
 
 
+def save_npz(path: Path, arrays: dict) -> None:
+    """``np.savez_compressed`` whose OSError (a full disk) names the file."""
+    try:
+        np.savez_compressed(path, **arrays)
+    except OSError as e:
+        raise named(e, path) from e
+
+
 class SequenceWriter:
     """Writes a sequence folder frame by frame, atomically: frames go to a hidden temporary folder
     beside ``root`` and :meth:`close` writes the manifest there and renames it into place, so a run
@@ -338,9 +346,11 @@ class SequenceWriter:
 
         i = len(self.manifest["frames"])
         name = f"{i:06d}"
-        if not cv2.imwrite(str(self.tmp / "images" / f"{name}.png"), np.ascontiguousarray(rgb[..., ::-1])):
-            raise OSError(f"could not write image {name}")
-        np.savez_compressed(self.tmp / "lidar" / f"{name}.npz", **lidar)  # type: ignore[arg-type]
+        ok, png = cv2.imencode(".png", np.ascontiguousarray(rgb[..., ::-1]))
+        if not ok:
+            raise ValueError(f"image {name} does not encode as PNG (shape {rgb.shape}, {rgb.dtype})")
+        (self.tmp / "images" / f"{name}.png").write_bytes(png.tobytes())  # an OSError names the file
+        save_npz(self.tmp / "lidar" / f"{name}.npz", lidar)
         entry = {
             "index": i,
             "image": f"images/{name}.png",
@@ -353,7 +363,7 @@ class SequenceWriter:
         if extrinsics is not None:
             entry["extrinsics"] = {"matrix": extrinsics.matrix.tolist()}
         if gt:
-            np.savez_compressed(self.tmp / "gt" / f"{name}.npz", **gt)
+            save_npz(self.tmp / "gt" / f"{name}.npz", gt)
             entry["gt"] = f"gt/{name}.npz"
         self.manifest["frames"].append(entry)
         tmp = self.tmp / f".{PROGRESS}.partial"

@@ -41,3 +41,30 @@ def test_a_dead_writers_temporary_is_removed_a_live_ones_kept(tmp_path):
     dead.write_bytes(b"x")
     mine.write_bytes(b"x")
     assert remove_stale(tmp_path) == [dead] and mine.exists()
+
+
+def test_a_full_disk_names_the_file(tmp_path, monkeypatch):
+    import errno
+
+    def full(fh, **arrays):  # what numpy's zip writer raises on a full disk: an OSError without a file
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(np, "savez", full)
+    with pytest.raises(OSError) as e:
+        write_npz_atomic(tmp_path / "frame.npz", depth=np.zeros(3))
+    assert e.value.errno == errno.ENOSPC and e.value.filename == str(tmp_path / "frame.npz")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_sequence_writer_on_a_full_disk_names_the_file(tmp_path, monkeypatch):
+    import errno
+
+    from fusionnet.data import sequence
+
+    def full(path, **arrays):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(sequence.np, "savez_compressed", full)
+    with pytest.raises(OSError) as e:
+        sequence.save_npz(tmp_path / "lidar" / "000000.npz", {"points": np.zeros((2, 3))})
+    assert e.value.errno == errno.ENOSPC and e.value.filename.endswith("lidar/000000.npz")
