@@ -6,6 +6,10 @@ Every reader (KITTI, nuScenes, PCD folders, ROS bags, the VLP-16 sample), the se
 
 from __future__ import annotations
 
+import os
+import sys
+import tempfile
+import threading
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -106,7 +110,29 @@ def read_image_rgb(path: str | Path) -> np.ndarray:
         raise FileNotFoundError(f"image not found: {path}")
     data = np.fromfile(str(path), dtype=np.uint8)
     check_image_bytes(data[: 1 << 20].tobytes(), path)
-    img = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
+    img, said = decode_quietly(data) if data.size else (None, "")
     if img is None:
-        raise ValueError(f"{path}: image does not decode (corrupt or not an image)")
+        why = f": {said}" if said else ""
+        raise ValueError(f"{path}: image does not decode (corrupt or not an image{why})")
     return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+_STDERR_LOCK = threading.Lock()
+
+
+def decode_quietly(data: np.ndarray) -> tuple[np.ndarray | None, str]:
+    """``cv2.imdecode`` with what its codecs print to the process's stderr (libpng's ``libpng
+    error: IDAT: incorrect data check``, one line per damaged file) caught, not printed: the
+    decoded image (None if it does not decode) and that text (the reader puts it in its error)."""
+    with _STDERR_LOCK, tempfile.TemporaryFile() as sink:
+        sys.stderr.flush()
+        saved = os.dup(2)
+        try:
+            os.dup2(sink.fileno(), 2)
+            img = cv2.imdecode(data, cv2.IMREAD_COLOR)
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        sink.seek(0)
+        said = sink.read(2000).decode(errors="replace").strip()
+    return img, " ".join(said.split())

@@ -68,3 +68,19 @@ def test_a_sequence_writer_on_a_full_disk_names_the_file(tmp_path, monkeypatch):
     with pytest.raises(OSError) as e:
         sequence.save_npz(tmp_path / "lidar" / "000000.npz", {"points": np.zeros((2, 3))})
     assert e.value.errno == errno.ENOSPC and e.value.filename.endswith("lidar/000000.npz")
+
+
+def test_a_damaged_png_is_one_error_naming_the_file_and_prints_nothing(tmp_path, capfd):
+    import cv2
+
+    from fusionnet.data.frame import read_image_rgb
+
+    ok, png = cv2.imencode(".png", np.zeros((50, 50, 3), np.uint8))
+    bad = bytearray(png.tobytes())
+    bad[60:80] = b"x" * 20  # the image data's checksum no longer matches
+    p = tmp_path / "cam.png"
+    p.write_bytes(bytes(bad))
+    with pytest.raises(ValueError, match=r"cam.png: image does not decode \(corrupt or not an image: libpng error"):
+        read_image_rgb(p)
+    out, err = capfd.readouterr()
+    assert "libpng" not in err and "libpng" not in out
