@@ -120,3 +120,28 @@ def test_a_run_that_fails_before_any_result_leaves_no_folder(tmp_path):
     res = _run("fusionnet-eval", "data=sequence", "data.path=/nonexistent/seq", f"hydra.run.dir={run_dir}")
     assert res.returncode == 2 and "manifest" in res.stderr
     assert not run_dir.exists()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "cmd, after",
+    [
+        (("fusionnet-eval", "experiment=quick"), 1.0),
+        (("fusionnet-train",), 1.0),
+        (("fusionnet-simulate", "scenario=1", "out={tmp}/sim"), 1.0),
+        (("fusionnet-eval", "experiment=quick"), 20.0),
+    ],
+)
+def test_ctrl_c_at_any_moment_is_one_line_and_exit_130(tmp_path, cmd, after):
+    """Also while torch and Hydra are still being imported (fusionnet.cli.entry)."""
+    import signal
+    import time
+
+    args = [a.format(tmp=tmp_path) for a in cmd] + [f"hydra.run.dir={tmp_path}/run"]
+    p = subprocess.Popen([os.path.join(BIN, args[0]), *args[1:]], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True)  # fmt: skip
+    time.sleep(after)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    tail = [ln for ln in err.splitlines() if ln.strip() and not ln.startswith("INFO:")]
+    assert p.returncode == 130 and tail == [f"{cmd[0]}: interrupted"], err[-2000:]

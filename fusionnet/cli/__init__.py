@@ -9,5 +9,6 @@ plain functions that tests call directly.
 ``fusionnet-import`` -> :mod:`fusionnet.cli.importer`, ``fusionnet-calib`` -> :mod:`fusionnet.cli.calib`,
 ``fusionnet-run`` -> :mod:`fusionnet.cli.run`, ``fusionnet-view`` -> :mod:`fusionnet.cli.view`,
 ``fusionnet-report`` -> :mod:`fusionnet.cli.report`, ``fusionnet-project`` -> :mod:`fusionnet.cli.project`.
+The console scripts go through :mod:`fusionnet.cli.entry` (Ctrl-C at any moment: one line, exit 130).
 Errors: :mod:`fusionnet.cli.errors`; Lightning's tips silenced: :mod:`fusionnet.cli.quiet`.
 """
