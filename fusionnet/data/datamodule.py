@@ -12,7 +12,6 @@ from pathlib import Path
 
 import lightning as L
 import torch
-import torch.nn.functional as F
 from torch.utils.data import DataLoader, Dataset
 
 from fusionnet.data.frame import Frame
@@ -58,21 +57,6 @@ class SequenceDataset(Dataset):
         if f.gt_free is not None:
             item["gt_free"] = f.gt_free[None].float()
         return self.transform(item) if self.transform else item
-
-
-def downsample_item(item: dict, factor: int) -> dict:
-    """Halve (or more) an item's resolution: grey by area, depth maps by nearest valid (min pooling
-    would bias), masks by majority."""
-    if factor == 1:
-        return item
-    out = dict(item)
-    out["grey"] = F.avg_pool2d(item["grey"][None], factor)[0]
-    for k in ("sparse", "gt_range"):
-        if k in item:
-            out[k] = item[k][..., ::factor, ::factor].contiguous()
-    if "gt_free" in item:
-        out["gt_free"] = (F.avg_pool2d(item["gt_free"][None], factor)[0] > 0.5).float()
-    return out
 
 
 class DensifiedFrames(Dataset):

@@ -23,10 +23,6 @@ class HoldoutSplit:
     target: torch.Tensor
     kept_rings: list[int]
 
-    @property
-    def target_mask(self) -> torch.Tensor:
-        return self.target > 0
-
 
 def ring_holdout(frame: Frame, keep_every: int = 4, offset: int = 0) -> HoldoutSplit:
     """Keep rings ``offset, offset + keep_every, ...``; target = the other rings' returns.

@@ -213,23 +213,6 @@ class GPDensifier(nn.Module):
         out = self.densify(grey, sparse_depth)
         return out.depth, out.variance
 
-    def log_marginal_likelihood(
-        self,
-        grey: torch.Tensor,
-        sparse_depth: torch.Tensor,
-        max_patches: int | None = None,
-        generator: torch.Generator | None = None,
-    ) -> torch.Tensor:
-        """Summed log marginal likelihood of the LiDAR pixels of all (or ``max_patches`` random) patches."""
-        check_inputs(grey, sparse_depth)
-        pb, mt, _ = self._gather(grey, clean_sparse(sparse_depth).to(grey.dtype))
-        keep = torch.nonzero(pb.lengths > 0).squeeze(1)
-        if max_patches is not None and keep.numel() > max_patches:
-            keep = keep[torch.randperm(keep.numel(), generator=generator, device=keep.device)[:max_patches]]
-        nmax = int(pb.lengths[keep].max()) if keep.numel() else 0
-        x, y, lens = pb.x_train[keep, :nmax], pb.y_train[keep, :nmax], pb.lengths[keep]
-        return gp_log_marginal_likelihood(x, y - mt[keep, :nmax], lens, self.kernel, self.noise_var, None)
-
     def fit(
         self,
         grey: torch.Tensor,

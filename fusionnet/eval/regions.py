@@ -12,8 +12,6 @@ LiDAR's geometry (each pixel's 3D point seen from the LiDAR):
 
 from __future__ import annotations
 
-import math
-
 import torch
 
 from fusionnet.data.frame import Frame
@@ -60,9 +58,3 @@ def region_masks(
         "beyond": lambda: ~(blind | band),
     }
     return {n: make[n]() for n in names}
-
-
-def lowest_beam_reach(lidar: LidarModel, h_l: float, height: float = 0.0) -> float:
-    """Horizontal distance (m) at which the lowest beam comes down to ``height``: nearer than this,
-    an object no taller than ``height`` gets no return."""
-    return (h_l - height) / math.tan(math.radians(-min(lidar.elevations_deg)))

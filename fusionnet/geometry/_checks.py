@@ -13,8 +13,3 @@ def check_points(points: torch.Tensor, name: str = "points") -> None:
         raise ValueError(f"{name} must have shape (..., 3), got {tuple(points.shape)}")
     if not points.is_floating_point():
         raise ValueError(f"{name} must be a floating tensor, got {points.dtype}")
-
-
-def finite_rows(points: torch.Tensor) -> torch.Tensor:
-    """Boolean mask (...,) of rows whose three coordinates are all finite."""
-    return torch.isfinite(points).all(dim=-1)

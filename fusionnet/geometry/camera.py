@@ -73,11 +73,6 @@ class CameraModel(ABC):
         row = torch.nan_to_num(row, nan=-1.0, posinf=-1.0, neginf=-1.0).clamp(-1, self.height)
         return row.long(), col.long()
 
-    def in_image(self, uv: torch.Tensor) -> torch.Tensor:
-        """Bool (...): ``uv`` lies inside the image."""
-        row, col = self.pixel_index(uv)
-        return (row >= 0) & (row < self.height) & (col >= 0) & (col < self.width)
-
     @staticmethod
     def _check(points: torch.Tensor) -> None:
         check_points(points)

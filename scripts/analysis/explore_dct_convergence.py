@@ -11,7 +11,7 @@ iteration like the fixed point) to a loose and a tight relative residual, on the
 input (16 of 64 rings). Printed per frame: the objective of each solution under the tight solve's
 final weights, RMSE at the held-out returns, iterations and time. A diagnostic: nothing is changed.
 
-    python scripts/explore_dct_convergence.py [--s 10] [--frames 000000 000001 000002]
+    python scripts/analysis/explore_dct_convergence.py [--s 10] [--frames 000000 000001 000002]
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ shipped configs do not cover: inverse-depth GPs with a per-window constant or pl
 the residual of the DCT or guided fill (log and linear depth; Gaussian and Student-t noise). Prints a table, writes
 outputs/explore_gp_real.json.
 
-    python scripts/explore_gp_real.py
+    python scripts/analysis/explore_gp_real.py
 """
 
 from __future__ import annotations

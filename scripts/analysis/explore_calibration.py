@@ -1,7 +1,7 @@
 """Why a GP's ±1σ intervals come out too wide on a beam hold-out: a diagnostic, not a fit.
 
 For one real data config and one densifier config it compares the errors on the inner splits that
-``scripts/fit_gp.py`` calibrates on (``scale_matched_split`` at row factors 2 and 3: input rings only)
+``fusionnet-fit`` calibrates on (``scale_matched_split`` at row factors 2 and 3: input rings only)
 with the errors on the scored returns, and asks what any Gaussian variance built from the GP's own
 terms could reach on the scored returns:
 
@@ -20,7 +20,7 @@ terms could reach on the scored returns:
    gives, for several spread weights: how far apart frames are (a scale calibrated on other frames'
    rings would miss by as much) and the best ±2σ any Gaussian scale reaches with ±1σ at nominal.
 
-    python scripts/explore_calibration.py [--data kitti_object] [--densifier gp_kitti]
+    python scripts/analysis/explore_calibration.py [--data kitti_object] [--densifier gp_kitti]
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ probabilities as ``fusionnet-eval``'s rows; ``tests/pipeline/test_pipeline.py``)
 A hazard instance counts in a frame and region when at least 10 of its pixels lie there; it is
 detected when at least half of those are called not free (the evaluation's hazard recall).
 
-    python scripts/hazard_kinds.py [--seeds 0 20 21] [--scenarios 6] [--out outputs/hazard_kinds.json]
+    python scripts/analysis/hazard_kinds.py [--seeds 0 20 21] [--scenarios 6] [--out outputs/hazard_kinds.json]
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from pathlib import Path
 
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def main(argv=None) -> int:

@@ -5,7 +5,7 @@ inside them (1 in 2 as input), and the sensor GP's intervals are calibrated on t
 (rows ``:xcal``) with each power. The scored rings are never read. Prints pooled NLL and coverage
 and per-frame (±1σ, ±2σ) coverage per power; writes JSON.
 
-    python scripts/check_range_power.py [--data kitti_object] [--powers 0 1] [--out outputs/range_power.json]
+    python scripts/analysis/check_range_power.py [--data kitti_object] [--powers 0 1] [--out outputs/range_power.json]
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from pathlib import Path
 
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def main(argv=None) -> int:
