@@ -145,3 +145,16 @@ def test_ctrl_c_at_any_moment_is_one_line_and_exit_130(tmp_path, cmd, after):
     _, err = p.communicate(timeout=120)
     tail = [ln for ln in err.splitlines() if ln.strip() and not ln.startswith("INFO:")]
     assert p.returncode == 130 and tail == [f"{cmd[0]}: interrupted"], err[-2000:]
+
+
+def test_a_missing_sample_from_an_installed_package_says_what_to_set(monkeypatch, tmp_path):
+    from fusionnet import config
+    from fusionnet.cli.errors import user_message
+
+    monkeypatch.delenv("FUSIONNET_DATA", raising=False)
+    monkeypatch.setattr(config, "SOURCE_TREE", False)
+    monkeypatch.chdir(tmp_path)  # a wheel looks for ./data
+    e = FileNotFoundError(f"not found: {tmp_path / 'data' / 'kitti_object_3frames'}")
+    assert user_message(e).endswith("set FUSIONNET_DATA to the data/ folder of a fusionnet checkout)")
+    monkeypatch.setenv("FUSIONNET_DATA", str(tmp_path / "elsewhere"))
+    assert "FUSIONNET_DATA" not in user_message(FileNotFoundError("not found: /x/kitti"))

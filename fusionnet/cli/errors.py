@@ -16,6 +16,7 @@ from collections.abc import Callable
 from hydra.errors import InstantiationException
 from omegaconf.errors import OmegaConfBaseException
 
+from fusionnet import config
 from fusionnet.config import CONFIG_DIR, group_options
 
 USER_ERRORS = (
@@ -82,7 +83,16 @@ def user_message(e: BaseException) -> str:
     if isinstance(e, InstantiationException) and isinstance(cause, ValueError | TypeError):
         key = re.search(r"full_key: (\S+)", str(e))
         return f"{key.group(1)}: {cause}" if key else str(cause)
-    return str(e)
+    return str(e) + data_hint(str(e))
+
+
+def data_hint(message: str) -> str:
+    """What to set when a missing file lies in the sample folder of an installed package (a wheel
+    has no ``data/``: :func:`fusionnet.config.shared_data_dir`)."""
+    where = str(config.shared_data_dir())
+    if config.SOURCE_TREE or os.environ.get("FUSIONNET_DATA") or where not in message:
+        return ""
+    return f" (the samples are not in {where}: set FUSIONNET_DATA to the data/ folder of a fusionnet checkout)"
 
 
 def _tidy(cleanup: Callable | None) -> None:
