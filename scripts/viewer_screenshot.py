@@ -21,6 +21,7 @@ import base64
 import json
 import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -112,9 +113,9 @@ def screenshot(chromium: str, url: str, out: Path, size: str, wait: float, home:
     cmd = [chromium, "--headless=new", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
            "--hide-scrollbars", f"--window-size={w},{h}", f"--remote-debugging-port={port}",
            f"--user-data-dir={home}/chromium", "about:blank"]  # fmt: skip
-    browser = subprocess.Popen(
-        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env={**os.environ, "HOME": home}
-    )
+    env = {**os.environ, "HOME": home}
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    browser = subprocess.Popen(cmd, env=env, start_new_session=True, **quiet)
     try:
         wait_for(port, 30)
         with urllib.request.urlopen(f"http://127.0.0.1:{port}/json") as r:
@@ -126,8 +127,8 @@ def screenshot(chromium: str, url: str, out: Path, size: str, wait: float, home:
         png = tools.call("Page.captureScreenshot", format="png")["data"]
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_bytes(base64.b64decode(png))
-    finally:
-        browser.terminate()
+    finally:  # the browser's helper processes too
+        os.killpg(browser.pid, signal.SIGTERM)
         browser.wait(10)
 
 
@@ -167,15 +168,15 @@ def main(argv=None) -> int:
             subprocess.run([str(BIN / "fusionnet-view"), str(seq), "--save", str(rrd), "--frames", str(a.frames)],
                            check=True)  # fmt: skip
         web, grpc = free_port(), free_port()
-        server = subprocess.Popen([rerun, "--serve-web", "--web-viewer-port", str(web), "--port", str(grpc), str(rrd)],
-                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+        serve = [rerun, "--serve-web", "--web-viewer-port", str(web), "--port", str(grpc), str(rrd)]
+        server = subprocess.Popen(serve, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
         try:
             wait_for(web, 30)
             wait_for(grpc, 30)
             url = f"http://127.0.0.1:{web}/?url=rerun%2Bhttp://127.0.0.1:{grpc}/proxy"
             screenshot(chromium, url, a.out, a.size, a.wait, tmp)
-        finally:
-            server.terminate()
+        finally:  # the rerun command starts the viewer binary as a child: end the whole group
+            os.killpg(server.pid, signal.SIGTERM)
             server.wait(10)
     print(f"wrote {a.out} ({url})")
     return 0
