@@ -138,8 +138,11 @@ def test_ctrl_c_at_any_moment_is_one_line_and_exit_130(tmp_path, cmd, after):
     import time
 
     args = [a.format(tmp=tmp_path) for a in cmd] + [f"hydra.run.dir={tmp_path}/run"]
+    def default_sigint():  # a shell's background job inherits SIGINT ignored; a terminal's does not
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+
     p = subprocess.Popen([os.path.join(BIN, args[0]), *args[1:]], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True)  # fmt: skip
+                         text=True, preexec_fn=default_sigint)  # fmt: skip
     time.sleep(after)
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=120)

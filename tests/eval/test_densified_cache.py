@@ -107,18 +107,18 @@ def test_cached_densifier_for_the_heads(tmp_path, monkeypatch):
 
 
 def test_head_inputs_show_progress_and_use_the_cache(tmp_path, monkeypatch):
-    """DensifiedFrames (the heads' training set) wraps its frames in a progress bar and, given a
-    CachedDensifier, densifies each frame once across datasets."""
+    """DensifiedFrames (the heads' training set) wraps its frames in progress (fusionnet.progress) and,
+    given a CachedDensifier, densifies each frame once across datasets."""
     import fusionnet.data.datamodule as dm
     from fusionnet.densify.cache import CachedDensifier
 
     seen = []
 
-    def recording_tqdm(it, **kw):
-        seen.append(kw.get("desc"))
+    def recording_track(it, desc, **kw):
+        seen.append(desc)
         return it
 
-    monkeypatch.setattr(dm, "tqdm", recording_tqdm)
+    monkeypatch.setattr(dm, "track", recording_track)
     frames = [_frame(), _frame(shift=0.5)]
     for f in frames:
         f.gt_range = torch.ones(32, 64)
