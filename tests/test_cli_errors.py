@@ -138,6 +138,7 @@ def test_ctrl_c_at_any_moment_is_one_line_and_exit_130(tmp_path, cmd, after):
     import time
 
     args = [a.format(tmp=tmp_path) for a in cmd] + [f"hydra.run.dir={tmp_path}/run"]
+
     def default_sigint():  # a shell's background job inherits SIGINT ignored; a terminal's does not
         signal.signal(signal.SIGINT, signal.SIG_DFL)
 
