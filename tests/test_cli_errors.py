@@ -162,3 +162,36 @@ def test_a_missing_sample_from_an_installed_package_says_what_to_set(monkeypatch
     assert user_message(e).endswith("set FUSIONNET_DATA to the data/ folder of a fusionnet checkout)")
     monkeypatch.setenv("FUSIONNET_DATA", str(tmp_path / "elsewhere"))
     assert "FUSIONNET_DATA" not in user_message(FileNotFoundError("not found: /x/kitti"))
+
+
+def test_ctrl_c_inside_lightning_stays_a_keyboard_interrupt():
+    """Lightning turns Ctrl-C in fit / predict into sys.exit(1); the commands turn it back (exit 130)."""
+    import signal
+
+    import lightning as L
+    import torch
+
+    from fusionnet.cli.quiet import interruptible
+
+    class Stop(L.LightningModule):
+        def __init__(self):
+            super().__init__()
+            self.w = torch.nn.Parameter(torch.zeros(1))
+
+        def training_step(self, batch, i):
+            raise KeyboardInterrupt  # what Ctrl-C raises mid-epoch
+
+        def configure_optimizers(self):
+            return torch.optim.SGD(self.parameters(), lr=0.1)
+
+    data = torch.utils.data.DataLoader(torch.utils.data.TensorDataset(torch.zeros(4, 1)), batch_size=2)
+    trainer = L.Trainer(max_epochs=1, logger=False, enable_checkpointing=False, enable_progress_bar=False,
+                        enable_model_summary=False)  # fmt: skip
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            interruptible(trainer, trainer.fit, Stop(), data)
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # Ctrl-C works again
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    with pytest.raises(SystemExit):
+        interruptible(L.Trainer(logger=False), lambda: (_ for _ in ()).throw(SystemExit(3)))

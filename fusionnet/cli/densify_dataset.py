@@ -16,6 +16,7 @@ from omegaconf import DictConfig, OmegaConf
 from torch.utils.data import Dataset
 
 import fusionnet
+from fusionnet.cli.quiet import interruptible
 from fusionnet.config import build
 from fusionnet.data.budget import load_npz
 from fusionnet.data.frame import Frame
@@ -124,7 +125,8 @@ def densify_dataset(cfg: DictConfig) -> dict:
     loader = torch.utils.data.DataLoader(FrameInputs(items), batch_size=1, collate_fn=_single)
     trainer = instantiate(cfg.trainer, logger=False, enable_checkpointing=False, default_root_dir=str(out),
                           callbacks=lightning_callbacks("densify"))  # fmt: skip
-    trainer.predict(DensifyWriter(instantiate(cfg.densifier), out, dhash), loader, return_predictions=False)
+    writer = DensifyWriter(instantiate(cfg.densifier), out, dhash)
+    interruptible(trainer, trainer.predict, writer, loader, return_predictions=False)
     after = {p.name: (p.stat().st_mtime_ns, provenance(p)) for p in out.glob("*.npz")}
     written = sorted(after)
     changed = [n for n in written if before.get(n, (None,))[0] != after[n][0]]

@@ -12,7 +12,23 @@ DEPRECATED = r".*isinstance\(treespec, LeafSpec\)` is deprecated"  # torch's not
 
 class _NoTips(logging.Filter):
     def filter(self, record: logging.LogRecord) -> bool:
-        return not str(record.getMessage()).startswith(TIP_PREFIX)
+        msg = str(record.getMessage())
+        return not msg.startswith(TIP_PREFIX) and "Detected KeyboardInterrupt" not in msg
+
+
+def interruptible(trainer, call, *args, **kwargs):
+    """``call(*args, **kwargs)`` (a Lightning ``trainer.fit`` / ``predict``), with Ctrl-C left a
+    KeyboardInterrupt: Lightning catches it, ignores SIGINT from then on and calls ``sys.exit(1)``,
+    so the command's own one-line report and exit 130 would never run."""
+    import signal
+
+    try:
+        return call(*args, **kwargs)
+    except SystemExit:
+        if getattr(trainer, "interrupted", False):
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+            raise KeyboardInterrupt from None
+        raise
 
 
 def quiet_lightning(banners: bool = True) -> None:

@@ -23,6 +23,7 @@ from omegaconf import DictConfig, OmegaConf
 
 import fusionnet
 from fusionnet.cli.compose import compose_option
+from fusionnet.cli.quiet import interruptible
 from fusionnet.data.frame import Frame
 from fusionnet.data.sim.scenarios import SCENARIOS
 from fusionnet.data.sim.simulate import SCENE_VERSION
@@ -96,7 +97,7 @@ def train_head(cfg: DictConfig, datamodule, inputs, out_dir: Path, ckpt_path=Non
     if hasattr(datamodule.train_set, "restart"):  # the same crops whichever heads trained before
         datamodule.train_set.restart()
     with one_thread(trainer.strategy.root_device):
-        trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path)
+        interruptible(trainer, trainer.fit, module, datamodule=datamodule, ckpt_path=ckpt_path)
     module.eval()
     return module, trainer
 
