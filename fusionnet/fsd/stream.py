@@ -17,8 +17,8 @@ frame's :class:`FrameStatus` says what was used and why. The rules:
 * a pose that is not finite is not used: its sweep does not enter the memory, the memory sources
   are unknown (0) at that frame and the detector does not learn;
 * a pose that leaves the constant-velocity prediction from the two poses before it by more than
-  ``jump_distance`` (plus ``max_accel`` over the gap) or ``jump_angle`` is a relocalisation: both
-  memories are emptied, the pose starts a new drive;
+  ``jump_distance`` (plus ``max_accel`` over the gap), or turns more than ``jump_angle`` beyond the
+  turn rate before it, is a relocalisation: both memories are emptied, the pose starts a new drive;
 * a sweep with fewer than ``min_returns`` finite returns (or none at all) is blind: it does not
   enter the memory, the depth source is unknown, the detector does not learn;
 * an image that is mostly black, mostly saturated or flat is unusable: the image sources are
@@ -35,6 +35,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+import torch
 
 from fusionnet.config import check_number
 
@@ -134,10 +135,8 @@ class FrameStatus:
                 "reset": self.reset, "sweeps": self.sweeps, "dropped": list(self.dropped)}  # fmt: skip
 
 
-def finite_returns(points) -> int:
+def finite_returns(points: torch.Tensor) -> int:
     """The sweep's returns with finite coordinates."""
-    import torch
-
     return int(torch.isfinite(points).all(1).sum()) if points.numel() else 0
 
 
@@ -193,8 +192,9 @@ class StreamGuard:
             return f"pose jumped {miss:.2f} m from the predicted position in {dt:.3f} s"
         rate = rotation_angle(p0[:3, :3].T @ p1[:3, :3]) / dt0
         turn = rotation_angle(p1[:3, :3].T @ pose[:3, :3])
-        if abs(turn - rate * dt) > s.jump_angle:
-            return f"pose turned {math.degrees(turn):.0f} deg in {dt:.3f} s"
+        if turn - rate * dt > s.jump_angle:  # more than the turn rate allows (turning less is no jump:
+            # a rate from two poses a sweep apart carries the platform's vibration, large over a gap)
+            return f"pose turned {math.degrees(turn):.0f} deg in {dt:.3f} s ({math.degrees(rate * dt):.0f} expected)"
         return ""
 
     def accept(self, time: float, pose: np.ndarray) -> None:

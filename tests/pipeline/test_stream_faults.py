@@ -1,5 +1,6 @@
 """The stream-fault contract of the Pipeline (docs/stream_faults.md): one test per row."""
 
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -119,18 +120,38 @@ def test_a_pose_jump_resets_the_memories(stream):
 
 
 def test_fast_smooth_motion_is_no_jump():
-    g = StreamGuard()
-    for k in range(20):  # 20 m/s and 1 rad/s, braking at 5 m/s^2
-        t = 0.1 * k
+    def at(t, extra_turn=0.0, sideways=0.0):  # 20 m/s and 1 rad/s, braking at 5 m/s^2
         pose = np.eye(4)
-        a = 1.0 * t
+        a = 1.0 * t + extra_turn
         pose[:2, :2] = [[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]
-        pose[0, 3] = 20 * t - 2.5 * t * t
-        assert g.jump(t, pose) == ""
-        g.accept(t, pose)
-    pose = pose.copy()
-    pose[1, 3] += 1.5
-    assert "jumped" in g.jump(2.0, pose)
+        pose[0, 3], pose[1, 3] = 20 * t - 2.5 * t * t, sideways
+        return pose
+
+    g = StreamGuard()
+    for k in range(20):
+        assert g.jump(0.1 * k, at(0.1 * k)) == ""
+        g.accept(0.1 * k, at(0.1 * k))
+    assert g.jump(2.0, at(2.0)) == ""
+    assert "jumped" in g.jump(2.0, at(2.0, sideways=1.5))  # where the motion puts it, but 1.5 m aside
+    assert "turned" in g.jump(2.0, at(2.0, extra_turn=math.radians(40)))
+
+
+def test_vibration_over_a_gap_is_no_turn():
+    """The turn rate from two poses a sweep apart carries the platform's vibration (0.8 deg at 6 Hz,
+    as the scenarios'); over a 2 s gap in the sweeps that rate is no prediction to hold a pose to."""
+    g = StreamGuard()
+
+    def pose(t):
+        a = math.radians(0.8) * math.sin(2 * math.pi * 6.1 * t)
+        p = np.eye(4)
+        p[:3, :3] = [[math.cos(a), 0, math.sin(a)], [0, 1, 0], [-math.sin(a), 0, math.cos(a)]]
+        p[0, 3] = t
+        return p
+
+    for k in range(40):  # 40 Hz sweeps
+        assert g.jump(0.025 * k, pose(0.025 * k)) == ""
+        g.accept(0.025 * k, pose(0.025 * k))
+    assert g.jump(2.975, pose(2.975)) == ""  # was "pose turned 1 deg in 2.000 s": a false reset
 
 
 @pytest.mark.parametrize("kind", ["empty", "nan", "few"])
