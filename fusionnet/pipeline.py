@@ -41,7 +41,7 @@ from fusionnet.densify.contract import noise_variance
 from fusionnet.fsd.fusion_model import SHIPPED, FusionModel
 from fusionnet.fsd.online import OnlineFreeSpace
 from fusionnet.fsd.step import OnlineStep
-from fusionnet.fsd.stream import FrameStatus, StreamSettings, finite_returns
+from fusionnet.fsd.stream import FrameStatus, StreamSettings, finite_returns, without_origin
 from fusionnet.geometry.camera import CameraModel
 from fusionnet.geometry.extrinsics import Extrinsics
 from fusionnet.geometry.lidar import VLP16, LidarModel
@@ -321,6 +321,9 @@ class Pipeline:
             )
         if (frame.h_l, frame.h_c) != (self.h_l, self.h_c):  # the rig's heights are the pipeline's
             frame = replace(frame, h_l=self.h_l, h_c=self.h_c)
+        kept = without_origin(frame.points)  # a driver's "no return" is no point for the depth either
+        if kept.shape[0] != frame.points.shape[0]:
+            frame = replace(frame, points=kept)
         t0 = clock.perf_counter()
         sparse = frame.sparse.to(self.device)
         grey = frame.grey.to(self.device)
@@ -365,16 +368,14 @@ def _no_depth(frame: Frame, grey: torch.Tensor, sparse: torch.Tensor) -> tuple[t
 
 
 def _points(points) -> torch.Tensor:
-    """A sweep's points as float (N, 3), None as no points; returns at the origin (a driver's
-    "no return") dropped; a wrong shape or type is a ValueError."""
+    """A sweep's points as float (N, 3), None as no points; a wrong shape or type is a ValueError
+    (returns at the origin are dropped where the frame or the sweep is used: ``without_origin``)."""
     if points is None:
         return torch.zeros(0, 3)
     pts = torch.as_tensor(points)
     if pts.ndim != 2 or pts.shape[-1] != 3 or not pts.is_floating_point():
         raise ValueError(f"points must be a float (N, 3) array, got {tuple(pts.shape)} {pts.dtype}")
-    pts = pts.float()
-    zero = (pts == 0).all(1)
-    return pts[~zero] if bool(zero.any()) else pts
+    return pts.float()
 
 
 @functools.lru_cache(maxsize=1)

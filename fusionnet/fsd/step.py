@@ -20,7 +20,7 @@ import torch
 from fusionnet.data.sweeps import Sweep, sweeps_for_frame
 from fusionnet.fsd.fusion_model import FusionModel, depth_logit
 from fusionnet.fsd.online import OnlineFreeSpace, OnlineSources
-from fusionnet.fsd.stream import FrameStatus, StreamGuard, StreamSettings, finite_returns, image_fault
+from fusionnet.fsd.stream import FrameStatus, StreamGuard, StreamSettings, finite_returns, image_fault, without_origin
 from fusionnet.threads import one_thread
 
 
@@ -89,10 +89,6 @@ class OnlineStep:
         self.guard.restart()
         self._reset = why if not self._reset else f"{self._reset}; {why}"
 
-    def _newest(self) -> float:
-        items = self.online.memory._items
-        return items[-1][0] if items else -math.inf
-
     def _take(self, sweep: Sweep, check_jump: bool = True) -> str:
         """Add a sweep to the memory under the rules (module :mod:`~fusionnet.fsd.stream`); ``""``
         when it entered, else why not."""
@@ -108,14 +104,15 @@ class OnlineStep:
             return f"at {t:.3f} s: late beyond the memory's window"
         if t < self._since:
             return f"at {t:.3f} s: from before the memory reset"
-        if t <= self._newest():
-            ok = self.online.memory.add_late(sweep.points, sweep.pose, t)
+        points = without_origin(sweep.points)
+        if t <= self.online.memory.newest:
+            ok = self.online.memory.add_late(points, sweep.pose, t)
             return "" if ok else f"at {t:.3f} s: repeats a sweep's time"
         if check_jump:
             jump = self.guard.jump(t, np.asarray(sweep.pose, dtype=np.float64))
             if jump:
                 self.clear(jump, t)
-        self.online.memory.add(sweep.points, sweep.pose, t)
+        self.online.memory.add(points, sweep.pose, t)
         self.guard.accept(t, sweep.pose)
         return ""
 

@@ -135,6 +135,13 @@ class FrameStatus:
                 "reset": self.reset, "sweeps": self.sweeps, "dropped": list(self.dropped)}  # fmt: skip
 
 
+def without_origin(points: torch.Tensor) -> torch.Tensor:
+    """A sweep without its returns at exactly (0, 0, 0) (some drivers' "no return"; as a point it
+    stands ``h_l`` above the floor at the robot: an obstacle in its own cell)."""
+    zero = (points == 0).all(-1)
+    return points[~zero] if bool(zero.any()) else points
+
+
 def finite_returns(points: torch.Tensor) -> int:
     """The sweep's returns with finite coordinates."""
     return int(torch.isfinite(points).all(1).sum()) if points.numel() else 0

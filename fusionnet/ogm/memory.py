@@ -198,19 +198,27 @@ class PosedGrids:
         self._items.append((float(time), pose, grids))
         self._items = [it for it in self._items if it[0] >= time - self.window - 1e-9]
 
+    @property
+    def newest(self) -> float:
+        """The time of the newest item (``-inf`` when empty)."""
+        return self._items[-1][0] if self._items else -math.inf
+
+    def fits(self, time: float) -> bool:
+        """An item at ``time`` would be kept: inside the newest item's window, at no kept item's time."""
+        return time >= self.newest - self.window - 1e-9 and all(abs(it[0] - time) > 1e-9 for it in self._items)
+
     def insert(self, time: float, pose: np.ndarray, *grids: torch.Tensor) -> bool:
         """Keep a late item (older than the newest) at its place in time; False (not kept) when it
-        is outside the window of the newest item or another item has its time."""
+        does not :meth:`fits`."""
         pose = np.asarray(pose, dtype=np.float64)
         if pose.shape != (4, 4) or not np.isfinite(pose).all():
             raise ValueError(f"pose must be a finite 4x4 matrix, got shape {pose.shape}")
-        times = [it[0] for it in self._items]
-        if not times or time >= times[-1]:
-            self.push(time, pose, *grids)
-            return True
-        if time < times[-1] - self.window - 1e-9 or any(abs(t - time) <= 1e-9 for t in times):
+        if not self.fits(time):
             return False
-        self._items.insert(bisect.bisect_right(times, time), (float(time), pose, grids))
+        if time >= self.newest:
+            self.push(time, pose, *grids)
+        else:
+            self._items.insert(bisect.bisect_right([it[0] for it in self._items], time), (float(time), pose, grids))
         return True
 
     def clear(self) -> None:
@@ -285,8 +293,7 @@ class LidarMemory(PosedGrids):
     def add_late(self, points: torch.Tensor, pose: np.ndarray, time: float) -> bool:
         """Add a sweep that arrived after newer ones, at its own time; False (not kept) outside the
         window or at the time of a sweep already kept."""
-        times = [it[0] for it in self._items]
-        if times and (time < times[-1] - self.window - 1e-9 or any(abs(t - time) <= 1e-9 for t in times)):
+        if not self.fits(time):  # before the sweep's work
             return False
         return self.insert(time, pose, sweep_log_odds(points, self.h_l, self.spec, **self.sweep_args))
 

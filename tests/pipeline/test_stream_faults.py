@@ -197,12 +197,16 @@ def test_a_dropped_sweep_widens_the_age_instead_of_leaving_a_hole(stream):
 
 
 def test_returns_at_the_origin_are_no_returns(stream):
-    a, b = pipeline(stream, 2), pipeline(stream, 2)
-    _, f, _ = stream[2]
-    clean = a(f.rgb, f.points, time=f.lidar_time, pose=f.pose)
-    padded = torch.cat((f.points, torch.zeros(500, 3)))
-    dirty = b(f.rgb, padded, time=f.lidar_time, pose=f.pose)
-    assert torch.equal(clean.p_free, dirty.p_free)
+    a, b, c = pipeline(stream, 2), pipeline(stream, 2), pipeline(stream, 2)
+    _, f, history = stream[2]
+    zeros = torch.zeros(500, 3)
+    clean = a.run(f, history)
+    called = b(f.rgb, torch.cat((f.points, zeros)), time=f.lidar_time, pose=f.pose, sweeps=history)
+    padded = [replace(w, points=torch.cat((w.points, zeros))) for w in history]
+    ran = c.run(replace(f, points=torch.cat((zeros, f.points))), padded)  # a sequence's frame and its sweeps
+    for out in (called, ran):
+        assert torch.equal(clean.p_free, out.p_free) and torch.equal(clean.sparse, out.sparse)
+        assert torch.equal(clean.grid.log_odds, out.grid.log_odds)
 
 
 def test_status_summary_reads_as_one_line():
