@@ -22,6 +22,7 @@ import torch
 
 from fusionnet.data.frame import Frame
 from fusionnet.data.sweeps import Sweep
+from fusionnet.metrics.masks import scores_from_counts
 
 FAULTS = ("clock_reset", "repeat", "drop_sweeps", "late_sweep", "nan_pose", "jump", "blind", "no_sweep", "black",
           "saturated")  # fmt: skip
@@ -103,21 +104,20 @@ def rss_mb() -> float:
         return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def counts(free: torch.Tensor, gt: torch.Tensor) -> np.ndarray:
-    """``[tp, fp, fn, tn]`` of a free mask against the ground truth's."""
-    f, g = free.cpu().bool(), gt.cpu().bool()
-    return np.array([int((f & g).sum()), int((f & ~g).sum()), int((~f & g).sum()), int((~f & ~g).sum())])
+def counts(free: torch.Tensor, frame: Frame) -> np.ndarray:
+    """``[tp, fp, tn, fn, hazard pixels, of them called free]`` of a free mask against the frame's
+    ground truth (hazard pixels: ``gt_instance > 0``, as the evaluation's ``false_free``)."""
+    f, g = free.cpu().bool(), frame.gt_free.cpu().bool()
+    tp, fp, fn = int((f & g).sum()), int((f & ~g).sum()), int((~f & g).sum())
+    hazard = frame.gt_instance.cpu() > 0 if frame.gt_instance is not None else torch.zeros_like(g)
+    return np.array([tp, fp, f.numel() - tp - fp - fn, fn, int(hazard.sum()), int((f & hazard).sum())])
 
 
 def scores(c: np.ndarray) -> dict[str, float]:
-    """Accuracy, F1 and the false-free rate (hazard pixels called free) of pooled counts."""
-    tp, fp, fn, tn = (float(x) for x in c)
-    total = tp + fp + fn + tn
-    return {
-        "accuracy": (tp + tn) / total if total else math.nan,
-        "f1": 2 * tp / (2 * tp + fp + fn) if tp + fp + fn else math.nan,
-        "false_free": fp / (fp + tn) if fp + tn else math.nan,
-    }
+    """Accuracy, F1 (:func:`~fusionnet.metrics.masks.scores_from_counts`) and ``false_free``, the
+    share of hazard pixels called free, of pooled :func:`counts`."""
+    s = scores_from_counts(*(int(v) for v in c[:4]))
+    return {"accuracy": s["accuracy"], "f1": s["f1"], "false_free": c[5] / c[4] if c[4] else math.nan}
 
 
 def clean_run(make_pipeline: Callable, scenes: list[Scene]) -> dict[tuple[int, int], torch.Tensor]:
@@ -146,7 +146,7 @@ def soak(
     rows: list[dict] = []
     ms: list[float] = []
     faults = resets = 0
-    c_soak, c_clean = np.zeros(4, np.int64), np.zeros(4, np.int64)
+    c_soak, c_clean = np.zeros(6, np.int64), np.zeros(6, np.int64)
     identical, diverged = 0, False
     start = rss_mb()
     for k, item in enumerate(faulty_stream(scenes, frames, seed, p_fault)):
@@ -160,10 +160,9 @@ def soak(
         diverged = diverged or bool(item.fault) or k >= len(reference)
         if not diverged:
             identical += bool(torch.equal(out.free, reference[item.source]))
-        gt = item.frame.gt_free
-        if not item.fault and gt is not None and out.status.ok:
-            c_soak += counts(out.free, gt)
-            c_clean += counts(reference[item.source], gt)
+        if not item.fault and item.frame.gt_free is not None and out.status.ok:
+            c_soak += counts(out.free, item.frame)
+            c_clean += counts(reference[item.source], item.frame)
         if (k + 1) % block == 0 or k + 1 == frames:
             lat = ms[-block:] if (k + 1) % block == 0 else ms[len(rows) * block :]
             row = {"frames": k + 1, "rss_mb": rss_mb(), "median_ms": statistics.median(lat),
@@ -172,6 +171,6 @@ def soak(
             rows.append(row)
             if report is not None:
                 report(row)
-            c_soak, c_clean = np.zeros(4, np.int64), np.zeros(4, np.int64)
+            c_soak, c_clean = np.zeros(6, np.int64), np.zeros(6, np.int64)
     return {"rows": rows, "rss_start_mb": start, "identical_before_first_fault": identical, "frames": frames,
             "seed": seed, "p_fault": p_fault}  # fmt: skip

@@ -54,3 +54,26 @@ def test_200_frames_of_a_faulty_stream(scenes):
     for r in result["rows"]:
         assert r["faults"] > 0 and r["resets"] > 0
         assert 0.8 < r["soak"]["accuracy"] <= 1 and 0.8 < r["clean"]["accuracy"] <= 1
+
+
+def test_soak_scores_are_the_evaluations():
+    """Accuracy and F1 as scikit-learn's; false free the share of hazard pixels called free (the
+    evaluation's safety figure), not of all not-free pixels."""
+    from types import SimpleNamespace
+
+    import numpy as np
+    import torch
+    from sklearn.metrics import accuracy_score, f1_score
+
+    from fusionnet.eval.soak import counts, scores
+
+    g = torch.Generator().manual_seed(0)
+    free, gt = torch.rand(20, 30, generator=g) > 0.4, torch.rand(20, 30, generator=g) > 0.5
+    inst = torch.zeros(20, 30, dtype=torch.long)
+    inst[:5, :6] = 1  # a hazard: 30 pixels, 4 x 6 of them called free below
+    free[:4, :6], free[4, :6] = True, False
+    s = scores(counts(free, SimpleNamespace(gt_free=gt, gt_instance=inst)))
+    assert s["accuracy"] == pytest.approx(accuracy_score(gt.flatten(), free.flatten()))
+    assert s["f1"] == pytest.approx(f1_score(gt.flatten(), free.flatten()))
+    assert s["false_free"] == pytest.approx(24 / 30)
+    assert np.isnan(scores(counts(free, SimpleNamespace(gt_free=gt, gt_instance=None)))["false_free"])
