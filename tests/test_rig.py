@@ -72,6 +72,13 @@ def test_from_calib_height_given_fitted_or_refused(tmp_path):
     raw = rig.extrinsics.apply(torch.as_tensor(pts))
     lev = rig.level_extrinsics.apply(rig.levelled(pts).double())
     assert torch.allclose(raw.float(), lev.float(), atol=1e-4)
+    pose = np.eye(4)
+    pose[:3, 3] = (3.0, -1.0, 0.2)
+    pose[:2, :2] = [[0.8, -0.6], [0.6, 0.8]]  # world from sensor: the same world points either way
+    world_raw = pts @ pose[:3, :3].T + pose[:3, 3]
+    lp = rig.levelled_pose(pose)
+    world_lev = rig.levelled(pts).double().numpy() @ lp[:3, :3].T + lp[:3, 3]
+    assert np.allclose(world_raw, world_lev, atol=1e-4)
     assert rig.pipeline().h_l == rig.h_l
     with pytest.raises(ValueError, match="h_l must be a positive"):
         Rig(rig.camera, rig.extrinsics, h_l=-1.0)
