@@ -30,18 +30,29 @@ def mode() -> str:
     return m
 
 
+class _Lines:
+    """Prints ``<desc>: k/n units, rate, time left`` at most every :data:`INTERVAL` s and at the last."""
+
+    def __init__(self, desc: str, unit: str):
+        self.desc, self.unit = desc, unit
+        self.t0 = self.last = time.perf_counter()
+
+    def __call__(self, k: int, total: int | None) -> None:
+        now = time.perf_counter()
+        if now - self.last < INTERVAL and k != total:
+            return
+        rate = k / max(now - self.t0, 1e-9)
+        left = f", about {(total - k) / rate:.0f} s left" if total else ""
+        of = f"/{total}" if total else ""
+        print(f"{self.desc}: {k}{of} {self.unit}s, {rate:.2f} {self.unit}s/s{left}", file=sys.stderr, flush=True)
+        self.last = now
+
+
 def _lines(items: Iterable[T], desc: str, total: int | None, unit: str) -> Iterator[T]:
-    t0 = last = time.perf_counter()
-    k = 0
+    say = _Lines(desc, unit)
     for k, item in enumerate(items, 1):
         yield item
-        now = time.perf_counter()
-        if now - last >= INTERVAL or k == total:
-            rate = k / max(now - t0, 1e-9)
-            left = f", about {(total - k) / rate:.0f} s left" if total else ""
-            of = f"/{total}" if total else ""
-            print(f"{desc}: {k}{of} {unit}s, {rate:.2f} {unit}s/s{left}", file=sys.stderr, flush=True)
-            last = now
+        say(k, total)
 
 
 def track(
@@ -67,22 +78,13 @@ def lightning_callbacks(desc: str) -> list:
 
     class Lines(L.Callback):
         def __init__(self):
-            self.t0 = self.last = time.perf_counter()
-
-        def _say(self, k: int, total, unit: str) -> None:
-            now = time.perf_counter()
-            if now - self.last < INTERVAL and k != total:
-                return
-            rate = k / max(now - self.t0, 1e-9)
-            left = f", about {(total - k) / rate:.0f} s left" if total else ""
-            print(f"{desc}: {k}/{total} {unit}s, {rate:.2f} {unit}s/s{left}", file=sys.stderr, flush=True)
-            self.last = now
+            self.epochs, self.frames = _Lines(desc, "epoch"), _Lines(desc, "frame")
 
         def on_train_epoch_end(self, trainer, pl_module):
-            self._say(trainer.current_epoch + 1, trainer.max_epochs, "epoch")
+            self.epochs(trainer.current_epoch + 1, trainer.max_epochs)
 
         def on_predict_batch_end(self, trainer, pl_module, outputs, batch, batch_idx, dataloader_idx=0):
             total = trainer.num_predict_batches[dataloader_idx] if trainer.num_predict_batches else None
-            self._say(batch_idx + 1, total, "frame")
+            self.frames(batch_idx + 1, total)
 
     return [Lines()]

@@ -25,3 +25,29 @@ def test_quiet_off_a_terminal_and_when_off(monkeypatch, capsys):
     monkeypatch.setenv("FUSIONNET_PROGRESS", "loud")
     with pytest.raises(ValueError, match="FUSIONNET_PROGRESS must be one of auto, lines, bar, off"):
         track([], "x")
+
+
+def test_lightning_lines_count_epochs(monkeypatch, capsys):
+    import lightning as L
+    import torch
+
+    monkeypatch.setenv("FUSIONNET_PROGRESS", "lines")
+    monkeypatch.setattr(progress, "INTERVAL", 0.0)
+
+    class Tiny(L.LightningModule):
+        def __init__(self):
+            super().__init__()
+            self.w = torch.nn.Parameter(torch.zeros(1))
+
+        def training_step(self, batch, i):
+            return (self.w - batch[0]).pow(2).mean()
+
+        def configure_optimizers(self):
+            return torch.optim.SGD(self.parameters(), lr=0.1)
+
+    data = torch.utils.data.DataLoader(torch.utils.data.TensorDataset(torch.ones(4, 1)), batch_size=2)
+    trainer = L.Trainer(max_epochs=2, logger=False, enable_checkpointing=False, enable_progress_bar=False,
+                        enable_model_summary=False, callbacks=lightning_callbacks("train head"))  # fmt: skip
+    trainer.fit(Tiny(), data)
+    err = capsys.readouterr().err
+    assert "train head: 1/2 epochs, " in err and "train head: 2/2 epochs, " in err
