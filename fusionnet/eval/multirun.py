@@ -11,8 +11,11 @@ scenario's when a job scored one) in one region, and the depth rows.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from fusionnet.eval.tables import fmt
 
 SCORES = ("accuracy", "precision", "tpr", "f1", "hazard_recall", "false_free")
 DEPTH = ("mae", "rmse", "cov1", "cov2", "ms")
@@ -141,11 +144,9 @@ HEADERS = {"hazard_recall": "hazard recall", "false_free": "false free", "d_f1":
 def cell(v, signed: bool = False) -> str:
     """A table cell: floats with 3 decimals (a sign for a difference), ``-`` where the value is
     undefined (NaN, or the row has none)."""
-    if v is None or (isinstance(v, float) and v != v):
+    if v is None or (isinstance(v, float) and math.isnan(v)):
         return "-"
-    if isinstance(v, float):
-        return f"{v:+.3f}" if signed else f"{v:.3f}"
-    return str(v)
+    return f"{v:+.3f}" if signed and isinstance(v, float) else fmt(v)
 
 
 def markdown(rows: list[dict], columns: tuple[str, ...]) -> str:
