@@ -20,6 +20,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import torch
 
+from fusionnet.config import check_number
 from fusionnet.data.frame import Frame
 from fusionnet.data.sweeps import Sweep
 from fusionnet.metrics.masks import scores_from_counts
@@ -141,6 +142,9 @@ def soak(
     ms, faults, resets, the fused scores of the fault-free frames with ground truth and those of the
     same frames in the clean run), passed to ``report`` as it is made. Returns the rows, the
     frames whose mask equals the clean run's (exactly) up to the first fault, and the totals."""
+    check_number("frames", frames, low=1, integer=True)
+    check_number("block", block, low=1, integer=True)
+    check_number("p_fault", p_fault, 0, 1)
     reference = clean_run(make_pipeline, scenes)
     pipe = make_pipeline()
     rows: list[dict] = []

@@ -77,3 +77,9 @@ def test_soak_scores_are_the_evaluations():
     assert s["f1"] == pytest.approx(f1_score(gt.flatten(), free.flatten()))
     assert s["false_free"] == pytest.approx(24 / 30)
     assert np.isnan(scores(counts(free, SimpleNamespace(gt_free=gt, gt_instance=None)))["false_free"])
+
+
+def test_soak_settings_are_checked(scenes):
+    for kw, msg in (({"frames": 0}, "frames must be"), ({"block": 0}, "block must be"), ({"p_fault": 1.5}, "p_fault")):
+        with pytest.raises(ValueError, match=msg):
+            soak(lambda: None, scenes, **kw)
