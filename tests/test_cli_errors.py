@@ -142,9 +142,17 @@ def test_ctrl_c_at_any_moment_is_one_line_and_exit_130(tmp_path, cmd, after):
     def default_sigint():  # a shell's background job inherits SIGINT ignored; a terminal's does not
         signal.signal(signal.SIGINT, signal.SIG_DFL)
 
+    def cpu_seconds(pid: int) -> float:
+        fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
     p = subprocess.Popen([os.path.join(BIN, args[0]), *args[1:]], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True, preexec_fn=default_sigint)  # fmt: skip
-    time.sleep(after)
+    start = time.time()
+    # at `after` s, and past the interpreter's own start (0.3 s of its CPU): before Python has set its
+    # handler no program can catch SIGINT, and on a loaded machine that start can take over a second
+    while time.time() - start < after or (p.poll() is None and cpu_seconds(p.pid) < 0.3):
+        time.sleep(0.05)
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=120)
     tail = [ln for ln in err.splitlines() if ln.strip() and not ln.startswith("INFO:")]
