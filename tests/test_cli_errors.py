@@ -203,3 +203,21 @@ def test_ctrl_c_inside_lightning_stays_a_keyboard_interrupt():
         signal.signal(signal.SIGINT, signal.default_int_handler)
     with pytest.raises(SystemExit):
         interruptible(L.Trainer(logger=False), lambda: (_ for _ in ()).throw(SystemExit(3)))
+
+
+def test_an_error_after_ctrl_c_is_reported_as_the_interrupt(monkeypatch, capsys):
+    """Ctrl-C inside an import can leave a module half set up and surface as another error
+    (seen: a RecursionError in numpy's ``__getattr__``); before Ctrl-C the error is the program's."""
+    from fusionnet.cli import entry
+    from fusionnet.cli.errors import run_reporting_user_errors
+
+    def broken():
+        raise RecursionError("maximum recursion depth exceeded")
+
+    monkeypatch.setattr(entry, "_running", ["fusionnet-eval"])
+    with pytest.raises(RecursionError):
+        run_reporting_user_errors("fusionnet-eval", broken)
+    monkeypatch.setattr(entry, "_running", ["fusionnet-eval", "interrupted"])
+    with pytest.raises(SystemExit) as stop:
+        run_reporting_user_errors("fusionnet-eval", broken)
+    assert stop.value.code == 130 and capsys.readouterr().err == "fusionnet-eval: interrupted\n"

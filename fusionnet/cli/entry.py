@@ -6,6 +6,8 @@ Ctrl-C the same way once they run (:func:`fusionnet.cli.errors.run_reporting_use
 from __future__ import annotations
 
 import importlib
+import os
+import signal
 import sys
 
 COMMANDS = {
@@ -16,15 +18,59 @@ COMMANDS = {
 }  # fmt: skip
 
 
+_running: list[str] = []  # the command launched in this process
+
+
+def _stop_at_once(signum, frame) -> None:
+    """SIGINT before a command's own work begins (imports, Hydra composing the config): nothing to
+    tidy yet, and a ``KeyboardInterrupt`` raised inside OmegaConf can surface as an unrelated error
+    from a ``finally`` block, so exit here."""
+    print(f"{_running[0] if _running else 'fusionnet'}: interrupted", file=sys.stderr)
+    sys.stderr.flush()
+    os._exit(130)
+
+
+def _raise_interrupt(signum, frame) -> None:
+    _running.append("interrupted")
+    raise KeyboardInterrupt
+
+
+def interrupted() -> bool:
+    """Whether Ctrl-C reached this command since its work began. An error raised after that is its
+    consequence (a ``KeyboardInterrupt`` inside an import can leave a module half set up and surface
+    as a ``RecursionError``), so the command reports it as an interrupt."""
+    return "interrupted" in _running[1:]
+
+
+def work_begins() -> None:
+    """From here Ctrl-C raises ``KeyboardInterrupt``, so the command can tidy up
+    (:func:`fusionnet.cli.errors.run_reporting_user_errors` calls this)."""
+    try:
+        if signal.getsignal(signal.SIGINT) is _stop_at_once:
+            signal.signal(signal.SIGINT, _raise_interrupt)
+    except ValueError:  # not the main thread: nothing was installed there
+        pass
+
+
 def launch(prog: str) -> None:
     """Run ``prog``'s ``main()`` (module :data:`COMMANDS`); Ctrl-C is one line, exit 130."""
+    _running[:] = [prog]
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # SIG_IGN (nohup, `&`) stays
+        signal.signal(signal.SIGINT, _stop_at_once)
     try:
         main = importlib.import_module(f"fusionnet.cli.{COMMANDS[prog]}").main
         code = main()
-    except KeyboardInterrupt:
+    except SystemExit:
+        raise
+    except BaseException as e:
+        if not (isinstance(e, KeyboardInterrupt) or interrupted()):
+            raise
         print(f"{prog}: interrupted", file=sys.stderr)
         sys.stderr.flush()
         raise SystemExit(130) from None
+    if interrupted():  # a library swallowed the KeyboardInterrupt: the shell still learns of Ctrl-C
+        print(f"{prog}: interrupted", file=sys.stderr)
+        raise SystemExit(130)
     raise SystemExit(code if isinstance(code, int) else 0)
 
 

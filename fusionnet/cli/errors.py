@@ -52,28 +52,29 @@ def run_reporting_user_errors(prog: str, fn: Callable, *args, cleanup: Callable 
     """``fn(*args, **kwargs)``; a user error prints ``<prog>: error: <message>`` and exits with
     status 2, a machine fault (:data:`MACHINE_FAULTS`) ``<prog>: error: <path>: <reason>`` with
     status 1, Ctrl-C ``<prog>: interrupted`` with status 130."""
+    from fusionnet.cli.entry import interrupted, work_begins
+
     full = os.environ.get("HYDRA_FULL_ERROR") == "1"
+    work_begins()
     try:
         return fn(*args, **kwargs)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, Exception) as e:
         if full:
             raise
-        _tidy(cleanup)
-        print(f"{prog}: interrupted", file=sys.stderr)
-        sys.exit(130)
-    except USER_ERRORS as e:
-        if full:
-            raise
-        _tidy(cleanup)
-        print(f"{prog}: error: {' '.join(user_message(e).split())}", file=sys.stderr)
-        sys.exit(2)
-    except OSError as e:
-        if full or e.errno not in MACHINE_FAULTS:
-            raise
-        _tidy(cleanup)
-        where = e.filename or "(unknown path)"
-        print(f"{prog}: error: {where}: {e.strerror or os.strerror(e.errno)}", file=sys.stderr)
-        sys.exit(1)
+        if isinstance(e, KeyboardInterrupt) or interrupted():  # an error after Ctrl-C is its consequence
+            _tidy(cleanup)
+            print(f"{prog}: interrupted", file=sys.stderr)
+            sys.exit(130)
+        if isinstance(e, USER_ERRORS):
+            _tidy(cleanup)
+            print(f"{prog}: error: {' '.join(user_message(e).split())}", file=sys.stderr)
+            sys.exit(2)
+        if isinstance(e, OSError) and e.errno in MACHINE_FAULTS:
+            _tidy(cleanup)
+            where = e.filename or "(unknown path)"
+            print(f"{prog}: error: {where}: {e.strerror or os.strerror(e.errno)}", file=sys.stderr)
+            sys.exit(1)
+        raise
 
 
 def user_message(e: BaseException) -> str:
