@@ -221,3 +221,21 @@ def test_an_error_after_ctrl_c_is_reported_as_the_interrupt(monkeypatch, capsys)
     with pytest.raises(SystemExit) as stop:
         run_reporting_user_errors("fusionnet-eval", broken)
     assert stop.value.code == 130 and capsys.readouterr().err == "fusionnet-eval: interrupted\n"
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["name=a", "out=/tmp/x.yaml"], "give exactly one of name=<config name> or out=<yaml path>"),
+        (["name=a b"], "name must be letters, digits, _ or -, got 'a b'"),
+        (["out=/tmp/x.yaml", "objective=ml3"], "objective must be one of ml2, holdout"),
+        (["out=/tmp/x.yaml", "+grid.nonsense=[1,2]"], "grid.nonsense is not a setting of densifier=gp_robust"),
+        (["out=/tmp/x.yaml", "--grid"], None),
+    ],
+)
+def test_fit_settings_are_refused_in_one_line_before_any_frame_is_read(tmp_path, args, message):
+    res = _run("fusionnet-fit", *args, f"hydra.run.dir={tmp_path}/run")
+    assert res.returncode == 2, res.stderr[-2000:]
+    if message is not None:
+        lines = res.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith(f"fusionnet-fit: error: {message}"), res.stderr[-2000:]

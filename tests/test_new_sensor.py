@@ -1,5 +1,5 @@
 """A new sensor in three commands, as the README walks through them: import a recording, fit a GP for
-it (``fusionnet-fit --name``), evaluate with ``data.sensor_gp=<name>``: no search path, no file
+it (``fusionnet-fit name=``), evaluate with ``data.sensor_gp=<name>``: no search path, no file
 edited by hand."""
 
 import os
@@ -12,8 +12,9 @@ from omegaconf import OmegaConf
 from fusionnet.config import shared_data_dir
 
 BIN = os.path.dirname(sys.executable)
-ONE_SETTING = ["mean.prior.s=300", "kernel.k_p_rows=100", "kernel.k_p=16", "kernel.k_i=0.01", "kernel.outputscale=0.25",
-               "likelihood.noise_std=0.3"]  # fmt: skip
+ONE_SETTING = ["grid.mean.prior.s=[300]", "grid.kernel.k_p_rows=[100]", "grid.kernel.k_p=[16]",
+               "grid.kernel.k_i=[0.01]", "grid.kernel.outputscale=[0.25]",
+               "grid.likelihood.noise_std=[0.3]"]  # fmt: skip
 
 
 def _run(*cmd, env):
@@ -29,9 +30,8 @@ def test_import_fit_evaluate(tmp_path):
     env = {**os.environ, "FUSIONNET_HOME": str(tmp_path / "home")}
     seq = tmp_path / "seq"
     _run("fusionnet-import", "vlp16_sample", str(src), str(seq), env=env)
-    grid = [g for s in ONE_SETTING for g in ("--grid", s)]
-    out = _run("fusionnet-fit", "--data", "sequence", "--set", f"data.path={seq}", "--name", "gp_walk", *grid,
-               "--threads", "1", env=env)  # fmt: skip
+    out = _run("fusionnet-fit", "data=sequence", f"data.path={seq}", "name=gp_walk", *ONE_SETTING, "threads=1",
+               f"hydra.run.dir={tmp_path / 'fit'}", env=env)  # fmt: skip
     written = OmegaConf.load(tmp_path / "home" / "configs" / "densifier" / "gp_walk.yaml")
     assert "gp_walk" in out and written.likelihood.noise_std == 0.3 and written.mean.prior.s == 300
     assert written.calibration.scale > 0 and written.calibration.spread >= 0  # the fitted parts, nested

@@ -11,7 +11,7 @@ bands: 16                        # elevation_bands: how many equal-count bands
 block: 32                        # blocks: tile size in pixels (1 in keep_every tiles is the input)
 keep_every: 2
 ring_offset: 0                   # the input rings are ring % keep_every == ring_offset (another phase: 1..keep_every-1)
-sensor_gp: gp_robust   # evaluated beside `densifiers`; fit one for your sensor: fusionnet-fit --data sequence ...
+sensor_gp: gp_robust   # evaluated beside `densifiers`; fit one for your sensor: fusionnet-fit data=sequence ...
 source:   # fusionnet.data.sources.SequenceSource
   _target_: fusionnet.data.sources.SequenceSource
   _convert_: all

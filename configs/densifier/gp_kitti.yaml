@@ -1,4 +1,4 @@
-# Fitted by: fusionnet-fit --data kitti_object --base gp_robust --objective holdout --grid likelihood.irls_iters=1,2,4 --out configs/densifier/gp_kitti.yaml
+# Fitted by: fusionnet-fit data=kitti_object base=gp_robust objective=holdout '+grid.likelihood.irls_iters=[1,2,4]' out=configs/densifier/gp_kitti.yaml
 # Grid of 384 settings scored on the scale-matched hold-out inside the input rings (1 in 4)
 # of 3 frames (pooled RMSE 2.915 m); intervals calibrated there (±1σ 0.683,
 # ±2σ 0.894: calibration.spread, calibration.scale). The scored rings were never used.

@@ -1,4 +1,4 @@
-# Fitted by: fusionnet-fit --data nuscenes --base gp_robust --objective holdout --grid context=8,24 --out configs/densifier/gp_nuscenes.yaml
+# Fitted by: fusionnet-fit data=nuscenes base=gp_robust objective=holdout '+grid.context=[8,24]' out=configs/densifier/gp_nuscenes.yaml
 # Grid of 256 settings scored on the scale-matched hold-out inside the input rings (1 in 2)
 # of 1 frames (pooled RMSE 6.111 m); intervals calibrated there (±1σ 0.683,
 # ±2σ 0.834: calibration.spread, calibration.scale). The scored rings were never used.

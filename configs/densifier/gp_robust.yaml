@@ -3,7 +3,7 @@
 # constant), with Student-t observation noise (returns through gaps and mixed pixels are down-weighted
 # instead of spread over their window). Values here are starting points; per-sensor values are
 # selected and the variance calibrated on a hold-out inside the input rings by
-#   fusionnet-fit --data kitti_object --base gp_robust --objective holdout --out configs/densifier/gp_kitti.yaml
+#   fusionnet-fit data=kitti_object base=gp_robust objective=holdout out=configs/densifier/gp_kitti.yaml
 defaults:
   - gp
   - override mean: fill_dct

@@ -5,7 +5,7 @@ plain functions that tests call directly.
 ``fusionnet-eval`` -> :mod:`fusionnet.cli.eval`, ``fusionnet-train`` -> :mod:`fusionnet.cli.train`,
 ``fusionnet-simulate`` -> :mod:`fusionnet.cli.simulate` (work: :mod:`~fusionnet.cli.simulate_scenes`),
 ``fusionnet-densify`` -> :mod:`fusionnet.cli.densify` (work: :mod:`~fusionnet.cli.densify_dataset`),
-``fusionnet-fit`` -> :mod:`fusionnet.cli.fit` (work: :mod:`~fusionnet.cli.fit_gp`),
+``fusionnet-fit`` -> :mod:`fusionnet.cli.fit` (work: :mod:`fusionnet.eval.holdout.fit`),
 ``fusionnet-import`` -> :mod:`fusionnet.cli.importer`, ``fusionnet-calib`` -> :mod:`fusionnet.cli.calib`,
 ``fusionnet-run`` -> :mod:`fusionnet.cli.run`, ``fusionnet-view`` -> :mod:`fusionnet.cli.view`,
 ``fusionnet-report`` -> :mod:`fusionnet.cli.report`, ``fusionnet-project`` -> :mod:`fusionnet.cli.project`.

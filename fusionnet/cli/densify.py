@@ -9,37 +9,16 @@ a temporary name and renamed into place, so an interrupted run never leaves a pa
 
 from __future__ import annotations
 
-import sys
-
-import hydra
-from omegaconf import DictConfig
-
-from fusionnet.cli.errors import check_command_line, run_reporting_user_errors
-from fusionnet.config import CONFIG_DIR, register_resolvers, resolve_threads
+from fusionnet.cli.hydra_command import hydra_command
 
 
-@hydra.main(version_base="1.3", config_path=str(CONFIG_DIR), config_name="densify")
-def app(cfg: DictConfig) -> None:
-    def job():  # torch and the densifiers are imported here: --help and a bad override need neither
-        import torch
+def job(cfg, out_dir: str):
+    from fusionnet.cli.densify_dataset import densify_dataset
 
-        from fusionnet.cli.densify_dataset import densify_dataset
-        from fusionnet.threads import keep_freed_memory
-
-        torch.set_num_threads(resolve_threads(cfg.threads))
-        keep_freed_memory(cfg.get("keep_freed_memory", True))
-        return densify_dataset(cfg)
-
-    run_reporting_user_errors("fusionnet-densify", job)
+    return densify_dataset(cfg)
 
 
-def main() -> None:
-    """The console entry point: the command line's overrides checked (one line, exit 2), then the app."""
-    check_command_line("fusionnet-densify", "densify", sys.argv[1:])
-    app()
-
-
-register_resolvers()
+main = hydra_command("fusionnet-densify", "densify", job)
 
 if __name__ == "__main__":
     main()

@@ -62,6 +62,9 @@ def launch(prog: str) -> None:
         code = main()
     except SystemExit:
         raise
+    except BrokenPipeError:  # `fusionnet-x --help | head`: the reader left; no traceback about it
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        raise SystemExit(141) from None
     except BaseException as e:
         if not (isinstance(e, KeyboardInterrupt) or interrupted()):
             raise

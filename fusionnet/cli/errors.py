@@ -17,6 +17,7 @@ from hydra.errors import InstantiationException
 from omegaconf.errors import OmegaConfBaseException
 
 from fusionnet import config
+from fusionnet.cli.entry import interrupted, work_begins
 from fusionnet.config import CONFIG_DIR, group_options
 
 USER_ERRORS = (
@@ -52,8 +53,6 @@ def run_reporting_user_errors(prog: str, fn: Callable, *args, cleanup: Callable 
     """``fn(*args, **kwargs)``; a user error prints ``<prog>: error: <message>`` and exits with
     status 2, a machine fault (:data:`MACHINE_FAULTS`) ``<prog>: error: <path>: <reason>`` with
     status 1, Ctrl-C ``<prog>: interrupted`` with status 130."""
-    from fusionnet.cli.entry import interrupted, work_begins
-
     full = os.environ.get("HYDRA_FULL_ERROR") == "1"
     work_begins()
     try:

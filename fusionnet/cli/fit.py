@@ -1,60 +1,94 @@
 """``fusionnet-fit``: fit a GP densifier for a sensor on the *input* rings of its hold-out only (the
 scored rings never reach the fit), and write its config where ``data.sensor_gp=<name>`` finds it.
 
-    fusionnet-fit --data sequence --set data.path=<seq> --objective holdout --name gp_mysensor
+    fusionnet-fit data=sequence data.path=<seq> name=gp_mysensor
     fusionnet-eval data=sequence data.path=<seq> data.sensor_gp=gp_mysensor
 
-``--name`` writes ``<user configs>/densifier/<name>.yaml`` (``$FUSIONNET_HOME/configs`` or the
+``name=`` writes ``<user configs>/densifier/<name>.yaml`` (``$FUSIONNET_HOME/configs`` or the
 checkout's / current folder's ``user_configs/``; ``data.sensor_gp`` and ``densifier_config`` look
-there after ``configs/densifier/``); ``--out`` writes any path (``data.sensor_gp=<path>`` reads it).
-The objectives and protocol options: ``fusionnet.cli.fit_gp``. Exits 2 on a user error.
+there after ``configs/densifier/``); ``out=`` writes any path (``data.sensor_gp=<path>`` reads it).
+The settings: ``configs/fit.yaml``; the fit: :mod:`fusionnet.eval.holdout.fit`. Exits 2 on a user error.
 """
 
 from __future__ import annotations
 
-import argparse
+import json
 import sys
 from pathlib import Path
+
+from fusionnet.cli.hydra_command import hydra_command
+from fusionnet.config import user_config_dir
 
 PROG = "fusionnet-fit"
 
 
-def parse(argv):
-    ap = argparse.ArgumentParser(prog=PROG, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--data", default="kitti_object", help="a data config (configs/data/<name>.yaml)")
-    ap.add_argument("--base", default="gp_robust", help="the densifier config the fit starts from")
-    where = ap.add_mutually_exclusive_group(required=True)
-    where.add_argument("--name", help="write <user configs>/densifier/<name>.yaml (found by data.sensor_gp=<name>)")
-    where.add_argument("--out", type=Path, help="write this YAML path")
-    ap.add_argument("--objective", choices=("ml2", "holdout"), default="holdout")
-    ap.add_argument("--iters", type=int, default=120, help="ml2: optimiser steps")
-    ap.add_argument("--factor", type=int, default=2, help="holdout: row merge factor of the inner split")
-    ap.add_argument("--inner", choices=("auto", "scale_matched", "leave_one_out"), default="auto",
-                    help="holdout: inner split (auto: leave_one_out for such data, else scale_matched)")  # fmt: skip
-    ap.add_argument("--grid", action="append", default=[], help="key=v1,v2 (holdout objective), repeatable")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="a data override of the protocol to fit (e.g. data.path=<seq>), repeatable")  # fmt: skip
-    ap.add_argument("--threads", default="auto", help="torch threads: a number or auto")
-    return ap.parse_args(argv)
+def target(cfg) -> Path:
+    """The YAML to write: ``name`` (in the user configs) or ``out``, exactly one of them."""
+    if (cfg.name is None) == (cfg.out is None):
+        raise ValueError("give exactly one of name=<config name> or out=<yaml path>")
+    if cfg.name is not None:
+        name = str(cfg.name)
+        if not name.replace("_", "").replace("-", "").isalnum():
+            raise ValueError(f"name must be letters, digits, _ or -, got {name!r}")
+        return user_config_dir() / "densifier" / f"{name}.yaml"
+    return Path(str(cfg.out))
 
 
-def main(argv: list[str] | None = None) -> int:
-    a = parse(argv)
-    from fusionnet.cli.errors import run_reporting_user_errors
-    from fusionnet.config import user_config_dir
+def command_line(argv: list[str]) -> str:
+    """The overrides that made this fit, for the config's header."""
+    return " ".join([PROG, *(a if " " not in a else repr(a) for a in argv)])
 
-    if a.threads != "auto":
-        a.threads = int(a.threads) if a.threads.isdigit() else a.threads
-    if a.name is not None:
-        if not a.name.replace("_", "").replace("-", "").isalnum():
-            print(f"{PROG}: error: --name must be letters, digits, _ or -, got {a.name!r}", file=sys.stderr)
-            return 2
-        a.out = user_config_dir() / "densifier" / f"{a.name}.yaml"
-    from fusionnet.cli.fit_gp import fit
 
-    run_reporting_user_errors(PROG, fit, a)
-    return 0
+def job(cfg, out_dir: str) -> dict:
+    """The fit (:func:`fusionnet.eval.holdout.fit.fit_gp`) of the composed ``configs/fit.yaml``."""
+    from hydra.utils import instantiate
+    from omegaconf import OmegaConf
 
+    from fusionnet.cli.compose import compose_option
+    from fusionnet.config import build
+    from fusionnet.data.partials import write_text_atomic
+    from fusionnet.eval.holdout.fit import FitSettings, fit_gp
+
+    out = target(cfg)
+    settings = FitSettings.from_mapping({key: cfg[key] for key in ("objective", "iters", "factor", "inner")}
+                                        | {"grid": OmegaConf.to_container(cfg.grid)})  # fmt: skip
+    base = compose_option("densifier", str(cfg.base))
+    for key, _ in settings.grid:
+        if OmegaConf.select(base, key) is None:
+            raise ValueError(f"grid.{key} is not a setting of densifier={cfg.base}")
+
+    def make(params: dict):
+        c = base.copy()
+        for key, val in params.items():
+            OmegaConf.update(c, key, val)
+        return instantiate(c)
+
+    protocol = str(cfg.data.get("protocol", "every"))
+    k = int(cfg.data.keep_every) if protocol == "every" else 2
+    frames = build(cfg.data.source, "data.source").frames()
+    fitted = fit_gp(make, str(cfg.base), frames, protocol, k, settings, command_line(sys.argv[1:]))
+    fitted.report = {"data": str(cfg.data.name), **fitted.report}
+    if fitted.report.get("n_tied_best", 1) > 1:
+        differ = ", ".join(fitted.report["tied_differ_in"])
+        print(f"warning: {fitted.report['n_tied_best']} settings tie at the best inner RMSE "
+              f"{fitted.report['inner_rmse']:.4f} (they differ in {differ}): the inner split cannot select these; "
+              "the first in grid order is taken. A GP whose windows hold no data there returns its fill"
+              + ("" if any(key == "context" for key, _ in settings.grid) else ": try '+grid.context=[8,24]'"),
+              file=sys.stderr)  # fmt: skip
+    for path, text in ((out, fitted.yaml()), (out.with_suffix(".json"), json.dumps(fitted.report, indent=1))):
+        write_text_atomic(path, text)
+    print(f"wrote {out} (use it as data.sensor_gp={out.stem} from the user configs, or data.sensor_gp={out})")
+    rows = fitted.report.get("grid_rows", [])
+    if rows:
+        keys = [key for key, _ in settings.grid]
+        print("| " + " | ".join([*keys, "inner rmse"]) + " |\n|" + "---|" * (len(keys) + 1))
+        for r in rows[:10]:
+            print("| " + " | ".join([*(f"{r[key]:g}" for key in keys), f"{r['rmse']:.3f}"]) + " |")
+    print(json.dumps({key: val for key, val in fitted.report.items() if key != "grid_rows"}, indent=1))
+    return fitted.report
+
+
+main = hydra_command(PROG, "fit", job)
 
 if __name__ == "__main__":
-    sys.exit(main())
+    main()

@@ -6,16 +6,14 @@ an overlay PNG (returns drawn on the image, coloured by camera depth, near = blu
 
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
 
-import hydra
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
-from fusionnet.cli.errors import check_command_line, run_reporting_user_errors
-from fusionnet.config import CONFIG_DIR, register_resolvers
+from fusionnet.cli.hydra_command import hydra_command
+from fusionnet.config import CONFIG_DIR
 from fusionnet.geometry import project_to_depth_map
 from fusionnet.viz.images import overlay_depth, save_rgb
 
@@ -48,20 +46,7 @@ def project_frames(cfg: DictConfig, out_dir: str | Path) -> list[dict]:
     return rows
 
 
-@hydra.main(version_base="1.3", config_path=str(CONFIG_DIR), config_name="project")
-def app(cfg: DictConfig) -> None:
-    from hydra.core.hydra_config import HydraConfig
-
-    run_reporting_user_errors("fusionnet-project", project_frames, cfg, HydraConfig.get().runtime.output_dir)
-
-
-def main() -> None:
-    """The console entry point: the command line's overrides checked (one line, exit 2), then the app."""
-    check_command_line("fusionnet-project", "project", sys.argv[1:])
-    app()
-
-
-register_resolvers()
+main = hydra_command("fusionnet-project", "project", project_frames, torch_threads=False)
 
 if __name__ == "__main__":
     main()

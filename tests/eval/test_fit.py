@@ -1,0 +1,76 @@
+"""The GP fit of ``fusionnet-fit`` (:mod:`fusionnet.eval.holdout.fit`): its settings checked once, the
+written config nested by OmegaConf, and the ml2 objective's intervals reaching the nominal coverage on
+the inner split through the one interval calibration (the base's spread kept)."""
+
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+from fusionnet.densify import GaussianLikelihood, GPDensifier, SpatialGreyKernel, VarianceCalibration
+from fusionnet.eval.holdout.calibration import InnerSplit, score_splits
+from fusionnet.eval.holdout.fit import FitSettings, FittedConfig, _calibrated
+
+
+def _splits():
+    g = torch.Generator().manual_seed(0)
+    out = []
+    for i in range(2):
+        grey = torch.rand(48, 64, generator=g)
+        depth = 5 + 3 * torch.rand(48, 64, generator=g)
+        depth[:, 32:] += 10  # a depth edge: the spread term matters there
+        sa, tb = torch.zeros(48, 64), torch.zeros(48, 64)
+        sa[::4, ::2], tb[2::4, 1::2] = depth[::4, ::2], depth[2::4, 1::2]
+        out.append(InnerSplit(f"s{i}", grey, sa, tb))
+    return out
+
+
+def test_ml2_calibration_keeps_the_base_spread_and_reaches_the_nominal_coverage():
+    gp = GPDensifier(SpatialGreyKernel(16.0, 0.05, 4.0), likelihood=GaussianLikelihood(0.3),
+                     calibration=VarianceCalibration(7.0, spread=1.0, prior_scale=3.0))  # fmt: skip
+    splits = _splits()
+    before = score_splits(gp, splits)["z"]
+    settings, _ = _calibrated(gp, splits, spreads=(float(gp.calibration.spread),))
+    assert settings["calibration.spread"] == 1.0 == gp.calibration.spread
+    assert settings["calibration.scale"] == gp.calibration.scale
+    z = score_splits(gp, splits)["z"]
+    inside = float((z.abs() <= 1).double().mean())  # the standardised errors after, computed again
+    assert abs(inside - 0.6827) < 0.01
+    assert abs(float((before.abs() <= 1).double().mean()) - 0.6827) > 0.02  # the base was off: work to do
+
+
+def test_the_written_config_nests_dotted_settings_writes_null_and_inherits_the_base():
+    fitted = FittedConfig(
+        "gp_robust",
+        {
+            "kernel.k_p": 16.0,
+            "likelihood.noise_std": 0.3,
+            "calibration.scale": 2.5,
+            "calibration.prior_scale": None,
+            "context": 24,
+            "kernel.k_i": 0.0123456789,
+        },  # fmt: skip
+        ["Fitted by: fusionnet-fit data=x", "second line"],
+        {},
+    )
+    text = fitted.yaml()
+    assert text.startswith("# Fitted by: fusionnet-fit data=x\n# second line\n")
+    cfg = OmegaConf.create(text)
+    assert list(cfg.defaults) == ["gp_robust", "_self_"]
+    assert cfg.kernel == {"k_p": 16, "k_i": 0.0123457} and cfg.likelihood.noise_std == 0.3
+    assert cfg.calibration.scale == 2.5 and cfg.calibration.prior_scale is None and cfg.context == 24
+
+
+def test_settings_are_checked_once_and_the_nested_grid_is_flattened():
+    s = FitSettings.from_mapping({"objective": "holdout", "iters": 5, "factor": 2, "inner": "auto",
+                                  "grid": {"kernel": {"k_p": [16, 64]}, "context": 8}})  # fmt: skip
+    assert s.grid == (("kernel.k_p", (16.0, 64.0)), ("context", (8.0,)))
+    assert hash(s) == hash(FitSettings("holdout", 5, 2, "auto", s.grid))
+    assert s.inner_kind("leave_one_out") == "leave_one_out" and s.inner_kind("every") == "scale_matched"
+    with pytest.raises(ValueError, match="objective must be one of ml2, holdout"):
+        FitSettings(objective="ml3")
+    with pytest.raises(ValueError, match="inner must be one of"):
+        FitSettings(inner="random")
+    with pytest.raises(ValueError, match="factor must be an integer >= 1"):
+        FitSettings(factor=0)
+    with pytest.raises(ValueError, match="grid.kernel.k_p: values must be"):
+        FitSettings(grid=(("kernel.k_p", ("big",)),))
