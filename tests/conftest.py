@@ -32,3 +32,10 @@ def need(path: Path):
 def _seed():
     torch.manual_seed(0)
     yield
+
+
+def pytest_configure(config):
+    """Under ``pytest -n 2`` (pytest-xdist, the README's ``make test``) each worker computes on one
+    thread: two workers with two OpenMP threads each on two cores spin against each other."""
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        torch.set_num_threads(1)
