@@ -11,6 +11,7 @@ the camera centre in the LiDAR frame (a quick check of the direction); exits 2 o
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 
@@ -25,6 +26,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--height", type=int, help="image height (when the intrinsics file has none)")
     ap.add_argument("out", help="out=<calib.json> (or just the path)")
     a = ap.parse_args(argv)
+    for what, path in (("intrinsics", a.intrinsics), ("extrinsics", a.extrinsics)):
+        if not os.path.isfile(path):  # before the readers (and torch) load
+            print(f"fusionnet-calib: {what} file not found: {path}", file=sys.stderr)
+            return 2
     import numpy as np
 
     from fusionnet.data.readers.calib_files import read_extrinsics, read_intrinsics, write_calib_json

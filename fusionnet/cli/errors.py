@@ -76,6 +76,13 @@ def run_reporting_user_errors(prog: str, fn: Callable, *args, cleanup: Callable 
         raise
 
 
+def require_sequence_folder(path) -> None:
+    """A sequence folder's manifest, checked before torch is imported (the same message as
+    :class:`fusionnet.data.sequence.Sequence`)."""
+    if not os.path.isfile(os.path.join(path, "manifest.json")):
+        raise FileNotFoundError(f"not a sequence folder (no manifest.json): {path}")
+
+
 def user_message(e: BaseException) -> str:
     """The message of a user error; a setting refused by a constructor as ``<config key>: <reason>``
     (not Hydra's ``Error in call to target ...`` wrapper)."""

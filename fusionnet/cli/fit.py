@@ -88,7 +88,7 @@ def job(cfg, out_dir: str) -> dict:
     return fitted.report
 
 
-main = hydra_command(PROG, "fit", job)
+main = hydra_command(PROG, "fit", job, check=target)
 
 if __name__ == "__main__":
     main()

@@ -15,6 +15,18 @@ FORMAT_NAMES = ("dgp", "kitti_object", "kitti_raw", "nuscenes", "pcd", "rosbag",
 without torch; a test checks they agree)."""
 
 
+def missing_input(a) -> str | None:
+    """The message for a missing source or (pcd / rosbag) calibration, as the readers word it."""
+    if not os.path.exists(a.src):
+        return f"source not found: {a.src}"
+    if a.format in ("pcd", "rosbag"):
+        src = os.path.abspath(a.src)
+        calib = a.calib or os.path.join(src if a.format == "pcd" else os.path.dirname(src), "calib.json")
+        if not os.path.isfile(calib):
+            return f"calibration (calib.json: K, width, height, lidar_to_camera) not found: {calib}"
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="fusionnet-import", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -39,6 +51,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--camera", help="dgp: camera sensor name (default: the first image datum)")
     ap.add_argument("--lidar", help="dgp: LiDAR sensor name (default: the first point-cloud datum)")
     a = ap.parse_args(argv)
+    if (missing := missing_input(a)) is not None:  # before the readers (and torch) load
+        print(f"fusionnet-import: error: {missing}", file=sys.stderr)
+        return 2
     from fusionnet.cli.errors import MACHINE_FAULTS
     from fusionnet.data.readers.importers import import_recording
 

@@ -29,6 +29,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, help="folder for report.md / report.json (default: the sweep folder)")
     ap.add_argument("--baseline", help="the job the differences are taken against: its number or folder name")
     a = ap.parse_args(argv)
+    if not a.sweep.is_dir():  # before the tables and the plot (and torch) load
+        print(f"fusionnet-report: error: {a.sweep}: no such sweep folder", file=sys.stderr)
+        return 2
     from fusionnet.data.partials import write_text_atomic
     from fusionnet.eval.multirun import DEPTH, SCORES, collect, job_labels, markdown, merged_tables, with_differences
     from fusionnet.viz.charts import score_bars

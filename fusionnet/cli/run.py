@@ -19,6 +19,9 @@ import sys
 import time
 from pathlib import Path
 
+from fusionnet.cli.errors import require_sequence_folder
+from fusionnet.config import resolve_threads
+
 PROG = "fusionnet-run"
 
 
@@ -37,17 +40,18 @@ def parse(argv):
 
 
 def run(a) -> dict:
+    threads = resolve_threads(int(a.threads) if a.threads.isdigit() else a.threads)  # mistakes: before torch
+    require_sequence_folder(a.sequence)
     import numpy as np
     import torch
 
     import fusionnet
-    from fusionnet.config import resolve_threads
     from fusionnet.data.partials import write_npz_atomic, write_text_atomic
     from fusionnet.data.sequence import Sequence, remove_stale
     from fusionnet.pipeline import Pipeline, preset, sequence_stream
     from fusionnet.progress import track
 
-    torch.set_num_threads(resolve_threads(int(a.threads) if a.threads.isdigit() else a.threads))
+    torch.set_num_threads(threads)
     seq = Sequence(a.sequence)
     pipe = Pipeline.for_sequence(seq, a.h_l, a.h_c, device=a.device, **preset(a.preset, a.fusion))
     h_l, h_c = pipe.h_l, pipe.h_c

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
+from fusionnet.cli.simulate import scenario_ids
 from fusionnet.data.sequence import Sequence
 from fusionnet.data.sim.simulate import simulate_sequence
 from fusionnet.viz.figures import write_preview
@@ -17,12 +18,7 @@ def simulate(cfg: DictConfig) -> list[Path]:
     """Simulate the configured scenario(s) with the ``sensor`` rig; prints one line per sequence,
     writes each one's ``preview.png`` (middle frame) and returns their folders."""
 
-    if str(cfg.scenario) == "all":
-        ids = list(range(1, 7))
-    elif isinstance(cfg.scenario, int) and not isinstance(cfg.scenario, bool) and 1 <= cfg.scenario <= 6:
-        ids = [cfg.scenario]
-    else:
-        raise ValueError(f"scenario must be 1-6 or 'all', got {cfg.scenario!r}")
+    ids = scenario_ids(cfg)
     outs = []
     for sid in ids:
         out = Path(cfg.out) / f"scenario{sid}" if len(ids) > 1 else Path(cfg.out)

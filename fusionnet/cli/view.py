@@ -14,6 +14,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from fusionnet.cli.errors import require_sequence_folder
+
 PROG = "fusionnet-view"
 
 
@@ -30,6 +32,7 @@ def parse(argv):
 
 
 def view(a) -> int:
+    require_sequence_folder(a.sequence)  # before the viewer and torch load
     try:
         import rerun as rr
     except ImportError:

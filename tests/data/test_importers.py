@@ -134,6 +134,7 @@ def test_the_command_is_one_line_on_ctrl_c_and_on_a_full_disk(tmp_path, monkeypa
     def full(*a, **k):
         raise OSError(errno.ENOSPC, "No space left on device", str(tmp_path / "seq" / "frame.npz"))
 
+    (tmp_path / "calib.json").write_text("{}")  # the command checks that it is there before reading
     monkeypatch.setattr(importers, "import_recording", interrupted)
     assert import_main(["pcd", str(tmp_path), f"out={tmp_path / 'seq'}"]) == 130
     assert capsys.readouterr().err == "fusionnet-import: interrupted\n"
