@@ -37,7 +37,7 @@ from fusionnet.data.frame import Frame
 from fusionnet.data.sequence import Sequence
 from fusionnet.data.sweeps import Sweep, sequence_sweeps
 from fusionnet.densify import GaussianLikelihood, GPDensifier, SpatialGreyKernel
-from fusionnet.densify.contract import noise_variance
+from fusionnet.densify.contract import checked_output, noise_variance
 from fusionnet.fsd.fusion_model import SHIPPED, FusionModel
 from fusionnet.fsd.online import OnlineFreeSpace
 from fusionnet.fsd.step import OnlineStep
@@ -293,7 +293,8 @@ class Pipeline:
         k = self.depth_start(frame)
         c = max(0, k - int(getattr(self.densifier, "patch_size", 16)))
         with torch.inference_mode():
-            d, v = self.densifier(grey[None, None, c:], sparse[None, None, c:])
+            d, v = checked_output(self.densifier, self.densifier(grey[None, None, c:], sparse[None, None, c:]),
+                                  sparse[None, None, c:])  # fmt: skip
         if c == 0 and k == 0:
             return d[0, 0], None if v is None else v[0, 0]
         depth = torch.full(grey.shape, math.nan, dtype=d.dtype, device=d.device)

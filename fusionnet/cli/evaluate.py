@@ -140,9 +140,12 @@ def fusion_model(cfg: DictConfig, dm, method: ProbabilisticFusion, log: Log) -> 
         module = instantiate(compose_option("densifier", name))
         cache = DensifiedCache(cfg.model.cache_dir, [name]) if cfg.model.get("cache_densified") else None
         seqs = [(dm.scenario_frames(s, d.train_seed), dm.sweeps(s, d.train_seed)) for s in dm.train_scenarios]
-        return fit_fusion(
-            seqs, method.make_online, lambda f: run_densifier(module, f.grey, f.sparse, cache, name)[:3], method.tau
-        )
+
+        def depth_of(f):
+            out = run_densifier(module, f.grey, f.sparse, cache, name)
+            return out.depth, out.variance, out.noise_var
+
+        return fit_fusion(seqs, method.make_online, depth_of, method.tau)
 
     shipped = SHIPPED if cfg.eval.detectors.get("pretrained", True) else None
     return load_or_fit_fusion(cfg.eval.detectors.cache_dir, parts, fit, log, shipped)

@@ -6,11 +6,12 @@ from fusionnet.densify.colorization import (
     colorization_fill,
     joint_bilateral_fill,
 )
+from fusionnet.densify.contract import Densified
 from fusionnet.densify.cp_completion import CPDensifier, cp_reconstruct, cp_wopt
 from fusionnet.densify.dct import dct, dct2, idct, idct2
 from fusionnet.densify.dct_smoothing import DCTDensifier, smoothn
 from fusionnet.densify.exact_gp import SolveStats, gp_log_marginal_likelihood, gp_posterior, robust_cholesky
-from fusionnet.densify.gp_densifier import DensifyOutput, GPDensifier, gp_fill
+from fusionnet.densify.gp_densifier import GPDensifier, gp_fill
 from fusionnet.densify.gp_parts import (
     MEANS,
     ConstantMean,
@@ -58,7 +59,7 @@ __all__ = [
     "nearest_fill",
     "smoothn",
     "KERNELS",
-    "DensifyOutput",
+    "Densified",
     "GPDensifier",
     "gp_fill",
     "MEANS",

@@ -21,7 +21,7 @@ from torch import nn
 
 from fusionnet.data.budget import image_bytes, load_npz
 from fusionnet.data.partials import write_npz_atomic
-from fusionnet.densify.contract import checked_output, noise_variance
+from fusionnet.densify.contract import Densified, checked_output, noise_variance
 
 
 def densifier_fingerprint(module) -> str:
@@ -71,25 +71,25 @@ class DensifiedCache:
     def path(self, name: str, key: str) -> Path:
         return self.root / name / f"{key}.npz"
 
-    def get(self, name: str, key: str):
-        """``(depth, variance | None, noise_var, ms)`` or None (absent or unreadable: recomputed)."""
+    def get(self, name: str, key: str) -> Densified | None:
+        """The kept output (depth, variance, noise_var, ms), or None (absent or unreadable: recomputed)."""
         p = self.path(name, key)
         if name not in self.names or not p.is_file():
             return None
         try:
             z = load_npz(p, image_bytes(), ("depth", "variance", "has_variance", "noise_var", "ms"))
             var = torch.from_numpy(z["variance"]) if bool(z["has_variance"]) else None
-            return torch.from_numpy(z["depth"]), var, float(z["noise_var"]), float(z["ms"])
+            return Densified(torch.from_numpy(z["depth"]), var, float(z["noise_var"]), ms=float(z["ms"]))
         except Exception:  # noqa: BLE001 - a damaged cache entry is recomputed, never fatal
             return None
 
-    def put(self, name: str, key: str, depth, variance, noise_var: float, ms: float) -> None:
+    def put(self, name: str, key: str, out: Densified) -> None:
         if name not in self.names:
             return
         p = self.path(name, key)
-        var = np.zeros(0, np.float32) if variance is None else variance.detach().cpu().numpy()
-        write_npz_atomic(p, depth=depth.detach().cpu().numpy(), variance=var, has_variance=variance is not None,
-                         noise_var=noise_var, ms=ms)  # fmt: skip
+        var = np.zeros(0, np.float32) if out.variance is None else out.variance.detach().cpu().numpy()
+        write_npz_atomic(p, depth=out.depth.detach().cpu().numpy(), variance=var,
+                         has_variance=out.variance is not None, noise_var=out.noise_var, ms=out.ms)  # fmt: skip
 
 
 def predictive_noise(module, like: torch.Tensor) -> torch.Tensor:
@@ -100,10 +100,10 @@ def predictive_noise(module, like: torch.Tensor) -> torch.Tensor:
 
 def run_densifier(
     module, grey: torch.Tensor, sparse: torch.Tensor, cache: DensifiedCache | None = None, name: str = ""
-) -> tuple[torch.Tensor, torch.Tensor | None, float, float]:
-    """``(depth, variance | None, noise_var, ms)`` (H, W) of ``module`` on one (H, W) grey image and
-    sparse map: loaded from ``cache`` when it keeps ``name`` and holds the output, else computed
-    (inference mode, timed) and kept there."""
+) -> Densified:
+    """The output (H, W; ``ms`` timed) of ``module`` on one (H, W) grey image and sparse map, checked
+    (:func:`~fusionnet.densify.contract.checked_output`): loaded from ``cache`` when it keeps ``name``
+    and holds the output, else computed (inference mode, timed) and kept there."""
     key = cache.key_of(name, module, grey, sparse) if cache is not None and name in cache.names else None
     if key is not None and (hit := cache.get(name, key)) is not None:
         return hit
@@ -112,10 +112,10 @@ def run_densifier(
         out = module(grey[None, None], sparse[None, None])
     ms = (time.perf_counter() - t0) * 1e3
     d, v = checked_output(module, out, sparse[None, None])
-    out = (d[0, 0], None if v is None else v[0, 0], float(predictive_noise(module, d)), ms)
+    res = Densified(d[0, 0], None if v is None else v[0, 0], float(predictive_noise(module, d)), ms=ms)
     if key is not None:
-        cache.put(name, key, *out)
-    return out
+        cache.put(name, key, res)
+    return res
 
 
 class CachedDensifier(nn.Module):
@@ -140,5 +140,6 @@ class CachedDensifier(nn.Module):
         return depth, torch.cat([v for _, v in outs])
 
     def _one(self, grey: torch.Tensor, sparse: torch.Tensor):
-        d, v, _, _ = run_densifier(self.module, grey[0, 0], sparse[0, 0], self.cache, self.name)
+        out = run_densifier(self.module, grey[0, 0], sparse[0, 0], self.cache, self.name)
+        d, v = out.depth, out.variance
         return d[None, None].to(grey), None if v is None else v[None, None].to(grey)

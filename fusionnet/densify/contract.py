@@ -7,8 +7,8 @@ class:
 
 * :class:`Fittable`: ``fit(grey, sparse, iters=..., max_patches=...)`` fits its settings to a
   frame's input (the evaluation's ``eval.fit_iters``);
-* :class:`Detailed`: ``densify(grey, sparse)`` returns a :class:`~fusionnet.densify.gp_terms.DensifyOutput`
-  with ``prior_mask`` (where the output is the prior: no data near);
+* :class:`Detailed`: ``densify(grey, sparse)`` returns a :class:`Densified` with ``prior_mask``
+  (where the output is the prior: no data near);
 * ``predictive_noise_var``: the variance to add to the returned one for a measurement's predictive
   variance (0 when absent), and ``fill_prior``: the module whose output is its mean (the
   evaluation's ``eval.fill_rows`` scores it alone), None when it has none.
@@ -28,15 +28,18 @@ import torch
 
 @dataclass
 class Densified:
-    """One densifier output: depth, variance (or None), the predictive noise variance (float), where
-    the output is the prior (bool, or None when not known) and the time it took (ms, 0 when not
-    timed). Shapes are those of the input: (B, 1, H, W), or (H, W) for one frame."""
+    """One densifier output, the only one (every densifier, :func:`densified`, the cache and the
+    Pipeline give this): depth (m), variance (m^2, or None), the predictive noise variance (float),
+    where the output is the prior (bool, or None when not known), the time it took (ms, 0 when not
+    timed) and the solver's numerical rescues (a GP's :class:`~fusionnet.densify.exact_gp.SolveStats`,
+    None for others). Shapes are those of the input: (B, 1, H, W), or (H, W) for one frame."""
 
     depth: torch.Tensor
     variance: torch.Tensor | None
     noise_var: float
     prior_mask: torch.Tensor | None = None
     ms: float = 0.0
+    stats: Any = None
 
 
 @runtime_checkable
@@ -92,6 +95,7 @@ def densified(module, grey: torch.Tensor, sparse: torch.Tensor) -> Densified:
     is :class:`Detailed`, else its call, checked by :func:`checked_output`)."""
     if isinstance(module, Detailed):
         out = module.densify(grey, sparse)
-        return Densified(out.depth, out.variance, noise_variance(module), out.prior_mask)
+        depth, var = checked_output(module, (out.depth, out.variance), sparse)
+        return Densified(depth, var, noise_variance(module), out.prior_mask, stats=out.stats)
     depth, var = checked_output(module, module(grey, sparse), sparse)
     return Densified(depth, var, noise_variance(module))

@@ -7,9 +7,10 @@ import math
 import torch
 from torch import nn
 
+from fusionnet.densify.contract import Densified, noise_variance
 from fusionnet.densify.exact_gp import SolveStats, factor_systems, gp_log_marginal_likelihood, posterior_from_factors
 from fusionnet.densify.gp_parts import GaussianLikelihood, PriorMean, VarianceCalibration, as_mean
-from fusionnet.densify.gp_terms import SPREAD_PRIOR, DensifyOutput, check_gp_settings, local_spread
+from fusionnet.densify.gp_terms import SPREAD_PRIOR, check_gp_settings, local_spread
 from fusionnet.densify.kernels import KERNELS, Kernel, SpatialGreyKernel
 from fusionnet.densify.patches import (
     check_inputs,
@@ -131,7 +132,7 @@ class GPDensifier(nn.Module):
         return pb, mt, mq
 
     @half_in_float32
-    def densify(self, grey: torch.Tensor, sparse_depth: torch.Tensor) -> DensifyOutput:
+    def densify(self, grey: torch.Tensor, sparse_depth: torch.Tensor) -> Densified:
         """Dense depth, variance, prior flags and rescue counts for (B, 1, H, W) inputs.
 
         NaN/inf depths count as missing; negative depths and non-finite grey raise ``ValueError``.
@@ -195,7 +196,7 @@ class GPDensifier(nn.Module):
         mu = self.mean.empty_windows(mu, mq, has, pb)
         prior_img = patch_flags_image(prior, pb)
         depth, var_img = self._to_output(untile(mu, pb), untile(var, pb), prior_img, bool(prior.any()))
-        return DensifyOutput(depth, var_img, prior_img, stats)
+        return Densified(depth, var_img, noise_variance(self), prior_img, stats=stats)
 
     def _to_output(self, depth, var_img, prior_img, any_prior: bool):
         """The calibrated (B, 1, H, W) depth and variance from the GP's space."""
@@ -291,7 +292,7 @@ class GPDensifier(nn.Module):
         return hist
 
 
-def gp_fill(grey: torch.Tensor, sparse_depth: torch.Tensor, **settings) -> DensifyOutput:
+def gp_fill(grey: torch.Tensor, sparse_depth: torch.Tensor, **settings) -> Densified:
     """The functional form: :class:`GPDensifier` (``settings`` are its arguments) applied without
     gradients to (B, 1, H, W) inputs.
 

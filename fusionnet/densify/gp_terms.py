@@ -1,40 +1,17 @@
-"""Pieces of the GP densifier kept apart from its module: the output record, the plane prior mean,
+"""Pieces of the GP densifier kept apart from its module: the plane prior mean,
 reading a dense image at every window's training pixels, and the local spread of a window's data
 around the prediction (the ``spread_variance`` term)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import torch
 
 from fusionnet.config import check_number
-from fusionnet.densify.exact_gp import SolveStats
 from fusionnet.densify.patches import PatchBatch
 
 SPREAD_PRIOR = 0.1
 """Kernel weight of a pseudo-observation at the prediction in the local spread (so one far point
 does not make a pixel's spread its full squared residual)."""
-
-
-@dataclass
-class DensifyOutput:
-    """Dense result of a densifier.
-
-    Attributes:
-        depth: (B, 1, H, W) posterior mean (metres).
-        variance: (B, 1, H, W) posterior variance of the latent depth (m^2), or None for
-            methods without one.
-        prior_mask: (B, 1, H, W) bool, True where the context window had no LiDAR pixel and
-            the output is the prior (mean from neighbouring patches, variance ``sigma_f^2``; with the
-            ``fill`` mean: the fill, variance ``sigma_f^2`` times ``prior_variance_scale``).
-        stats: numerical rescues (see :class:`fusionnet.densify.exact_gp.SolveStats`).
-    """
-
-    depth: torch.Tensor
-    variance: torch.Tensor | None
-    prior_mask: torch.Tensor | None = None
-    stats: SolveStats = field(default_factory=SolveStats)
 
 
 def plane_fit(x: torch.Tensor, y: torch.Tensor, lengths: torch.Tensor, ridge: float = 1e-3) -> torch.Tensor:
@@ -83,7 +60,7 @@ def local_spread(
     return ((a2 - 2 * m * a1 + m.square() * a0) / (a0 + prior)).squeeze(1).clamp_min(0)
 
 
-__all__ = ["SPREAD_PRIOR", "DensifyOutput", "local_spread", "plane_fit", "values_at_training_points"]
+__all__ = ["SPREAD_PRIOR", "local_spread", "plane_fit", "values_at_training_points"]
 
 
 # (low, high, integer, low excluded, may be None) of each numeric GPDensifier setting

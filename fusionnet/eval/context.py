@@ -17,8 +17,7 @@ from fusionnet.train.detectors import Detectors
 def densify(module, frame: Frame, cache: DensifiedCache | None = None, name: str = "") -> Densified:
     """Run a densifier ``forward(grey (B,1,H,W), sparse (B,1,H,W)) -> (depth, variance | None)`` on a
     frame, or load its output from ``cache`` when the densifier is one ``cache`` keeps."""
-    depth, var, noise_var, ms = run_densifier(module, frame.grey, frame.sparse, cache, name)
-    return Densified(depth, var, noise_var, ms=ms)
+    return run_densifier(module, frame.grey, frame.sparse, cache, name)
 
 
 @dataclass

@@ -53,8 +53,24 @@ def test_good_outputs_pass_unchanged():
     assert out[0] is d and out[1] is v
     got = densified(NearestDensifier(), grey, sparse)
     assert isinstance(got, Densified) and torch.equal(got.depth, d) and got.noise_var == 0.0 and got.ms == 0.0
-    depth, var, nv, ms = run_densifier(NearestDensifier(), grey[0, 0], sparse[0, 0])
-    assert torch.equal(depth, d[0, 0]) and ms > 0
+    one = run_densifier(NearestDensifier(), grey[0, 0], sparse[0, 0])
+    assert isinstance(one, Densified) and torch.equal(one.depth, d[0, 0]) and one.ms > 0
+
+
+class BadDetail(nn.Module):
+    """A ``Detailed`` densifier (``densify()``, like the GP) whose depths are NaN."""
+
+    def densify(self, grey, sparse):
+        return Densified(torch.full_like(sparse, float("nan")), None, 0.0)
+
+    def forward(self, grey, sparse):
+        return torch.full_like(sparse, float("nan")), None
+
+
+def test_a_detailed_densifier_is_checked_too():
+    grey, sparse = torch.rand(1, 1, 8, 12), torch.zeros(1, 1, 8, 12)
+    with pytest.raises(ValueError, match="densifier BadDetail.*non-finite depths"):
+        densified(BadDetail(), grey, sparse)
 
 
 def test_the_holdout_reports_a_bad_densifier_in_its_row_and_scores_the_others():

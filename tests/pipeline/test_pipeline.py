@@ -104,6 +104,17 @@ def test_the_fusion_fit_builds_its_rows_from_the_pipelines_step(seq):
     assert n == len(seq) > 1
 
 
+def test_the_pipeline_checks_its_densifiers_output(seq):
+    """The Pipeline calls its densifier through the densifier contract's check (a NaN depth is one
+    error naming the densifier, not a wrong free-space map)."""
+    from tests.densify.test_contract import BadDetail
+
+    f = seq.load(0)
+    pipe = Pipeline(f.camera, f.extrinsics, h_l=f.h_l, densifier=BadDetail())
+    with pytest.raises(ValueError, match="densifier BadDetail.*non-finite depths"):
+        pipe.run(f)
+
+
 def test_plain_call_and_bad_input(seq):
     f = seq.load(0)
     pipe = Pipeline(f.camera, f.extrinsics, h_l=f.h_l, fusion="safe")
