@@ -17,6 +17,7 @@ import torch
 from torch import nn
 
 from fusionnet.config import check_number
+from fusionnet.densify.nearest import positive_or_nearest
 from fusionnet.densify.patches import check_inputs, clean_sparse, half_in_float32
 from fusionnet.threads import one_thread
 
@@ -192,4 +193,4 @@ class CPDensifier(nn.Module):
             f = cp_wopt(T, Wt, self.rank, self.iters, self.reg, self.seed)
             rec = cp_reconstruct(f)[..., 0] * ds + dm
             out[b, 0] = torch.where(obs, d, rec).clamp_min(0)
-        return out, None
+        return positive_or_nearest(out, sparse_depth), None

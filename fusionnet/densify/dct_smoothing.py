@@ -29,7 +29,7 @@ from fusionnet.densify.dct import (
     idct2,
     idct2_blocked,
 )
-from fusionnet.densify.nearest import nearest_fill
+from fusionnet.densify.nearest import nearest_fill, positive_or_nearest
 from fusionnet.densify.patches import check_inputs, clean_sparse, half_in_float32
 
 
@@ -202,7 +202,9 @@ def block_mean(sparse: torch.Tensor, factor: int) -> tuple[torch.Tensor, torch.T
 
 
 class DCTDensifier(nn.Module):
-    """Baseline: robust DCT smoothing of the sparse depth map (no variance).
+    """Baseline: robust DCT smoothing of the sparse depth map (no variance). Where the smooth field
+    undershoots to a depth <= 0 (beyond a near-far edge) the nearest return's depth is returned
+    (:func:`~fusionnet.densify.nearest.positive_or_nearest`).
 
     Args:
         s: fixed smoothing parameter (Garcia's convention, at full resolution); None = GCV (poor at
@@ -247,4 +249,4 @@ class DCTDensifier(nn.Module):
             if not (d > 0).any():
                 continue
             out[b, 0] = self._smooth(d)
-        return out, None
+        return positive_or_nearest(out, sparse_depth), None

@@ -26,6 +26,23 @@ def nearest_fill(sparse_depth: torch.Tensor) -> torch.Tensor:
     return out
 
 
+def positive_or_nearest(out: torch.Tensor, sparse_depth: torch.Tensor) -> torch.Tensor:
+    """``out`` (B, 1, H, W) with every depth <= 0 (impossible: a smoother's undershoot beyond a depth
+    edge, a low-rank fit's clamp) replaced by the nearest return's depth (:func:`nearest_fill`); frames
+    without returns stay 0 and frames without such pixels are returned unchanged.
+
+    Example:
+        >>> sparse = torch.zeros(1, 1, 1, 4); sparse[..., 0], sparse[..., 3] = 2.0, 5.0
+        >>> positive_or_nearest(torch.tensor([[[[2.0, -1.0, 0.0, 5.0]]]]), sparse).tolist()
+        [[[[2.0, 2.0, 5.0, 5.0]]]]
+    """
+    has = (sparse_depth > 0).flatten(1).any(1)[:, None, None, None]
+    bad = (out <= 0) & has
+    if not bool(bad.any()):
+        return out
+    return torch.where(bad, nearest_fill(sparse_depth), out)
+
+
 class NearestDensifier(nn.Module):
     """Baseline: nearest-neighbour fill (no variance)."""
 
