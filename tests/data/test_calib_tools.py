@@ -122,3 +122,34 @@ def test_kitti_raw_pair(tmp_path):
     _assert_like_reader(out, f)
     bare = read_extrinsics(tmp_path / "calib_velo_to_cam.txt")  # without its companion: Tr alone
     assert np.allclose(bare[:3], Tr)
+
+
+@pytest.mark.parametrize("form", ["bare 4x4", "bare 3x4", "P2: 4x4"])
+def test_a_projection_of_twelve_or_sixteen_numbers_gives_the_camera_matrix(tmp_path, form):
+    """A bare projection text (the 3 x 4 ``P2`` padded to 4 x 4 by some KITTI derivatives, or not)
+    and a ``P2:`` line of 16 numbers give ``K`` = its left 3 x 3 block; projected as OpenCV does."""
+    P = np.hstack([K, np.array([[44.9], [0.2], [0.003]])])
+    nums = np.vstack([P, [0, 0, 0, 1]]) if "4x4" in form else P
+    text = " ".join(f"{v:.10g}" for v in nums.ravel())
+    intr = tmp_path / "p2.txt"
+    intr.write_text(f"P2: {text}\n" if form.startswith("P2") else "\n".join(text.split(" ", 4)) + "\n")
+    ext = tmp_path / "t.txt"
+    ext.write_text(" ".join(f"{v:.17g}" for v in T_LC.ravel()))
+    out = tmp_path / "calib.json"
+    assert calib_main(["--intrinsics", str(intr), "--extrinsics", str(ext), "--width", "1242", "--height", "375",
+                       f"out={out}"]) == 0  # fmt: skip
+    got = json.loads(out.read_text())
+    assert np.allclose(got["K"], K)
+    uv, ok = _project(out)
+    ref = _reference(np.asarray(got["lidar_to_camera"]), K, np.zeros(5))
+    assert ok.any() and np.abs(uv[ok] - ref[ok]).max() < 1e-6
+
+
+def test_a_sixteen_number_projection_needs_its_last_row(tmp_path):
+    bad = tmp_path / "p.txt"
+    bad.write_text(" ".join(["1"] * 16))
+    with pytest.raises(ValueError, match="16 numbers but its last row is not 0 0 0 1"):
+        read_intrinsics(bad, 100, 100)
+    bad.write_text(" ".join(["1"] * 10))
+    with pytest.raises(ValueError, match="expected 9 \\(K\\), 12 or 16 \\(a projection\\) numbers, found 10"):
+        read_intrinsics(bad, 100, 100)

@@ -106,3 +106,31 @@ def test_kitti_raw_calibration_lookup_is_reported(tmp_path):
     with pytest.raises(FileNotFoundError, match=f"looked in {drive.parent}, {drive} .*--calib"):
         import_recording("kitti_raw", drive, tmp_path / "b")
     assert import_recording("kitti_raw", drive, tmp_path / "c", calib=str(elsewhere)).written == ["0000000000"]
+
+
+def test_a_kitti_raw_drive_takes_a_kitti_object_calibration_text(tmp_path):
+    """``--calib`` may name a KITTI object calibration text (P2, R0_rect, Tr_velo_to_cam) or a folder
+    of them: the frame is then the object reader's; texts that disagree are refused by name."""
+    import shutil
+
+    from fusionnet.data.readers.importers import read_kitti_raw_frame
+    from fusionnet.data.readers.kitti import read_kitti_object_frame
+    from tests.conftest import KITTI_ROOT
+    from tests.data.test_importers import _kitti_raw_layout
+
+    drive = _kitti_raw_layout(tmp_path)
+    for name in ("calib_cam_to_cam.txt", "calib_velo_to_cam.txt"):
+        (drive.parent / name).unlink()
+    objdir = tmp_path / "objcal"
+    objdir.mkdir()
+    shutil.copy(KITTI_ROOT / "calib" / "000001.txt", objdir / "000001.txt")
+    ref = read_kitti_object_frame(KITTI_ROOT, "000001")
+    for calib in (objdir, objdir / "000001.txt"):
+        f = read_kitti_raw_frame(drive, 0, calib)
+        assert torch.allclose(f.extrinsics.matrix, ref.extrinsics.matrix, atol=1e-12)
+        assert torch.equal(f.camera.K, ref.camera.K)
+    assert import_recording("kitti_raw", drive, tmp_path / "o", calib=str(objdir)).written == ["0000000000"]
+    other = (objdir / "000001.txt").read_text().replace("P2: 7.2", "P2: 7.3", 1)
+    (objdir / "000002.txt").write_text(other)
+    with pytest.raises(ValueError, match="disagree \\(000001.txt vs 000002.txt\\)"):
+        read_kitti_raw_frame(drive, 0, objdir)

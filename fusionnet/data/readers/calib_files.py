@@ -120,7 +120,9 @@ def read_intrinsics(path: str | Path, width: int | None = None, height: int | No
     if not path.is_file():
         raise FileNotFoundError(f"intrinsics file not found: {path}")
     m = None if path.suffix.lower() == ".txt" else _load_mapping(path)
-    if m is None:  # KEY: values text (KITTI, or K / D / width / height)
+    if m is None and ":" not in path.read_text(errors="replace"):  # bare numbers: K (9) or P (12, 16)
+        out = _intrinsics_from_numbers(path)
+    elif m is None:  # KEY: values text (KITTI, or K / D / width / height)
         out = _intrinsics_from_text(read_kitti_calib(path), path, cam)
     else:
         out = _intrinsics_from_mapping(m, path)
@@ -131,6 +133,34 @@ def read_intrinsics(path: str | Path, width: int | None = None, height: int | No
     if "width" not in out or "height" not in out:
         raise ValueError(f"{path}: the file gives no image size; pass width and height")
     return out
+
+
+def projection_3x4(P: np.ndarray | None, path, name: str) -> np.ndarray | None:
+    """A camera projection of 12 numbers (3 x 4) or 16 (4 x 4 with a last row ``0 0 0 1``, as some
+    KITTI derivatives write ``P2``) as 3 x 4; None when absent."""
+    if P is None:
+        return None
+    if P.size == 16:
+        if not np.allclose(P.reshape(4, 4)[3], [0, 0, 0, 1]):
+            raise ValueError(f"{path}: {name} has 16 numbers but its last row is not 0 0 0 1")
+        return P.reshape(4, 4)[:3]
+    if P.size != 12:
+        raise ValueError(f"{path}: {name} has {P.size} numbers, expected a 3x4 (or 4x4) projection")
+    return P.reshape(3, 4)
+
+
+def _intrinsics_from_numbers(path: Path) -> dict:
+    try:
+        v = np.array(path.read_text(errors="replace").replace(",", " ").split(), dtype=np.float64)
+    except ValueError:
+        raise ValueError(f"{path}: expected KEY: values lines or 9, 12 or 16 numbers") from None
+    if v.size == 9:
+        return {"K": v.reshape(3, 3).tolist()}
+    if v.size in (12, 16):
+        P = projection_3x4(v, path, "the projection")
+        assert P is not None
+        return {"K": P[:, :3].tolist()}
+    raise ValueError(f"{path}: expected 9 (K), 12 or 16 (a projection) numbers, found {v.size}")
 
 
 def _intrinsics_from_text(kc: dict, path: Path, cam: int) -> dict:
@@ -150,10 +180,10 @@ def _intrinsics_from_text(kc: dict, path: Path, cam: int) -> dict:
             if key in kc and kc[key].size == 1:
                 out[key] = int(kc[key][0])
         return out
-    P = kc.get(f"P{cam}", kc.get(f"P_rect_{cam:02d}"))
-    if P is None or P.size != 12:
+    P = projection_3x4(kc.get(f"P{cam}", kc.get(f"P_rect_{cam:02d}")), path, f"P{cam}")
+    if P is None:
         raise ValueError(f"{path}: no K (3x3) nor P{cam} / P_rect_{cam:02d} (3x4) in this calibration text")
-    out = {"K": P.reshape(3, 4)[:, :3].tolist()}
+    out = {"K": P[:, :3].tolist()}
     size = kc.get(f"S_rect_{cam:02d}")
     if size is not None and size.size == 2:
         out["width"], out["height"] = int(size[0]), int(size[1])
@@ -248,13 +278,12 @@ def _kitti_chain(kc: dict, T: np.ndarray, path: Path, cam: int = 2) -> np.ndarra
     """KITTI's full LiDAR -> camera-<cam> chain ``[I | K^-1 p4] R0_rect Tr_velo_to_cam`` when the file
     has them (the object-benchmark and raw ``calib_cam_to_cam`` forms), else ``Tr_velo_to_cam``."""
     R0 = kc.get("R0_rect", kc.get("R_rect_00"))
-    P = kc.get(f"P{cam}", kc.get(f"P_rect_{cam:02d}"))
+    P = projection_3x4(kc.get(f"P{cam}", kc.get(f"P_rect_{cam:02d}")), path, f"P{cam}")
     if R0 is not None and R0.size == 9:
         m = np.eye(4)
         m[:3, :3] = R0.reshape(3, 3)
         T = m @ T
-    if P is not None and P.size == 12:
-        P = P.reshape(3, 4)
+    if P is not None:
         if abs(np.linalg.det(P[:, :3])) < 1e-12:
             raise ValueError(f"{path}: P{cam}'s left 3 x 3 block is singular")
         m = np.eye(4)

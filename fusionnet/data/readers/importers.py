@@ -137,39 +137,52 @@ def _kitti_object(src: Path, rings: int | str = 64):
     return [(fid, _with_rings(read_kitti_object_frame, rings, "scan", src, fid)) for fid in ids]
 
 
-def kitti_raw_calib_dir(drive: Path, calib_dir: str | Path | None = None) -> Path:
-    """Where a raw drive's ``calib_cam_to_cam.txt`` + ``calib_velo_to_cam.txt`` are: ``calib_dir``
-    if given, else the date folder above the drive (KITTI's layout), else the drive folder itself."""
-    tried = [Path(calib_dir)] if calib_dir else [drive.parent, drive]
+OBJECT_CALIB_KEYS = ("P2", "R0_rect", "Tr_velo_to_cam")
+
+
+def kitti_raw_calib(drive: Path, calib: str | Path | None = None, cam: int = 2) -> tuple[dict, str]:
+    """A raw drive's calibration (``P2``, ``R0_rect``, ``Tr_velo_to_cam``) and where it was read:
+    ``calib_cam_to_cam.txt`` + ``calib_velo_to_cam.txt`` in ``calib`` if given, else in the date
+    folder above the drive (KITTI's layout), else in the drive folder; or a KITTI object calibration
+    text (``P2``, ``R0_rect``, ``Tr_velo_to_cam``): ``calib`` itself, or the ``*.txt`` of a ``calib``
+    folder (several must agree)."""
+    tried = [Path(calib)] if calib else [drive.parent, drive]
     for d in tried:
         if (d / "calib_cam_to_cam.txt").is_file() and (d / "calib_velo_to_cam.txt").is_file():
-            return d
+            c2c = read_kitti_calib(d / "calib_cam_to_cam.txt")
+            v2c = read_kitti_calib(d / "calib_velo_to_cam.txt")
+            out = {"P2": c2c.get(f"P_rect_{cam:02d}"), "R0_rect": c2c.get("R_rect_00"),
+                   "Tr_velo_to_cam": v2c.get("Tr_velo_to_cam")}  # fmt: skip
+            return {k: v for k, v in out.items() if v is not None}, str(d / "calib_*_to_cam.txt")
+    if calib:
+        c = Path(calib)
+        texts = [c] if c.is_file() else sorted(c.glob("*.txt")) if c.is_dir() else []
+        found = [(t, read_kitti_calib(t)) for t in texts]
+        found = [(t, kc) for t, kc in found if all(k in kc for k in ("P2", "Tr_velo_to_cam"))]
+        if found:
+            t0, first = found[0]
+            for t, kc in found[1:]:
+                if any(not np.array_equal(kc.get(k), first.get(k)) for k in OBJECT_CALIB_KEYS):
+                    raise ValueError(f"KITTI object calibration texts in {c} disagree ({t0.name} vs {t.name}): "
+                                     "pass --calib <one of them>")  # fmt: skip
+            return {k: first[k] for k in OBJECT_CALIB_KEYS if k in first}, str(t0)
     raise FileNotFoundError(
-        "KITTI raw calibration (calib_cam_to_cam.txt + calib_velo_to_cam.txt) not found; looked in "
+        "KITTI raw calibration (calib_cam_to_cam.txt + calib_velo_to_cam.txt, or a KITTI object calibration "
+        "text with P2 and Tr_velo_to_cam) not found; looked in "
         + ", ".join(str(d) for d in tried)
-        + " (pass --calib <folder>)"
+        + " (pass --calib <folder or file>)"
     )
 
 
 def read_kitti_raw_frame(drive: str | Path, index: int, calib_dir: str | Path | None = None, cam: int = 2) -> Frame:
     """One frame of a KITTI raw drive (``<date>/<date>_drive_XXXX_sync``); calibration: see
-    :func:`kitti_raw_calib_dir`."""
+    :func:`kitti_raw_calib`."""
     drive = Path(drive)
-    calib_dir = kitti_raw_calib_dir(drive, calib_dir)
+    calib, where = kitti_raw_calib(drive, calib_dir, cam)
     name = f"{index:010d}"
     image = read_image_rgb(drive / f"image_{cam:02d}" / "data" / f"{name}.png")
     pts, refl = read_velodyne_bin(drive / "velodyne_points" / "data" / f"{name}.bin")
-    c2c = read_kitti_calib(calib_dir / "calib_cam_to_cam.txt")
-    v2c = read_kitti_calib(calib_dir / "calib_velo_to_cam.txt")
-    calib = {
-        "P2": c2c.get(f"P_rect_{cam:02d}"),
-        "R0_rect": c2c.get("R_rect_00"),
-        "Tr_velo_to_cam": v2c.get("Tr_velo_to_cam"),
-    }
-    calib = {k: v for k, v in calib.items() if v is not None}
-    camera, ext = kitti_camera_and_extrinsics(
-        calib, image.shape[1], image.shape[0], 2, str(calib_dir / "calib_*_to_cam.txt")
-    )
+    camera, ext = kitti_camera_and_extrinsics(calib, image.shape[1], image.shape[0], 2, where)
     return Frame(pts, image, camera, ext, refl, None, f"kitti_raw_{name}")
 
 
@@ -177,7 +190,7 @@ def _kitti_raw(src: Path, rings: int | str = 64, calib: str | None = None):
     files = sorted((src / "velodyne_points" / "data").glob("*.bin"))
     if not files:
         raise FileNotFoundError(f"no velodyne_points/data/*.bin under {src}")
-    kitti_raw_calib_dir(src, calib)  # a missing calibration fails the import once, not every frame
+    kitti_raw_calib(src, calib)  # a missing calibration fails the import once, not every frame
     return [(p.stem, _with_rings(read_kitti_raw_frame, rings, "scan", src, int(p.stem), calib)) for p in files]
 
 
