@@ -47,6 +47,7 @@ def job(cfg, out_dir: str) -> dict:
     from fusionnet.cli.compose import compose_option
     from fusionnet.config import build
     from fusionnet.data.partials import write_text_atomic
+    from fusionnet.data.sources import holdout_frames
     from fusionnet.eval.holdout.fit import FitSettings, fit_gp
 
     out = target(cfg)
@@ -65,9 +66,17 @@ def job(cfg, out_dir: str) -> dict:
 
     protocol = str(cfg.data.get("protocol", "every"))
     k = int(cfg.data.keep_every) if protocol == "every" else 2
-    frames = build(cfg.data.source, "data.source").frames()
+    holdout = str(cfg.data.get("holdout", "rings"))
+    if holdout == "blocks":
+        raise ValueError("data.holdout=blocks (image tiles) cannot be fitted on held-out rings; "
+                         "use data.holdout=elevation_bands for a LiDAR without rings")  # fmt: skip
+    frames, holdout = holdout_frames(build(cfg.data.source, "data.source"), holdout, int(cfg.data.get("bands", 16)))
     fitted = fit_gp(make, str(cfg.base), frames, protocol, k, settings, command_line(sys.argv[1:]))
-    fitted.report = {"data": str(cfg.data.name), **fitted.report}
+    fitted.report = {"data": str(cfg.data.name), "holdout": holdout, **fitted.report}
+    if holdout == "elevation_bands":
+        bands = int(cfg.data.get("bands", 16))
+        fitted.header.append(f"(a LiDAR without rings: its {bands} equal-count elevation bands are the rings "
+                             "above, as in the evaluation's data.holdout=elevation_bands)")  # fmt: skip
     if fitted.report.get("n_tied_best", 1) > 1:
         differ = ", ".join(fitted.report["tied_differ_in"])
         print(f"warning: {fitted.report['n_tied_best']} settings tie at the best inner RMSE "

@@ -74,3 +74,31 @@ def test_settings_are_checked_once_and_the_nested_grid_is_flattened():
         FitSettings(factor=0)
     with pytest.raises(ValueError, match="grid.kernel.k_p: values must be"):
         FitSettings(grid=(("kernel.k_p", ("big",)),))
+
+
+def test_a_ringless_lidar_is_fitted_on_its_elevation_bands(tmp_path):
+    """``fusionnet-fit`` on a LiDAR without rings: the evaluation's ``data.holdout=auto`` falls back
+    to elevation bands and so does the fit (it refused with "the points do not form rings" before);
+    ``blocks`` is refused in one line."""
+    import os
+    import subprocess
+    import sys
+
+    from tests.eval.test_holdout_protocols import ringless_sequence
+
+    seq = ringless_sequence(tmp_path / "dgp_like")
+    out = tmp_path / "gp_ringless.yaml"
+    one = ["grid.mean.prior.s=[300]", "grid.kernel.k_p_rows=[100]", "grid.kernel.k_p=[16,64]", "grid.kernel.k_i=[0.01]",
+           "grid.kernel.outputscale=[0.25]", "grid.likelihood.noise_std=[0.3]"]  # fmt: skip
+    fit = os.path.join(os.path.dirname(sys.executable), "fusionnet-fit")
+    common = ["data=sequence", f"data.path={seq}", f"hydra.run.dir={tmp_path / 'h'}", "threads=1"]
+    res = subprocess.run([fit, *common, *one, f"out={out}"], capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr[-2000:]
+    cfg = OmegaConf.load(out)
+    assert cfg.kernel.k_p in (16, 64) and cfg.calibration.scale > 0
+    assert "elevation bands" in out.read_text().split("defaults:")[0]
+    report = OmegaConf.load(out.with_suffix(".json"))
+    assert report.holdout == "elevation_bands" and len(report.grid_rows) == 2
+    res = subprocess.run([fit, *common, "data.holdout=blocks", f"out={out}"], capture_output=True, text=True,
+                         timeout=600)  # fmt: skip
+    assert res.returncode == 2 and res.stderr.strip().startswith("fusionnet-fit: error: data.holdout=blocks")
