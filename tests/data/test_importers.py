@@ -151,3 +151,28 @@ def test_the_command_lists_every_reader():
     from fusionnet.data.readers.importers import FORMATS
 
     assert tuple(sorted(FORMATS)) == FORMAT_NAMES
+
+
+def test_rings_auto_on_a_lidar_without_rings_stores_none_and_says_so(tmp_path, capsys):
+    """``--rings auto`` where the returns form no rings (uniformly random elevations): the frames
+    are stored without a ring field and the summary says the hold-out uses elevation bands; an
+    explicit beam count still refuses the frame."""
+    src = tmp_path / "pcd"
+    src.mkdir()
+    rng = np.random.default_rng(1)
+    n = 4000
+    az, el = rng.uniform(-0.6, 0.6, n), rng.uniform(-0.3, 0.3, n)
+    pts = (np.c_[np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)] * 8).astype(np.float32)
+    write_pcd(src / "a.pcd", {"x": pts[:, 0], "y": pts[:, 1], "z": pts[:, 2]}, "binary")
+    import cv2
+
+    cv2.imwrite(str(src / "a.png"), np.zeros((48, 64, 3), np.uint8))
+    T = np.eye(4)
+    T[:3, :3] = [[0, -1, 0], [0, 0, -1], [1, 0, 0]]
+    calib = {"K": [[50, 0, 32], [0, 50, 24], [0, 0, 1]], "width": 64, "height": 48, "lidar_to_camera": T.tolist()}
+    (src / "calib.json").write_text(json.dumps(calib))
+    assert import_main(["pcd", str(src), f"out={tmp_path / 'auto'}", "--rings", "auto"]) == 0
+    assert "1 frames have no rings (--rings auto found none)" in capsys.readouterr().out
+    assert Sequence(tmp_path / "auto").load(0).ring is None
+    with pytest.raises(ValueError, match="no frame could be imported.*rings"):
+        import_recording("pcd", src, tmp_path / "sixteen", rings="16")

@@ -43,17 +43,22 @@ from fusionnet.progress import track
 
 @dataclass
 class ImportReport:
-    """What an import wrote and what it skipped (``(frame, reason)`` pairs)."""
+    """What an import wrote, what it skipped (``(frame, reason)`` pairs) and which frames were stored
+    without rings because ``--rings auto`` found none."""
 
     out: Path
     written: list[str] = field(default_factory=list)
     skipped: list[tuple[str, str]] = field(default_factory=list)
     resumed: list[str] = field(default_factory=list)
+    ringless: list[str] = field(default_factory=list)  # `--rings auto` found no rings: stored without
 
     def summary(self) -> str:
         lines = [f"wrote {len(self.written)} frames to {self.out}"]
         if self.resumed:
             lines[0] += f" (and kept {len(self.resumed)} a killed import had written)"
+        if self.ringless:
+            lines.append(f"  {len(self.ringless)} frames have no rings (--rings auto found none): stored without a "
+                         "ring field; the evaluation and fusionnet-fit hold out elevation bands")  # fmt: skip
         lines += [f"  skipped {name}: {why}" for name, why in self.skipped]
         return "\n".join(lines)
 
@@ -92,6 +97,8 @@ def write_frames(
                 report.skipped.append((name, f"{type(e).__name__}: {e}"))
                 continue
             report.written.append(name)
+            if getattr(f, "ringless", False):
+                report.ringless.append(name)
         if writer is None and done and old is not None:  # every frame was written before the kill
             cam = camera_from_dict(old[1]["camera"], "progress")
             ext = Extrinsics(torch.tensor(old[1]["extrinsics"]["matrix"], dtype=torch.float64))
@@ -124,7 +131,13 @@ def _with_rings(read, rings: int | str | None, method: str, *args):
     def load():
         f = read(*args)
         if f.ring is None and rings is not None:
-            f.ring = rings_of(f, rings, method)
+            try:
+                f.ring = rings_of(f, rings, method)
+            except ValueError as e:  # `auto` on a LiDAR without rings: stored without (the hold-out
+                if rings != "auto" or "rings" not in str(e):  # and the fit use elevation bands)
+                    raise
+                f.ring = None
+                f.ringless = True
         return f
 
     return load
