@@ -13,7 +13,7 @@ defaults:
 base: gp_robust        # the densifier config the fit starts from (configs/densifier/ or the user configs)
 name: null             # write <user configs>/densifier/<name>.yaml (found by data.sensor_gp=<name>) ...
 out: null              # ... or this YAML path (exactly one of name / out); a JSON report goes beside it
-objective: holdout     # holdout: grid search on the inner hold-out | ml2: type-II ML of kernel and noise
+objective: holdout     # holdout: grid search on the inner hold-out of the input rings | scored: the grid on these frames' scored rings (a development set; leave-one-frame-out reported) | ml2: type-II ML of kernel and noise
 iters: 120             # ml2: optimiser steps
 factor: 2              # row merge factor of the inner split
 inner: auto            # auto (leave_one_out for such data, else scale_matched) | scale_matched | leave_one_out

@@ -65,6 +65,8 @@ def job(cfg, out_dir: str) -> dict:
         return instantiate(c)
 
     protocol = str(cfg.data.get("protocol", "every"))
+    if int(cfg.data.get("ring_offset", 0)) != 0:
+        raise ValueError("fusionnet-fit reads the input rings ring % keep_every == 0: data.ring_offset must be 0")
     k = int(cfg.data.keep_every) if protocol == "every" else 2
     holdout = str(cfg.data.get("holdout", "rings"))
     if holdout == "blocks":

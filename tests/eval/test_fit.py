@@ -10,6 +10,10 @@ from fusionnet.densify import GaussianLikelihood, GPDensifier, SpatialGreyKernel
 from fusionnet.eval.holdout.calibration import InnerSplit, score_splits
 from fusionnet.eval.holdout.fit import FitSettings, FittedConfig, _calibrated
 
+TWO_SETTINGS = ["grid.mean.prior.s=[300]", "grid.kernel.k_p_rows=[100]", "grid.kernel.k_p=[16,64]",
+                "grid.kernel.k_i=[0.01]", "grid.kernel.outputscale=[0.25]",
+                "grid.likelihood.noise_std=[0.3]"]  # fmt: skip
+
 
 def _splits():
     g = torch.Generator().manual_seed(0)
@@ -88,11 +92,9 @@ def test_a_ringless_lidar_is_fitted_on_its_elevation_bands(tmp_path):
 
     seq = ringless_sequence(tmp_path / "dgp_like")
     out = tmp_path / "gp_ringless.yaml"
-    one = ["grid.mean.prior.s=[300]", "grid.kernel.k_p_rows=[100]", "grid.kernel.k_p=[16,64]", "grid.kernel.k_i=[0.01]",
-           "grid.kernel.outputscale=[0.25]", "grid.likelihood.noise_std=[0.3]"]  # fmt: skip
     fit = os.path.join(os.path.dirname(sys.executable), "fusionnet-fit")
     common = ["data=sequence", f"data.path={seq}", f"hydra.run.dir={tmp_path / 'h'}", "threads=1"]
-    res = subprocess.run([fit, *common, *one, f"out={out}"], capture_output=True, text=True, timeout=600)
+    res = subprocess.run([fit, *common, *TWO_SETTINGS, f"out={out}"], capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr[-2000:]
     cfg = OmegaConf.load(out)
     assert cfg.kernel.k_p in (16, 64) and cfg.calibration.scale > 0
@@ -102,3 +104,41 @@ def test_a_ringless_lidar_is_fitted_on_its_elevation_bands(tmp_path):
     res = subprocess.run([fit, *common, "data.holdout=blocks", f"out={out}"], capture_output=True, text=True,
                          timeout=600)  # fmt: skip
     assert res.returncode == 2 and res.stderr.strip().startswith("fusionnet-fit: error: data.holdout=blocks")
+
+
+def test_leave_one_frame_out_picks_on_the_other_frames():
+    """Three splits, two settings: setting a is best pooled, but on the two others than split 2 b is
+    best, so split 2's left-out choice is b; checked against the pooled RMSEs written out by hand."""
+    from fusionnet.eval.holdout.fit import leave_one_frame_out
+
+    def split(name, n):
+        t = torch.zeros(4, 4)
+        t.view(-1)[:n] = 1.0
+        return InnerSplit(name, torch.zeros(4, 4), torch.zeros(4, 4), t)
+
+    splits = [split("f0", 4), split("f1", 4), split("f2", 8)]
+    rows = [{"s": "a", "rmse": 1.0, "per_split": [1.3, 1.3, 0.5]},
+            {"s": "b", "rmse": 1.1, "per_split": [1.0, 1.0, 1.2]}]  # fmt: skip
+    out = leave_one_frame_out(rows, splits)
+    # without f2: a 1.3, b 1.0 -> b; without f0: a sqrt((1.69*4 + 0.25*8) / 12) = 0.85, b 1.13 -> a
+    assert [o["chosen_on_others"]["s"] for o in out] == ["a", "a", "b"]
+    assert out[2]["rmse_chosen_on_others"] == 1.2 and out[2]["rmse_chosen_on_all"] == 0.5
+
+
+def test_the_scored_objective_fits_on_the_scored_rings_and_reports_leave_one_frame_out(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    from tests.eval.test_holdout_protocols import ringless_sequence
+
+    seq = ringless_sequence(tmp_path / "dgp_like", frames=3)
+    out = tmp_path / "gp_scored.yaml"
+    fit = os.path.join(os.path.dirname(sys.executable), "fusionnet-fit")
+    args = ["data=sequence", f"data.path={seq}", f"hydra.run.dir={tmp_path / 'h'}", "threads=1", "objective=scored"]
+    res = subprocess.run([fit, *args, *TWO_SETTINGS, f"out={out}"], capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr[-2000:]
+    report = OmegaConf.load(out.with_suffix(".json"))
+    assert report.objective == "scored" and len(report.leave_one_frame_out) == 3
+    assert all(r.rmse_chosen_on_others >= 0 for r in report.leave_one_frame_out)
+    assert "Leave one frame out" in out.read_text() and OmegaConf.load(out).kernel.k_p in (16, 64)

@@ -243,7 +243,8 @@ def predictive_interval(
 
 def grid_search(make: Callable[[dict], torch.nn.Module], grid: dict[str, list], splits: list[InnerSplit]):
     """Every combination of ``grid`` (name -> values) built by ``make(params)`` and scored on
-    ``splits`` (pooled RMSE). Returns ``(best params, rows)``, rows sorted best first."""
+    ``splits`` (pooled RMSE; ``per_split``: each split's). Returns ``(best params, rows)``, rows sorted
+    best first."""
     if not splits:
         raise ValueError("no inner split to select on")
     keys = list(grid)
@@ -251,7 +252,8 @@ def grid_search(make: Callable[[dict], torch.nn.Module], grid: dict[str, list], 
     combos = list(itertools.product(*(grid[k] for k in keys)))
     for values in track(combos, "GP fit: grid settings", unit="setting"):
         params = dict(zip(keys, values, strict=True))
-        rows.append({**params, "rmse": score_splits(make(params), splits)["rmse"]})
+        res = score_splits(make(params), splits)
+        rows.append({**params, "rmse": res["rmse"], "per_split": res["per_split"]})
     rows.sort(key=lambda r: r["rmse"])
     return {k: rows[0][k] for k in keys}, rows
 

@@ -4,6 +4,10 @@
 * ``ml2``: type-II ML of the kernel and noise on the input rings' pixels, then the intervals
   calibrated on a hold-out inside them (every other input ring predicts the rest), the base's
   ``spread`` kept.
+* ``scored``: the grid scored on the frames' *scored* rings, as the evaluation scores them (the
+  frames given are then the development set: choose on shipped frames, test on recordings outside
+  the repository), with a leave-one-frame-out check of how optimistic that choice is (each frame's
+  RMSE under the setting chosen on the other frames, against the setting chosen on all).
 * ``holdout``: a grid search scored by pooled RMSE on the *scale-matched* inner hold-out (every other
   input ring predicts the rest at half the rows, so the gaps are as many pixels as in the scored
   protocol: :func:`~fusionnet.eval.holdout.calibration.scale_matched_split`; leave-one-out inside the
@@ -38,7 +42,7 @@ from fusionnet.eval.holdout.calibration import (
 )
 from fusionnet.geometry.projection import project_to_depth_map
 
-OBJECTIVES = ("ml2", "holdout")
+OBJECTIVES = ("ml2", "holdout", "scored")
 INNER_SPLITS = ("auto", "scale_matched", "leave_one_out")
 
 
@@ -162,7 +166,7 @@ def fit_gp(
     t0 = time.perf_counter()
     if not frames:
         raise ValueError("no frame to fit on")
-    fit = _fit_holdout if settings.objective == "holdout" else _fit_ml2
+    fit = {"holdout": _fit_holdout, "ml2": _fit_ml2, "scored": _fit_scored}[settings.objective]
     fitted = fit(make, frames, protocol, keep_every, settings)
     fitted.base = base
     fitted.header = [f"Fitted by: {command}" if command else f"Fitted from {base}", *fitted.header]
@@ -202,6 +206,53 @@ def _fit_holdout(make, frames, protocol, k, settings: FitSettings) -> FittedConf
               "n_prior_targets": cal["best"]["n_prior_targets"], "inner_cov2_after": cov2, "calibration": cal["rows"],
               "inner_rmse": rows[0]["rmse"], "n_tied_best": len(ties), "tied_differ_in": differ,
               "grid_rows": rows}  # fmt: skip
+    return FittedConfig("", {**best, **cal_settings}, header, report)
+
+
+def leave_one_frame_out(rows: list[dict], splits: list[InnerSplit]) -> list[dict]:
+    """For each split (a frame): the grid row chosen on the *other* splits (pooled RMSE from the rows'
+    ``per_split``) and this split's RMSE under it, beside its RMSE under the row chosen on all."""
+    n = [int((s.target > 0).sum()) for s in splits]
+
+    def pooled(r: dict, skip: int) -> float:
+        idx = [j for j in range(len(splits)) if j != skip and n[j]]
+        den = sum(n[j] for j in idx)
+        return math.sqrt(sum(r["per_split"][j] ** 2 * n[j] for j in idx) / den) if den else math.inf
+
+    out = []
+    for i, s in enumerate(splits):
+        pick = min(rows, key=lambda r: pooled(r, i))
+        out.append({"frame": s.name, "rmse_chosen_on_others": pick["per_split"][i],
+                    "rmse_chosen_on_all": rows[0]["per_split"][i],
+                    "chosen_on_others": {k: v for k, v in pick.items() if k not in ("rmse", "per_split")}})  # fmt: skip
+    return out
+
+
+def _fit_scored(make, frames, protocol, k, settings: FitSettings) -> FittedConfig:
+    if protocol != "every":
+        raise ValueError("objective=scored needs the keep-every hold-out (it scores the rings ring % keep_every != 0)")
+    grid = {key: list(vals) for key, vals in settings.grid}
+    if not grid:
+        raise ValueError("the scored objective needs a grid (grid.<setting>: [values])")
+    splits = [s for f in frames if (s := masked_split(f, f.ring % k == 0, f.ring % k != 0, 1)) is not None]
+    best, rows = grid_search(make, grid, splits)
+    lofo = leave_one_frame_out(rows, splits) if len(splits) > 1 else []
+    gp = make(best)
+    cal_settings, cal = _calibrated(gp, splits)
+    header = [
+        f"Grid of {len(rows)} settings scored on the scored rings (ring % {k} != 0) of {len(frames)} frames,",
+        f"as the evaluation scores them (pooled RMSE {rows[0]['rmse']:.3f} m): these frames are the development set;",
+        "intervals calibrated on the same returns (in-sample: the evaluation's calibrated rows stay the check).",
+    ]
+    if lofo:
+        a = sum(r["rmse_chosen_on_others"] for r in lofo) / len(lofo)
+        b = sum(r["rmse_chosen_on_all"] for r in lofo) / len(lofo)
+        header.append(f"Leave one frame out: mean RMSE {a:.3f} m chosen on the others vs {b:.3f} m chosen on all.")
+    report = {"best": best, "variance_scale": cal["best"]["variance_scale"],
+              "spread_variance": cal["best"]["spread_variance"],
+              "prior_variance_scale": cal["best"]["prior_variance_scale"], "calibration": cal["rows"],
+              "scored_rmse": rows[0]["rmse"], "leave_one_frame_out": lofo,
+              "n_tied_best": len(tied_with_best(rows)), "tied_differ_in": [], "grid_rows": rows}  # fmt: skip
     return FittedConfig("", {**best, **cal_settings}, header, report)
 
 
