@@ -131,10 +131,11 @@ def _first_missing(base, key: str) -> str | None:
     return None
 
 
-def override_error(config_name: str, overrides: list[str]) -> str | None:
+def override_error(config_name: str, overrides: list[str], composed: list | None = None) -> str | None:
     """What is wrong with the command line's overrides of ``configs/<config_name>.yaml``, in one line
     with a "did you mean" where a key or option is misspelt, or None when they compose: checked before
-    any work starts (a value of the wrong type for a number or flag is caught here, not 50 s later)."""
+    any work starts (a value of the wrong type for a number or flag is caught here, not 50 s later).
+    ``composed``: a list the composed configuration is appended to when the overrides compose."""
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
     from omegaconf import OmegaConf
@@ -160,7 +161,9 @@ def override_error(config_name: str, overrides: list[str]) -> str | None:
         except Exception:  # noqa: BLE001 - the full composition below names the problem
             base = compose(config_name)
         try:
-            compose(config_name, overrides=plain)
+            full = compose(config_name, overrides=plain)
+            if composed is not None:
+                composed.append(full)
         except Exception as e:  # noqa: BLE001 - Hydra / OmegaConf raise many kinds; each becomes one line
             msg = " ".join(str(e).split("\n")[0].split())
             for o in plain:
@@ -185,14 +188,23 @@ def override_error(config_name: str, overrides: list[str]) -> str | None:
     return None
 
 
-def check_command_line(prog: str, config_name: str, argv: list[str]) -> None:
-    """Exit 2 with one line when the overrides in ``argv`` do not compose (see :func:`override_error`);
-    multirun sweeps, Hydra's own flags and ``HYDRA_FULL_ERROR=1`` runs are left to Hydra."""
+def check_command_line(prog: str, config_name: str, argv: list[str], checks=()) -> None:
+    """Exit 2 with one line when the overrides in ``argv`` do not compose (see :func:`override_error`)
+    or a check of ``checks`` refuses the composed configuration (each ``check(cfg)`` raises a user
+    error: the command's own settings, refused before Hydra composes again); multirun sweeps, Hydra's
+    own flags and ``HYDRA_FULL_ERROR=1`` runs are left to Hydra."""
     if os.environ.get("HYDRA_FULL_ERROR") == "1":
         return
     if any(a.startswith("-") for a in argv) or any("," in a.partition("=")[2] and "[" not in a for a in argv):
         return
-    err = override_error(config_name, [a for a in argv if "=" in a])
+    composed: list = []
+    err = override_error(config_name, [a for a in argv if "=" in a], composed)
+    if not err and composed:
+        try:
+            for check in checks:
+                check(composed[0])
+        except USER_ERRORS as e:
+            err = user_message(e)
     if err:
-        print(f"{prog}: error: {err}", file=sys.stderr)
+        print(f"{prog}: error: {' '.join(err.split())}", file=sys.stderr)
         sys.exit(2)

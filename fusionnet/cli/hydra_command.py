@@ -35,6 +35,11 @@ def run(cfg: DictConfig, job, out_dir: str, torch_threads: bool, lightning_banne
     return job(cfg, out_dir)
 
 
+def _threads(cfg: DictConfig) -> None:
+    if cfg.threads != "auto":  # "auto" measures the machine's load: at start, not here
+        resolve_threads(cfg.threads)
+
+
 def hydra_command(
     prog: str,
     config_name: str,
@@ -67,8 +72,10 @@ def hydra_command(
     app.__module__ = f"fusionnet.cli.{config_name}"  # Hydra's job name (its log file, --help): the config's
     hydra_app = hydra.main(version_base="1.3", config_path=str(CONFIG_DIR), config_name=config_name)(app)
 
+    checks = [c for c in (_threads if torch_threads else None, check) if c is not None]
+
     def main() -> None:
-        check_command_line(prog, config_name, sys.argv[1:])
+        check_command_line(prog, config_name, sys.argv[1:], checks)
         hydra_app()
 
     main.__doc__ = f"The ``{prog}`` console entry point (configs/{config_name}.yaml)."
