@@ -79,7 +79,7 @@ def build(node, what: str):
 
 
 def user_config_dir() -> Path:
-    """Configs a user's tools write (``fusionnet-fit --name``): ``$FUSIONNET_HOME/configs`` if set,
+    """Configs a user's tools write (``fusionnet-fit name=``): ``$FUSIONNET_HOME/configs`` if set,
     else ``<work root>/user_configs``."""
     env = os.environ.get("FUSIONNET_HOME")
     return Path(env) / "configs" if env else work_root() / "user_configs"

@@ -62,7 +62,7 @@ MOVED_GP_SETTINGS = {
 
 def densifier_config(name: str, overrides: tuple[str, ...] = ()) -> DictConfig:
     """A densifier node by name: a ``configs/densifier/`` option (with Hydra ``overrides``, e.g.
-    ``densifier/likelihood=student_t``), a config ``fusionnet-fit --name`` wrote
+    ``densifier/likelihood=student_t``), a config ``fusionnet-fit name=`` wrote
     (:func:`user_config_dir`), or a path to such a YAML (its ``defaults`` base composed first).
 
     Raises:
