@@ -1,8 +1,9 @@
 """fusionnet: LiDAR + wide-angle camera fusion with uncertainty (De Silva et al., Sensors 2018).
 
-Subpackages follow the data flow ``geometry -> densify -> fsd/ogm -> metrics``;
-``data`` holds readers and the scenario simulator. ``fusionnet.Pipeline`` runs every step on one
-frame (imported on first use, so the command-line tools start fast).
+Subpackages follow the data flow ``data -> densify / features -> fsd / ogm -> pipeline -> eval ->
+cli`` (``geometry``, ``metrics``, ``config`` below them all; ``tests/test_architecture.py`` checks
+it); ``data`` holds the readers and the scenario simulator. ``fusionnet.Pipeline`` runs every step
+on one frame (imported on first use, so the command-line tools start fast).
 """
 
 __version__ = "0.2.0"

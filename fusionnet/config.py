@@ -1,5 +1,6 @@
-"""Where the project, its configs and the shared data live; OmegaConf resolvers; composing one
-option of a config group (inside or outside a Hydra app)."""
+"""Where the project, its configs, the sample data and the user's configs live; OmegaConf resolvers;
+the options of a config group; building an object from a config node; the ``threads`` setting
+(idle CPUs); :func:`check_number`, the range check of the constructors."""
 
 from __future__ import annotations
 
