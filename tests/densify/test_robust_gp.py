@@ -195,8 +195,8 @@ def test_calibrate_intervals_reaches_the_nominal_inner_coverage():
     cal = calibrate_intervals(gp, splits)
     z = score_splits(gp, splits)["z"]
     assert float((z.abs() < 1).double().mean()) == pytest.approx(0.683, abs=0.01)
-    assert cal["best"]["spread_variance"] == gp.calibration.spread and len(cal["rows"]) > 1
-    assert cal["best"]["variance_scale"] == gp.calibration.scale
+    assert cal["best"]["spread"] == gp.calibration.spread and len(cal["rows"]) > 1
+    assert cal["best"]["scale"] == gp.calibration.scale
 
 
 @pytest.mark.parametrize("max_points", [None, 5])

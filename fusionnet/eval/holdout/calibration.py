@@ -300,15 +300,15 @@ def calibrate_intervals(gp: GPDensifier, splits: list[InnerSplit], spreads=SPREA
             z = res["z"]
         a = variance_scale_for(z)
         cov2 = float((z.abs() < 2 * math.sqrt(a)).double().mean())
-        rows.append({"spread_variance": float(b), "variance_scale": a, "cov2": cov2})
+        rows.append({"spread": float(b), "scale": a, "cov2": cov2})
         runs.append(res)
     k = min(range(len(rows)), key=lambda i: abs(rows[i]["cov2"] - 0.9545))
     best, res = dict(rows[k]), runs[k]  # that run had both scales at 1: its z serve the prior windows too
     zp = res["z"][res["prior"]]
     enough = zp.numel() >= MIN_TARGETS and int((~res["prior"]).sum()) >= MIN_TARGETS
-    best["prior_variance_scale"] = variance_scale_for(zp) if enough else best["variance_scale"]
+    best["prior_scale"] = variance_scale_for(zp) if enough else best["scale"]
     best["n_prior_targets"] = int(zp.numel())
-    gp.calibration = VarianceCalibration(best["variance_scale"], best["spread_variance"], best["prior_variance_scale"])
+    gp.calibration = VarianceCalibration(best["scale"], best["spread"], best["prior_scale"])
     return {"best": best, "rows": rows}
 
 

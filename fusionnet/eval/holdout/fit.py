@@ -179,8 +179,7 @@ def fit_gp(
 def _calibrated(gp, splits: list[InnerSplit], spreads=None) -> tuple[dict, dict]:
     cal = calibrate_intervals(gp, splits) if spreads is None else calibrate_intervals(gp, splits, spreads)
     best = cal["best"]
-    settings = {"calibration.spread": best["spread_variance"], "calibration.scale": best["variance_scale"],
-                "calibration.prior_scale": best["prior_variance_scale"]}  # fmt: skip
+    settings = {f"calibration.{key}": best[key] for key in ("spread", "scale", "prior_scale")}
     return settings, cal
 
 
@@ -200,9 +199,9 @@ def _fit_holdout(make, frames, protocol, k, settings: FitSettings) -> FittedConf
         f"±2σ {cov2:.3f}: calibration.spread, calibration.scale). {honesty(protocol, k)}",
     ]
     differ = sorted(key for key in grid if len({r[key] for r in ties}) > 1)
-    report = {"best": best, "variance_scale": cal["best"]["variance_scale"],
-              "spread_variance": cal["best"]["spread_variance"],
-              "prior_variance_scale": cal["best"]["prior_variance_scale"],
+    report = {"best": best, "scale": cal["best"]["scale"],
+              "spread": cal["best"]["spread"],
+              "prior_scale": cal["best"]["prior_scale"],
               "n_prior_targets": cal["best"]["n_prior_targets"], "inner_cov2_after": cov2, "calibration": cal["rows"],
               "inner_rmse": rows[0]["rmse"], "n_tied_best": len(ties), "tied_differ_in": differ,
               "grid_rows": rows}  # fmt: skip
@@ -248,9 +247,9 @@ def _fit_scored(make, frames, protocol, k, settings: FitSettings) -> FittedConfi
         a = sum(r["rmse_chosen_on_others"] for r in lofo) / len(lofo)
         b = sum(r["rmse_chosen_on_all"] for r in lofo) / len(lofo)
         header.append(f"Leave one frame out: mean RMSE {a:.3f} m chosen on the others vs {b:.3f} m chosen on all.")
-    report = {"best": best, "variance_scale": cal["best"]["variance_scale"],
-              "spread_variance": cal["best"]["spread_variance"],
-              "prior_variance_scale": cal["best"]["prior_variance_scale"], "calibration": cal["rows"],
+    report = {"best": best, "scale": cal["best"]["scale"],
+              "spread": cal["best"]["spread"],
+              "prior_scale": cal["best"]["prior_scale"], "calibration": cal["rows"],
               "scored_rmse": rows[0]["rmse"], "leave_one_frame_out": lofo,
               "n_tied_best": len(tied_with_best(rows)), "tied_differ_in": [], "grid_rows": rows}  # fmt: skip
     return FittedConfig("", {**best, **cal_settings}, header, report)
@@ -282,8 +281,8 @@ def _fit_ml2(make, frames, protocol, k, settings: FitSettings) -> FittedConfig:
         f"inside them (every other input ring; ±2σ {cal['best']['cov2']:.3f}). {honesty(protocol, k)}",
     ]
     report = {"kernel": {key.split(".", 1)[1]: v for key, v in kern.items()}, "noise_std": noise_std,
-              "variance_scale": cal["best"]["variance_scale"],
-              "prior_variance_scale": cal["best"]["prior_variance_scale"],
+              "scale": cal["best"]["scale"],
+              "prior_scale": cal["best"]["prior_scale"],
               "lml_per_point": [hist[0], hist[-1]], "calibration": cal["rows"]}  # fmt: skip
     return FittedConfig("", {**kern, "likelihood.noise_std": noise_std, **cal_settings}, header, report)
 
