@@ -57,6 +57,8 @@ class ImageDetector(Protocol):
 
     def learn(self, feats: Any, labels: torch.Tensor) -> None: ...
 
+    def relocated(self) -> None: ...
+
 
 BAND_FAR = 10.0
 """Floor distance (m) where the zone ``band`` ends (the grid's half size at the defaults)."""
@@ -241,7 +243,9 @@ class OnlineFreeSpace:
 
     def clear_memories(self) -> None:
         """Empty the LiDAR and image memories and forget the time (a clock reset or a
-        relocalisation); the detector keeps what it learnt."""
+        relocalisation); the detector keeps what it learnt, and tests it on the next frame
+        (``relocated()``: the k-NN vote drops a bank that votes at chance on a new floor)."""
+        self.detector.relocated()
         self.memory.clear()
         self.image_memory.clear()
         self.last_time = -math.inf
