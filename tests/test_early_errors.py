@@ -25,6 +25,8 @@ def _mistakes(tmp):
         (["fusionnet-densify", "threads=two"], "threads must be a positive integer"),
         (["fusionnet-simulate", "scenario=9", f"out={tmp}/sim"], "scenario must be 1-6 or 'all', got 9"),
         (["fusionnet-fit", "name=a", "out=b.yaml"], "give exactly one of name=<config name> or out=<yaml path>"),
+        (["fusionnet-fit", "data.holdout=blocks", "out=b.yaml"], "data.holdout=blocks (image tiles) cannot be fitted"),
+        (["fusionnet-fit", "data.ring_offset=1", "out=b.yaml"], "data.ring_offset must be 0"),
         (["fusionnet-import", "pcd", f"{tmp}/none", f"{tmp}/seq"], "source not found"),
         (["fusionnet-import", "pcd", str(pcd), f"{tmp}/seq"], "calibration (calib.json: K, width, height"),
         (
@@ -38,7 +40,7 @@ def _mistakes(tmp):
     ]
 
 
-@pytest.mark.parametrize("case", range(14))
+@pytest.mark.parametrize("case", range(16))
 def test_a_mistake_is_one_line_before_torch_is_imported(tmp_path, case):
     args, needle = _mistakes(tmp_path)[case]
     t0 = time.perf_counter()

@@ -34,6 +34,16 @@ def target(cfg) -> Path:
     return Path(str(cfg.out))
 
 
+def settings_found(cfg) -> Path:
+    """The command's own settings, checked before anything heavy is imported; returns :func:`target`."""
+    if int(cfg.data.get("ring_offset", 0)) != 0:
+        raise ValueError("fusionnet-fit reads the input rings ring % keep_every == 0: data.ring_offset must be 0")
+    if str(cfg.data.get("holdout", "auto")) == "blocks":
+        raise ValueError("data.holdout=blocks (image tiles) cannot be fitted on held-out rings; "
+                         "use data.holdout=elevation_bands for a LiDAR without rings")  # fmt: skip
+    return target(cfg)
+
+
 def command_line(argv: list[str]) -> str:
     """The overrides that made this fit, for the config's header."""
     return " ".join([PROG, *(a if " " not in a else repr(a) for a in argv)])
@@ -50,7 +60,7 @@ def job(cfg, out_dir: str) -> dict:
     from fusionnet.data.sources import holdout_frames
     from fusionnet.eval.holdout.fit import FitSettings, fit_gp
 
-    out = target(cfg)
+    out = settings_found(cfg)
     settings = FitSettings.from_mapping({key: cfg[key] for key in ("objective", "iters", "factor", "inner")}
                                         | {"grid": OmegaConf.to_container(cfg.grid)})  # fmt: skip
     base = compose_option("densifier", str(cfg.base))
@@ -65,13 +75,8 @@ def job(cfg, out_dir: str) -> dict:
         return instantiate(c)
 
     protocol = str(cfg.data.get("protocol", "every"))
-    if int(cfg.data.get("ring_offset", 0)) != 0:
-        raise ValueError("fusionnet-fit reads the input rings ring % keep_every == 0: data.ring_offset must be 0")
     k = int(cfg.data.keep_every) if protocol == "every" else 2
-    holdout = str(cfg.data.get("holdout", "rings"))
-    if holdout == "blocks":
-        raise ValueError("data.holdout=blocks (image tiles) cannot be fitted on held-out rings; "
-                         "use data.holdout=elevation_bands for a LiDAR without rings")  # fmt: skip
+    holdout = str(cfg.data.get("holdout", "auto"))
     frames, holdout = holdout_frames(build(cfg.data.source, "data.source"), holdout, int(cfg.data.get("bands", 16)))
     fitted = fit_gp(make, str(cfg.base), frames, protocol, k, settings, command_line(sys.argv[1:]))
     fitted.report = {"data": str(cfg.data.name), "holdout": holdout, **fitted.report}
@@ -80,9 +85,9 @@ def job(cfg, out_dir: str) -> dict:
         fitted.header.append(f"(a LiDAR without rings: its {bands} equal-count elevation bands are the rings "
                              "above, as in the evaluation's data.holdout=elevation_bands)")  # fmt: skip
     if fitted.report.get("n_tied_best", 1) > 1:
-        differ = ", ".join(fitted.report["tied_differ_in"])
-        print(f"warning: {fitted.report['n_tied_best']} settings tie at the best inner RMSE "
-              f"{fitted.report['inner_rmse']:.4f} (they differ in {differ}): the inner split cannot select these; "
+        differ = ", ".join(fitted.report["tied_differ_in"]) or "nothing: the same values"
+        print(f"warning: {fitted.report['n_tied_best']} settings tie at the best RMSE "
+              f"{fitted.report['best_rmse']:.4f} (they differ in {differ}): the splits cannot select these; "
               "the first in grid order is taken. A GP whose windows hold no data there returns its fill"
               + ("" if any(key == "context" for key, _ in settings.grid) else ": try '+grid.context=[8,24]'"),
               file=sys.stderr)  # fmt: skip
@@ -92,14 +97,14 @@ def job(cfg, out_dir: str) -> dict:
     rows = fitted.report.get("grid_rows", [])
     if rows:
         keys = [key for key, _ in settings.grid]
-        print("| " + " | ".join([*keys, "inner rmse"]) + " |\n|" + "---|" * (len(keys) + 1))
+        print("| " + " | ".join([*keys, "rmse"]) + " |\n|" + "---|" * (len(keys) + 1))
         for r in rows[:10]:
             print("| " + " | ".join([*(f"{r[key]:g}" for key in keys), f"{r['rmse']:.3f}"]) + " |")
     print(json.dumps({key: val for key, val in fitted.report.items() if key != "grid_rows"}, indent=1))
     return fitted.report
 
 
-main = hydra_command(PROG, "fit", job, check=target)
+main = hydra_command(PROG, "fit", job, check=settings_found)
 
 if __name__ == "__main__":
     main()

@@ -142,3 +142,7 @@ def test_the_scored_objective_fits_on_the_scored_rings_and_reports_leave_one_fra
     assert report.objective == "scored" and len(report.leave_one_frame_out) == 3
     assert all(r.rmse_chosen_on_others >= 0 for r in report.leave_one_frame_out)
     assert "Leave one frame out" in out.read_text() and OmegaConf.load(out).kernel.k_p in (16, 64)
+    tied = [a for a in TWO_SETTINGS if "k_p=" not in a] + ["grid.kernel.k_p=[16,16]"]  # two equal rows: a tie
+    res = subprocess.run([fit, *args, *tied, f"out={out}"], capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert "warning: 2 settings tie at the best RMSE" in res.stderr and "the same values" in res.stderr

@@ -167,13 +167,11 @@ def fit_gp(
     if not frames:
         raise ValueError("no frame to fit on")
     fit = {"holdout": _fit_holdout, "ml2": _fit_ml2, "scored": _fit_scored}[settings.objective]
-    fitted = fit(make, frames, protocol, keep_every, settings)
-    fitted.base = base
-    fitted.header = [f"Fitted by: {command}" if command else f"Fitted from {base}", *fitted.header]
-    fitted.report = {"base": base, "objective": settings.objective, "keep_every": keep_every,
-                     "frames": [f.name for f in frames], **fitted.report,
-                     "seconds": round(time.perf_counter() - t0, 1)}  # fmt: skip
-    return fitted
+    fitted, header, report = fit(make, frames, protocol, keep_every, settings)
+    header = [f"Fitted by: {command}" if command else f"Fitted from {base}", *header]
+    report = {"base": base, "objective": settings.objective, "keep_every": keep_every,
+              "frames": [f.name for f in frames], **report, "seconds": round(time.perf_counter() - t0, 1)}  # fmt: skip
+    return FittedConfig(base, fitted, header, report)
 
 
 def _calibrated(gp, splits: list[InnerSplit], spreads=None) -> tuple[dict, dict]:
@@ -183,29 +181,30 @@ def _calibrated(gp, splits: list[InnerSplit], spreads=None) -> tuple[dict, dict]
     return settings, cal
 
 
-def _fit_holdout(make, frames, protocol, k, settings: FitSettings) -> FittedConfig:
+def _grid_fit(make, splits: list[InnerSplit], settings: FitSettings) -> tuple[dict, list[dict], dict]:
+    """The grid scored on ``splits`` and the best setting's intervals calibrated there: the fitted
+    settings, the grid rows (best first) and the report (ties: settings the splits cannot tell apart)."""
     grid = {key: list(vals) for key, vals in settings.grid}
     if not grid:
-        raise ValueError("the holdout objective needs a grid (grid.<setting>: [values])")
-    splits = inner_splits(frames, k, protocol, settings)
+        raise ValueError(f"the {settings.objective} objective needs a grid (grid.<setting>: [values])")
     best, rows = grid_search(make, grid, splits)
     ties = tied_with_best(rows)
-    gp = make(best)
-    cal_settings, cal = _calibrated(gp, splits)
-    cov2 = cal["best"]["cov2"]
+    cal_settings, cal = _calibrated(make(best), splits)
+    report = {"best": best, **{key: cal["best"][key] for key in ("scale", "spread", "prior_scale", "n_prior_targets")},
+              "cov2": cal["best"]["cov2"], "calibration": cal["rows"], "best_rmse": rows[0]["rmse"],
+              "n_tied_best": len(ties), "tied_differ_in": sorted(k for k in grid if len({r[k] for r in ties}) > 1),
+              "grid_rows": rows}  # fmt: skip
+    return {**best, **cal_settings}, rows, report
+
+
+def _fit_holdout(make, frames, protocol, k, settings: FitSettings):
+    fitted, rows, report = _grid_fit(make, inner_splits(frames, k, protocol, settings), settings)
     header = [
         f"Grid of {len(rows)} settings scored on the {split_name(settings, protocol, k)}",
         f"of {len(frames)} frames (pooled RMSE {rows[0]['rmse']:.3f} m); intervals calibrated there (±1σ 0.683,",
-        f"±2σ {cov2:.3f}: calibration.spread, calibration.scale). {honesty(protocol, k)}",
+        f"±2σ {report['cov2']:.3f}: calibration.spread, calibration.scale). {honesty(protocol, k)}",
     ]
-    differ = sorted(key for key in grid if len({r[key] for r in ties}) > 1)
-    report = {"best": best, "scale": cal["best"]["scale"],
-              "spread": cal["best"]["spread"],
-              "prior_scale": cal["best"]["prior_scale"],
-              "n_prior_targets": cal["best"]["n_prior_targets"], "inner_cov2_after": cov2, "calibration": cal["rows"],
-              "inner_rmse": rows[0]["rmse"], "n_tied_best": len(ties), "tied_differ_in": differ,
-              "grid_rows": rows}  # fmt: skip
-    return FittedConfig("", {**best, **cal_settings}, header, report)
+    return fitted, header, report
 
 
 def leave_one_frame_out(rows: list[dict], splits: list[InnerSplit]) -> list[dict]:
@@ -227,17 +226,14 @@ def leave_one_frame_out(rows: list[dict], splits: list[InnerSplit]) -> list[dict
     return out
 
 
-def _fit_scored(make, frames, protocol, k, settings: FitSettings) -> FittedConfig:
+def _fit_scored(make, frames, protocol, k, settings: FitSettings):
     if protocol != "every":
         raise ValueError("objective=scored needs the keep-every hold-out (it scores the rings ring % keep_every != 0)")
-    grid = {key: list(vals) for key, vals in settings.grid}
-    if not grid:
-        raise ValueError("the scored objective needs a grid (grid.<setting>: [values])")
     splits = [s for f in frames if (s := masked_split(f, f.ring % k == 0, f.ring % k != 0, 1)) is not None]
-    best, rows = grid_search(make, grid, splits)
-    lofo = leave_one_frame_out(rows, splits) if len(splits) > 1 else []
-    gp = make(best)
-    cal_settings, cal = _calibrated(gp, splits)
+    if not splits:
+        raise ValueError("no frame has both input and scored rings")
+    fitted, rows, report = _grid_fit(make, splits, settings)
+    report["leave_one_frame_out"] = lofo = leave_one_frame_out(rows, splits) if len(splits) > 1 else []
     header = [
         f"Grid of {len(rows)} settings scored on the scored rings (ring % {k} != 0) of {len(frames)} frames,",
         f"as the evaluation scores them (pooled RMSE {rows[0]['rmse']:.3f} m): these frames are the development set;",
@@ -247,15 +243,10 @@ def _fit_scored(make, frames, protocol, k, settings: FitSettings) -> FittedConfi
         a = sum(r["rmse_chosen_on_others"] for r in lofo) / len(lofo)
         b = sum(r["rmse_chosen_on_all"] for r in lofo) / len(lofo)
         header.append(f"Leave one frame out: mean RMSE {a:.3f} m chosen on the others vs {b:.3f} m chosen on all.")
-    report = {"best": best, "scale": cal["best"]["scale"],
-              "spread": cal["best"]["spread"],
-              "prior_scale": cal["best"]["prior_scale"], "calibration": cal["rows"],
-              "scored_rmse": rows[0]["rmse"], "leave_one_frame_out": lofo,
-              "n_tied_best": len(tied_with_best(rows)), "tied_differ_in": [], "grid_rows": rows}  # fmt: skip
-    return FittedConfig("", {**best, **cal_settings}, header, report)
+    return fitted, header, report
 
 
-def _fit_ml2(make, frames, protocol, k, settings: FitSettings) -> FittedConfig:
+def _fit_ml2(make, frames, protocol, k, settings: FitSettings):
     gp = make({})
     greys = [f.grey[None, None].double() for f in frames]
     inputs = [project_to_depth_map(f.points[f.ring % k == 0], f.camera, f.extrinsics)[None, None] for f in frames]
@@ -284,7 +275,7 @@ def _fit_ml2(make, frames, protocol, k, settings: FitSettings) -> FittedConfig:
               "scale": cal["best"]["scale"],
               "prior_scale": cal["best"]["prior_scale"],
               "lml_per_point": [hist[0], hist[-1]], "calibration": cal["rows"]}  # fmt: skip
-    return FittedConfig("", {**kern, "likelihood.noise_std": noise_std, **cal_settings}, header, report)
+    return {**kern, "likelihood.noise_std": noise_std, **cal_settings}, header, report
 
 
 __all__ = ["FitSettings", "FittedConfig", "fit_gp", "honesty", "inner_splits", "split_name"]
