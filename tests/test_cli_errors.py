@@ -195,10 +195,15 @@ def test_ctrl_c_inside_lightning_stays_a_keyboard_interrupt():
     data = torch.utils.data.DataLoader(torch.utils.data.TensorDataset(torch.zeros(4, 1)), batch_size=2)
     trainer = L.Trainer(max_epochs=1, logger=False, enable_checkpointing=False, enable_progress_bar=False,
                         enable_model_summary=False)  # fmt: skip
+
+    def commands_handler(signum, frame):  # the handler the command had (fusionnet.cli.entry's)
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, commands_handler)
     try:
         with pytest.raises(KeyboardInterrupt):
             interruptible(trainer, trainer.fit, Stop(), data)
-        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # Ctrl-C works again
+        assert signal.getsignal(signal.SIGINT) is commands_handler  # Ctrl-C works again, as before
     finally:
         signal.signal(signal.SIGINT, signal.default_int_handler)
     with pytest.raises(SystemExit):
@@ -214,10 +219,10 @@ def test_an_error_after_ctrl_c_is_reported_as_the_interrupt(monkeypatch, capsys)
     def broken():
         raise RecursionError("maximum recursion depth exceeded")
 
-    monkeypatch.setattr(entry, "_running", ["fusionnet-eval"])
+    monkeypatch.setattr(entry._Launched, "interrupted", False)
     with pytest.raises(RecursionError):
         run_reporting_user_errors("fusionnet-eval", broken)
-    monkeypatch.setattr(entry, "_running", ["fusionnet-eval", "interrupted"])
+    monkeypatch.setattr(entry._Launched, "interrupted", True)
     with pytest.raises(SystemExit) as stop:
         run_reporting_user_errors("fusionnet-eval", broken)
     assert stop.value.code == 130 and capsys.readouterr().err == "fusionnet-eval: interrupted\n"

@@ -18,20 +18,24 @@ COMMANDS = {
 }  # fmt: skip
 
 
-_running: list[str] = []  # the command launched in this process
+class _Launched:
+    """The command launched in this process and whether Ctrl-C reached its work."""
+
+    prog = "fusionnet"
+    interrupted = False
 
 
 def _stop_at_once(signum, frame) -> None:
     """SIGINT before a command's own work begins (imports, Hydra composing the config): nothing to
     tidy yet, and a ``KeyboardInterrupt`` raised inside OmegaConf can surface as an unrelated error
     from a ``finally`` block, so exit here."""
-    print(f"{_running[0] if _running else 'fusionnet'}: interrupted", file=sys.stderr)
+    print(f"{_Launched.prog}: interrupted", file=sys.stderr)
     sys.stderr.flush()
     os._exit(130)
 
 
 def _raise_interrupt(signum, frame) -> None:
-    _running.append("interrupted")
+    _Launched.interrupted = True
     raise KeyboardInterrupt
 
 
@@ -39,7 +43,7 @@ def interrupted() -> bool:
     """Whether Ctrl-C reached this command since its work began. An error raised after that is its
     consequence (a ``KeyboardInterrupt`` inside an import can leave a module half set up and surface
     as a ``RecursionError``), so the command reports it as an interrupt."""
-    return "interrupted" in _running[1:]
+    return _Launched.interrupted
 
 
 def work_begins() -> None:
@@ -54,7 +58,7 @@ def work_begins() -> None:
 
 def launch(prog: str) -> None:
     """Run ``prog``'s ``main()`` (module :data:`COMMANDS`); Ctrl-C is one line, exit 130."""
-    _running[:] = [prog]
+    _Launched.prog, _Launched.interrupted = prog, False
     if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # SIG_IGN (nohup, `&`) stays
         signal.signal(signal.SIGINT, _stop_at_once)
     try:

@@ -22,11 +22,12 @@ def interruptible(trainer, call, *args, **kwargs):
     so the command's own one-line report and exit 130 would never run."""
     import signal
 
+    handler = signal.getsignal(signal.SIGINT)  # the command's (fusionnet.cli.entry), put back after
     try:
         return call(*args, **kwargs)
     except SystemExit:
         if getattr(trainer, "interrupted", False):
-            signal.signal(signal.SIGINT, signal.default_int_handler)
+            signal.signal(signal.SIGINT, handler if callable(handler) else signal.default_int_handler)
             raise KeyboardInterrupt from None
         raise
 
