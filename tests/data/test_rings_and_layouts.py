@@ -134,3 +134,21 @@ def test_a_kitti_raw_drive_takes_a_kitti_object_calibration_text(tmp_path):
     (objdir / "000002.txt").write_text(other)
     with pytest.raises(ValueError, match="disagree \\(000001.txt vs 000002.txt\\)"):
         read_kitti_raw_frame(drive, 0, objdir)
+
+
+def test_a_kitti_raw_import_reads_its_calibration_once(tmp_path, monkeypatch):
+    """The drive's calibration is read once for the import, not again for every frame (a folder of
+    KITTI object texts would otherwise be re-read per frame)."""
+    import shutil
+
+    import fusionnet.data.readers.importers as importers
+    from tests.data.test_importers import _kitti_raw_layout
+
+    drive = _kitti_raw_layout(tmp_path)
+    for sub, ext in (("image_02", "png"), ("velodyne_points", "bin")):
+        shutil.copy(drive / sub / "data" / f"0000000000.{ext}", drive / sub / "data" / f"0000000001.{ext}")
+    calls = []
+    real = importers.read_kitti_calib
+    monkeypatch.setattr(importers, "read_kitti_calib", lambda p: calls.append(p) or real(p))
+    assert import_recording("kitti_raw", drive, tmp_path / "seq").written == ["0000000000", "0000000001"]
+    assert len(calls) == 2  # calib_cam_to_cam.txt and calib_velo_to_cam.txt, once

@@ -187,11 +187,13 @@ def kitti_raw_calib(drive: Path, calib: str | Path | None = None, cam: int = 2) 
     )
 
 
-def read_kitti_raw_frame(drive: str | Path, index: int, calib_dir: str | Path | None = None, cam: int = 2) -> Frame:
+def read_kitti_raw_frame(
+    drive: str | Path, index: int, calib_dir: str | Path | None = None, cam: int = 2, calibration=None
+) -> Frame:
     """One frame of a KITTI raw drive (``<date>/<date>_drive_XXXX_sync``); calibration: see
-    :func:`kitti_raw_calib`."""
+    :func:`kitti_raw_calib` (``calibration``: its result, read once for a whole drive)."""
     drive = Path(drive)
-    calib, where = kitti_raw_calib(drive, calib_dir, cam)
+    calib, where = calibration if calibration is not None else kitti_raw_calib(drive, calib_dir, cam)
     name = f"{index:010d}"
     image = read_image_rgb(drive / f"image_{cam:02d}" / "data" / f"{name}.png")
     pts, refl = read_velodyne_bin(drive / "velodyne_points" / "data" / f"{name}.bin")
@@ -203,8 +205,9 @@ def _kitti_raw(src: Path, rings: int | str = 64, calib: str | None = None):
     files = sorted((src / "velodyne_points" / "data").glob("*.bin"))
     if not files:
         raise FileNotFoundError(f"no velodyne_points/data/*.bin under {src}")
-    kitti_raw_calib(src, calib)  # a missing calibration fails the import once, not every frame
-    return [(p.stem, _with_rings(read_kitti_raw_frame, rings, "scan", src, int(p.stem), calib)) for p in files]
+    cal = kitti_raw_calib(src, calib)  # read once: a missing one fails the import once, not every frame
+    return [(p.stem, _with_rings(read_kitti_raw_frame, rings, "scan", src, int(p.stem), None, 2, cal))
+            for p in files]  # fmt: skip
 
 
 def _nuscenes(src: Path):
