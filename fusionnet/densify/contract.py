@@ -96,6 +96,6 @@ def densified(module, grey: torch.Tensor, sparse: torch.Tensor) -> Densified:
     if isinstance(module, Detailed):
         out = module.densify(grey, sparse)
         depth, var = checked_output(module, (out.depth, out.variance), sparse)
-        return Densified(depth, var, noise_variance(module), out.prior_mask, stats=out.stats)
+        return Densified(depth, var, out.noise_var, out.prior_mask, stats=out.stats)
     depth, var = checked_output(module, module(grey, sparse), sparse)
     return Densified(depth, var, noise_variance(module))

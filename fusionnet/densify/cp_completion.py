@@ -156,7 +156,9 @@ def _three_mode_closure(t: torch.Tensor, weights: torch.Tensor, factors: list[to
 
 
 class CPDensifier(nn.Module):
-    """Baseline: CP-WOPT completion of the stacked (depth, grey) tensor (no variance).
+    """Baseline: CP-WOPT completion of the stacked (depth, grey) tensor (no variance). A depth the
+    low-rank fit puts at or below 0 is the nearest return's instead
+    (:func:`~fusionnet.densify.nearest.positive_or_nearest`).
 
     Args:
         rank: CP rank.
