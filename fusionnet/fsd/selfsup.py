@@ -256,12 +256,13 @@ class SelfSupervisedDetector:
             return
         sel = torch.cat(idx)
         fx, fy = f[sel].float().cpu(), y[sel].double().cpu()
-        if self._check_next and self.trained and fy.min() != fy.max():
-            if balanced_accuracy(self.scores(fx), fy > 0.5) < RELOCATED_ACCURACY:
-                self.forget()  # another floor: the old bank would vote at chance here
+        held_out = self.scores(fx).double() if self.trained and fy.min() != fy.max() else None
+        if self._check_next and held_out is not None and balanced_accuracy(held_out, fy > 0.5) < RELOCATED_ACCURACY:
+            self.forget()  # another floor: the old bank would vote at chance here
+            held_out = None
         self._check_next = False
-        if self.trained and fy.min() != fy.max():  # held-out check of the bank on the new frame
-            self._cal = [*self._cal, (self.scores(fx).double(), fy)][-self.buffer_frames :]
+        if held_out is not None:  # held-out check of the bank on the new frame
+            self._cal = [*self._cal, (held_out, fy)][-self.buffer_frames :]
             s = torch.cat([c[0] for c in self._cal])
             t = torch.cat([c[1] for c in self._cal])
             self.platt = newton_logistic(torch.stack((torch.ones_like(s), s), 1), t, None, 1e-6, 8).flip(0)
