@@ -1,4 +1,4 @@
-"""One builder for the Hydra commands (``fusionnet-eval``, ``-train``, ``-densify``, ``-simulate``,
+"""One builder for the Hydra commands (``fusionnet-eval``, ``-train``, ``-densify``, ``-simulate``, ``-fit``,
 ``-project``): the command line's overrides checked first (one line, exit 2), then Hydra composes the
 config and the job runs under :func:`fusionnet.cli.errors.run_reporting_user_errors`. torch and the
 package are imported only inside the job, so ``--help`` and a bad override need neither."""
