@@ -53,6 +53,11 @@ SCALES = (3, 5, 9, 17, 33)
 """Box sizes (pixels) of the metric-window statistics; each pixel takes the one nearest its window."""
 
 
+FEATURE_MARGIN = SCALES[-1] // 2 + 2
+"""Rows above a pixel that its features read: the largest window's radius, and the gradient's row
+of fine means (one row, which reads one more)."""
+
+
 def floor_scale(floor_xy: torch.Tensor, floor: torch.Tensor) -> torch.Tensor:
     """Metres of floor per pixel (H, W) from where each pixel's ray meets the floor (H, W, 2): the
     geometric mean of the steps to the next row and column (``inf`` off the floor)."""
@@ -149,6 +154,46 @@ def balanced_accuracy(scores: torch.Tensor, free: torch.Tensor) -> float:
                   + float((~hit & ~free).sum()) / max(int((~free).sum()), 1))  # fmt: skip
 
 
+def refined_votes(vote, feats: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Votes (H, W) float32 of the pixels of features (F, H, W) where ``mask`` (H, W) is True (0
+    elsewhere), coarse to fine: ``vote`` (features (N, F) -> (N,)) runs on every 2nd pixel each way
+    first; a pixel whose coarse neighbours (the 3 x 3 around its coarse pixel) are all in the mask
+    and voted the same value takes that value, every other masked pixel is voted itself. Exact where
+    a vote is constant over a coarse neighbourhood; a detail smaller than two pixels between coarse
+    pixels that agree is lost.
+
+    Example:
+        >>> f = torch.zeros(1, 6, 6); f[0, :, 4:] = 1.0
+        >>> calls = []
+        >>> def vote(x):
+        ...     calls.append(len(x))
+        ...     return x[:, 0] * 2
+        >>> out = refined_votes(vote, f, torch.ones(6, 6, dtype=torch.bool))
+        >>> bool(torch.equal(out, f[0] * 2)), calls
+        (True, [9, 18])
+    """
+    H, W = mask.shape
+    flat = feats.reshape(feats.shape[0], -1).T
+    out = torch.zeros(H * W, dtype=torch.float32, device=feats.device)
+    cmask = mask[::2, ::2]
+    coarse = torch.zeros(cmask.shape, dtype=torch.float32, device=feats.device)
+    cq = feats[:, ::2, ::2].reshape(feats.shape[0], -1).T[cmask.reshape(-1)]
+    coarse.view(-1)[cmask.reshape(-1)] = vote(cq).float()
+    # an unmasked coarse pixel breaks the agreement: +inf in the max, -inf in the min
+    hi = F.max_pool2d(torch.where(cmask, coarse, math.inf)[None, None], 3, 1, 1)[0, 0]
+    lo = -F.max_pool2d(torch.where(cmask, -coarse, math.inf)[None, None], 3, 1, 1)[0, 0]
+    agree = (hi == lo).repeat_interleave(2, 0).repeat_interleave(2, 1)[:H, :W]
+    up = coarse.repeat_interleave(2, 0).repeat_interleave(2, 1)[:H, :W]
+    on_coarse = torch.zeros_like(mask)
+    on_coarse[::2, ::2] = cmask
+    take = (mask & (agree | on_coarse)).reshape(-1)
+    out[take] = up.reshape(-1)[take]
+    todo = (mask.reshape(-1) & ~take).nonzero().squeeze(1)
+    if todo.numel():
+        out[todo] = vote(flat[todo]).float()
+    return out.view(H, W)
+
+
 class SelfSupervisedDetector:
     """Online ``P(free)`` per pixel from LiDAR-labelled pixels of earlier frames (module doc).
 
@@ -160,6 +205,10 @@ class SelfSupervisedDetector:
         buffer_frames: the frames whose samples make the bank (the latest ones).
         bank: samples drawn from those frames for the vote. k: neighbours that vote.
         stride: the vote is taken on every ``stride``-th pixel in each direction (nearest upsampled).
+        refine: vote coarse to fine: first on every 2nd pixel of the stride lattice; a lattice pixel
+            whose 3 x 3 coarse neighbours all voted alike takes that vote, the others (near an edge
+            of the vote, or of the floor) are voted themselves (:func:`refined_votes`). About half
+            the queries on the scenarios; off (every lattice pixel voted) by default.
         seed: the sampling generator's seed (results repeat exactly).
     """
 
@@ -171,6 +220,7 @@ class SelfSupervisedDetector:
         k: int = 15,
         stride: int = 2,
         seed: int = 0,
+        refine: bool = False,
     ):
         for name, v, lo in (("per_frame", per_frame, 10), ("buffer_frames", buffer_frames, 1), ("bank", bank, 1),
                             ("k", k, 1), ("stride", stride, 1)):  # fmt: skip
@@ -178,6 +228,9 @@ class SelfSupervisedDetector:
                 raise ValueError(f"selfsup.{name} must be an integer >= {lo}, got {v!r}")
         if k > bank:
             raise ValueError(f"selfsup.k ({k}) must not exceed selfsup.bank ({bank})")
+        if not isinstance(refine, bool):
+            raise ValueError(f"selfsup.refine must be true or false, got {refine!r}")
+        self.refine = refine
         self.per_frame, self.buffer_frames, self.bank, self.k, self.stride = per_frame, buffer_frames, bank, k, stride
         self.seed = int(seed)
         self.gen = torch.Generator().manual_seed(self.seed)
@@ -204,8 +257,15 @@ class SelfSupervisedDetector:
         return self._bank is not None
 
     def features(self, rgb: torch.Tensor, floor_xy: torch.Tensor, floor: torch.Tensor) -> torch.Tensor:
-        """The vote's per-pixel features of a frame (:func:`pixel_features`)."""
-        return pixel_features(rgb, floor_xy, floor)
+        """The vote's per-pixel features of a frame (:func:`pixel_features`) on the rows from
+        :data:`FEATURE_MARGIN` above the first row with a ``floor`` pixel (0 above them: the vote
+        and its lessons read floor pixels only, whose windows stay inside those rows, so their
+        features are the whole image's; the horizon's upper half costs nothing)."""
+        rows = torch.nonzero(floor.any(1))
+        r0 = max(0, int(rows[0]) - FEATURE_MARGIN) if rows.numel() else 0
+        if r0 == 0:
+            return pixel_features(rgb, floor_xy, floor)
+        return F.pad(pixel_features(rgb[r0:], floor_xy[r0:], floor[r0:]), (0, 0, r0, 0))
 
     def scores(self, feats: torch.Tensor) -> torch.Tensor:
         """Vote logits ``log((n_free + 1/2) / (n_occupied + 1/2))`` (N,) of features (N, F). Blocks of
@@ -236,7 +296,10 @@ class SelfSupervisedDetector:
         sub = feats[:, ::st, ::st]
         fsub = floor[::st, ::st] | F.max_pool2d(floor[None, None].float(), st, st, ceil_mode=True)[0, 0].bool()
         p = torch.zeros(fsub.shape, dtype=torch.float32, device=feats.device)
-        s = self.scores(sub.reshape(sub.shape[0], -1).T[fsub.reshape(-1)]).double()
+        if self.refine:
+            s = refined_votes(self.scores, sub, fsub)[fsub].double()
+        else:
+            s = self.scores(sub.reshape(sub.shape[0], -1).T[fsub.reshape(-1)]).double()
         p.view(-1)[fsub.reshape(-1)] = torch.sigmoid(self.platt[0].to(s) * s + self.platt[1].to(s)).float()
         up = p.repeat_interleave(st, 0).repeat_interleave(st, 1)[: floor.shape[0], : floor.shape[1]]
         return torch.where(floor, up, out)

@@ -152,3 +152,72 @@ def test_after_a_relocalisation_a_bank_at_chance_on_the_new_floor_is_dropped():
     same.relocated()
     same.learn(*frame(0))  # the floor it knows: kept
     assert len(same._x) == 4 and not same._check_next
+
+
+def _floor_scene(h=96, w=80, horizon=40, seed=3):
+    """An image whose lower rows see a floor (a checker patch on a noisy grey floor)."""
+    g = torch.Generator().manual_seed(seed)
+    rgb = (torch.rand(h, w, 3, generator=g) * 60 + 90).to(torch.uint8)
+    rgb[70:84, 20:40] = torch.tensor([40, 160, 40], dtype=torch.uint8)
+    r = torch.arange(h, dtype=torch.float32)
+    dist = torch.where(r >= horizon, 30.0 / (r - horizon + 1.0), torch.tensor(float("inf")))
+    ang = torch.linspace(-1.0, 1.0, w)
+    xy = torch.stack((dist[:, None] * ang.cos()[None], dist[:, None] * ang.sin()[None]), -1)
+    floor = (r >= horizon)[:, None].expand(h, w).clone()
+    return rgb, torch.where(floor[..., None], xy, torch.zeros_like(xy)), floor
+
+
+def test_the_detectors_features_are_the_whole_images_on_the_floor():
+    rgb, xy, floor = _floor_scene()
+    whole = pixel_features(rgb, xy, floor)
+    got = SelfSupervisedDetector().features(rgb, xy, floor)
+    assert got.shape == whole.shape
+    assert torch.equal(got[:, floor], whole[:, floor])  # bit for bit where the vote reads
+    assert float(got[:, :10].abs().max()) == 0.0  # far above the floor: not computed
+    none = torch.zeros_like(floor)
+    assert torch.equal(SelfSupervisedDetector().features(rgb, xy, none), pixel_features(rgb, xy, none))
+
+
+def test_refined_votes_equal_a_vote_on_every_pixel_where_coarse_votes_agree():
+    from fusionnet.fsd.selfsup import refined_votes
+
+    g = torch.Generator().manual_seed(4)
+    feats = torch.zeros(2, 41, 57)
+    feats[0, 10:25, 12:40] = 1.0  # a blob: the vote is piecewise constant with edges
+    feats[1] = torch.rand(41, 57, generator=g)
+    mask = torch.ones(41, 57, dtype=torch.bool)
+    mask[:5] = False
+    mask[30:, 50:] = False
+
+    def vote(x):
+        return torch.round(x[:, 0] * 4)  # constant per region of the first feature
+
+    ref = torch.zeros(41, 57)
+    ref[mask] = vote(feats[:, mask].T)
+    calls = []
+    got = refined_votes(lambda x: calls.append(len(x)) or vote(x), feats, mask)
+    assert torch.equal(got, ref)  # a vote constant over regions larger than two pixels: exact
+    assert sum(calls) < 0.6 * int(mask.sum())  # and about half the queries
+    # a one-pixel detail between coarse pixels that agree is lost: the documented trade
+    feats[0, 33, 21] = 1.0
+    ref[33, 21] = 4.0
+    assert float(refined_votes(vote, feats, mask)[33, 21]) == 0.0
+
+
+def test_a_refined_detector_predicts_like_the_full_vote_on_a_scene():
+    rgb, xy, floor = _floor_scene()
+    labels = torch.full(floor.shape, -1, dtype=torch.int8)
+    labels[floor] = 1
+    labels[70:84, 20:40] = 0
+    full, fine = (
+        SelfSupervisedDetector(per_frame=800, bank=512, k=9),
+        SelfSupervisedDetector(per_frame=800, bank=512, k=9, refine=True),
+    )
+    for det in (full, fine):
+        f = det.features(rgb, xy, floor)
+        det.learn(f, labels)
+    a, b = full.predict(full.features(rgb, xy, floor), floor), fine.predict(fine.features(rgb, xy, floor), floor)
+    assert float((a - b).abs().gt(1e-6).float().mean()) < 0.05
+    assert float(b[76, 30]) < 0.2 and float(b[50, 60]) > 0.8
+    with pytest.raises(ValueError, match="refine"):
+        SelfSupervisedDetector(refine=1)
