@@ -51,18 +51,18 @@ from fusionnet.ogm.memory import MemoryGrid
 FUSIONS = ("calibrated", "safe")
 
 
-def default_densifier(context: int = 8) -> GPDensifier:
-    """The GP of ``configs/densifier/gp.yaml`` (spatial x grey kernel); ``context=4``:
+def default_densifier(max_points: int | None = None) -> GPDensifier:
+    """The GP of ``configs/densifier/gp.yaml`` (spatial x grey kernel); ``max_points=128``:
     ``configs/densifier/gp_fast.yaml``."""
     kernel = SpatialGreyKernel(k_p=22.4, k_i=0.00144, outputscale=3.06)
-    return GPDensifier(kernel, likelihood=GaussianLikelihood(0.06, 0.03), patch_size=16, context=context,
-                       chunk_size=128)  # fmt: skip
+    return GPDensifier(kernel, likelihood=GaussianLikelihood(0.06, 0.03), patch_size=16, context=8,
+                       chunk_size=128, max_points=max_points)  # fmt: skip
 
 
 PRESETS = ("full", "fast")
 """The pipeline's settings: ``full`` (the evaluation's ``fusion:probabilistic``) and ``fast`` (the GP
-with 4 pixels of context, ``densifier=gp_fast``, and the k-NN vote on every 4th pixel each way,
-``ogm.online.selfsup.stride=4``, with fusion weights fitted for them on the training rendering).
+on at most 128 returns per window, ``densifier=gp_fast``, and the k-NN vote coarse to fine,
+``ogm.online.selfsup.refine=true``, with fusion weights fitted for them on the training rendering).
 Their cost and scores: docs/benchmarks.md."""
 
 
@@ -73,7 +73,7 @@ def preset(name: str, fusion: str = "calibrated") -> dict:
         raise ValueError(f"unknown preset {name!r}; known: {list(PRESETS)}")
     if name == "full":
         return {"fusion": shipped_fusion(fusion)}
-    return {"densifier": default_densifier(context=4), "online_settings": {"selfsup": {"stride": 4}},
+    return {"densifier": default_densifier(max_points=128), "online_settings": {"selfsup": {"refine": True}},
             "fusion": shipped_fusion(fusion, prefix="fast_")}  # fmt: skip
 
 

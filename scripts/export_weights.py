@@ -9,7 +9,7 @@ them when its settings produce the same key (``eval.detectors.pretrained``) and
 The pipeline's ``fast`` preset's weights (``fusion_fast_*.json``)::
 
     python scripts/export_weights.py --fusion-only --prefix fast_ \
-        method.fusion_probabilistic.densifier=gp_fast ogm.online.selfsup.stride=4
+        method.fusion_probabilistic.densifier=gp_fast ogm.online.selfsup.refine=true
 
 ``--fusion-only`` refits the fusion weights and keeps the package's detectors (their training does
 not read the online settings; retrained on another CPU they come out different: CHANGELOG 0.3.0).

@@ -1,6 +1,7 @@
-# The pipeline's fast preset: gp.yaml with 4 pixels of context around each 16x16 patch (was 8): about
-# half the GP's time (docs/benchmarks.md gives the cost and the effect on the scores).
+# The pipeline's fast preset: gp.yaml with at most 128 returns per window (those nearest the patch
+# centre): about 0.4x the GP's time, its depth error on development renderings 3 and 5 no worse
+# (docs/benchmarks.md gives the cost and the effect on the scores).
 defaults:
   - gp
   - _self_
-context: 4
+max_points: 128

@@ -36,6 +36,7 @@ online:                 # the methods that learn along a sequence (SPEC §4 item
     bank: 2048          # samples that vote
     k: 15               # neighbours per vote
     stride: 2           # vote on every 2nd pixel each way (nearest upsampled)
+    refine: false       # true: vote coarse to fine (every 4th pixel first; the 2nd only where those disagree): about half the vote's time
   stream:               # fusionnet.fsd.stream.StreamSettings: what a faulty stream withholds (docs/stream_faults.md)
     min_returns: 50     # a sweep with fewer finite returns is blind (not in the memory, no depth, no lesson)
     jump_distance: 1.0  # m a pose may leave the constant-velocity prediction before it counts as a relocalisation (memories reset)

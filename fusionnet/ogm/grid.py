@@ -40,13 +40,15 @@ class GridSpec:
         return int(round(self.size / self.resolution))
 
     def cell_of(self, xy: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Cell indices ``(i, j)`` (long) of points (..., 2) and a mask of those inside the grid."""
+        """Cell indices ``(i, j)`` (long, always inside the grid) of points (..., 2) and a mask of
+        those inside it (a NaN or infinite coordinate is outside: every comparison with it is False)."""
         half = self.size / 2
         i = torch.floor((xy[..., 0] + half) / self.resolution)
         j = torch.floor((xy[..., 1] + half) / self.resolution)
         n = self.cells
-        inside = (i >= 0) & (i < n) & (j >= 0) & (j < n) & torch.isfinite(xy).all(-1)
-        return i.clamp(0, n - 1).long(), j.clamp(0, n - 1).long(), inside
+        inside = (i >= 0) & (i < n) & (j >= 0) & (j < n)
+        # indices of outside points are clamped into the grid (NaN to 0), so gathers stay in range
+        return i.nan_to_num_(0.0).clamp_(0, n - 1).long(), j.nan_to_num_(0.0).clamp_(0, n - 1).long(), inside
 
     def centres(self, dtype=torch.float32, device=None) -> torch.Tensor:
         """Cell centres (X, Y, 2) in metres."""

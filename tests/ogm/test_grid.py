@@ -240,3 +240,15 @@ def test_the_grids_need_the_lidar_height():
     with pytest.raises(ValueError, match="LiDAR height"):
         floor_points(cam, Extrinsics.paper(), None)
     assert torch.equal(lidar_grid(pts, np.float64(H_L)), lidar_grid(pts, H_L))
+
+
+def test_cell_of_puts_non_finite_points_outside():
+    spec = GridSpec(0.5, 4.0)
+    inf, nan = float("inf"), float("nan")
+    xy = torch.tensor(
+        [[0.1, 0.1], [nan, 0.1], [0.1, nan], [inf, 0.0], [-inf, 0.0], [0.0, inf], [1.99, -2.0], [2.0, 0.0]]
+    )
+    i, j, inside = spec.cell_of(xy)
+    assert inside.tolist() == [True, False, False, False, False, False, True, False]
+    assert (int(i[0]), int(j[0])) == (4, 4) and (int(i[6]), int(j[6])) == (7, 0)
+    assert bool(((i >= 0) & (i < spec.cells) & (j >= 0) & (j < spec.cells)).all())  # indices stay usable

@@ -46,21 +46,22 @@ def test_the_shipped_weights_are_the_default_configurations(tmp_path):
 
 def test_the_fast_presets_weights_are_those_its_settings_fit():
     """``fusion_fast_*.json`` were fitted with the fast preset's settings (the densifier ``gp_fast``,
-    the vote on every 4th pixel), which the pipeline's preset uses."""
+    the vote coarse to fine), which the pipeline's preset uses."""
     from fusionnet.pipeline import default_densifier, preset
 
-    cfg = _cfg(Path("/elsewhere"), "method.fusion_probabilistic.densifier=gp_fast", "ogm.online.selfsup.stride=4")
+    cfg = _cfg(Path("/elsewhere"), "method.fusion_probabilistic.densifier=gp_fast", "ogm.online.selfsup.refine=true")
     method = next(m for m in build_methods(cfg).values() if isinstance(m, ProbabilisticFusion))
     key = fusion_key(fusion_parts(cfg, instantiate(cfg.data.datamodule), method))
     models = shipped_fusion_models(SHIPPED, key)
     assert models is not None and set(models) == {"calibrated", "safe"}
     kw = preset("fast", "safe")
     assert torch.equal(kw["fusion"].weights, models["safe"].weights)
-    assert kw["online_settings"] == {"selfsup": {"stride": 4}} and method.selfsup_args["stride"] == 4
+    assert kw["online_settings"] == {"selfsup": {"refine": True}} and method.selfsup_args["refine"] is True
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
         gp = instantiate(compose("eval", overrides=["densifier=gp_fast"]).densifier)
     ref = kw["densifier"]
-    assert str(gp) == str(ref) == str(default_densifier(context=4)) and gp.context == ref.context == 4
+    assert str(gp) == str(ref) == str(default_densifier(max_points=128))
+    assert (gp.context, gp.max_points) == (ref.context, ref.max_points) == (8, 128)
     with pytest.raises(ValueError, match="unknown preset"):
         preset("turbo")
 
