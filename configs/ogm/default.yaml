@@ -37,6 +37,7 @@ online:                 # the methods that learn along a sequence (SPEC §4 item
     k: 15               # neighbours per vote
     stride: 2           # vote on every 2nd pixel each way (nearest upsampled)
     refine: false       # true: vote coarse to fine (every 4th pixel first; the 2nd only where those disagree): about half the vote's time
+    refine_budget: 0.5  # refine: when more than this share of the pixels between coarse ones would need their own vote, the coarse vote stands
   stream:               # fusionnet.fsd.stream.StreamSettings: what a faulty stream withholds (docs/stream_faults.md)
     min_returns: 50     # a sweep with fewer finite returns is blind (not in the memory, no depth, no lesson)
     jump_distance: 1.0  # m a pose may leave the constant-velocity prediction before it counts as a relocalisation (memories reset)

@@ -221,3 +221,24 @@ def test_a_refined_detector_predicts_like_the_full_vote_on_a_scene():
     assert float(b[76, 30]) < 0.2 and float(b[50, 60]) > 0.8
     with pytest.raises(ValueError, match="refine"):
         SelfSupervisedDetector(refine=1)
+    for bad in (0, 1.5, True, "half"):
+        with pytest.raises(ValueError, match="refine_budget"):
+            SelfSupervisedDetector(refine_budget=bad)
+
+
+def test_refined_votes_keep_the_coarse_vote_when_the_vote_varies_everywhere():
+    from fusionnet.fsd.selfsup import refined_votes
+
+    feats = torch.rand(1, 20, 30, generator=torch.Generator().manual_seed(5))  # no two pixels alike
+    mask = torch.ones(20, 30, dtype=torch.bool)
+    calls = []
+
+    def vote(x):
+        calls.append(len(x))
+        return x[:, 0]
+
+    got = refined_votes(vote, feats, mask, budget=0.5)
+    assert calls == [150]  # the coarse lattice only
+    coarse = feats[0, ::2, ::2].repeat_interleave(2, 0).repeat_interleave(2, 1)
+    assert torch.equal(got, coarse)
+    assert torch.equal(refined_votes(vote, feats, mask), feats[0])  # no budget: every pixel its own
