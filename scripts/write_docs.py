@@ -229,9 +229,10 @@ def benchmarks_markdown(info: dict, src: Path, dev: dict | None = None) -> str:
     lines += [
         "",
         "Variants (rows in parentheses, same frames, same run): `previous`, the whole image densified (the "
-        'pipeline before `depth_rows="floor"`); `fast`, the `fast` preset (the GP with 4 pixels of context, the '
-        "k-NN vote on every 4th pixel, its own fusion weights); `conv`, the online FCN as the image detector "
-        "(timing only).",
+        'pipeline before `depth_rows="floor"`); `fast`, the `fast` preset (the GP on at most 128 returns per '
+        "window, the k-NN vote coarse to fine with `refine_budget` 0.5, its own fusion weights); `conv`, the "
+        "online FCN as the image detector (timing only). What each speed change did, measured before and "
+        "after in one run: [speed.md](speed.md#the-per-frame-pipeline).",
     ]
     lines += dev_scores(dev or {})
     return "\n".join(lines) + "\n"
