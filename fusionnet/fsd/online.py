@@ -30,7 +30,7 @@ from fusionnet.fsd.stream import FrameStatus
 from fusionnet.geometry.camera import CameraModel
 from fusionnet.geometry.extrinsics import Extrinsics
 from fusionnet.ogm.grid import GridSpec, floor_points
-from fusionnet.ogm.memory import EvidenceMemory, LidarMemory, MemoryGrid
+from fusionnet.ogm.memory import EvidenceMemory, LidarMemory, MemoryGrid, MemorySettings
 
 IMAGE_MODELS = ("knn", "conv")
 """The online image detectors: ``knn`` (:class:`~fusionnet.fsd.selfsup.SelfSupervisedDetector`, a
@@ -170,7 +170,7 @@ class OnlineFreeSpace:
         if not (0.0 < float(label_confirm) <= 1.0):
             raise ValueError(f"label_confirm must lie in (0, 1], got {label_confirm}")
         self.spec, self.h_l, self.blind_range = spec, float(h_l), float(blind_range)
-        self.memory = LidarMemory(spec, h_l, **(memory or {}))
+        self.memory = LidarMemory(spec, h_l, MemorySettings.of(memory))
         self.image_memory = EvidenceMemory(spec, h_l, self.memory.window, self.memory.tau)
         self._counts: tuple[PixelCells, torch.Tensor] | None = None
         if image_model not in IMAGE_MODELS:

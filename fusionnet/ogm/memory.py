@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import bisect
 import math
-from collections.abc import Iterator
-from dataclasses import dataclass
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, fields
 
 import numpy as np
 import torch
@@ -247,39 +247,79 @@ class PosedGrids:
             )
 
 
+def _positive(name: str, v) -> None:
+    if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+        raise ValueError(f"memory {name} must be a positive number, got {v!r}")
+
+
+@dataclass(frozen=True)
+class MemorySettings:
+    """The LiDAR memory's settings (``ogm.online.memory``), checked once when built; frozen and
+    hashable.
+
+    Attributes:
+        window: seconds of sweeps kept. tau: decay time (s). clamp: bound of the summed log-odds.
+        obstacle_height, l_occ, l_free, free_height, l_raised, raised_sigma: one sweep's evidence
+            (:func:`sweep_log_odds`).
+    """
+
+    window: float = 3.0
+    tau: float = 1.5
+    obstacle_height: float = 0.10
+    l_occ: float = 2.0
+    l_free: float = -1.0
+    free_height: float = 0.15
+    clamp: float = 8.0
+    l_raised: float = 2.0
+    raised_sigma: float = 3.0
+
+    def __post_init__(self):
+        for name in ("window", "tau", "clamp"):
+            _positive(name, getattr(self, name))
+        check_evidence(self.obstacle_height, self.l_occ, self.l_free, self.free_height)
+        for name in ("l_raised", "raised_sigma"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
+                raise ValueError(f"memory {name} must be a finite number >= 0, got {v!r}")
+
+    @classmethod
+    def of(cls, settings: MemorySettings | Mapping | None) -> MemorySettings:
+        """Settings from a mapping of some of the fields (None: the defaults); an unknown key is a
+        ValueError that names it and the known ones.
+
+        Example:
+            >>> MemorySettings.of({"window": 2.0}).window
+            2.0
+        """
+        if isinstance(settings, MemorySettings):
+            return settings
+        settings = dict(settings or {})
+        known = [f.name for f in fields(cls)]
+        unknown = sorted(set(settings) - set(known))
+        if unknown:
+            raise ValueError(f"unknown memory setting(s) {unknown}; known: {known}")
+        return cls(**settings)
+
+    def evidence(self) -> dict[str, float]:
+        """The keyword arguments of :func:`sweep_log_odds`."""
+        return {"obstacle_height": self.obstacle_height, "l_occ": self.l_occ, "l_free": self.l_free,
+                "free_height": self.free_height, "l_raised": float(self.l_raised),
+                "raised_sigma": float(self.raised_sigma)}  # fmt: skip
+
+
 class LidarMemory(PosedGrids):
     """Ego-motion-compensated, decaying occupancy evidence of the last ``window`` seconds of sweeps.
 
     Args:
-        spec: the grid. h_l: LiDAR height (m). window: seconds of sweeps kept. tau: decay time (s).
-        clamp: bound of the summed log-odds. Other arguments: :func:`sweep_log_odds`.
+        spec: the grid. h_l: LiDAR height (m).
+        settings: :class:`MemorySettings` (or a mapping of some of its fields; None: the defaults).
     """
 
-    def __init__(
-        self,
-        spec: GridSpec,
-        h_l: float,
-        window: float = 3.0,
-        tau: float = 1.5,
-        obstacle_height: float = 0.10,
-        l_occ: float = 2.0,
-        l_free: float = -1.0,
-        free_height: float = 0.15,
-        clamp: float = 8.0,
-        l_raised: float = 2.0,
-        raised_sigma: float = 3.0,
-    ):
-        super().__init__(spec, h_l, window, tau)
-        if isinstance(clamp, bool) or not (isinstance(clamp, int | float) and math.isfinite(clamp) and clamp > 0):
-            raise ValueError(f"memory clamp must be a positive number, got {clamp!r}")
-        check_evidence(obstacle_height, l_occ, l_free, free_height)
-        self.clamp = float(clamp)
-        self.sweep_args = {"obstacle_height": obstacle_height, "l_occ": l_occ, "l_free": l_free}
-        self.sweep_args["free_height"] = free_height
-        for name, v in (("l_raised", l_raised), ("raised_sigma", raised_sigma)):
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
-                raise ValueError(f"memory {name} must be a finite number >= 0, got {v!r}")
-        self.sweep_args.update(l_raised=float(l_raised), raised_sigma=float(raised_sigma))
+    def __init__(self, spec: GridSpec, h_l: float, settings: MemorySettings | Mapping | None = None):
+        self.settings = MemorySettings.of(settings)
+        super().__init__(spec, h_l, self.settings.window, self.settings.tau)
+        self.clamp = float(self.settings.clamp)
+        self.sweep_args = self.settings.evidence()
 
     def add(self, points: torch.Tensor, pose: np.ndarray, time: float) -> torch.Tensor:
         """Add a sweep (its points in its own LiDAR frame, its 4x4 world-from-LiDAR pose) and

@@ -8,7 +8,7 @@ import torch
 
 from fusionnet.ogm import GridSpec
 from fusionnet.ogm.coverage import pass_height
-from fusionnet.ogm.memory import LidarMemory, sweep_log_odds, warp_grid
+from fusionnet.ogm.memory import LidarMemory, MemorySettings, sweep_log_odds, warp_grid
 
 
 def naive_pass_height(points, h_l, spec, max_height):
@@ -83,7 +83,7 @@ def _pose(x):
 
 def test_memory_keeps_a_static_box_and_forgets_with_age():
     spec = GridSpec(0.1, 10.0)
-    mem = LidarMemory(spec, 0.6, window=3.0, tau=1.0)
+    mem = LidarMemory(spec, 0.6, MemorySettings(window=3.0, tau=1.0))
     box = torch.tensor([[3.05, 0.05, -0.4]])  # in the robot frame at x = 0: world x = 3.05
     mem.add(box, _pose(0.0), 0.0)
     mem.add(torch.zeros(0, 3), _pose(1.4), 1.0)
@@ -105,7 +105,15 @@ def test_memory_is_causal_and_checks_input():
     with pytest.raises(ValueError, match="4x4"):
         mem.add(torch.zeros(0, 3), np.eye(3), 2.0)
     with pytest.raises(ValueError, match="tau"):
-        LidarMemory(spec, 0.6, tau=float("nan"))
+        LidarMemory(spec, 0.6, {"tau": float("nan")})
+    with pytest.raises(ValueError, match=r"unknown memory setting\(s\) \['windw'\]; known: \['window'"):
+        LidarMemory(spec, 0.6, {"windw": 2.0})
+    for name, bad in (("window", 0), ("clamp", True), ("l_occ", -1.0), ("l_free", 1.0), ("l_raised", -0.5)):
+        with pytest.raises(ValueError, match=name):
+            MemorySettings(**{name: bad})
+    settings = MemorySettings.of({"window": 2.0})
+    assert settings == MemorySettings(window=2.0) and hash(settings) == hash(MemorySettings(window=2.0))
+    assert LidarMemory(spec, 0.6, settings).window == 2.0
 
 
 def _tilted_sweep(seed=0, sigma=0.008, pitch_deg=0.6, cable_height=0.04):
@@ -158,7 +166,7 @@ def test_raised_cells_need_a_floor_to_measure_noise():
     pts = torch.tensor([[3.0, 0.0, -0.55], [3.01, 0.0, -0.55], [3.02, 0.0, -0.55]])
     assert not raised_cells(pts, 0.6, spec, 0.10, 3.0).any()
     with pytest.raises(ValueError, match="raised_sigma"):
-        LidarMemory(spec, 0.6, raised_sigma=float("nan"))
+        LidarMemory(spec, 0.6, {"raised_sigma": float("nan")})
 
 
 def test_evidence_memory_is_the_decayed_mean_of_each_cells_values():
