@@ -124,3 +124,47 @@ def test_one_online_step():
     files = [*PKG.rglob("*.py"), *(PKG.parent / "scripts").glob("*.py")]
     found = [(str(p.relative_to(PKG.parent)), c) for p in files if p not in own for c in calls if c in p.read_text()]
     assert not found, found
+
+
+MAX_PARAMETERS = 10
+OVER_THE_LIMIT = {  # the debt, each with its count: it may shrink, never grow (issue: settings objects)
+    ("eval/holdout/task.py", "evaluate_holdout"): 18,
+    ("data/datamodule.py", "ScenarioDataModule.__init__"): 18,
+    ("pipeline.py", "Pipeline.__init__"): 14,
+    ("eval/holdout/task.py", "HoldoutEvaluation.__init__"): 14,
+    ("densify/gp_densifier.py", "GPDensifier.__init__"): 12,
+    ("data/sim/simulate.py", "simulate_sequence"): 12,
+    ("eval/tasks/scenarios.py", "ScenarioEvaluation.__init__"): 11,
+    ("eval/online_methods.py", "OnlineMethod.__init__"): 11,
+}
+
+
+def _parameter_counts():
+    """(file, qualified name) -> parameters (self / cls not counted) of every function below cli/."""
+    counts = {}
+    for path in MODULES:
+        rel = path.relative_to(PKG).as_posix()
+        if rel.startswith("cli/"):
+            continue
+
+        def visit(node, prefix=""):
+            for child in ast.iter_child_nodes(node):
+                if isinstance(child, ast.ClassDef):
+                    visit(child, f"{prefix}{child.name}.")
+                elif isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef):
+                    a = child.args
+                    names = [x.arg for x in (*a.posonlyargs, *a.args, *a.kwonlyargs) if x.arg not in ("self", "cls")]
+                    counts[(rel, f"{prefix}{child.name}")] = len(names)
+                    visit(child, f"{prefix}{child.name}.")
+
+        visit(ast.parse(path.read_text()))
+    return counts
+
+
+def test_no_function_below_the_cli_takes_more_than_ten_parameters():
+    counts = _parameter_counts()
+    over = {k: n for k, n in counts.items() if n > MAX_PARAMETERS}
+    new = {k: n for k, n in over.items() if n > OVER_THE_LIMIT.get(k, MAX_PARAMETERS)}
+    assert not new, f"more than {MAX_PARAMETERS} parameters (group them into a settings object): {new}"
+    paid = [k for k in OVER_THE_LIMIT if counts.get(k, 0) <= MAX_PARAMETERS]
+    assert not paid, f"within the limit now: remove from OVER_THE_LIMIT {paid}"
