@@ -135,7 +135,6 @@ OVER_THE_LIMIT = {  # the debt, each with its count: it may shrink, never grow (
     ("densify/gp_densifier.py", "GPDensifier.__init__"): 12,
     ("data/sim/simulate.py", "simulate_sequence"): 12,
     ("eval/tasks/scenarios.py", "ScenarioEvaluation.__init__"): 11,
-    ("eval/online_methods.py", "OnlineMethod.__init__"): 11,
 }
 
 
@@ -147,17 +146,17 @@ def _parameter_counts():
         if rel.startswith("cli/"):
             continue
 
-        def visit(node, prefix=""):
+        def visit(node, rel, prefix=""):
             for child in ast.iter_child_nodes(node):
                 if isinstance(child, ast.ClassDef):
-                    visit(child, f"{prefix}{child.name}.")
+                    visit(child, rel, f"{prefix}{child.name}.")
                 elif isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef):
                     a = child.args
                     names = [x.arg for x in (*a.posonlyargs, *a.args, *a.kwonlyargs) if x.arg not in ("self", "cls")]
                     counts[(rel, f"{prefix}{child.name}")] = len(names)
-                    visit(child, f"{prefix}{child.name}.")
+                    visit(child, rel, f"{prefix}{child.name}.")
 
-        visit(ast.parse(path.read_text()))
+        visit(ast.parse(path.read_text()), rel)
     return counts
 
 

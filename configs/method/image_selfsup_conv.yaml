@@ -3,14 +3,6 @@
 image_selfsup_conv:
   _target_: fusionnet.eval.online_methods.SelfSupervisedImage
   row: image_selfsup_conv
-  resolution: ${ogm.online.resolution}
-  size: ${ogm.online.size}
-  memory: ${ogm.online.memory}
-  selfsup: ${ogm.online.selfsup}
-  label_free: ${ogm.online.label_free}
-  label_occupied: ${ogm.online.label_occupied}
-  label_confirm: ${ogm.online.label_confirm}
+  online: ${ogm.online}     # the shared online settings (configs/ogm/default.yaml)
   blind_range: ${ogm.blind_range}
-  image_model: conv
-  conv: ${ogm.online.conv}
-  stream: ${ogm.online.stream}
+  image_model: conv        # this row's detector, whatever ogm.online.image_model says

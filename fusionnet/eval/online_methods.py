@@ -5,6 +5,7 @@ memory and the detector are advanced once per frame whichever rows are asked for
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import asdict
 
 from fusionnet.config import check_number
@@ -18,41 +19,49 @@ from fusionnet.geometry.extrinsics import PAPER_RIG
 from fusionnet.geometry.lidar import blind_spot_range
 from fusionnet.ogm.grid import GridSpec
 
+ONLINE_KEYS = ("resolution", "size", "memory", "selfsup", "label_free", "label_occupied", "label_confirm",
+               "image_model", "conv", "stream")  # fmt: skip
+"""The keys of ``ogm.online`` (``configs/ogm/default.yaml``) an online method reads."""
+
+
+def _plain(value):
+    """A mapping (a Hydra node too) as plain nested dicts."""
+    return {str(k): _plain(v) for k, v in value.items()} if isinstance(value, Mapping) else value
+
 
 class OnlineMethod(FreeSpaceMethod):
     """Shared settings: the grid, the memory and detector arguments, the label thresholds.
 
     Args:
-        memory: :class:`fusionnet.ogm.memory.LidarMemory` keyword arguments.
-        selfsup: :class:`fusionnet.fsd.selfsup.SelfSupervisedDetector` keyword arguments (``knn``).
-        image_model: the online image detector, ``conv`` or ``knn`` (:data:`fusionnet.fsd.online.IMAGE_MODELS`).
-        conv: :class:`fusionnet.fsd.conv_detector.ConvDetector` keyword arguments (``conv``).
-        stream: :class:`fusionnet.fsd.stream.StreamSettings` fields (what a faulty stream withholds).
+        online: the online settings, the keys of ``ogm.online`` (:data:`ONLINE_KEYS`; a missing key
+            takes its default, an unknown one is a ValueError): ``resolution`` / ``size`` of the grid;
+            ``memory``, :class:`fusionnet.ogm.memory.MemorySettings` fields; ``selfsup``,
+            :class:`fusionnet.fsd.selfsup.SelfSupervisedDetector` keyword arguments (``knn``);
+            ``image_model``, ``conv`` or ``knn`` (:data:`fusionnet.fsd.online.IMAGE_MODELS`);
+            ``conv``, :class:`fusionnet.fsd.conv_detector.ConvDetector` keyword arguments;
+            ``label_free`` / ``label_occupied`` / ``label_confirm`` (:func:`~fusionnet.fsd.online.
+            training_labels`); ``stream``, :class:`fusionnet.fsd.stream.StreamSettings` fields.
         blind_range: the blind-spot radius (m); default (None): the VLP-16's at the frames' LiDAR
             height (2.28 m at the paper's 0.61 m).
     """
 
-    def __init__(
-        self,
-        resolution: float = 0.1,
-        size: float = 20.0,
-        memory: dict | None = None,
-        selfsup: dict | None = None,
-        label_free: float = -0.5,
-        label_occupied: float = 1.0,
-        label_confirm: float = 0.9,
-        blind_range: float | None = None,
-        image_model: str = "knn",
-        conv: dict | None = None,
-        stream: dict | None = None,
-    ):
-        self.spec = GridSpec(resolution, size)
-        self.stream = StreamSettings.of(stream)
-        self.memory_args, self.selfsup_args = dict(memory or {}), dict(selfsup or {})
-        self.image_model, self.conv_args = str(image_model), dict(conv or {})
-        self.labels = (float(check_number("label_free", label_free, high=0)),
-                       float(check_number("label_occupied", label_occupied, low=0)),
-                       float(check_number("label_confirm", label_confirm, 0, 1, above=True)))  # fmt: skip
+    def __init__(self, online: Mapping | None = None, blind_range: float | None = None, **moved):
+        if moved:
+            raise ValueError(
+                f"online method settings {sorted(moved)} are read from `online` now (ogm.online.<key>; "
+                f"the method's YAML passes online: ${{ogm.online}})"
+            )
+        o = _plain(online or {})
+        unknown = sorted(set(o) - set(ONLINE_KEYS))
+        if unknown:
+            raise ValueError(f"unknown online setting(s) {unknown}; known: {list(ONLINE_KEYS)}")
+        self.spec = GridSpec(o.get("resolution", 0.1), o.get("size", 20.0))
+        self.stream = StreamSettings.of(o.get("stream"))
+        self.memory_args, self.selfsup_args = dict(o.get("memory") or {}), dict(o.get("selfsup") or {})
+        self.image_model, self.conv_args = str(o.get("image_model", "knn")), dict(o.get("conv") or {})
+        self.labels = (float(check_number("label_free", o.get("label_free", -0.5), high=0)),
+                       float(check_number("label_occupied", o.get("label_occupied", 1.0), low=0)),
+                       float(check_number("label_confirm", o.get("label_confirm", 0.9), 0, 1, above=True)))  # fmt: skip
         self.blind_range = None if blind_range is None else float(check_number("blind_range", blind_range, low=0))
         self.make_online(PAPER_RIG["h_l"])  # settings checked now, not at the first frame
         check_detector_settings(self.selfsup_args, self.conv_args)  # both detectors' (a row may switch)
@@ -112,9 +121,12 @@ class LidarMemoryMethod(OnlineMethod):
 
 
 class SelfSupervisedImage(OnlineMethod):
-    """SPEC §4 item 9 (row ``image_selfsup``, or ``row``): the online detector's ``P(free) > 0.5``."""
+    """SPEC §4 item 9 (row ``image_selfsup``, or ``row``): the online detector's ``P(free) > 0.5``;
+    ``image_model`` (``knn`` or ``conv``) overrides ``online``'s for this row."""
 
-    def __init__(self, row: str = "image_selfsup", **kw):
+    def __init__(self, row: str = "image_selfsup", image_model: str | None = None, **kw):
+        if image_model is not None:  # this row's detector (row image_selfsup_conv), the rest shared
+            kw["online"] = {**_plain(kw.get("online") or {}), "image_model": image_model}
         super().__init__(**kw)
         self.row = str(row)
 

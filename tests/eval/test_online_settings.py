@@ -1,0 +1,43 @@
+"""The online methods read one mapping, ``ogm.online``: every method YAML passes it whole, an unknown
+or moved key is one line naming it, and the settings (the cache and fit key) are those of the keys."""
+
+import pytest
+from hydra import compose, initialize_config_dir
+from hydra.utils import instantiate
+
+from fusionnet.config import CONFIG_DIR, online_defaults
+from fusionnet.eval.online_methods import ONLINE_KEYS, OnlineMethod, SelfSupervisedImage
+
+
+def test_every_online_method_yaml_passes_ogm_online_whole():
+    rows = ["lidar_memory", "image_selfsup", "image_selfsup_conv", "fusion_probabilistic"]
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose("eval", overrides=[f"method=[{','.join(rows)}]", "ogm.online.memory.window=2.0"])
+    methods = {n: instantiate(node) for n, node in cfg.method.items()}
+    assert set(ONLINE_KEYS) == set(online_defaults())  # the YAML's keys are the method's
+    for name, m in methods.items():
+        assert m.memory_args["window"] == 2.0, name  # an override of ogm.online reaches every row
+    assert methods["image_selfsup_conv"].image_model == "conv" and methods["image_selfsup"].image_model == "knn"
+    assert methods["image_selfsup"].settings() == methods["fusion_probabilistic"].settings()  # one shared state
+
+
+def test_unknown_and_moved_online_keys_are_one_line():
+    with pytest.raises(ValueError, match=r"unknown online setting\(s\) \['windw'\]; known: \['resolution'"):
+        OnlineMethod({"windw": 3})
+    with pytest.raises(ValueError, match=r"\['memory', 'size'\] are read from `online` now \(ogm.online.<key>"):
+        OnlineMethod(memory={"window": 2.0}, size=10.0)
+    with pytest.raises(ValueError, match="unknown memory setting"):
+        OnlineMethod({"memory": {"windw": 2.0}})
+    with pytest.raises(ValueError, match="label_confirm"):
+        OnlineMethod({"label_confirm": 1.5})
+
+
+def test_missing_online_keys_take_the_same_defaults_as_the_yaml():
+    bare, full = OnlineMethod().make_online(0.6), OnlineMethod(online_defaults()).make_online(0.6)
+    assert bare.memory.settings == full.memory.settings
+    d, e = bare.detector, full.detector
+    assert (d.per_frame, d.buffer_frames, d.bank, d.k, d.stride, d.refine, d.refine_budget) == (
+        e.per_frame, e.buffer_frames, e.bank, e.k, e.stride, e.refine, e.refine_budget)  # fmt: skip
+    assert (bare.label_free, bare.label_occupied, bare.label_confirm) == (full.label_free, full.label_occupied,
+                                                                          full.label_confirm)  # fmt: skip
+    assert SelfSupervisedImage(image_model="conv").image_model == "conv"
