@@ -11,13 +11,13 @@ from fusionnet.cli.compose import compose_option
 from fusionnet.config import CONFIG_DIR
 from fusionnet.densify import GaussianLikelihood, GPDensifier, StudentTLikelihood, VarianceCalibration
 from fusionnet.eval.holdout.task import evaluate_holdout
-from fusionnet.eval.online_methods import OnlineMethod
+from fusionnet.eval.online_methods import ONLINE_DEFAULTS
 from fusionnet.fsd.conv_detector import ConvDetector
 from fusionnet.fsd.online import OnlineFreeSpace
 from fusionnet.fsd.selfsup import SelfSupervisedDetector
 from fusionnet.fsd.stream import StreamSettings
 from fusionnet.ogm.grid import GridSpec
-from fusionnet.ogm.memory import LidarMemory, sweep_log_odds
+from fusionnet.ogm.memory import MemorySettings, sweep_log_odds
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +42,7 @@ def _agree(code: dict, yaml: dict, where: str):
 
 def test_memory_and_detector_defaults_match_configs_ogm(cfg):
     online = cfg["ogm"]["online"]
-    _agree(_defaults(LidarMemory), online["memory"], "LidarMemory vs ogm.online.memory")
+    _agree(_defaults(MemorySettings), online["memory"], "MemorySettings vs ogm.online.memory")
     _agree(_defaults(sweep_log_odds), online["memory"], "sweep_log_odds vs ogm.online.memory")
     _agree(
         _defaults(SelfSupervisedDetector, ("seed",)), online["selfsup"], "SelfSupervisedDetector vs ogm.online.selfsup"
@@ -51,7 +51,7 @@ def test_memory_and_detector_defaults_match_configs_ogm(cfg):
     nested = ("memory", "selfsup", "conv", "stream")  # None in code: the classes' own defaults, checked above
     _agree(_defaults(StreamSettings), online["stream"], "StreamSettings vs ogm.online.stream")
     _agree(_defaults(OnlineFreeSpace, nested), online, "OnlineFreeSpace vs ogm.online")
-    _agree(_defaults(OnlineMethod, nested), online, "OnlineMethod vs ogm.online")
+    _agree(ONLINE_DEFAULTS, online, "OnlineMethod (ONLINE_DEFAULTS) vs ogm.online")
     _agree(_defaults(GridSpec), cfg["ogm"], "GridSpec vs ogm")
 
 

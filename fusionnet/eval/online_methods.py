@@ -19,9 +19,12 @@ from fusionnet.geometry.extrinsics import PAPER_RIG
 from fusionnet.geometry.lidar import blind_spot_range
 from fusionnet.ogm.grid import GridSpec
 
-ONLINE_KEYS = ("resolution", "size", "memory", "selfsup", "label_free", "label_occupied", "label_confirm",
-               "image_model", "conv", "stream")  # fmt: skip
-"""The keys of ``ogm.online`` (``configs/ogm/default.yaml``) an online method reads."""
+ONLINE_DEFAULTS = {"resolution": 0.1, "size": 20.0, "label_free": -0.5, "label_occupied": 1.0, "label_confirm": 0.9,
+                   "image_model": "knn"}  # fmt: skip
+"""The defaults of the plain keys of ``ogm.online`` (those of ``configs/ogm/default.yaml``; the nested
+``memory`` / ``selfsup`` / ``conv`` / ``stream`` take their classes' defaults)."""
+ONLINE_KEYS = (*ONLINE_DEFAULTS, "memory", "selfsup", "conv", "stream")
+"""The keys of ``ogm.online`` an online method reads."""
 
 
 def _plain(value):
@@ -51,17 +54,17 @@ class OnlineMethod(FreeSpaceMethod):
                 f"online method settings {sorted(moved)} are read from `online` now (ogm.online.<key>; "
                 f"the method's YAML passes online: ${{ogm.online}})"
             )
-        o = _plain(online or {})
+        o = {**ONLINE_DEFAULTS, **_plain(online or {})}
         unknown = sorted(set(o) - set(ONLINE_KEYS))
         if unknown:
             raise ValueError(f"unknown online setting(s) {unknown}; known: {list(ONLINE_KEYS)}")
-        self.spec = GridSpec(o.get("resolution", 0.1), o.get("size", 20.0))
+        self.spec = GridSpec(o["resolution"], o["size"])
         self.stream = StreamSettings.of(o.get("stream"))
         self.memory_args, self.selfsup_args = dict(o.get("memory") or {}), dict(o.get("selfsup") or {})
-        self.image_model, self.conv_args = str(o.get("image_model", "knn")), dict(o.get("conv") or {})
-        self.labels = (float(check_number("label_free", o.get("label_free", -0.5), high=0)),
-                       float(check_number("label_occupied", o.get("label_occupied", 1.0), low=0)),
-                       float(check_number("label_confirm", o.get("label_confirm", 0.9), 0, 1, above=True)))  # fmt: skip
+        self.image_model, self.conv_args = str(o["image_model"]), dict(o.get("conv") or {})
+        self.labels = (float(check_number("label_free", o["label_free"], high=0)),
+                       float(check_number("label_occupied", o["label_occupied"], low=0)),
+                       float(check_number("label_confirm", o["label_confirm"], 0, 1, above=True)))  # fmt: skip
         self.blind_range = None if blind_range is None else float(check_number("blind_range", blind_range, low=0))
         self.make_online(PAPER_RIG["h_l"])  # settings checked now, not at the first frame
         check_detector_settings(self.selfsup_args, self.conv_args)  # both detectors' (a row may switch)
