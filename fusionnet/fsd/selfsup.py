@@ -45,9 +45,11 @@ scenes of development rendering 5 run as one stream, the first frame of each new
 median of 0.93 and a 5th percentile of 0.63."""
 """Query pixels per piece of work handed to a CPU thread."""
 
-FEATURES_VERSION = 2
-"""Changes when :func:`pixel_features` gives other values (cached fusion fits are keyed by it);
-2: window means from integral images in float64 (1: kornia's float32 box filters)."""
+FEATURES_VERSION = 3
+"""Changes when :func:`pixel_features` or the vote give other values (cached fusion fits are keyed by
+it); 2: window means from integral images in float64 (1: kornia's float32 box filters); 3: the
+coarse-to-fine vote's budget fallback votes the pixels at an edge of the floor (the full vote is
+unchanged)."""
 
 SCALES = (3, 5, 9, 17, 33)
 """Box sizes (pixels) of the metric-window statistics; each pixel takes the one nearest its window."""
@@ -161,8 +163,9 @@ def refined_votes(vote, feats: torch.Tensor, mask: torch.Tensor, budget: float =
     and voted the same value takes that value, every other masked pixel is voted itself. Exact where
     a vote is constant over a coarse neighbourhood; a detail smaller than two pixels between coarse
     pixels that agree is lost. When more than ``budget`` of the masked pixels off the coarse lattice
-    would need their own vote (a vote that varies everywhere), they all take their coarse pixel's
-    vote instead (the vote at twice the stride), so the cost stays bounded.
+    would need their own vote (a vote that varies everywhere), they take their coarse pixel's vote
+    instead (the vote at twice the stride), so the cost stays bounded; those whose coarse pixel is
+    off the mask (an edge of the floor) are still voted themselves.
 
     Example:
         >>> f = torch.zeros(1, 6, 6); f[0, :, 4:] = 1.0
@@ -192,8 +195,12 @@ def refined_votes(vote, feats: torch.Tensor, mask: torch.Tensor, budget: float =
     out[take] = up.reshape(-1)[take]
     todo = (mask.reshape(-1) & ~take).nonzero().squeeze(1)
     if todo.numel() > budget * max(int(mask.sum()) - int(cmask.sum()), 1):  # a vote that varies everywhere
-        out[todo] = up.reshape(-1)[todo]
-    elif todo.numel():
+        # the coarse vote stands where there is one; a pixel whose coarse pixel is off the mask (an
+        # edge of the floor) is still voted itself
+        covered = cmask.repeat_interleave(2, 0).repeat_interleave(2, 1)[:H, :W].reshape(-1)[todo]
+        out[todo[covered]] = up.reshape(-1)[todo[covered]]
+        todo = todo[~covered]
+    if todo.numel():
         out[todo] = vote(flat[todo]).float()
     return out.view(H, W)
 

@@ -242,3 +242,12 @@ def test_refined_votes_keep_the_coarse_vote_when_the_vote_varies_everywhere():
     coarse = feats[0, ::2, ::2].repeat_interleave(2, 0).repeat_interleave(2, 1)
     assert torch.equal(got, coarse)
     assert torch.equal(refined_votes(vote, feats, mask), feats[0])  # no budget: every pixel its own
+    # an edge of the mask: a pixel whose coarse pixel is off the mask is voted itself, not given a 0
+    edge = mask.clone()
+    edge[4, 6] = False  # a coarse pixel
+    calls.clear()
+    got = refined_votes(vote, feats, edge, budget=0.5)
+    assert calls == [149, 3]  # the coarse lattice, then the three pixels that coarse pixel stood for
+    for r, c in ((4, 7), (5, 6), (5, 7)):
+        assert float(got[r, c]) == float(feats[0, r, c])
+    assert float(got[4, 6]) == 0.0 and float(got[5, 8]) == float(feats[0, 4, 8])
