@@ -4,6 +4,7 @@ the options of a config group; building an object from a config node; the ``thre
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import time
@@ -128,6 +129,26 @@ def resolve_threads(value) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
         raise ValueError(f"threads must be a positive integer or 'auto', got {value!r}")
     return value
+
+
+def settings_of(cls, settings, what: str):
+    """A frozen settings dataclass ``cls`` from ``settings``: an instance (returned as it is), a mapping
+    of some of its fields (a YAML node; the others take their defaults) or None (the defaults); an
+    unknown key is one ValueError that names it and the known ones (``what``: the settings' name).
+
+    Example:
+        >>> from fusionnet.fsd.stream import StreamSettings
+        >>> settings_of(StreamSettings, {"dark": 4}, "stream").dark
+        4
+    """
+    if isinstance(settings, cls):
+        return settings
+    d = dict(settings or {})
+    known = [f.name for f in dataclasses.fields(cls)]
+    unknown = sorted(set(d) - set(known))
+    if unknown:
+        raise ValueError(f"unknown {what} setting(s) {unknown}; known: {known}")
+    return cls(**d)
 
 
 def check_number(

@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from fusionnet.config import check_number
+from fusionnet.config import check_number, settings_of
 
 
 @dataclass(frozen=True)
@@ -66,14 +66,9 @@ class StreamSettings:
 
     @classmethod
     def of(cls, settings: dict | StreamSettings | None) -> StreamSettings:
-        """Settings from a dict of some of the fields (a YAML node); an unknown key is one line."""
-        if isinstance(settings, StreamSettings):
-            return settings
-        d = dict(settings or {})
-        unknown = sorted(set(d) - set(cls.__dataclass_fields__))
-        if unknown:
-            raise ValueError(f"unknown stream setting(s) {unknown}; known: {sorted(cls.__dataclass_fields__)}")
-        return cls(**d)
+        """Settings from a dict of some of the fields (a YAML node); an unknown key is one line
+        (:func:`~fusionnet.config.settings_of`)."""
+        return settings_of(cls, settings, "stream")
 
     def __post_init__(self):
         check_number("stream.min_returns", self.min_returns, low=1, integer=True)

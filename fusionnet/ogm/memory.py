@@ -21,11 +21,12 @@ from __future__ import annotations
 import bisect
 import math
 from collections.abc import Iterator, Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 
+from fusionnet.config import check_number, settings_of
 from fusionnet.ogm.coverage import pass_height
 from fusionnet.ogm.grid import GridSpec
 
@@ -135,7 +136,7 @@ def check_evidence(obstacle_height: float, l_occ: float, l_free: float, free_hei
         ("free_height", free_height, "> 0", lambda x: x > 0),
     ):
         if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or not ok(v):
-            raise ValueError(f"memory {name} must be a finite number {rule}, got {v!r}")
+            raise ValueError(f"memory.{name} must be a finite number {rule}, got {v!r}")
 
 
 def warp_grid(
@@ -179,8 +180,7 @@ class PosedGrids:
 
     def __init__(self, spec: GridSpec, h_l: float, window: float, tau: float):
         for name, v in (("window", window), ("tau", tau)):
-            if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-                raise ValueError(f"memory {name} must be a positive number, got {v!r}")
+            check_number(f"memory.{name}", v, low=0, above=True)
         self.spec, self.h_l, self.window, self.tau = spec, float(h_l), float(window), float(tau)
         self._items: list[tuple[float, np.ndarray, tuple[torch.Tensor, ...]]] = []
         self._floor: torch.Tensor | None = None
@@ -247,11 +247,6 @@ class PosedGrids:
             )
 
 
-def _positive(name: str, v) -> None:
-    if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-        raise ValueError(f"memory {name} must be a positive number, got {v!r}")
-
-
 @dataclass(frozen=True)
 class MemorySettings:
     """The LiDAR memory's settings (``ogm.online.memory``), checked once when built; frozen and
@@ -275,30 +270,21 @@ class MemorySettings:
 
     def __post_init__(self):
         for name in ("window", "tau", "clamp"):
-            _positive(name, getattr(self, name))
+            check_number(f"memory.{name}", getattr(self, name), low=0, above=True)
         check_evidence(self.obstacle_height, self.l_occ, self.l_free, self.free_height)
         for name in ("l_raised", "raised_sigma"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
-                raise ValueError(f"memory {name} must be a finite number >= 0, got {v!r}")
+            check_number(f"memory.{name}", getattr(self, name), low=0)
 
     @classmethod
     def of(cls, settings: MemorySettings | Mapping | None) -> MemorySettings:
         """Settings from a mapping of some of the fields (None: the defaults); an unknown key is a
-        ValueError that names it and the known ones.
+        ValueError that names it and the known ones (:func:`~fusionnet.config.settings_of`).
 
         Example:
             >>> MemorySettings.of({"window": 2.0}).window
             2.0
         """
-        if isinstance(settings, MemorySettings):
-            return settings
-        settings = dict(settings or {})
-        known = [f.name for f in fields(cls)]
-        unknown = sorted(set(settings) - set(known))
-        if unknown:
-            raise ValueError(f"unknown memory setting(s) {unknown}; known: {known}")
-        return cls(**settings)
+        return settings_of(cls, settings, "memory")
 
     def evidence(self) -> dict[str, float]:
         """The keyword arguments of :func:`sweep_log_odds`."""
