@@ -16,7 +16,7 @@ from hydra.utils import get_method
 from fusionnet.data.frame import Frame
 from fusionnet.data.holdout import HOLDOUTS, elevation_bands
 from fusionnet.data.sequence import Sequence
-from fusionnet.geometry.lidar import estimate_rings
+from fusionnet.geometry.lidar import NotRings, estimate_rings
 
 RING_METHODS = ("field", "scan", "elevation")
 Item = tuple[str | None, Callable[[], Frame]]
@@ -139,8 +139,8 @@ def rings_of(f: Frame, n: int | str = "auto", method: str = "elevation") -> torc
     ring = torch.zeros(len(f.points), dtype=torch.long)
     try:
         ring[finite] = estimate_rings(f.points[finite], n, method)
-    except ValueError as e:
-        raise ValueError(f"{f.name}: {e}") from None
+    except ValueError as e:  # NotRings stays NotRings
+        raise type(e)(f"{f.name}: {e}") from None
     return ring
 
 
@@ -156,9 +156,7 @@ def holdout_frames(source: FrameSource, kind: str = "auto", bands: int = 16) -> 
     if kind == "auto":
         try:
             return source.rings.apply(frames), "rings"
-        except ValueError as e:
-            if "rings" not in str(e):
-                raise
+        except NotRings:
             kind = "elevation_bands"
     if kind == "elevation_bands":
         for f in frames:

@@ -207,10 +207,11 @@ def estimate_rings(
         (N,) long ring index in ``[0, rings found)``.
 
     Raises:
-        ValueError: non-finite points; an ``n_rings`` other than the rings found (``scan``) or
-        more than the distinct elevations (``elevation``); points that do not form rings at all
-        (``elevation``: several sensors merged into one cloud, so that each ring's elevation
-        spread exceeds half the spacing between rings).
+        NotRings: an ``n_rings`` other than the rings found (``scan``) or more than the distinct
+            elevations (``elevation``); points that do not form rings at all (``elevation``:
+            several sensors merged into one cloud, so that each ring's elevation spread exceeds
+            half the spacing between rings).
+        ValueError: non-finite points, a bad ``n_rings`` or ``method``.
     """
     check_points(points)
     if points.ndim != 2:
@@ -236,6 +237,12 @@ def estimate_rings(
     return ring
 
 
+class NotRings(ValueError):
+    """The points do not form the rings asked for (a LiDAR without a ring structure, merged sensors,
+    a cloud not in firing order): callers that can do without rings (elevation bands) catch this, and
+    only this; a bad argument stays a plain ValueError."""
+
+
 def _scan_segments(points: torch.Tensor, n_rings: int | None, start_deg: float = 0.0) -> torch.Tensor:
     yaw = torch.atan2(points[:, 1].double(), points[:, 0].double())
     step = torch.remainder(yaw[1:] - yaw[:-1] + math.pi, 2 * math.pi) - math.pi  # wrapped azimuth step
@@ -248,7 +255,7 @@ def _scan_segments(points: torch.Tensor, n_rings: int | None, start_deg: float =
     seg = torch.cat((torch.zeros(1, dtype=torch.long, device=points.device), torch.cumsum(split.long(), 0)))
     found = int(seg[-1]) + 1
     if n_rings is not None and found != n_rings:
-        raise ValueError(
+        raise NotRings(
             f"scan-order ring estimation found {found} rings, expected {n_rings} "
             "(is the cloud in firing order? for a cloud cropped to the camera, count the rings: "
             "fusionnet-import --rings auto, or data.rings.n=auto)"
@@ -267,13 +274,13 @@ def _elevation_clusters(elev: torch.Tensor, n_rings: int | None) -> torch.Tensor
     counts = torch.bincount(idx)
     occupied = torch.nonzero(counts > max(2, int(0.05 * counts.float().mean().item()))).squeeze(1)
     if occupied.numel() == 0:
-        raise ValueError(f"cannot find rings in {elev.numel()} points: no elevation is hit by more than 2")
+        raise NotRings(f"cannot find rings in {elev.numel()} points: no elevation is hit by more than 2")
     gaps = occupied[1:] - occupied[:-1]
     if n_rings is None:
         cut = torch.nonzero(gaps >= round(0.1 / bins)).squeeze(1)
     else:
         if occupied.numel() < n_rings:
-            raise ValueError(f"cannot find {n_rings} rings: only {occupied.numel()} distinct elevations")
+            raise NotRings(f"cannot find {n_rings} rings: only {occupied.numel()} distinct elevations")
         cut = torch.topk(gaps, n_rings - 1).indices.sort().values
     # boundary elevations: midway across each chosen gap
     bounds = (occupied[cut] + occupied[cut + 1]).double() * 0.5 * bins + elev.min()
@@ -286,7 +293,7 @@ def _check_rings(elev: torch.Tensor, ring: torch.Tensor) -> None:
     n = int(ring.max()) + 1
     if n < 2:
         if elev.numel() > 100 and float(elev.max() - elev.min()) > 1.0:
-            raise ValueError(
+            raise NotRings(
                 f"the {elev.numel()} points span {float(elev.max() - elev.min()):.1f} degrees of elevation "
                 "but form one ring (merged sensors, or a cloud with no beam structure?): store a ring field"
             )
@@ -300,7 +307,7 @@ def _check_rings(elev: torch.Tensor, ring: torch.Tensor) -> None:
     spacing = float((centres[1:] - centres[:-1]).median())
     off = float(((elev - med[ring]).abs() > 0.25 * spacing).double().mean())
     if off > 0.1:
-        raise ValueError(
+        raise NotRings(
             f"the points do not form {n} rings: {100 * off:.0f} % lie more than a quarter of the ring spacing "
             f"({spacing:.2f} deg) from their ring's elevation (merged sensors?): store a ring field"
         )

@@ -14,7 +14,7 @@ from fusionnet.data.readers.importers import import_recording
 from fusionnet.data.readers.kitti import read_kitti_object_frame, write_velodyne_bin
 from fusionnet.data.readers.vlp16_sample import read_vlp16_sample
 from fusionnet.data.sequence import Sequence
-from fusionnet.geometry import estimate_rings
+from fusionnet.geometry import NotRings, estimate_rings
 from fusionnet.geometry.projection import project_points
 from tests.conftest import KITTI_ROOT, VLP16_ROOT, need
 
@@ -52,13 +52,46 @@ def test_elevation_rings_auto_and_merged_sensors_refused():
     R = torch.tensor([[1, 0, 0], [0, c, -s], [0, s, c]], dtype=pts.dtype)
     merged = torch.cat([pts, pts @ R.T + torch.tensor([0.5, 0.0, 1.0])])
     for n in ("auto", 16, 32):
-        with pytest.raises(ValueError, match="merged sensors"):
+        with pytest.raises(NotRings, match="merged sensors"):
             estimate_rings(merged, n, "elevation")
     blob = torch.rand(2000, 3) * torch.tensor([20.0, 20, 4]) + torch.tensor([1.0, -10, -2])
-    with pytest.raises(ValueError, match="do not form|one ring"):
+    with pytest.raises(NotRings, match="do not form|one ring"):
         estimate_rings(blob, "auto", "elevation")
-    with pytest.raises(ValueError, match="positive integer or 'auto'"):
-        estimate_rings(pts, 0, "elevation")
+    with pytest.raises(NotRings, match=r"found \d+ rings, expected 32"):
+        estimate_rings(pts, 32, "scan")
+    for bad in ((pts, 0, "elevation"), (pts, 16, "nearest"), (torch.full((3, 3), float("nan")), 16, "elevation")):
+        with pytest.raises(ValueError) as err:  # a bad argument is no "these are not rings"
+            estimate_rings(*bad)
+        assert not isinstance(err.value, NotRings)
+
+
+def test_auto_holdout_falls_back_to_bands_only_when_the_points_are_not_rings(monkeypatch):
+    """``data.holdout=auto`` takes elevation bands for a LiDAR without rings, and nothing else: any
+    other error (it used to be told apart by the word "rings" in its message) is raised."""
+    from fusionnet.data.sources import FrameSource, Rings, holdout_frames
+
+    f = read_vlp16_sample(need(VLP16_ROOT))
+
+    class One(FrameSource):
+        rings = Rings("elevation")
+
+        def items(self):
+            return [(f.name, lambda: f)]
+
+        def load(self):
+            return [f]
+
+    blob = torch.rand(2000, 3) * torch.tensor([20.0, 20, 4]) + torch.tensor([1.0, -10, -2])
+    monkeypatch.setattr(f, "points", blob)
+    frames, kind = holdout_frames(One(), "auto", 8)
+    assert kind == "elevation_bands" and int(frames[0].ring.max()) == 7
+
+    def broken(self, frames):
+        raise ValueError("data.rings.n must be a positive integer or auto, got 'many rings'")
+
+    monkeypatch.setattr(Rings, "apply", broken)
+    with pytest.raises(ValueError, match="many rings"):
+        holdout_frames(One(), "auto", 8)
 
 
 def test_import_cropped_kitti_with_rings_auto_and_mismatched_calib_stems(tmp_path, capsys):

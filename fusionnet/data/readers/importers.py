@@ -38,6 +38,7 @@ from fusionnet.data.readers.vlp16_sample import read_vlp16_sample
 from fusionnet.data.sequence import SequenceWriter, camera_from_dict
 from fusionnet.data.sources import rings_of
 from fusionnet.geometry.extrinsics import Extrinsics
+from fusionnet.geometry.lidar import NotRings
 from fusionnet.progress import track
 
 
@@ -133,8 +134,8 @@ def _with_rings(read, rings: int | str | None, method: str, *args):
         if f.ring is None and rings is not None:
             try:
                 f.ring = rings_of(f, rings, method)
-            except ValueError as e:  # `auto` on a LiDAR without rings: stored without (the hold-out
-                if rings != "auto" or "rings" not in str(e):  # and the fit use elevation bands)
+            except NotRings:  # `auto` on a LiDAR without rings: stored without (the hold-out and the
+                if rings != "auto":  # fit use elevation bands)
                     raise
                 f.ring = None
                 f.ringless = True
