@@ -46,14 +46,6 @@ def _run(env_value: str | None) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def _hugepages_always() -> bool:
-    try:
-        with open("/sys/kernel/mm/transparent_hugepage/enabled") as f:
-            return "[always]" in f.read()
-    except OSError:
-        return True  # unknown: assume the weaker claim
-
-
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's malloc")
 def test_kept_memory_avoids_page_faults_and_changes_no_result():
     kept, default = _run(None), _run("0")
@@ -61,10 +53,12 @@ def test_kept_memory_avoids_page_faults_and_changes_no_result():
         pytest.skip("not glibc: keep_freed_memory is a no-op here")
     assert default["kept"] is False  # FUSIONNET_KEEP_FREED_MEMORY=0 turns it off
     # a KITTI-sized gp_kitti frame: with 4 KiB pages, tens of thousands of minor faults a frame with
-    # glibc's defaults, under a thousand with the setting. Where the kernel backs every large
-    # allocation with 2 MiB pages (transparent hugepages "always") a fault maps 512 pages at once and
-    # the defaults took only 1,669 (a CI machine; 738 with the setting): there only the direction holds.
-    ratio = 1 if _hugepages_always() else 5
+    # glibc's defaults, under a thousand with the setting. Where the kernel backs large allocations
+    # with 2 MiB pages a fault maps 512 pages at once and the defaults took only 1,669-1,717 (two CI
+    # machines, one of them with transparent hugepages set to "madvise"; 569-738 with the setting):
+    # the kernel's page size, not a setting the test can read, decides the ratio, so the fivefold
+    # claim is checked where the defaults' count shows 4 KiB faults and the direction everywhere.
+    ratio = 5 if default["faults"] > 10_000 else 1
     assert kept["faults"] * ratio < default["faults"], (kept["faults"], default["faults"])
     assert kept["depth"] == default["depth"] and kept["var"] == default["var"]
 
