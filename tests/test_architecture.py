@@ -9,6 +9,7 @@ PKG = Path(__file__).resolve().parent.parent / "fusionnet"
 
 # Data flows one way: a module may import its own layer or lower ones only.
 LAYERS = {
+    "checks": 0,
     "config": 0,
     "threads": 0,
     "progress": 0,
@@ -128,10 +129,8 @@ def test_one_online_step():
 
 MAX_PARAMETERS = 10
 OVER_THE_LIMIT = {  # the debt, each with its count: it may shrink, never grow (issue: settings objects)
-    ("eval/holdout/task.py", "evaluate_holdout"): 18,
     ("data/datamodule.py", "ScenarioDataModule.__init__"): 18,
     ("pipeline.py", "Pipeline.__init__"): 14,
-    ("eval/holdout/task.py", "HoldoutEvaluation.__init__"): 14,
     ("densify/gp_densifier.py", "GPDensifier.__init__"): 12,
     ("data/sim/simulate.py", "simulate_sequence"): 12,
     ("eval/tasks/scenarios.py", "ScenarioEvaluation.__init__"): 11,
@@ -167,3 +166,14 @@ def test_no_function_below_the_cli_takes_more_than_ten_parameters():
     assert not new, f"more than {MAX_PARAMETERS} parameters (group them into a settings object): {new}"
     paid = [k for k in OVER_THE_LIMIT if counts.get(k, 0) <= MAX_PARAMETERS]
     assert not paid, f"within the limit now: remove from OVER_THE_LIMIT {paid}"
+
+
+def test_the_checks_module_imports_neither_omegaconf_nor_torch():
+    """``fusionnet.checks`` is what every constructor uses: importing it pulls in no configuration
+    library (nor torch), so a class below the CLI can check its settings without them."""
+    import subprocess
+    import sys
+
+    code = "import sys, fusionnet.checks; print(sorted(m for m in ('omegaconf', 'torch', 'hydra') if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]", out.stdout

@@ -10,7 +10,7 @@ from omegaconf import OmegaConf
 from fusionnet.cli.compose import compose_option
 from fusionnet.config import CONFIG_DIR
 from fusionnet.densify import GaussianLikelihood, GPDensifier, StudentTLikelihood, VarianceCalibration
-from fusionnet.eval.holdout.task import evaluate_holdout
+from fusionnet.eval.holdout.task import IntervalSettings
 from fusionnet.eval.online_methods import ONLINE_DEFAULTS
 from fusionnet.fsd.conv_detector import ConvDetector
 from fusionnet.fsd.online import OnlineFreeSpace
@@ -57,10 +57,9 @@ def test_memory_and_detector_defaults_match_configs_ogm(cfg):
 
 def test_holdout_defaults_match_configs_eval(cfg):
     ev = {k.removeprefix("interval_"): v for k, v in cfg["eval"].items() if k.startswith("interval_")}
-    code = {k.removeprefix("interval_"): v for k, v in _defaults(evaluate_holdout).items() if k.startswith("interval_")}
-    code.pop("calibration")  # the function takes a resolved protocol; the YAML's auto is resolved by the task
-    both = _agree(code, ev, "evaluate_holdout vs eval.interval_*")
-    assert "range_power" in both
+    ev["file"] = cfg["eval"]["intervals_file"]
+    both = _agree(_defaults(IntervalSettings), ev, "IntervalSettings vs eval.interval_*")
+    assert {"calibration", "range_power", "adaptive", "file"} <= set(both)
 
 
 def test_the_gps_parts_default_to_their_yaml_options():

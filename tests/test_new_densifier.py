@@ -55,12 +55,12 @@ def test_a_new_densifier_is_one_class_and_one_yaml(tmp_path):
     try:
         from my_fills import MedianFill
 
+        from fusionnet.data.holdout import KeepEvery
         from fusionnet.data.sequence import Sequence
-        from fusionnet.eval.holdout.task import _splits
 
         frame = Sequence(seq).frames()[0]
         se, n = 0.0, 0
-        for s in _splits(frame, "every", 2, 0, None, None):
+        for s in KeepEvery(2).splits(frame):
             d, _ = MedianFill()(frame.grey[None, None], s.sparse[None, None])
             m = s.target > 0
             se += float((d[0, 0][m] - s.target[m]).double().square().sum())

@@ -2,13 +2,16 @@
 # setting it reads, named once here and checked when it is built (before any frame is read).
 _target_: fusionnet.eval.holdout.HoldoutEvaluation
 name: ${data.name}
-keep_every: ${data.keep_every}
-protocol: ${oc.select:data.protocol,every}        # every | leave_one_out
+protocol:                                         # fusionnet.data.holdout: KeepEvery | LeaveOneOut | Blocks
+  _target_: fusionnet.data.holdout.holdout_protocol
+  protocol: ${oc.select:data.protocol,every}      # every | leave_one_out
+  holdout: ${oc.select:data.holdout,auto}
+  keep_every: ${data.keep_every}
+  ring_offset: ${oc.select:data.ring_offset,0}
+  loo_rings: ${oc.select:data.loo_rings,null}
+  block: ${oc.select:data.block,32}
 holdout: ${oc.select:data.holdout,auto}           # rings | elevation_bands | blocks | auto
 bands: ${oc.select:data.bands,16}                 # elevation_bands: how many
-ring_offset: ${oc.select:data.ring_offset,0}
-loo_rings: ${oc.select:data.loo_rings,null}
-block: ${oc.select:data.block,32}
 sensor_gp: ${oc.select:data.sensor_gp,null}
 fit_iters: ${eval.fit_iters}
 fill_rows: ${eval.fill_rows}

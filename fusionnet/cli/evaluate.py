@@ -17,6 +17,7 @@ from omegaconf import DictConfig, OmegaConf
 from fusionnet.cli.compose import compose_option, densifier_config, hydra_choice
 from fusionnet.cli.training import head_densifier, load_or_train_detectors
 from fusionnet.config import build
+from fusionnet.data.holdout import KeepEvery
 from fusionnet.data.sim.simulate import SCENE_VERSION
 from fusionnet.densify.cache import DensifiedCache, run_densifier
 from fusionnet.eval.online_methods import ProbabilisticFusion
@@ -151,9 +152,10 @@ def fusion_model(cfg: DictConfig, dm, method: ProbabilisticFusion, log: Log) -> 
     return load_or_fit_fusion(cfg.eval.detectors.cache_dir, parts, fit, log, shipped)
 
 
-def dataset_frames(cfg: DictConfig, name: str, per_scenario: int) -> tuple[list, int, str]:
-    """Frames and hold-out settings of one data option (``scenarios``: ``per_scenario`` frames of
+def dataset_frames(cfg: DictConfig, name: str, per_scenario: int) -> tuple[list, KeepEvery]:
+    """Frames and hold-out protocol of one data option (``scenarios``: ``per_scenario`` frames of
     each scored scenario's test rendering, every other ring held out)."""
+
     if name == "scenarios":
         dm = instantiate(cfg.data.datamodule)
         dm.prepare_data()
@@ -161,7 +163,7 @@ def dataset_frames(cfg: DictConfig, name: str, per_scenario: int) -> tuple[list,
         for s in cfg.data.scenarios:
             fs = dm.scenario_frames(s, cfg.data.test_seed)
             frames += [fs[i] for i in np.linspace(0, len(fs) - 1, per_scenario).round().astype(int)]
-        return frames, 2, "every"
+        return frames, KeepEvery(2)
     d = compose_option("data", name)
     # one split per frame everywhere (a leave-one-ring-out protocol would run every variant 16-32 times)
-    return build(d.source, "data.source").frames(), int(d.keep_every), "every"
+    return build(d.source, "data.source").frames(), KeepEvery(int(d.keep_every))

@@ -56,6 +56,7 @@ def job(cfg, out_dir: str) -> dict:
 
     from fusionnet.cli.compose import compose_option
     from fusionnet.config import build
+    from fusionnet.data.holdout import holdout_protocol
     from fusionnet.data.partials import write_text_atomic
     from fusionnet.data.sources import holdout_frames
     from fusionnet.eval.holdout.fit import FitSettings, fit_gp
@@ -74,11 +75,13 @@ def job(cfg, out_dir: str) -> dict:
             OmegaConf.update(c, key, val)
         return instantiate(c)
 
-    protocol = str(cfg.data.get("protocol", "every"))
-    k = int(cfg.data.keep_every) if protocol == "every" else 2
     holdout = str(cfg.data.get("holdout", "auto"))
+    d = cfg.data
+    loo = None if d.get("loo_rings") is None else list(d.loo_rings)
+    protocol = holdout_protocol(str(d.get("protocol", "every")), holdout, d.keep_every, d.get("ring_offset", 0),
+                                loo, d.get("block", 32))  # fmt: skip
     frames, holdout = holdout_frames(build(cfg.data.source, "data.source"), holdout, int(cfg.data.get("bands", 16)))
-    fitted = fit_gp(make, str(cfg.base), frames, protocol, k, settings, command_line(sys.argv[1:]))
+    fitted = fit_gp(make, str(cfg.base), frames, protocol, settings, command_line(sys.argv[1:]))
     fitted.report = {"data": str(cfg.data.name), "holdout": holdout, **fitted.report}
     if holdout == "elevation_bands":
         bands = int(cfg.data.get("bands", 16))

@@ -6,11 +6,13 @@ held-out rings (and not by the kept ones). The held-out returns are never part o
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import ClassVar, Protocol
 
 import torch
 
+from fusionnet.checks import check_number
 from fusionnet.data.frame import Frame
 from fusionnet.geometry.projection import project_to_depth_map
 
@@ -120,3 +122,157 @@ def block_holdout(frame: Frame, block: int = 32, keep_every: int = 4, offset: in
     sparse = torch.where(keep, depth, torch.zeros_like(depth))
     target = torch.where(keep, torch.zeros_like(depth), depth)
     return HoldoutSplit(sparse, target, [])
+
+
+class HoldoutProtocol(Protocol):
+    """How a frame's returns are split into the densifier's input and the scored targets: ``splits``
+    gives one or more :class:`HoldoutSplit` per frame (their errors are pooled); ``kind`` is the
+    rows' ``protocol`` field; ``input_rings`` is ``(keep_every, offset)`` where the input is the rings
+    ``ring % keep_every == offset`` (the frame's input-only interval reference reads them), else None."""
+
+    kind: ClassVar[str]
+
+    def splits(self, frame: Frame) -> list[HoldoutSplit]: ...
+
+    @property
+    def input_rings(self) -> tuple[int, int] | None: ...
+
+    def describe(self, unit: str) -> str: ...
+
+
+def _keep_every(keep_every, offset) -> tuple[int, int]:
+    k = check_number("data.keep_every", keep_every, 2, integer=True)
+    if isinstance(offset, bool) or not isinstance(offset, int):
+        raise ValueError(f"data.ring_offset must be an integer, got {offset!r}")
+    if not 0 <= offset < k:
+        raise ValueError(f"data.ring_offset must lie in [0, keep_every = {k}), got {offset}")
+    return k, offset
+
+
+@dataclass(frozen=True)
+class KeepEvery:
+    """The rings ``ring % keep_every == offset`` are the input, every other ring is scored
+    (:func:`ring_holdout`; ``data.protocol=every``).
+
+    Example:
+        >>> KeepEvery(4, 1).describe("ring")
+        '1 ring in 4 as input, rings 1 mod 4'
+    """
+
+    keep_every: int = 4
+    offset: int = 0
+    kind: ClassVar[str] = "every"
+
+    def __post_init__(self):
+        _keep_every(self.keep_every, self.offset)
+
+    def splits(self, frame: Frame) -> list[HoldoutSplit]:
+        return [ring_holdout(frame, self.keep_every, self.offset)]
+
+    @property
+    def input_rings(self) -> tuple[int, int] | None:
+        return self.keep_every, self.offset
+
+    def describe(self, unit: str) -> str:
+        what = f"1 {unit} in {self.keep_every} as input"
+        return what + (f", rings {self.offset} mod {self.keep_every}" if self.offset else "")
+
+
+def _ring_list(rings) -> tuple[int, ...]:
+    if (
+        isinstance(rings, str)
+        or not isinstance(rings, Sequence)
+        or not all(isinstance(x, int) and not isinstance(x, bool) for x in rings)
+    ):
+        raise ValueError(f"data.loo_rings must be a list of ring indices, e.g. [1,3,5], got {rings!r}")
+    return tuple(rings)
+
+
+@dataclass(frozen=True)
+class LeaveOneOut:
+    """Each ring in turn is scored with every other ring as the input; ``rings``: only these are
+    held out (None: all; :func:`ring_leave_one_out`; ``data.protocol=leave_one_out``)."""
+
+    rings: tuple[int, ...] | None = None
+    kind: ClassVar[str] = "leave_one_out"
+
+    def __post_init__(self):
+        if self.rings is not None:
+            object.__setattr__(self, "rings", _ring_list(self.rings))
+
+    def splits(self, frame: Frame) -> list[HoldoutSplit]:
+        return list(ring_leave_one_out(frame, self.rings))
+
+    @property
+    def input_rings(self) -> tuple[int, int] | None:
+        return None
+
+    def describe(self, unit: str) -> str:
+        return f"each {unit} held out in turn" if self.rings is None else f"rings {list(self.rings)} held out in turn"
+
+
+@dataclass(frozen=True)
+class Blocks:
+    """The returns in the image tiles ``(tile row + tile column) % keep_every == offset`` are the
+    input, the others scored (:func:`block_holdout`; ``data.holdout=blocks``): no ring is read, so
+    there is no input-ring reference."""
+
+    block: int = 32
+    keep_every: int = 4
+    offset: int = 0
+    kind: ClassVar[str] = "every"
+
+    def __post_init__(self):
+        check_number("data.block", self.block, 2, integer=True)
+        _keep_every(self.keep_every, self.offset)
+
+    def splits(self, frame: Frame) -> list[HoldoutSplit]:
+        return [block_holdout(frame, self.block, self.keep_every, self.offset)]
+
+    @property
+    def input_rings(self) -> tuple[int, int] | None:
+        return None
+
+    def describe(self, unit: str) -> str:
+        return f"1 {self.block}-pixel block in {self.keep_every} as input"
+
+
+PROTOCOLS = {"every": KeepEvery, "leave_one_out": LeaveOneOut}
+"""``data.protocol``: the ring protocols by name (``data.holdout=blocks`` is :class:`Blocks`)."""
+
+
+def holdout_protocol(
+    protocol: str = "every",
+    holdout: str = "auto",
+    keep_every: int = 4,
+    ring_offset: int = 0,
+    loo_rings: Sequence[int] | None = None,
+    block: int = 32,
+) -> HoldoutProtocol:
+    """The protocol the data settings name (``data.protocol``, ``data.holdout``, ``data.keep_every``,
+    ``data.ring_offset``, ``data.loo_rings``, ``data.block``; built by ``configs/task/holdout.yaml``
+    and ``fusionnet-fit``); a setting that does not apply to it is refused in one line.
+
+    Example:
+        >>> holdout_protocol("leave_one_out", loo_rings=[1, 3])
+        LeaveOneOut(rings=(1, 3))
+    """
+    if protocol not in PROTOCOLS:
+        raise ValueError(f"unknown hold-out protocol {protocol!r}; use one of {list(PROTOCOLS)}")
+    if holdout not in HOLDOUTS:
+        raise ValueError(f"data.holdout must be one of {list(HOLDOUTS)}, got {holdout!r}")
+    if protocol != "leave_one_out" and loo_rings is not None:
+        raise ValueError(f"data.loo_rings applies to the leave_one_out protocol, not {protocol!r}")
+    if protocol == "leave_one_out":
+        if holdout == "blocks":
+            raise ValueError(f"data.holdout=blocks takes the keep-every protocol, not data.protocol={protocol!r}")
+        if isinstance(ring_offset, bool) or not isinstance(ring_offset, int):
+            raise ValueError(f"data.ring_offset must be an integer, got {ring_offset!r}")
+        if ring_offset:
+            raise ValueError(
+                f"data.ring_offset applies to the keep-every protocol, not {protocol!r} (every ring is held out)"
+            )
+        return LeaveOneOut(None if loo_rings is None else _ring_list(loo_rings))
+    if holdout == "blocks":
+        return Blocks(block, keep_every, ring_offset)
+    return KeepEvery(keep_every, ring_offset)

@@ -23,7 +23,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.linalg import spsolve
 from torch import nn
 
-from fusionnet.config import check_number
+from fusionnet.checks import check_number
 from fusionnet.densify.nearest import nearest_fill
 from fusionnet.densify.patches import check_inputs, clean_sparse, half_in_float32
 

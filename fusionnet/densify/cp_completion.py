@@ -16,7 +16,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from fusionnet.config import check_number
+from fusionnet.checks import check_number
 from fusionnet.densify.nearest import positive_or_nearest
 from fusionnet.densify.patches import check_inputs, clean_sparse, half_in_float32
 from fusionnet.threads import one_thread

@@ -19,7 +19,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from fusionnet.config import check_number
+from fusionnet.checks import check_number
 from fusionnet.densify.contract import checked_output
 from fusionnet.densify.exact_gp import student_t_noise
 from fusionnet.densify.gp_terms import plane_fit, values_at_training_points

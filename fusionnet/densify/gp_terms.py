@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import torch
 
-from fusionnet.config import check_number
+from fusionnet.checks import check_number
 from fusionnet.densify.patches import PatchBatch
 
 SPREAD_PRIOR = 0.1

@@ -8,7 +8,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from fusionnet.config import check_number
+from fusionnet.checks import check_number
 from fusionnet.densify.nearest import nearest_fill
 from fusionnet.densify.patches import check_inputs, clean_sparse, half_in_float32
 from fusionnet.features.windows import integral_image

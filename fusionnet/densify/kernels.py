@@ -19,7 +19,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from fusionnet.config import check_number
+from fusionnet.checks import check_number
 
 
 def inv_softplus(x: float) -> float:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import torch
 
-from fusionnet.config import check_number
+from fusionnet.checks import check_number
 from fusionnet.eval.context import FrameContext
 from fusionnet.fsd.depth_rules import free_from_depth, free_probability
 from fusionnet.geometry.lidar import blind_spot_range

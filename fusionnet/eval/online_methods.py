@@ -8,7 +8,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import asdict
 
-from fusionnet.config import check_number
+from fusionnet.checks import check_number
 from fusionnet.eval.context import FrameContext
 from fusionnet.eval.methods import FreeSpaceMethod
 from fusionnet.fsd.fusion_model import FusionModel

@@ -29,8 +29,8 @@ class EvalParts:
         datamodule: the built-in scenarios' data module.
         fusion: ``fusion(datamodule, method, log)``: the probabilistic fusion's fitted models.
         source: the data config's frame source (:mod:`fusionnet.data.sources`).
-        dataset_frames: ``dataset_frames(name, per_scenario)``: frames, ``keep_every`` and protocol of
-            a data option (``scenarios``: that many test frames per scenario).
+        dataset_frames: ``dataset_frames(name, per_scenario)``: frames and hold-out protocol of a data
+            option (``scenarios``: that many test frames per scenario).
         config: the run's configuration as plain data (written beside the results).
     """
 
@@ -43,7 +43,7 @@ class EvalParts:
     datamodule: Callable[[], Any] | None = None
     fusion: Callable[..., dict] | None = None
     source: Callable[[], Any] | None = None
-    dataset_frames: Callable[[str, int], tuple[list, int, str]] | None = None
+    dataset_frames: Callable[[str, int], tuple[list, Any]] | None = None
     config: dict = field(default_factory=dict)
 
     def need(self, name: str) -> Callable:

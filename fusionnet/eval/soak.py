@@ -20,7 +20,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import torch
 
-from fusionnet.config import check_number
+from fusionnet.checks import check_number
 from fusionnet.data.frame import Frame
 from fusionnet.data.sweeps import Sweep
 from fusionnet.metrics.masks import scores_from_counts

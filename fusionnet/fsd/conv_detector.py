@@ -27,7 +27,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from fusionnet.config import check_number
+from fusionnet.checks import check_number
 from fusionnet.fsd.selfsup import newton_logistic
 
 CONTEXT_CELLS = 16

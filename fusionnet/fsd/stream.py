@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from fusionnet.config import check_number, settings_of
+from fusionnet.checks import check_number, settings_of
 
 
 @dataclass(frozen=True)
@@ -67,7 +67,7 @@ class StreamSettings:
     @classmethod
     def of(cls, settings: dict | StreamSettings | None) -> StreamSettings:
         """Settings from a dict of some of the fields (a YAML node); an unknown key is one line
-        (:func:`~fusionnet.config.settings_of`)."""
+        (:func:`~fusionnet.checks.settings_of`)."""
         return settings_of(cls, settings, "stream")
 
     def __post_init__(self):

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import torch
 
-from fusionnet.config import check_number
+from fusionnet.checks import check_number
 from fusionnet.geometry.camera import CameraModel
 from fusionnet.geometry.extrinsics import Extrinsics
 from fusionnet.geometry.lidar import lidar_height

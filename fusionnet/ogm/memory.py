@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from fusionnet.config import check_number, settings_of
+from fusionnet.checks import check_number, settings_of
 from fusionnet.ogm.coverage import pass_height
 from fusionnet.ogm.grid import GridSpec
 
@@ -278,7 +278,7 @@ class MemorySettings:
     @classmethod
     def of(cls, settings: MemorySettings | Mapping | None) -> MemorySettings:
         """Settings from a mapping of some of the fields (None: the defaults); an unknown key is a
-        ValueError that names it and the known ones (:func:`~fusionnet.config.settings_of`).
+        ValueError that names it and the known ones (:func:`~fusionnet.checks.settings_of`).
 
         Example:
             >>> MemorySettings.of({"window": 2.0}).window

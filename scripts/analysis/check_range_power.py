@@ -26,8 +26,9 @@ def main(argv=None) -> int:
 
     from fusionnet.cli.compose import densifier_config
     from fusionnet.config import CONFIG_DIR
+    from fusionnet.data.holdout import KeepEvery
     from fusionnet.eval.holdout.intervals import pooled
-    from fusionnet.eval.holdout.task import evaluate_holdout
+    from fusionnet.eval.holdout.task import RunIntervals, evaluate_holdout
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default="kitti_object", help="a real-data config with 2 or more frames")
@@ -55,8 +56,8 @@ def main(argv=None) -> int:
     out = {}
     for power in a.powers:
         adaptive = bool(cfg.eval.interval_adaptive)
-        rows = evaluate_holdout(inner, {"gp": gp}, 2, 0, a.data, interval_calibration="frame",
-                                interval_range_power=power, interval_reference=adaptive)  # fmt: skip
+        rows = evaluate_holdout(inner, {"gp": gp}, KeepEvery(2), a.data,
+                                RunIntervals("frame", range_power=power, reference=adaptive))  # fmt: skip
         x = [r for r in rows if r["densifier"] == "gp" and r["intervals"] == "frame" and "error" not in r]
         p = pooled(x)
         per = [[round(r["cov1"], 3), round(r["cov2"], 3)] for r in x]

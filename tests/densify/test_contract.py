@@ -74,13 +74,14 @@ def test_a_detailed_densifier_is_checked_too():
 
 
 def test_the_holdout_reports_a_bad_densifier_in_its_row_and_scores_the_others():
+    from fusionnet.data.holdout import KeepEvery
     from fusionnet.data.readers.kitti import read_kitti_object_frame
     from fusionnet.eval.holdout.task import evaluate_holdout
 
     f = read_kitti_object_frame(need(KITTI_ROOT), "000001")
     f.ring = estimate_rings(f.points, 64, "scan")
     bad = Returns(lambda s: (s[..., :-1], None))
-    rows = evaluate_holdout([f], {"nearest": NearestDensifier(), "bad": bad}, 4, 0, "kitti")
+    rows = evaluate_holdout([f], {"nearest": NearestDensifier(), "bad": bad}, KeepEvery(4), "kitti")
     by = {r["method"]: r for r in rows}
     assert "returned depth" in by["depth:bad"]["error"] and "densifier Returns" in by["depth:bad"]["error"]
     assert by["depth:nearest"]["rmse"] > 0 and "error" not in by["depth:nearest"]

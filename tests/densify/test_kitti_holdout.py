@@ -8,8 +8,9 @@ from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 
 from fusionnet.config import CONFIG_DIR
+from fusionnet.data.holdout import KeepEvery
 from fusionnet.data.readers.kitti import read_kitti_object_frame
-from fusionnet.eval.holdout.task import evaluate_holdout
+from fusionnet.eval.holdout.task import RunIntervals, evaluate_holdout
 from fusionnet.geometry import estimate_rings
 from tests.conftest import KITTI_ROOT, need
 
@@ -40,7 +41,7 @@ def frames():
 @pytest.fixture(scope="module")
 def rows(frames):
     dens = {"gp": _densifier("gp"), "nearest": _densifier("nearest")}
-    return evaluate_holdout(frames, dens, keep_every=4, dataset="kitti", interval_calibration="frame")
+    return evaluate_holdout(frames, dens, KeepEvery(4), "kitti", RunIntervals("frame"))
 
 
 def test_gp_beats_nearest_and_is_calibrated(rows):
@@ -80,7 +81,7 @@ def test_reference_scales_make_frames_alike(frames, rows):
     """With each frame's input-only reference scale dividing its errors, the frames' coverages
     lie closer together than without (pooled still near nominal)."""
     adaptive = evaluate_holdout(
-        frames, {"gp": _densifier("gp")}, keep_every=4, interval_calibration="frame", interval_reference=True
+        frames, {"gp": _densifier("gp")}, KeepEvery(4), intervals=RunIntervals("frame", reference=True)
     )
     plain = [r["cov1"] for r in rows if r["method"] == "depth:gp:xcal"]
     xs = [r for r in adaptive if r["method"] == "depth:gp:xcal"]
@@ -119,11 +120,11 @@ def test_sector_intervals_leave_out_column_blocks():
     root = need(KITTI_ROOT)
     f = read_kitti_object_frame(root, "000001")
     f.ring = estimate_rings(f.points, 64, "scan")
-    rows = evaluate_holdout([f], {"gp": _densifier("gp")}, keep_every=4, interval_calibration="sector")
+    rows = evaluate_holdout([f], {"gp": _densifier("gp")}, KeepEvery(4), intervals=RunIntervals("sector"))
     assert [r["method"] for r in rows] == ["depth:gp", "depth:gp:scal"]
     assert abs(rows[1]["cov1"] - 0.683) < abs(rows[0]["cov1"] - 0.683)
     with pytest.raises(ValueError, match="interval_calibration"):
-        evaluate_holdout([f], {"gp": _densifier("gp")}, interval_calibration="frames")
+        RunIntervals("frames")
 
 
 def test_no_patch_fails_in_float32():

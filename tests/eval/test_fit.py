@@ -6,6 +6,7 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
+from fusionnet.data.holdout import KeepEvery, LeaveOneOut
 from fusionnet.densify import GaussianLikelihood, GPDensifier, SpatialGreyKernel, VarianceCalibration
 from fusionnet.eval.holdout.calibration import InnerSplit, score_splits
 from fusionnet.eval.holdout.fit import FitSettings, FittedConfig, _calibrated
@@ -69,7 +70,7 @@ def test_settings_are_checked_once_and_the_nested_grid_is_flattened():
                                   "grid": {"kernel": {"k_p": [16, 64]}, "context": 8}})  # fmt: skip
     assert s.grid == (("kernel.k_p", (16.0, 64.0)), ("context", (8.0,)))
     assert hash(s) == hash(FitSettings("holdout", 5, 2, "auto", s.grid))
-    assert s.inner_kind("leave_one_out") == "leave_one_out" and s.inner_kind("every") == "scale_matched"
+    assert s.inner_kind(LeaveOneOut()) == "leave_one_out" and s.inner_kind(KeepEvery(4)) == "scale_matched"
     with pytest.raises(ValueError, match="objective must be one of ml2, holdout"):
         FitSettings(objective="ml3")
     with pytest.raises(ValueError, match="inner must be one of"):

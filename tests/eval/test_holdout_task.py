@@ -6,6 +6,7 @@ from hydra import compose, initialize_config_dir
 
 from fusionnet.cli.evaluate import build_task
 from fusionnet.config import CONFIG_DIR
+from fusionnet.data.holdout import Blocks, KeepEvery, LeaveOneOut
 from fusionnet.eval.holdout.task import HoldoutEvaluation, IntervalSettings
 
 
@@ -18,14 +19,10 @@ def _task(*overrides):
 def test_the_task_carries_the_configured_settings():
     t = _task("data.keep_every=2", "data.ring_offset=1", "eval.interval_sectors=4", "eval.interval_range_power=0")
     assert isinstance(t, HoldoutEvaluation) and isinstance(t.intervals, IntervalSettings)
-    assert (t.name, t.keep_every, t.offset, t.protocol, t.holdout, t.sensor_gp) == (
-        "kitti_object",
-        2,
-        1,
-        "every",
-        "auto",
-        "gp_kitti",
-    )
+    assert (t.name, t.protocol, t.holdout, t.sensor_gp) == ("kitti_object", KeepEvery(2, 1), "auto", "gp_kitti")
+    loo = _task("+data.protocol=leave_one_out", "+data.loo_rings=[1,3]").protocol
+    assert loo == LeaveOneOut((1, 3)) and loo.input_rings is None
+    assert _task("data.holdout=blocks", "data.block=16").protocol == Blocks(16, 4, 0)
     assert (t.intervals.calibration, t.intervals.sectors, t.intervals.range_power) == ("auto", 4, 0.0)  # fmt: skip
 
 
@@ -44,6 +41,9 @@ def test_the_task_carries_the_configured_settings():
         ("+data.loo_rings=[1,3]", "data.loo_rings applies to the leave_one_out protocol"),
         ("data.holdout=beams", "data.holdout must be one of"),
         ("eval.fit_iters=-2", "eval.fit_iters must be an integer >= 0"),
+        ("data.holdout=blocks data.block=1", "data.block must be an integer >= 2"),
+        ("data.holdout=blocks +data.protocol=leave_one_out", "data.holdout=blocks takes the keep-every protocol"),
+        ("+data.protocol=leave_one_out +data.loo_rings=[1,true]", "data.loo_rings must be a list of ring indices"),
     ],
 )
 def test_bad_settings_fail_when_the_task_is_built(override, msg):

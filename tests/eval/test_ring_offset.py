@@ -6,7 +6,7 @@ import torch
 from hydra import compose, initialize_config_dir
 
 from fusionnet.config import CONFIG_DIR
-from fusionnet.data.holdout import ring_holdout
+from fusionnet.data.holdout import KeepEvery, LeaveOneOut, ring_holdout
 from fusionnet.data.readers.kitti import read_kitti_object_frame
 from fusionnet.eval.tasks.common import Log
 from fusionnet.geometry import estimate_rings
@@ -91,8 +91,8 @@ def test_holdout_progress_advances_per_method_and_split(monkeypatch):
     f = read_kitti_object_frame(need(KITTI_ROOT), "000001")
     f.ring = estimate_rings(f.points, 64, "scan")
     dens = {"nearest": NearestDensifier(), "ipb": MorphologicalDensifier()}
-    rows = ho.evaluate_holdout([f], dens, protocol="leave_one_out")
-    n_splits = len(ho._splits(f, "leave_one_out", 4, 0))
+    rows = ho.evaluate_holdout([f], dens, LeaveOneOut())
+    n_splits = len(LeaveOneOut().splits(f))
     (split_bar,) = [b for b in bars if b.total is not None]
     assert split_bar.total == split_bar.n == 2 * n_splits and split_bar.closed
     assert n_splits > 30 and len(rows) == 2
@@ -127,7 +127,7 @@ def test_fill_rows_score_the_gp_mean_alone(tmp_path):
     f.ring = estimate_rings(f.points, 64, "scan")
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
         prior = instantiate(compose_option("densifier", "gp_kitti")).fill_prior
-    (ref,) = evaluate_holdout([f], {"fill": prior}, keep_every=4, dataset="kitti")
+    (ref,) = evaluate_holdout([f], {"fill": prior}, KeepEvery(4), "kitti")
     assert by["depth:gp_kitti:fill"]["rmse"] == pytest.approx(ref["rmse"], rel=1e-6)
     assert by["depth:gp_kitti"]["rmse"] < by["depth:gp_kitti:fill"]["rmse"]  # on KITTI the GP adds to its fill
 

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import torch
 from omegaconf import OmegaConf
 
+from fusionnet.data.holdout import HoldoutProtocol, KeepEvery, LeaveOneOut
 from fusionnet.eval.holdout.calibration import (
     InnerSplit,
     calibrate_intervals,
@@ -85,10 +86,10 @@ class FitSettings:
             raise ValueError(f"grid must map densifier settings to lists of values, got {grid!r}")
         return cls(node["objective"], node["iters"], node["factor"], node["inner"], tuple(_dotted(grid).items()))
 
-    def inner_kind(self, protocol: str) -> str:
+    def inner_kind(self, protocol: HoldoutProtocol) -> str:
         if self.inner != "auto":
             return self.inner
-        return "leave_one_out" if protocol == "leave_one_out" else "scale_matched"
+        return "leave_one_out" if isinstance(protocol, LeaveOneOut) else "scale_matched"
 
 
 def _dotted(tree: Mapping, prefix: str = "") -> dict:
@@ -126,24 +127,39 @@ def _short(v: float) -> float | int:
     return int(f) if f.is_integer() and abs(f) < 1e15 else f
 
 
-def inner_splits(frames: Sequence, keep_every: int, protocol: str, settings: FitSettings) -> list[InnerSplit]:
+def fit_rings(protocol: HoldoutProtocol) -> int:
+    """``k``: the fit reads only the rings ``ring % k == 0`` (the input rings of a keep-every protocol;
+    under leave-one-out, the sub-sensor of every other ring, whose others stay a clean hold-out)."""
+    if isinstance(protocol, LeaveOneOut):
+        return 2
+    if isinstance(protocol, KeepEvery) and protocol.offset == 0:
+        return protocol.keep_every
+    if isinstance(protocol, KeepEvery):
+        raise ValueError("a fit reads the input rings ring % keep_every == 0: data.ring_offset must be 0")
+    raise ValueError(f"a GP is fitted on held-out rings, not under {protocol!r} "
+                     "(use data.holdout=elevation_bands for a LiDAR without rings)")  # fmt: skip
+
+
+def inner_splits(
+    frames: Sequence, keep_every: int, protocol: HoldoutProtocol, settings: FitSettings
+) -> list[InnerSplit]:
     """The hold-out inside the rings the fit may read (``ring % keep_every == 0``)."""
     if settings.inner_kind(protocol) == "leave_one_out":
         return [s for f in frames for s in leave_one_out_splits(f, keep_every, settings.factor)]
     return [scale_matched_split(f, keep_every, settings.factor) for f in frames]
 
 
-def split_name(settings: FitSettings, protocol: str, k: int) -> str:
+def split_name(settings: FitSettings, protocol: HoldoutProtocol, k: int) -> str:
     if settings.inner_kind(protocol) == "leave_one_out":
         return f"leave-one-out inside the rings ring % {k} == 0 (rows merged x{settings.factor})"
     return f"scale-matched hold-out inside the input rings (1 in {k})"
 
 
-def honesty(protocol: str, k: int) -> str:
+def honesty(protocol: HoldoutProtocol, k: int) -> str:
     """What the fit read, for the config's header: only rings ``ring % k == 0``. Under the keep-every
     protocol those are the input and the scored rings never reach the fit; under leave-one-out
     every ring is scored in turn, so only the others are a clean hold-out."""
-    if protocol == "leave_one_out":
+    if isinstance(protocol, LeaveOneOut):
         return (
             f"Only rings ring % {k} == 0 were read; leave-one-out scores every ring, so the clean hold-out "
             f"is the rings with ring % {k} != 0 (data.loo_rings)."
@@ -155,15 +171,16 @@ def fit_gp(
     make: Callable[[dict], torch.nn.Module],
     base: str,
     frames: Sequence,
-    protocol: str,
-    keep_every: int,
+    protocol: HoldoutProtocol,
     settings: FitSettings,
     command: str = "",
 ) -> FittedConfig:
     """Fit ``base`` (``make(overrides)`` builds it with dotted settings changed) on ``frames`` under
-    the data set's hold-out ``protocol`` (``every``: rings ``ring % keep_every == 0`` are the input;
-    ``leave_one_out``: only those are read). ``command`` goes into the header."""
+    the data set's hold-out ``protocol`` (:class:`~fusionnet.data.holdout.KeepEvery`: its input rings
+    ``ring % keep_every == 0`` are read; :class:`~fusionnet.data.holdout.LeaveOneOut`: the rings
+    ``ring % 2 == 0``; :func:`fit_rings`). ``command`` goes into the header."""
     t0 = time.perf_counter()
+    keep_every = fit_rings(protocol)
     if not frames:
         raise ValueError("no frame to fit on")
     fit = {"holdout": _fit_holdout, "ml2": _fit_ml2, "scored": _fit_scored}[settings.objective]
@@ -227,7 +244,7 @@ def leave_one_frame_out(rows: list[dict], splits: list[InnerSplit]) -> list[dict
 
 
 def _fit_scored(make, frames, protocol, k, settings: FitSettings):
-    if protocol != "every":
+    if not isinstance(protocol, KeepEvery):
         raise ValueError("objective=scored needs the keep-every hold-out (it scores the rings ring % keep_every != 0)")
     splits = [s for f in frames if (s := masked_split(f, f.ring % k == 0, f.ring % k != 0, 1)) is not None]
     if not splits:
@@ -278,4 +295,4 @@ def _fit_ml2(make, frames, protocol, k, settings: FitSettings):
     return {**kern, "likelihood.noise_std": noise_std, **cal_settings}, header, report
 
 
-__all__ = ["FitSettings", "FittedConfig", "fit_gp", "honesty", "inner_splits", "split_name"]
+__all__ = ["FitSettings", "FittedConfig", "fit_gp", "fit_rings", "honesty", "inner_splits", "split_name"]

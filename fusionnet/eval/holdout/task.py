@@ -7,8 +7,8 @@ from __future__ import annotations
 import copy
 import math
 import time
-from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from collections.abc import Iterable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -17,8 +17,9 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
+from fusionnet.checks import check_flag, check_number
 from fusionnet.data.frame import Frame
-from fusionnet.data.holdout import HOLDOUTS, block_holdout, ring_holdout, ring_leave_one_out
+from fusionnet.data.holdout import HOLDOUTS, Blocks, HoldoutProtocol, KeepEvery, LeaveOneOut
 from fusionnet.data.sources import holdout_frames
 from fusionnet.densify.cache import predictive_noise
 from fusionnet.densify.contract import Fittable, checked_output, fill_prior
@@ -65,16 +66,6 @@ def range_bin_errors(pred: torch.Tensor, target: torch.Tensor, bins=RANGE_BINS) 
     return out
 
 
-def _splits(frame: Frame, protocol: str, keep_every: int, offset: int, rings=None, block: int | None = None) -> list:
-    if block is not None:  # data.holdout=blocks
-        return [block_holdout(frame, block, keep_every, offset)]
-    if protocol == "leave_one_out":
-        return list(ring_leave_one_out(frame, rings))
-    if protocol == "every":
-        return [ring_holdout(frame, keep_every, offset)]
-    raise ValueError(f"unknown hold-out protocol {protocol!r}; use 'every' or 'leave_one_out'")
-
-
 def _run_splits(module, grey, splits, dtype, noisy_variance: bool, bar=None):
     """Predictions, variances, targets and image columns at the target pixels of every split, and
     the times (ms); ``bar`` (a tqdm) advances by one per split."""
@@ -119,10 +110,13 @@ def _score(row: dict, preds, vars_, targets, times, sector: torch.Tensor, range_
     return Scored(row, (pred - target).double(), cal_var, sector, None, var)
 
 
-def _reference(module, frame: Frame, keep_every: int, offset: int, range_power: float) -> float | None:
-    """:func:`input_reference_scale` of the frame (its input rings only), None where it has no split."""
+def _reference(module, frame: Frame, protocol: HoldoutProtocol, range_power: float) -> float | None:
+    """:func:`input_reference_scale` of the frame (its input rings only), None where the protocol's
+    input is not rings or the frame has no such split."""
+    if protocol.input_rings is None:
+        return None
     try:
-        return input_reference_scale(module, frame, keep_every, offset, range_power=range_power)
+        return input_reference_scale(module, frame, *protocol.input_rings, range_power=range_power)
     except ValueError:
         return None
 
@@ -133,54 +127,71 @@ def _row(dataset: str, frame: str, densifier: str, **extra) -> dict:
             "intervals": "model", **extra}  # fmt: skip
 
 
+@dataclass(frozen=True)
+class RunIntervals:
+    """How one hold-out run calibrates intervals (:meth:`IntervalSettings.for_run` resolves the
+    configuration's into it): ``calibration`` frame | sector | none (Student-t intervals fitted on
+    other frames' or sectors' scored returns, :mod:`fusionnet.eval.holdout.intervals`), over
+    ``sectors`` column sectors or blocks of ``block`` frames; ``range_power``: the calibrated rows'
+    sd is the predictive sd times ``max(depth, 1 m) ^ power``
+    (:func:`~fusionnet.eval.holdout.calibration.range_scaled_sd`); ``reference``: each frame's
+    input-only reference scale per method with a variance where the protocol's input is rings
+    (:func:`~fusionnet.eval.holdout.calibration.input_reference_scale`; row column
+    ``interval_reference``), by which the frame calibration divides that frame's standardised errors;
+    ``fixed``: given intervals (name -> intervals: rows ``:tcal``). The default: no calibration."""
+
+    calibration: str = "none"
+    sectors: int = 8
+    block: int = 1
+    range_power: float = 1.0
+    reference: bool = False
+    fixed: dict | None = field(default=None, compare=False)
+
+    def __post_init__(self):
+        check_calibration(self.calibration, self.sectors)
+        check_number("eval.interval_block", self.block, 1, integer=True)
+        object.__setattr__(self, "range_power", check_range_power(self.range_power))
+        check_flag("eval.interval_adaptive", self.reference)
+
+
+DEFAULT_PROTOCOL = KeepEvery()
+"""1 ring in 4 as the input (:func:`evaluate_holdout`'s default)."""
+NO_INTERVALS = RunIntervals()
+"""No interval calibration (:func:`evaluate_holdout`'s default)."""
+
+
 def evaluate_holdout(
     frames: Iterable[Frame],
     densifiers: dict[str, nn.Module],
-    keep_every: int = 4,
-    offset: int = 0,
+    protocol: HoldoutProtocol = DEFAULT_PROTOCOL,
     dataset: str = "",
+    intervals: RunIntervals = NO_INTERVALS,
+    scored: dict | None = None,
+    fit_iters: int = 0,
     dtype: torch.dtype = torch.float32,
     noisy_variance: bool = True,
-    fit_iters: int = 0,
-    protocol: str = "every",
-    loo_rings: list[int] | None = None,
-    interval_calibration: str = "none",
-    interval_sectors: int = 8,
-    interval_block: int = 1,
-    intervals: dict | None = None,
-    scored: dict | None = None,
-    interval_reference: bool = False,
-    interval_range_power: float = 1.0,
-    block: int | None = None,
 ) -> list[dict]:
     """One row per (frame, method): ``dataset, frame, method, mae, rmse, nll, cov1, cov2, ause, ms, n_points``.
 
     Args:
-        frames: frames with a ``ring`` index. densifiers: name -> ``forward(grey, sparse) -> (depth, var)``.
-        keep_every, offset: ring split (see :func:`fusionnet.data.holdout.ring_holdout`).
-        protocol: ``every`` (keep every ``keep_every``-th ring) or ``leave_one_out`` (each ring in
-            turn is held out, the others are the input; errors pooled over the rings).
-        noisy_variance: score the predictive variance of a *measurement* (latent + ``sigma_n^2``).
-        fit_iters: if > 0, fit a copy of each GP by type-II ML on the frame's *input* rings first.
-        loo_rings: with ``leave_one_out``, hold out only these rings (None: all).
-        interval_calibration, interval_sectors, interval_block, intervals: Student-t intervals fitted on
-            other frames' or sectors' scored returns (``frame`` / ``sector`` / ``none``) or given
-            (name -> intervals), see :mod:`fusionnet.eval.holdout.intervals`.
+        frames: frames with a ``ring`` index (but for :class:`~fusionnet.data.holdout.Blocks`).
+        densifiers: name -> ``forward(grey, sparse) -> (depth, var)``.
+        protocol: the split of each frame's returns into input and scored targets
+            (:class:`~fusionnet.data.holdout.KeepEvery`, ``LeaveOneOut``, ``Blocks``); the errors of a
+            frame's splits are pooled.
+        intervals: how intervals are calibrated (:class:`RunIntervals`).
         scored: if given, filled with ``method -> [Scored, ...]`` (errors and variances of every
             scored return, one per frame; :class:`~fusionnet.eval.holdout.intervals.Scored`).
-        interval_reference: under ``every``, each frame's input-only reference scale per method with a
-            variance (:func:`~fusionnet.eval.holdout.calibration.input_reference_scale`; row column
-            ``interval_reference``): the frame calibration then divides each frame's standardised
-            errors by it (intervals adapt to a frame's difficulty; None where it cannot be had).
-        interval_range_power: the calibrated rows' sd is the predictive sd times
-            ``max(depth, 1 m) ^ power`` (:func:`~fusionnet.eval.holdout.calibration.range_scaled_sd`).
-        block: hold out by image blocks of this many pixels instead of rings (``block_holdout``).
+        fit_iters: if > 0, fit a copy of each GP by type-II ML on the frame's *input* returns first.
+        noisy_variance: score the predictive variance of a *measurement* (latent + ``sigma_n^2``).
     """
-    check_calibration(interval_calibration, interval_sectors)
+    if not isinstance(intervals, RunIntervals):
+        raise ValueError(f"intervals must be RunIntervals, got {type(intervals).__name__}")
+    iv = intervals
     rows = []
     scored = {} if scored is None else scored
     for frame in track(frames, f"hold-out {dataset}"):
-        splits = _splits(frame, protocol, keep_every, offset, loo_rings, block)
+        splits = protocol.splits(frame)
         if not any(bool((s.sparse > 0).any()) for s in splits):
             raise ValueError(f"{frame.name}: no input pixel (no LiDAR return lands in the image)")
         if not any(bool((s.target > 0).any()) for s in splits):
@@ -200,45 +211,43 @@ def evaluate_holdout(
                 print(f"{frame.name}: depth:{name} failed ({msg})", flush=True)
                 rows.append(_row(dataset, frame.name, name, error=msg))
                 continue
-            row = _row(dataset, frame.name, name, protocol=protocol)
-            sector = torch.cat(cols) * interval_sectors // frame.grey.shape[-1]
-            entry = _score(row, preds, vars_, targets, times, sector, interval_range_power)
+            row = _row(dataset, frame.name, name, protocol=protocol.kind)
+            sector = torch.cat(cols) * iv.sectors // frame.grey.shape[-1]
+            entry = _score(row, preds, vars_, targets, times, sector, iv.range_power)
             if entry is not None:
-                ref = None
-                if interval_reference and protocol == "every":
-                    ref = _reference(module, frame, keep_every, offset, interval_range_power)
+                ref = _reference(module, frame, protocol, iv.range_power) if iv.reference else None
                 scored.setdefault(row["method"], []).append(entry._replace(reference=ref))
             rows.append(row)
         bar.close()
-    if interval_calibration != "none":
-        rows = with_calibrated_rows(rows, scored, interval_calibration, interval_sectors, interval_block)
-    return with_fixed_rows(rows, scored, intervals) if intervals else rows
+    if iv.calibration != "none":
+        rows = with_calibrated_rows(rows, scored, iv.calibration, iv.sectors, iv.block)
+    return with_fixed_rows(rows, scored, iv.fixed) if iv.fixed else rows
 
 
 @dataclass(frozen=True)
 class IntervalSettings:
-    """How the hold-out calibrates intervals (``eval.interval_*``, ``eval.intervals_file``): checked
-    when built. ``calibration``: frame | sector | none | auto (frame with 2 or more frames, else
-    sector); ``range_power``: sd x max(depth, 1 m)^power before fitting."""
+    """How the hold-out calibrates intervals (``eval.interval_*``, ``eval.intervals_file``; the same
+    defaults), checked when built: ``calibration`` frame | sector | none | auto (frame with 2 or more
+    frames, else sector); ``range_power``: sd x max(depth, 1 m)^power before fitting; ``adaptive``:
+    divide each frame's standardised errors by its input-only reference scale; ``file``: a run's
+    ``intervals.json`` to score with. :meth:`for_run` resolves them for a set of frames."""
 
-    calibration: str
-    sectors: int
-    block: int
-    range_power: float
-    adaptive: bool
-    file: str | None
+    calibration: str = "auto"
+    sectors: int = 8
+    block: int = 1
+    range_power: float = 1.0
+    adaptive: bool = True
+    file: str | None = None
 
     def __post_init__(self):
         if self.calibration not in ("auto", *INTERVAL_CALIBRATIONS):
             raise ValueError(
                 f"eval.interval_calibration must be one of {['auto', *INTERVAL_CALIBRATIONS]}, got {self.calibration!r}"
             )
-        for key, v, low in (("interval_sectors", self.sectors, 2), ("interval_block", self.block, 1)):
-            if isinstance(v, bool) or not isinstance(v, int) or v < low:
-                raise ValueError(f"eval.{key} must be an integer >= {low}, got {v!r}")
+        check_number("eval.interval_sectors", self.sectors, 2, integer=True)
+        check_number("eval.interval_block", self.block, 1, integer=True)
         object.__setattr__(self, "range_power", check_range_power(self.range_power))
-        if not isinstance(self.adaptive, bool):
-            raise ValueError(f"eval.interval_adaptive must be true or false, got {self.adaptive!r}")
+        check_flag("eval.interval_adaptive", self.adaptive)
 
     def resolved(self, n_frames: int, name: str, log: Log) -> str:
         """The calibration for a set of ``n_frames`` frames (``auto`` and ``frame`` on one frame resolved)."""
@@ -249,28 +258,32 @@ class IntervalSettings:
             return "none"
         return self.calibration
 
+    def for_run(self, n_frames: int, name: str, log: Log, densifiers: dict) -> RunIntervals:
+        """The :class:`RunIntervals` of a run of ``densifiers`` on ``n_frames`` frames: the calibration
+        resolved, the intervals of ``file`` loaded (its range power then applies)."""
+        fixed, power = fixed_intervals(self.file, self.range_power, densifiers)
+        return RunIntervals(self.resolved(n_frames, name, log), self.sectors, self.block, power, self.adaptive, fixed)
+
 
 class HoldoutEvaluation:
     """``fusionnet-eval data=<real set>``: the beam hold-out table (+ one figure per frame).
 
     Built from ``configs/task/holdout.yaml`` (every setting named there, from the data and eval
-    configs) and checked here, before a frame is read: ``name`` of the set, the protocol
-    (``keep_every``, ``protocol``, ``holdout``, ``ring_offset``, ``loo_rings``, ``block``), the
-    sensor's fitted GP run beside the densifiers (``sensor_gp``), ``fit_iters``, ``fill_rows``,
-    ``figures`` / ``figure_densifier`` and the :class:`IntervalSettings`. :meth:`run` reads only the
-    frames and the densifiers from the configuration.
+    configs) and checked here, before a frame is read: ``name`` of the set, the ``protocol``
+    (:func:`fusionnet.data.holdout.holdout_protocol` of ``data.protocol``, ``holdout``,
+    ``keep_every``, ``ring_offset``, ``loo_rings``, ``block``), ``holdout`` and ``bands`` (which
+    frames' rings: :func:`~fusionnet.data.sources.holdout_frames`), the sensor's fitted GP run beside
+    the densifiers (``sensor_gp``), ``fit_iters``, ``fill_rows``, ``figures`` / ``figure_densifier``
+    and the :class:`IntervalSettings`. :meth:`run` reads only the frames and the densifiers from the
+    configuration.
     """
 
     def __init__(
         self,
         *,
         name: str,
-        keep_every: int,
-        protocol: str,
+        protocol: HoldoutProtocol,
         holdout: str,
-        ring_offset: int,
-        loo_rings,
-        block: int,
         bands: int,
         sensor_gp: str | None,
         fit_iters: int,
@@ -279,28 +292,19 @@ class HoldoutEvaluation:
         figure_densifier: str | None,
         intervals: IntervalSettings,
     ):
-        if protocol not in ("every", "leave_one_out"):
-            raise ValueError(f"unknown hold-out protocol {protocol!r}; use 'every' or 'leave_one_out'")
+        if not callable(getattr(protocol, "splits", None)):
+            raise ValueError(f"protocol must be a hold-out protocol (fusionnet.data.holdout), got {protocol!r}")
         if holdout not in HOLDOUTS:
             raise ValueError(f"data.holdout must be one of {list(HOLDOUTS)}, got {holdout!r}")
-        if isinstance(keep_every, bool) or not isinstance(keep_every, int) or keep_every < 2:
-            raise ValueError(f"data.keep_every must be an integer >= 2, got {keep_every!r}")
-        if isinstance(block, bool) or not isinstance(block, int) or block < 1:
-            raise ValueError(f"data.block must be an integer >= 1, got {block!r}")
-        if isinstance(bands, bool) or not isinstance(bands, int) or bands < 2:
-            raise ValueError(f"data.bands must be an integer >= 2, got {bands!r}")
-        if holdout == "blocks" and protocol != "every":
-            raise ValueError(f"data.holdout=blocks takes the keep-every protocol, not data.protocol={protocol!r}")
-        if isinstance(fit_iters, bool) or not isinstance(fit_iters, int) or fit_iters < 0:
-            raise ValueError(f"eval.fit_iters must be an integer >= 0, got {fit_iters!r}")
+        if (holdout == "blocks") != isinstance(protocol, Blocks):
+            raise ValueError(f"data.holdout={holdout} does not go with the protocol {protocol!r}")
+        self.bands = check_number("data.bands", bands, 2, integer=True)
+        self.fit_iters = check_number("eval.fit_iters", fit_iters, 0, integer=True)
         if not isinstance(intervals, IntervalSettings):
             raise ValueError(f"intervals must be IntervalSettings, got {type(intervals).__name__}")
-        self.name, self.keep_every, self.protocol, self.holdout = str(name), keep_every, protocol, holdout
-        self.offset, self.loo_rings = _ring_settings(ring_offset, loo_rings, protocol, keep_every)
-        self.block = block if holdout == "blocks" else None
-        self.bands = bands
+        self.name, self.protocol, self.holdout = str(name), protocol, holdout
         self.sensor_gp = None if sensor_gp is None else str(sensor_gp)
-        self.fit_iters, self.fill_rows = fit_iters, bool(fill_rows)
+        self.fill_rows = bool(fill_rows)
         self.figures, self.figure_densifier = bool(figures), figure_densifier
         self.intervals = intervals
 
@@ -322,42 +326,31 @@ class HoldoutEvaluation:
             raise ValueError(f"{self.name}: no frames to evaluate")
         log(f"{self.name}: {len(frames)} frames read; hold-out by {holdout} (data.holdout={self.holdout})")
         densifiers = self.densifiers(parts)
-        block = self.block  # set only with data.holdout=blocks
-        iv = self.intervals
-        calibration = iv.resolved(len(frames), self.name, log)
-        fixed, power = fixed_intervals(iv.file, iv.range_power, densifiers)
+        iv = self.intervals.for_run(len(frames), self.name, log, densifiers)
         scored: dict = {}
-        rows = evaluate_holdout(
-            frames, densifiers, self.keep_every, self.offset, self.name, fit_iters=self.fit_iters,
-            protocol=self.protocol, loo_rings=self.loo_rings, interval_calibration=calibration,
-            interval_sectors=iv.sectors, interval_block=iv.block, intervals=fixed, scored=scored,
-            interval_reference=iv.adaptive, interval_range_power=power, block=block,
-        )  # fmt: skip
-        meta = dict(dataset=self.name, protocol=self.protocol, keep_every=self.keep_every, ring_offset=self.offset,
-                    holdout=holdout)  # fmt: skip
+        rows = evaluate_holdout(frames, densifiers, self.protocol, self.name, iv, scored, self.fit_iters)
+        p = self.protocol
+        # the intervals file's and the figure's keep-every split (every other ring under leave-one-out)
+        keep_every, offset = (p.keep_every, p.offset) if isinstance(p, KeepEvery | Blocks) else (2, 0)
+        loo_rings = list(p.rings) if isinstance(p, LeaveOneOut) and p.rings is not None else None
+        meta = dict(dataset=self.name, protocol=p.kind, keep_every=keep_every, ring_offset=offset, holdout=holdout)
         frame_names = [f.name for f in frames]
-        save_fitted(out_dir / "intervals.json", scored, power, **meta, loo_rings=self.loo_rings, frames=frame_names)
+        save_fitted(out_dir / "intervals.json", scored, iv.range_power, **meta, loo_rings=loo_rings, frames=frame_names)
         if self.figures and holdout != "blocks":
             gp = self.sensor_gp
             name = self.figure_densifier or (gp if gp in densifiers else next(iter(densifiers)))
             for f in frames:
-                fig_real(out_dir / "figures" / f"real_{f.name}.png", f, densifiers[name], self.keep_every, self.offset)
-        md = self.markdown(rows, holdout, block, calibration, fixed is not None, log.elapsed)
+                fig_real(out_dir / "figures" / f"real_{f.name}.png", f, densifiers[name], keep_every, offset)
+        md = self.markdown(rows, holdout, iv, log.elapsed)
         write_results(out_dir, rows, md)
         print(md)
         return {"rows": rows, "runtime_s": log.elapsed, "out_dir": str(out_dir)}
 
-    def markdown(self, rows, holdout: str, block, calibration: str, fixed: bool, runtime: float) -> str:
-        unit = {"rings": "ring", "elevation_bands": "elevation band", "blocks": f"{block}-pixel block"}[holdout]
-        k = self.keep_every
-        what = f"each {unit} held out in turn" if self.protocol == "leave_one_out" else f"1 {unit} in {k} as input"
-        if self.protocol == "leave_one_out" and self.loo_rings is not None:
-            what = f"rings {self.loo_rings} held out in turn"
-        if self.protocol != "leave_one_out" and self.offset:
-            what += f", rings {self.offset} mod {k}"
-        md = f"# fusionnet evaluation: {self.name}, hold-out by {holdout} ({what})\n\n"
+    def markdown(self, rows, holdout: str, iv: RunIntervals, runtime: float) -> str:
+        unit = {"rings": "ring", "elevation_bands": "elevation band", "blocks": "block"}[holdout]
+        md = f"# fusionnet evaluation: {self.name}, hold-out by {holdout} ({self.protocol.describe(unit)})\n\n"
         md += markdown_table(rows, HOLDOUT_COLUMNS)
-        md += interval_notes(rows, calibration, self.intervals.sectors, fixed)
+        md += interval_notes(rows, iv.calibration, iv.sectors, iv.fixed is not None)
         spread = coverage_spread(rows)
         if spread:
             md += "\n\n## Per-frame coverage (spread over frames; in_band: share of frames with ±2σ in 0.90-0.98)\n\n"
@@ -369,26 +362,3 @@ class HoldoutEvaluation:
         if failed:
             md += "\n\n## Failed\n\n" + markdown_table(failed, ("frame", "method", "error"))
         return md + f"\n\nRuntime {runtime:.0f} s.\n"
-
-
-def _ring_settings(offset, loo_rings, protocol: str, keep_every: int) -> tuple[int, list[int] | None]:
-    """``data.ring_offset`` and ``data.loo_rings``, checked against the protocol."""
-    if isinstance(offset, bool) or not isinstance(offset, int):
-        raise ValueError(f"data.ring_offset must be an integer, got {offset!r}")
-    if protocol == "every" and not 0 <= offset < keep_every:
-        raise ValueError(f"data.ring_offset must lie in [0, keep_every = {keep_every}), got {offset}")
-    if protocol != "every" and offset:
-        raise ValueError(
-            f"data.ring_offset applies to the keep-every protocol, not {protocol!r} (every ring is held out)"
-        )
-    if loo_rings is not None:
-        if protocol != "leave_one_out":
-            raise ValueError(f"data.loo_rings applies to the leave_one_out protocol, not {protocol!r}")
-        if (
-            isinstance(loo_rings, str)
-            or not isinstance(loo_rings, Sequence)
-            or not all(isinstance(r, int) and not isinstance(r, bool) for r in loo_rings)
-        ):
-            raise ValueError(f"data.loo_rings must be a list of ring indices, e.g. [1,3,5], got {loo_rings!r}")
-        loo_rings = list(loo_rings)
-    return offset, loo_rings

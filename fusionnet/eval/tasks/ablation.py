@@ -16,9 +16,9 @@ import cv2
 import numpy as np
 import torch
 
-from fusionnet.config import check_number
+from fusionnet.checks import check_number
 from fusionnet.eval.holdout.intervals import check_range_power, pooled
-from fusionnet.eval.holdout.task import evaluate_holdout
+from fusionnet.eval.holdout.task import RunIntervals, evaluate_holdout
 from fusionnet.eval.tables import markdown_table
 from fusionnet.eval.tasks.common import Log, write_results
 from fusionnet.viz.images import save_rgb
@@ -136,13 +136,11 @@ class KernelAblation:
         rows: list[dict] = []
         curves: dict[str, list] = {}
         for name in datasets:
-            frames, keep, protocol = parts.need("dataset_frames")(name, self.scenario_frames)
+            frames, protocol = parts.need("dataset_frames")(name, self.scenario_frames)
             scored: dict = {}
             unit = "frame" if len(frames) > 1 else "sector"  # Student-t intervals from the other frames / sectors
-            per_frame = evaluate_holdout(
-                frames, variants, keep, 0, name, protocol=protocol, scored=scored, interval_calibration=unit,
-                interval_range_power=self.range_power,
-            )  # fmt: skip
+            iv = RunIntervals(calibration=unit, range_power=self.range_power)
+            per_frame = evaluate_holdout(frames, variants, protocol, name, iv, scored)
             for v in variants:
                 mine = [r for r in per_frame if r["densifier"] == v and r["intervals"] == "model" and "error" not in r]
                 if mine:

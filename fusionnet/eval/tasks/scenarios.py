@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 import torch
 
-from fusionnet.config import check_number
+from fusionnet.checks import check_number
 from fusionnet.data.sim.scenarios import SCENARIOS
 from fusionnet.densify.cache import DensifiedCache
 from fusionnet.eval.context import FrameContext, SequenceState
