@@ -25,7 +25,7 @@ from __future__ import annotations
 import functools
 import math
 import time as clock
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 
@@ -39,13 +39,12 @@ from fusionnet.data.sweeps import Sweep, sequence_sweeps
 from fusionnet.densify import GaussianLikelihood, GPDensifier, SpatialGreyKernel
 from fusionnet.densify.contract import checked_output, noise_variance
 from fusionnet.fsd.fusion_model import SHIPPED, FusionModel
-from fusionnet.fsd.online import OnlineFreeSpace
+from fusionnet.fsd.online import OnlineFreeSpace, OnlineSettings
 from fusionnet.fsd.step import OnlineStep
-from fusionnet.fsd.stream import FrameStatus, StreamSettings, finite_returns, without_origin
+from fusionnet.fsd.stream import FrameStatus, finite_returns, without_origin
 from fusionnet.geometry.camera import CameraModel
 from fusionnet.geometry.extrinsics import Extrinsics
 from fusionnet.geometry.lidar import VLP16, LidarModel
-from fusionnet.ogm.grid import GridSpec
 from fusionnet.ogm.memory import MemoryGrid
 
 FUSIONS = ("calibrated", "safe")
@@ -132,8 +131,9 @@ class Pipeline:
         densifier: ``forward(grey, sparse) -> (depth, variance | None)``; default the GP.
         fusion: a :class:`FusionModel` or a shipped name (``calibrated``, ``safe``).
         online: an :class:`OnlineFreeSpace` (default: the evaluation's settings on a 0.1 m, 20 m grid).
-        online_settings: overrides of those settings (keys of ``ogm.online``, e.g.
-            ``{"selfsup": {"stride": 4}}``; kept by :meth:`reset`).
+        online_settings: an :class:`~fusionnet.fsd.online.OnlineSettings`, or overrides of the
+            evaluation's (keys of ``ogm.online``, e.g. ``{"selfsup": {"stride": 4}}``; kept by
+            :meth:`reset`).
         tau: the depth rule's floor tolerance (m). threshold: the decision probability.
         device: where the tensors live (``cpu`` or ``cuda``).
         depth_rows: ``floor`` (default) densifies only the rows from the first patch row whose rays
@@ -156,7 +156,7 @@ class Pipeline:
         densifier=None,
         fusion: FusionModel | str = "calibrated",
         online: OnlineFreeSpace | None = None,
-        online_settings: dict | None = None,
+        online_settings: Mapping | OnlineSettings | None = None,
         tau: float = 0.05,
         threshold: float = 0.5,
         device: str | torch.device = "cpu",
@@ -182,7 +182,11 @@ class Pipeline:
         self.densifier = (densifier if densifier is not None else default_densifier()).to(self.device)
         self.fusion = shipped_fusion(fusion) if isinstance(fusion, str) else fusion
         self._online = online
-        self.online_settings = dict(online_settings or {})
+        self.online_settings = (
+            online_settings
+            if isinstance(online_settings, OnlineSettings)
+            else OnlineSettings.of(online_defaults()).merged(online_settings)
+        )
         self.tau, self.threshold = float(tau), float(threshold)
         self.step = self._new_step(online)
 
@@ -197,18 +201,10 @@ class Pipeline:
             raise ValueError(f"{seq.root}: the manifest has no rig heights; give the LiDAR height (--h-l <m>)")
         return cls(seq.camera_of(0), seq.extrinsics_of(0), h_l, h_c, **kwargs)
 
-    def _default_online(self, **overrides) -> OnlineFreeSpace:
-        """The evaluation's online settings (:func:`~fusionnet.config.online_defaults`), with
-        ``overrides`` of its keys (e.g. ``image_model="conv"``; a dict value updates that dict)."""
-        o = online_defaults()
-        for k, v in overrides.items():
-            if k not in o:
-                raise ValueError(f"unknown online setting {k!r}; known: {sorted(o)}")
-            o[k] = {**o[k], **v} if isinstance(o[k], dict) else v
-        return OnlineFreeSpace(
-            GridSpec(o["resolution"], o["size"]), self.h_l, self.lidar.blind_spot_range(), o["memory"], o["selfsup"],
-            o["label_free"], o["label_occupied"], o["label_confirm"], o["image_model"], o["conv"],
-        )  # fmt: skip
+    def _default_online(self) -> OnlineFreeSpace:
+        """The online state of :attr:`online_settings` (the evaluation's, ``ogm.online`` of
+        ``configs/ogm/default.yaml``, with the constructor's overrides)."""
+        return OnlineFreeSpace(self.h_l, self.lidar.blind_spot_range(), self.online_settings)
 
     def reset(self) -> None:
         """Forget the memory and what the image detector learnt (a new drive)."""
@@ -217,9 +213,8 @@ class Pipeline:
         self.step = self._new_step(None)
 
     def _new_step(self, online: OnlineFreeSpace | None) -> OnlineStep:
-        stream = StreamSettings.of({**online_defaults()["stream"], **self.online_settings.get("stream", {})})
-        return OnlineStep(online or self._default_online(**self.online_settings), self.tau, {"fusion": self.fusion},
-                          stream)  # fmt: skip
+        return OnlineStep(online or self._default_online(), self.tau, {"fusion": self.fusion},
+                          self.online_settings.stream)  # fmt: skip
 
     def add_sweep(self, points: torch.Tensor | np.ndarray, time: float, pose: np.ndarray | None = None) -> float:
         """Feed a LiDAR-only sweep (one without an image) into the memory as it arrives, so the

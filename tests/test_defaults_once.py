@@ -11,10 +11,9 @@ from fusionnet.cli.compose import compose_option
 from fusionnet.config import CONFIG_DIR
 from fusionnet.densify import GaussianLikelihood, GPDensifier, StudentTLikelihood, VarianceCalibration
 from fusionnet.eval.holdout.task import IntervalSettings
-from fusionnet.eval.online_methods import ONLINE_DEFAULTS
-from fusionnet.fsd.conv_detector import ConvDetector
-from fusionnet.fsd.online import OnlineFreeSpace
-from fusionnet.fsd.selfsup import SelfSupervisedDetector
+from fusionnet.fsd.conv_detector import ConvSettings
+from fusionnet.fsd.online import OnlineSettings
+from fusionnet.fsd.selfsup import KnnSettings
 from fusionnet.fsd.stream import StreamSettings
 from fusionnet.ogm.grid import GridSpec
 from fusionnet.ogm.memory import MemorySettings, sweep_log_odds
@@ -44,14 +43,12 @@ def test_memory_and_detector_defaults_match_configs_ogm(cfg):
     online = cfg["ogm"]["online"]
     _agree(_defaults(MemorySettings), online["memory"], "MemorySettings vs ogm.online.memory")
     _agree(_defaults(sweep_log_odds), online["memory"], "sweep_log_odds vs ogm.online.memory")
-    _agree(
-        _defaults(SelfSupervisedDetector, ("seed",)), online["selfsup"], "SelfSupervisedDetector vs ogm.online.selfsup"
-    )
-    _agree(_defaults(ConvDetector, ("seed",)), online["conv"], "ConvDetector vs ogm.online.conv")
-    nested = ("memory", "selfsup", "conv", "stream")  # None in code: the classes' own defaults, checked above
+    _agree(_defaults(KnnSettings, ("seed",)), online["selfsup"], "KnnSettings vs ogm.online.selfsup")
+    _agree(_defaults(ConvSettings, ("seed",)), online["conv"], "ConvSettings vs ogm.online.conv")
     _agree(_defaults(StreamSettings), online["stream"], "StreamSettings vs ogm.online.stream")
-    _agree(_defaults(OnlineFreeSpace, nested), online, "OnlineFreeSpace vs ogm.online")
-    _agree(ONLINE_DEFAULTS, online, "OnlineMethod (ONLINE_DEFAULTS) vs ogm.online")
+    nested = ("memory", "selfsup", "conv", "stream")  # their classes' defaults, checked above
+    plain = {k: v for k, v in online.items() if k not in nested}
+    assert _agree(_defaults(OnlineSettings, nested), plain, "OnlineSettings vs ogm.online") == sorted(plain)
     _agree(_defaults(GridSpec), cfg["ogm"], "GridSpec vs ogm")
 
 

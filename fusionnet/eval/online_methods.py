@@ -6,98 +6,62 @@ memory and the detector are advanced once per frame whichever rows are asked for
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import asdict
 
 from fusionnet.checks import check_number
 from fusionnet.eval.context import FrameContext
 from fusionnet.eval.methods import FreeSpaceMethod
 from fusionnet.fsd.fusion_model import FusionModel
-from fusionnet.fsd.online import OnlineFreeSpace, OnlineSources, check_detector_settings
+from fusionnet.fsd.online import OnlineFreeSpace, OnlineSettings, OnlineSources
 from fusionnet.fsd.step import OnlineStep
-from fusionnet.fsd.stream import StreamSettings
-from fusionnet.geometry.extrinsics import PAPER_RIG
 from fusionnet.geometry.lidar import blind_spot_range
-from fusionnet.ogm.grid import GridSpec
-
-ONLINE_DEFAULTS = {"resolution": 0.1, "size": 20.0, "label_free": -0.5, "label_occupied": 1.0, "label_confirm": 0.9,
-                   "image_model": "knn"}  # fmt: skip
-"""The defaults of the plain keys of ``ogm.online`` (those of ``configs/ogm/default.yaml``; the nested
-``memory`` / ``selfsup`` / ``conv`` / ``stream`` take their classes' defaults)."""
-ONLINE_KEYS = (*ONLINE_DEFAULTS, "memory", "selfsup", "conv", "stream")
-"""The keys of ``ogm.online`` an online method reads."""
 
 
 def _plain(value):
-    """A mapping (a Hydra node too) as plain nested dicts."""
+    """A mapping (a Hydra node too) as plain nested dicts (anything else as it is)."""
     return {str(k): _plain(v) for k, v in value.items()} if isinstance(value, Mapping) else value
 
 
 class OnlineMethod(FreeSpaceMethod):
-    """Shared settings: the grid, the memory and detector arguments, the label thresholds.
+    """Shared settings: the grid, the memory and detector settings, the label thresholds.
 
     Args:
-        online: the online settings, the keys of ``ogm.online`` (:data:`ONLINE_KEYS`; a missing key
-            takes its default, an unknown one is a ValueError): ``resolution`` / ``size`` of the grid;
-            ``memory``, :class:`fusionnet.ogm.memory.MemorySettings` fields; ``selfsup``,
-            :class:`fusionnet.fsd.selfsup.SelfSupervisedDetector` keyword arguments (``knn``);
-            ``image_model``, ``conv`` or ``knn`` (:data:`fusionnet.fsd.online.IMAGE_MODELS`);
-            ``conv``, :class:`fusionnet.fsd.conv_detector.ConvDetector` keyword arguments;
-            ``label_free`` / ``label_occupied`` / ``label_confirm`` (:func:`~fusionnet.fsd.online.
-            training_labels`); ``stream``, :class:`fusionnet.fsd.stream.StreamSettings` fields.
+        online: the online settings (:class:`~fusionnet.fsd.online.OnlineSettings`, or the mapping of
+            ``ogm.online``: a missing key takes its default, an unknown one is a ValueError).
         blind_range: the blind-spot radius (m); default (None): the VLP-16's at the frames' LiDAR
             height (2.28 m at the paper's 0.61 m).
     """
 
-    def __init__(self, online: Mapping | None = None, blind_range: float | None = None, **moved):
+    def __init__(self, online: OnlineSettings | Mapping | None = None, blind_range: float | None = None, **moved):
         if moved:
             raise ValueError(
                 f"online method settings {sorted(moved)} are read from `online` now (ogm.online.<key>; "
                 f"the method's YAML passes online: ${{ogm.online}})"
             )
-        o = {**ONLINE_DEFAULTS, **_plain(online or {})}
-        unknown = sorted(set(o) - set(ONLINE_KEYS))
-        if unknown:
-            raise ValueError(f"unknown online setting(s) {unknown}; known: {list(ONLINE_KEYS)}")
-        self.spec = GridSpec(o["resolution"], o["size"])
-        self.stream = StreamSettings.of(o.get("stream"))
-        self.memory_args, self.selfsup_args = dict(o.get("memory") or {}), dict(o.get("selfsup") or {})
-        self.image_model, self.conv_args = str(o["image_model"]), dict(o.get("conv") or {})
-        self.labels = (float(check_number("label_free", o["label_free"], high=0)),
-                       float(check_number("label_occupied", o["label_occupied"], low=0)),
-                       float(check_number("label_confirm", o["label_confirm"], 0, 1, above=True)))  # fmt: skip
+        self.online = OnlineSettings.of(_plain(online or {}))
         self.blind_range = None if blind_range is None else float(check_number("blind_range", blind_range, low=0))
-        self.make_online(PAPER_RIG["h_l"])  # settings checked now, not at the first frame
-        check_detector_settings(self.selfsup_args, self.conv_args)  # both detectors' (a row may switch)
+
+    @property
+    def image_model(self) -> str:
+        return self.online.image_model
 
     def settings(self) -> dict:
-        """What the online state depends on (its cache key and the fusion fit's); the detector's
-        settings only, so the k-NN vote keeps the key it had before the FCN existed."""
-        detector = {"selfsup": self.selfsup_args} if self.image_model == "knn" else {
-            "image_model": self.image_model, "conv": self.conv_args}  # fmt: skip
-        return {
-            "grid": [self.spec.resolution, self.spec.size],
-            "memory": self.memory_args,
-            **detector,
-            "labels": list(self.labels),
-            "blind_range": self.blind_range,
-            **({"stream": asdict(self.stream)} if self.stream != StreamSettings() else {}),
-        }
+        """What the online state depends on (its cache key and the fusion fit's):
+        :meth:`OnlineSettings.key <fusionnet.fsd.online.OnlineSettings.key>` and the blind range."""
+        return {**self.online.key(), "blind_range": self.blind_range}
 
     def blind_range_at(self, h_l: float) -> float:
         """The blind-spot radius for a LiDAR ``h_l`` above the floor (``blind_range`` if given)."""
         return blind_spot_range(h_l) if self.blind_range is None else self.blind_range
 
     def make_online(self, h_l: float) -> OnlineFreeSpace:
-        blind = self.blind_range_at(h_l)
-        return OnlineFreeSpace(self.spec, h_l, blind, self.memory_args, self.selfsup_args, *self.labels,
-                               image_model=self.image_model, conv=self.conv_args)  # fmt: skip
+        return OnlineFreeSpace(h_l, self.blind_range_at(h_l), self.online)
 
     def step(self, ctx: FrameContext) -> OnlineStep:
         """The sequence's online step (one per sequence and settings, shared by the online rows)."""
         if ctx.sequence is None:
             raise RuntimeError(f"{type(self).__name__} needs the frame's sequence state (frames in order)")
         key = ("online-step", repr(sorted(self.settings().items())))
-        return ctx.sequence.get(key, lambda: OnlineStep(self.make_online(ctx.frame.h_l), stream=self.stream))
+        return ctx.sequence.get(key, lambda: OnlineStep(self.make_online(ctx.frame.h_l), stream=self.online.stream))
 
     def sources(self, ctx: FrameContext) -> OnlineSources:
         """This frame's online sources (the shared state advanced once per frame)."""
@@ -129,7 +93,7 @@ class SelfSupervisedImage(OnlineMethod):
 
     def __init__(self, row: str = "image_selfsup", image_model: str | None = None, **kw):
         if image_model is not None:  # this row's detector (row image_selfsup_conv), the rest shared
-            kw["online"] = {**_plain(kw.get("online") or {}), "image_model": image_model}
+            kw["online"] = OnlineSettings.of(_plain(kw.get("online") or {})).merged({"image_model": image_model})
         super().__init__(**kw)
         self.row = str(row)
 

@@ -21,13 +21,14 @@ detector's own seeded generator, and the caller runs it on one CPU thread
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-from fusionnet.checks import check_number
+from fusionnet.checks import check_number, settings_of
 from fusionnet.fsd.selfsup import newton_logistic
 
 CONTEXT_CELLS = 16
@@ -114,13 +115,11 @@ def cell_labels(labels: torch.Tensor, stride: int) -> torch.Tensor:
     return out
 
 
-class ConvDetector:
-    """Online ``P(free)`` per pixel from a small FCN taught by LiDAR labels of earlier frames.
+@dataclass(frozen=True)
+class ConvSettings:
+    """The online FCN's settings (``ogm.online.conv``; the same defaults), checked when built.
 
-    Same protocol as :class:`fusionnet.fsd.selfsup.SelfSupervisedDetector`: :meth:`features` of a
-    frame, :meth:`predict` (what was learnt before), then :meth:`learn` with its labels.
-
-    Args:
+    Attributes:
         stride: pixels per cell side (the network's resolution is the image's / stride).
         width: channels of the hidden layers.
         steps: Adam steps per frame. batch: crops per step. crop: crop side (cells).
@@ -131,27 +130,53 @@ class ConvDetector:
         seed: the generator of the initial weights and of the crops (results repeat exactly).
     """
 
-    def __init__(
-        self,
-        stride: int = 2,
-        width: int = 16,
-        steps: int = 8,
-        batch: int = 8,
-        crop: int = 32,
-        lr: float = 0.01,
-        buffer_frames: int = 8,
-        calib_pixels: int = 3000,
-        warmup: int = 100,
-        seed: int = 0,
-    ):
-        ints = {"stride": (stride, 1), "width": (width, 1), "steps": (steps, 0), "batch": (batch, 1),
-                "crop": (crop, 4), "buffer_frames": (buffer_frames, 1), "calib_pixels": (calib_pixels, 10),
-                "warmup": (warmup, 0)}  # fmt: skip
-        for name, (v, lo) in ints.items():
-            check_number(f"conv.{name}", v, low=lo, integer=True)
-        lr = float(check_number("conv.lr", lr, low=0, high=10, above=True))
-        self.stride, self.steps, self.batch, self.crop, self.lr = stride, steps, batch, crop, float(lr)
-        self.buffer_frames, self.calib_pixels, self.warmup, self.seed = buffer_frames, calib_pixels, warmup, int(seed)
+    stride: int = 2
+    width: int = 16
+    steps: int = 8
+    batch: int = 8
+    crop: int = 32
+    lr: float = 0.01
+    buffer_frames: int = 8
+    calib_pixels: int = 3000
+    warmup: int = 100
+    seed: int = 0
+
+    def __post_init__(self):
+        lows = {"stride": 1, "width": 1, "steps": 0, "batch": 1, "crop": 4, "buffer_frames": 1,
+                "calib_pixels": 10, "warmup": 0}  # fmt: skip
+        for name, lo in lows.items():
+            check_number(f"conv.{name}", getattr(self, name), low=lo, integer=True)
+        object.__setattr__(self, "lr", float(check_number("conv.lr", self.lr, low=0, high=10, above=True)))
+        check_number("conv.seed", self.seed, integer=True)
+
+    @classmethod
+    def of(cls, settings: ConvSettings | Mapping | None) -> ConvSettings:
+        """From a mapping of some fields (the others their defaults), an instance or None."""
+        return settings_of(cls, settings, "conv")
+
+
+class ConvDetector:
+    """Online ``P(free)`` per pixel from a small FCN taught by LiDAR labels of earlier frames.
+
+    Same protocol as :class:`fusionnet.fsd.selfsup.SelfSupervisedDetector`: :meth:`features` of a
+    frame, :meth:`predict` (what was learnt before), then :meth:`learn` with its labels.
+
+    Args:
+        settings: a :class:`ConvSettings` (or a mapping of its fields; None: the defaults).
+        fields: single fields of :class:`ConvSettings` over ``settings`` (e.g. ``steps=4``).
+    """
+
+    def __init__(self, settings: ConvSettings | Mapping | None = None, **fields):
+        c = ConvSettings.of(settings)
+        self.settings = c = ConvSettings.of({**asdict(c), **fields}) if fields else c
+        stride, width = c.stride, c.width
+        self.stride, self.steps, self.batch, self.crop, self.lr = c.stride, c.steps, c.batch, c.crop, c.lr
+        self.buffer_frames, self.calib_pixels, self.warmup, self.seed = (
+            c.buffer_frames,
+            c.calib_pixels,
+            c.warmup,
+            c.seed,
+        )
         self.gen = torch.Generator().manual_seed(self.seed)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(self.seed)

@@ -19,14 +19,16 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any, Protocol
 
 import torch
 
-from fusionnet.fsd.conv_detector import ConvDetector
-from fusionnet.fsd.selfsup import SelfSupervisedDetector
-from fusionnet.fsd.stream import FrameStatus
+from fusionnet.checks import check_number, settings_of
+from fusionnet.fsd.conv_detector import ConvDetector, ConvSettings
+from fusionnet.fsd.selfsup import KnnSettings, SelfSupervisedDetector
+from fusionnet.fsd.stream import FrameStatus, StreamSettings
 from fusionnet.geometry.camera import CameraModel
 from fusionnet.geometry.extrinsics import Extrinsics
 from fusionnet.ogm.grid import GridSpec, floor_points
@@ -36,12 +38,6 @@ IMAGE_MODELS = ("knn", "conv")
 """The online image detectors: ``knn`` (:class:`~fusionnet.fsd.selfsup.SelfSupervisedDetector`, a
 k-NN vote over floor-distance-aware window features; the default) and ``conv``
 (:class:`~fusionnet.fsd.conv_detector.ConvDetector`, a small FCN trained online)."""
-
-
-def check_detector_settings(selfsup: dict | None, conv: dict | None) -> None:
-    """Refuse bad settings of either image detector now (each names its setting), whichever is used."""
-    SelfSupervisedDetector(**(selfsup or {}))
-    ConvDetector(**(conv or {}))
 
 
 class ImageDetector(Protocol):
@@ -58,6 +54,106 @@ class ImageDetector(Protocol):
     def learn(self, feats: Any, labels: torch.Tensor) -> None: ...
 
     def relocated(self) -> None: ...
+
+
+NESTED: dict[str, Any] = {"memory": MemorySettings, "selfsup": KnnSettings, "conv": ConvSettings,
+                          "stream": StreamSettings}  # fmt: skip
+"""The nested settings objects of :class:`OnlineSettings` by key."""
+
+
+@dataclass(frozen=True)
+class OnlineSettings:
+    """Everything the online state depends on (``ogm.online``; the same defaults), one frozen,
+    hashable object checked when built (:meth:`of` builds it from the YAML's mapping).
+
+    Attributes:
+        resolution, size: the memory grid (:class:`~fusionnet.ogm.grid.GridSpec`).
+        memory: the LiDAR memory (:class:`~fusionnet.ogm.memory.MemorySettings`).
+        image_model: the image detector (:data:`IMAGE_MODELS`); ``selfsup`` the k-NN vote's settings
+            (:class:`~fusionnet.fsd.selfsup.KnnSettings`), ``conv`` the FCN's
+            (:class:`~fusionnet.fsd.conv_detector.ConvSettings`); both are checked whichever is used.
+        label_free, label_occupied: memory log-odds below / above which a pixel is a free / occupied
+            training label. label_confirm: in the blind spot a remembered obstacle is an occupied
+            label only where the detector's ``P(free)`` is below this (:func:`training_labels`).
+        stream: what a faulty stream withholds (:class:`~fusionnet.fsd.stream.StreamSettings`).
+    """
+
+    resolution: float = 0.1
+    size: float = 20.0
+    memory: MemorySettings = field(default_factory=MemorySettings)
+    image_model: str = "knn"
+    selfsup: KnnSettings = field(default_factory=KnnSettings)
+    conv: ConvSettings = field(default_factory=ConvSettings)
+    label_free: float = -0.5
+    label_occupied: float = 1.0
+    label_confirm: float = 0.9
+    stream: StreamSettings = field(default_factory=StreamSettings)
+
+    def __post_init__(self):
+        for key, cls in NESTED.items():
+            if not isinstance(getattr(self, key), cls):
+                raise ValueError(f"online.{key} must be {cls.__name__}, got {type(getattr(self, key)).__name__}")
+        if self.image_model not in IMAGE_MODELS:
+            raise ValueError(f"image_model must be one of {list(IMAGE_MODELS)}, got {self.image_model!r}")
+        GridSpec(self.resolution, self.size)
+        object.__setattr__(self, "label_free", float(check_number("label_free", self.label_free, high=0)))
+        object.__setattr__(self, "label_occupied", float(check_number("label_occupied", self.label_occupied, low=0)))
+        c = float(check_number("label_confirm", self.label_confirm, 0, 1, above=True))
+        object.__setattr__(self, "label_confirm", c)
+        if not (self.label_free < 0 < self.label_occupied):
+            raise ValueError(f"need label_free < 0 < label_occupied, got {self.label_free}, {self.label_occupied}")
+
+    @classmethod
+    def of(cls, settings: OnlineSettings | Mapping | None) -> OnlineSettings:
+        """From a mapping of some keys of ``ogm.online`` (nested ``memory`` / ``selfsup`` / ``conv`` /
+        ``stream`` mappings of some of their fields; the others take their defaults), an instance
+        or None; an unknown key is one ValueError naming it and the known ones."""
+        if isinstance(settings, OnlineSettings):
+            return settings
+        d = dict(settings or {})
+        for key, sub in NESTED.items():
+            if key in d and not isinstance(d[key], sub):
+                d[key] = sub.of(d[key])
+        return settings_of(cls, d, "online")
+
+    def merged(self, overrides: Mapping | None) -> OnlineSettings:
+        """These settings with ``overrides`` (keys of ``ogm.online``; a nested mapping updates only
+        the fields it names, e.g. ``{"selfsup": {"refine": True}}``)."""
+        o = dict(overrides or {})
+        unknown = sorted(set(o) - {f.name for f in fields(self)})
+        if unknown:
+            raise ValueError(f"unknown online setting(s) {unknown}; known: {[f.name for f in fields(self)]}")
+        for key, sub in NESTED.items():
+            if key in o and isinstance(o[key], Mapping):
+                o[key] = sub.of({**asdict(getattr(self, key)), **o[key]})
+        return replace(self, **o)
+
+    @property
+    def spec(self) -> GridSpec:
+        return GridSpec(self.resolution, self.size)
+
+    @property
+    def labels(self) -> tuple[float, float, float]:
+        """``(label_free, label_occupied, label_confirm)``."""
+        return self.label_free, self.label_occupied, self.label_confirm
+
+    def detector(self) -> ImageDetector:
+        """A new image detector of these settings."""
+        return ConvDetector(self.conv) if self.image_model == "conv" else SelfSupervisedDetector(self.selfsup)
+
+    def key(self) -> dict:
+        """What the online state's results depend on, as plain data (the evaluation's state key and
+        the fusion fit's): the detector's settings only (the k-NN vote's key has no ``conv``), the
+        stream's only where they are not the defaults."""
+        detector = {"selfsup": asdict(self.selfsup)} if self.image_model == "knn" else {
+            "image_model": self.image_model, "conv": asdict(self.conv)}  # fmt: skip
+        return {
+            "grid": [self.resolution, self.size],
+            "memory": asdict(self.memory),
+            **detector,
+            "labels": list(self.labels),
+            **({"stream": asdict(self.stream)} if self.stream != StreamSettings() else {}),
+        }
 
 
 BAND_FAR = 10.0
@@ -143,44 +239,19 @@ class OnlineFreeSpace:
     """The per-sequence state (module doc).
 
     Args:
-        spec: the grid. h_l: LiDAR height. blind_range: the blind-spot radius (m).
-        memory: keyword arguments of :class:`fusionnet.ogm.memory.LidarMemory`.
-        selfsup: keyword arguments of :class:`fusionnet.fsd.selfsup.SelfSupervisedDetector`.
-        label_free, label_occupied: memory log-odds below / above which a pixel is a free /
-            occupied training label.
-        label_confirm: in the blind spot a remembered obstacle is an occupied label only where the
-            detector's ``P(free)`` is below this (:func:`training_labels`; 1 keeps every one).
+        h_l: LiDAR height. blind_range: the blind-spot radius (m).
+        settings: the :class:`OnlineSettings` (or a mapping of ``ogm.online`` keys; None: the defaults).
     """
 
-    def __init__(
-        self,
-        spec: GridSpec,
-        h_l: float,
-        blind_range: float,
-        memory: dict | None = None,
-        selfsup: dict | None = None,
-        label_free: float = -0.5,
-        label_occupied: float = 1.0,
-        label_confirm: float = 0.9,
-        image_model: str = "knn",
-        conv: dict | None = None,
-    ):
-        if not (label_free < 0 < label_occupied):
-            raise ValueError(f"need label_free < 0 < label_occupied, got {label_free}, {label_occupied}")
-        if not (0.0 < float(label_confirm) <= 1.0):
-            raise ValueError(f"label_confirm must lie in (0, 1], got {label_confirm}")
-        self.spec, self.h_l, self.blind_range = spec, float(h_l), float(blind_range)
-        self.memory = LidarMemory(spec, h_l, MemorySettings.of(memory))
-        self.image_memory = EvidenceMemory(spec, h_l, self.memory.window, self.memory.tau)
+    def __init__(self, h_l: float, blind_range: float, settings: OnlineSettings | Mapping | None = None):
+        s = self.settings = OnlineSettings.of(settings)
+        self.spec, self.h_l, self.blind_range = s.spec, float(h_l), float(blind_range)
+        self.memory = LidarMemory(self.spec, h_l, s.memory)
+        self.image_memory = EvidenceMemory(self.spec, h_l, self.memory.window, self.memory.tau)
         self._counts: tuple[PixelCells, torch.Tensor] | None = None
-        if image_model not in IMAGE_MODELS:
-            raise ValueError(f"image_model must be one of {list(IMAGE_MODELS)}, got {image_model!r}")
-        self.image_model = image_model
-        self.detector: ImageDetector = (
-            ConvDetector(**(conv or {})) if image_model == "conv" else SelfSupervisedDetector(**(selfsup or {}))
-        )
-        self.label_free, self.label_occupied = float(label_free), float(label_occupied)
-        self.label_confirm = float(label_confirm)
+        self.image_model = s.image_model
+        self.detector: ImageDetector = s.detector()
+        self.label_free, self.label_occupied, self.label_confirm = s.labels
         self._cells: tuple | None = None
         self.last_time = -math.inf
 

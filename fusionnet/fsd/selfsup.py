@@ -18,11 +18,14 @@ the detector is on this floor (the slope: 0 for a detector that knows nothing).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass
 
 import kornia
 import torch
 import torch.nn.functional as F
 
+from fusionnet.checks import check_flag, check_number, settings_of
 from fusionnet.features.windows import integral_image, window_means
 from fusionnet.threads import map_deterministic
 
@@ -205,13 +208,11 @@ def refined_votes(vote, feats: torch.Tensor, mask: torch.Tensor, budget: float =
     return out.view(H, W)
 
 
-class SelfSupervisedDetector:
-    """Online ``P(free)`` per pixel from LiDAR-labelled pixels of earlier frames (module doc).
+@dataclass(frozen=True)
+class KnnSettings:
+    """The k-NN detector's settings (``ogm.online.selfsup``; the same defaults), checked when built.
 
-    Call :meth:`predict` on a frame first (it uses only what was learnt before), then
-    :meth:`learn` with that frame's LiDAR labels.
-
-    Args:
+    Attributes:
         per_frame: labelled pixels sampled per frame (half free, half occupied where possible).
         buffer_frames: the frames whose samples make the bank (the latest ones).
         bank: samples drawn from those frames for the vote. k: neighbours that vote.
@@ -228,30 +229,57 @@ class SelfSupervisedDetector:
         seed: the sampling generator's seed (results repeat exactly).
     """
 
-    def __init__(
-        self,
-        per_frame: int = 3000,
-        buffer_frames: int = 8,
-        bank: int = 2048,
-        k: int = 15,
-        stride: int = 2,
-        seed: int = 0,
-        refine: bool = False,
-        refine_budget: float = 0.5,
-    ):
-        for name, v, lo in (("per_frame", per_frame, 10), ("buffer_frames", buffer_frames, 1), ("bank", bank, 1),
-                            ("k", k, 1), ("stride", stride, 1)):  # fmt: skip
-            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-                raise ValueError(f"selfsup.{name} must be an integer >= {lo}, got {v!r}")
-        if k > bank:
-            raise ValueError(f"selfsup.k ({k}) must not exceed selfsup.bank ({bank})")
-        if not isinstance(refine, bool):
-            raise ValueError(f"selfsup.refine must be true or false, got {refine!r}")
-        if isinstance(refine_budget, bool) or not isinstance(refine_budget, int | float) or not 0 < refine_budget <= 1:
-            raise ValueError(f"selfsup.refine_budget must be a share in (0, 1], got {refine_budget!r}")
-        self.refine, self.refine_budget = refine, float(refine_budget)
-        self.per_frame, self.buffer_frames, self.bank, self.k, self.stride = per_frame, buffer_frames, bank, k, stride
-        self.seed = int(seed)
+    per_frame: int = 3000
+    buffer_frames: int = 8
+    bank: int = 2048
+    k: int = 15
+    stride: int = 2
+    refine: bool = False
+    refine_budget: float = 0.5
+    seed: int = 0
+
+    def __post_init__(self):
+        for name, lo in (("per_frame", 10), ("buffer_frames", 1), ("bank", 1), ("k", 1), ("stride", 1)):
+            check_number(f"selfsup.{name}", getattr(self, name), lo, integer=True)
+        if self.k > self.bank:
+            raise ValueError(f"selfsup.k ({self.k}) must not exceed selfsup.bank ({self.bank})")
+        check_flag("selfsup.refine", self.refine)
+        b = self.refine_budget
+        if isinstance(b, bool) or not isinstance(b, int | float) or not 0 < b <= 1:
+            raise ValueError(f"selfsup.refine_budget must be a share in (0, 1], got {b!r}")
+        object.__setattr__(self, "refine_budget", float(b))
+        check_number("selfsup.seed", self.seed, integer=True)
+
+    @classmethod
+    def of(cls, settings: KnnSettings | Mapping | None) -> KnnSettings:
+        """From a mapping of some fields (the others their defaults), an instance or None."""
+        return settings_of(cls, settings, "selfsup")
+
+
+class SelfSupervisedDetector:
+    """Online ``P(free)`` per pixel from LiDAR-labelled pixels of earlier frames (module doc).
+
+    Call :meth:`predict` on a frame first (it uses only what was learnt before), then
+    :meth:`learn` with that frame's LiDAR labels.
+
+    Args:
+        settings: a :class:`KnnSettings` (or a mapping of its fields; None: the defaults).
+        fields: single fields of :class:`KnnSettings` over ``settings`` (e.g. ``k=5``).
+    """
+
+    def __init__(self, settings: KnnSettings | Mapping | None = None, **fields):
+        s = KnnSettings.of(settings)
+        self.settings = KnnSettings.of({**asdict(s), **fields}) if fields else s
+        s = self.settings
+        self.refine, self.refine_budget = s.refine, s.refine_budget
+        self.per_frame, self.buffer_frames, self.bank, self.k, self.stride = (
+            s.per_frame,
+            s.buffer_frames,
+            s.bank,
+            s.k,
+            s.stride,
+        )
+        self.seed = int(s.seed)
         self.gen = torch.Generator().manual_seed(self.seed)
         self._x: list[torch.Tensor] = []
         self._y: list[torch.Tensor] = []

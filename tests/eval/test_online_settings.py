@@ -1,12 +1,15 @@
 """The online methods read one mapping, ``ogm.online``: every method YAML passes it whole, an unknown
 or moved key is one line naming it, and the settings (the cache and fit key) are those of the keys."""
 
+from dataclasses import fields
+
 import pytest
 from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 
 from fusionnet.config import CONFIG_DIR, online_defaults
-from fusionnet.eval.online_methods import ONLINE_KEYS, OnlineMethod, SelfSupervisedImage
+from fusionnet.eval.online_methods import OnlineMethod, SelfSupervisedImage
+from fusionnet.fsd.online import OnlineSettings
 
 
 def test_every_online_method_yaml_passes_ogm_online_whole():
@@ -14,9 +17,9 @@ def test_every_online_method_yaml_passes_ogm_online_whole():
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
         cfg = compose("eval", overrides=[f"method=[{','.join(rows)}]", "ogm.online.memory.window=2.0"])
     methods = {n: instantiate(node) for n, node in cfg.method.items()}
-    assert set(ONLINE_KEYS) == set(online_defaults())  # the YAML's keys are the method's
+    assert {f.name for f in fields(OnlineSettings)} == set(online_defaults())  # the YAML's keys are the settings'
     for name, m in methods.items():
-        assert m.memory_args["window"] == 2.0, name  # an override of ogm.online reaches every row
+        assert m.online.memory.window == 2.0, name  # an override of ogm.online reaches every row
     assert methods["image_selfsup_conv"].image_model == "conv" and methods["image_selfsup"].image_model == "knn"
     assert methods["image_selfsup"].settings() == methods["fusion_probabilistic"].settings()  # one shared state
 
@@ -35,9 +38,7 @@ def test_unknown_and_moved_online_keys_are_one_line():
 def test_missing_online_keys_take_the_same_defaults_as_the_yaml():
     bare, full = OnlineMethod().make_online(0.6), OnlineMethod(online_defaults()).make_online(0.6)
     assert bare.memory.settings == full.memory.settings
-    d, e = bare.detector, full.detector
-    assert (d.per_frame, d.buffer_frames, d.bank, d.k, d.stride, d.refine, d.refine_budget) == (
-        e.per_frame, e.buffer_frames, e.bank, e.k, e.stride, e.refine, e.refine_budget)  # fmt: skip
+    assert bare.detector.settings == full.detector.settings and bare.settings == full.settings
     assert (bare.label_free, bare.label_occupied, bare.label_confirm) == (full.label_free, full.label_occupied,
                                                                           full.label_confirm)  # fmt: skip
     assert SelfSupervisedImage(image_model="conv").image_model == "conv"

@@ -9,7 +9,6 @@ from fusionnet.data.sweeps import Sweep
 from fusionnet.fsd.online import OnlineFreeSpace
 from fusionnet.geometry.equirectangular import EquirectangularCamera
 from fusionnet.geometry.extrinsics import Extrinsics
-from fusionnet.ogm import GridSpec
 
 
 def _frame(t, x):
@@ -35,7 +34,7 @@ EXT = Extrinsics.paper(1.0, 0.61, 0.0, 0.0)
 
 
 def test_online_step_is_causal_and_learns_only_from_earlier_frames():
-    online = OnlineFreeSpace(GridSpec(0.1, 10.0), 0.61, 2.28)
+    online = OnlineFreeSpace(0.61, 2.28, {"size": 10.0})
     f0, f1 = _frame(0.0, 0.0), _frame(0.2, 0.28)
     s0 = online.step(f0, [Sweep(0.0, f0.pose, f0.points, 0)])
     floor = s0.zone >= 0

@@ -103,7 +103,6 @@ def test_fusion_design_probability_and_round_trip(tmp_path):
 
 def test_training_labels_drop_a_moved_objects_trail_in_the_blind_spot_only():
     from fusionnet.fsd.online import OnlineFreeSpace, training_labels
-    from fusionnet.ogm.grid import GridSpec
 
     mem = torch.tensor([[3.0, 3.0, 3.0, 3.0, -2.0, 0.0]])
     floor = torch.tensor([[True, True, True, True, True, False]])
@@ -115,7 +114,7 @@ def test_training_labels_drop_a_moved_objects_trail_in_the_blind_spot_only():
     assert got.tolist() == [[-1, 0, 0, 0, 1, -1]]
     assert training_labels(mem, floor, blind, p, -0.5, 1.0, 1.0).tolist() == [[0, 0, 0, 0, 1, -1]]
     with pytest.raises(ValueError, match="label_confirm"):
-        OnlineFreeSpace(GridSpec(), 0.6, 2.0, label_confirm=0.0)
+        OnlineFreeSpace(0.6, 2.0, {"label_confirm": 0.0})
 
 
 def test_after_a_relocalisation_a_bank_at_chance_on_the_new_floor_is_dropped():
