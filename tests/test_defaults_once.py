@@ -64,7 +64,7 @@ def test_the_gps_parts_default_to_their_yaml_options():
     are the shipped YAML's (``context`` None means n // 2, the YAML's 8). The kernel's YAML holds
     values fitted for ``gp.yaml`` and is not a default of the kernel classes."""
     gp = OmegaConf.to_container(compose_option("densifier", "gp"), resolve=True)
-    code = _defaults(GPDensifier, ("kernel", "mean", "likelihood", "calibration", "kernel_kwargs"))
+    code = _defaults(GPDensifier, ("kernel", "mean", "likelihood", "calibration"))
     assert code.pop("context") is None and gp["context"] == gp["patch_size"] // 2
     _agree(code, gp, "GPDensifier vs densifier/gp.yaml")
     _agree(_defaults(VarianceCalibration), gp["calibration"], "VarianceCalibration vs gp.yaml's calibration")

@@ -13,7 +13,6 @@ from fusionnet.densify.dct_smoothing import DCTDensifier, smoothn
 from fusionnet.densify.exact_gp import SolveStats, gp_log_marginal_likelihood, gp_posterior, robust_cholesky
 from fusionnet.densify.gp_densifier import GPDensifier, gp_fill
 from fusionnet.densify.gp_parts import (
-    MEANS,
     ConstantMean,
     FillMean,
     GaussianLikelihood,
@@ -25,7 +24,6 @@ from fusionnet.densify.gp_parts import (
 )
 from fusionnet.densify.guided import GuidedDensifier, box_mean, guided_fill, guided_filter
 from fusionnet.densify.kernels import (
-    KERNELS,
     Kernel,
     Matern52Kernel,
     SpatialGreyKernel,
@@ -58,11 +56,9 @@ __all__ = [
     "ip_basic_fill",
     "nearest_fill",
     "smoothn",
-    "KERNELS",
     "Densified",
     "GPDensifier",
     "gp_fill",
-    "MEANS",
     "ConstantMean",
     "FillMean",
     "GaussianLikelihood",

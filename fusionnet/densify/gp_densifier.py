@@ -9,9 +9,9 @@ from torch import nn
 
 from fusionnet.densify.contract import Densified, noise_variance
 from fusionnet.densify.exact_gp import SolveStats, factor_systems, gp_log_marginal_likelihood, posterior_from_factors
-from fusionnet.densify.gp_parts import GaussianLikelihood, PriorMean, VarianceCalibration, as_mean
+from fusionnet.densify.gp_parts import ConstantMean, GaussianLikelihood, PriorMean, VarianceCalibration
 from fusionnet.densify.gp_terms import SPREAD_PRIOR, check_gp_settings, local_spread
-from fusionnet.densify.kernels import KERNELS, Kernel, SpatialGreyKernel
+from fusionnet.densify.kernels import Kernel, SpatialGreyKernel
 from fusionnet.densify.patches import (
     check_inputs,
     chunk_spans,
@@ -31,11 +31,11 @@ class GPDensifier(nn.Module):
     a prior mean, a likelihood and a variance calibration (:mod:`fusionnet.densify.gp_parts`).
 
     Args:
-        kernel: a :class:`~fusionnet.densify.kernels.Kernel` or a name in ``KERNELS``
-            (default: the paper's spatial x grey kernel; ``kernel_kwargs`` go to a named one).
-        mean: a :class:`~fusionnet.densify.gp_parts.PriorMean` or a name in ``MEANS``: ``constant``
-            (the window's data mean, the paper's, default), ``zero``, ``plane``; a dense fill by
-            another densifier is ``FillMean(prior)``.
+        kernel: a :class:`~fusionnet.densify.kernels.Kernel` (default: the paper's spatial x grey
+            kernel, :class:`~fusionnet.densify.kernels.SpatialGreyKernel`).
+        mean: a :class:`~fusionnet.densify.gp_parts.PriorMean`: ``ConstantMean()`` (the window's data
+            mean, the paper's, default), ``ZeroMean()``, ``PlaneMean()``; a dense fill by another
+            densifier is ``FillMean(prior)``.
         likelihood: the observation noise: :class:`~fusionnet.densify.gp_parts.GaussianLikelihood`
             (default ``sigma_n`` 0.06 m, floor 0.03 m) or ``StudentTLikelihood``.
         calibration: :class:`~fusionnet.densify.gp_parts.VarianceCalibration` (default: factor 1,
@@ -62,8 +62,8 @@ class GPDensifier(nn.Module):
 
     def __init__(
         self,
-        kernel: Kernel | str | None = None,
-        mean: PriorMean | str = "constant",
+        kernel: Kernel | None = None,
+        mean: PriorMean | None = None,
         likelihood: GaussianLikelihood | None = None,
         calibration: VarianceCalibration | None = None,
         patch_size: int = 16,
@@ -73,18 +73,17 @@ class GPDensifier(nn.Module):
         log_depth: bool = False,
         log_estimate: str = "median",
         clamp_to_window: bool = True,
-        kernel_kwargs: dict | None = None,
     ):
         super().__init__()
         check_gp_settings(patch_size=patch_size, context=context, chunk_size=chunk_size, max_points=max_points)
-        if isinstance(kernel, str):
-            if kernel not in KERNELS:
-                raise ValueError(f"unknown kernel {kernel!r}; known: {sorted(KERNELS)}")
-            kernel = KERNELS[kernel](**(kernel_kwargs or {}))
-        if kernel is None:
-            kernel = SpatialGreyKernel(**(kernel_kwargs or {}))
-        if not isinstance(kernel, Kernel):
-            raise TypeError(f"kernel must be a Kernel or one of {sorted(KERNELS)}, got {type(kernel).__name__}")
+        kernel = SpatialGreyKernel() if kernel is None else kernel
+        mean = ConstantMean() if mean is None else mean
+        for name, obj, kind in (("kernel", kernel, Kernel), ("mean", mean, PriorMean)):
+            if not isinstance(obj, kind):
+                raise TypeError(
+                    f"{name} must be a {kind.__name__} (fusionnet.densify; a config names its class with "
+                    f"_target_), got {obj!r:.60}"
+                )
         likelihood = GaussianLikelihood() if likelihood is None else likelihood
         calibration = VarianceCalibration() if calibration is None else calibration
         for name, part, cls in (("likelihood", likelihood, GaussianLikelihood),
@@ -94,7 +93,7 @@ class GPDensifier(nn.Module):
         if log_estimate not in ("median", "mean"):
             raise ValueError(f"log_estimate must be 'median' or 'mean', got {log_estimate!r}")
         self.kernel: Kernel = kernel
-        self.mean: PriorMean = as_mean(mean)
+        self.mean: PriorMean = mean
         self.likelihood: GaussianLikelihood = likelihood
         self.calibration: VarianceCalibration = calibration
         self.patch_size = int(patch_size)
@@ -297,9 +296,9 @@ def gp_fill(grey: torch.Tensor, sparse_depth: torch.Tensor, **settings) -> Densi
     gradients to (B, 1, H, W) inputs.
 
     Example:
-        >>> from fusionnet.densify import StudentTLikelihood
+        >>> from fusionnet.densify import PlaneMean, StudentTLikelihood
         >>> grey = torch.rand(1, 1, 32, 32); sparse = torch.zeros(1, 1, 32, 32); sparse[..., ::4, ::4] = 3.0
-        >>> out = gp_fill(grey, sparse, mean="plane", likelihood=StudentTLikelihood(noise_std=0.1))
+        >>> out = gp_fill(grey, sparse, mean=PlaneMean(), likelihood=StudentTLikelihood(noise_std=0.1))
         >>> bool((out.depth - 3).abs().max() < 1e-3), bool((out.variance > 0).all())
         (True, True)
     """

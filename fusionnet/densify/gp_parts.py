@@ -132,20 +132,6 @@ class FillMean(PriorMean):
         return values_at_training_points(fill, pb), tile(fill, pb.patch_size)
 
 
-MEANS = {"zero": ZeroMean, "constant": ConstantMean, "plane": PlaneMean}
-
-
-def as_mean(mean: PriorMean | str) -> PriorMean:
-    """A :class:`PriorMean`, or one named in :data:`MEANS` (a fill mean needs its prior: ``FillMean(prior)``)."""
-    if isinstance(mean, PriorMean):
-        return mean
-    if isinstance(mean, str) and mean in MEANS:
-        return MEANS[mean]()
-    if mean == "fill":
-        raise ValueError("a fill mean needs its densifier: mean=FillMean(prior)")
-    raise ValueError(f"unknown prior mean {mean!r}: a PriorMean, or one of {sorted(MEANS)}")
-
-
 class GaussianLikelihood(nn.Module):
     """Gaussian observation noise ``sigma_n^2`` = softplus(raw) + floor^2 (fitted by type-II ML).
 
@@ -223,7 +209,6 @@ class VarianceCalibration(nn.Module):
 
 
 __all__ = [
-    "MEANS",
     "ConstantMean",
     "FillMean",
     "GaussianLikelihood",
@@ -232,5 +217,4 @@ __all__ = [
     "StudentTLikelihood",
     "VarianceCalibration",
     "ZeroMean",
-    "as_mean",
 ]

@@ -198,9 +198,6 @@ class Matern52Kernel(SpatialGreyKernel):
         return matern52_ard(x1, x2, self.lengthscale, self.outputscale)
 
 
-KERNELS = {"spatial_grey": SpatialGreyKernel, "spatial": SpatialKernel, "matern52": Matern52Kernel}
-
-
 def exp_no_subnormal_(arg: torch.Tensor) -> torch.Tensor:
     """In-place ``exp`` that returns exact zeros below ``sqrt(tiny)`` (1e-19 in float32, 1e-154 in float64).
 

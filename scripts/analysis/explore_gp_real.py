@@ -20,7 +20,7 @@ from fusionnet.cli.compose import compose_option
 from fusionnet.config import shared_data_dir
 from fusionnet.data.holdout import ring_holdout
 from fusionnet.data.readers.kitti import read_kitti_object_frame
-from fusionnet.densify import FillMean, GaussianLikelihood, GPDensifier, StudentTLikelihood
+from fusionnet.densify import ConstantMean, FillMean, GaussianLikelihood, GPDensifier, PlaneMean, StudentTLikelihood
 from fusionnet.densify.kernels import SpatialGreyKernel
 from fusionnet.geometry import estimate_rings
 
@@ -58,7 +58,8 @@ def _variants():
 
     for mean, ctx in (("constant", 16), ("plane", 8), ("plane", 16)):
         noise = GaussianLikelihood(0.01, 0.005)
-        gp = GPDensifier(kernel=k(400, 64, 0.003, 0.05), likelihood=noise, mean=mean, context=ctx)
+        prior = ConstantMean() if mean == "constant" else PlaneMean()
+        gp = GPDensifier(kernel=k(400, 64, 0.003, 0.05), likelihood=noise, mean=prior, context=ctx)
         out[f"inverse depth, {mean} mean, context {ctx}"] = _inverse(gp)
     for noise in ("gaussian", "student_t"):  # the README's "what made the difference"
         lik = (GaussianLikelihood if noise == "gaussian" else StudentTLikelihood)(0.1, 0.03)

@@ -7,11 +7,14 @@ from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel
 
 from fusionnet.densify import (
+    ConstantMean,
     GaussianLikelihood,
     GPDensifier,
     Matern52Kernel,
+    PlaneMean,
     SpatialGreyKernel,
     SpatialKernel,
+    ZeroMean,
     gp_posterior,
 )
 
@@ -130,13 +133,13 @@ def test_nan_depth_is_missing_and_bad_input_raises():
         gp(grey[0], sparse[0])
     with pytest.raises(ValueError, match="differ in shape"):
         gp(grey[..., :-1], sparse)
-    with pytest.raises(ValueError, match="unknown prior mean"):
-        GPDensifier(mean="median")
-    with pytest.raises(ValueError, match="unknown kernel"):
-        GPDensifier(kernel="cubic")
+    with pytest.raises(TypeError, match="mean must be a PriorMean"):
+        GPDensifier(mean="median")  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match="kernel must be a Kernel"):
+        GPDensifier(kernel="cubic")  # type: ignore[arg-type]
 
 
-@pytest.mark.parametrize("mean", ["zero", "plane", "constant"])
+@pytest.mark.parametrize("mean", [ZeroMean(), PlaneMean(), ConstantMean()])
 @pytest.mark.parametrize("kernel", [SpatialGreyKernel(), SpatialKernel(), Matern52Kernel()])
 def test_kernels_and_means_run_float32(kernel, mean):
     grey, sparse, truth = _frame(40, 56, density=0.1, dtype=torch.float32)
@@ -156,8 +159,8 @@ def test_plane_mean_beats_constant_on_a_sloped_floor_far_from_data():
     sparse = torch.zeros_like(truth)
     sparse[..., ::12, :] = truth[..., ::12, :]  # sparse rings, as a 16-beam LiDAR sees a floor
     errs = {}
-    for mean in ("constant", "plane"):
-        gp = GPDensifier(SpatialGreyKernel(k_p=4.0), mean=mean).double()
+    for mean, prior in (("constant", ConstantMean()), ("plane", PlaneMean())):
+        gp = GPDensifier(SpatialGreyKernel(k_p=4.0), mean=prior).double()
         with torch.no_grad():
             d, _ = gp(grey, sparse)
         errs[mean] = (d - truth).abs().mean().item()

@@ -1,16 +1,18 @@
-"""The GP's global prior mean (``mean="fill"``) and log-depth mode."""
+"""The GP's global prior mean (``mean=FillMean(prior)``) and log-depth mode."""
 
 import pytest
 import torch
 from torch import nn
 
 from fusionnet.densify import (
+    ConstantMean,
     FillMean,
     GaussianLikelihood,
     GPDensifier,
     GuidedDensifier,
     SpatialGreyKernel,
     VarianceCalibration,
+    ZeroMean,
 )
 
 
@@ -44,16 +46,16 @@ def test_residual_gp_with_a_constant_fill_equals_the_plain_gp():
     # (the clamps differ by design: a fill mean is clamped to the frame's range, the others to the window's)
     fill = _gp(mean=FillMean(ConstantFill(c)), clamp_to_window=False)(grey, sparse)
     shifted = torch.where(sparse > 0, sparse - c, sparse)
-    plain = _gp(mean="zero", clamp_to_window=False)(grey, shifted)
+    plain = _gp(mean=ZeroMean(), clamp_to_window=False)(grey, shifted)
     assert torch.allclose(fill[0], plain[0] + c, atol=1e-9) and torch.allclose(fill[1], plain[1], atol=1e-9)
 
 
 def test_log_depth_mean_and_variance_against_monte_carlo():
     grey, sparse, _ = _scene(1)
-    log_gp = _gp(mean="zero", log_depth=True, log_estimate="mean")
+    log_gp = _gp(mean=ZeroMean(), log_depth=True, log_estimate="mean")
     depth, var = log_gp(grey, sparse)
     # the same GP on log-depth values, in linear mode, gives the latent mean and variance
-    lin = _gp(mean="zero")
+    lin = _gp(mean=ZeroMean())
     logs = torch.where(sparse > 0, sparse.log(), sparse)
     mu, s = lin(grey, logs)
     s = s + lin.noise_var
@@ -71,12 +73,12 @@ def test_log_depth_is_positive_and_the_fill_removes_seams():
     grey, sparse, depth = _scene(2, 64, 96)
     spike = sparse.clone()
     spike[..., 30, 50] = 0.3  # one near return next to far ones: a linear GP overshoots below zero
-    d_log, _ = _gp(mean="constant", log_depth=True)(grey, spike)
+    d_log, _ = _gp(mean=ConstantMean(), log_depth=True)(grey, spike)
     assert (d_log > 0).all()
     sparse[..., :, 40:] = 0  # a wide hole: far from data
     fill, _ = GuidedDensifier(31, 1e-2)(grey, sparse)
     d_fill, v_fill = _gp(mean=FillMean(GuidedDensifier(31, 1e-2)), log_depth=True)(grey, sparse)
-    d_const, _ = _gp(mean="constant", log_depth=True)(grey, sparse)
+    d_const, _ = _gp(mean=ConstantMean(), log_depth=True)(grey, sparse)
     assert (d_fill > 0).all() and torch.isfinite(v_fill).all()
 
     assert torch.allclose(d_fill[..., 48:], fill[..., 48:], rtol=1e-9)
@@ -85,8 +87,8 @@ def test_log_depth_is_positive_and_the_fill_removes_seams():
 
 
 def test_bad_options():
-    with pytest.raises(ValueError, match="a fill mean needs its densifier"):
-        GPDensifier(mean="fill")
+    with pytest.raises(TypeError, match="mean must be a PriorMean"):
+        GPDensifier(mean="fill")  # type: ignore[arg-type]
     with pytest.raises(TypeError, match="FillMean needs a densifier"):
         FillMean(3.0)
     with pytest.raises(ValueError, match="^scale must be"):
