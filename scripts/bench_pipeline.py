@@ -75,7 +75,7 @@ def scenario_runs(scenarios: list[int], device: str, variants: list[str]) -> tup
 
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
         cfg = compose("eval", overrides=["method=[fusion_probabilistic]"])
-    dm = instantiate(cfg.data.datamodule)
+    dm = instantiate(cfg.data.scenes)
     dm.prepare_data()
     stages: dict[str, dict[str, list[float]]] = {v: {s: [] for s in STAGES} for v in variants}
     evaluation: list[float] = []

@@ -68,7 +68,7 @@ def main(overrides: list[str]) -> None:
     quiet_lightning()
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
         cfg = compose("eval", overrides=[*overrides, "eval.detectors.pretrained=false"])
-        dm = instantiate(cfg.data.datamodule)
+        dm = instantiate(cfg.data.scenes)
         dm.prepare_data()
         method = next(m for m in build_methods(cfg).values() if isinstance(m, ProbabilisticFusion))
         key = fusion_key(fusion_parts(cfg, dm, method))

@@ -37,7 +37,7 @@ def scenario_scenes(seed: int, scenarios: list[int]):
 
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
         cfg = compose("eval")
-    dm = instantiate(cfg.data.datamodule)
+    dm = instantiate(cfg.data.scenes)
     scenes = []
     for s in scenarios:
         frames, sweeps = dm.scenario_frames(s, seed), dm.sweeps(s, seed)

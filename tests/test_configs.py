@@ -117,7 +117,7 @@ def test_kernel_is_a_nested_group():
 def test_rig_comes_from_the_sensor_group():
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
         cfg = compose("eval", overrides=["sensor.h_l=0.8"])
-    dm = instantiate(cfg.data.datamodule)
+    dm = instantiate(cfg.data.scenes)
     assert dm.rig["h_l"] == 0.8 and "rig" in str(dm.sequence_dir(1, 0))
     assert "extrinsics" not in cfg.sensor and "spec" not in cfg.ogm  # no node that nothing reads
     from fusionnet.data.sim.simulator import Rig

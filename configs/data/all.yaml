@@ -15,8 +15,8 @@ test_seed: 0
 head_train_seeds: [2]  # further training renderings for the learned heads (the SVM uses train_seed)
 val_seed: 3            # the heads' validation rendering (model selection by val/loss); never the test one
 cache_dir: ${paths.root_dir}/outputs/sequences
-datamodule:
-  _target_: fusionnet.data.ScenarioDataModule
+scenes:   # fusionnet.data.ScenarioScenes: the renderings the evaluation, the fusion fit and the detectors read
+  _target_: fusionnet.data.ScenarioScenes
   scenarios: ${data.scenarios}
   train_scenarios: ${data.train_scenarios}
   cache_dir: ${data.cache_dir}
@@ -26,6 +26,9 @@ datamodule:
   train_seed: ${data.train_seed}
   test_seed: ${data.test_seed}
   rig: {h_c: "${sensor.h_c}", h_l: "${sensor.h_l}", dx: "${sensor.dx}", dy: "${sensor.dy}"}
+datamodule:   # fusionnet.data.ScenarioDataModule: the learned heads' training frames of those scenes
+  _target_: fusionnet.data.ScenarioDataModule
+  scenes: ${data.scenes}
   batch_size: ${model.batch_size}
   crop: ${model.crop}
   val_stride: ${model.val_stride}
@@ -34,6 +37,6 @@ datamodule:
   val_seed: ${data.val_seed}
 source:   # fusionnet.data.sources.ScenarioSource: every frame of the test rendering (fusionnet-densify)
   _target_: fusionnet.data.sources.ScenarioSource
-  datamodule: ${data.datamodule}
+  scenes: ${data.scenes}
   scenarios: ${data.scenarios}
   seed: ${data.test_seed}

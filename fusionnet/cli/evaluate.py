@@ -57,10 +57,6 @@ def build_task(cfg: DictConfig):
     return task
 
 
-HEADS_ONLY = ("val_seed", "extra_train_seeds", "batch_size", "crop", "val_stride")
-"""Data settings only the learned heads read (the fusion fit reads the training rendering alone)."""
-
-
 def parts_from_config(cfg: DictConfig) -> EvalParts:
     """The :class:`EvalParts` of a composed ``configs/eval.yaml``."""
 
@@ -75,8 +71,8 @@ def parts_from_config(cfg: DictConfig) -> EvalParts:
         methods=lambda: build_methods(cfg),
         detectors=detectors,
         head_densifier=lambda: head_densifier(cfg),
-        datamodule=lambda: instantiate(cfg.data.datamodule),
-        fusion=lambda dm, method, log: fusion_model(cfg, dm, method, log),
+        scenes=lambda: instantiate(cfg.data.scenes),
+        fusion=lambda scenes, method, log: fusion_model(cfg, scenes, method, log),
         source=lambda: build(cfg.data.source, "data.source"),
         dataset_frames=lambda name, per_scenario: dataset_frames(cfg, name, per_scenario),
         config=cast(dict, OmegaConf.to_container(cfg, resolve=False)),
@@ -110,37 +106,39 @@ def build_methods(cfg: DictConfig) -> dict:
     return {str(n): instantiate(node) for n, node in (cfg.get("method") or {}).items()}
 
 
-def fusion_parts(cfg: DictConfig, dm, method: ProbabilisticFusion) -> dict:
+def fusion_parts(cfg: DictConfig, scenes, method: ProbabilisticFusion) -> dict:
     """What the probabilistic fusion's fit reads (hashed into its cache key)."""
     return {
         "online": method.settings(),
         "densifier": OmegaConf.to_container(compose_option("densifier", method.densifier), resolve=True),
         "tau": method.tau,
-        "datamodule": {
+        "renderings": {
             k: v
-            for k, v in cast(dict, OmegaConf.to_container(cfg.data.datamodule, resolve=True)).items()
-            if k not in (*NOT_TRAINING, *HEADS_ONLY)
+            for k, v in cast(dict, OmegaConf.to_container(cfg.data.scenes, resolve=True)).items()
+            if k not in NOT_TRAINING
         }
-        | {"train_scenarios": list(dm.train_scenarios)},
+        | {"train_scenarios": list(scenes.train_scenarios)},
         "scenes": SCENE_VERSION,
         "terms": list(TERMS),
         "features": FEATURES_VERSION,
     }
 
 
-def fusion_model(cfg: DictConfig, dm, method: ProbabilisticFusion, log: Log) -> dict:
+def fusion_model(cfg: DictConfig, scenes, method: ProbabilisticFusion, log: Log) -> dict:
     """The probabilistic fusion's weights, fitted on the training rendering (``data.train_seed``)
     with the online pipeline and its depth densifier, cached under ``eval.detectors.cache_dir``
     (keyed by what the fit reads: not the test rendering); the package's weights when they were
     fitted under the same key and ``eval.detectors.pretrained`` is on."""
     d = cfg.data
-    parts = fusion_parts(cfg, dm, method)
+    parts = fusion_parts(cfg, scenes, method)
 
     def fit():
         name = method.densifier
         module = instantiate(compose_option("densifier", name))
         cache = DensifiedCache(cfg.model.cache_dir, [name]) if cfg.model.get("cache_densified") else None
-        seqs = [(dm.scenario_frames(s, d.train_seed), dm.sweeps(s, d.train_seed)) for s in dm.train_scenarios]
+        seqs = [
+            (scenes.scenario_frames(s, d.train_seed), scenes.sweeps(s, d.train_seed)) for s in scenes.train_scenarios
+        ]
 
         def depth_of(f):
             out = run_densifier(module, f.grey, f.sparse, cache, name)
@@ -157,11 +155,11 @@ def dataset_frames(cfg: DictConfig, name: str, per_scenario: int) -> tuple[list,
     each scored scenario's test rendering, every other ring held out)."""
 
     if name == "scenarios":
-        dm = instantiate(cfg.data.datamodule)
-        dm.prepare_data()
+        scenes = instantiate(cfg.data.scenes)
+        scenes.prepare_data()
         frames = []
         for s in cfg.data.scenarios:
-            fs = dm.scenario_frames(s, cfg.data.test_seed)
+            fs = scenes.scenario_frames(s, cfg.data.test_seed)
             frames += [fs[i] for i in np.linspace(0, len(fs) - 1, per_scenario).round().astype(int)]
         return frames, KeepEvery(2)
     d = compose_option("data", name)

@@ -126,9 +126,11 @@ def _model_settings(model: DictConfig) -> dict:
 def detector_key(cfg: DictConfig) -> str:
     """A hash of everything the trained detectors depend on: the training data (scenarios, size,
     seeds, rig), the SVM, head, trainer and heads' densifier settings, the seed and the version."""
-    dm = {k: v for k, v in _plain(cfg.data.datamodule).items() if k not in NOT_TRAINING}
+    scenes = {k: v for k, v in _plain(cfg.data.scenes).items() if k not in NOT_TRAINING}
+    heads = {k: v for k, v in _plain(cfg.data.datamodule).items() if k not in (*NOT_TRAINING, "scenes")}
+    dm = {**scenes, **heads}  # the two nodes' settings as one mapping (as when they were one node)
     if dm.get("val_seed") is None:  # the heads' model selection then uses the test rendering
-        dm["test_seed"] = cfg.data.datamodule.test_seed
+        dm["test_seed"] = cfg.data.scenes.test_seed
     dm["train_scenarios"] = dm.get("train_scenarios") or sorted(SCENARIOS)
     parts = {
         "version": fusionnet.__version__,
@@ -148,7 +150,8 @@ def _train_into(cfg: DictConfig, datamodule, folder: Path, log) -> None:
     """Train the SVM and every head of ``cfg.model.ablation`` into ``folder``, one after the other
     (each head on one thread from its own seed and crops: its weights do not depend on the others)."""
     t0 = time.perf_counter()
-    svm = train_svm(cfg.fsd.svm, datamodule.frames_of(datamodule.train_seed), cfg.seed)
+    scenes = datamodule.scenes
+    svm = train_svm(cfg.fsd.svm, scenes.frames_of(scenes.train_seed), cfg.seed)
     svm.save(folder / "svm.npz")
     log(
         f"SVM: C={svm.best_params_['C']}, gamma={svm.best_params_['gamma']}, {svm.folds}-fold CV accuracy "

@@ -2,7 +2,7 @@
 DataModule here; readers of recordings in :mod:`fusionnet.data.readers`; the scenario simulator in
 :mod:`fusionnet.data.sim`."""
 
-from fusionnet.data.datamodule import DensifiedFrames, ScenarioDataModule, SequenceDataset
+from fusionnet.data.datamodule import DensifiedFrames, ScenarioDataModule, ScenarioScenes, SequenceDataset
 from fusionnet.data.frame import Frame, read_image_rgb, rgb_to_grey
 from fusionnet.data.holdout import HoldoutSplit, ring_holdout, ring_leave_one_out
 from fusionnet.data.readers.importers import FORMATS, ImportReport, import_recording, read_kitti_raw_frame
@@ -18,6 +18,7 @@ __all__ = [
     "FORMATS",
     "DensifiedFrames",
     "ScenarioDataModule",
+    "ScenarioScenes",
     "SequenceDataset",
     "SCENARIOS",
     "HoldoutSplit",

@@ -1,4 +1,5 @@
-"""``torch.utils.data.Dataset`` over sequence folders and a ``LightningDataModule`` for the scenarios.
+"""``torch.utils.data.Dataset`` over sequence folders, the scenarios' renderings (:class:`ScenarioScenes`)
+and a ``LightningDataModule`` of the learned heads' training frames.
 
 Train/test split: the built-in scenarios are rendered twice, with ``train_seed`` (textures,
 noise, vibration, dropouts differ) for training and ``test_seed`` for evaluation, so no test frame
@@ -111,8 +112,9 @@ class DensifiedFrames(Dataset):
         return {k: v[..., r0 : r0 + c, c0 : c0 + c] for k, v in it.items()}
 
 
-class ScenarioDataModule(L.LightningDataModule):
-    """The six built-in scenarios, simulated on first use into ``cache_dir``.
+class ScenarioScenes:
+    """The six built-in scenarios' renderings, simulated on first use into ``cache_dir``: what the
+    evaluation, the fusion fit and the detectors' training frames read.
 
     Args:
         scenarios: scenario ids scored (the test rendering).
@@ -122,14 +124,8 @@ class ScenarioDataModule(L.LightningDataModule):
         cache_dir: where sequences are written (``<cache>/seed<k>/scenario<i>``).
         frames: sweeps per scenario (None: all).
         width, height: camera size.
-        train_seed, test_seed: renderings used for training and for val/test.
-        batch_size, num_workers: loader settings.
-        transform: per-item transform of the plain :class:`SequenceDataset` items.
+        train_seed, test_seed: renderings used for training and for the scores.
         rig: ``{"h_c", "h_l", "dx", "dy"}`` of the simulated platform (``configs/sensor/``).
-        densifier: if given, the loaders serve :class:`DensifiedFrames` (grey, depth, var, gt_free)
-            for training the learned head: training frames (``train_seed`` and ``extra_train_seeds``
-            renderings) with random ``crop`` windows (seeded by ``seed``), validation frames every
-            ``val_stride``-th frame of the ``val_seed`` rendering (default: the test rendering), full size.
     """
 
     def __init__(
@@ -141,19 +137,9 @@ class ScenarioDataModule(L.LightningDataModule):
         height: int = 128,
         train_seed: int = 1,
         test_seed: int = 0,
-        batch_size: int = 4,
-        num_workers: int = 0,
-        transform=None,
         rig: dict | None = None,
-        densifier=None,
-        crop: int | None = None,
-        val_stride: int = 1,
-        seed: int = 0,
-        extra_train_seeds=(),
-        val_seed: int | None = None,
         train_scenarios=None,
     ):
-        super().__init__()
         self.scenarios = list(scenarios)
         self.train_scenarios = sorted(SCENARIOS) if train_scenarios is None else list(train_scenarios)
         for sid in (*self.scenarios, *self.train_scenarios):
@@ -162,17 +148,9 @@ class ScenarioDataModule(L.LightningDataModule):
         self.cache_dir = Path(cache_dir)
         self.frames, self.width, self.height = frames, width, height
         self.train_seed, self.test_seed = train_seed, test_seed
-        self.batch_size, self.num_workers = batch_size, num_workers
-        self.transform = transform
-        self.rig = {k: float(v) for k, v in (rig or {}).items() if k in RIG_KEYS}
-        self.densifier, self.crop, self.val_stride, self.seed = densifier, crop, max(1, int(val_stride)), seed
-        self.extra_train_seeds, self.val_seed = [int(s) for s in extra_train_seeds], val_seed
-        if val_seed is not None and val_seed in (test_seed, train_seed, *self.extra_train_seeds):
-            raise ValueError(f"val_seed {val_seed} must be a rendering of its own (not train or test)")
-        if test_seed in (train_seed, *self.extra_train_seeds):
+        if test_seed == train_seed:
             raise ValueError(f"the test rendering (seed {test_seed}) must not be trained on")
-        self.train_set: Dataset | None = None
-        self.test_set: Dataset | None = None
+        self.rig = {k: float(v) for k, v in (rig or {}).items() if k in RIG_KEYS}
 
     @property
     def lidar(self) -> LidarModel:
@@ -205,11 +183,9 @@ class ScenarioDataModule(L.LightningDataModule):
         render_history(d, dropout=0.0)  # the frames are rendered without dropout (prepare_data)
         return sequence_sweeps(Sequence(d))
 
-    def prepare_data(self) -> None:
-
-        seeds = [self.train_seed, self.test_seed, *self.extra_train_seeds]
-        seeds += [] if self.val_seed is None else [self.val_seed]
-        for seed in seeds:
+    def prepare_data(self, seeds: tuple[int, ...] = ()) -> None:
+        """Render the training and the test renderings (and those of ``seeds``) not yet on disk."""
+        for seed in (self.train_seed, self.test_seed, *seeds):
             for sid in self.scenarios_of(seed):
                 d = self.sequence_dir(sid, seed)
                 if not (d / "manifest.json").is_file():  # a folder without a manifest is incomplete: replace it
@@ -217,21 +193,69 @@ class ScenarioDataModule(L.LightningDataModule):
                         sid, d, self.frames, seed, self.width, self.height, 0.0, rig=self.rig or None, overwrite=True
                     )
 
+
+class ScenarioDataModule(L.LightningDataModule):
+    """The learned heads' training data: frames of the ``scenes`` (:class:`ScenarioScenes`) served
+    by Lightning's loaders.
+
+    Args:
+        scenes: the renderings.
+        batch_size, num_workers: loader settings.
+        transform: per-item transform of the plain :class:`SequenceDataset` items.
+        densifier: if given, the loaders serve :class:`DensifiedFrames` (grey, depth, var, gt_free)
+            for training the learned head: training frames (``train_seed`` and ``extra_train_seeds``
+            renderings) with random ``crop`` windows (seeded by ``seed``), validation frames every
+            ``val_stride``-th frame of the ``val_seed`` rendering (default: the test rendering), full size.
+    """
+
+    def __init__(
+        self,
+        scenes: ScenarioScenes,
+        batch_size: int = 4,
+        num_workers: int = 0,
+        transform=None,
+        densifier=None,
+        crop: int | None = None,
+        val_stride: int = 1,
+        seed: int = 0,
+        extra_train_seeds=(),
+        val_seed: int | None = None,
+    ):
+        super().__init__()
+        if not isinstance(scenes, ScenarioScenes):
+            raise TypeError(f"scenes must be a ScenarioScenes, got {type(scenes).__name__}")
+        self.scenes = scenes
+        self.batch_size, self.num_workers = batch_size, num_workers
+        self.transform = transform
+        self.densifier, self.crop, self.val_stride, self.seed = densifier, crop, max(1, int(val_stride)), seed
+        self.extra_train_seeds, self.val_seed = [int(s) for s in extra_train_seeds], val_seed
+        test_seed, train_seed = scenes.test_seed, scenes.train_seed
+        if val_seed is not None and val_seed in (test_seed, train_seed, *self.extra_train_seeds):
+            raise ValueError(f"val_seed {val_seed} must be a rendering of its own (not train or test)")
+        if test_seed in self.extra_train_seeds:
+            raise ValueError(f"the test rendering (seed {test_seed}) must not be trained on")
+        self.train_set: Dataset | None = None
+        self.test_set: Dataset | None = None
+
+    def prepare_data(self) -> None:
+        self.scenes.prepare_data((*self.extra_train_seeds, *([] if self.val_seed is None else [self.val_seed])))
+
     def setup(self, stage: str | None = None) -> None:
         """Build the datasets once (Lightning calls this on every ``fit``; the crops' generator and
         the densified tensors are kept across fits)."""
         if self.train_set is not None:
             return
+        sc = self.scenes
         if self.densifier is not None:
-            train = [f for s in (self.train_seed, *self.extra_train_seeds) for f in self.frames_of(s)]
-            val = self.frames_of(self.test_seed) if self.val_seed is None else self.frames_of(self.val_seed)
+            train = [f for s in (sc.train_seed, *self.extra_train_seeds) for f in sc.frames_of(s)]
+            val = sc.frames_of(sc.test_seed) if self.val_seed is None else sc.frames_of(self.val_seed)
             self.train_set = DensifiedFrames(train, self.densifier, self.crop, self.seed)
             self.test_set = DensifiedFrames(val[:: self.val_stride], self.densifier)
             return
         self.train_set = SequenceDataset(
-            [self.sequence_dir(s, self.train_seed) for s in self.train_scenarios], self.transform
+            [sc.sequence_dir(s, sc.train_seed) for s in sc.train_scenarios], self.transform
         )
-        self.test_set = SequenceDataset([self.sequence_dir(s, self.test_seed) for s in self.scenarios], self.transform)
+        self.test_set = SequenceDataset([sc.sequence_dir(s, sc.test_seed) for s in sc.scenarios], self.transform)
 
     def _loader(self, ds, shuffle):
         collate_fn = None if self.densifier is not None else collate

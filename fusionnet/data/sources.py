@@ -117,15 +117,13 @@ class SequenceSource(FrameSource):
 class ScenarioSource(FrameSource):
     """Every frame of the built-in scenarios' rendering ``seed`` (rendered on first use)."""
 
-    def __init__(self, *, datamodule: Any, scenarios: list[int], seed: int):
-        self.datamodule, self.scenarios, self.seed = datamodule, [int(s) for s in scenarios], int(seed)
+    def __init__(self, *, scenes: Any, scenarios: list[int], seed: int):
+        self.scenes, self.scenarios, self.seed = scenes, [int(s) for s in scenarios], int(seed)
         self.rings = Rings("field")
 
     def items(self) -> list[Item]:
-        self.datamodule.prepare_data()
-        return [
-            it for s in self.scenarios for it in sequence_items(Sequence(self.datamodule.sequence_dir(s, self.seed)))
-        ]
+        self.scenes.prepare_data((self.seed,))
+        return [it for s in self.scenarios for it in sequence_items(Sequence(self.scenes.sequence_dir(s, self.seed)))]
 
 
 def sequence_items(seq: Sequence) -> list[Item]:

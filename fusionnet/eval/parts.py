@@ -26,8 +26,8 @@ class EvalParts:
         detectors: ``detectors(log, head_inputs=None)``: the trained SVM and heads (loaded or trained;
             ``head_inputs`` replaces the configured head ablation, e.g. ``[["grey"]]``).
         head_densifier: the densifier whose output the learned heads take.
-        datamodule: the built-in scenarios' data module.
-        fusion: ``fusion(datamodule, method, log)``: the probabilistic fusion's fitted models.
+        scenes: the built-in scenarios' renderings (:class:`fusionnet.data.ScenarioScenes`).
+        fusion: ``fusion(scenes, method, log)``: the probabilistic fusion's fitted models.
         source: the data config's frame source (:mod:`fusionnet.data.sources`).
         dataset_frames: ``dataset_frames(name, per_scenario)``: frames and hold-out protocol of a data
             option (``scenarios``: that many test frames per scenario).
@@ -40,7 +40,7 @@ class EvalParts:
     methods: Callable[[], dict] = dict
     detectors: Callable[..., Detectors] = lambda log, head_inputs=None: Detectors()
     head_densifier: Callable[[], Any] | None = None
-    datamodule: Callable[[], Any] | None = None
+    scenes: Callable[[], Any] | None = None
     fusion: Callable[..., dict] | None = None
     source: Callable[[], Any] | None = None
     dataset_frames: Callable[[str, int], tuple[list, Any]] | None = None

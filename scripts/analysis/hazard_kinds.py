@@ -42,7 +42,7 @@ def main(argv=None) -> int:
     for seed in a.seeds:
         with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
             cfg = compose("eval", overrides=[f"data.test_seed={seed}"])
-        dm = instantiate(cfg.data.datamodule)
+        dm = instantiate(cfg.data.scenes)
         dm.prepare_data()
         for s in a.scenarios:
             frames, sweeps = dm.scenario_frames(s, seed), dm.sweeps(s, seed)

@@ -37,7 +37,7 @@ def test_the_shipped_weights_are_the_default_configurations(tmp_path):
     cfg = _cfg(tmp_path / "elsewhere")  # the key holds no path: a clone anywhere finds them
     assert saved_key(SHIPPED_DETECTORS) == detector_key(cfg)
     method = next(m for m in build_methods(cfg).values() if isinstance(m, ProbabilisticFusion))
-    key = fusion_key(fusion_parts(cfg, instantiate(cfg.data.datamodule), method))
+    key = fusion_key(fusion_parts(cfg, instantiate(cfg.data.scenes), method))
     models = shipped_fusion_models(SHIPPED, key)
     assert models is not None and set(models) == {"calibrated", "safe"}
     assert torch.equal(models["safe"].weights, shipped_fusion("safe").weights)
@@ -51,7 +51,7 @@ def test_the_fast_presets_weights_are_those_its_settings_fit():
 
     cfg = _cfg(Path("/elsewhere"), "method.fusion_probabilistic.densifier=gp_fast", "ogm.online.selfsup.refine=true")
     method = next(m for m in build_methods(cfg).values() if isinstance(m, ProbabilisticFusion))
-    key = fusion_key(fusion_parts(cfg, instantiate(cfg.data.datamodule), method))
+    key = fusion_key(fusion_parts(cfg, instantiate(cfg.data.scenes), method))
     models = shipped_fusion_models(SHIPPED, key)
     assert models is not None and set(models) == {"calibrated", "safe"}
     kw = preset("fast", "safe")

@@ -94,11 +94,11 @@ class ScenarioEvaluation:
         self.cache_densified, self.cache_dir = [str(n) for n in cache_densified or []], str(cache_dir)
 
     def run(self, parts: EvalParts, out_dir: Path, log: Log) -> dict:
-        dm = parts.need("datamodule")()
-        dm.prepare_data()
+        scenes = parts.need("scenes")()
+        scenes.prepare_data()
         log(
-            f"scenarios {self.scenarios} ready ({dm.width}x{dm.height}, {dm.frames} frames each, "
-            f"train seed {dm.train_seed}, test seed {self.test_seed})"
+            f"scenarios {self.scenarios} ready ({scenes.width}x{scenes.height}, {scenes.frames} frames each, "
+            f"train seed {scenes.train_seed}, test seed {self.test_seed})"
         )
         methods = parts.methods()
         needs = any(m.needs_detectors for m in methods.values())
@@ -112,7 +112,7 @@ class ScenarioEvaluation:
             if isinstance(m, ProbabilisticFusion):
                 if m.densifier not in densifiers and m.densifier not in extra:
                     extra[m.densifier] = parts.need("densifier")(m.densifier)
-                m.models = parts.need("fusion")(dm, m, log)
+                m.models = parts.need("fusion")(scenes, m, log)
         table, hazards, depth_acc = ConfusionTable(), HazardTable(), cast(dict[int, list[dict]], {})
         curves = CurveTable()
         failures: dict[str, str] = {}
@@ -122,13 +122,13 @@ class ScenarioEvaluation:
             log(f"outputs of {keep} reused from / kept in {cache.root} (keyed by code, settings and input)")
         timings: dict[tuple[str, str], list[float]] = {}
         for s in self.scenarios:
-            frames = dm.scenario_frames(s, self.test_seed)
-            seq = SequenceState(dm.sweeps(s, self.test_seed) if online else [])
-            fig_k = figure_frame(frames, dm.lidar) if self.figures else -1
+            frames = scenes.scenario_frames(s, self.test_seed)
+            seq = SequenceState(scenes.sweeps(s, self.test_seed) if online else [])
+            fig_k = figure_frame(frames, scenes.lidar) if self.figures else -1
             for k, f in enumerate(track(frames, f"evaluate scenario {s}")):
                 ctx = FrameContext(f, densifiers, detectors, extra, cache=cache, sequence=seq)
                 live = {n: m for n, m in methods.items() if n not in failures}
-                masks = score_frame(ctx, live, (table, hazards), s, self.regions, dm.lidar, failures, log)
+                masks = score_frame(ctx, live, (table, hazards), s, self.regions, scenes.lidar, failures, log)
                 for row, p in ctx.probabilities.items():
                     for group in (f"scenario{s}", "all"):
                         curves.update((group, row), p, f.gt_free)
@@ -146,8 +146,8 @@ class ScenarioEvaluation:
         depth_rows = depth_table(depth_acc) + stage_rows(timings)
         motion = motion_spread(self.motion_scenario, self.test_seed) if self.motion else []
         runtime = log.elapsed
-        about = {"scenarios": self.scenarios, "width": dm.width, "height": dm.height, "frames": dm.frames,
-                 "test_seed": self.test_seed, "train_seed": dm.train_seed, "max_depth": self.max_depth}  # fmt: skip
+        about = {"scenarios": self.scenarios, "width": scenes.width, "height": scenes.height, "frames": scenes.frames,
+                 "test_seed": self.test_seed, "train_seed": scenes.train_seed, "max_depth": self.max_depth}  # fmt: skip
         md = scenario_markdown(rows, depth_rows, motion, runtime, about)
         full = {"rows": rows, "depth_rows": depth_rows, "motion": motion, "runtime_s": runtime, "failures": failures}
         if failures:
