@@ -132,7 +132,6 @@ OVER_THE_LIMIT = {  # the debt, each with its count: it may shrink, never grow (
     ("pipeline.py", "Pipeline.__init__"): 14,
     ("densify/gp_densifier.py", "GPDensifier.__init__"): 11,
     ("data/sim/simulate.py", "simulate_sequence"): 12,
-    ("eval/tasks/scenarios.py", "ScenarioEvaluation.__init__"): 11,
 }
 
 

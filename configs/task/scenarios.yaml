@@ -5,9 +5,11 @@ scenarios: ${data.scenarios}
 test_seed: ${data.test_seed}
 regions: ${eval.regions}
 max_depth: ${eval.max_depth}
-figures: ${eval.figures}
-figure_densifier: ${eval.figure_densifier}
-figure_methods: ${eval.figure_methods}
+figures:
+  _target_: fusionnet.eval.tasks.scenarios.Figures
+  enabled: ${eval.figures}
+  densifier: ${eval.figure_densifier}
+  methods: ${eval.figure_methods}
 motion: ${eval.motion}
 motion_scenario: ${eval.motion_scenario}
 cache_densified: ${eval.cache_densified}

@@ -22,9 +22,10 @@ def _task(*overrides):
 def test_scenario_task_carries_its_settings():
     t = _task("data=scenario3", "data.test_seed=7", "eval.regions=[image,blind_spot]", "eval.figures=false")
     assert isinstance(t, ScenarioEvaluation)
-    assert (t.scenarios, t.test_seed, t.regions, t.figures, t.cache_densified) == (
+    assert (t.scenarios, t.test_seed, t.regions, t.figures.enabled, t.cache_densified) == (
         [3], 7, ["image", "blind_spot"], False, ["cp", "dct", "gp"]
     )  # fmt: skip
+    assert t.figures.methods[0] == "depth" and t.figures.densifier is None
 
 
 @pytest.mark.parametrize(
@@ -36,6 +37,9 @@ def test_scenario_task_carries_its_settings():
         ("eval.regions=[image,sky]", r"eval.regions: unknown \['sky'\]"),
         ("eval.max_depth=0", "eval.max_depth"),
         ("eval.motion_scenario=9", "eval.motion_scenario"),
+        ("eval.figures=1", "eval.figures must be true or false"),
+        ("eval.motion=yes", "eval.motion must be true or false"),
+        ("eval.figure_methods=depth", "eval.figure_methods must be a list"),
         ("+data.task.colour=red", "ScenarioEvaluation.*colour"),
     ],
 )

@@ -4,13 +4,14 @@ scored per scenario and region, plus depth / uncertainty metrics of every densif
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 import torch
 
-from fusionnet.checks import check_number
+from fusionnet.checks import check_flag, check_number
 from fusionnet.data.sim.scenarios import SCENARIOS
 from fusionnet.densify.cache import DensifiedCache
 from fusionnet.eval.context import FrameContext, SequenceState
@@ -46,6 +47,25 @@ def ordered(names: list[str]) -> list[str]:
     return out
 
 
+@dataclass(frozen=True)
+class Figures:
+    """Which figures the scenario evaluation draws (``eval.figures``, ``eval.figure_densifier``,
+    ``eval.figure_methods``): Figs. 9-11 per scenario when ``enabled``; ``densifier``: Fig. 9's (None:
+    the first evaluated); ``methods``: Fig. 11's panels (the first row of each method)."""
+
+    enabled: bool = True
+    densifier: str | None = None
+    methods: tuple[str, ...] = ()
+
+    def __post_init__(self):
+        check_flag("eval.figures", self.enabled)
+        if self.densifier is not None:
+            object.__setattr__(self, "densifier", str(self.densifier))
+        if isinstance(self.methods, str):
+            raise ValueError(f"eval.figure_methods must be a list of method names, got {self.methods!r}")
+        object.__setattr__(self, "methods", tuple(str(m) for m in self.methods))
+
+
 class ScenarioEvaluation:
     """``fusionnet-eval`` on the built-in scenarios (``data=all`` or ``data=scenario<k>``): every
     method on every test frame of ``scenarios``, scored per region, plus every densifier's depth and
@@ -56,8 +76,7 @@ class ScenarioEvaluation:
         scenarios: the scored scenarios (1-6). test_seed: their test rendering.
         regions: the regions scored (:func:`fusionnet.eval.regions.region_masks`).
         max_depth: depth metrics on pixels with ground truth below this (m).
-        figures: write Figs. 9-11 per scenario. figure_densifier: Fig. 9's densifier (None: the first).
-        figure_methods: Fig. 11's panels (the first row of each method).
+        figures: the figures drawn (:class:`Figures`).
         motion: the LiDAR accumulation spread table on ``motion_scenario``.
         cache_densified: densifiers whose outputs are kept in ``cache_dir`` across runs.
     """
@@ -69,9 +88,7 @@ class ScenarioEvaluation:
         test_seed: int,
         regions: Sequence[str],
         max_depth: float,
-        figures: bool,
-        figure_densifier: str | None,
-        figure_methods: Sequence[str],
+        figures: Figures,
         motion: bool,
         motion_scenario: int,
         cache_densified: Sequence[str],
@@ -87,9 +104,9 @@ class ScenarioEvaluation:
         self.scenarios, self.regions = scenarios, [str(r) for r in regions]
         self.test_seed = check_number("data.test_seed", test_seed, 0, integer=True)
         self.max_depth = check_number("eval.max_depth", max_depth, 0.0, above=True)
-        self.figures, self.motion = bool(figures), bool(motion)
-        self.figure_densifier = None if figure_densifier is None else str(figure_densifier)
-        self.figure_methods = [str(m) for m in figure_methods]
+        if not isinstance(figures, Figures):
+            raise ValueError(f"figures must be Figures, got {type(figures).__name__}")
+        self.figures, self.motion = figures, check_flag("eval.motion", motion)
         self.motion_scenario = check_number("eval.motion_scenario", motion_scenario, 1, max(SCENARIOS), integer=True)
         self.cache_densified, self.cache_dir = [str(n) for n in cache_densified or []], str(cache_dir)
 
@@ -124,7 +141,7 @@ class ScenarioEvaluation:
         for s in self.scenarios:
             frames = scenes.scenario_frames(s, self.test_seed)
             seq = SequenceState(scenes.sweeps(s, self.test_seed) if online else [])
-            fig_k = figure_frame(frames, scenes.lidar) if self.figures else -1
+            fig_k = figure_frame(frames, scenes.lidar) if self.figures.enabled else -1
             for k, f in enumerate(track(frames, f"evaluate scenario {s}")):
                 ctx = FrameContext(f, densifiers, detectors, extra, cache=cache, sequence=seq)
                 live = {n: m for n, m in methods.items() if n not in failures}
@@ -136,7 +153,8 @@ class ScenarioEvaluation:
                 for stage, ms in ctx.timings.items():
                     timings.setdefault((f"scenario{s}", stage), []).append(ms)
                 if k == fig_k:
-                    write_figures(out_dir / "figures", s, ctx, masks, self.figure_densifier, self.figure_methods)
+                    fig = self.figures
+                    write_figures(out_dir / "figures", s, ctx, masks, fig.densifier, list(fig.methods))
             log(f"scenario {s}: {len(frames)} test frames scored")
         rows = table_rows((table, hazards), [f"scenario{s}" for s in self.scenarios], self.regions)
         for r in rows:
