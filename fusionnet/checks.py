@@ -23,10 +23,11 @@ def check_flag(name: str, value) -> bool:
     return value
 
 
-def settings_of(cls, settings, what: str):
+def settings_of(cls, settings, what: str, moved: dict[str, str] | None = None):
     """A frozen settings dataclass ``cls`` from ``settings``: an instance (returned as it is), a mapping
     of some of its fields (a YAML node; the others take their defaults) or None (the defaults); an
-    unknown key is one ValueError that names it and the known ones (``what``: the settings' name).
+    unknown key is one ValueError that names it and the known ones (``what``: the settings' name); a
+    key of ``moved`` (old name -> new name) is one ValueError that names the new one.
 
     Example:
         >>> from fusionnet.fsd.stream import StreamSettings
@@ -36,6 +37,9 @@ def settings_of(cls, settings, what: str):
     if isinstance(settings, cls):
         return settings
     d = dict(settings or {})
+    old = sorted(set(d) & set(moved or {}))
+    if old:
+        raise ValueError("; ".join(f"{what}.{k} is {what}.{(moved or {})[k]} now" for k in old))
     known = [f.name for f in dataclasses.fields(cls)]
     unknown = sorted(set(d) - set(known))
     if unknown:

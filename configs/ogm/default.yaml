@@ -12,7 +12,7 @@ online:                 # the methods that learn along a sequence (SPEC §4 item
   size: ${ogm.size}
   memory:               # fusionnet.ogm.memory.LidarMemory
     window: 3.0         # seconds of sweeps kept
-    tau: 1.5            # evidence decays as exp(-age / tau)
+    decay: 1.5          # s: evidence decays as exp(-age / decay)
     obstacle_height: ${ogm.obstacle_height}
     l_occ: 2.0          # log-odds of a return above obstacle_height
     l_free: -1.0        # log-odds of a beam grazing the floor (scaled down to 0 at free_height)

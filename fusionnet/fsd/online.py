@@ -247,7 +247,7 @@ class OnlineFreeSpace:
         s = self.settings = OnlineSettings.of(settings)
         self.spec, self.h_l, self.blind_range = s.spec, float(h_l), float(blind_range)
         self.memory = LidarMemory(self.spec, h_l, s.memory)
-        self.image_memory = EvidenceMemory(self.spec, h_l, self.memory.window, self.memory.tau)
+        self.image_memory = EvidenceMemory(self.spec, h_l, self.memory.window, self.memory.decay)
         self._counts: tuple[PixelCells, torch.Tensor] | None = None
         self.image_model = s.image_model
         self.detector: ImageDetector = s.detector()

@@ -9,9 +9,9 @@ above the floor but below ``obstacle_height`` (a cable, a flat toy: :func:`raise
 on something, not a floor the beam grazed: it gets ``l_raised`` instead of free evidence.
 :class:`LidarMemory` keeps the sweeps' grids with their poses and, asked at a time and pose, warps
 each into the current frame (nearest cell, no resampling drift: every sweep is warped from its own
-grid) and sums them weighted by ``exp(-age / tau)``. A static box seen in the beam band stays known
+grid) and sums them weighted by ``exp(-age / decay)``. A static box seen in the beam band stays known
 as the robot drives up to it and it enters the blind spot; a ball that rolled on leaves evidence
-that fades within a few ``tau`` (and is overwritten at once where the beams see the floor it left).
+that fades within a few ``decay`` times (and is overwritten at once where the beams see the floor it left).
 Causal: a query sees only sweeps at or before its time. :class:`EvidenceMemory` keeps a per-cell
 value of earlier frames the same way (the image detector's logit) as a decayed mean.
 """
@@ -175,13 +175,13 @@ class PosedGrids:
     window both memories share (:class:`LidarMemory`, :class:`EvidenceMemory`).
 
     Args:
-        spec: the grid. h_l: LiDAR height (m). window: seconds kept. tau: decay time (s).
+        spec: the grid. h_l: LiDAR height (m). window: seconds kept. decay: decay time (s).
     """
 
-    def __init__(self, spec: GridSpec, h_l: float, window: float, tau: float):
-        for name, v in (("window", window), ("tau", tau)):
+    def __init__(self, spec: GridSpec, h_l: float, window: float, decay: float):
+        for name, v in (("window", window), ("decay", decay)):
             check_number(f"memory.{name}", v, low=0, above=True)
-        self.spec, self.h_l, self.window, self.tau = spec, float(h_l), float(window), float(tau)
+        self.spec, self.h_l, self.window, self.decay = spec, float(h_l), float(window), float(decay)
         self._items: list[tuple[float, np.ndarray, tuple[torch.Tensor, ...]]] = []
         self._floor: torch.Tensor | None = None
 
@@ -226,7 +226,7 @@ class PosedGrids:
         self._items = []
 
     def warped(self, pose: np.ndarray, time: float) -> Iterator[tuple[float, float, tuple[torch.Tensor, ...]]]:
-        """``(age, exp(-age / tau), grids warped to pose)`` of every item at or before ``time`` and
+        """``(age, exp(-age / decay), grids warped to pose)`` of every item at or before ``time`` and
         within the window."""
         if not self._items:
             return
@@ -242,9 +242,13 @@ class PosedGrids:
             age = max(a, 0.0)
             yield (
                 age,
-                math.exp(-age / self.tau),
+                math.exp(-age / self.decay),
                 tuple(warp_grid(g, self.spec, m, self.h_l, self._floor) for g in grids),
             )
+
+
+MOVED_MEMORY_SETTINGS = {"tau": "decay"}
+"""Renamed keys of ``ogm.online.memory`` (``tau`` was also the depth rule's floor tolerance)."""
 
 
 @dataclass(frozen=True)
@@ -253,13 +257,14 @@ class MemorySettings:
     hashable.
 
     Attributes:
-        window: seconds of sweeps kept. tau: decay time (s). clamp: bound of the summed log-odds.
+        window: seconds of sweeps kept. decay: the evidence's decay time (s; weights
+            ``exp(-age / decay)``). clamp: bound of the summed log-odds.
         obstacle_height, l_occ, l_free, free_height, l_raised, raised_sigma: one sweep's evidence
             (:func:`sweep_log_odds`).
     """
 
     window: float = 3.0
-    tau: float = 1.5
+    decay: float = 1.5
     obstacle_height: float = 0.10
     l_occ: float = 2.0
     l_free: float = -1.0
@@ -269,7 +274,7 @@ class MemorySettings:
     raised_sigma: float = 3.0
 
     def __post_init__(self):
-        for name in ("window", "tau", "clamp"):
+        for name in ("window", "decay", "clamp"):
             check_number(f"memory.{name}", getattr(self, name), low=0, above=True)
         check_evidence(self.obstacle_height, self.l_occ, self.l_free, self.free_height)
         for name in ("l_raised", "raised_sigma"):
@@ -284,7 +289,7 @@ class MemorySettings:
             >>> MemorySettings.of({"window": 2.0}).window
             2.0
         """
-        return settings_of(cls, settings, "memory")
+        return settings_of(cls, settings, "memory", MOVED_MEMORY_SETTINGS)
 
     def evidence(self) -> dict[str, float]:
         """The keyword arguments of :func:`sweep_log_odds`."""
@@ -303,7 +308,7 @@ class LidarMemory(PosedGrids):
 
     def __init__(self, spec: GridSpec, h_l: float, settings: MemorySettings | Mapping | None = None):
         self.settings = MemorySettings.of(settings)
-        super().__init__(spec, h_l, self.settings.window, self.settings.tau)
+        super().__init__(spec, h_l, self.settings.window, self.settings.decay)
         self.clamp = float(self.settings.clamp)
         self.sweep_args = self.settings.evidence()
 
@@ -347,11 +352,11 @@ class EvidenceMemory(PosedGrids):
     averages out, an obstacle standing still stays in its cell).
 
     Args:
-        spec: the grid. h_l: LiDAR height (m). window: seconds kept. tau: decay time (s).
+        spec: the grid. h_l: LiDAR height (m). window: seconds kept. decay: decay time (s).
     """
 
-    def __init__(self, spec: GridSpec, h_l: float, window: float = 3.0, tau: float = 1.5):
-        super().__init__(spec, h_l, window, tau)
+    def __init__(self, spec: GridSpec, h_l: float, window: float = 3.0, decay: float = 1.5):
+        super().__init__(spec, h_l, window, decay)
 
     def add(self, total: torch.Tensor, count: torch.Tensor, pose: np.ndarray, time: float) -> None:
         """A frame's per-cell sums and counts (X, Y) of the value, at its 4x4 world-from-LiDAR pose."""

@@ -83,7 +83,7 @@ def _pose(x):
 
 def test_memory_keeps_a_static_box_and_forgets_with_age():
     spec = GridSpec(0.1, 10.0)
-    mem = LidarMemory(spec, 0.6, MemorySettings(window=3.0, tau=1.0))
+    mem = LidarMemory(spec, 0.6, MemorySettings(window=3.0, decay=1.0))
     box = torch.tensor([[3.05, 0.05, -0.4]])  # in the robot frame at x = 0: world x = 3.05
     mem.add(box, _pose(0.0), 0.0)
     mem.add(torch.zeros(0, 3), _pose(1.4), 1.0)
@@ -104,8 +104,10 @@ def test_memory_is_causal_and_checks_input():
         mem.add(torch.zeros(0, 3), _pose(0.0), 0.5)
     with pytest.raises(ValueError, match="4x4"):
         mem.add(torch.zeros(0, 3), np.eye(3), 2.0)
-    with pytest.raises(ValueError, match="tau"):
-        LidarMemory(spec, 0.6, {"tau": float("nan")})
+    with pytest.raises(ValueError, match="memory.decay must be"):
+        LidarMemory(spec, 0.6, {"decay": float("nan")})
+    with pytest.raises(ValueError, match="memory.tau is memory.decay now"):
+        LidarMemory(spec, 0.6, {"tau": 1.0})
     with pytest.raises(ValueError, match=r"unknown memory setting\(s\) \['windw'\]; known: \['window'"):
         LidarMemory(spec, 0.6, {"windw": 2.0})
     for name, bad in (("window", 0), ("clamp", True), ("l_occ", -1.0), ("l_free", 1.0), ("l_raised", -0.5)):
@@ -174,7 +176,7 @@ def test_evidence_memory_is_the_decayed_mean_of_each_cells_values():
 
     spec = GridSpec(0.5, 10.0)
     n = spec.cells
-    mem = EvidenceMemory(spec, 0.6, window=3.0, tau=1.0)
+    mem = EvidenceMemory(spec, 0.6, window=3.0, decay=1.0)
     # the same floor spot seen from three poses (the robot drives 0.5 m between frames)
     values = [(0.0, 2.0, 4), (1.0, -1.0, 2), (2.0, 0.5, 1)]
     for t, v, c in values:
@@ -192,5 +194,5 @@ def test_evidence_memory_is_the_decayed_mean_of_each_cells_values():
     assert float(weight.sum()) == pytest.approx(sum(k), rel=1e-5)  # nothing anywhere else
     with pytest.raises(ValueError, match="older"):
         mem.add(torch.zeros(n * n), torch.zeros(n * n), _pose(0.0), 1.0)
-    with pytest.raises(ValueError, match="tau"):
-        EvidenceMemory(spec, 0.6, tau=0)
+    with pytest.raises(ValueError, match="decay"):
+        EvidenceMemory(spec, 0.6, decay=0)

@@ -33,7 +33,7 @@ def test_defaults_are_the_shipped_configs():
     online = ogm["online"]
     pipe = Pipeline(EquirectangularCamera(64, 32), Extrinsics(torch.eye(4)), h_l=0.6)
     mem = pipe.online.memory
-    assert (mem.window, mem.tau) == (online["memory"]["window"], online["memory"]["tau"])
+    assert (mem.window, mem.decay) == (online["memory"]["window"], online["memory"]["decay"])
     assert pipe.online.image_model == online["image_model"]
     det = pipe.online.detector
     if online["image_model"] == "conv":
