@@ -49,6 +49,19 @@ def test_files_well_formed_and_resumable(seq, tmp_path):
         assert np.isnan(z["variance"]).all()  # a method without a variance
 
 
+def test_another_writers_temporary_is_not_a_written_file(seq, tmp_path):
+    """A live writer's hidden temporary (``.<name>.partial-<pid>.npz``; here this process's, which
+    the stale sweep keeps) is neither listed nor read: pathlib's ``*.npz`` matches it, and in a
+    two-process run the other rank renamed it between the listing and the ``stat``."""
+    out = tmp_path / "dense"
+    out.mkdir()
+    live = out / f".frame_x.partial-{os.getpid()}.npz"
+    live.write_bytes(b"being written")
+    res = densify_dataset(_cfg(seq, out, "densifier=nearest"))
+    assert res["files"] and not [f for f in res["files"] if f.startswith(".")], res["files"]
+    assert live.exists()  # a live writer's temporary stays
+
+
 @pytest.mark.slow
 def test_two_processes_write_the_same_files_as_one(seq, tmp_path):
     one = tmp_path / "one"

@@ -108,6 +108,13 @@ def dataset_items(cfg: DictConfig) -> list[tuple[str | None, Callable[[], Frame]
     return build(cfg.data.source, "data.source").items()
 
 
+def written_files(out: Path) -> list[Path]:
+    """The finished ``.npz`` files in ``out``: not the hidden temporaries a writer renames into place
+    (pathlib's ``*`` matches a leading dot: a temporary of another process, renamed between the
+    listing and its ``stat``, failed a two-process run with "No such file or directory")."""
+    return [p for p in out.glob("*.npz") if not p.name.startswith(".")]
+
+
 def densify_dataset(cfg: DictConfig) -> dict:
     """Densify every frame of ``cfg.data`` with ``cfg.densifier`` into ``cfg.out``, loading frames one
     at a time; returns how many files were written and how many were there already."""
@@ -120,14 +127,14 @@ def densify_dataset(cfg: DictConfig) -> dict:
     if len(set(named)) != len(named):
         raise ValueError("frame names are not unique; cannot name one file per frame")
     remove_stale(out)  # temporaries of killed runs
-    before = {p.name: (p.stat().st_mtime_ns, provenance(p)) for p in out.glob("*.npz")}
+    before = {p.name: (p.stat().st_mtime_ns, provenance(p)) for p in written_files(out)}
     dhash = densifier_hash(cfg.densifier)
     loader = torch.utils.data.DataLoader(FrameInputs(items), batch_size=1, collate_fn=_single)
     trainer = instantiate(cfg.trainer, logger=False, enable_checkpointing=False, default_root_dir=str(out),
                           callbacks=lightning_callbacks("densify"))  # fmt: skip
     writer = DensifyWriter(instantiate(cfg.densifier), out, dhash)
     interruptible(trainer, trainer.predict, writer, loader, return_predictions=False)
-    after = {p.name: (p.stat().st_mtime_ns, provenance(p)) for p in out.glob("*.npz")}
+    after = {p.name: (p.stat().st_mtime_ns, provenance(p)) for p in written_files(out)}
     written = sorted(after)
     changed = [n for n in written if before.get(n, (None,))[0] != after[n][0]]
     replaced = [n for n in changed if n in before]
