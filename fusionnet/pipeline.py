@@ -96,7 +96,7 @@ class PipelineOutput:
         memory: the LiDAR memory's occupancy log-odds at each pixel's floor cell.
         p_image: the online image detector's P(free) (0.5 before it has learnt anything).
         p_free: the fused P(free); ``free`` = ``p_free > threshold``.
-        zone: 0 blind spot, 1 beam band, 2 farther, -1 not floor (the ray misses the floor).
+        zone: 0 blind spot, 1 beams (up to 10 m), 2 farther, -1 not floor (the ray misses the floor).
         grid: the memory grid (X, Y) around the robot at this frame.
         ms: milliseconds per stage (align, densify, memory, image, fusion) and the frame's wall time
             (``total``; with ``overlap`` memory and image run beside densify, so the stages sum to more).

@@ -155,7 +155,7 @@ class ScenarioScenes:
     @property
     def lidar(self) -> LidarModel:
         """The simulated LiDAR (the renderer's, at the rig's height): what the scenario task splits
-        frames into blind spot and beam band by."""
+        frames into blind spot and LiDAR band by."""
         return replace(Rig.lidar, mount_height=self.rig.get("h_l", PAPER_RIG["h_l"]))
 
     def sequence_dir(self, scenario: int, seed: int) -> Path:

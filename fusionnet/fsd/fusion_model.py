@@ -5,7 +5,7 @@ floor cell (the current sweep by beam coverage, earlier sweeps by age), the self
 detector's online-calibrated ``logit P(free)`` (its reliability is the slope of that calibration),
 and the depth rule ``logit P(|h| < tau)`` under the densifier's predictive variance. They are not
 independent (the depth comes from the same LiDAR), so they are not simply added: each zone (blind
-spot, beam band, beyond) has its own weight per source and bias, fitted by logistic regression on
+spot, beams, beyond) has its own weight per source and bias, fitted by logistic regression on
 the training renderings (:func:`fusionnet.train.fusion.fit_fusion`), which also calibrates the sum.
 Test frames are never used. A pixel whose ray does not meet the floor is not free.
 """
@@ -22,7 +22,7 @@ from fusionnet.fsd.selfsup import newton_logistic
 from fusionnet.geometry.camera import CameraModel
 
 SOURCES = ("memory", "image", "depth", "image_memory")
-ZONES = ("blind_spot", "band", "beyond")
+ZONES = ("blind_spot", "beams", "beyond")
 LOGIT_CLAMP = 6.0
 SHIPPED = Path(__file__).resolve().parent / "weights"
 """The fusion weights shipped in the package (``fusion_{calibrated,safe}.json``, fitted on the built-in
@@ -117,6 +117,8 @@ class FusionModel:
             d = json.loads(path.read_text())
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
             raise ValueError(f"{path}: not a fusion model ({type(e).__name__}: {e})") from None
+        if isinstance(d, dict) and d.get("zones") == ["blind_spot", "band", "beyond"]:
+            raise ValueError(f"{path}: its zone 'band' is called 'beams' now: rename it in the file's zones")
         if not isinstance(d, dict) or d.get("terms") != list(TERMS) or d.get("zones") != list(ZONES):
             raise ValueError(f"{path}: fusion model for other sources / zones (need {list(SOURCES)}, {list(ZONES)})")
         try:

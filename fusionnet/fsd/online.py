@@ -11,7 +11,8 @@ Per pixel the sources are looked up at the cell where the pixel's ray meets the 
 
 * ``memory``: the memory's summed occupancy log-odds (the current sweep is its newest member);
 * ``image``: the detector's calibrated ``logit P(free)`` (0 before it has learnt anything);
-* ``zone``: 0 blind spot (floor nearer than the lowest beam reaches), 1 beam band (up to 10 m),
+* ``zone``: 0 blind spot (floor nearer than the lowest beam reaches), 1 beams (floor the beams reach,
+  up to :data:`BEAMS_FAR`, 10 m; not the evaluation's region ``lidar_band``, which ends at 20 m),
   2 farther; -1 where the ray never meets the floor inside the grid.
 """
 
@@ -156,8 +157,8 @@ class OnlineSettings:
         }
 
 
-BAND_FAR = 10.0
-"""Floor distance (m) where the zone ``band`` ends (the grid's half size at the defaults)."""
+BEAMS_FAR = 10.0
+"""Floor distance (m) where the zone ``beams`` ends (the grid's half size at the defaults)."""
 
 
 @dataclass
@@ -199,7 +200,7 @@ class PixelCells:
         v = grid.reshape(-1)[self.flat]
         return torch.where(self.floor, v, torch.zeros_like(v))
 
-    def zones(self, blind_range: float, far: float = BAND_FAR) -> torch.Tensor:
+    def zones(self, blind_range: float, far: float = BEAMS_FAR) -> torch.Tensor:
         z = torch.full(self.floor.shape, -1, dtype=torch.int8, device=self.floor.device)
         z[self.floor & (self.distance >= far)] = 2
         z[self.floor & (self.distance < far)] = 1

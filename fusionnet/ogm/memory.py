@@ -9,7 +9,7 @@ above the floor but below ``obstacle_height`` (a cable, a flat toy: :func:`raise
 on something, not a floor the beam grazed: it gets ``l_raised`` instead of free evidence.
 :class:`LidarMemory` keeps the sweeps' grids with their poses and, asked at a time and pose, warps
 each into the current frame (nearest cell, no resampling drift: every sweep is warped from its own
-grid) and sums them weighted by ``exp(-age / decay)``. A static box seen in the beam band stays known
+grid) and sums them weighted by ``exp(-age / decay)``. A static box seen by the beams stays known
 as the robot drives up to it and it enters the blind spot; a ball that rolled on leaves evidence
 that fades within a few ``decay`` times (and is overwritten at once where the beams see the floor it left).
 Causal: a query sees only sweeps at or before its time. :class:`EvidenceMemory` keeps a per-cell

@@ -95,6 +95,10 @@ def test_fusion_design_probability_and_round_trip(tmp_path):
     (tmp_path / "bad.json").write_text("{")
     with pytest.raises(ValueError, match="not a fusion model"):
         FusionModel.load(tmp_path / "bad.json")
+    old = (tmp_path / "f.json").read_text().replace('"beams"', '"band"')  # a file from before the rename
+    (tmp_path / "old.json").write_text(old)
+    with pytest.raises(ValueError, match="zone 'band' is called 'beams' now"):
+        FusionModel.load(tmp_path / "old.json")
     with pytest.raises(ValueError, match="finite"):
         FusionModel(torch.full((len(ZONES), len(TERMS)), float("nan")))
     with pytest.raises(ValueError, match="missing"):
