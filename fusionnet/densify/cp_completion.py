@@ -157,7 +157,8 @@ def _three_mode_closure(t: torch.Tensor, weights: torch.Tensor, factors: list[to
 
 class CPDensifier(nn.Module):
     """Baseline: CP-WOPT completion of the stacked (depth, grey) tensor (no variance). A depth the
-    low-rank fit puts at or below 0 is the nearest return's instead
+    low-rank fit puts at or below 0, or leaves non-finite (L-BFGS diverged: 126,425 of 131,072
+    pixels of one frame of development rendering 5), is the nearest return's instead
     (:func:`~fusionnet.densify.nearest.positive_or_nearest`).
 
     Args:
@@ -194,5 +195,8 @@ class CPDensifier(nn.Module):
             Wt = torch.stack((obs.to(d.dtype), torch.ones_like(gr)), -1)
             f = cp_wopt(T, Wt, self.rank, self.iters, self.reg, self.seed)
             rec = cp_reconstruct(f)[..., 0] * ds + dm
+            # where L-BFGS diverged the reconstruction is not finite: such pixels (0 here) take the
+            # nearest return below, as those the fit put at or below 0 do
+            rec = torch.where(torch.isfinite(rec), rec, torch.zeros_like(rec))
             out[b, 0] = torch.where(obs, d, rec).clamp_min(0)
         return positive_or_nearest(out, sparse_depth), None

@@ -33,11 +33,16 @@ def _table1(rows) -> list[str]:
 def _depth(depth_rows, max_depth) -> list[str]:
     cols = ("scenario", "method", "mae", "rmse", "nll", "cov1", "cov2", "ause", "ms")
     heads = ("scenario", "method", "MAE m", "RMSE m", "NLL", "cov ±1σ", "cov ±2σ", "AUSE", "ms/frame")
-    return [
+    out = [
         f"## Depth and uncertainty (pixels with ground truth < {max_depth} m)",
         "",
         markdown_table(depth_rows, cols, heads, {"ms": 0}),
     ]
+    failed = [r for r in depth_rows if r.get("failed_frames")]
+    if failed:  # their rows above are the means over the frames they densified
+        out += ["", "Densifiers that failed on some frames (their rows are over the others):", "",
+                markdown_table(failed, ("scenario", "method", "failed_frames", "error"))]  # fmt: skip
+    return out
 
 
 def _motion(motion) -> list[str]:

@@ -48,3 +48,25 @@ def test_frames_without_returns_stay_zero_and_clean_outputs_are_the_same_tensor(
     sparse = torch.tensor([[[[2.0, 0.0]]], [[[0.0, 0.0]]]])
     got = positive_or_nearest(out, sparse)
     assert got is out and got[1].eq(0).all()
+
+
+def test_a_diverged_cp_fit_takes_the_nearest_return_not_nan(monkeypatch):
+    """L-BFGS can diverge (126,425 of 131,072 pixels NaN on one frame of development rendering 5):
+    the reconstruction's non-finite pixels take the nearest return, the returns stay as they are."""
+    import fusionnet.densify.cp_completion as cp
+
+    grey, sparse = _near_far_edge()
+    real = cp.cp_wopt
+
+    def diverged(*args, **kwargs):
+        f = real(*args, **kwargs)
+        f[0][5:40] = float("nan")  # rows 5-39 of the reconstruction become NaN
+        return f
+
+    monkeypatch.setattr(cp, "cp_wopt", diverged)
+    out, _ = CPDensifier(iters=5)(grey, sparse)
+    assert bool(torch.isfinite(out).all()) and bool((out > 0).all())
+    obs = sparse > 0
+    assert torch.equal(out[obs], sparse[obs])
+    for r, c in ((6, 0), (20, 50), (39, 95)):  # inside the diverged rows, off the returns
+        assert float(out[0, 0, r, c]) in _brute_nearest(sparse, r, c).tolist()

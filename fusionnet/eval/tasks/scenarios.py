@@ -230,11 +230,12 @@ def depth_scores(ctx: FrameContext, max_depth: float) -> dict:
     """Depth and uncertainty metrics of every evaluated densifier against the frame's ground truth."""
     f = ctx.frame
     m = (f.gt_range > 0) & (f.gt_range < max_depth)
-    out = {}
+    out: dict[str, dict] = {}
     for name in ctx.densifiers:
         try:
             dn = ctx.densified(name)
-        except Exception:  # reported by the method that uses it
+        except Exception as err:  # a row says on how many frames it failed (a method using it says why)
+            out[name] = {"error": f"{type(err).__name__}: {err}"}
             continue
         e = depth_errors(dn.depth, f.gt_range, m)
         u = uncertainty_metrics(dn.depth, dn.variance, f.gt_range, m) if dn.variance is not None else {}
@@ -259,15 +260,22 @@ def table_rows(tables, groups: list[str], regions: list[str]) -> list[dict]:
 
 
 def depth_table(acc: dict) -> list[dict]:
-    """Per (scenario, densifier): frame means of the depth metrics and the median time (ms)."""
+    """Per (scenario, densifier): frame means of the depth metrics and the median time (ms) over the
+    frames it densified; ``failed_frames`` counts the others (with the first ``error``), and a
+    densifier that failed on every frame of a scenario has a row with its error alone."""
     rows = []
     for s, frames in acc.items():
-        for name in frames[0]:
-            vals = [fr[name] for fr in frames]
-            keys = [k for k in vals[0] if k not in ("n", "ms")]
+        for name in dict.fromkeys(n for fr in frames for n in fr):
+            vals = [fr[name] for fr in frames if name in fr]
+            ok = [v for v in vals if "error" not in v]
             row: dict[str, Any] = {"scenario": f"scenario{s}", "method": f"depth:{name}"}
-            row.update({k: float(np.nanmean([v[k] for v in vals])) for k in keys})
-            row["ms"] = float(np.median([v["ms"] for v in vals]))
+            if ok:
+                keys = [k for k in ok[0] if k not in ("n", "ms")]
+                row.update({k: float(np.nanmean([v[k] for v in ok])) for k in keys})
+                row["ms"] = float(np.median([v["ms"] for v in ok]))
+            failed = [v["error"] for v in vals if "error" in v]
+            if failed:
+                row.update(failed_frames=len(failed), error=failed[0])
             rows.append(row)
     return rows
 
