@@ -236,6 +236,8 @@ def test_an_error_after_ctrl_c_is_reported_as_the_interrupt(monkeypatch, capsys)
         (["out=/tmp/x.yaml", "objective=ml3"], "objective must be one of ml2, holdout"),
         (["out=/tmp/x.yaml", "+grid.nonsense=[1,2]"], "grid.nonsense is not a setting of densifier=gp_robust"),
         (["out=/tmp/x.yaml", "--grid"], None),
+        (["out=/tmp/x.yaml", "data=all"], "data=all has no hold-out to fit on"),
+        (["out=/tmp/x.yaml", "data=vlp16_sample", "data.loo_rings=[1,x]"], "data.loo_rings must be a list"),
     ],
 )
 def test_fit_settings_are_refused_in_one_line_before_any_frame_is_read(tmp_path, args, message):

@@ -54,9 +54,8 @@ def job(cfg, out_dir: str) -> dict:
     from hydra.utils import instantiate
     from omegaconf import OmegaConf
 
-    from fusionnet.cli.compose import compose_option
+    from fusionnet.cli.compose import compose_option, hydra_choice
     from fusionnet.config import build
-    from fusionnet.data.holdout import holdout_protocol
     from fusionnet.data.partials import write_text_atomic
     from fusionnet.data.sources import holdout_frames
     from fusionnet.eval.holdout.fit import FitSettings, fit_gp
@@ -75,16 +74,16 @@ def job(cfg, out_dir: str) -> dict:
             OmegaConf.update(c, key, val)
         return instantiate(c)
 
-    holdout = str(cfg.data.get("holdout", "auto"))
-    d = cfg.data
-    loo = None if d.get("loo_rings") is None else list(d.loo_rings)
-    protocol = holdout_protocol(str(d.get("protocol", "every")), holdout, d.keep_every, d.get("ring_offset", 0),
-                                loo, d.get("block", 32))  # fmt: skip
-    frames, holdout = holdout_frames(build(cfg.data.source, "data.source"), holdout, int(cfg.data.get("bands", 16)))
+    task = cfg.data.task
+    if "protocol" not in task:
+        raise ValueError(f"data={hydra_choice(cfg, 'data')} has no hold-out to fit on: use a real set "
+                         "(data=kitti_object|vlp16_sample|nuscenes|sequence)")  # fmt: skip
+    protocol = build(task.protocol, "data.task.protocol")  # the evaluation's (configs/task/holdout.yaml)
+    holdout, bands = str(task.holdout), int(task.bands)
+    frames, holdout = holdout_frames(build(cfg.data.source, "data.source"), holdout, bands)
     fitted = fit_gp(make, str(cfg.base), frames, protocol, settings, command_line(sys.argv[1:]))
     fitted.report = {"data": str(cfg.data.name), "holdout": holdout, **fitted.report}
     if holdout == "elevation_bands":
-        bands = int(cfg.data.get("bands", 16))
         fitted.header.append(f"(a LiDAR without rings: its {bands} equal-count elevation bands are the rings "
                              "above, as in the evaluation's data.holdout=elevation_bands)")  # fmt: skip
     if fitted.report.get("n_tied_best", 1) > 1:
