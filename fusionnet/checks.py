@@ -1,6 +1,7 @@
 """The checks every constructor runs on its settings, in one module that imports neither omegaconf
 nor torch: :func:`check_number` (a finite number in a range), :func:`check_flag` (true or false) and
-:func:`settings_of` (a frozen settings dataclass from a mapping, unknown keys named)."""
+:func:`settings_of` (a frozen settings dataclass from a mapping, unknown keys named) and
+:func:`updated` (one with some fields replaced)."""
 
 from __future__ import annotations
 
@@ -45,6 +46,21 @@ def settings_of(cls, settings, what: str, moved: dict[str, str] | None = None):
     if unknown:
         raise ValueError(f"unknown {what} setting(s) {unknown}; known: {known}")
     return cls(**d)
+
+
+def updated(settings, fields):
+    """A frozen settings object with some ``fields`` (a mapping; None or empty: none) replaced, built
+    again by its class's ``of`` (so an unknown or renamed key is named, and every field checked).
+
+    Example:
+        >>> from fusionnet.fsd.stream import StreamSettings
+        >>> updated(StreamSettings(dark=4), {"bright": 200}).dark
+        4
+    """
+    if not fields:
+        return settings
+    current = {f.name: getattr(settings, f.name) for f in dataclasses.fields(settings)}
+    return type(settings).of({**current, **fields})
 
 
 def check_number(

@@ -22,13 +22,13 @@ detector's own seeded generator, and the caller runs it on one CPU thread
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-from fusionnet.checks import check_number, settings_of
+from fusionnet.checks import check_number, settings_of, updated
 from fusionnet.fsd.selfsup import newton_logistic
 
 CONTEXT_CELLS = 16
@@ -167,8 +167,7 @@ class ConvDetector:
     """
 
     def __init__(self, settings: ConvSettings | Mapping | None = None, **fields):
-        c = ConvSettings.of(settings)
-        self.settings = c = ConvSettings.of({**asdict(c), **fields}) if fields else c
+        c = self.settings = updated(ConvSettings.of(settings), fields)
         stride, width = c.stride, c.width
         self.stride, self.steps, self.batch, self.crop, self.lr = c.stride, c.steps, c.batch, c.crop, c.lr
         self.buffer_frames, self.calib_pixels, self.warmup, self.seed = (

@@ -21,12 +21,12 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, field
 from typing import Any, Protocol
 
 import torch
 
-from fusionnet.checks import check_number, settings_of
+from fusionnet.checks import check_number, settings_of, updated
 from fusionnet.fsd.conv_detector import ConvDetector, ConvSettings
 from fusionnet.fsd.selfsup import KnnSettings, SelfSupervisedDetector
 from fusionnet.fsd.stream import FrameStatus, StreamSettings
@@ -121,13 +121,10 @@ class OnlineSettings:
         """These settings with ``overrides`` (keys of ``ogm.online``; a nested mapping updates only
         the fields it names, e.g. ``{"selfsup": {"refine": True}}``)."""
         o = dict(overrides or {})
-        unknown = sorted(set(o) - {f.name for f in fields(self)})
-        if unknown:
-            raise ValueError(f"unknown online setting(s) {unknown}; known: {[f.name for f in fields(self)]}")
-        for key, sub in NESTED.items():
-            if key in o and isinstance(o[key], Mapping):
-                o[key] = sub.of({**asdict(getattr(self, key)), **o[key]})
-        return replace(self, **o)
+        for key in NESTED:
+            if isinstance(o.get(key), Mapping):
+                o[key] = updated(getattr(self, key), o[key])
+        return updated(self, o)
 
     @property
     def spec(self) -> GridSpec:

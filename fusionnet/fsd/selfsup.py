@@ -19,13 +19,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import kornia
 import torch
 import torch.nn.functional as F
 
-from fusionnet.checks import check_flag, check_number, settings_of
+from fusionnet.checks import check_flag, check_number, settings_of, updated
 from fusionnet.features.windows import integral_image, window_means
 from fusionnet.threads import map_deterministic
 
@@ -268,9 +268,7 @@ class SelfSupervisedDetector:
     """
 
     def __init__(self, settings: KnnSettings | Mapping | None = None, **fields):
-        s = KnnSettings.of(settings)
-        self.settings = KnnSettings.of({**asdict(s), **fields}) if fields else s
-        s = self.settings
+        s = self.settings = updated(KnnSettings.of(settings), fields)
         self.refine, self.refine_budget = s.refine, s.refine_budget
         self.per_frame, self.buffer_frames, self.bank, self.k, self.stride = (
             s.per_frame,

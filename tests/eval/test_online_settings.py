@@ -42,3 +42,19 @@ def test_missing_online_keys_take_the_same_defaults_as_the_yaml():
     assert (bare.label_free, bare.label_occupied, bare.label_confirm) == (full.label_free, full.label_occupied,
                                                                           full.label_confirm)  # fmt: skip
     assert SelfSupervisedImage(image_model="conv").image_model == "conv"
+
+
+def test_merged_overrides_update_only_the_fields_they_name():
+    """``Pipeline(online={"selfsup": {"refine": True}})`` keeps the other selfsup fields (the
+    ``fast`` preset over an edited bank must not fall back to the default bank); unknown and renamed
+    keys are named, nested or not."""
+    base = OnlineSettings.of({"selfsup": {"bank": 512, "k": 5}, "memory": {"window": 2.0}})
+    m = base.merged({"selfsup": {"refine": True}, "label_confirm": 0.8})
+    assert (m.selfsup.bank, m.selfsup.k, m.selfsup.refine, m.memory.window, m.label_confirm) == (512, 5, True, 2.0, 0.8)
+    assert base.selfsup.refine is False  # frozen: a new object
+    for bad, msg in (({"windw": 1}, r"unknown online setting\(s\) \['windw'\]"),
+                     ({"memory": {"tau": 1.0}}, "memory.tau is memory.decay now"),
+                     ({"selfsup": {"kk": 1}}, r"unknown selfsup setting\(s\) \['kk'\]"),
+                     ({"selfsup": {"k": 600}}, r"selfsup.k \(600\) must not exceed selfsup.bank \(512\)")):  # fmt: skip
+        with pytest.raises(ValueError, match=msg):
+            base.merged(bad)
