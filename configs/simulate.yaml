@@ -12,7 +12,7 @@ width: 1024
 height: 512
 dropout: 0.01        # probability of losing a LiDAR return
 lost_beam: null      # ring index of a dead laser (the paper's Fig. 9), or null
-progress: true
+progress: true       # false: no progress bar even on a terminal (as FUSIONNET_PROGRESS=off)
 overwrite: false     # replace an existing non-empty output folder (it is replaced whole, atomically)
 
 hydra:

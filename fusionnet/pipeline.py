@@ -25,20 +25,21 @@ from __future__ import annotations
 import functools
 import math
 import time as clock
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
 
+from fusionnet.checks import check_flag, check_number, settings_of, updated
 from fusionnet.config import online_defaults
 from fusionnet.data.frame import Frame
 from fusionnet.data.sequence import Sequence
-from fusionnet.data.sweeps import Sweep, sequence_sweeps
+from fusionnet.data.sweeps import Sweep
 from fusionnet.densify import GaussianLikelihood, GPDensifier, SpatialGreyKernel
 from fusionnet.densify.contract import checked_output, noise_variance
-from fusionnet.fsd.fusion_model import SHIPPED, FusionModel
+from fusionnet.fsd.fusion_model import FusionModel, shipped_fusion
 from fusionnet.fsd.online import OnlineFreeSpace, OnlineSettings
 from fusionnet.fsd.step import OnlineStep
 from fusionnet.fsd.stream import FrameStatus, finite_returns, without_origin
@@ -46,8 +47,6 @@ from fusionnet.geometry.camera import CameraModel
 from fusionnet.geometry.extrinsics import Extrinsics
 from fusionnet.geometry.lidar import VLP16, LidarModel
 from fusionnet.ogm.memory import MemoryGrid
-
-FUSIONS = ("calibrated", "safe")
 
 
 def default_densifier(max_points: int | None = None) -> GPDensifier:
@@ -72,17 +71,8 @@ def preset(name: str, fusion: str = "calibrated") -> dict:
         raise ValueError(f"unknown preset {name!r}; known: {list(PRESETS)}")
     if name == "full":
         return {"fusion": shipped_fusion(fusion)}
-    return {"densifier": default_densifier(max_points=128), "online_settings": {"selfsup": {"refine": True}},
+    return {"densifier": default_densifier(max_points=128), "online": {"selfsup": {"refine": True}},
             "fusion": shipped_fusion(fusion, prefix="fast_")}  # fmt: skip
-
-
-def shipped_fusion(name: str = "calibrated", prefix: str = "") -> FusionModel:
-    """The shipped fusion weights: ``calibrated`` (P(free) as fitted) or ``safe`` (hazard pixels
-    weighted up until at most 5 % of them were called free on the training rendering); ``prefix``
-    ``fast_``: those fitted for the ``fast`` preset (:func:`preset`)."""
-    if name not in FUSIONS:
-        raise ValueError(f"unknown fusion {name!r}; shipped: {list(FUSIONS)}")
-    return FusionModel.load(SHIPPED / f"fusion_{prefix}{name}.json")
 
 
 @dataclass
@@ -120,6 +110,45 @@ class PipelineOutput:
     status: FrameStatus
 
 
+@dataclass(frozen=True)
+class PipelineSettings:
+    """How a :class:`Pipeline` decides and computes, checked when built (also given to the Pipeline
+    as single keywords: ``Pipeline(camera, extrinsics, h_l, depth_rows="all")``).
+
+    Attributes:
+        tau: the depth rule's floor tolerance (m; the evaluation's ``fusion`` rule).
+        threshold: the decision probability: ``free = p_free > threshold``, in (0, 1).
+        depth_rows: ``floor`` densifies only the rows from the first patch row whose rays meet the
+            floor (:meth:`Pipeline.depth_start`; depth is NaN and variance inf above: the fusion
+            reads depth on floor pixels only, and the horizon's upper half costs as much as the
+            rest); ``all`` densifies the whole image.
+        overlap: run the memory and the image detector on a thread of their own while the densifier
+            runs (each computation is deterministic on its own, so the result is the same as in
+            sequence). Off by default: on two cores the GP and the k-NN vote each keep both busy,
+            so it saved nothing (docs/benchmarks.md); it pays when the densifier runs on a GPU.
+    """
+
+    tau: float = 0.05
+    threshold: float = 0.5
+    depth_rows: str = "floor"
+    overlap: bool = False
+
+    def __post_init__(self):
+        object.__setattr__(self, "tau", float(check_number("tau", self.tau, 0.0, above=True)))
+        t = float(check_number("threshold", self.threshold, 0.0, above=True))
+        if t >= 1.0:
+            raise ValueError(f"threshold must lie in (0, 1), got {self.threshold!r}")
+        object.__setattr__(self, "threshold", t)
+        if self.depth_rows not in ("floor", "all"):
+            raise ValueError(f"depth_rows must be 'floor' or 'all', got {self.depth_rows!r}")
+        check_flag("overlap", self.overlap)
+
+    @classmethod
+    def of(cls, settings: PipelineSettings | Mapping | None) -> PipelineSettings:
+        """From a mapping of some fields (the others their defaults), an instance or None."""
+        return settings_of(cls, settings, "pipeline")
+
+
 class Pipeline:
     """Free space per frame for one camera + LiDAR rig (module doc).
 
@@ -130,20 +159,14 @@ class Pipeline:
         lidar: the LiDAR model (its lowest beam sets the blind spot); default VLP-16 at ``h_l``.
         densifier: ``forward(grey, sparse) -> (depth, variance | None)``; default the GP.
         fusion: a :class:`FusionModel` or a shipped name (``calibrated``, ``safe``).
-        online: an :class:`OnlineFreeSpace` (default: the evaluation's settings on a 0.1 m, 20 m grid).
-        online_settings: an :class:`~fusionnet.fsd.online.OnlineSettings`, or overrides of the
-            evaluation's (keys of ``ogm.online``, e.g. ``{"selfsup": {"stride": 4}}``; kept by
-            :meth:`reset`).
-        tau: the depth rule's floor tolerance (m). threshold: the decision probability.
+        online: the memory + image detector state: an :class:`OnlineFreeSpace` of your own, an
+            :class:`~fusionnet.fsd.online.OnlineSettings`, or overrides of the evaluation's settings
+            (keys of ``ogm.online``, e.g. ``{"selfsup": {"stride": 4}}``; kept by :meth:`reset`);
+            default the evaluation's settings on a 0.1 m, 20 m grid.
+        settings: a :class:`PipelineSettings` (or a mapping of its fields; None: the defaults).
         device: where the tensors live (``cpu`` or ``cuda``).
-        depth_rows: ``floor`` (default) densifies only the rows from the first patch row whose rays
-            meet the floor (:meth:`depth_start`; depth is NaN and variance inf above: the fusion reads
-            depth on floor pixels only, and the horizon's upper half costs as much as the rest);
-            ``all`` densifies the whole image.
-        overlap: run the memory and the image detector on a thread of their own while the densifier
-            runs (each computation is deterministic on its own, so the result is the same as in
-            sequence). Off by default: on two cores the GP and the k-NN vote each keep both busy,
-            so it saved nothing (docs/benchmarks.md); it pays when the densifier runs on a GPU.
+        fields: single fields of :class:`PipelineSettings` over ``settings`` (``tau``,
+            ``threshold``, ``depth_rows``, ``overlap``).
     """
 
     def __init__(
@@ -155,24 +178,19 @@ class Pipeline:
         lidar: LidarModel | None = None,
         densifier=None,
         fusion: FusionModel | str = "calibrated",
-        online: OnlineFreeSpace | None = None,
-        online_settings: Mapping | OnlineSettings | None = None,
-        tau: float = 0.05,
-        threshold: float = 0.5,
+        online: OnlineFreeSpace | OnlineSettings | Mapping | None = None,
+        settings: PipelineSettings | Mapping | None = None,
         device: str | torch.device = "cpu",
-        depth_rows: str = "floor",
-        overlap: bool = False,
+        **fields,
     ):
-        self.overlap = bool(overlap)
-        if depth_rows not in ("floor", "all"):
-            raise ValueError(f"depth_rows must be 'floor' or 'all', got {depth_rows!r}")
-        self.depth_rows = depth_rows
+        if "online_settings" in fields:
+            raise TypeError("Pipeline(online_settings=...) is Pipeline(online=...) now (settings or overrides)")
+        s = self.settings = updated(PipelineSettings.of(settings), fields)
+        self.tau, self.threshold, self.depth_rows, self.overlap = s.tau, s.threshold, s.depth_rows, s.overlap
         if not isinstance(camera, CameraModel) or not isinstance(extrinsics, Extrinsics):
             raise TypeError("camera must be a CameraModel and extrinsics an Extrinsics")
         if not (math.isfinite(h_l) and h_l > 0):
             raise ValueError(f"h_l must be a positive height in metres, got {h_l!r}")
-        if not 0.0 < threshold < 1.0:
-            raise ValueError(f"threshold must lie in (0, 1), got {threshold!r}")
         self.camera, self.extrinsics, self.h_l = camera, extrinsics, float(h_l)
         self.h_c = float(h_l + float(extrinsics.camera_centre[2])) if h_c is None else float(h_c)
         if not (math.isfinite(self.h_c) and self.h_c > 0):
@@ -181,14 +199,14 @@ class Pipeline:
         self.device = torch.device(device)
         self.densifier = (densifier if densifier is not None else default_densifier()).to(self.device)
         self.fusion = shipped_fusion(fusion) if isinstance(fusion, str) else fusion
-        self._online = online
-        self.online_settings = (
-            online_settings
-            if isinstance(online_settings, OnlineSettings)
-            else OnlineSettings.of(online_defaults()).merged(online_settings)
-        )
-        self.tau, self.threshold = float(tau), float(threshold)
-        self.step = self._new_step(online)
+        self._online = online if isinstance(online, OnlineFreeSpace) else None
+        if isinstance(online, OnlineFreeSpace):
+            self.online_settings = online.settings
+        elif isinstance(online, OnlineSettings):
+            self.online_settings = online
+        else:
+            self.online_settings = OnlineSettings.of(online_defaults()).merged(online)
+        self.step = self._new_step(self._online)
 
     @classmethod
     def for_sequence(cls, seq: Sequence, h_l: float | None = None, h_c: float | None = None, **kwargs) -> Pipeline:
@@ -378,18 +396,3 @@ def _points(points) -> torch.Tensor:
 def _worker() -> ThreadPoolExecutor:
     """The thread the pipelines' online steps run on beside the densifier (one for the process)."""
     return ThreadPoolExecutor(1, thread_name_prefix="fusionnet-online")
-
-
-def sequence_stream(seq: Sequence, frames: int | None = None) -> Iterator[tuple[int, Frame, list[Sweep]]]:
-    """``(index, frame, sweeps)`` for the first ``frames`` frames of a sequence folder (all when
-    None) in order, each with the LiDAR-only sweeps (``sweeps/``) since the previous frame: what
-    :meth:`Pipeline.run` takes."""
-    sweeps = [s for s in sequence_sweeps(seq) if s.frame is None]  # in time order
-    n = len(seq) if frames is None else min(len(seq), int(frames))
-    k = 0
-    for i in range(n):
-        f = seq.load(i)
-        start = k
-        while k < len(sweeps) and sweeps[k].time <= f.lidar_time + 1e-9:
-            k += 1
-        yield i, f, sweeps[start:k]

@@ -57,7 +57,7 @@ def make_pipeline(variant: str, camera, extrinsics, h_l, h_c, device):
     from fusionnet.pipeline import preset
 
     kw = {"default": {}, "fast": preset("fast"),
-          "previous": {"depth_rows": "all"}, "conv": {"online_settings": {"image_model": "conv"}}}  # fmt: skip
+          "previous": {"depth_rows": "all"}, "conv": {"online": {"image_model": "conv"}}}  # fmt: skip
     return Pipeline(camera, extrinsics, h_l=h_l, h_c=h_c, device=device, **kw[variant])
 
 

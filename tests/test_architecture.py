@@ -128,11 +128,7 @@ def test_one_online_step():
 
 
 MAX_PARAMETERS = 10
-OVER_THE_LIMIT = {  # the debt, each with its count: it may shrink, never grow (issue: settings objects)
-    ("pipeline.py", "Pipeline.__init__"): 14,
-    ("densify/gp_densifier.py", "GPDensifier.__init__"): 11,
-    ("data/sim/simulate.py", "simulate_sequence"): 12,
-}
+OVER_THE_LIMIT: dict[tuple[str, str], int] = {}  # the debt (none left): it may shrink, never grow
 
 
 def _parameter_counts():

@@ -17,7 +17,7 @@ from fusionnet.data.sim.simulate import simulate_sequence
 
 @pytest.fixture(scope="module")
 def seq(tmp_path_factory):
-    return simulate_sequence(4, tmp_path_factory.mktemp("s") / "s4", frames=2, width=128, height=64, progress=False)
+    return simulate_sequence(4, tmp_path_factory.mktemp("s") / "s4", frames=2, width=128, height=64)
 
 
 def _cfg(seq, out, *extra):

@@ -19,5 +19,4 @@ context: 8
 chunk_size: 128
 clamp_to_window: true   # each patch's mean stays within its window's data range (no negative / far overshoot)
 max_points: null        # optional cap on training points per window (nearest the patch centre)
-log_depth: false        # true: model log-depth (positive by construction; the output is the log-normal median or mean)
-log_estimate: median
+log_depth: false        # true (= median) or mean: model log-depth (positive by construction; the output is the log-normal median or mean)

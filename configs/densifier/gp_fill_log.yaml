@@ -7,7 +7,6 @@ defaults:
   - override mean: fill_guided
   - _self_
 log_depth: true
-log_estimate: median
 likelihood:
   noise_std: 0.02
   noise_floor: 0.005

@@ -48,7 +48,8 @@ def run(a) -> dict:
     import fusionnet
     from fusionnet.data.partials import write_npz_atomic, write_text_atomic
     from fusionnet.data.sequence import Sequence, remove_stale
-    from fusionnet.pipeline import Pipeline, preset, sequence_stream
+    from fusionnet.data.sweeps import sequence_stream
+    from fusionnet.pipeline import Pipeline, preset
     from fusionnet.progress import track
 
     torch.set_num_threads(threads)

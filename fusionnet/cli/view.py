@@ -38,7 +38,8 @@ def view(a) -> int:
     except ImportError:
         raise ValueError("the viewer needs rerun-sdk: pip install 'fusionnet[viewer]'") from None
     from fusionnet.data.sequence import Sequence
-    from fusionnet.pipeline import Pipeline, preset, sequence_stream
+    from fusionnet.data.sweeps import sequence_stream
+    from fusionnet.pipeline import Pipeline, preset
     from fusionnet.progress import track
     from fusionnet.viz.rerun_view import log_frame, log_setup
 

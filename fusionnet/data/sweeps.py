@@ -16,12 +16,14 @@ from __future__ import annotations
 import json
 import os
 import shutil
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from fusionnet.data.frame import Frame
 from fusionnet.data.readers.cloud import json_matrix, read_json
 from fusionnet.data.sequence import Sequence, _lidar_from_npz, remove_stale
 from fusionnet.data.sim.scenarios import get_scenario
@@ -85,6 +87,21 @@ def sequence_sweeps(seq: Sequence, with_frames: bool = True) -> list[Sweep]:
             pts, _ = _lidar_from_npz(seq.root / f["lidar"])
             out.append(Sweep(float(f.get("lidar_time", 0.0)), np.asarray(f["pose"], dtype=np.float64), pts, i))
     return sorted(out, key=lambda s: (s.time, s.frame is not None))
+
+
+def sequence_stream(seq: Sequence, frames: int | None = None) -> Iterator[tuple[int, Frame, list[Sweep]]]:
+    """``(index, frame, sweeps)`` for the first ``frames`` frames of a sequence folder (all when
+    None) in order, each with the LiDAR-only sweeps (``sweeps/``) since the previous frame: what
+    :meth:`Pipeline.run` takes."""
+    sweeps = [s for s in sequence_sweeps(seq) if s.frame is None]  # in time order
+    n = len(seq) if frames is None else min(len(seq), int(frames))
+    k = 0
+    for i in range(n):
+        f = seq.load(i)
+        start = k
+        while k < len(sweeps) and sweeps[k].time <= f.lidar_time + 1e-9:
+            k += 1
+        yield i, f, sweeps[start:k]
 
 
 def render_history(root: str | Path, dropout: float = 0.0, overwrite: bool = False) -> Path | None:

@@ -44,10 +44,10 @@ class GPDensifier(nn.Module):
         context: pixels of context on each side (default n // 2).
         chunk_size: patches solved together (bounds memory; bucketed by their number of points).
         max_points: optional cap on training points per window (nearest the patch centre).
-        log_depth: model log-depth: depths are positive by construction; the output is the
-            log-normal measurement's median ``exp(m)`` (``log_estimate="median"``, never inflated far
-            from data) or mean ``exp(m + s/2)``, and its variance ``(e^s - 1) e^(2m + s)`` (which then
-            includes the noise: :attr:`predictive_noise_var` is 0).
+        log_depth: ``False`` (default): model depth; ``True`` or ``"median"``: model log-depth (depths
+            positive by construction) and output the log-normal measurement's median ``exp(m)``
+            (never inflated far from data); ``"mean"``: its mean ``exp(m + s/2)``. The variance is
+            then ``(e^s - 1) e^(2m + s)`` (which includes the noise: :attr:`predictive_noise_var` is 0).
         clamp_to_window: keep each patch's mean within its window's data range (the clamped amount
             added to the variance); with a dense mean, within the frame's data range.
 
@@ -70,11 +70,15 @@ class GPDensifier(nn.Module):
         context: int | None = None,
         chunk_size: int = 128,
         max_points: int | None = None,
-        log_depth: bool = False,
-        log_estimate: str = "median",
+        log_depth: bool | str = False,
         clamp_to_window: bool = True,
+        **moved,
     ):
         super().__init__()
+        if moved:
+            new = {"log_estimate": "log_depth ('median' or 'mean')"}
+            raise TypeError("; ".join(f"GPDensifier's {k} is {new[k]} now" if k in new else
+                                      f"GPDensifier got an unknown setting {k!r}" for k in sorted(moved)))  # fmt: skip
         check_gp_settings(patch_size=patch_size, context=context, chunk_size=chunk_size, max_points=max_points)
         kernel = SpatialGreyKernel() if kernel is None else kernel
         mean = ConstantMean() if mean is None else mean
@@ -90,8 +94,8 @@ class GPDensifier(nn.Module):
                                 ("calibration", calibration, VarianceCalibration)):  # fmt: skip
             if not isinstance(part, cls):
                 raise TypeError(f"{name} must be a {cls.__name__} (or a subclass), got {type(part).__name__}")
-        if log_estimate not in ("median", "mean"):
-            raise ValueError(f"log_estimate must be 'median' or 'mean', got {log_estimate!r}")
+        if not (isinstance(log_depth, bool) or log_depth in ("median", "mean")):
+            raise ValueError(f"log_depth must be false, true (= 'median') or 'mean', got {log_depth!r}")
         self.kernel: Kernel = kernel
         self.mean: PriorMean = mean
         self.likelihood: GaussianLikelihood = likelihood
@@ -100,8 +104,8 @@ class GPDensifier(nn.Module):
         self.context = self.patch_size // 2 if context is None else int(context)
         self.chunk_size = int(chunk_size)
         self.max_points = max_points
-        self.log_depth = bool(log_depth)
-        self.log_estimate = log_estimate
+        self.log_depth = log_depth is not False  # True, "median" or "mean" (checked above)
+        self.log_estimate = "mean" if log_depth == "mean" else "median"
         self.clamp_to_window = bool(clamp_to_window)
 
     @property

@@ -135,3 +135,16 @@ class FusionModel:
             f"{z}: " + ", ".join(f"{n} {v:+.2f}" for n, v in zip(TERMS, row, strict=True))
             for z, row in zip(ZONES, self.weights.tolist(), strict=True)
         ) + (f" (fit: {self.info})" if self.info else "")
+
+
+FUSIONS = ("calibrated", "safe")
+"""The shipped fusion weights' names."""
+
+
+def shipped_fusion(name: str = "calibrated", prefix: str = "") -> FusionModel:
+    """The shipped fusion weights: ``calibrated`` (P(free) as fitted) or ``safe`` (hazard pixels
+    weighted up until at most 5 % of them were called free on the training rendering); ``prefix``
+    ``fast_``: those fitted for the ``fast`` preset (:func:`fusionnet.pipeline.preset`)."""
+    if name not in FUSIONS:
+        raise ValueError(f"unknown fusion {name!r}; shipped: {list(FUSIONS)}")
+    return FusionModel.load(SHIPPED / f"fusion_{prefix}{name}.json")

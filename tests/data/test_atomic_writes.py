@@ -26,11 +26,11 @@ def _frame():
 
 def test_refuse_then_replace_whole(tmp_path):
     out = tmp_path / "s"
-    simulate_sequence(4, out, frames=1, width=64, height=32, progress=False)
+    simulate_sequence(4, out, frames=1, width=64, height=32)
     (out / "stale.txt").write_text("old")
     with pytest.raises(FileExistsError, match="overwrite"):
-        simulate_sequence(4, out, frames=1, width=64, height=32, progress=False)
-    simulate_sequence(4, out, frames=2, width=64, height=32, progress=False, overwrite=True)
+        simulate_sequence(4, out, frames=1, width=64, height=32)
+    simulate_sequence(4, out, frames=2, width=64, height=32, overwrite=True)
     assert not (out / "stale.txt").exists() and len(Sequence(out)) >= 2
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
 
@@ -53,7 +53,7 @@ def test_import_skips_any_bad_frame_and_is_atomic(tmp_path):
 def test_sigkill_during_simulate_leaves_old_output_or_nothing(tmp_path, previous):
     out = tmp_path / "sim"
     if previous:
-        simulate_sequence(4, out, frames=1, width=64, height=32, progress=False)
+        simulate_sequence(4, out, frames=1, width=64, height=32)
         old = (out / "manifest.json").read_text()
     exe = os.path.join(os.path.dirname(sys.executable), "fusionnet-simulate")
     cmd = [exe, "scenario=2", f"out={out}", "frames=40", "width=512", "height=256", "overwrite=true",

@@ -132,7 +132,7 @@ def test_non_utf8_calibration_names_the_file(tmp_path):
 def test_ground_truth_of_strings_is_refused(tmp_path):
     from fusionnet.data.sim.simulate import simulate_sequence
 
-    seq = simulate_sequence(1, tmp_path / "s", frames=1, width=32, height=16, progress=False)
+    seq = simulate_sequence(1, tmp_path / "s", frames=1, width=32, height=16)
     gt = seq / "gt" / "000000.npz"
     np.savez(gt, range=np.full((16, 32), "x"), free=np.zeros((16, 32), bool))
     with pytest.raises(ValueError, match=r"ground truth 'range' is \(16, 32\) <U1"):
@@ -196,7 +196,7 @@ def test_densify_records_what_wrote_each_file(tmp_path):
     from fusionnet.config import CONFIG_DIR
     from fusionnet.data.sim.simulate import simulate_sequence
 
-    seq = simulate_sequence(4, tmp_path / "s", frames=2, width=64, height=32, progress=False)
+    seq = simulate_sequence(4, tmp_path / "s", frames=2, width=64, height=32)
 
     def run(densifier):
         with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
@@ -280,7 +280,7 @@ def test_singular_or_non_rigid_kitti_calibration_names_the_file(tmp_path, key, v
 def test_per_frame_camera_errors_name_the_manifest(tmp_path):
     from fusionnet.data.sim.simulate import simulate_sequence
 
-    seq = simulate_sequence(1, tmp_path / "s", frames=1, width=32, height=16, progress=False)
+    seq = simulate_sequence(1, tmp_path / "s", frames=1, width=32, height=16)
     m = json.loads((seq / "manifest.json").read_text())
     m["frames"][0]["camera"] = {"model": "pinhole"}
     (seq / "manifest.json").write_text(json.dumps(m))

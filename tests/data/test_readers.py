@@ -149,7 +149,7 @@ def test_hostile_sequences_and_geometry_are_clear_errors(tmp_path):
     pts[7, 0] = float("nan")
     with pytest.raises(ValueError, match="NaN"):
         estimate_rings(pts, 16)
-    out = simulate_sequence(4, tmp_path / "s", frames=1, width=64, height=32, progress=False)
+    out = simulate_sequence(4, tmp_path / "s", frames=1, width=64, height=32)
     gt = sorted((out / "gt").glob("*.npz"))[0]
     with np.load(gt) as z:
         arrays = {k: z[k] for k in z.files}

@@ -117,7 +117,7 @@ def test_lost_beam_and_dropout():
 
 
 def test_sequence_round_trip_and_dataset(tmp_path):
-    out = simulate_sequence(6, tmp_path / "s6", frames=2, width=128, height=64, progress=False)
+    out = simulate_sequence(6, tmp_path / "s6", frames=2, width=128, height=64)
     seq = Sequence(out)
     write_preview(out / "preview.png", seq.load(1))
     assert seq.load(1).h_l == pytest.approx(0.61) and seq.load(1).h_c == pytest.approx(0.55)  # the rig
@@ -149,13 +149,13 @@ def test_bad_scenes_and_files(tmp_path):
         Material(0.5, "marble")
     with pytest.raises(ValueError, match="unknown scenario"):
         get_scenario(7)
-    out = simulate_sequence(4, tmp_path / "s", frames=1, width=64, height=32, progress=False)
+    out = simulate_sequence(4, tmp_path / "s", frames=1, width=64, height=32)
     m = json.loads((out / "manifest.json").read_text())
     del m["extrinsics"]
     (out / "manifest.json").write_text(json.dumps(m))
     with pytest.raises(ValueError, match="extrinsics"):
         Sequence(out)
-    out2 = simulate_sequence(4, tmp_path / "s2", frames=1, width=64, height=32, progress=False)
+    out2 = simulate_sequence(4, tmp_path / "s2", frames=1, width=64, height=32)
     (out2 / "lidar" / "000000.npz").write_bytes(b"garbage")
     with pytest.raises(ValueError, match="corrupt"):
         Sequence(out2).load(0)

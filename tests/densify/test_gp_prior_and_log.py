@@ -52,7 +52,7 @@ def test_residual_gp_with_a_constant_fill_equals_the_plain_gp():
 
 def test_log_depth_mean_and_variance_against_monte_carlo():
     grey, sparse, _ = _scene(1)
-    log_gp = _gp(mean=ZeroMean(), log_depth=True, log_estimate="mean")
+    log_gp = _gp(mean=ZeroMean(), log_depth="mean")
     depth, var = log_gp(grey, sparse)
     # the same GP on log-depth values, in linear mode, gives the latent mean and variance
     lin = _gp(mean=ZeroMean())
@@ -97,3 +97,17 @@ def test_bad_options():
         GPDensifier(likelihood=0.05)
     with pytest.raises(TypeError, match="calibration must be a VarianceCalibration"):
         GPDensifier(calibration={"scale": 2.0})
+
+
+def test_log_depth_names_its_estimate_and_the_old_key_is_refused():
+    """``log_depth`` is false, true (= "median") or "mean"; ``log_estimate`` (merged into it) is
+    refused in one line that names the new key."""
+    g = _gp(mean=ZeroMean(), log_depth="median")
+    assert (g.log_depth, g.log_estimate) == (True, "median")
+    assert (_gp(log_depth=True).log_estimate, _gp(log_depth="mean").log_estimate) == ("median", "mean")
+    assert _gp(log_depth=False).log_depth is False
+    for bad in (0, 1, "log", None):
+        with pytest.raises(ValueError, match="log_depth must be false, true"):
+            _gp(log_depth=bad)
+    with pytest.raises(TypeError, match=r"log_estimate is log_depth \('median' or 'mean'\) now"):
+        GPDensifier(log_depth=True, log_estimate="mean")

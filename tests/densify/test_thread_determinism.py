@@ -59,7 +59,7 @@ def test_gp_on_a_dense_low_noise_scenario_frame(tmp_path, name):
     from fusionnet.data.sequence import Sequence
     from fusionnet.data.sim.simulate import simulate_sequence
 
-    simulate_sequence(5, tmp_path / "s", frames=1, width=256, height=128, progress=False)
+    simulate_sequence(5, tmp_path / "s", frames=1, width=256, height=128)
     f = Sequence(tmp_path / "s").load(0)
     module = instantiate(compose_option("densifier", name))
     (d1, v1), (d2, v2) = (_with_threads(n, lambda: module(f.grey[None, None], f.sparse[None, None])) for n in (1, 2))

@@ -11,18 +11,18 @@ from fusionnet import Pipeline
 from fusionnet.config import CONFIG_DIR, PROJECT_ROOT
 from fusionnet.data.sequence import Sequence
 from fusionnet.data.sim.simulate import simulate_sequence
-from fusionnet.data.sweeps import render_history, sequence_sweeps
+from fusionnet.data.sweeps import render_history, sequence_stream, sequence_sweeps
 from fusionnet.densify.contract import noise_variance
 from fusionnet.eval.context import FrameContext, SequenceState
 from fusionnet.eval.online_methods import ProbabilisticFusion
 from fusionnet.geometry import EquirectangularCamera, Extrinsics
-from fusionnet.pipeline import default_densifier, sequence_stream, shipped_fusion
+from fusionnet.pipeline import default_densifier, shipped_fusion
 from fusionnet.train.detectors import Detectors
 
 
 @pytest.fixture(scope="module")
 def seq(tmp_path_factory):
-    root = simulate_sequence(6, tmp_path_factory.mktemp("s") / "s6", frames=4, width=128, height=64, progress=False)
+    root = simulate_sequence(6, tmp_path_factory.mktemp("s") / "s6", frames=4, width=128, height=64)
     render_history(root)
     return Sequence(root)
 
@@ -139,3 +139,27 @@ def test_plain_call_and_bad_input(seq):
         Pipeline(f.camera, f.extrinsics, h_l=float("nan"))
     pipe.reset()
     assert pipe(f.rgb, f.points, time=-1.0).p_free.shape == f.grey.shape  # a new drive starts anywhere
+
+
+def test_settings_as_one_object_or_single_keywords():
+    """``Pipeline(settings=PipelineSettings(...))`` and the single keywords give the same settings;
+    each is checked when built, an unknown or renamed keyword is named."""
+    from fusionnet.pipeline import PipelineSettings
+
+    cam, ext = EquirectangularCamera(64, 32), Extrinsics(torch.eye(4))
+    a = Pipeline(cam, ext, h_l=0.6, settings=PipelineSettings(depth_rows="all", threshold=0.7))
+    b = Pipeline(cam, ext, h_l=0.6, depth_rows="all", threshold=0.7)
+    c = Pipeline(cam, ext, h_l=0.6, settings={"depth_rows": "all"}, threshold=0.7)
+    assert a.settings == b.settings == c.settings == PipelineSettings(0.05, 0.7, "all", False)
+    assert (b.depth_rows, b.threshold, b.tau, b.overlap) == ("all", 0.7, 0.05, False)
+    for bad, msg in (({"threshold": 1.0}, r"threshold must lie in \(0, 1\)"),
+                     ({"threshold": 0}, "threshold must be a number > 0"),
+                     ({"tau": -0.1}, "tau must be a number > 0"),
+                     ({"depth_rows": "some"}, "depth_rows must be 'floor' or 'all'"),
+                     ({"overlap": 1}, "overlap must be true or false"),
+                     ({"treshold": 0.5}, r"unknown pipeline setting\(s\) \['treshold'\]")):  # fmt: skip
+        with pytest.raises(ValueError, match=msg):
+            Pipeline(cam, ext, h_l=0.6, **bad)
+    with pytest.raises(TypeError, match=r"is Pipeline\(online=\.\.\.\) now"):
+        Pipeline(cam, ext, h_l=0.6, online_settings={"selfsup": {"k": 5}})
+    assert Pipeline(cam, ext, h_l=0.6, online={"selfsup": {"k": 5}}).online.detector.k == 5

@@ -21,7 +21,7 @@ def test_readme_pipeline_example(tmp_path, capsys):
         pytest.skip("shared KITTI frames not available")
     code = readme_block("## Run the pipeline on a robot")
     assert len(code.strip().splitlines()) <= 15
-    seq = simulate_sequence(6, tmp_path / "s6", frames=2, width=96, height=48, progress=False)
+    seq = simulate_sequence(6, tmp_path / "s6", frames=2, width=96, height=48)
     render_history(seq)
     code = code.replace("data/kitti_object_3frames", str(shared_data_dir() / "kitti_object_3frames"))
     code = code.replace("outputs/sequences/512x256_f12_v2/seed0/scenario6", str(seq))

@@ -20,7 +20,7 @@ BIN = os.path.dirname(sys.executable)
 
 @pytest.fixture(scope="module")
 def seq(tmp_path_factory):
-    root = simulate_sequence(6, tmp_path_factory.mktemp("s") / "s6", frames=3, width=96, height=48, progress=False)
+    root = simulate_sequence(6, tmp_path_factory.mktemp("s") / "s6", frames=3, width=96, height=48)
     render_history(root)
     return root
 

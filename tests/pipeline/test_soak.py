@@ -8,17 +8,15 @@ import pytest
 from fusionnet import Pipeline
 from fusionnet.data.sequence import Sequence
 from fusionnet.data.sim.simulate import simulate_sequence
-from fusionnet.data.sweeps import render_history
+from fusionnet.data.sweeps import render_history, sequence_stream
 from fusionnet.eval.soak import FAULTS, faulty_stream, soak
-from fusionnet.pipeline import sequence_stream
 
 
 @pytest.fixture(scope="module")
 def scenes(tmp_path_factory):
     out = []
     for s in (3, 6):
-        root = simulate_sequence(s, tmp_path_factory.mktemp("s") / f"s{s}", frames=5, width=128, height=64,
-                                 progress=False)  # fmt: skip
+        root = simulate_sequence(s, tmp_path_factory.mktemp("s") / f"s{s}", frames=5, width=128, height=64)
         render_history(root)
         thin = [(replace(f, points=f.points[::4]), [replace(w, points=w.points[::4]) for w in h[-3:]])
                 for _, f, h in sequence_stream(Sequence(root))]  # fmt: skip

@@ -12,14 +12,13 @@ from fusionnet import Pipeline
 from fusionnet.config import CONFIG_DIR
 from fusionnet.data.sequence import Sequence
 from fusionnet.data.sim.simulate import simulate_sequence
-from fusionnet.data.sweeps import render_history
+from fusionnet.data.sweeps import render_history, sequence_stream
 from fusionnet.fsd.stream import StreamGuard, StreamSettings, image_fault
-from fusionnet.pipeline import sequence_stream
 
 
 @pytest.fixture(scope="module")
 def stream(tmp_path_factory):
-    root = simulate_sequence(3, tmp_path_factory.mktemp("s") / "s3", frames=6, width=128, height=64, progress=False)
+    root = simulate_sequence(3, tmp_path_factory.mktemp("s") / "s3", frames=6, width=128, height=64)
     render_history(root)
     return list(sequence_stream(Sequence(root)))
 

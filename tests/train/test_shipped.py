@@ -56,7 +56,7 @@ def test_the_fast_presets_weights_are_those_its_settings_fit():
     assert models is not None and set(models) == {"calibrated", "safe"}
     kw = preset("fast", "safe")
     assert torch.equal(kw["fusion"].weights, models["safe"].weights)
-    assert kw["online_settings"] == {"selfsup": {"refine": True}} and method.online.selfsup.refine is True
+    assert kw["online"] == {"selfsup": {"refine": True}} and method.online.selfsup.refine is True
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
         gp = instantiate(compose("eval", overrides=["densifier=gp_fast"]).densifier)
     ref = kw["densifier"]

@@ -37,8 +37,6 @@ def simulate_sequence(
     height: int = 512,
     dropout: float = 0.01,
     lost_beam: int | None = None,
-    progress: bool = True,
-    times: list[float] | None = None,
     rig: dict | None = None,
     overwrite: bool = False,
 ) -> Path:
@@ -56,9 +54,7 @@ def simulate_sequence(
     platform = Rig(camera=EquirectangularCamera(width, height), **geometry)  # type: ignore[arg-type]
     sim = Simulator(sc, platform, seed=seed, dropout=dropout, lost_beam=lost_beam)
     events = [h.blind_time if h.blind_time is not None else h.event_time for h in sc.hazards]
-    sweeps = (
-        np.asarray(times, dtype=np.float64) if times is not None else select_sweeps(sim.lidar_times(), frames, events)
-    )
+    sweeps = select_sweeps(sim.lidar_times(), frames, events)
     out = Path(out)
     meta = {
         "name": f"scenario{sc.id}",
@@ -77,7 +73,7 @@ def simulate_sequence(
     }
     w = SequenceWriter(out, platform.camera, platform.extrinsics, meta, overwrite=overwrite)
     try:
-        _render_all(sim, sweeps, w, sc.id, progress)
+        _render_all(sim, sweeps, w, sc.id)
     except BaseException:
         w.abort()
         raise
@@ -85,9 +81,8 @@ def simulate_sequence(
     return out
 
 
-def _render_all(sim, sweeps, w, sid: int, progress: bool) -> None:
-    # disable=None: the bar shows on a terminal only, not in logs
-    for t in track(sweeps, f"render scenario {sid}") if progress else sweeps:
+def _render_all(sim, sweeps, w, sid: int) -> None:
+    for t in track(sweeps, f"render scenario {sid}"):  # a bar on a terminal only (fusionnet.progress)
         sweep = sim.scan_lidar(float(t))
         tc = sim.paired_camera_time(float(t))
         cam = sim.render_camera(tc)
