@@ -174,12 +174,23 @@ class ScenarioScenes:
         return [f for s in self.scenarios_of(seed) for f in self.scenario_frames(s, seed)]
 
     def scenario_frames(self, scenario: int, seed: int) -> list[Frame]:
-        return Sequence(self.sequence_dir(scenario, seed)).frames(require_ground_truth=True)
+        """A scenario rendering's frames with ground truth (rendered first if not on disk)."""
+        return Sequence(self.rendered(scenario, seed)).frames(require_ground_truth=True)
+
+    def rendered(self, scenario: int, seed: int) -> Path:
+        """The folder of a scenario rendering, rendered now if it is not complete on disk (a folder
+        without a manifest is incomplete: it is replaced)."""
+        d = self.sequence_dir(scenario, seed)
+        if not (d / "manifest.json").is_file():
+            simulate_sequence(
+                scenario, d, self.frames, seed, self.width, self.height, 0.0, rig=self.rig or None, overwrite=True
+            )
+        return d
 
     def sweeps(self, scenario: int, seed: int) -> list:
         """Every sweep of a scenario rendering in time order (the frames' and the LiDAR-only ones
         between them, rendered on first use: :func:`fusionnet.data.sweeps.render_history`)."""
-        d = self.sequence_dir(scenario, seed)
+        d = self.rendered(scenario, seed)
         render_history(d, dropout=0.0)  # the frames are rendered without dropout (prepare_data)
         return sequence_sweeps(Sequence(d))
 
@@ -187,11 +198,7 @@ class ScenarioScenes:
         """Render the training and the test renderings (and those of ``seeds``) not yet on disk."""
         for seed in (self.train_seed, self.test_seed, *seeds):
             for sid in self.scenarios_of(seed):
-                d = self.sequence_dir(sid, seed)
-                if not (d / "manifest.json").is_file():  # a folder without a manifest is incomplete: replace it
-                    simulate_sequence(
-                        sid, d, self.frames, seed, self.width, self.height, 0.0, rig=self.rig or None, overwrite=True
-                    )
+                self.rendered(sid, seed)
 
 
 class ScenarioDataModule(L.LightningDataModule):

@@ -53,3 +53,25 @@ def test_bad_sweeps_manifest_names_the_file(tmp_path, manifest, message):
     (seq.root / "sweeps" / "manifest.json").write_text(json.dumps(manifest))
     with pytest.raises((ValueError, FileNotFoundError), match=message):
         sequence_sweeps(seq)
+
+
+def test_a_scenario_rendering_not_on_disk_is_rendered_on_first_read(tmp_path):
+    """A script that reads a rendering before any evaluation made it (scripts/soak_pipeline.py on a
+    fresh clone) gets it rendered, with the manifest the simulator writes; a folder left without a
+    manifest (an interrupted render) is replaced."""
+    from fusionnet.data.datamodule import ScenarioScenes
+    from fusionnet.data.sim.simulate import simulate_sequence
+
+    scenes = ScenarioScenes(scenarios=(2,), cache_dir=str(tmp_path), frames=2, width=64, height=32)
+    d = scenes.sequence_dir(2, 7)
+    d.mkdir(parents=True)
+    (d / "frame_000.npz").write_bytes(b"interrupted")
+    frames = scenes.scenario_frames(2, 7)
+    assert frames and (d / "manifest.json").is_file()
+    ref = tmp_path / "ref"
+    simulate_sequence(2, ref, 2, 7, 64, 32, 0.0)
+    from fusionnet.data.sequence import Sequence
+
+    expected = Sequence(ref).frames(require_ground_truth=True)
+    assert len(frames) == len(expected)
+    assert all(torch.equal(a.gt_range, b.gt_range) and torch.equal(a.points, b.points) for a, b in zip(frames, expected, strict=True))
