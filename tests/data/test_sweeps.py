@@ -74,4 +74,5 @@ def test_a_scenario_rendering_not_on_disk_is_rendered_on_first_read(tmp_path):
 
     expected = Sequence(ref).frames(require_ground_truth=True)
     assert len(frames) == len(expected)
-    assert all(torch.equal(a.gt_range, b.gt_range) and torch.equal(a.points, b.points) for a, b in zip(frames, expected, strict=True))
+    for a, b in zip(frames, expected, strict=True):
+        assert torch.equal(a.gt_range, b.gt_range) and torch.equal(a.points, b.points)
