@@ -101,11 +101,13 @@ def test_overrides_are_checked_before_any_work(config, overrides, needle):
 
 
 def test_a_setting_a_constructor_refuses_is_named_by_its_config_key():
-    res = _run("fusionnet-eval", "densifier=gp", "densifier.calibration.scale=-1", "data.scenarios=[4]",
+    res = _run("fusionnet-eval", "densifier=gp", "densifier.variance_factors.scale=-1", "data.scenarios=[4]",
                "hydra.run.dir=/tmp/fn_err_cal")  # fmt: skip
     assert res.returncode == 2, res.stderr[-2000:]
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
-    assert lines == ["fusionnet-eval: error: densifier.calibration: scale must be a number > 0 and <= 1e+06, got -1"]
+    assert lines == [
+        "fusionnet-eval: error: densifier.variance_factors: scale must be a number > 0 and <= 1e+06, got -1"
+    ]
 
 
 def test_a_bad_override_is_one_line_and_no_run_folder(tmp_path):

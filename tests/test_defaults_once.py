@@ -9,7 +9,7 @@ from omegaconf import OmegaConf
 
 from fusionnet.cli.compose import compose_option
 from fusionnet.config import CONFIG_DIR
-from fusionnet.densify import GaussianLikelihood, GPDensifier, StudentTLikelihood, VarianceCalibration
+from fusionnet.densify import GaussianLikelihood, GPDensifier, StudentTLikelihood, VarianceFactors
 from fusionnet.eval.holdout.task import IntervalSettings
 from fusionnet.fsd.conv_detector import ConvSettings
 from fusionnet.fsd.online import OnlineSettings
@@ -60,14 +60,14 @@ def test_holdout_defaults_match_configs_eval(cfg):
 
 
 def test_the_gps_parts_default_to_their_yaml_options():
-    """The GP's scalar settings, its calibration and each likelihood option: the classes' defaults
+    """The GP's scalar settings, its variance factors and each likelihood option: the classes' defaults
     are the shipped YAML's (``context`` None means n // 2, the YAML's 8). The kernel's YAML holds
     values fitted for ``gp.yaml`` and is not a default of the kernel classes."""
     gp = OmegaConf.to_container(compose_option("densifier", "gp"), resolve=True)
-    code = _defaults(GPDensifier, ("kernel", "mean", "likelihood", "calibration"))
+    code = _defaults(GPDensifier, ("kernel", "mean", "likelihood", "variance_factors"))
     assert code.pop("context") is None and gp["context"] == gp["patch_size"] // 2
     _agree(code, gp, "GPDensifier vs densifier/gp.yaml")
-    _agree(_defaults(VarianceCalibration), gp["calibration"], "VarianceCalibration vs gp.yaml's calibration")
+    _agree(_defaults(VarianceFactors), gp["variance_factors"], "VarianceFactors vs gp.yaml's variance_factors")
     _agree(_defaults(GaussianLikelihood), gp["likelihood"], "GaussianLikelihood vs densifier/likelihood/gaussian")
     t = compose_option("densifier", "gp", overrides=("densifier/likelihood=student_t",)).likelihood
     _agree(_defaults(StudentTLikelihood), OmegaConf.to_container(t), "StudentTLikelihood vs likelihood/student_t")

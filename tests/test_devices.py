@@ -118,7 +118,7 @@ def test_grids_on_device(device):
 @pytest.mark.parametrize("device", DEVICES)
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
 def test_predictive_interval_keeps_dtype_and_device(dtype, device):
-    from fusionnet.eval.holdout.calibration import predictive_interval
+    from fusionnet.eval.holdout.inner import predictive_interval
     from fusionnet.metrics.intervals import LEVEL2, StudentTIntervals
 
     grey, sparse = _inputs(dtype, device)

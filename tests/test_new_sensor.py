@@ -34,7 +34,7 @@ def test_import_fit_evaluate(tmp_path):
                f"hydra.run.dir={tmp_path / 'fit'}", env=env)  # fmt: skip
     written = OmegaConf.load(tmp_path / "home" / "configs" / "densifier" / "gp_walk.yaml")
     assert "gp_walk" in out and written.likelihood.noise_std == 0.3 and written.mean.prior.s == 300
-    assert written.calibration.scale > 0 and written.calibration.spread >= 0  # the fitted parts, nested
+    assert written.variance_factors.scale > 0 and written.variance_factors.spread >= 0  # the fitted parts, nested
     res = _run("fusionnet-eval", "data=sequence", f"data.path={seq}", "data.sensor_gp=gp_walk", "densifiers=[nearest]",
                "eval.figures=false", f"hydra.run.dir={tmp_path / 'run'}", env=env)  # fmt: skip
     assert "depth:gp_walk" in res and "depth:nearest" in res

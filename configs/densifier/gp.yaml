@@ -1,7 +1,7 @@
 # The paper's densifier: exact GP per 16x16 patch, composed of a kernel (densifier/kernel/, default
 # spatial x grey), a prior mean (densifier/mean/, default the window mean), a likelihood
-# (densifier/likelihood/, default Gaussian) and a variance calibration. Ablate a part with e.g.
-# densifier/kernel=matern52 or densifier/likelihood=student_t. The kernel's values were fitted with
+# (densifier/likelihood/, default Gaussian) and the factors on its predictive variance
+# (variance_factors). Ablate a part with e.g. densifier/kernel=matern52 or densifier/likelihood=student_t. The kernel's values were fitted with
 # GPDensifier.fit (see README "Fit a GP for a new sensor").
 defaults:
   - kernel: spatial_grey
@@ -9,8 +9,8 @@ defaults:
   - likelihood: gaussian
   - _self_
 _target_: fusionnet.densify.GPDensifier
-calibration:   # factors on the predictive variance (fusionnet-fit fits them on input rings)
-  _target_: fusionnet.densify.VarianceCalibration
+variance_factors:   # factors on the predictive variance (fusionnet-fit fits them on input rings)
+  _target_: fusionnet.densify.VarianceFactors
   scale: 1.0
   spread: 0.0
   prior_scale: null

@@ -54,10 +54,13 @@ def _composed(group: str, name: str, primary: str, overrides: tuple[str, ...]) -
 MOVED_GP_SETTINGS = {
     "noise_std": "likelihood.noise_std", "noise_floor": "likelihood.noise_floor",
     "noise_model": "likelihood (densifier/likelihood option)", "nu": "likelihood.nu",
-    "irls_iters": "likelihood.irls_iters", "prior": "mean.prior", "variance_scale": "calibration.scale",
-    "spread_variance": "calibration.spread", "prior_variance_scale": "calibration.prior_scale",
+    "irls_iters": "likelihood.irls_iters", "prior": "mean.prior", "variance_scale": "variance_factors.scale",
+    "spread_variance": "variance_factors.spread", "prior_variance_scale": "variance_factors.prior_scale",
+    "calibration": "variance_factors",
 }  # fmt: skip
-"""Top-level GP settings of configs written before the GP was composed of parts -> where they live now."""
+"""Top-level GP settings of configs written by older versions -> where they live now: the flat settings
+of fusionnet 0.2 (before the GP was composed of parts) and 0.3 pre-releases' ``calibration`` (renamed
+``variance_factors``: "calibration" is the rig's camera-LiDAR calibration only)."""
 
 
 def densifier_config(name: str, overrides: tuple[str, ...] = ()) -> DictConfig:
@@ -87,7 +90,9 @@ def densifier_config(name: str, overrides: tuple[str, ...] = ()) -> DictConfig:
     moved = sorted(set(node) & set(MOVED_GP_SETTINGS))
     if moved and str(node.get("_target_") or base.get("_target_", "")).endswith("GPDensifier"):
         where = ", ".join(f"{k} -> {MOVED_GP_SETTINGS[k]}" for k in moved)
-        raise ValueError(f"{path}: written for fusionnet < 0.3, whose GP took flat settings; move {where} (or refit)")
+        raise ValueError(
+            f"{path}: written by an older fusionnet whose GP settings had other names; move {where} (or refit)"
+        )
     OmegaConf.set_struct(base, False)  # the fit may add settings its base leaves at their defaults
     out = OmegaConf.merge(base, node)
     assert isinstance(out, DictConfig)

@@ -19,7 +19,7 @@ from fusionnet.densify.gp_parts import (
     PlaneMean,
     PriorMean,
     StudentTLikelihood,
-    VarianceCalibration,
+    VarianceFactors,
     ZeroMean,
 )
 from fusionnet.densify.guided import GuidedDensifier, box_mean, guided_fill, guided_filter
@@ -65,7 +65,7 @@ __all__ = [
     "PlaneMean",
     "PriorMean",
     "StudentTLikelihood",
-    "VarianceCalibration",
+    "VarianceFactors",
     "ZeroMean",
     "Kernel",
     "Matern52Kernel",

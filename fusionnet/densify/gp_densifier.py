@@ -9,7 +9,7 @@ from torch import nn
 
 from fusionnet.densify.contract import Densified, noise_variance
 from fusionnet.densify.exact_gp import SolveStats, factor_systems, gp_log_marginal_likelihood, posterior_from_factors
-from fusionnet.densify.gp_parts import ConstantMean, GaussianLikelihood, PriorMean, VarianceCalibration
+from fusionnet.densify.gp_parts import ConstantMean, GaussianLikelihood, PriorMean, VarianceFactors
 from fusionnet.densify.gp_terms import SPREAD_PRIOR, check_gp_settings, local_spread
 from fusionnet.densify.kernels import Kernel, SpatialGreyKernel
 from fusionnet.densify.patches import (
@@ -28,7 +28,7 @@ CROSS_BLOCK = 1 << 18  # kernel entries per block of the cross-covariance (1 MiB
 
 class GPDensifier(nn.Module):
     """Patch-wise exact GP resolution matching (the paper's method, SPEC §3), composed of a kernel,
-    a prior mean, a likelihood and a variance calibration (:mod:`fusionnet.densify.gp_parts`).
+    a prior mean, a likelihood and the factors on its predictive variance (:mod:`fusionnet.densify.gp_parts`).
 
     Args:
         kernel: a :class:`~fusionnet.densify.kernels.Kernel` (default: the paper's spatial x grey
@@ -38,7 +38,7 @@ class GPDensifier(nn.Module):
             densifier is ``FillMean(prior)``.
         likelihood: the observation noise: :class:`~fusionnet.densify.gp_parts.GaussianLikelihood`
             (default ``sigma_n`` 0.06 m, floor 0.03 m) or ``StudentTLikelihood``.
-        calibration: :class:`~fusionnet.densify.gp_parts.VarianceCalibration` (default: factor 1,
+        variance_factors: :class:`~fusionnet.densify.gp_parts.VarianceFactors` (default: factor 1,
             no spread term), fitted on an input-ring hold-out by ``fusionnet-fit``.
         patch_size: n (default 16).
         context: pixels of context on each side (default n // 2).
@@ -65,7 +65,7 @@ class GPDensifier(nn.Module):
         kernel: Kernel | None = None,
         mean: PriorMean | None = None,
         likelihood: GaussianLikelihood | None = None,
-        calibration: VarianceCalibration | None = None,
+        variance_factors: VarianceFactors | None = None,
         patch_size: int = 16,
         context: int | None = None,
         chunk_size: int = 128,
@@ -76,7 +76,7 @@ class GPDensifier(nn.Module):
     ):
         super().__init__()
         if moved:
-            new = {"log_estimate": "log_depth ('median' or 'mean')"}
+            new = {"log_estimate": "log_depth ('median' or 'mean')", "calibration": "variance_factors"}
             raise TypeError("; ".join(f"GPDensifier's {k} is {new[k]} now" if k in new else
                                       f"GPDensifier got an unknown setting {k!r}" for k in sorted(moved)))  # fmt: skip
         check_gp_settings(patch_size=patch_size, context=context, chunk_size=chunk_size, max_points=max_points)
@@ -89,9 +89,9 @@ class GPDensifier(nn.Module):
                     f"_target_), got {obj!r:.60}"
                 )
         likelihood = GaussianLikelihood() if likelihood is None else likelihood
-        calibration = VarianceCalibration() if calibration is None else calibration
+        variance_factors = VarianceFactors() if variance_factors is None else variance_factors
         for name, part, cls in (("likelihood", likelihood, GaussianLikelihood),
-                                ("calibration", calibration, VarianceCalibration)):  # fmt: skip
+                                ("variance_factors", variance_factors, VarianceFactors)):  # fmt: skip
             if not isinstance(part, cls):
                 raise TypeError(f"{name} must be a {cls.__name__} (or a subclass), got {type(part).__name__}")
         if not (isinstance(log_depth, bool) or log_depth in ("median", "mean")):
@@ -99,7 +99,7 @@ class GPDensifier(nn.Module):
         self.kernel: Kernel = kernel
         self.mean: PriorMean = mean
         self.likelihood: GaussianLikelihood = likelihood
-        self.calibration: VarianceCalibration = calibration
+        self.variance_factors: VarianceFactors = variance_factors
         self.patch_size = int(patch_size)
         self.context = self.patch_size // 2 if context is None else int(context)
         self.chunk_size = int(chunk_size)
@@ -121,8 +121,8 @@ class GPDensifier(nn.Module):
     @property
     def predictive_noise_var(self) -> torch.Tensor | float:
         """What to add to the returned variance for a measurement's predictive variance: ``sigma_n^2``
-        (times the calibration), or 0 in log-depth mode, whose variance already includes it."""
-        return 0.0 if self.log_depth else self.noise_var * self.calibration.scale
+        (times the variance factors' scale), or 0 in log-depth mode, whose variance already includes it."""
+        return 0.0 if self.log_depth else self.noise_var * self.variance_factors.scale
 
     def _gather(self, grey: torch.Tensor, sparse: torch.Tensor):
         """Patches in the GP's space (depth or log-depth) and the prior mean at the training points
@@ -150,7 +150,7 @@ class GPDensifier(nn.Module):
         mu = mq.clone()
         sv = self.kernel.outputscale.to(dt)
         var = sv.expand(P, nn2).clone()
-        cal = self.calibration
+        cal = self.variance_factors
         stats = SolveStats()
         has = pb.lengths > 0
         order = torch.argsort(pb.lengths, stable=True)
@@ -203,7 +203,7 @@ class GPDensifier(nn.Module):
 
     def _to_output(self, depth, var_img, prior_img, any_prior: bool):
         """The calibrated (B, 1, H, W) depth and variance from the GP's space."""
-        scale = self.calibration.factor(prior_img, self.mean.dense, any_prior)
+        scale = self.variance_factors.factor(prior_img, self.mean.dense, any_prior)
         if isinstance(scale, torch.Tensor):
             scale = scale.to(depth.dtype)
         if self.log_depth:  # log-normal measurement: mean exp(m + s/2), variance (e^s - 1) e^(2m + s)

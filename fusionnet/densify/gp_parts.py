@@ -5,7 +5,7 @@
   :class:`PlaneMean`, :class:`FillMean` (a dense fill by another densifier; the GP models its residual);
 * likelihoods (observation noise): :class:`GaussianLikelihood` (the paper's),
   :class:`StudentTLikelihood` (heavy-tailed, by reweighting);
-* :class:`VarianceCalibration`: the factors on the predictive variance fitted on a hold-out.
+* :class:`VarianceFactors`: the factors on the predictive variance fitted on a hold-out.
 
 A new mean overrides :meth:`PriorMean.forward` (and, for a dense one, sets ``dense``); a new
 likelihood overrides :meth:`GaussianLikelihood.window_noise`.
@@ -39,7 +39,7 @@ class PriorMean(nn.Module):
     ``dense`` means: known at every pixel (a fill); the posterior mean is then clamped to the frame's
     data range instead of each window's, windows without data keep the mean instead of borrowing
     their neighbours', and those windows get their own variance factor
-    (:attr:`VarianceCalibration.prior_scale`).
+    (:attr:`VarianceFactors.prior_scale`).
     """
 
     dense = False
@@ -178,7 +178,7 @@ class StudentTLikelihood(GaussianLikelihood):
         return student_t_noise(K, r, real, nv, self.nu, self.irls_iters, signal_var)
 
 
-class VarianceCalibration(nn.Module):
+class VarianceFactors(nn.Module):
     """Factors on the GP's predictive variance, fitted on an input-ring hold-out (``fusionnet-fit``).
 
     Args:
@@ -215,6 +215,6 @@ __all__ = [
     "PlaneMean",
     "PriorMean",
     "StudentTLikelihood",
-    "VarianceCalibration",
+    "VarianceFactors",
     "ZeroMean",
 ]

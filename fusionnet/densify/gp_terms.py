@@ -1,6 +1,6 @@
 """Pieces of the GP densifier kept apart from its module: the plane prior mean,
 reading a dense image at every window's training pixels, and the local spread of a window's data
-around the prediction (the ``calibration.spread`` term, :class:`~fusionnet.densify.gp_parts.VarianceCalibration`)."""
+around the prediction (the ``calibration.spread`` term, :class:`~fusionnet.densify.gp_parts.VarianceFactors`)."""
 
 from __future__ import annotations
 

@@ -61,10 +61,10 @@ class StudentTIntervals:
             ``scale * sd``, so ``StudentTIntervals(1, inf)`` is the uncalibrated Gaussian).
         reference: what ``sd`` is in units of: ``none`` (the densifier's predictive sd) or
             ``inner_q68`` (that sd times the frame's own input-only reference scale,
-            :func:`fusionnet.eval.holdout.calibration.input_reference_scale`, which the caller applies:
+            :func:`fusionnet.eval.holdout.inner.input_reference_scale`, which the caller applies:
             the fit then transfers between frames of different difficulty).
         range_power: ``sd`` is also multiplied by ``max(depth, 1 m) ^ range_power``
-            (:func:`fusionnet.eval.holdout.calibration.range_scaled_sd`; the caller applies it).
+            (:func:`fusionnet.eval.holdout.inner.range_scaled_sd`; the caller applies it).
     """
 
     scale: float = 1.0

@@ -36,16 +36,16 @@ from hydra.utils import instantiate
 
 from fusionnet.cli.compose import compose_option, hydra_context
 from fusionnet.data.holdout import ring_holdout
-from fusionnet.densify import VarianceCalibration
-from fusionnet.eval.holdout.calibration import masked_split, scale_matched_split
+from fusionnet.densify import VarianceFactors
+from fusionnet.eval.holdout.inner import masked_split, scale_matched_split
 
 
 def terms(gp, grey: torch.Tensor, sparse: torch.Tensor, target: torch.Tensor):
     """Errors, unit-calibration predictive variance and spread term at the target pixels."""
     with torch.inference_mode():
-        gp.calibration = VarianceCalibration(spread=0.0)
+        gp.variance_factors = VarianceFactors(spread=0.0)
         o0 = gp.densify(grey[None, None], sparse[None, None])
-        gp.calibration = VarianceCalibration(spread=1.0)
+        gp.variance_factors = VarianceFactors(spread=1.0)
         o1 = gp.densify(grey[None, None], sparse[None, None])
     m = target > 0
     e = (o0.depth[0, 0][m] - target[m]).double()
@@ -105,7 +105,7 @@ def main() -> None:
         raise SystemExit(f"{a.data}: only the keep-every protocol is diagnosed here")
     k = int(cfg.data.keep_every)
     frames = instantiate(cfg.data.source).frames()
-    gp.calibration = VarianceCalibration()
+    gp.variance_factors = VarianceFactors()
     sets = {}
     for m in a.factors:
         splits = [scale_matched_split(f, k, m) for f in frames]

@@ -169,14 +169,21 @@ def test_a_config_with_the_old_flat_gp_settings_is_one_clear_error(tmp_path):
     path = tmp_path / "gp_old.yaml"
     path.write_text("defaults:\n  - gp_robust\n  - _self_\nnoise_std: 0.3\nvariance_scale: 0.5\n")
     with pytest.raises(
-        ValueError, match=r"fusionnet < 0.3.*noise_std -> likelihood.noise_std.*variance_scale -> calibration.scale"
+        ValueError,
+        match=r"older fusionnet.*noise_std -> likelihood.noise_std.*variance_scale -> variance_factors.scale",
     ):
         densifier_config(str(path))
     assert set(MOVED_GP_SETTINGS) >= {"noise_std", "spread_variance", "prior_variance_scale", "prior"}
+    renamed = tmp_path / "gp_calibration.yaml"  # a 0.3 pre-release's fitted config
+    renamed.write_text("defaults:\n  - gp_robust\n  - _self_\ncalibration:\n  scale: 0.5\n")
+    with pytest.raises(ValueError, match=r"gp_calibration.yaml: .*move calibration -> variance_factors \(or refit\)$"):
+        densifier_config(str(renamed))
     ok = tmp_path / "gp_new.yaml"
-    ok.write_text("defaults:\n  - gp_robust\n  - _self_\nlikelihood:\n  noise_std: 0.5\ncalibration:\n  scale: 0.5\n")
+    ok.write_text(
+        "defaults:\n  - gp_robust\n  - _self_\nlikelihood:\n  noise_std: 0.5\nvariance_factors:\n  scale: 0.5\n"
+    )
     node = densifier_config(str(ok))
-    assert node.likelihood.noise_std == 0.5 and node.likelihood.irls_iters == 2 and node.calibration.scale == 0.5
+    assert node.likelihood.noise_std == 0.5 and node.likelihood.irls_iters == 2 and node.variance_factors.scale == 0.5
 
 
 class BadFill(torch.nn.Module):

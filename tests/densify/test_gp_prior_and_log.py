@@ -11,7 +11,7 @@ from fusionnet.densify import (
     GPDensifier,
     GuidedDensifier,
     SpatialGreyKernel,
-    VarianceCalibration,
+    VarianceFactors,
     ZeroMean,
 )
 
@@ -92,11 +92,13 @@ def test_bad_options():
     with pytest.raises(TypeError, match="FillMean needs a densifier"):
         FillMean(3.0)
     with pytest.raises(ValueError, match="^scale must be"):
-        VarianceCalibration(scale=0.0)
+        VarianceFactors(scale=0.0)
     with pytest.raises(TypeError, match="likelihood must be a GaussianLikelihood"):
         GPDensifier(likelihood=0.05)
-    with pytest.raises(TypeError, match="calibration must be a VarianceCalibration"):
-        GPDensifier(calibration={"scale": 2.0})
+    with pytest.raises(TypeError, match="variance_factors must be a VarianceFactors"):
+        GPDensifier(variance_factors={"scale": 2.0})
+    with pytest.raises(TypeError, match="^GPDensifier's calibration is variance_factors now$"):
+        GPDensifier(calibration=VarianceFactors())  # the 0.3 pre-releases' name
 
 
 def test_log_depth_names_its_estimate_and_the_old_key_is_refused():

@@ -96,7 +96,7 @@ def test_reference_scale_reads_the_input_rings_only(frames):
     ring's returns changes it."""
     import copy
 
-    from fusionnet.eval.holdout.calibration import input_reference_scale
+    from fusionnet.eval.holdout.inner import input_reference_scale
 
     gp, f = _densifier("gp"), frames[1]
     base = input_reference_scale(gp, f, 4)
@@ -173,7 +173,7 @@ def test_intervals_file_from_two_frames_is_the_third_frames_cross_frame_row(tmp_
     # the same intervals as maps through the public API: the fraction of 000002's held-out returns
     # inside them is the row's coverage
     from fusionnet.data.holdout import ring_holdout
-    from fusionnet.eval.holdout.calibration import input_reference_scale, predictive_interval
+    from fusionnet.eval.holdout.inner import input_reference_scale, predictive_interval
     from fusionnet.metrics.intervals import LEVEL1, LEVEL2, load_intervals
 
     fit = load_intervals(file)["gp"]

@@ -15,11 +15,11 @@ from fusionnet.densify import (
     GPDensifier,
     SpatialGreyKernel,
     StudentTLikelihood,
-    VarianceCalibration,
+    VarianceFactors,
 )
 from fusionnet.densify.exact_gp import student_t_noise
 from fusionnet.densify.kernels import rbf_ard
-from fusionnet.eval.holdout.calibration import (
+from fusionnet.eval.holdout.inner import (
     calibrate_intervals,
     grid_search,
     merge_rows,
@@ -178,12 +178,12 @@ def test_spread_variance_is_large_where_a_window_straddles_two_surfaces():
     )
     with torch.no_grad():
         _, v0 = GPDensifier(**kw).double()(grey, sparse)
-        _, v1 = GPDensifier(**kw, calibration=VarianceCalibration(spread=1.0)).double()(grey, sparse)
+        _, v1 = GPDensifier(**kw, variance_factors=VarianceFactors(spread=1.0)).double()(grey, sparse)
     extra = (v1 - v0)[0, 0]
     assert (extra >= -1e-9).all()
     assert float(extra[:, 30:34].mean()) > 10 * float(extra[:, :8].mean()) + 1.0  # at the edge, not on a plane
     with pytest.raises(ValueError, match="^spread must be"):
-        VarianceCalibration(spread=-1.0)
+        VarianceFactors(spread=-1.0)
 
 
 def test_calibrate_intervals_reaches_the_nominal_inner_coverage():
@@ -195,8 +195,8 @@ def test_calibrate_intervals_reaches_the_nominal_inner_coverage():
     cal = calibrate_intervals(gp, splits)
     z = score_splits(gp, splits)["z"]
     assert float((z.abs() < 1).double().mean()) == pytest.approx(0.683, abs=0.01)
-    assert cal["best"]["spread"] == gp.calibration.spread and len(cal["rows"]) > 1
-    assert cal["best"]["scale"] == gp.calibration.scale
+    assert cal["best"]["spread"] == gp.variance_factors.spread and len(cal["rows"]) > 1
+    assert cal["best"]["scale"] == gp.variance_factors.scale
 
 
 @pytest.mark.parametrize("max_points", [None, 5])
@@ -220,13 +220,13 @@ def test_fill_mean_windows_without_data_have_their_own_calibration():
     sparse[..., 40:, ::2] = 5.0 + 10.0 * torch.rand(1, 1, 24, 32, generator=torch.Generator().manual_seed(6))
     fill = FillMean(DCTDensifier(s=10.0, factor=2))
     with torch.no_grad():
-        a = GPDensifier(mean=fill, calibration=VarianceCalibration(2.0)).densify(grey, sparse)
-        b = GPDensifier(mean=fill, calibration=VarianceCalibration(2.0, prior_scale=50.0)).densify(grey, sparse)
+        a = GPDensifier(mean=fill, variance_factors=VarianceFactors(2.0)).densify(grey, sparse)
+        b = GPDensifier(mean=fill, variance_factors=VarianceFactors(2.0, prior_scale=50.0)).densify(grey, sparse)
     assert a.prior_mask[..., :8, :].all() and not a.prior_mask[..., 48:, :].any()
     pm = a.prior_mask
     assert torch.allclose(b.variance[pm], a.variance[pm] * 25.0) and torch.equal(b.variance[~pm], a.variance[~pm])
     with pytest.raises(ValueError, match="^prior_scale must be"):
-        VarianceCalibration(prior_scale=0.0)
+        VarianceFactors(prior_scale=0.0)
 
 
 def test_coarse_dct_scales_the_smoothing_by_factor_to_the_fourth():
@@ -265,7 +265,7 @@ def test_cross_covariance_blocks_give_the_chunk_result(monkeypatch):
     sparse = torch.zeros(1, 1, 48, 64)
     sparse[..., ::3, :] = 5 + 3 * torch.rand(1, 1, 16, 64, generator=g)
     sparse[..., 20:30, 30:40] = torch.where(sparse[..., 20:30, 30:40] > 0, 20.0, 0.0)  # an edge
-    gp = GPDensifier(likelihood=StudentTLikelihood(0.3), calibration=VarianceCalibration(spread=1.0))
+    gp = GPDensifier(likelihood=StudentTLikelihood(0.3), variance_factors=VarianceFactors(spread=1.0))
     outs = []
     for block in (1, 10**9):
         monkeypatch.setattr(gd, "CROSS_BLOCK", block)
@@ -278,7 +278,7 @@ def test_leave_one_out_splits_read_only_the_sub_sensor():
     """Each inner split holds out one ring of ``ring % 2 == 0`` from the others of that sub-sensor
     (rows merged x2); the other rings never reach a split (moving them changes nothing)."""
     from fusionnet.data.readers.vlp16_sample import read_vlp16_sample
-    from fusionnet.eval.holdout.calibration import leave_one_out_splits, merge_rows
+    from fusionnet.eval.holdout.inner import leave_one_out_splits, merge_rows
     from fusionnet.geometry.projection import project_to_depth_map
     from tests.conftest import VLP16_ROOT, need
 

@@ -19,7 +19,7 @@ from fusionnet.densify import (
     NearestDensifier,
     SpatialGreyKernel,
     StudentTLikelihood,
-    VarianceCalibration,
+    VarianceFactors,
 )
 from fusionnet.densify.gp_terms import GP_SETTINGS
 from fusionnet.densify.patches import chunk_spans
@@ -54,21 +54,21 @@ PART_SETTINGS = {  # setting of a GP part -> (part, (low, high, integer, low exc
     "noise_floor": (StudentTLikelihood, (0, 1e3, False, True)),
     "nu": (StudentTLikelihood, (0, 1e6, False, True)),
     "irls_iters": (StudentTLikelihood, (0, 100, True, False)),
-    "scale": (VarianceCalibration, (0, 1e6, False, True)),
-    "spread": (VarianceCalibration, (0, 1e6, False, False)),
-    "prior_scale": (VarianceCalibration, (0, 1e6, False, True)),
+    "scale": (VarianceFactors, (0, 1e6, False, True)),
+    "spread": (VarianceFactors, (0, 1e6, False, False)),
+    "prior_scale": (VarianceFactors, (0, 1e6, False, True)),
 }
 
 
 def _gp_with(name, value) -> GPDensifier:
-    """A GP with one setting, of the GP itself or of its likelihood / calibration."""
+    """A GP with one setting, of the GP itself or of its likelihood / variance factors."""
     kwargs = {name: value}
     if name == "noise_floor" and isinstance(value, int | float) and math.isfinite(value) and value > 0:
         kwargs["noise_std"] = min(max(0.05, 2 * float(value)), 1e3)
     if name not in PART_SETTINGS:
         return GPDensifier(**kwargs)
     part = PART_SETTINGS[name][0]
-    return GPDensifier(**{"likelihood" if part is StudentTLikelihood else "calibration": part(**kwargs)})
+    return GPDensifier(**{"likelihood" if part is StudentTLikelihood else "variance_factors": part(**kwargs)})
 
 
 @pytest.mark.parametrize("name", sorted(PART_SETTINGS))

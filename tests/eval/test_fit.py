@@ -7,9 +7,9 @@ import torch
 from omegaconf import OmegaConf
 
 from fusionnet.data.holdout import KeepEvery, LeaveOneOut
-from fusionnet.densify import GaussianLikelihood, GPDensifier, SpatialGreyKernel, VarianceCalibration
-from fusionnet.eval.holdout.calibration import InnerSplit, score_splits
+from fusionnet.densify import GaussianLikelihood, GPDensifier, SpatialGreyKernel, VarianceFactors
 from fusionnet.eval.holdout.fit import FitSettings, FittedConfig, _calibrated
+from fusionnet.eval.holdout.inner import InnerSplit, score_splits
 
 TWO_SETTINGS = ["grid.mean.prior.s=[300]", "grid.kernel.k_p_rows=[100]", "grid.kernel.k_p=[16,64]",
                 "grid.kernel.k_i=[0.01]", "grid.kernel.outputscale=[0.25]",
@@ -31,12 +31,12 @@ def _splits():
 
 def test_ml2_calibration_keeps_the_base_spread_and_reaches_the_nominal_coverage():
     gp = GPDensifier(SpatialGreyKernel(16.0, 0.05, 4.0), likelihood=GaussianLikelihood(0.3),
-                     calibration=VarianceCalibration(7.0, spread=1.0, prior_scale=3.0))  # fmt: skip
+                     variance_factors=VarianceFactors(7.0, spread=1.0, prior_scale=3.0))  # fmt: skip
     splits = _splits()
     before = score_splits(gp, splits)["z"]
-    settings, _ = _calibrated(gp, splits, spreads=(float(gp.calibration.spread),))
-    assert settings["calibration.spread"] == 1.0 == gp.calibration.spread
-    assert settings["calibration.scale"] == gp.calibration.scale
+    settings, _ = _calibrated(gp, splits, spreads=(float(gp.variance_factors.spread),))
+    assert settings["variance_factors.spread"] == 1.0 == gp.variance_factors.spread
+    assert settings["variance_factors.scale"] == gp.variance_factors.scale
     z = score_splits(gp, splits)["z"]
     inside = float((z.abs() <= 1).double().mean())  # the standardised errors after, computed again
     assert abs(inside - 0.6827) < 0.01
@@ -49,8 +49,8 @@ def test_the_written_config_nests_dotted_settings_writes_null_and_inherits_the_b
         {
             "kernel.k_p": 16.0,
             "likelihood.noise_std": 0.3,
-            "calibration.scale": 2.5,
-            "calibration.prior_scale": None,
+            "variance_factors.scale": 2.5,
+            "variance_factors.prior_scale": None,
             "context": 24,
             "kernel.k_i": 0.0123456789,
         },  # fmt: skip
@@ -62,7 +62,7 @@ def test_the_written_config_nests_dotted_settings_writes_null_and_inherits_the_b
     cfg = OmegaConf.create(text)
     assert list(cfg.defaults) == ["gp_robust", "_self_"]
     assert cfg.kernel == {"k_p": 16, "k_i": 0.0123457} and cfg.likelihood.noise_std == 0.3
-    assert cfg.calibration.scale == 2.5 and cfg.calibration.prior_scale is None and cfg.context == 24
+    assert cfg.variance_factors.scale == 2.5 and cfg.variance_factors.prior_scale is None and cfg.context == 24
 
 
 def test_settings_are_checked_once_and_the_nested_grid_is_flattened():
@@ -98,7 +98,7 @@ def test_a_ringless_lidar_is_fitted_on_its_elevation_bands(tmp_path):
     res = subprocess.run([fit, *common, *TWO_SETTINGS, f"out={out}"], capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr[-2000:]
     cfg = OmegaConf.load(out)
-    assert cfg.kernel.k_p in (16, 64) and cfg.calibration.scale > 0
+    assert cfg.kernel.k_p in (16, 64) and cfg.variance_factors.scale > 0
     assert "elevation bands" in out.read_text().split("defaults:")[0]
     report = OmegaConf.load(out.with_suffix(".json"))
     assert report.holdout == "elevation_bands" and len(report.grid_rows) == 2

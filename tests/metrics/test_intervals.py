@@ -159,7 +159,7 @@ def test_reference_round_trip_and_a_missing_reference_is_a_clear_error(tmp_path)
 
 
 def test_range_scaled_sd():
-    from fusionnet.eval.holdout.calibration import range_scaled_sd
+    from fusionnet.eval.holdout.inner import range_scaled_sd
 
     d = torch.tensor([0.2, 1.0, 4.0, 50.0], dtype=torch.float64)
     v = torch.tensor([4.0, 4.0, 1.0, 0.25], dtype=torch.float64)

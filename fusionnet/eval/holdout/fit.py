@@ -10,10 +10,10 @@
   RMSE under the setting chosen on the other frames, against the setting chosen on all).
 * ``holdout``: a grid search scored by pooled RMSE on the *scale-matched* inner hold-out (every other
   input ring predicts the rest at half the rows, so the gaps are as many pixels as in the scored
-  protocol: :func:`~fusionnet.eval.holdout.calibration.scale_matched_split`; leave-one-out inside the
+  protocol: :func:`~fusionnet.eval.holdout.inner.scale_matched_split`; leave-one-out inside the
   read rings for a leave-one-out data set), then the intervals calibrated on the same splits.
 
-Both calibrate with :func:`~fusionnet.eval.holdout.calibration.calibrate_intervals` (±1σ coverage
+Both calibrate with :func:`~fusionnet.eval.holdout.inner.calibrate_intervals` (±1σ coverage
 0.683). :func:`fit_gp` returns a :class:`FittedConfig`, whose :meth:`~FittedConfig.yaml` is the
 densifier config to write (``defaults: [<base>, _self_]`` plus the fitted settings); ``fusionnet-fit``
 (:mod:`fusionnet.cli.fit`) is the command.
@@ -30,7 +30,7 @@ import torch
 from omegaconf import OmegaConf
 
 from fusionnet.data.holdout import HoldoutProtocol, KeepEvery, LeaveOneOut
-from fusionnet.eval.holdout.calibration import (
+from fusionnet.eval.holdout.inner import (
     InnerSplit,
     calibrate_intervals,
     fit_on_inputs,
@@ -194,7 +194,7 @@ def fit_gp(
 def _calibrated(gp, splits: list[InnerSplit], spreads=None) -> tuple[dict, dict]:
     cal = calibrate_intervals(gp, splits) if spreads is None else calibrate_intervals(gp, splits, spreads)
     best = cal["best"]
-    settings = {f"calibration.{key}": best[key] for key in ("spread", "scale", "prior_scale")}
+    settings = {f"variance_factors.{key}": best[key] for key in ("spread", "scale", "prior_scale")}
     return settings, cal
 
 
@@ -219,7 +219,7 @@ def _fit_holdout(make, frames, protocol, k, settings: FitSettings):
     header = [
         f"Grid of {len(rows)} settings scored on the {split_name(settings, protocol, k)}",
         f"of {len(frames)} frames (pooled RMSE {rows[0]['rmse']:.3f} m); intervals calibrated there (±1σ 0.683,",
-        f"±2σ {report['cov2']:.3f}: calibration.spread, calibration.scale). {honesty(protocol, k)}",
+        f"±2σ {report['cov2']:.3f}: variance_factors.spread, variance_factors.scale). {honesty(protocol, k)}",
     ]
     return fitted, header, report
 
@@ -276,7 +276,7 @@ def _fit_ml2(make, frames, protocol, k, settings: FitSettings):
             splits.append(s)
     if not splits:
         raise ValueError("no frame has both inner input and target rings to calibrate on")
-    cal_settings, cal = _calibrated(gp, splits, spreads=(float(gp.calibration.spread),))
+    cal_settings, cal = _calibrated(gp, splits, spreads=(float(gp.variance_factors.spread),))
     ls, sv = gp.kernel.lengthscale.detach(), float(gp.kernel.outputscale)
     kern = {"kernel.k_p": float(ls[1] ** 2), "kernel.outputscale": sv}
     if ls.numel() > 2 and 2 in gp.kernel.features:

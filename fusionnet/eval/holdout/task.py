@@ -23,7 +23,7 @@ from fusionnet.data.holdout import HOLDOUTS, Blocks, HoldoutProtocol, KeepEvery,
 from fusionnet.data.sources import holdout_frames
 from fusionnet.densify.cache import predictive_noise
 from fusionnet.densify.contract import Fittable, checked_output, fill_prior
-from fusionnet.eval.holdout.calibration import input_reference_scale, range_scaled_sd
+from fusionnet.eval.holdout.inner import input_reference_scale, range_scaled_sd
 from fusionnet.eval.holdout.intervals import (
     INTERVAL_CALIBRATIONS,
     Scored,
@@ -134,9 +134,9 @@ class RunIntervals:
     other frames' or sectors' scored returns, :mod:`fusionnet.eval.holdout.intervals`), over
     ``sectors`` column sectors or blocks of ``block`` frames; ``range_power``: the calibrated rows'
     sd is the predictive sd times ``max(depth, 1 m) ^ power``
-    (:func:`~fusionnet.eval.holdout.calibration.range_scaled_sd`); ``reference``: each frame's
+    (:func:`~fusionnet.eval.holdout.inner.range_scaled_sd`); ``reference``: each frame's
     input-only reference scale per method with a variance where the protocol's input is rings
-    (:func:`~fusionnet.eval.holdout.calibration.input_reference_scale`; row column
+    (:func:`~fusionnet.eval.holdout.inner.input_reference_scale`; row column
     ``interval_reference``), by which the frame calibration divides that frame's standardised errors;
     ``fixed``: given intervals (name -> intervals: rows ``:tcal``). The default: no calibration."""
 

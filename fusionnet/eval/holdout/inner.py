@@ -22,7 +22,7 @@ from fusionnet.data.frame import Frame
 from fusionnet.densify.cache import predictive_noise
 from fusionnet.densify.contract import densified
 from fusionnet.densify.gp_densifier import GPDensifier
-from fusionnet.densify.gp_parts import VarianceCalibration
+from fusionnet.densify.gp_parts import VarianceFactors
 from fusionnet.geometry.projection import project_to_depth_map
 from fusionnet.progress import track
 
@@ -282,16 +282,16 @@ SPREADS = (0.0, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0)
 
 
 def calibrate_intervals(gp: GPDensifier, splits: list[InnerSplit], spreads=SPREADS) -> dict:
-    """Fit the GP's calibration (``gp.calibration``: ``spread``, ``scale``) on inner splits, on the targets in windows
-    with data: for each spread weight the scale that puts 68.3 % of the standardised errors inside
-    ±1σ, keeping the weight whose ±2σ coverage is nearest 95.4 % (one scale cannot fix both when
-    errors are heavy-tailed; the spread term makes the variance large where the errors are). Then
-    its ``prior_scale`` the same way on the targets in windows without data (kept equal to
-    ``scale`` when there are fewer than ``MIN_TARGETS``; with fewer targets in windows with
-    data, all targets set the shared scale). Returns the table."""
+    """Fit the GP's variance factors (``gp.variance_factors``: ``spread``, ``scale``) on inner splits,
+    on the targets in windows with data: for each spread weight the scale that puts 68.3 % of the
+    standardised errors inside ±1σ, keeping the weight whose ±2σ coverage is nearest 95.4 % (one
+    scale cannot fix both when errors are heavy-tailed; the spread term makes the variance large
+    where the errors are). Then its ``prior_scale`` the same way on the targets in windows without
+    data (kept equal to ``scale`` when there are fewer than ``MIN_TARGETS``; with fewer targets in
+    windows with data, all targets set the shared scale). Returns the table."""
     rows, runs = [], []
     for b in spreads:
-        gp.calibration = VarianceCalibration(scale=1.0, spread=float(b))
+        gp.variance_factors = VarianceFactors(scale=1.0, spread=float(b))
         res = score_splits(gp, splits)
         if res["z"] is None:
             raise ValueError("the densifier has no variance to calibrate")
@@ -308,7 +308,7 @@ def calibrate_intervals(gp: GPDensifier, splits: list[InnerSplit], spreads=SPREA
     enough = zp.numel() >= MIN_TARGETS and int((~res["prior"]).sum()) >= MIN_TARGETS
     best["prior_scale"] = variance_scale_for(zp) if enough else best["scale"]
     best["n_prior_targets"] = int(zp.numel())
-    gp.calibration = VarianceCalibration(best["scale"], best["spread"], best["prior_scale"])
+    gp.variance_factors = VarianceFactors(best["scale"], best["spread"], best["prior_scale"])
     return {"best": best, "rows": rows}
 
 
