@@ -85,9 +85,10 @@ def main(argv=None) -> int:
     rows = result["rows"]
     growth = rows[-1]["rss_mb"] - rows[0]["rss_mb"]
     p99 = rows[-1]["p99_ms"] / rows[0]["p99_ms"] - 1
-    same = result["identical_before_first_fault"]
+    same, passes = result["identical_before_first_fault"], result["fault_free_passes"]
     print(f"\nRSS growth after the first block: {growth:+.1f} MB; p99 of the last block vs the first: {p99:+.1%}; "
-          f"frames equal to the clean pass before the first fault: {same}")  # fmt: skip
+          f"frames equal to the clean pass before the first fault: {same}; in scene passes without a fault since "
+          f"the scene's start (a relocalisation): {passes['equal']} of {passes['frames']}")  # fmt: skip
     result |= {"date": datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"), "machine": machine(), "commit": commit(),
                "threads": a.threads, "preset": a.preset, "rendering_seed": a.seed, "rss_growth_mb": growth,
                "p99_change": p99}  # fmt: skip

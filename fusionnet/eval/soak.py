@@ -141,7 +141,9 @@ def soak(
     """Run :func:`faulty_stream` through one pipeline; per ``block`` frames a row (RSS, median / p99
     ms, faults, resets, the fused scores of the fault-free frames with ground truth and those of the
     same frames in the clean run), passed to ``report`` as it is made. Returns the rows, the
-    frames whose mask equals the clean run's (exactly) up to the first fault, and the totals."""
+    frames whose mask equals the clean run's (exactly) up to the first fault, the same count over
+    the frames of scene passes without a fault since the scene's start (a relocalisation, after
+    which the pipeline is a new one: they should all be equal) and the totals."""
     check_number("frames", frames, low=1, integer=True)
     check_number("block", block, low=1, integer=True)
     check_number("p_fault", p_fault, 0, 1)
@@ -152,6 +154,7 @@ def soak(
     faults = resets = 0
     c_soak, c_clean = np.zeros(6, np.int64), np.zeros(6, np.int64)
     identical, diverged = 0, False
+    clean_pass, after_reset = False, [0, 0]  # [frames compared, equal] in fault-free scene passes
     start = rss_mb()
     for k, item in enumerate(faulty_stream(scenes, frames, seed, p_fault)):
         t0 = clock.perf_counter()
@@ -164,6 +167,12 @@ def soak(
         diverged = diverged or bool(item.fault) or k >= len(reference)
         if not diverged:
             identical += bool(torch.equal(out.free, reference[item.source]))
+        if item.source[1] == 0 and not item.repeat:
+            clean_pass = not item.fault and "jumped" in out.status.reset
+        clean_pass = clean_pass and not item.fault
+        if clean_pass:
+            after_reset[0] += 1
+            after_reset[1] += bool(torch.equal(out.free, reference[item.source]))
         if not item.fault and item.frame.gt_free is not None and out.status.ok:
             c_soak += counts(out.free, item.frame)
             c_clean += counts(reference[item.source], item.frame)
@@ -176,5 +185,6 @@ def soak(
             if report is not None:
                 report(row)
             c_soak, c_clean = np.zeros(6, np.int64), np.zeros(6, np.int64)
+    passes = {"frames": after_reset[0], "equal": after_reset[1]}
     return {"rows": rows, "rss_start_mb": start, "identical_before_first_fault": identical, "frames": frames,
-            "seed": seed, "p_fault": p_fault}  # fmt: skip
+            "seed": seed, "p_fault": p_fault, "fault_free_passes": passes}  # fmt: skip

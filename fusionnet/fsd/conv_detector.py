@@ -230,9 +230,6 @@ class ConvDetector:
                 idx.append(cand[take.to(cand.device)])
         return torch.cat(idx) if idx else torch.zeros(0, dtype=torch.long, device=lab.device)
 
-    def relocated(self) -> None:
-        """A relocalisation: the network keeps what it learnt (its per-frame Platt check re-weighs it)."""
-
     def learn(self, x: ConvInput, labels: torch.Tensor) -> None:
         """Learn from a frame's labels (H, W) int8 (1 free, 0 occupied, -1 none): first the current
         network's held-out logits on them (those :meth:`predict` computed) refit the Platt scaling,

@@ -54,8 +54,6 @@ class ImageDetector(Protocol):
 
     def learn(self, feats: Any, labels: torch.Tensor) -> None: ...
 
-    def relocated(self) -> None: ...
-
 
 NESTED: dict[str, Any] = {"memory": MemorySettings, "selfsup": KnnSettings, "conv": ConvSettings,
                           "stream": StreamSettings}  # fmt: skip
@@ -310,11 +308,18 @@ class OnlineFreeSpace:
         zone = cells.zones(self.blind_range)
         return OnlineSources(mem, logit, p, zone, labels, grid, (t1 - t0) * 1e3, (t2 - t1) * 1e3, image_memory)
 
-    def clear_memories(self) -> None:
+    def clear_memories(self, relocated: bool = False) -> None:
         """Empty the LiDAR and image memories and forget the time (a clock reset or a
-        relocalisation); the detector keeps what it learnt, and tests it on the next frame
-        (``relocated()``: the k-NN vote drops a bank that votes at chance on a new floor)."""
-        self.detector.relocated()
+        relocalisation). After a relocalisation (``relocated``) the image detector starts over too,
+        exactly as a new one (the robot may be on another floor: what it learnt is no evidence
+        there); after a clock reset (the same place, a broken time line) it keeps what it learnt.
+
+        Starting over was measured against keeping a bank that passed a check on the first new
+        frame's labels (development renderings 5 and 3, the six scenes as one stream, each scene's
+        start a relocalisation): calibrated accuracy 0.9827 / 0.9809 against 0.9695 / 0.9737, the
+        safe point's false free 0.017 / 0.020 against 0.017 / 0.058."""
+        if relocated:
+            self.detector = self.settings.detector()
         self.memory.clear()
         self.image_memory.clear()
         self.last_time = -math.inf

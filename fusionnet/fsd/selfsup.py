@@ -40,12 +40,6 @@ VOTE_CHUNK = 256
 about 1.3x faster than 8192 on one core, the same neighbours)."""
 
 VOTE_BLOCK = 8 * VOTE_CHUNK
-RELOCATED_ACCURACY = 0.6
-"""After a relocalisation (:meth:`SelfSupervisedDetector.relocated`), the bank is dropped when its
-vote's balanced accuracy on the first new frame's labels is below this (chance is 0.5). On the six
-scenes of development rendering 5 run as one stream, the first frame of each new scene scored
-0.49-0.51 under the previous scene's bank; frames that follow a frame of their own scene scored a
-median of 0.93 and a 5th percentile of 0.63."""
 """Query pixels per piece of work handed to a CPU thread."""
 
 FEATURES_VERSION = 3
@@ -145,18 +139,6 @@ def newton_logistic(
         delta = torch.linalg.solve(h, g)
         w = w - delta.clamp(-10, 10)
     return w
-
-
-def balanced_accuracy(scores: torch.Tensor, free: torch.Tensor) -> float:
-    """The mean of the free and the occupied recall of ``scores > 0`` against ``free`` (bool).
-
-    Example:
-        >>> balanced_accuracy(torch.tensor([1.0, -1.0, 2.0, 3.0]), torch.tensor([True, True, False, False]))
-        0.25
-    """
-    hit = scores > 0
-    return 0.5 * (float((hit & free).sum()) / max(int(free.sum()), 1)
-                  + float((~hit & ~free).sum()) / max(int((~free).sum()), 1))  # fmt: skip
 
 
 def refined_votes(vote, feats: torch.Tensor, mask: torch.Tensor, budget: float = 1.0) -> torch.Tensor:
@@ -284,18 +266,6 @@ class SelfSupervisedDetector:
         self._cal: list[tuple[torch.Tensor, torch.Tensor]] = []
         self._bank: tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor] | None = None
         self.platt = torch.tensor([1.0, 0.0], dtype=torch.float64)
-        self._check_next = False
-
-    def relocated(self) -> None:
-        """The robot may be somewhere else (a clock reset or a pose jump emptied the memories): the
-        next frame's labels first test the bank, which is dropped if its vote is near chance there
-        (:data:`RELOCATED_ACCURACY`); a floor it knows keeps it."""
-        self._check_next = True
-
-    def forget(self) -> None:
-        """Drop everything learnt (bank, buffered samples, calibration)."""
-        self._x, self._y, self._cal, self._bank = [], [], [], None
-        self.platt = torch.tensor([1.0, 0.0], dtype=torch.float64)
 
     @property
     def trained(self) -> bool:
@@ -365,10 +335,6 @@ class SelfSupervisedDetector:
         sel = torch.cat(idx)
         fx, fy = f[sel].float().cpu(), y[sel].double().cpu()
         held_out = self.scores(fx).double() if self.trained and fy.min() != fy.max() else None
-        if self._check_next and held_out is not None and balanced_accuracy(held_out, fy > 0.5) < RELOCATED_ACCURACY:
-            self.forget()  # another floor: the old bank would vote at chance here
-            held_out = None
-        self._check_next = False
         if held_out is not None:  # held-out check of the bank on the new frame
             self._cal = [*self._cal, (held_out, fy)][-self.buffer_frames :]
             s = torch.cat([c[0] for c in self._cal])

@@ -81,11 +81,13 @@ class OnlineStep:
     def stream(self) -> StreamSettings:
         return self.guard.settings
 
-    def clear(self, why: str, at: float) -> None:
-        """Empty the memories (the detector keeps what it learnt) and start a new drive at time
-        ``at`` (a sweep from before it is dropped); the next frame's status says ``why``."""
+    def clear(self, why: str, at: float, relocated: bool = False) -> None:
+        """Empty the memories and start a new drive at time ``at`` (a sweep from before it is
+        dropped); after a relocalisation the image detector starts over too
+        (:meth:`~fusionnet.fsd.online.OnlineFreeSpace.clear_memories`). The next frame's status
+        says ``why``."""
         self._since = float(at)
-        self.online.clear_memories()
+        self.online.clear_memories(relocated)
         self.guard.restart()
         self._reset = why if not self._reset else f"{self._reset}; {why}"
 
@@ -111,7 +113,7 @@ class OnlineStep:
         if check_jump:
             jump = self.guard.jump(t, np.asarray(sweep.pose, dtype=np.float64))
             if jump:
-                self.clear(jump, t)
+                self.clear(jump, t, relocated=True)
         self.online.memory.add(points, sweep.pose, t)
         self.guard.accept(t, sweep.pose)
         return ""
@@ -150,7 +152,7 @@ class OnlineStep:
             if not pose_bad and not repeated:
                 jump = self.guard.jump(t, np.asarray(frame.pose, dtype=np.float64))
                 if jump:
-                    self.clear(jump, t)
+                    self.clear(jump, t, relocated=True)
                 why = self._take(own[-1], check_jump=False) if sweep == "used" else ""
                 if why:
                     self._dropped.append(f"the frame's own {why}")

@@ -18,7 +18,8 @@ frame's :class:`FrameStatus` says what was used and why. The rules:
   are unknown (0) at that frame and the detector does not learn;
 * a pose that leaves the constant-velocity prediction from the two poses before it by more than
   ``jump_distance`` (plus ``max_accel`` over the gap), or turns more than ``jump_angle`` beyond the
-  turn rate before it, is a relocalisation: both memories are emptied, the pose starts a new drive;
+  turn rate before it, is a relocalisation: both memories are emptied and the image detector starts
+  over (the robot may be on another floor), the pose starts a new drive;
 * a sweep with fewer than ``min_returns`` finite returns (or none at all) is blind: it does not
   enter the memory, the depth source is unknown, the detector does not learn;
 * an image that is mostly black, mostly saturated or flat is unusable: the image sources are

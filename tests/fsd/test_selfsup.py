@@ -121,42 +121,6 @@ def test_training_labels_drop_a_moved_objects_trail_in_the_blind_spot_only():
         OnlineFreeSpace(0.6, 2.0, {"label_confirm": 0.0})
 
 
-def test_after_a_relocalisation_a_bank_at_chance_on_the_new_floor_is_dropped():
-    """A bank learnt where feature 0 tells free (high) from occupied (low) votes at chance on a new
-    floor where feature 1 does: after :meth:`relocated` the first new frame drops it (the detector
-    then knows only the new floor); on the same floor the bank is kept; without a relocalisation
-    the check never runs."""
-    from fusionnet.fsd.selfsup import balanced_accuracy
-
-    g = torch.Generator().manual_seed(2)
-
-    def frame(key: int):
-        feats = torch.rand(12, 24, 24, generator=g)
-        return feats, (feats[key] > 0.5).to(torch.int8)
-
-    def trained():
-        det = SelfSupervisedDetector(per_frame=400, bank=400, k=9, stride=1)
-        for _ in range(3):
-            det.learn(*frame(0))
-        return det
-
-    new_feats, new_labels = frame(1)
-    old = trained()
-    q = new_feats.reshape(12, -1).T
-    assert balanced_accuracy(old.scores(q), new_labels.reshape(-1) > 0) < 0.6  # the old floor: near chance
-    kept = trained()
-    kept.learn(new_feats, new_labels)  # no relocalisation: the bank keeps the old frames
-    assert len(kept._x) == 4
-    moved = trained()
-    moved.relocated()
-    moved.learn(new_feats, new_labels)
-    assert len(moved._x) == 1 and balanced_accuracy(moved.scores(q), new_labels.reshape(-1) > 0) > 0.9
-    same = trained()
-    same.relocated()
-    same.learn(*frame(0))  # the floor it knows: kept
-    assert len(same._x) == 4 and not same._check_next
-
-
 def _floor_scene(h=96, w=80, horizon=40, seed=3):
     """An image whose lower rows see a floor (a checker patch on a noisy grey floor)."""
     g = torch.Generator().manual_seed(seed)

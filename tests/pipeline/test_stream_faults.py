@@ -52,11 +52,13 @@ def test_clean_stream_is_ok_and_settings_match_the_yaml(stream):
 def test_time_going_back_resets_the_memories_not_the_detector(stream):
     pipe = pipeline(stream, 3)
     assert len(pipe.online.memory) > 1
+    detector, n_bank = pipe.online.detector, bank(pipe)
     _, f, history = stream[3]
     out = pipe.run(replace(f, lidar_time=f.lidar_time - 100.0), [])
     assert "clock reset" in out.status.reset and not out.status.ok
     assert len(pipe.online.memory) == 1 and len(pipe.online.image_memory) == 1  # the new frame's only
     assert pipe.online.detector.trained and out.status.learned
+    assert pipe.online.detector is detector and bank(pipe) == n_bank + 1  # the place has not changed
 
 
 def test_a_repeated_frame_is_not_added_or_learnt_twice(stream):
@@ -108,14 +110,30 @@ def test_a_nan_pose_feeds_nothing_and_marks_the_memory_unknown(stream):
     assert pipe.run(*stream[4][1:]).status.ok  # the next good pose goes on
 
 
-def test_a_pose_jump_resets_the_memories(stream):
+def _shifted(f, history, shift):
+    moved = [replace(w, pose=shift @ w.pose) for w in history]
+    return replace(f, pose=shift @ f.pose, camera_pose=shift @ f.camera_pose), moved
+
+
+def test_a_pose_jump_resets_the_memories_and_the_detector_starts_over(stream):
+    """After a relocalisation the pipeline is a new one: the jumped frame and the frames after it
+    give exactly the outputs of a pipeline that starts at the jumped frame."""
     pipe = pipeline(stream, 3)
-    _, f, history = stream[3]
-    pose = f.pose.copy()
-    pose[:3, 3] += (5.0, 0.0, 0.0)
-    out = pipe.run(replace(f, pose=pose), history)  # the sweeps before it moved smoothly
-    assert "jumped" in out.status.reset
-    assert len(pipe.online.memory) == 1 and pipe.online.detector.trained
+    before = pipe.online.detector
+    f0 = stream[0][1]
+    fresh = Pipeline(f0.camera, f0.extrinsics, h_l=f0.h_l, h_c=f0.h_c)
+    shift = np.eye(4)
+    shift[:3, 3] = (5.0, 0.0, 0.0)
+    for k in (3, 4, 5):
+        f, history = _shifted(stream[k][1], stream[k][2], shift)
+        out = pipe.run(f, history if k > 3 else stream[3][2])  # the sweeps before the jump moved smoothly
+        ref = fresh.run(f, history if k > 3 else [])
+        if k == 3:
+            assert "jumped" in out.status.reset and len(pipe.online.memory) == 1
+            assert pipe.online.detector is not before and pipe.online.detector.trained
+        for name in ("depth", "variance", "memory", "p_image", "p_free", "free", "zone"):
+            a, b = getattr(out, name), getattr(ref, name)
+            assert torch.equal(torch.nan_to_num(a, 9e9), torch.nan_to_num(b, 9e9)), (k, name)
 
 
 def test_fast_smooth_motion_is_no_jump():
