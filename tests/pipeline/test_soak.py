@@ -43,6 +43,8 @@ def test_200_frames_of_a_faulty_stream(scenes):
     result = soak(make, scenes, frames=200, seed=1, p_fault=0.2, block=50, report=rows.append)
     assert [r["frames"] for r in result["rows"]] == [50, 100, 150, 200] and rows == result["rows"]
     assert result["identical_before_first_fault"] >= 1
+    passes = result["fault_free_passes"]  # after a scene's relocalisation the pipeline is a new one
+    assert passes["frames"] >= 5 and passes["equal"] == passes["frames"], passes
     pipe = made[-1]
     window = pipe.online.memory.window
     times = [it[0] for it in pipe.online.memory._items]
