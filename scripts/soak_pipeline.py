@@ -51,7 +51,8 @@ def scenario_scenes(seed: int, scenarios: list[int]):
 
 def line(row: dict) -> str:
     s, c = row["soak"], row["clean"]
-    return (f"| {row['frames']} | {row['rss_mb']:.0f} | {row['median_ms']:.0f} / {row['p99_ms']:.0f} | "
+    return (f"| {row['frames']} | {row['rss_mb']:.0f} | {row['heap_mb']:.0f} | "
+            f"{row['median_ms']:.0f} / {row['p99_ms']:.0f} | "
             f"{row['faults']} | {row['resets']} | {s['accuracy']:.4f} / {s['f1']:.4f} / {s['false_free']:.4f} | "
             f"{c['accuracy']:.4f} / {c['f1']:.4f} / {c['false_free']:.4f} |")  # fmt: skip
 
@@ -79,19 +80,21 @@ def main(argv=None) -> int:
     def make():
         return Pipeline(f0.camera, f0.extrinsics, h_l=f0.h_l, h_c=f0.h_c, **preset(a.preset))
 
-    print("| frames | RSS (MB) | ms median / p99 | faults | resets | fault-free frames: accuracy / F1 / false free "
-          "| same frames, clean pass |\n|---|---|---|---|---|---|---|", flush=True)  # fmt: skip
+    print("| frames | RSS (MB) | C heap in use (MB) | ms median / p99 | faults | resets | fault-free frames: accuracy "
+          "/ F1 / false free | same frames, clean pass |\n|---|---|---|---|---|---|---|---|", flush=True)  # fmt: skip
     result = soak(make, scenes, a.frames, a.fault_seed, a.p_fault, a.block, report=lambda r: print(line(r), flush=True))
     rows = result["rows"]
     growth = rows[-1]["rss_mb"] - rows[0]["rss_mb"]
+    heap = rows[-1]["heap_mb"] - rows[0]["heap_mb"]
     p99 = rows[-1]["p99_ms"] / rows[0]["p99_ms"] - 1
     same, passes = result["identical_before_first_fault"], result["fault_free_passes"]
-    print(f"\nRSS growth after the first block: {growth:+.1f} MB; p99 of the last block vs the first: {p99:+.1%}; "
+    print(f"\nRSS growth after the first block: {growth:+.1f} MB (C heap in use: {heap:+.1f} MB); p99 of the last "
+          f"block vs the first: {p99:+.1%}; "
           f"frames equal to the clean pass before the first fault: {same}; in scene passes without a fault since "
           f"the scene's start (a relocalisation): {passes['equal']} of {passes['frames']}")  # fmt: skip
     result |= {"date": datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"), "machine": machine(), "commit": commit(),
                "threads": a.threads, "preset": a.preset, "rendering_seed": a.seed, "rss_growth_mb": growth,
-               "p99_change": p99}  # fmt: skip
+               "heap_growth_mb": heap, "p99_change": p99}  # fmt: skip
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.write_text(json.dumps(result, indent=1))
     print(f"wrote {a.out}")

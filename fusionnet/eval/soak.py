@@ -9,6 +9,7 @@ set against those of the same frames in a clean run. ``scripts/soak_pipeline.py`
 
 from __future__ import annotations
 
+import ctypes
 import math
 import os
 import resource
@@ -105,6 +106,26 @@ def rss_mb() -> float:
         return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
+class _MallInfo2(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_size_t) for n in ("arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblks",
+                                               "uordblks", "fordblks", "keepcost")]  # fmt: skip
+
+
+def heap_mb() -> float:
+    """The C heap in use now (MB: glibc's ``mallinfo2``, allocated chunks plus mmapped blocks), NaN
+    where the C library is not glibc >= 2.33. Unlike :func:`rss_mb` it leaves out the freed memory the
+    allocator keeps for reuse, so a leak shows as growth here, where the resident memory also moves
+    with the allocator's free lists."""
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        fn = libc.mallinfo2
+    except (OSError, AttributeError):
+        return math.nan
+    fn.restype = _MallInfo2
+    m = fn()
+    return (m.uordblks + m.hblkhd) / 2**20
+
+
 def counts(free: torch.Tensor, frame: Frame) -> np.ndarray:
     """``[tp, fp, tn, fn, hazard pixels, of them called free]`` of a free mask against the frame's
     ground truth (hazard pixels: ``gt_instance > 0``, as the evaluation's ``false_free``)."""
@@ -138,8 +159,8 @@ def soak(
     block: int = 500,
     report: Callable[[dict], None] | None = None,
 ) -> dict:
-    """Run :func:`faulty_stream` through one pipeline; per ``block`` frames a row (RSS, median / p99
-    ms, faults, resets, the fused scores of the fault-free frames with ground truth and those of the
+    """Run :func:`faulty_stream` through one pipeline; per ``block`` frames a row (RSS, the C heap in
+    use, median / p99 ms, faults, resets, the fused scores of the fault-free frames with ground truth and those of the
     same frames in the clean run), passed to ``report`` as it is made. Returns the rows, the
     frames whose mask equals the clean run's (exactly) up to the first fault, the same count over
     the frames of scene passes without a fault since the scene's start (a relocalisation, after
@@ -178,7 +199,7 @@ def soak(
             c_clean += counts(reference[item.source], item.frame)
         if (k + 1) % block == 0 or k + 1 == frames:
             lat = ms[-block:] if (k + 1) % block == 0 else ms[len(rows) * block :]
-            row = {"frames": k + 1, "rss_mb": rss_mb(), "median_ms": statistics.median(lat),
+            row = {"frames": k + 1, "rss_mb": rss_mb(), "heap_mb": heap_mb(), "median_ms": statistics.median(lat),
                    "p99_ms": float(np.percentile(lat, 99)), "faults": faults, "resets": resets,
                    "soak": scores(c_soak), "clean": scores(c_clean)}  # fmt: skip
             rows.append(row)

@@ -9,7 +9,7 @@ from fusionnet import Pipeline
 from fusionnet.data.sequence import Sequence
 from fusionnet.data.sim.simulate import simulate_sequence
 from fusionnet.data.sweeps import render_history, sequence_stream
-from fusionnet.eval.soak import FAULTS, faulty_stream, soak
+from fusionnet.eval.soak import FAULTS, faulty_stream, heap_mb, soak
 
 
 @pytest.fixture(scope="module")
@@ -83,3 +83,27 @@ def test_soak_settings_are_checked(scenes):
     for kw, msg in (({"frames": 0}, "frames must be"), ({"block": 0}, "block must be"), ({"p_fault": 1.5}, "p_fault")):
         with pytest.raises(ValueError, match=msg):
             soak(lambda: None, scenes, **kw)
+
+
+def test_heap_in_use_follows_an_allocation_and_its_release():
+    """:func:`heap_mb` (the soak's leak measure) against a 48 MiB block allocated and freed with the C
+    library's own malloc / free: it rises by the block while held and falls back after."""
+    import ctypes
+    import math
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        pytest.skip("glibc only")
+    libc = ctypes.CDLL("libc.so.6")
+    if not hasattr(libc, "mallinfo2"):
+        pytest.skip("glibc < 2.33 has no mallinfo2")
+    libc.malloc.restype, libc.malloc.argtypes = ctypes.c_void_p, [ctypes.c_size_t]
+    libc.free.argtypes = [ctypes.c_void_p]
+    before = heap_mb()
+    block = libc.malloc(48 << 20)
+    ctypes.memset(block, 1, 48 << 20)
+    held = heap_mb()
+    libc.free(block)
+    after = heap_mb()
+    assert not math.isnan(before)
+    assert 47 < held - before < 49 and abs(after - before) < 1, (before, held, after)
