@@ -112,12 +112,16 @@ def trace_free(
         else:
             cell = torch.where(inside, ci.long() * n + cj.long(), n * n)
         hit_block = blocked_flat[cell]
-        end_cell = ts[None] >= rc[:, None] - step  # the last half cell before the return
-        before = (ts[None] < rc[:, None]) & ~(end_cell & ~ie[:, None])
+        # the samples are ascending, so each comparison with a ray's reach is one with an index: the
+        # samples before the return (t < reach) and before its last half cell (t < reach - step),
+        # the only ones that count for a ray whose end cell is not free (NaN reach: none)
+        k = torch.arange(ts.numel(), device=dev)[None]
+        n_before = torch.searchsorted(ts, rc).masked_fill_(rc.isnan(), 0)
+        n_inner = torch.searchsorted(ts, rc - step).masked_fill_(rc.isnan(), 0)
         # a ray stops from its first blocked sample before the last half cell on (argmax: first True)
-        halt = hit_block & (ts[None] < rc[:, None] - step)
+        halt = hit_block & (k < n_inner[:, None])
         first = torch.where(halt.any(1), halt.to(torch.uint8).argmax(1), ts.numel())
-        ok = before & ~hit_block & (torch.arange(ts.numel(), device=dev)[None] < first[:, None])
+        ok = (k < torch.minimum(torch.where(ie, n_before, n_inner), first)[:, None]) & ~hit_block
         free += torch.bincount(torch.where(ok, cell, n * n).reshape(-1), minlength=n * n + 1).to(torch.int32)
         # a floor return's own cell is free too (unless something blocks it)
         ei, ej, ein = spec.cell_of(tg)
