@@ -171,3 +171,25 @@ def test_the_checks_module_imports_neither_omegaconf_nor_torch():
     code = "import sys, fusionnet.checks; print(sorted(m for m in ('omegaconf', 'torch', 'hydra') if m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]", out.stdout
+
+
+def test_the_live_path_imports_no_training_framework():
+    """``fusionnet.Pipeline`` (a robot's process) and the packages it reads do not import Lightning
+    or torchmetrics (~3 s at start-up); the learned head and the data module are still reachable by
+    their package names, imported when first named."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from fusionnet import Pipeline; import fusionnet.fsd, fusionnet.data, fusionnet.ogm; "
+        "print(sorted({m.split('.')[0] for m in sys.modules} & {'lightning', 'torchmetrics'}))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]", out.stdout
+    code = "from fusionnet.fsd import FSDModule; from fusionnet.data import ScenarioScenes; print(FSDModule.__module__)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "fusionnet.fsd.head", out.stdout
+    import fusionnet.fsd
+
+    with pytest.raises(AttributeError, match="no attribute 'FSDModel'"):
+        fusionnet.fsd.FSDModel  # noqa: B018

@@ -1,8 +1,11 @@
 """Data: the frame and sequence format, sweeps, hold-out splits, frame sources and the Dataset /
 DataModule here; readers of recordings in :mod:`fusionnet.data.readers`; the scenario simulator in
-:mod:`fusionnet.data.sim`."""
+:mod:`fusionnet.data.sim`. The datasets and the DataModule (:mod:`fusionnet.data.datamodule`) are
+imported when first named: they need Lightning (~3 s to import), which the live path does not."""
 
-from fusionnet.data.datamodule import DensifiedFrames, ScenarioDataModule, ScenarioScenes, SequenceDataset
+import importlib
+from typing import TYPE_CHECKING
+
 from fusionnet.data.frame import Frame, read_image_rgb, rgb_to_grey
 from fusionnet.data.holdout import HoldoutSplit, ring_holdout, ring_leave_one_out
 from fusionnet.data.readers.importers import FORMATS, ImportReport, import_recording, read_kitti_raw_frame
@@ -13,6 +16,18 @@ from fusionnet.data.readers.vlp16_sample import read_vlp16_sample
 from fusionnet.data.sequence import Sequence, SequenceWriter
 from fusionnet.data.sim.scenarios import SCENARIOS, Scenario, get_scenario
 from fusionnet.data.sim.simulator import Rig, Simulator, compensate_motion
+
+if TYPE_CHECKING:
+    from fusionnet.data.datamodule import DensifiedFrames, ScenarioDataModule, ScenarioScenes, SequenceDataset
+
+_DATAMODULE = ("DensifiedFrames", "ScenarioDataModule", "ScenarioScenes", "SequenceDataset")
+
+
+def __getattr__(name: str):
+    if name in _DATAMODULE:
+        return getattr(importlib.import_module("fusionnet.data.datamodule"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = [
     "FORMATS",
