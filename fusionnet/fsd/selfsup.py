@@ -289,12 +289,17 @@ class SelfSupervisedDetector:
         assert self._bank is not None
         xb, yb, mu, sd = (t.to(feats.device) for t in self._bank)
         q = ((feats.float() - mu) / sd).clamp(-CLIP, CLIP)
+        # squared distances as one product of augmented rows, [-2q, |q|^2, 1] . [x, 1, |x|^2]: the
+        # products of torch.cdist's matrix path without its clamp and square root, which do not
+        # change the order (the k nearest are the same)
+        xa = torch.cat((xb, torch.ones_like(xb[:, :1]), (xb * xb).sum(1, keepdim=True)), 1).T.contiguous()
 
         def vote(start: int) -> torch.Tensor:
             out = []
             for s in range(start, min(start + VOTE_BLOCK, q.shape[0]), VOTE_CHUNK):
-                d = torch.cdist(q[s : s + VOTE_CHUNK], xb)
-                nf = yb[d.topk(self.k, dim=1, largest=False).indices].sum(1)
+                qc = q[s : s + VOTE_CHUNK]
+                d2 = torch.cat((qc * -2, (qc * qc).sum(1, keepdim=True), torch.ones_like(qc[:, :1])), 1) @ xa
+                nf = yb[d2.topk(self.k, dim=1, largest=False).indices].sum(1)
                 out.append(torch.log((nf + 0.5) / (self.k - nf + 0.5)))
             return torch.cat(out)
 
