@@ -93,10 +93,12 @@ def check_number(
     if isinstance(value, bool):
         raise ValueError(f"{want}, got {value!r}")
     if not isinstance(value, int | float):
-        try:  # numpy / torch scalars
+        try:  # numpy / torch scalars (an array of several values is no number)
             value = value.item()
-        except AttributeError:
+        except (AttributeError, ValueError, RuntimeError, TypeError):
             raise ValueError(f"{want}, got {value!r:.60}") from None
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ValueError(f"{want}, got {value!r:.60}")
     if integer and (not float(value).is_integer() if isinstance(value, float) else False):
         raise ValueError(f"{want}, got {value!r}")
     if not math.isfinite(value):

@@ -189,12 +189,11 @@ class Pipeline:
         self.tau, self.threshold, self.depth_rows, self.overlap = s.tau, s.threshold, s.depth_rows, s.overlap
         if not isinstance(camera, CameraModel) or not isinstance(extrinsics, Extrinsics):
             raise TypeError("camera must be a CameraModel and extrinsics an Extrinsics")
-        if not (math.isfinite(h_l) and h_l > 0):
-            raise ValueError(f"h_l must be a positive height in metres, got {h_l!r}")
-        self.camera, self.extrinsics, self.h_l = camera, extrinsics, float(h_l)
-        self.h_c = float(h_l + float(extrinsics.camera_centre[2])) if h_c is None else float(h_c)
-        if not (math.isfinite(self.h_c) and self.h_c > 0):
-            raise ValueError(f"h_c must be a positive height in metres, got {self.h_c!r}")
+        # heights in metres above the floor; None, a string or a bool is one clear error
+        h_l = float(check_number("h_l", h_l, 0, above=True))
+        self.camera, self.extrinsics, self.h_l = camera, extrinsics, h_l
+        h_c = h_l + float(extrinsics.camera_centre[2]) if h_c is None else h_c
+        self.h_c = float(check_number("h_c", h_c, 0, above=True))
         self.lidar = replace(lidar or VLP16, mount_height=self.h_l)
         self.device = torch.device(device)
         self.densifier = (densifier if densifier is not None else default_densifier()).to(self.device)

@@ -4,7 +4,9 @@ NaN result later)."""
 
 import math
 
+import numpy as np
 import pytest
+import torch
 from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 from omegaconf import OmegaConf
@@ -51,3 +53,16 @@ def test_out_of_range_numbers_are_refused_naming_the_setting(where, node, leaf):
             instantiate(c)
         msg = str(e.value)
         assert leaf.split(".")[-1] in msg and "must" in msg, f"{where}: {leaf}={value}: {msg[-300:]}"
+
+
+@pytest.mark.parametrize("value", [np.ones(2), torch.ones(3), np.array(1 + 2j), np.bool_(True), "1.0", None, [1.0]])
+def test_a_setting_that_is_no_single_number_is_one_clear_error(value):
+    """``fusionnet.checks.check_number`` on an array of several values, a complex or bool numpy
+    scalar, a string, None or a list: a ValueError naming the setting (an array raised numpy's
+    'can only convert an array of size 1 to a Python scalar', a tensor torch's RuntimeError)."""
+    from fusionnet.checks import check_number
+
+    with pytest.raises(ValueError, match=r"^width must be a number > 0, got "):
+        check_number("width", value, 0, above=True)
+    assert check_number("width", np.float32(2.5), 0, above=True) == 2.5
+    assert check_number("width", torch.tensor(3), 0, integer=True) == 3

@@ -135,8 +135,12 @@ def test_plain_call_and_bad_input(seq):
         Pipeline(small, f.extrinsics, h_l=f.h_l).run(f)
     with pytest.raises(ValueError, match="unknown fusion"):
         Pipeline(f.camera, f.extrinsics, h_l=0.6, fusion="bold")
-    with pytest.raises(ValueError, match="h_l must be"):
-        Pipeline(f.camera, f.extrinsics, h_l=float("nan"))
+    for bad in (float("nan"), None, "0.6", True, -1.0, np.ones(2)):  # None raised a TypeError in math.isfinite
+        with pytest.raises(ValueError, match="h_l must be a number > 0"):
+            Pipeline(f.camera, f.extrinsics, h_l=bad)
+        if bad is not None:
+            with pytest.raises(ValueError, match="h_c must be a number > 0"):
+                Pipeline(f.camera, f.extrinsics, h_l=0.6, h_c=bad)
     pipe.reset()
     assert pipe(f.rgb, f.points, time=-1.0).p_free.shape == f.grey.shape  # a new drive starts anywhere
 
