@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 
 
 def check_flag(name: str, value) -> bool:
@@ -37,6 +38,8 @@ def settings_of(cls, settings, what: str, moved: dict[str, str] | None = None):
     """
     if isinstance(settings, cls):
         return settings
+    if settings is not None and not isinstance(settings, Mapping):
+        raise ValueError(f"{what} must be a {cls.__name__} or a mapping of its fields, got {type(settings).__name__}")
     d = dict(settings or {})
     old = sorted(set(d) & set(moved or {}))
     if old:

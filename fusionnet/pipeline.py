@@ -49,6 +49,20 @@ from fusionnet.geometry.lidar import VLP16, LidarModel
 from fusionnet.ogm.memory import MemoryGrid
 
 
+def pipeline_device(device) -> torch.device:
+    """``device`` (a name such as ``"cpu"`` / ``"cuda:0"``, or a ``torch.device``) as a device this
+    machine has, else one ValueError naming it."""
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError):
+        raise ValueError(f"device must be a torch device such as 'cpu' or 'cuda:0', got {device!r:.60}") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"device {device!r}: CUDA is not available on this machine (use device='cpu')")
+    if dev.type == "cuda" and dev.index is not None and dev.index >= torch.cuda.device_count():
+        raise ValueError(f"device {device!r}: this machine has {torch.cuda.device_count()} CUDA device(s)")
+    return dev
+
+
 def default_densifier(max_points: int | None = None) -> GPDensifier:
     """The GP of ``configs/densifier/gp.yaml`` (spatial x grey kernel); ``max_points=128``:
     ``configs/densifier/gp_fast.yaml``."""
@@ -194,10 +208,24 @@ class Pipeline:
         self.camera, self.extrinsics, self.h_l = camera, extrinsics, h_l
         h_c = h_l + float(extrinsics.camera_centre[2]) if h_c is None else h_c
         self.h_c = float(check_number("h_c", h_c, 0, above=True))
+        if lidar is not None and not isinstance(lidar, LidarModel):
+            raise TypeError(f"lidar must be a LidarModel (e.g. fusionnet.geometry.lidar.VLP16), got {lidar!r:.60}")
         self.lidar = replace(lidar or VLP16, mount_height=self.h_l)
-        self.device = torch.device(device)
+        self.device = pipeline_device(device)
+        if densifier is not None and not isinstance(densifier, torch.nn.Module):
+            raise TypeError(
+                "densifier must be a densifier module (a torch.nn.Module called as module(grey, sparse), e.g. "
+                f"fusionnet.densify.GPDensifier), got {type(densifier).__name__}"
+            )
         self.densifier = (densifier if densifier is not None else default_densifier()).to(self.device)
+        if not isinstance(fusion, str | FusionModel):
+            raise TypeError(f"fusion must be 'calibrated', 'safe' or a FusionModel, got {type(fusion).__name__}")
         self.fusion = shipped_fusion(fusion) if isinstance(fusion, str) else fusion
+        if online is not None and not isinstance(online, OnlineFreeSpace | OnlineSettings | Mapping):
+            raise TypeError(
+                "online must be an OnlineFreeSpace, an OnlineSettings or a mapping of overrides, "
+                f"got {type(online).__name__}"
+            )
         self._online = online if isinstance(online, OnlineFreeSpace) else None
         if isinstance(online, OnlineFreeSpace):
             self.online_settings = online.settings

@@ -167,3 +167,27 @@ def test_settings_as_one_object_or_single_keywords():
     with pytest.raises(TypeError, match=r"is Pipeline\(online=\.\.\.\) now"):
         Pipeline(cam, ext, h_l=0.6, online_settings={"selfsup": {"k": 5}})
     assert Pipeline(cam, ext, h_l=0.6, online={"selfsup": {"k": 5}}).online.detector.k == 5
+
+
+@pytest.mark.parametrize(
+    "kw, error, message",
+    [
+        ({"lidar": "vlp16"}, TypeError, "lidar must be a LidarModel"),  # was replace()'s TypeError
+        ({"device": "gpu"}, ValueError, "device must be a torch device"),  # was torch's list of 20 types
+        ({"densifier": "gp"}, TypeError, "densifier must be a densifier module"),  # was 'str' has no 'to'
+        ({"fusion": 3}, TypeError, "fusion must be 'calibrated', 'safe' or a FusionModel"),  # was accepted
+        ({"online": 5}, TypeError, "online must be an OnlineFreeSpace"),  # was 'int' is not iterable
+        ({"settings": 5}, ValueError, "pipeline must be a PipelineSettings or a mapping of its fields"),  # the same
+    ],
+)
+def test_a_wrong_constructor_argument_is_one_clear_error(kw, error, message):
+    cam, ext = EquirectangularCamera(64, 32), Extrinsics(torch.eye(4))
+    with pytest.raises(error, match=message):
+        Pipeline(cam, ext, h_l=0.6, **kw)
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="the refusal is for a machine without CUDA")
+def test_a_cuda_device_without_cuda_is_refused_in_one_line():
+    cam, ext = EquirectangularCamera(64, 32), Extrinsics(torch.eye(4))
+    with pytest.raises(ValueError, match="CUDA is not available on this machine"):  # was an AssertionError
+        Pipeline(cam, ext, h_l=0.6, device="cuda")
