@@ -268,8 +268,8 @@ class Pipeline:
         blind: docs/stream_faults.md) is dropped, and the next frame's ``status`` lists it."""
         pts = _points(points)
         t0 = clock.perf_counter()
-        pose = np.eye(4) if pose is None else np.asarray(pose, dtype=np.float64)
-        self.step.add_sweep(Sweep(float(time), pose, pts.to(self.device)))
+        # a NaN time or pose is a stream fault (the sweep is dropped); a wrong type or shape an error
+        self.step.add_sweep(Sweep(_seconds(time, finite=False), _pose(pose), pts.to(self.device)))
         return (clock.perf_counter() - t0) * 1e3
 
     @property
@@ -304,12 +304,8 @@ class Pipeline:
                 f"image must be ({self.camera.height}, {self.camera.width}, 3) uint8 RGB (the camera's size), "
                 f"got {img.shape} {img.dtype}"
             )
-        t = (0.0 if self.frames == 0 else self.online.last_time + 0.1) if time is None else float(time)
-        if not math.isfinite(t):
-            raise ValueError(f"time must be a finite number of seconds, got {time!r}")
-        pose = np.eye(4) if pose is None else np.asarray(pose, dtype=np.float64)
-        if pose.shape != (4, 4):
-            raise ValueError(f"pose must be a 4 x 4 matrix, got shape {pose.shape}")
+        t = (0.0 if self.frames == 0 else self.online.last_time + 0.1) if time is None else _seconds(time)
+        pose = _pose(pose)
         frame = Frame(pts.float().to(self.device), img, self.camera, self.extrinsics, pose=pose, camera_pose=pose,
                       lidar_time=t, camera_time=t, h_l=self.h_l, h_c=self.h_c, name=f"frame{self.frames}")  # fmt: skip
         return self.run(frame, sweeps)
@@ -348,6 +344,7 @@ class Pipeline:
     def advance(self, frame: Frame, sweeps: list[Sweep] | tuple = ()) -> None:
         """Step the memory and the image detector through ``frame`` without densifying or fusing (a
         resumed run replays the frames it wrote before, so the state it continues from is the same)."""
+        _check_frame(frame, sweeps)
         if (frame.h_l, frame.h_c) != (self.h_l, self.h_c):
             frame = replace(frame, h_l=self.h_l, h_c=self.h_c)
         self.step.advance(frame, sweeps)
@@ -355,6 +352,7 @@ class Pipeline:
     def run(self, frame: Frame, sweeps: list[Sweep] | tuple = ()) -> PipelineOutput:
         """One :class:`~fusionnet.data.frame.Frame` (its ``pose`` and ``lidar_time`` are used) with the
         LiDAR-only sweeps since the previous frame; the frame's own sweep is added here."""
+        _check_frame(frame, sweeps)
         if (frame.camera.width, frame.camera.height) != (self.camera.width, self.camera.height):
             raise ValueError(
                 f"{frame.name}: camera {frame.camera.width}x{frame.camera.height}, the pipeline's is "
@@ -406,6 +404,48 @@ class Pipeline:
 def _no_depth(frame: Frame, grey: torch.Tensor, sparse: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """What a blind sweep gives: no depth anywhere (NaN, variance inf)."""
     return torch.full_like(grey, math.nan), torch.full_like(grey, math.inf)
+
+
+def _check_frame(frame, sweeps) -> None:
+    """A TypeError naming what :meth:`Pipeline.run` takes where ``frame`` is no Frame or ``sweeps``
+    no list of Sweeps (an AttributeError deep inside before)."""
+    if not isinstance(frame, Frame):
+        raise TypeError(
+            f"run takes a fusionnet.data.Frame, got {type(frame).__name__} (or call the pipeline: "
+            "pipe(image, points, time, pose))"
+        )
+    if not isinstance(sweeps, list | tuple) or not all(isinstance(w, Sweep) for w in sweeps):
+        raise TypeError(
+            "sweeps must be a list of fusionnet.data.sweeps.Sweep (the LiDAR-only sweeps before the frame), "
+            f"got {type(sweeps).__name__}"
+        )
+
+
+def _seconds(time, finite: bool = True) -> float:
+    """A time in seconds as a float; not a number (None, a string, a bool), or not finite where
+    ``finite``, is a ValueError."""
+    ok = not isinstance(time, bool | str | bytes) and time is not None
+    try:
+        t = float(time) if ok else math.nan
+    except (TypeError, ValueError):
+        ok, t = False, math.nan
+    if not ok or (finite and not math.isfinite(t)):
+        raise ValueError(f"time must be a {'finite ' if finite else ''}number of seconds, got {time!r:.60}")
+    return t
+
+
+def _pose(pose) -> np.ndarray:
+    """A 4 x 4 world-from-LiDAR pose as float64 (None: identity); another shape or a non-numeric
+    array is a ValueError (NaN entries are a stream fault: docs/stream_faults.md)."""
+    if pose is None:
+        return np.eye(4)
+    try:
+        m = np.asarray(pose, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"pose must be a 4 x 4 matrix of numbers, got {pose!r:.60}") from None
+    if m.shape != (4, 4):
+        raise ValueError(f"pose must be a 4 x 4 matrix, got shape {m.shape}")
+    return m
 
 
 def _points(points) -> torch.Tensor:

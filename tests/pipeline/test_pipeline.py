@@ -191,3 +191,29 @@ def test_a_cuda_device_without_cuda_is_refused_in_one_line():
     cam, ext = EquirectangularCamera(64, 32), Extrinsics(torch.eye(4))
     with pytest.raises(ValueError, match="CUDA is not available on this machine"):  # was an AssertionError
         Pipeline(cam, ext, h_l=0.6, device="cuda")
+
+
+def test_wrong_sweeps_times_and_poses_are_one_clear_error(seq):
+    """``add_sweep`` with a pose that is not 4 x 4 was accepted and dropped later as 'pose not
+    finite'; a time of None was float()'s TypeError; ``run`` of something that is no Frame an
+    AttributeError. A NaN time or pose stays a stream fault (the sweep is dropped and listed)."""
+    cam, ext = EquirectangularCamera(64, 32), Extrinsics(torch.eye(4))
+    pipe = Pipeline(cam, ext, h_l=0.6)
+    pts = np.random.default_rng(0).normal(size=(500, 3)).astype(np.float32) * 3
+    rgb = np.random.default_rng(1).integers(0, 255, (32, 64, 3)).astype(np.uint8)
+    with pytest.raises(ValueError, match=r"pose must be a 4 x 4 matrix, got shape \(3, 3\)"):
+        pipe.add_sweep(pts, 0.05, np.eye(3))
+    with pytest.raises(ValueError, match="pose must be a 4 x 4 matrix of numbers"):
+        pipe.add_sweep(pts, 0.05, [["a"] * 4] * 4)
+    for bad in (None, "0.05", True):
+        with pytest.raises(ValueError, match="time must be a number of seconds"):
+            pipe.add_sweep(pts, bad)
+        with pytest.raises(ValueError, match="time must be a finite number of seconds"):
+            pipe(rgb, pts, time=bad if bad is not None else float("nan"))
+    pipe.add_sweep(pts, float("nan"))  # a stream fault, not an error: dropped and listed
+    assert pipe(rgb, pts, time=0.1).status.dropped == ("time not finite",)
+    with pytest.raises(TypeError, match="run takes a fusionnet.data.Frame, got str"):
+        pipe.run("frame")
+    f = seq.load(0)
+    with pytest.raises(TypeError, match="sweeps must be a list of fusionnet.data.sweeps.Sweep"):
+        Pipeline(f.camera, f.extrinsics, h_l=f.h_l).run(f, None)
