@@ -39,6 +39,7 @@ from fusionnet.data.sequence import Sequence
 from fusionnet.data.sweeps import Sweep
 from fusionnet.densify import GaussianLikelihood, GPDensifier, SpatialGreyKernel
 from fusionnet.densify.contract import checked_output, noise_variance
+from fusionnet.fsd import stream
 from fusionnet.fsd.fusion_model import FusionModel, shipped_fusion
 from fusionnet.fsd.online import OnlineFreeSpace, OnlineSettings
 from fusionnet.fsd.step import OnlineStep
@@ -47,20 +48,6 @@ from fusionnet.geometry.camera import CameraModel
 from fusionnet.geometry.extrinsics import Extrinsics
 from fusionnet.geometry.lidar import VLP16, LidarModel
 from fusionnet.ogm.memory import MemoryGrid
-
-
-def pipeline_device(device) -> torch.device:
-    """``device`` (a name such as ``"cpu"`` / ``"cuda:0"``, or a ``torch.device``) as a device this
-    machine has, else one ValueError naming it."""
-    try:
-        dev = torch.device(device)
-    except (RuntimeError, TypeError):
-        raise ValueError(f"device must be a torch device such as 'cpu' or 'cuda:0', got {device!r:.60}") from None
-    if dev.type == "cuda" and not torch.cuda.is_available():
-        raise ValueError(f"device {device!r}: CUDA is not available on this machine (use device='cpu')")
-    if dev.type == "cuda" and dev.index is not None and dev.index >= torch.cuda.device_count():
-        raise ValueError(f"device {device!r}: this machine has {torch.cuda.device_count()} CUDA device(s)")
-    return dev
 
 
 def default_densifier(max_points: int | None = None) -> GPDensifier:
@@ -211,7 +198,7 @@ class Pipeline:
         if lidar is not None and not isinstance(lidar, LidarModel):
             raise TypeError(f"lidar must be a LidarModel (e.g. fusionnet.geometry.lidar.VLP16), got {lidar!r:.60}")
         self.lidar = replace(lidar or VLP16, mount_height=self.h_l)
-        self.device = pipeline_device(device)
+        self.device = stream.checked_device(device)
         if densifier is not None and not isinstance(densifier, torch.nn.Module):
             raise TypeError(
                 "densifier must be a densifier module (a torch.nn.Module called as module(grey, sparse), e.g. "
@@ -266,10 +253,10 @@ class Pipeline:
         frame that follows does not pay for it; returns the milliseconds it took. A sweep the
         stream rules keep out (late beyond the memory's window, a pose or time that is not finite,
         blind: docs/stream_faults.md) is dropped, and the next frame's ``status`` lists it."""
-        pts = _points(points)
+        pts = stream.checked_points(points)
         t0 = clock.perf_counter()
-        # a NaN time or pose is a stream fault (the sweep is dropped); a wrong type or shape an error
-        self.step.add_sweep(Sweep(_seconds(time, finite=False), _pose(pose), pts.to(self.device)))
+        sweep = Sweep(stream.checked_time(time, finite=False), stream.checked_pose(pose), pts.to(self.device))
+        self.step.add_sweep(sweep)  # a NaN time or pose is a stream fault (dropped), a wrong type an error
         return (clock.perf_counter() - t0) * 1e3
 
     @property
@@ -297,15 +284,15 @@ class Pipeline:
         since the previous frame (optional, in time order). Faults of the stream (time going back,
         a pose jump, a blind sweep, a black image, ...) are handled as docs/stream_faults.md says and
         reported in the output's ``status``."""
-        pts = _points(points)
+        pts = stream.checked_points(points)
         img = np.asarray(image)
         if img.shape != (self.camera.height, self.camera.width, 3) or img.dtype != np.uint8:
             raise ValueError(
                 f"image must be ({self.camera.height}, {self.camera.width}, 3) uint8 RGB (the camera's size), "
                 f"got {img.shape} {img.dtype}"
             )
-        t = (0.0 if self.frames == 0 else self.online.last_time + 0.1) if time is None else _seconds(time)
-        pose = _pose(pose)
+        t = (0.0 if self.frames == 0 else self.online.last_time + 0.1) if time is None else stream.checked_time(time)
+        pose = stream.checked_pose(pose)
         frame = Frame(pts.float().to(self.device), img, self.camera, self.extrinsics, pose=pose, camera_pose=pose,
                       lidar_time=t, camera_time=t, h_l=self.h_l, h_c=self.h_c, name=f"frame{self.frames}")  # fmt: skip
         return self.run(frame, sweeps)
@@ -344,7 +331,7 @@ class Pipeline:
     def advance(self, frame: Frame, sweeps: list[Sweep] | tuple = ()) -> None:
         """Step the memory and the image detector through ``frame`` without densifying or fusing (a
         resumed run replays the frames it wrote before, so the state it continues from is the same)."""
-        _check_frame(frame, sweeps)
+        stream.checked_frame(frame, sweeps)
         if (frame.h_l, frame.h_c) != (self.h_l, self.h_c):
             frame = replace(frame, h_l=self.h_l, h_c=self.h_c)
         self.step.advance(frame, sweeps)
@@ -352,7 +339,7 @@ class Pipeline:
     def run(self, frame: Frame, sweeps: list[Sweep] | tuple = ()) -> PipelineOutput:
         """One :class:`~fusionnet.data.frame.Frame` (its ``pose`` and ``lidar_time`` are used) with the
         LiDAR-only sweeps since the previous frame; the frame's own sweep is added here."""
-        _check_frame(frame, sweeps)
+        stream.checked_frame(frame, sweeps)
         if (frame.camera.width, frame.camera.height) != (self.camera.width, self.camera.height):
             raise ValueError(
                 f"{frame.name}: camera {frame.camera.width}x{frame.camera.height}, the pipeline's is "
@@ -404,59 +391,6 @@ class Pipeline:
 def _no_depth(frame: Frame, grey: torch.Tensor, sparse: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """What a blind sweep gives: no depth anywhere (NaN, variance inf)."""
     return torch.full_like(grey, math.nan), torch.full_like(grey, math.inf)
-
-
-def _check_frame(frame, sweeps) -> None:
-    """A TypeError naming what :meth:`Pipeline.run` takes where ``frame`` is no Frame or ``sweeps``
-    no list of Sweeps (an AttributeError deep inside before)."""
-    if not isinstance(frame, Frame):
-        raise TypeError(
-            f"run takes a fusionnet.data.Frame, got {type(frame).__name__} (or call the pipeline: "
-            "pipe(image, points, time, pose))"
-        )
-    if not isinstance(sweeps, list | tuple) or not all(isinstance(w, Sweep) for w in sweeps):
-        raise TypeError(
-            "sweeps must be a list of fusionnet.data.sweeps.Sweep (the LiDAR-only sweeps before the frame), "
-            f"got {type(sweeps).__name__}"
-        )
-
-
-def _seconds(time, finite: bool = True) -> float:
-    """A time in seconds as a float; not a number (None, a string, a bool), or not finite where
-    ``finite``, is a ValueError."""
-    ok = not isinstance(time, bool | str | bytes) and time is not None
-    try:
-        t = float(time) if ok else math.nan
-    except (TypeError, ValueError):
-        ok, t = False, math.nan
-    if not ok or (finite and not math.isfinite(t)):
-        raise ValueError(f"time must be a {'finite ' if finite else ''}number of seconds, got {time!r:.60}")
-    return t
-
-
-def _pose(pose) -> np.ndarray:
-    """A 4 x 4 world-from-LiDAR pose as float64 (None: identity); another shape or a non-numeric
-    array is a ValueError (NaN entries are a stream fault: docs/stream_faults.md)."""
-    if pose is None:
-        return np.eye(4)
-    try:
-        m = np.asarray(pose, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"pose must be a 4 x 4 matrix of numbers, got {pose!r:.60}") from None
-    if m.shape != (4, 4):
-        raise ValueError(f"pose must be a 4 x 4 matrix, got shape {m.shape}")
-    return m
-
-
-def _points(points) -> torch.Tensor:
-    """A sweep's points as float (N, 3), None as no points; a wrong shape or type is a ValueError
-    (returns at the origin are dropped where the frame or the sweep is used: ``without_origin``)."""
-    if points is None:
-        return torch.zeros(0, 3)
-    pts = torch.as_tensor(points)
-    if pts.ndim != 2 or pts.shape[-1] != 3 or not pts.is_floating_point():
-        raise ValueError(f"points must be a float (N, 3) array, got {tuple(pts.shape)} {pts.dtype}")
-    return pts.float()
 
 
 @functools.lru_cache(maxsize=1)

@@ -39,6 +39,8 @@ import numpy as np
 import torch
 
 from fusionnet.checks import check_number, settings_of
+from fusionnet.data.frame import Frame
+from fusionnet.data.sweeps import Sweep
 
 
 @dataclass(frozen=True)
@@ -205,3 +207,73 @@ class StreamGuard:
         if self.poses and time <= self.poses[-1][0] + 1e-6:
             return
         self.poses = [*self.poses, (float(time), np.asarray(pose, dtype=np.float64))][-2:]
+
+
+# What the Pipeline is handed, checked (a wrong type or shape is a programming mistake: one error)
+
+
+def checked_device(device) -> torch.device:
+    """``device`` (a name such as ``"cpu"`` / ``"cuda:0"``, or a ``torch.device``) as a device this
+    machine has, else one ValueError naming it."""
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError):
+        raise ValueError(f"device must be a torch device such as 'cpu' or 'cuda:0', got {device!r:.60}") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"device {device!r}: CUDA is not available on this machine (use device='cpu')")
+    if dev.type == "cuda" and dev.index is not None and dev.index >= torch.cuda.device_count():
+        raise ValueError(f"device {device!r}: this machine has {torch.cuda.device_count()} CUDA device(s)")
+    return dev
+
+
+def checked_frame(frame, sweeps) -> None:
+    """A TypeError naming what :meth:`fusionnet.Pipeline.run` takes where ``frame`` is no Frame or ``sweeps``
+    no list of Sweeps (an AttributeError deep inside before)."""
+    if not isinstance(frame, Frame):
+        raise TypeError(
+            f"run takes a fusionnet.data.Frame, got {type(frame).__name__} (or call the pipeline: "
+            "pipe(image, points, time, pose))"
+        )
+    if not isinstance(sweeps, list | tuple) or not all(isinstance(w, Sweep) for w in sweeps):
+        raise TypeError(
+            "sweeps must be a list of fusionnet.data.sweeps.Sweep (the LiDAR-only sweeps before the frame), "
+            f"got {type(sweeps).__name__}"
+        )
+
+
+def checked_time(time, finite: bool = True) -> float:
+    """A time in seconds as a float; not a number (None, a string, a bool), or not finite where
+    ``finite``, is a ValueError."""
+    ok = not isinstance(time, bool | str | bytes) and time is not None
+    try:
+        t = float(time) if ok else math.nan
+    except (TypeError, ValueError):
+        ok, t = False, math.nan
+    if not ok or (finite and not math.isfinite(t)):
+        raise ValueError(f"time must be a {'finite ' if finite else ''}number of seconds, got {time!r:.60}")
+    return t
+
+
+def checked_pose(pose) -> np.ndarray:
+    """A 4 x 4 world-from-LiDAR pose as float64 (None: identity); another shape or a non-numeric
+    array is a ValueError (NaN entries are a stream fault: docs/stream_faults.md)."""
+    if pose is None:
+        return np.eye(4)
+    try:
+        m = np.asarray(pose, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"pose must be a 4 x 4 matrix of numbers, got {pose!r:.60}") from None
+    if m.shape != (4, 4):
+        raise ValueError(f"pose must be a 4 x 4 matrix, got shape {m.shape}")
+    return m
+
+
+def checked_points(points) -> torch.Tensor:
+    """A sweep's points as float (N, 3), None as no points; a wrong shape or type is a ValueError
+    (returns at the origin are dropped where the frame or the sweep is used: ``without_origin``)."""
+    if points is None:
+        return torch.zeros(0, 3)
+    pts = torch.as_tensor(points)
+    if pts.ndim != 2 or pts.shape[-1] != 3 or not pts.is_floating_point():
+        raise ValueError(f"points must be a float (N, 3) array, got {tuple(pts.shape)} {pts.dtype}")
+    return pts.float()
