@@ -4,6 +4,10 @@ run, view, GP fit): a bar on a terminal, quiet when the output goes to a file or
 ``FUSIONNET_PROGRESS`` overrides that: ``lines`` prints one line per step at most every 5 s
 (``<what>: 12/84 frames, 3.1 frames/s, about 23 s left``) to stderr wherever the output goes (a log
 or a test), ``bar`` forces the bar, ``off`` silences both.
+
+Every step is also where a Ctrl-C that a library swallowed takes effect: once the command's handler
+has seen it (:func:`fusionnet.interrupt.request_stop`), the next step of :func:`track` or of a Lightning loop raises
+``KeyboardInterrupt`` (a swallowed one let a training run to its end).
 """
 
 from __future__ import annotations
@@ -16,7 +20,17 @@ from typing import TypeVar
 
 from tqdm import tqdm
 
+from fusionnet.interrupt import stop_if_requested
+
 T = TypeVar("T")
+
+
+def _stoppable(items: Iterable[T]) -> Iterator[T]:
+    for item in items:
+        stop_if_requested()
+        yield item
+
+
 MODES = ("auto", "lines", "bar", "off")
 INTERVAL = 5.0
 """Seconds between two progress lines (``lines`` mode); the last item always prints one."""
@@ -63,18 +77,31 @@ def track(
         total = len(items)  # type: ignore[arg-type]
     m = mode()
     if m == "lines":
-        return _lines(items, desc, total, unit)
+        return _lines(_stoppable(items), desc, total, unit)
     if m == "off":
-        return iter(items)
-    return iter(tqdm(items, desc=desc, total=total, unit=unit, leave=leave, disable=None if m == "auto" else False))
+        return _stoppable(items)
+    bar = tqdm(items, desc=desc, total=total, unit=unit, leave=leave, disable=None if m == "auto" else False)
+    return _stoppable(bar)
 
 
 def lightning_callbacks(desc: str) -> list:
-    """Lightning callbacks that print ``lines``-mode progress (training epochs, prediction batches);
-    none in the other modes (Lightning's own bar shows on a terminal)."""
-    if mode() != "lines":
-        return []
+    """Lightning callbacks: one that stops at the next batch after a swallowed Ctrl-C
+    (:func:`stop_if_requested`), and in ``lines`` mode one that prints progress (training epochs,
+    prediction batches; in the other modes Lightning's own bar shows on a terminal)."""
     import lightning as L
+
+    class Stop(L.Callback):
+        def on_train_batch_start(self, *args, **kwargs):
+            stop_if_requested()
+
+        def on_validation_batch_start(self, *args, **kwargs):
+            stop_if_requested()
+
+        def on_predict_batch_start(self, *args, **kwargs):
+            stop_if_requested()
+
+    if mode() != "lines":
+        return [Stop()]
 
     class Lines(L.Callback):
         def __init__(self):
@@ -87,4 +114,4 @@ def lightning_callbacks(desc: str) -> list:
             total = trainer.num_predict_batches[dataloader_idx] if trainer.num_predict_batches else None
             self.frames(batch_idx + 1, total)
 
-    return [Lines()]
+    return [Stop(), Lines()]

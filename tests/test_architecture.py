@@ -10,6 +10,7 @@ PKG = Path(__file__).resolve().parent.parent / "fusionnet"
 # Data flows one way: a module may import its own layer or lower ones only.
 LAYERS = {
     "checks": 0,
+    "interrupt": 0,
     "config": 0,
     "threads": 0,
     "progress": 0,

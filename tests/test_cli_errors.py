@@ -248,3 +248,54 @@ def test_fit_settings_are_refused_in_one_line_before_any_frame_is_read(tmp_path,
     if message is not None:
         lines = res.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith(f"fusionnet-fit: error: {message}"), res.stderr[-2000:]
+
+
+def test_a_swallowed_ctrl_c_stops_the_next_step():
+    """A ``KeyboardInterrupt`` that a library catches (inside an import, say) used to let the
+    command run to its end (a training past the test's 120 s): the handler's request stops the
+    next step of ``track`` and the next batch of a Lightning loop, which never starts."""
+    import signal
+
+    import lightning as L
+    import torch
+
+    from fusionnet import interrupt
+    from fusionnet.cli import entry
+    from fusionnet.cli.quiet import interruptible
+    from fusionnet.progress import lightning_callbacks, track
+
+    steps = []
+
+    class Count(L.LightningModule):
+        def __init__(self):
+            super().__init__()
+            self.w = torch.nn.Parameter(torch.zeros(1))
+
+        def training_step(self, batch, i):
+            steps.append(i)
+            return (self.w * batch[0]).sum()
+
+        def configure_optimizers(self):
+            return torch.optim.SGD(self.parameters(), lr=0.1)
+
+    interrupt.clear()
+    it = track(range(5), "frames")
+    assert next(it) == 0
+    try:
+        try:
+            entry._raise_interrupt(signal.SIGINT, None)
+        except KeyboardInterrupt:
+            pass  # swallowed by a library
+        with pytest.raises(KeyboardInterrupt):
+            next(it)
+        data = torch.utils.data.DataLoader(torch.utils.data.TensorDataset(torch.zeros(4, 1)), batch_size=2)
+        trainer = L.Trainer(max_epochs=1, logger=False, enable_checkpointing=False, enable_progress_bar=False,
+                            enable_model_summary=False, callbacks=lightning_callbacks("train"))  # fmt: skip
+        with pytest.raises(KeyboardInterrupt):
+            interruptible(trainer, trainer.fit, Count(), data)
+        assert steps == []
+    finally:
+        interrupt.clear()
+        entry._Launched.interrupted = False
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    assert list(track(range(3), "frames")) == [0, 1, 2]  # cleared: steps run again

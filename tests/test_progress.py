@@ -14,13 +14,13 @@ def test_lines_mode_prints_the_count_rate_and_time_left(monkeypatch, capsys):
     assert len(err) == 3 and err[-1].startswith("fit: 3/3 frames, ") and "s left" in err[0]
     assert list(track(iter("ab"), "import", unit="file")) == ["a", "b"]  # no length: no time left
     assert capsys.readouterr().err.splitlines()[-1].startswith("import: 2 files, ")
-    assert len(lightning_callbacks("densify")) == 1
+    assert [type(c).__name__ for c in lightning_callbacks("densify")] == ["Stop", "Lines"]
 
 
 def test_quiet_off_a_terminal_and_when_off(monkeypatch, capsys):
     for m in ("auto", "off"):
         monkeypatch.setenv("FUSIONNET_PROGRESS", m)
-        assert list(track(range(2), "x")) == [0, 1] and lightning_callbacks("x") == []
+        assert list(track(range(2), "x")) == [0, 1] and [type(c).__name__ for c in lightning_callbacks("x")] == ["Stop"]
     assert capsys.readouterr().err == ""  # pytest's stderr is no terminal
     monkeypatch.setenv("FUSIONNET_PROGRESS", "loud")
     with pytest.raises(ValueError, match="FUSIONNET_PROGRESS must be one of auto, lines, bar, off"):

@@ -10,6 +10,9 @@ import os
 import signal
 import sys
 
+from fusionnet.interrupt import clear as clear_stop
+from fusionnet.interrupt import request_stop
+
 COMMANDS = {
     "fusionnet-project": "project", "fusionnet-simulate": "simulate", "fusionnet-eval": "eval",
     "fusionnet-train": "train", "fusionnet-import": "importer", "fusionnet-densify": "densify",
@@ -36,6 +39,7 @@ def _stop_at_once(signum, frame) -> None:
 
 def _raise_interrupt(signum, frame) -> None:
     _Launched.interrupted = True
+    request_stop()  # where a library swallows the KeyboardInterrupt, the next step of a loop stops
     raise KeyboardInterrupt
 
 
@@ -59,6 +63,7 @@ def work_begins() -> None:
 def launch(prog: str) -> None:
     """Run ``prog``'s ``main()`` (module :data:`COMMANDS`); Ctrl-C is one line, exit 130."""
     _Launched.prog, _Launched.interrupted = prog, False
+    clear_stop()
     if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # SIG_IGN (nohup, `&`) stays
         signal.signal(signal.SIGINT, _stop_at_once)
     try:
