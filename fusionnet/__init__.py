@@ -6,13 +6,13 @@ it); ``data`` holds the readers and the scenario simulator. ``fusionnet.Pipeline
 on one frame (imported on first use, so the command-line tools start fast).
 """
 
+from typing import TYPE_CHECKING
+
+from fusionnet.lazy import lazy_names
+
+if TYPE_CHECKING:
+    from fusionnet.pipeline import Pipeline, PipelineOutput
+
 __version__ = "0.2.0"
 __all__ = ["Pipeline", "PipelineOutput", "__version__"]
-
-
-def __getattr__(name: str):
-    if name in ("Pipeline", "PipelineOutput"):
-        from fusionnet import pipeline
-
-        return getattr(pipeline, name)
-    raise AttributeError(f"module 'fusionnet' has no attribute {name!r}")
+__getattr__ = lazy_names(__name__, dict.fromkeys(("Pipeline", "PipelineOutput"), "fusionnet.pipeline"))

@@ -11,6 +11,7 @@ PKG = Path(__file__).resolve().parent.parent / "fusionnet"
 LAYERS = {
     "checks": 0,
     "interrupt": 0,
+    "lazy": 0,
     "config": 0,
     "threads": 0,
     "progress": 0,

@@ -3,7 +3,6 @@ DataModule here; readers of recordings in :mod:`fusionnet.data.readers`; the sce
 :mod:`fusionnet.data.sim`. The datasets and the DataModule (:mod:`fusionnet.data.datamodule`) are
 imported when first named: they need Lightning (~3 s to import), which the live path does not."""
 
-import importlib
 from typing import TYPE_CHECKING
 
 from fusionnet.data.frame import Frame, read_image_rgb, rgb_to_grey
@@ -16,17 +15,13 @@ from fusionnet.data.readers.vlp16_sample import read_vlp16_sample
 from fusionnet.data.sequence import Sequence, SequenceWriter
 from fusionnet.data.sim.scenarios import SCENARIOS, Scenario, get_scenario
 from fusionnet.data.sim.simulator import Rig, Simulator, compensate_motion
+from fusionnet.lazy import lazy_names
 
 if TYPE_CHECKING:
     from fusionnet.data.datamodule import DensifiedFrames, ScenarioDataModule, ScenarioScenes, SequenceDataset
 
 _DATAMODULE = ("DensifiedFrames", "ScenarioDataModule", "ScenarioScenes", "SequenceDataset")
-
-
-def __getattr__(name: str):
-    if name in _DATAMODULE:
-        return getattr(importlib.import_module("fusionnet.data.datamodule"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_names(__name__, dict.fromkeys(_DATAMODULE, "fusionnet.data.datamodule"))
 
 
 __all__ = [

@@ -3,22 +3,18 @@
 The learned head (:mod:`fusionnet.fsd.head`) is imported when first named: it needs Lightning
 (~3 s to import), which the live path (``fusionnet.Pipeline``) does not."""
 
-import importlib
 from typing import TYPE_CHECKING
 
 from fusionnet.fsd.depth_rules import free_from_depth, free_probability, height_above_floor, up_component
 from fusionnet.fsd.svm import HOGSVMDetector, patch_labels
+from fusionnet.lazy import lazy_names
 
 if TYPE_CHECKING:
     from fusionnet.fsd.head import INPUTS, FSDHead, FSDModule, head_inputs
 
-_HEAD = ("INPUTS", "FSDHead", "FSDModule", "head_inputs")
-
-
-def __getattr__(name: str):
-    if name in _HEAD:
-        return getattr(importlib.import_module("fusionnet.fsd.head"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_names(
+    __name__, dict.fromkeys(("INPUTS", "FSDHead", "FSDModule", "head_inputs"), "fusionnet.fsd.head")
+)
 
 
 __all__ = [
